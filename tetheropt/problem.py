@@ -1,0 +1,375 @@
+"""Problem files: schema, loading, dotted overrides, validation (DESIGN.md "Problem").
+
+``load_problem(source, overrides)`` reads a TOML file (or a mapping of the same shape), applies
+dotted-key overrides, validates everything once and returns a frozen :class:`Problem`. Keys that
+carry a unit spell it (``altitude_km``, ``angular_velocity_deg_s``); each such section also
+offers the SI value as a property (``orbit.altitude_m``, ``target.angular_velocity_rad_s``).
+Unknown keys are errors; every error names its key path: ``tether.diameter_m: must be > 0 (got -0.001)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Mapping
+from functools import cached_property
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from . import materials as _materials
+from .errors import ProblemError
+from .orbit import atmosphere_density_kg_m3, mean_motion_rad_s, orbital_speed_m_s
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Vec3 = tuple[float, float, float]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, ignored_types=(cached_property,))
+
+
+class Orbit(_Section):
+    altitude_km: Annotated[float, Field(ge=100, le=100000)] = 500.0
+    dynamics: Literal["hcw", "free"] = "hcw"  # "free": no orbital terms (deep space; for tests)
+
+    @property
+    def altitude_m(self) -> float:
+        return self.altitude_km * 1e3
+
+    @property
+    def mean_motion_rad_s(self) -> float:
+        """n of HCW; zero when ``dynamics = "free"``."""
+        return mean_motion_rad_s(self.altitude_m) if self.dynamics == "hcw" else 0.0
+
+    @property
+    def orbital_speed_m_s(self) -> float:
+        return orbital_speed_m_s(self.altitude_m)
+
+
+class Tether(_Section):
+    material: Literal["technora", "dyneema", "kevlar", "custom"] = "technora"
+    youngs_modulus_pa: Pos | None = None
+    density_kg_m3: Pos | None = None
+    damping_ratio: NonNeg | None = None
+    strength_pa: Pos | None = None
+    poisson_ratio: Annotated[float, Field(ge=0, lt=0.5)] | None = None
+    diameter_m: Pos = 1e-3
+    topology: Literal["x", "star", "line", "none"] = "x"
+    nodes: Annotated[int, Field(ge=1)] | None = 121
+    arm_length_m: Pos = 2.0
+
+    @model_validator(mode="after")
+    def _custom_needs_values(self):
+        if self.material == "custom":
+            for key in ("youngs_modulus_pa", "density_kg_m3", "damping_ratio", "strength_pa", "poisson_ratio"):
+                if getattr(self, key) is None:
+                    raise ValueError(f"tether.{key}: required with material 'custom'")
+        return self
+
+    def _value(self, key: str) -> float:
+        v = getattr(self, key)
+        return float(v) if v is not None else float(getattr(_materials.MATERIALS[self.material], key))
+
+    E_pa = property(lambda self: self._value("youngs_modulus_pa"))
+    rho_kg_m3 = property(lambda self: self._value("density_kg_m3"))
+    xi = property(lambda self: self._value("damping_ratio"))
+    strength = property(lambda self: self._value("strength_pa"))
+    nu = property(lambda self: self._value("poisson_ratio"))
+
+    @property
+    def area_m2(self) -> float:
+        return math.pi * self.diameter_m**2 / 4.0
+
+    @property
+    def breaking_load_n(self) -> float:
+        return self.strength * self.area_m2
+
+
+class Robots(_Section):
+    count: Annotated[int, Field(ge=1, le=64)] = 4
+    mass_kg: Pos = 3.0
+    radius_m: Pos = 0.1
+    max_thrust_n: Pos = 1.0
+    material: Literal["aluminium", "cfrp", "steel"] = "aluminium"
+    grip: bool = True
+    grip_max_speed_m_s: Pos = 3.0
+    grip_strength_n: Pos = 200.0
+    grip_stiffness_n_m: Pos = 2.0e4
+    grip_damping_ratio: NonNeg = 1.0
+
+
+class Target(_Section):
+    shape: Literal["box", "polyhedron", "none"] = "box"
+    size_m: Pos | tuple[Pos, Pos, Pos] = 1.15
+    vertices_m: list[Vec3] | None = None
+    mass_kg: Pos = 200.0
+    material: Literal["aluminium", "cfrp", "steel"] = "aluminium"
+    angular_velocity_deg_s: Vec3 = (0.0, 0.0, 0.0)
+    attitude_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    position_m: Vec3 = (0.0, 0.0, 0.0)
+    velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _shape_keys(self):
+        if self.shape == "polyhedron" and self.vertices_m is None:
+            raise ValueError("target.vertices_m: required with shape 'polyhedron'")
+        if self.shape != "polyhedron" and self.vertices_m is not None:
+            raise ValueError(f"target.vertices_m: only used with shape 'polyhedron' (shape is {self.shape!r})")
+        q = np.asarray(self.attitude_quat)
+        if not np.isclose(np.linalg.norm(q), 1.0, atol=1e-6):
+            raise ValueError(f"target.attitude_quat: must be a unit quaternion (norm {np.linalg.norm(q):.6g})")
+        return self
+
+    @property
+    def angular_velocity_rad_s(self) -> np.ndarray:
+        return np.deg2rad(np.asarray(self.angular_velocity_deg_s, float))
+
+    @cached_property
+    def polyhedron(self):
+        """The target's :class:`~tetheropt.geometry.ConvexPolyhedron` in body axes (None for 'none')."""
+        from .geometry import ConvexPolyhedron, box
+
+        if self.shape == "none":
+            return None
+        if self.shape == "box":
+            return box(self.size_m)
+        return ConvexPolyhedron(np.asarray(self.vertices_m, float), path="target.vertices_m")
+
+
+class Contact(_Section):
+    stiffness: Pos | Literal["hertz"] = 500.0  # K of eq. 4, N/m^n
+    exponent: Annotated[float, Field(ge=1.0, le=2.0)] = 1.5
+    restitution: Annotated[float, Field(gt=0, le=1)] = 0.5
+    damping_model: Literal["lankarani-nikravesh", "flores", "calibrated"] = "lankarani-nikravesh"
+    min_impact_speed_m_s: Pos = 1e-3  # clamp of the remembered ^(-)δ̇ of eq. 8 away from zero
+    segments: bool = True  # tether segments (capsules) collide, not only the nodes
+
+
+class Friction(_Section):
+    static: NonNeg = 0.7
+    dynamic: NonNeg = 0.5
+    stribeck_velocity_m_s: Pos = 1e-3
+    exponent: Pos = 2.0
+    slope_s_m: Pos = 1e4
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.dynamic > self.static:
+            raise ValueError(f"friction.dynamic: must not exceed friction.static = {self.static} (got {self.dynamic})")
+        return self
+
+
+class Aero(_Section):
+    drag_coefficient: NonNeg = 2.2
+    density_kg_m3: NonNeg | Literal["auto"] = "auto"
+
+
+class Initial(_Section):
+    position_m: Vec3 = (0.0, -3.0, 0.0)
+    velocity_m_s: Vec3 = (0.0, 15.0, 0.0)
+    normal: Vec3 = (0.0, 1.0, 0.0)
+    yaw_deg: float = 0.0
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, v):
+        if np.linalg.norm(v) < 1e-9:
+            raise ValueError("must be a non-zero vector")
+        return v
+
+
+class Sim(_Section):
+    dt_s: Pos = 5e-6
+    duration_s: Pos = 3.0
+    output_rate_hz: Pos = 200.0
+    control_rate_hz: Pos = 50.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    energy_growth_limit: Pos = 10.0  # runaway: total energy above this × (initial + work in) diverges
+
+    @model_validator(mode="after")
+    def _rates(self):
+        if self.output_rate_hz * self.dt_s > 1.0:
+            raise ValueError(f"sim.output_rate_hz: output interval shorter than dt_s ({self.dt_s})")
+        if self.control_rate_hz * self.dt_s > 1.0:
+            raise ValueError(f"sim.control_rate_hz: control interval shorter than dt_s ({self.dt_s})")
+        return self
+
+
+Direction = Union[Literal["+x", "-x", "+y", "-y", "+z", "-z", "face"], Vec3]
+
+
+class Approach(_Section):
+    """Approach planning (issue 3): from a deployment point to the capture plane."""
+    start_position_m: Vec3 = (0.0, -1000.0, 0.0)
+    start_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
+    duration_s: Pos | tuple[Pos, Pos] = 600.0
+    intervals: Annotated[int, Field(ge=2, le=5000)] = 100
+    standoff_m: Pos = 3.0
+    capture_speed_m_s: Pos = 15.0
+    direction: Direction = "+y"
+    objective: Literal["energy", "fuel", "time"] = "energy"
+    keep_out_radius_m: NonNeg = 2.5
+    taut_tolerance: Annotated[float, Field(ge=0, lt=1)] = 0.02
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if isinstance(self.duration_s, tuple) and self.duration_s[0] >= self.duration_s[1]:
+            raise ValueError(f"approach.duration_s: [min, max] needs min < max (got {list(self.duration_s)})")
+        if self.objective == "time" and not isinstance(self.duration_s, tuple):
+            raise ValueError("approach.objective: 'time' needs a free final time, duration_s = [min, max]")
+        if self.keep_out_radius_m >= self.standoff_m:
+            raise ValueError(f"approach.keep_out_radius_m: must be smaller than approach.standoff_m = {self.standoff_m}"
+                             f" (got {self.keep_out_radius_m}): the arrival point would be inside it")
+        if not isinstance(self.direction, str) and np.linalg.norm(self.direction) < 1e-9:
+            raise ValueError("approach.direction: must be a non-zero vector")
+        return self
+
+
+class Disturbances(_Section):
+    """Thruster, navigation and initial-state errors (issue 4)."""
+    initial_position_sigma_m: NonNeg = 0.0
+    initial_velocity_sigma_m_s: NonNeg = 0.0
+    thrust_noise_sigma: NonNeg = 0.0
+    thrust_bias: NonNeg = 0.0
+    thrust_misalignment_deg: NonNeg = 0.0
+    nav_position_sigma_m: NonNeg = 0.0
+    nav_velocity_sigma_m_s: NonNeg = 0.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class Problem(_Section):
+    """A validated, frozen problem. Sections mirror the TOML file; SI throughout (unit-named keys
+    keep their file units and offer SI properties)."""
+    name: str = "unnamed"
+    description: str = ""
+    orbit: Orbit = Orbit()
+    tether: Tether = Tether()
+    robots: Robots = Robots()
+    target: Target = Target()
+    contact: Contact = Contact()
+    friction: Friction = Friction()
+    aero: Aero = Aero()
+    initial: Initial = Initial()
+    sim: Sim = Sim()
+    approach: Approach | None = None
+    disturbances: Disturbances | None = None
+
+    @model_validator(mode="after")
+    def _cross_checks(self):
+        # build the topology and geometry once here so that bad combinations fail at load time
+        _ = self.topology
+        _ = self.target.polyhedron
+        return self
+
+    @cached_property
+    def topology(self):
+        from .topology import build_topology
+
+        return build_topology(self.tether.topology, self.robots.count, self.tether.nodes,
+                              self.tether.arm_length_m, math.radians(self.initial.yaw_deg))
+
+    @property
+    def air_density_kg_m3(self) -> float:
+        d = self.aero.density_kg_m3
+        return atmosphere_density_kg_m3(self.orbit.altitude_m) if d == "auto" else float(d)
+
+    def to_dict(self) -> dict:
+        """The problem as plain data (what ``load_problem`` accepts), unit-named keys as in files."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "Problem":
+        return load_problem(self.to_dict(), overrides)
+
+
+def _fmt_error(err: dict) -> ProblemError:
+    path = ""
+    for part in err["loc"]:
+        if isinstance(part, int):
+            path += f"[{part}]"
+        elif part.isidentifier():
+            path += ("." if path else "") + part
+    typ, ctx, got = err["type"], err.get("ctx", {}), err.get("input")
+    if typ == "extra_forbidden":
+        return ProblemError(path, "unknown key")
+    ops = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
+    if typ in ops:
+        bound = next(iter(ctx.values()))
+        return ProblemError(path, f"must be {ops[typ]} {bound} (got {got!r})")
+    if typ == "literal_error":
+        return ProblemError(path, f"must be one of {ctx.get('expected')} (got {got!r})")
+    if typ == "value_error":
+        cause = ctx.get("error")
+        if isinstance(cause, ProblemError):
+            return cause
+        msg = str(cause if cause is not None else err["msg"])
+        head, sep, rest = msg.partition(": ")
+        if sep and "." in head and " " not in head:  # the message names its own key path
+            return ProblemError(head, rest)
+        return ProblemError(path, msg)
+    return ProblemError(path, f"{err['msg'].lower()} (got {got!r})")
+
+
+def _known_keys(model: type[BaseModel]) -> list[str]:
+    return sorted(model.model_fields)
+
+
+def _unknown_key_error(data: Mapping, model: type[BaseModel], prefix: str = "") -> ProblemError | None:
+    for key, value in data.items():
+        path = f"{prefix}{key}"
+        if key not in model.model_fields:
+            return ProblemError(path, f"unknown key (allowed here: {', '.join(_known_keys(model))})")
+        ann = model.model_fields[key].annotation
+        sub = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        if sub is not None and isinstance(value, Mapping):
+            e = _unknown_key_error(value, sub, path + ".")
+            if e is not None:
+                return e
+    return None
+
+
+def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
+    """Return a copy of ``data`` with dotted keys set (``{"target.mass_kg": 300}``)."""
+    out = copy.deepcopy(dict(data))
+    for dotted, value in (overrides or {}).items():
+        keys = str(dotted).split(".")
+        node = out
+        for depth, k in enumerate(keys[:-1]):
+            nxt = node.get(k)
+            if nxt is None:
+                nxt = node[k] = {}
+            elif not isinstance(nxt, dict):
+                raise ProblemError(".".join(keys[: depth + 1]), f"is a value, not a section: cannot set {dotted}")
+            node = nxt
+        node[keys[-1]] = value
+    return out
+
+
+def load_problem(source: str | Path | Mapping, overrides: Mapping[str, Any] | None = None) -> Problem:
+    """Load, override and validate a problem (TOML path or mapping) -> frozen :class:`Problem`.
+
+    Raises :class:`ProblemError` naming the key path and the reason.
+    """
+    if isinstance(source, Mapping):
+        data = dict(source)
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ProblemError("", f"problem file not found: {path}")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ProblemError("", f"{path}: not valid TOML: {exc}") from None
+    data = apply_overrides(data, overrides)
+    unknown = _unknown_key_error(data, Problem)
+    if unknown is not None:
+        raise unknown
+    try:
+        return Problem.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        raise _fmt_error(max(errors, key=lambda e: len(e["loc"]))) from None
