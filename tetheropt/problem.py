@@ -101,6 +101,7 @@ class Robots(_Section):
     grip_strength_n: Pos = 200.0
     grip_stiffness_n_m: Pos = 2.0e4
     grip_damping_ratio: NonNeg = 1.0
+    grip_retry_s: NonNeg = 0.2  # after letting go, a gripper may close again after this long
 
 
 class Target(_Section):

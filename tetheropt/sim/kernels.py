@@ -1,0 +1,564 @@
+"""Numba kernels of the high-fidelity simulator: forces of paper §3 and the symplectic step.
+
+Pure functions of arrays (SI, LVLH; target geometry in its body frame). ``advance`` runs many
+substeps in one call with no Python, allocation or logging inside the loop. Every force pair is
+equal and opposite; the energy audit ``audit[A_*]`` accumulates the work of every non-conservative
+term with the step-averaged velocity so that the balance closes to the integrator's error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .gjk import _point_planes, max_face_violation, point_query, segment_query
+from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
+                    P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
+                    P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
+                    P_VAIR_Z, P_VMIN, P_VS)
+
+# energy audit accumulators (J)
+(A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
+ A_WORK_ORBIT, A_SIZE) = range(8)
+# running maxima since the last output
+(K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
+# event kinds
+EV_GRIP, EV_RELEASE = 1.0, 2.0
+MAX_EVENTS = 256
+
+
+@njit(cache=True)
+def quat_to_matrix(q, R):
+    """Rotation matrix (body -> LVLH) of the scalar-first unit quaternion q, written into R."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True)
+def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
+    """Tension magnitude of eq. 1 (Kelvin-Voigt, slack in compression; a rope cannot push)."""
+    if length <= rest:
+        return 0.0
+    t = k * (length - rest) + d * stretch_rate
+    return t if t > 0.0 else 0.0
+
+
+@njit(cache=True)
+def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed):
+    """Normal force of eqs. 4, 7, 8: K δ^n + μ δ^n δ̇ with μ = χ K / δ̇⁻, never pulling."""
+    dn = K * delta**exponent
+    f = dn * (1.0 + chi * delta_rate / impact_speed)
+    return f if f > 0.0 else 0.0
+
+
+@njit(cache=True)
+def anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t):
+    """Friction magnitude of eq. 9 (Stribeck/Anderson): f_N (μd + (μs−μd) e^{−(v/vs)^p}) tanh(k_t v)."""
+    return fn * (mu_d + (mu_s - mu_d) * math.exp(-((slip / v_s) ** p))) * math.tanh(k_t * slip)
+
+
+@njit(cache=True)
+def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
+    """Cross-flow drag of eq. 10 (Aslanov & Ledkov) on half an element: −coef |v⊥| v⊥.
+
+    ``coef`` = ρ c_d d L / 4 (half the element's ½ρ c_d d L), v the node velocity relative to
+    the air, ê the element's unit vector; only the component normal to the element drags."""
+    vp = vx * ex + vy * ey + vz * ez
+    px, py, pz = vx - vp * ex, vy - vp * ey, vz - vp * ez
+    s = math.sqrt(px * px + py * py + pz * pz)
+    return -coef * s * px, -coef * s * py, -coef * s * pz
+
+
+@njit(cache=True)
+def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, m_eff, h):
+    """Normal (eqs. 4-8) + friction (eq. 9) force on the body touching the target.
+
+    (n) points from the target to the body, rv is the body's velocity relative to the target's
+    surface point. ``memory[idx]`` keeps the episode's impact speed δ̇⁻ (0 = not in contact).
+    The velocity-proportional parts (hysteresis damping, and friction in its steep tanh region,
+    slope μ f_N k_t) are stiff for light tether nodes: each is applied as its implicit-Euler
+    value c v / (1 + h c / m_eff), exact for the linear law and stable for any step; far from
+    zero speed it equals the explicit law. Returns the force, its normal magnitude and the
+    damping and friction powers."""
+    vn = rvx * nx + rvy * ny + rvz * nz
+    delta_rate = -vn
+    if memory[idx] == 0.0:
+        memory[idx] = max(delta_rate, prm[P_VMIN])
+    elastic = K * delta ** prm[P_EXP]
+    fn = hertz_normal_force(K, prm[P_EXP], prm[P_CHI], delta, delta_rate, memory[idx])
+    damp = fn - elastic  # the hysteresis part, c δ̇ with c = χ K δ^n / δ̇⁻
+    if damp != 0.0 and delta_rate != 0.0:
+        c = damp / delta_rate
+        if c > 0.0:
+            damp = damp / (1.0 + h * c / m_eff)
+            fn = elastic + damp
+            if fn < 0.0:
+                fn = 0.0
+                damp = -elastic
+    tx, ty, tz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
+    slip = math.sqrt(tx * tx + ty * ty + tz * tz)
+    ft = 0.0
+    if slip > 0.0 and prm[P_MU_S] > 0.0:
+        c = anderson_friction(fn, slip, prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT]) / slip
+        ft = c / (1.0 + h * c / m_eff)
+    fx = fn * nx - ft * tx
+    fy = fn * ny - ft * ty
+    fz = fn * nz - ft * tz
+    # dissipated powers: damping (f_N − Kδ^n) δ̇ and friction f_t |v_t|
+    return fx, fy, fz, fn, damp * delta_rate, ft * slip * slip
+
+
+@njit(cache=True)
+def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
+    """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
+    rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
+    return (tvel[0] + wrel[1] * rz - wrel[2] * ry,
+            tvel[1] + wrel[2] * rx - wrel[0] * rz,
+            tvel[2] + wrel[0] * ry - wrel[1] * rx)
+
+
+@njit(cache=True)
+def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
+    """Add force f at point p (LVLH) to the target's force (0:3) and torque about its CoM (3:6)."""
+    rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
+    tload[0] += fx
+    tload[1] += fy
+    tload[2] += fz
+    tload[3] += ry * fz - rz * fy
+    tload[4] += rz * fx - rx * fz
+    tload[5] += rx * fy - ry * fx
+
+
+@njit(cache=True)
+def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+                   edges, EA, damping, rest, tension, seg_K,
+                   tpos, tvel, R, wrel, tload, verts, face_n, face_h,
+                   node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, apply):
+    """Forces on every node (frc) and on the target (tload) at the current state.
+
+    With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
+    contact depths are written: used for the energy audit at output instants."""
+    N = pos.shape[0]
+    E = edges.shape[0]
+    h = prm[P_DT] if apply else 0.0  # audit increments are h × power
+    for i in range(N):
+        frc[i, 0] = 0.0
+        frc[i, 1] = 0.0
+        frc[i, 2] = 0.0
+    for k in range(6):
+        tload[k] = 0.0
+    # --- tether, eqs. 1-3 -------------------------------------------------------------------
+    for e in range(E):
+        i, j = edges[e, 0], edges[e, 1]
+        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        T = 0.0
+        if L > rest[e]:
+            ex, ey, ez = rx / L, ry / L, rz / L
+            rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+            k = EA[e] / rest[e]
+            T = kelvin_voigt_tension(k, damping[e], L, rest[e], rate)
+            audit[A_DISS_TETHER] += h * (T - k * (L - rest[e])) * rate
+            frc[i, 0] += T * ex
+            frc[i, 1] += T * ey
+            frc[i, 2] += T * ez
+            frc[j, 0] -= T * ex
+            frc[j, 1] -= T * ey
+            frc[j, 2] -= T * ez
+        tension[e] = T
+        if apply and T > peaks[K_TENSION]:
+            peaks[K_TENSION] = T
+    # --- aerodynamic drag, eq. 10 -----------------------------------------------------------
+    rho = prm[P_RHO]
+    if rho > 0.0:
+        vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
+        for e in range(E):
+            i, j = edges[e, 0], edges[e, 1]
+            rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+            L = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if L <= 0.0:
+                continue
+            coef = 0.25 * rho * prm[P_CD] * prm[P_DIAM] * L
+            for n in (i, j):
+                fx, fy, fz = cross_flow_drag(coef, vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz,
+                                             rx / L, ry / L, rz / L)
+                frc[n, 0] += fx
+                frc[n, 1] += fy
+                frc[n, 2] += fz
+                audit[A_WORK_DRAG] += h * (fx * vel[n, 0] + fy * vel[n, 1] + fz * vel[n, 2])
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            vx, vy, vz = vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz
+            s = math.sqrt(vx * vx + vy * vy + vz * vz)
+            c = rho * drag_area[n] * s
+            frc[n, 0] -= c * vx
+            frc[n, 1] -= c * vy
+            frc[n, 2] -= c * vz
+            audit[A_WORK_DRAG] -= h * c * (vx * vel[n, 0] + vy * vel[n, 1] + vz * vel[n, 2])
+    # --- contact with the target, eqs. 4-9 ----------------------------------------------------
+    if prm[P_TARGET_ON] > 0.0:
+        ncontact = 0
+        bound = prm[P_T_RADIUS]
+        inv_mt = 1.0 / prm[P_T_MASS]
+        # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
+        if prm[P_GRIP_ON] > 0.0:
+            for r in range(robot_nodes.shape[0]):
+                if grip_on[r] == 0:
+                    continue
+                n = robot_nodes[r]
+                ab0, ab1, ab2 = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
+                ax = tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2
+                ay = tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2
+                az = tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2
+                vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, ax, ay, az)
+                kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
+                ex, ey, ez = pos[n, 0] - ax, pos[n, 1] - ay, pos[n, 2] - az
+                wx, wy, wz = vel[n, 0] - vax_, vel[n, 1] - vay_, vel[n, 2] - vaz_
+                fx = -kg * ex - cg * wx
+                fy = -kg * ey - cg * wy
+                fz = -kg * ez - cg * wz
+                if not apply:
+                    continue
+                if math.sqrt(fx * fx + fy * fy + fz * fz) > prm[P_GRIP_STRENGTH]:
+                    grip_on[r] = 0
+                    # the spring's stored energy is lost when the gripper tears free
+                    audit[A_DISS_GRIP] += 0.5 * kg * (ex * ex + ey * ey + ez * ez)
+                    grip_free_at[r] = t + prm[P_GRIP_RETRY]
+                    if ecount[0] < MAX_EVENTS:
+                        k = ecount[0]
+                        events[k, 0] = t
+                        events[k, 1] = EV_RELEASE
+                        events[k, 2] = r
+                        events[k, 3] = math.sqrt(fx * fx + fy * fy + fz * fz)
+                        ecount[0] += 1
+                    continue
+                frc[n, 0] += fx
+                frc[n, 1] += fy
+                frc[n, 2] += fz
+                audit[A_DISS_GRIP] += h * cg * (wx * wx + wy * wy + wz * wz)
+                _apply_to_target(tload, tpos, ax, ay, az, -fx, -fy, -fz)
+        # nodes (tether nodes and robot spheres)
+        for i in range(N):
+            dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+            rad = node_radius[i]
+            node_depth[i] = 0.0
+            if dx * dx + dy * dy + dz * dz > (bound + rad) ** 2:  # broad phase: bounding sphere
+                node_mem[i] = 0.0
+                continue
+            # body-frame position p_b = R^T (x - x_t)
+            bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+            by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+            bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+            sep = max_face_violation(bx, by, bz, face_n, face_h)  # lower bound of the distance
+            if sep > rad:
+                node_mem[i] = 0.0
+                continue
+            if sep <= 0.0:
+                dist, nbx, nby, nbz, cbx, cby, cbz = _point_planes(bx, by, bz, face_n, face_h)
+            else:
+                dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
+            delta = rad - dist
+            if delta <= 0.0:
+                node_mem[i] = 0.0
+                continue
+            node_depth[i] = delta
+            if not apply:
+                continue
+            is_robot = -1
+            for r in range(robot_nodes.shape[0]):
+                if robot_nodes[r] == i:
+                    is_robot = r
+            if is_robot >= 0 and grip_on[is_robot] != 0:
+                continue  # a closed gripper holds the robot; its contact is the grip
+            nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
+            ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
+            nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
+            cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
+            cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
+            cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
+            svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, cx, cy, cz)
+            rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
+            if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
+                    and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
+                grip_on[is_robot] = 1
+                grip_anchor[is_robot, 0] = bx
+                grip_anchor[is_robot, 1] = by
+                grip_anchor[is_robot, 2] = bz
+                if ecount[0] < MAX_EVENTS:
+                    k = ecount[0]
+                    events[k, 0] = t
+                    events[k, 1] = EV_GRIP
+                    events[k, 2] = is_robot
+                    events[k, 3] = math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz)
+                    ecount[0] += 1
+                node_mem[i] = 0.0
+                node_depth[i] = 0.0
+                continue
+            fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
+                                                      1.0 / (inv_mass[i] + inv_mt), prm[P_DT])
+            audit[A_DISS_CONTACT] += h * p_damp
+            audit[A_DISS_FRICTION] += h * p_fric
+            frc[i, 0] += fx
+            frc[i, 1] += fy
+            frc[i, 2] += fz
+            _apply_to_target(tload, tpos, cx, cy, cz, -fx, -fy, -fz)
+            ncontact += 1
+            if delta > peaks[K_PENETRATION]:
+                peaks[K_PENETRATION] = delta
+            if fn > peaks[K_CONTACT_FORCE]:
+                peaks[K_CONTACT_FORCE] = fn
+        # tether segments (capsules) touching the target between their end nodes
+        if prm[P_SEGMENTS] > 0.0:
+            rad = prm[P_TETHER_R]
+            for e in range(E):
+                i, j = edges[e, 0], edges[e, 1]
+                seg_depth[e] = 0.0
+                ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+                bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
+                # broad phase: the segment's bounding sphere against the target's
+                mx, my, mz = 0.5 * (ax + bx_), 0.5 * (ay + by_), 0.5 * (az + bz_)
+                hx, hy, hz = 0.5 * (bx_ - ax), 0.5 * (by_ - ay), 0.5 * (bz_ - az)
+                half = math.sqrt(hx * hx + hy * hy + hz * hz)
+                if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
+                    seg_mem[e] = 0.0
+                    continue
+                a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
+                a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
+                a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
+                b0 = R[0, 0] * bx_ + R[1, 0] * by_ + R[2, 0] * bz_
+                b1 = R[0, 1] * bx_ + R[1, 1] * by_ + R[2, 1] * bz_
+                b2 = R[0, 2] * bx_ + R[1, 2] * by_ + R[2, 2] * bz_
+                # mid phase: both ends beyond one face plane -> separated; both inside -> the
+                # node contacts already act (the segment lies inside the convex target)
+                separated = False
+                ga = max_face_violation(a0, a1, a2, face_n, face_h)
+                gb = max_face_violation(b0, b1, b2, face_n, face_h)
+                if ga <= 0.0 and gb <= 0.0:
+                    seg_mem[e] = 0.0
+                    continue
+                for f in range(face_h.shape[0]):
+                    if (face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f] > rad and
+                            face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f] > rad):
+                        separated = True
+                        break
+                if separated:
+                    seg_mem[e] = 0.0
+                    continue
+                dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
+                                                                      face_h, seg_warm[e])
+                delta = rad - dist
+                # an end point is a node contact; the segment acts only between its nodes
+                if delta <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
+                    seg_mem[e] = 0.0
+                    continue
+                seg_depth[e] = delta
+                if not apply:
+                    continue
+                nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
+                ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
+                nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
+                cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
+                cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
+                cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
+                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, cx, cy, cz)
+                pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
+                pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
+                pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
+                m_eff = 1.0 / ((1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt)
+                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e], delta, nx, ny, nz, pvx - svx,
+                                                          pvy - svy, pvz - svz, seg_mem, e, m_eff, prm[P_DT])
+                audit[A_DISS_CONTACT] += h * p_damp
+                audit[A_DISS_FRICTION] += h * p_fric
+                frc[i, 0] += (1.0 - s) * fx
+                frc[i, 1] += (1.0 - s) * fy
+                frc[i, 2] += (1.0 - s) * fz
+                frc[j, 0] += s * fx
+                frc[j, 1] += s * fy
+                frc[j, 2] += s * fz
+                _apply_to_target(tload, tpos, cx, cy, cz, -fx, -fy, -fz)
+                ncontact += 1
+                if delta > peaks[K_PENETRATION]:
+                    peaks[K_PENETRATION] = delta
+                if fn > peaks[K_CONTACT_FORCE]:
+                    peaks[K_CONTACT_FORCE] = fn
+        if apply and ncontact > peaks[K_CONTACTS]:
+            peaks[K_CONTACTS] = ncontact
+    # --- thrust ------------------------------------------------------------------------------
+    for r in range(robot_nodes.shape[0]):
+        n = robot_nodes[r]
+        frc[n, 0] += thrust[r, 0]
+        frc[n, 1] += thrust[r, 1]
+        frc[n, 2] += thrust[r, 2]
+
+
+@njit(cache=True)
+def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes,
+            thrust, edges, EA, damping, rest, tension, seg_K,
+            tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
+            node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+            grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+            frc, vold, tload, R):
+    """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
+
+    Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
+    added to every body); Euler's equations and quaternion kinematics for the target. Returns a
+    negative node index − 1 if a position became non-finite (the caller raises)."""
+    h = prm[P_DT]
+    n_mean = prm[P_N]
+    N = pos.shape[0]
+    t_mass = prm[P_T_MASS]
+    target_on = prm[P_TARGET_ON] > 0.0
+    wrel = np.empty(3)  # allocated once per call, outside the substep loop
+    wb = np.empty(3)
+    t = t0
+    for step in range(n_steps):
+        quat_to_matrix(tquat, R)
+        # angular velocity relative to LVLH, body and LVLH axes: ω_rel = ω − Rᵀ n ẑ
+        wb[0] = tomega[0] - n_mean * R[2, 0]
+        wb[1] = tomega[1] - n_mean * R[2, 1]
+        wb[2] = tomega[2] - n_mean * R[2, 2]
+        for a in range(3):
+            wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
+        compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
+                       face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, True)
+        # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
+        w_orbit = 0.0
+        for i in range(N):
+            m = node_mass[i]
+            ox = 3.0 * n_mean * n_mean * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
+            oy = -2.0 * n_mean * vel[i, 0]
+            oz = -n_mean * n_mean * pos[i, 2]
+            for a in range(3):
+                vold[i, a] = vel[i, a]
+            vel[i, 0] += h * (frc[i, 0] * inv_mass[i] + ox)
+            vel[i, 1] += h * (frc[i, 1] * inv_mass[i] + oy)
+            vel[i, 2] += h * (frc[i, 2] * inv_mass[i] + oz)
+            w_orbit += 0.5 * h * m * (ox * (vel[i, 0] + vold[i, 0]) + oy * (vel[i, 1] + vold[i, 1])
+                                      + oz * (vel[i, 2] + vold[i, 2]))
+            pos[i, 0] += h * vel[i, 0]
+            pos[i, 1] += h * vel[i, 1]
+            pos[i, 2] += h * vel[i, 2]
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            audit[A_WORK_THRUST] += 0.5 * h * (thrust[r, 0] * (vel[n, 0] + vold[n, 0])
+                                               + thrust[r, 1] * (vel[n, 1] + vold[n, 1])
+                                               + thrust[r, 2] * (vel[n, 2] + vold[n, 2]))
+        # --- target: translation under HCW, rotation by Euler's equations
+        if target_on:
+            ox = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
+            oy = -2.0 * n_mean * tvel[0]
+            oz = -n_mean * n_mean * tpos[2]
+            v0x, v0y, v0z = tvel[0], tvel[1], tvel[2]
+            tvel[0] += h * (tload[0] / t_mass + ox)
+            tvel[1] += h * (tload[1] / t_mass + oy)
+            tvel[2] += h * (tload[2] / t_mass + oz)
+            w_orbit += 0.5 * h * t_mass * (ox * (tvel[0] + v0x) + oy * (tvel[1] + v0y) + oz * (tvel[2] + v0z))
+            tpos[0] += h * tvel[0]
+            tpos[1] += h * tvel[1]
+            tpos[2] += h * tvel[2]
+            # body torque τ_b = Rᵀ τ; I ω̇ = τ_b − ω × I ω
+            tb0 = R[0, 0] * tload[3] + R[1, 0] * tload[4] + R[2, 0] * tload[5]
+            tb1 = R[0, 1] * tload[3] + R[1, 1] * tload[4] + R[2, 1] * tload[5]
+            tb2 = R[0, 2] * tload[3] + R[1, 2] * tload[4] + R[2, 2] * tload[5]
+            L0 = inertia[0, 0] * tomega[0] + inertia[0, 1] * tomega[1] + inertia[0, 2] * tomega[2]
+            L1 = inertia[1, 0] * tomega[0] + inertia[1, 1] * tomega[1] + inertia[1, 2] * tomega[2]
+            L2 = inertia[2, 0] * tomega[0] + inertia[2, 1] * tomega[1] + inertia[2, 2] * tomega[2]
+            g0 = tb0 - (tomega[1] * L2 - tomega[2] * L1)
+            g1 = tb1 - (tomega[2] * L0 - tomega[0] * L2)
+            g2 = tb2 - (tomega[0] * L1 - tomega[1] * L0)
+            w0, w1, w2 = tomega[0], tomega[1], tomega[2]
+            tomega[0] += h * (inv_inertia[0, 0] * g0 + inv_inertia[0, 1] * g1 + inv_inertia[0, 2] * g2)
+            tomega[1] += h * (inv_inertia[1, 0] * g0 + inv_inertia[1, 1] * g1 + inv_inertia[1, 2] * g2)
+            tomega[2] += h * (inv_inertia[2, 0] * g0 + inv_inertia[2, 1] * g1 + inv_inertia[2, 2] * g2)
+            # the contact forces did work with the LVLH-relative surface velocity; the torque's
+            # work on the frame rotation (τ_b · Rᵀ n ẑ) belongs to the orbital terms
+            w_orbit += 0.5 * h * n_mean * (tb0 * R[2, 0] + tb1 * R[2, 1] + tb2 * R[2, 2]) * 2.0
+            # quaternion kinematics q̇ = ½ q ⊗ (0, ω_rel) with ω_rel at the new rate
+            u0 = 0.5 * (w0 + tomega[0]) - n_mean * R[2, 0]
+            u1 = 0.5 * (w1 + tomega[1]) - n_mean * R[2, 1]
+            u2 = 0.5 * (w2 + tomega[2]) - n_mean * R[2, 2]
+            qw, qx, qy, qz = tquat[0], tquat[1], tquat[2], tquat[3]
+            tquat[0] = qw + 0.5 * h * (-qx * u0 - qy * u1 - qz * u2)
+            tquat[1] = qx + 0.5 * h * (qw * u0 + qy * u2 - qz * u1)
+            tquat[2] = qy + 0.5 * h * (qw * u1 - qx * u2 + qz * u0)
+            tquat[3] = qz + 0.5 * h * (qw * u2 + qx * u1 - qy * u0)
+            qn = math.sqrt(tquat[0] ** 2 + tquat[1] ** 2 + tquat[2] ** 2 + tquat[3] ** 2)
+            for a in range(4):
+                tquat[a] /= qn
+        audit[A_WORK_ORBIT] += w_orbit
+        t = t0 + (step + 1) * h
+    for i in range(N):
+        if not (math.isfinite(pos[i, 0]) and math.isfinite(pos[i, 1]) and math.isfinite(pos[i, 2])):
+            return -(i + 1.0)
+    return t
+
+
+@njit(cache=True)
+def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+                      edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
+                      verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, out):
+    """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
+    rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
+    Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
+    quat_to_matrix(tquat, R)
+    wrel = np.zeros(3)
+    compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+                   edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
+                   face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, False)
+    ke = 0.0
+    for i in range(pos.shape[0]):
+        ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+    ke_t = 0.0
+    if prm[P_TARGET_ON] > 0.0:
+        ke_t = 0.5 * prm[P_T_MASS] * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
+        for a in range(3):
+            for b in range(3):
+                ke_t += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    elastic = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        L = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
+        if L > rest[e]:
+            elastic += 0.5 * EA[e] / rest[e] * (L - rest[e]) ** 2
+    ne = prm[P_EXP]
+    contact = 0.0
+    for i in range(pos.shape[0]):
+        if node_depth[i] > 0.0:
+            skip = False
+            for r in range(robot_nodes.shape[0]):
+                if robot_nodes[r] == i and grip_on[r] != 0:
+                    skip = True
+            if not skip:
+                contact += node_K[i] * node_depth[i] ** (ne + 1.0) / (ne + 1.0)
+    for e in range(edges.shape[0]):
+        if seg_depth[e] > 0.0:
+            contact += seg_K[e] * seg_depth[e] ** (ne + 1.0) / (ne + 1.0)
+    grip = 0.0
+    for r in range(robot_nodes.shape[0]):
+        if grip_on[r] != 0:
+            n = robot_nodes[r]
+            s2 = 0.0
+            for a in range(3):
+                anc = tpos[a] + R[a, 0] * grip_anchor[r, 0] + R[a, 1] * grip_anchor[r, 1] + R[a, 2] * grip_anchor[r, 2]
+                s2 += (pos[n, a] - anc) ** 2
+            grip += 0.5 * prm[P_GRIP_K] * s2
+    out[0] = ke
+    out[1] = ke_t
+    out[2] = elastic
+    out[3] = contact
+    out[4] = grip

@@ -1,0 +1,196 @@
+"""SimModel: everything that does not change during a run, compiled once from a Problem.
+
+As in MuJoCo's mjModel, every field is a flat float64/int64 array with its meaning, unit and
+shape documented; the kernels read scalar constants from ``prm`` by the ``P_*`` indices below.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ProblemError
+from ..materials import MATERIALS
+from ..problem import Problem
+from .contact_laws import hertz_stiffness, hysteresis_factor
+
+# indices into SimModel.prm (float64 scalars used by the kernels)
+(P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
+ P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
+ P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_SIZE) = range(28)
+
+DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
+
+
+@dataclass
+class SimModel:
+    """Static arrays of one simulation (SI units, LVLH frame, target body frame for geometry)."""
+
+    problem: Problem
+    node_mass: np.ndarray  # (N,) kg, lumped tether mass (+ robot mass on robot nodes)
+    inv_mass: np.ndarray  # (N,) 1/kg
+    node_radius: np.ndarray  # (N,) m, contact radius: tether radius, or robot radius
+    node_K: np.ndarray  # (N,) N/m^n, Hertz stiffness K of eq. 4 for each node against the target
+    robot_nodes: np.ndarray  # (R,) int, robot i is node robot_nodes[i]
+    robot_mass: np.ndarray  # (R,) kg
+    drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot spheres (0 for tether nodes)
+    edges: np.ndarray  # (E, 2) int
+    EA: np.ndarray  # (E,) N, axial stiffness; k = EA / l0 (eq. 2)
+    damping: np.ndarray  # (E,) N s/m, d = 2ξ√(m_e k) = 2ξ A √(ρ E) (eq. 3; independent of l0)
+    rest_length0: np.ndarray  # (E,) m, initial rest lengths (the state holds the current ones)
+    seg_K: np.ndarray  # (E,) N/m^n, Hertz K of a tether segment (capsule) against the target
+    verts: np.ndarray  # (V, 3) m, target vertices, body frame, centred on its centre of mass
+    face_n: np.ndarray  # (F, 3) outward unit face normals, body frame
+    face_h: np.ndarray  # (F,) m, face offsets: inside ⇔ n·x ≤ h
+    inertia: np.ndarray  # (3, 3) kg m², target inertia about its centre of mass, body frame
+    inv_inertia: np.ndarray  # (3, 3)
+    prm: np.ndarray  # (P_SIZE,) scalar constants, indexed by P_*
+    breaking_load_n: float
+    stable_dt_s: float  # largest stable explicit step (eigenvalue bound, see check_time_step)
+
+    @property
+    def node_count(self) -> int:
+        return int(self.node_mass.shape[0])
+
+    @property
+    def edge_count(self) -> int:
+        return int(self.edges.shape[0])
+
+
+def _stable_dt(node_mass, edges, k, d, contact_k_peak) -> tuple[float, str]:
+    """Largest stable symplectic-Euler step for the stiffest damped mode.
+
+    The linearised taut network along each axis is ``M ẍ + D ẋ + K x = 0`` with K, D the weighted
+    graph Laplacians of k and d. For its top mode (ω² = λ_max(M⁻¹K), damping ratio ζ from the
+    Rayleigh quotient of D), the semi-implicit Euler map is stable iff h < 2(√(1+ζ²) − ζ)/ω.
+    A contact adds its linearised stiffness ``contact_k_peak`` (N/m) to the lightest node.
+    """
+    n = node_mass.size
+    bounds = []
+    if edges.shape[0]:
+        Kl = np.zeros((n, n))
+        Dl = np.zeros((n, n))
+        for (i, j), ke, de in zip(edges, k, d):
+            for L, w in ((Kl, ke), (Dl, de)):
+                L[i, i] += w
+                L[j, j] += w
+                L[i, j] -= w
+                L[j, i] -= w
+        s = 1.0 / np.sqrt(node_mass)
+        A = Kl * s[:, None] * s[None, :]
+        w2, vecs = np.linalg.eigh(A)
+        v = vecs[:, -1] * s  # top mode in physical coordinates (M-orthonormal)
+        omega = math.sqrt(max(w2[-1], 0.0))
+        zeta = float(v @ Dl @ v) / (2.0 * omega) if omega > 0 else 0.0
+        bounds.append((2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta) / omega, f"tether element (ω = {omega:.4g} rad/s, ζ = {zeta:.3g})"))
+    if contact_k_peak > 0:
+        m = float(node_mass.min())
+        omega = math.sqrt(contact_k_peak / m)
+        bounds.append((2.0 / omega, f"Hertz contact of the lightest node (ω = {omega:.4g} rad/s)"))
+    if not bounds:
+        return math.inf, "no stiff element"
+    return min(bounds)
+
+
+def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
+    """Compile the static arrays of ``problem``; refuse an unstable ``sim.dt_s``."""
+    topo = problem.topology
+    tet, rob, tgt, con, fr = problem.tether, problem.robots, problem.target, problem.contact, problem.friction
+    N, E = topo.node_count, topo.edge_count
+    A = tet.area_m2
+    l0 = topo.rest_length_m
+    elem_mass = tet.rho_kg_m3 * A * l0
+    node_mass = np.zeros(N)
+    for (i, j), me in zip(topo.edges, elem_mass):
+        node_mass[i] += 0.5 * me
+        node_mass[j] += 0.5 * me
+    node_mass[topo.robot_nodes] += rob.mass_kg
+    EA = np.full(E, tet.E_pa * A)
+    damping = np.full(E, 2.0 * tet.xi * A * math.sqrt(tet.rho_kg_m3 * tet.E_pa))
+    tether_r = 0.5 * tet.diameter_m
+    node_radius = np.full(N, tether_r)
+    node_radius[topo.robot_nodes] = rob.radius_m
+
+    poly = tgt.polyhedron
+    target_on = poly is not None
+    if target_on:
+        com = poly.centroid
+        verts = np.ascontiguousarray(poly.vertices - com)
+        face_n = np.ascontiguousarray(poly.face_normals)
+        face_h = np.ascontiguousarray(poly.face_offsets - poly.face_normals @ com)
+        inertia = poly.inertia(tgt.mass_kg)
+        t_radius = float(np.linalg.norm(verts, axis=1).max())
+    else:
+        verts = np.zeros((1, 3))
+        face_n = np.zeros((1, 3))
+        face_h = np.zeros(1)
+        inertia = np.eye(3)
+        t_radius = 0.0
+
+    tm, rm, bm = MATERIALS[tet.material] if tet.material != "custom" else None, MATERIALS[rob.material], MATERIALS[tgt.material]
+    if con.stiffness == "hertz":
+        K_tether = hertz_stiffness(tether_r, tet.E_pa, tet.nu, math.inf, bm.youngs_modulus_pa, bm.poisson_ratio)
+        K_robot = hertz_stiffness(rob.radius_m, rm.youngs_modulus_pa, rm.poisson_ratio, math.inf,
+                                  bm.youngs_modulus_pa, bm.poisson_ratio)
+    else:
+        K_tether = K_robot = float(con.stiffness)
+    del tm
+    node_K = np.full(N, K_tether)
+    node_K[topo.robot_nodes] = K_robot
+    seg_K = np.full(E, K_tether)
+
+    n_mean = problem.orbit.mean_motion_rad_s
+    rho = problem.air_density_kg_m3
+    v_air = np.array([0.0, -problem.orbit.orbital_speed_m_s, 0.0]) if rho > 0 else np.zeros(3)
+    drag_area = np.zeros(N)
+    drag_area[topo.robot_nodes] = 0.5 * problem.aero.drag_coefficient * math.pi * rob.radius_m**2
+
+    prm = np.zeros(P_SIZE)
+    prm[P_DT] = problem.sim.dt_s
+    prm[P_N] = n_mean
+    prm[P_EXP] = con.exponent
+    prm[P_CHI] = hysteresis_factor(con.damping_model, con.restitution, con.exponent)
+    prm[P_VMIN] = con.min_impact_speed_m_s
+    prm[P_MU_S], prm[P_MU_D] = fr.static, fr.dynamic
+    prm[P_VS], prm[P_PEXP], prm[P_KT] = fr.stribeck_velocity_m_s, fr.exponent, fr.slope_s_m
+    prm[P_RHO], prm[P_CD], prm[P_DIAM] = rho, problem.aero.drag_coefficient, tet.diameter_m
+    prm[P_VAIR_X:P_VAIR_Z + 1] = v_air
+    prm[P_T_MASS] = tgt.mass_kg
+    prm[P_T_RADIUS] = t_radius
+    prm[P_TARGET_ON] = 1.0 if target_on else 0.0
+    prm[P_SEGMENTS] = 1.0 if (con.segments and E > 0) else 0.0
+    prm[P_GRIP_ON] = 1.0 if rob.grip else 0.0
+    prm[P_GRIP_VMAX] = rob.grip_max_speed_m_s
+    prm[P_GRIP_STRENGTH] = rob.grip_strength_n
+    prm[P_GRIP_K] = rob.grip_stiffness_n_m
+    prm[P_GRIP_C] = 2.0 * rob.grip_damping_ratio * math.sqrt(rob.mass_kg * rob.grip_stiffness_n_m)
+    prm[P_GRIP_RETRY] = rob.grip_retry_s
+    prm[P_TETHER_R] = tether_r
+
+    # peak linearised contact stiffness: the lightest node hitting the target at the largest speed
+    # it can have (approach speed + target surface speed), energy ½ m v² = K δ^(n+1)/(n+1)
+    k_contact = 0.0
+    if target_on:
+        v_max = (np.linalg.norm(problem.initial.velocity_m_s) + np.linalg.norm(tgt.velocity_m_s)
+                 + np.linalg.norm(tgt.angular_velocity_rad_s) * t_radius)
+        m_light = float(node_mass.min())
+        Kc = float(node_K[np.argmin(node_mass)])
+        ne = con.exponent
+        delta = ((ne + 1.0) * 0.5 * m_light * v_max**2 / Kc) ** (1.0 / (ne + 1.0))
+        k_contact = ne * Kc * delta ** (ne - 1.0)
+        k_grip = rob.grip_stiffness_n_m if rob.grip else 0.0
+        k_contact = max(k_contact, k_grip * float(node_mass.min()) / rob.mass_kg)
+    k_e = EA / l0
+    dt_max, what = _stable_dt(node_mass, topo.edges, k_e, damping, k_contact)
+    if check_dt and problem.sim.dt_s > dt_max:
+        raise ProblemError("sim.dt_s", f"{problem.sim.dt_s:.3g} s is unstable for the stiffest element, {what}:"
+                           f" largest stable step {dt_max:.3g} s (use at most {0.9 * dt_max:.2g} s)")
+    return SimModel(problem=problem, node_mass=node_mass, inv_mass=1.0 / node_mass, node_radius=node_radius,
+                    node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64),
+                    robot_mass=np.full(rob.count, rob.mass_kg), drag_area=drag_area,
+                    edges=topo.edges.astype(np.int64), EA=EA, damping=damping, rest_length0=l0.copy(),
+                    seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, inertia=inertia,
+                    inv_inertia=np.linalg.inv(inertia), prm=prm, breaking_load_n=tet.breaking_load_n,
+                    stable_dt_s=dt_max)

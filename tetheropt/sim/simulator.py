@@ -1,0 +1,235 @@
+"""The simulation loop: Python at the controller's and the output's rate, numba in between."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..errors import SimulationDiverged, TetheroptError
+from ..problem import Problem
+from . import kernels as K
+from .model import SimModel, compile_model
+from .state import SimState, initial_state, relative_omega_body
+from .trajectory import ENERGY_TERMS, Trajectory, event
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees (truth; navigation layers add their errors on top)."""
+
+    t: float
+    robot_pos: np.ndarray  # (R, 3) m, LVLH
+    robot_vel: np.ndarray  # (R, 3) m/s
+    node_pos: np.ndarray  # (N, 3) m
+    node_vel: np.ndarray  # (N, 3) m/s
+    target_pos: np.ndarray  # (3,) m
+    target_vel: np.ndarray  # (3,) m/s
+    target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
+    target_omega: np.ndarray  # (3,) rad/s, relative to LVLH, body axes
+    grip: np.ndarray  # (R,) 1 while robot r grips
+
+
+Controller = Callable[[float, Observation], np.ndarray]
+
+
+class Simulator:
+    """One model, one state; ``run`` advances it and records a :class:`Trajectory`."""
+
+    def __init__(self, problem: Problem, model: SimModel | None = None):
+        self.problem = problem
+        self.model = model if model is not None else compile_model(problem)
+        self.state: SimState = initial_state(self.model)
+        self.thrust_saturations = 0
+
+    # --- one call into numba --------------------------------------------------------------
+    def _advance(self, n_steps: int) -> float:
+        m, s, w = self.model, self.state, self.state.scratch
+        return K.advance(n_steps, s.t, m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius,
+                         m.drag_area, m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension,
+                         m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
+                         m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm,
+                         s.seg_mem, s.seg_depth, s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at,
+                         s.audit, s.peaks, s.events, s.ecount, w["frc"], w["vold"], w["tload"], w["R"])
+
+    def energy_terms(self) -> np.ndarray:
+        """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
+        m, s, w = self.model, self.state, self.state.scratch
+        K.mechanical_energy(m.prm, s.t, s.pos, s.vel, m.node_mass, m.inv_mass, m.node_K, m.node_radius, m.drag_area,
+                            m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K,
+                            s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia, m.verts,
+                            m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth,
+                            s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,
+                            s.audit, w["frc"], w["tload"], w["R"], w["energy"])
+        return w["energy"].copy()
+
+    def observe(self) -> Observation:
+        s, rn = self.state, self.model.robot_nodes
+        return Observation(t=s.t, robot_pos=s.pos[rn].copy(), robot_vel=s.vel[rn].copy(), node_pos=s.pos.copy(),
+                           node_vel=s.vel.copy(), target_pos=s.target_pos.copy(), target_vel=s.target_vel.copy(),
+                           target_quat=s.target_quat.copy(),
+                           target_omega=relative_omega_body(s, self.model.prm[K.P_N]), grip=s.grip_on.copy())
+
+    def _command(self, controller: Controller) -> None:
+        thrust = np.asarray(controller(self.state.t, self.observe()), dtype=float)
+        R = self.model.robot_nodes.size
+        if thrust.shape != (R, 3):
+            raise TetheroptError(f"controller returned thrust of shape {thrust.shape}; expected ({R}, 3) N, LVLH")
+        if not np.all(np.isfinite(thrust)):
+            raise TetheroptError(f"controller returned non-finite thrust at t = {self.state.t:.6g} s")
+        limit = self.problem.robots.max_thrust_n
+        norm = np.linalg.norm(thrust, axis=1)
+        over = norm > limit * (1 + 1e-9)
+        if np.any(over):  # a thruster saturates: physical, but never silent
+            self.thrust_saturations += int(over.sum())
+            thrust[over] *= (limit / norm[over])[:, None]
+        self.state.thrust[:] = thrust
+
+    # --- the run -----------------------------------------------------------------------------
+    def run(self, controller: Controller | None = None, duration_s: float | None = None,
+            progress: bool | None = None) -> Trajectory:
+        """Simulate ``duration_s`` (default ``sim.duration_s``) and return the trajectory.
+
+        Raises :class:`SimulationDiverged` (with ``.trajectory`` holding what was simulated)."""
+        p, m, s = self.problem, self.model, self.state
+        dt = p.sim.dt_s
+        total = int(round((duration_s if duration_s is not None else p.sim.duration_s) / dt))
+        out_every = max(1, int(round(1.0 / (p.sim.output_rate_hz * dt))))
+        ctl_every = max(1, int(round(1.0 / (p.sim.control_rate_hz * dt))))
+        n_out = total // out_every + 1
+        rec = _Recorder(m, n_out)
+        wall0 = time.perf_counter()
+        base_audit = s.audit.copy()
+        rec.sample(0, self, base_audit)
+        e_ref = max(abs(rec.energy_total(0)), 1e-12)
+        bar = _progress_bar(progress, total * dt, p.name)
+        step, k_out, error = 0, 1, None
+        try:
+            while step < total:
+                if controller is not None and step % ctl_every == 0:
+                    self._command(controller)
+                nxt = min(total, (step // out_every + 1) * out_every)
+                if controller is not None:
+                    nxt = min(nxt, (step // ctl_every + 1) * ctl_every)
+                t_new = self._advance(nxt - step)
+                if t_new < 0:
+                    node = int(-t_new) - 1
+                    error = f"non-finite position of node {node} at t ≈ {s.t + (nxt - step) * dt:.6g} s"
+                    step = nxt
+                    break
+                s.t = t_new
+                self._drain_events(rec)
+                if bar is not None:
+                    bar.update((nxt - step) * dt)
+                step = nxt
+                if step % out_every == 0:
+                    rec.sample(k_out, self, base_audit)
+                    work_in = abs(rec.series["energy_work"][k_out])
+                    if rec.energy_total(k_out) > p.sim.energy_growth_limit * (e_ref + work_in):
+                        error = (f"runaway energy at t = {s.t:.6g} s: {rec.energy_total(k_out):.4g} J against"
+                                 f" {e_ref:.4g} J at start and {work_in:.4g} J of work in (limit"
+                                 f" ×{p.sim.energy_growth_limit:g}); node {rec.fastest_node(k_out)} is the fastest")
+                        k_out += 1
+                        break
+                    k_out += 1
+        finally:
+            if bar is not None:
+                bar.close()
+        traj = rec.trajectory(k_out, self, time.perf_counter() - wall0)
+        if self.thrust_saturations:
+            warnings.warn(f"thrust saturated at robots.max_thrust_n in {self.thrust_saturations} commands",
+                          stacklevel=2)
+        if error is not None:
+            traj.status, traj.message = "diverged", error
+            raise SimulationDiverged(f"simulation diverged: {error}", traj)
+        return traj
+
+    def _drain_events(self, rec: "_Recorder") -> None:
+        s = self.state
+        n = int(s.ecount[0])
+        for row in s.events[:n]:
+            rec.events.append(event(*row))
+        s.ecount[0] = 0
+
+
+def _progress_bar(progress: bool | None, total_s: float, name: str):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total_s, unit="s sim", desc=name, bar_format="{desc}: {percentage:3.0f}%|{bar}| "
+                "{n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
+
+
+class _Recorder:
+    """Preallocated output arrays; one ``sample`` per output instant."""
+
+    def __init__(self, model: SimModel, n: int):
+        N, E, R = model.node_count, model.edge_count, model.robot_nodes.size
+        z = np.zeros
+        self.series = {
+            "t": z(n), "node_pos": z((n, N, 3)), "node_vel": z((n, N, 3)), "rest_length": z((n, E)),
+            "tension": z((n, E)), "thrust": z((n, R, 3)), "grip": z((n, R), np.int8), "peak_tension": z(n),
+            "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
+            "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
+            "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
+        }
+        self.energy = {k: z(n) for k in ENERGY_TERMS}
+        self.events: list[dict] = []
+
+    def sample(self, k: int, sim: Simulator, base_audit: np.ndarray) -> None:
+        s, S = sim.state, self.series
+        peaks = s.peaks.copy()
+        tload = s.scratch["tload"].copy()  # the last substep's load on the target
+        terms = sim.energy_terms()  # also refreshes tensions at this state
+        S["t"][k] = s.t
+        S["node_pos"][k], S["node_vel"][k] = s.pos, s.vel
+        S["rest_length"][k], S["tension"][k], S["thrust"][k] = s.rest, s.tension, s.thrust
+        S["grip"][k] = s.grip_on
+        S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
+        S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
+        S["contact_force"][k], S["contact_torque"][k] = tload[:3], tload[3:]
+        S["peak_tension"][k] = max(peaks[K.K_TENSION], s.tension.max(initial=0.0))
+        S["peak_penetration"][k] = peaks[K.K_PENETRATION]
+        S["peak_contact_force"][k] = peaks[K.K_CONTACT_FORCE]
+        S["contact_count"][k] = peaks[K.K_CONTACTS]
+        s.peaks[:] = 0.0
+        a = s.audit - base_audit
+        e = self.energy
+        e["kinetic_nodes"][k], e["kinetic_target"][k], e["elastic"][k] = terms[0], terms[1], terms[2]
+        e["contact_potential"][k], e["grip_potential"][k] = terms[3], terms[4]
+        e["dissipated_tether"][k], e["dissipated_contact"][k] = a[K.A_DISS_TETHER], a[K.A_DISS_CONTACT]
+        e["dissipated_friction"][k], e["dissipated_grip"][k] = a[K.A_DISS_FRICTION], a[K.A_DISS_GRIP]
+        e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],
+                                                                       a[K.A_WORK_ORBIT])
+        S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT]
+
+    def energy_total(self, k: int) -> float:
+        e = self.energy
+        return float(sum(e[x][k] for x in ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential",
+                                           "grip_potential")))
+
+    def fastest_node(self, k: int) -> int:
+        return int(np.argmax(np.linalg.norm(self.series["node_vel"][k], axis=1)))
+
+    def trajectory(self, n: int, sim: Simulator, wall_s: float) -> Trajectory:
+        m = sim.model
+        S = {k: v[:n] for k, v in self.series.items() if k != "energy_work"}
+        poly = sim.problem.target.polyhedron
+        faces = [np.asarray(f, np.int64) for f in poly.faces] if poly is not None else []
+        return Trajectory(**S, energy={k: v[:n] for k, v in self.energy.items()}, node_mass=m.node_mass.copy(),
+                          edges=m.edges.copy(), robot_nodes=m.robot_nodes.copy(), target_vertices=m.verts.copy(),
+                          target_faces=faces, events=list(self.events), problem=sim.problem.to_dict(),
+                          dt_s=sim.problem.sim.dt_s, wall_time_s=wall_s, breaking_load_n=m.breaking_load_n)
+
+
+def simulate(problem: Problem, controller: Controller | None = None, progress: bool | None = None) -> Trajectory:
+    """Simulate ``problem`` (paper §3-4) with an optional controller; returns the Trajectory.
+
+    ``controller(t, observation) -> thrust (robots, 3)`` N in LVLH is called at
+    ``sim.control_rate_hz``; its command is held in between (and saturated at
+    ``robots.max_thrust_n`` with a warning)."""
+    return Simulator(problem).run(controller, progress=progress)

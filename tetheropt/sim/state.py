@@ -1,0 +1,79 @@
+"""SimState: everything that changes during a run (MuJoCo's mjData to SimModel's mjModel)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..topology import formation_basis
+from .kernels import A_SIZE, K_SIZE, MAX_EVENTS, quat_to_matrix
+from .model import SimModel
+
+
+@dataclass
+class SimState:
+    """Mutable arrays of one run (SI, LVLH; grip anchors in the target's body frame)."""
+
+    t: float
+    pos: np.ndarray  # (N, 3) m, node positions
+    vel: np.ndarray  # (N, 3) m/s, node velocities
+    rest: np.ndarray  # (E,) m, current rest lengths (reels change them)
+    tension: np.ndarray  # (E,) N, element tensions at the last force evaluation
+    target_pos: np.ndarray  # (3,) m, target centre of mass
+    target_vel: np.ndarray  # (3,) m/s
+    target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
+    target_omega: np.ndarray  # (3,) rad/s, inertial angular velocity in body axes
+    node_mem: np.ndarray  # (N,) m/s, impact speed δ̇⁻ of each node's contact episode (0: none)
+    node_depth: np.ndarray  # (N,) m, current penetration of each node
+    node_warm: np.ndarray  # (N, 5) int, GJK warm-start simplex of each node
+    seg_mem: np.ndarray  # (E,) m/s, as node_mem for tether segments
+    seg_depth: np.ndarray  # (E,) m
+    seg_warm: np.ndarray  # (E, 5) int
+    grip_on: np.ndarray  # (R,) int, 1 while robot r's gripper holds the target
+    grip_anchor: np.ndarray  # (R, 3) m, body-frame anchor of each closed grip
+    grip_free_at: np.ndarray  # (R,) s, earliest time a released gripper may close again
+    thrust: np.ndarray  # (R, 3) N, LVLH, held between controller calls
+    audit: np.ndarray  # (A_SIZE,) J, energy audit accumulators (kernels.A_*)
+    peaks: np.ndarray  # (K_SIZE,) running maxima since the last output (kernels.K_*)
+    events: np.ndarray  # (MAX_EVENTS, 4) [t, kind, robot, value], drained by the simulator
+    ecount: np.ndarray  # (1,) int, events pending
+    scratch: dict = field(default_factory=dict)  # work arrays of the kernels (no allocation per step)
+
+
+def initial_state(model: SimModel) -> SimState:
+    """Formation straight and unstretched in its plane at ``initial``, target at rest pose."""
+    p = model.problem
+    topo = p.topology
+    basis = formation_basis(p.initial.normal)  # rows e1, e2, e3 in LVLH
+    hub = np.asarray(p.target.position_m, float) + np.asarray(p.initial.position_m, float)
+    pos = hub[None, :] + topo.positions_m @ basis
+    vel = np.tile(np.asarray(p.initial.velocity_m_s, float), (topo.node_count, 1))
+    q = np.asarray(p.target.attitude_quat, float)
+    q = q / np.linalg.norm(q)
+    R = np.zeros((3, 3))
+    quat_to_matrix(q, R)
+    n = p.orbit.mean_motion_rad_s
+    # the file gives the tumble relative to LVLH; the state holds the inertial rate (+ Rᵀ n ẑ)
+    omega = p.target.angular_velocity_rad_s + n * R[2, :]
+    N, E, R_ = topo.node_count, topo.edge_count, p.robots.count
+    st = SimState(
+        t=0.0, pos=np.ascontiguousarray(pos), vel=vel, rest=model.rest_length0.copy(), tension=np.zeros(E),
+        target_pos=np.asarray(p.target.position_m, float).copy(),
+        target_vel=np.asarray(p.target.velocity_m_s, float).copy(), target_quat=q.copy(), target_omega=omega,
+        node_mem=np.zeros(N), node_depth=np.zeros(N), node_warm=np.zeros((N, 5), np.int64),
+        seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64),
+        grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
+        thrust=np.zeros((R_, 3)), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
+        events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
+    )
+    st.scratch = {"frc": np.zeros((N, 3)), "vold": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
+                  "energy": np.zeros(5)}
+    return st
+
+
+def relative_omega_body(state: SimState, mean_motion_rad_s: float) -> np.ndarray:
+    """Target angular velocity relative to LVLH, body axes: ω − Rᵀ n ẑ."""
+    R = np.zeros((3, 3))
+    quat_to_matrix(state.target_quat, R)
+    return state.target_omega - mean_motion_rad_s * R[2, :]

@@ -1,0 +1,190 @@
+"""Trajectory: the decimated record of a simulation, saved to and loaded from HDF5.
+
+HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``units`` attribute)::
+
+    /                      attrs: format="tetheropt-trajectory", version, status, message,
+                                  problem (JSON of the resolved problem), dt_s, wall_time_s,
+                                  breaking_load_n
+    /t                     (T,)        s
+    /node_pos, /node_vel   (T, N, 3)   m, m/s       LVLH
+    /node_mass             (N,)        kg           robots included
+    /edges                 (E, 2)      node indices
+    /robot_nodes           (R,)        robot i is node robot_nodes[i]
+    /rest_length           (T, E)      m
+    /tension               (T, E)      N            at the sample instant
+    /thrust                (T, R, 3)   N            LVLH, held command
+    /grip                  (T, R)      1 while robot r's gripper holds
+    /target/pos, /vel      (T, 3)      m, m/s       centre of mass, LVLH
+    /target/quat           (T, 4)      body->LVLH, scalar first
+    /target/omega          (T, 3)      rad/s        relative to LVLH, body axes
+    /target/vertices       (V, 3)      m            body frame, about the centre of mass
+    /target/face_vertices  (sum,) int, /target/face_start (F+1,) int: face f is
+                           face_vertices[face_start[f]:face_start[f+1]]
+    /contact/force, /torque (T, 3)     N, N m       on the target (torque about its CoM), LVLH
+    /contact/count         (T,)        contacts active (max over the interval)
+    /contact/peak_force    (T,)        N            max normal force over the interval
+    /contact/peak_penetration (T,)     m            max depth over the interval
+    /peak_tension          (T,)        N            max element tension over the interval
+    /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
+                           contact_potential, grip_potential, dissipated_tether,
+                           dissipated_contact, dissipated_friction, dissipated_grip,
+                           work_thrust, work_drag, work_orbit
+    /events                (K, 4)      [t s, kind (1 grip, 2 release), robot, value]
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import TetheroptError
+
+ENERGY_TERMS = ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential", "grip_potential",
+                "dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
+                "work_thrust", "work_drag", "work_orbit")
+EVENT_KINDS = {1: "grip", 2: "release"}
+FORMAT = "tetheropt-trajectory"
+VERSION = 1
+
+_SERIES = {  # name -> units, for the time series that live at the root
+    "t": "s", "node_pos": "m", "node_vel": "m/s", "rest_length": "m", "tension": "N", "thrust": "N",
+    "grip": "1", "peak_tension": "N",
+}
+_TARGET = {"target_pos": ("target/pos", "m"), "target_vel": ("target/vel", "m/s"),
+           "target_quat": ("target/quat", "1"), "target_omega": ("target/omega", "rad/s")}
+_CONTACT = {"contact_force": ("contact/force", "N"), "contact_torque": ("contact/torque", "N m"),
+            "contact_count": ("contact/count", "1"), "peak_contact_force": ("contact/peak_force", "N"),
+            "peak_penetration": ("contact/peak_penetration", "m")}
+
+
+@dataclass
+class Trajectory:
+    """Decimated time series of one run; array shapes as in the module docstring."""
+
+    t: np.ndarray
+    node_pos: np.ndarray
+    node_vel: np.ndarray
+    rest_length: np.ndarray
+    tension: np.ndarray
+    thrust: np.ndarray
+    grip: np.ndarray
+    peak_tension: np.ndarray
+    target_pos: np.ndarray
+    target_vel: np.ndarray
+    target_quat: np.ndarray
+    target_omega: np.ndarray
+    contact_force: np.ndarray
+    contact_torque: np.ndarray
+    contact_count: np.ndarray
+    peak_contact_force: np.ndarray
+    peak_penetration: np.ndarray
+    energy: dict[str, np.ndarray]
+    node_mass: np.ndarray
+    edges: np.ndarray
+    robot_nodes: np.ndarray
+    target_vertices: np.ndarray
+    target_faces: list[np.ndarray]
+    events: list[dict] = field(default_factory=list)
+    status: str = "completed"
+    message: str = ""
+    problem: dict = field(default_factory=dict)
+    dt_s: float = 0.0
+    wall_time_s: float = 0.0
+    breaking_load_n: float = float("inf")
+
+    @property
+    def robot_pos(self) -> np.ndarray:
+        """(T, R, 3) m, robot positions."""
+        return self.node_pos[:, self.robot_nodes]
+
+    @property
+    def robot_vel(self) -> np.ndarray:
+        return self.node_vel[:, self.robot_nodes]
+
+    def total_energy(self) -> np.ndarray:
+        """(T,) J, mechanical energy: kinetic + elastic + contact and grip potentials."""
+        e = self.energy
+        return (e["kinetic_nodes"] + e["kinetic_target"] + e["elastic"] + e["contact_potential"]
+                + e["grip_potential"])
+
+    def energy_residual(self) -> np.ndarray:
+        """(T,) J, what the audit does not explain: ΔE − (work in − dissipated)."""
+        e = self.energy
+        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"]
+        diss = e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
+        E = self.total_energy()
+        return (E - E[0]) - (work - diss)
+
+    def truncated(self, n: int) -> "Trajectory":
+        """The first ``n`` samples (used to keep what was simulated before a failure)."""
+        kw = {}
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if name == "energy":
+                v = {k: a[:n] for k, a in v.items()}
+            elif isinstance(v, np.ndarray) and name not in ("node_mass", "edges", "robot_nodes", "target_vertices"):
+                v = v[:n]
+            kw[name] = v
+        return Trajectory(**kw)
+
+    # --- files -------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the HDF5 file described in the module docstring."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with h5py.File(tmp, "w") as f:
+            f.attrs.update(format=FORMAT, version=VERSION, status=self.status, message=self.message,
+                           problem=json.dumps(self.problem), dt_s=self.dt_s, wall_time_s=self.wall_time_s,
+                           breaking_load_n=self.breaking_load_n)
+            for name, units in _SERIES.items():
+                f.create_dataset(name, data=getattr(self, name), compression="gzip").attrs["units"] = units
+            for name, (key, units) in {**_TARGET, **_CONTACT}.items():
+                f.create_dataset(key, data=getattr(self, name), compression="gzip").attrs["units"] = units
+            for name, units in (("node_mass", "kg"), ("edges", "1"), ("robot_nodes", "1")):
+                f.create_dataset(name, data=getattr(self, name)).attrs["units"] = units
+            f.create_dataset("target/vertices", data=self.target_vertices).attrs["units"] = "m"
+            fv = np.concatenate(self.target_faces) if self.target_faces else np.zeros(0, np.int64)
+            start = np.cumsum([0] + [len(x) for x in self.target_faces])
+            f.create_dataset("target/face_vertices", data=fv.astype(np.int64))
+            f.create_dataset("target/face_start", data=start.astype(np.int64))
+            for term, arr in self.energy.items():
+                f.create_dataset(f"energy/{term}", data=arr).attrs["units"] = "J"
+            ev = np.array([[e["t"], e["code"], e["robot"], e["value"]] for e in self.events]).reshape(-1, 4)
+            f.create_dataset("events", data=ev).attrs["columns"] = "t_s,kind(1 grip,2 release),robot,value"
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Trajectory":
+        path = Path(path)
+        try:
+            f = h5py.File(path, "r")
+        except OSError as exc:
+            raise TetheroptError(f"{path}: not a readable HDF5 file ({exc})") from None
+        with f:
+            if f.attrs.get("format") != FORMAT:
+                raise TetheroptError(f"{path}: not a tetheropt trajectory (format {f.attrs.get('format')!r})")
+            kw = {name: f[name][()] for name in _SERIES}
+            kw.update({name: f[key][()] for name, (key, _) in {**_TARGET, **_CONTACT}.items()})
+            kw.update(node_mass=f["node_mass"][()], edges=f["edges"][()], robot_nodes=f["robot_nodes"][()],
+                      target_vertices=f["target/vertices"][()])
+            fv, start = f["target/face_vertices"][()], f["target/face_start"][()]
+            kw["target_faces"] = [fv[start[i]:start[i + 1]] for i in range(len(start) - 1)]
+            kw["energy"] = {k: f[f"energy/{k}"][()] for k in f["energy"]}
+            kw["events"] = [event(*row) for row in f["events"][()]]
+            kw.update(status=str(f.attrs["status"]), message=str(f.attrs["message"]),
+                      problem=json.loads(f.attrs["problem"]), dt_s=float(f.attrs["dt_s"]),
+                      wall_time_s=float(f.attrs["wall_time_s"]), breaking_load_n=float(f.attrs["breaking_load_n"]))
+        return cls(**kw)
+
+
+def event(t: float, code: float, robot: float, value: float) -> dict:
+    """One trajectory event as a dict: grips carry the touch speed, releases the load."""
+    code = int(code)
+    return {"t": float(t), "code": code, "kind": EVENT_KINDS.get(code, str(code)), "robot": int(robot),
+            "value": float(value)}
