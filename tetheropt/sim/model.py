@@ -129,14 +129,13 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         inertia = np.eye(3)
         t_radius = 0.0
 
-    tm, rm, bm = MATERIALS[tet.material] if tet.material != "custom" else None, MATERIALS[rob.material], MATERIALS[tgt.material]
+    rm, bm = MATERIALS[rob.material], MATERIALS[tgt.material]
     if con.stiffness == "hertz":
         K_tether = hertz_stiffness(tether_r, tet.E_pa, tet.nu, math.inf, bm.youngs_modulus_pa, bm.poisson_ratio)
         K_robot = hertz_stiffness(rob.radius_m, rm.youngs_modulus_pa, rm.poisson_ratio, math.inf,
                                   bm.youngs_modulus_pa, bm.poisson_ratio)
     else:
         K_tether = K_robot = float(con.stiffness)
-    del tm
     node_K = np.full(N, K_tether)
     node_K[topo.robot_nodes] = K_robot
     seg_K = np.full(E, K_tether)
@@ -169,8 +168,9 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_GRIP_RETRY] = rob.grip_retry_s
     prm[P_TETHER_R] = tether_r
 
-    # peak linearised contact stiffness: the lightest node hitting the target at the largest speed
-    # it can have (approach speed + target surface speed), energy ½ m v² = K δ^(n+1)/(n+1)
+    # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
+    # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or
+    # from being pressed by the tether's breaking load, K δ^n = T_break, whichever is deeper
     k_contact = 0.0
     if target_on:
         v_max = (np.linalg.norm(problem.initial.velocity_m_s) + np.linalg.norm(tgt.velocity_m_s)
@@ -179,6 +179,9 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         Kc = float(node_K[np.argmin(node_mass)])
         ne = con.exponent
         delta = ((ne + 1.0) * 0.5 * m_light * v_max**2 / Kc) ** (1.0 / (ne + 1.0))
+        # the tether can press a node in harder than its own momentum does: up to its breaking load
+        if E > 0:
+            delta = max(delta, (tet.breaking_load_n / Kc) ** (1.0 / ne))
         k_contact = ne * Kc * delta ** (ne - 1.0)
         k_grip = rob.grip_stiffness_n_m if rob.grip else 0.0
         k_contact = max(k_contact, k_grip * float(node_mass.min()) / rob.mass_kg)

@@ -1,0 +1,124 @@
+"""Simulator cost per node-step against a minimal reference kernel measured in the same run.
+
+Reference: springs + semi-implicit Euler only (the same tether, same dt, no contact, friction,
+drag, HCW, target or audit) -- the floor any lumped-mass tether code pays. Phases: contact-free
+flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Also the
+whole 3 s paper capture and its real-time factor. Medians of repeated runs; one core.
+
+    python benchmarks/sim_step.py [--repeats 5] [--json benchmarks/results/sim_step.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+import tetheropt
+from tetheropt.sim import Simulator, simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@njit(cache=True)
+def reference_kernel(n_steps, h, pos, vel, inv_mass, edges, k, d, rest, frc):
+    """Kelvin-Voigt springs (eq. 1) and semi-implicit Euler, nothing else."""
+    N = pos.shape[0]
+    for _ in range(n_steps):
+        for i in range(N):
+            frc[i, 0] = 0.0
+            frc[i, 1] = 0.0
+            frc[i, 2] = 0.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+            L = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if L > rest[e]:
+                ex, ey, ez = rx / L, ry / L, rz / L
+                rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+                T = k[e] * (L - rest[e]) + d[e] * rate
+                if T > 0.0:
+                    frc[i, 0] += T * ex
+                    frc[i, 1] += T * ey
+                    frc[i, 2] += T * ez
+                    frc[j, 0] -= T * ex
+                    frc[j, 1] -= T * ey
+                    frc[j, 2] -= T * ez
+        for i in range(N):
+            for a in range(3):
+                vel[i, a] += h * frc[i, a] * inv_mass[i]
+                pos[i, a] += h * vel[i, a]
+
+
+def time_reference(sim: Simulator, steps: int) -> float:
+    m, s = sim.model, sim.state
+    pos, vel = s.pos.copy(), s.vel.copy()
+    frc = np.zeros_like(pos)
+    args = (sim.problem.sim.dt_s, pos, vel, m.inv_mass, m.edges, m.EA / s.rest, m.damping, s.rest.copy(), frc)
+    reference_kernel(2, *args)
+    t0 = time.perf_counter()
+    reference_kernel(steps, *args)
+    return (time.perf_counter() - t0) / steps
+
+
+def time_full(sim: Simulator, steps: int) -> float:
+    sim._advance(2)
+    t0 = time.perf_counter()
+    sim._advance(steps)
+    return (time.perf_counter() - t0) / steps
+
+
+def wrapping_simulator(problem) -> Simulator:
+    """A simulator advanced to the middle of the wrap (0.3 s: ~60-80 contacts active)."""
+    sim = Simulator(problem)
+    sim._advance(int(round(0.3 / problem.sim.dt_s)))
+    return sim
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "sim_step.json"))
+    args = ap.parse_args()
+    problem = tetheropt.load_problem(ROOT / "problems" / "paper_capture.toml")
+    N = problem.topology.node_count
+    rows = []
+    for phase in ("flight", "wrapping"):
+        full, ref = [], []
+        contacts = 0
+        for _ in range(args.repeats):
+            sim = Simulator(problem) if phase == "flight" else wrapping_simulator(problem)
+            contacts = int(np.count_nonzero(sim.state.node_depth) + np.count_nonzero(sim.state.seg_depth))
+            ref.append(time_reference(sim, args.steps))
+            full.append(time_full(sim, args.steps))
+        f, r = statistics.median(full), statistics.median(ref)
+        rows.append({"phase": phase, "contacts": contacts, "full_us_step": f * 1e6, "reference_us_step": r * 1e6,
+                     "full_ns_node_step": f * 1e9 / N, "reference_ns_node_step": r * 1e9 / N, "ratio": f / r})
+    walls = []
+    for _ in range(max(1, args.repeats // 2)):
+        traj = simulate(problem)
+        walls.append(traj.wall_time_s)
+    wall = statistics.median(walls)
+    capture = {"simulated_s": float(traj.t[-1]), "wall_s": wall, "realtime_factor": float(traj.t[-1]) / wall}
+    print(f"paper capture: {N} nodes, dt = {problem.sim.dt_s:g} s, medians of {args.repeats} runs, one core\n")
+    print(f"{'phase':10s} {'contacts':>8s} {'full µs/step':>13s} {'ref µs/step':>12s} {'full ns/node-step':>18s}"
+          f" {'ref ns/node-step':>17s} {'ratio':>6s}")
+    for r in rows:
+        print(f"{r['phase']:10s} {r['contacts']:8d} {r['full_us_step']:13.3f} {r['reference_us_step']:12.3f}"
+              f" {r['full_ns_node_step']:18.2f} {r['reference_ns_node_step']:17.2f} {r['ratio']:6.2f}")
+    print(f"\nwhole capture: {capture['simulated_s']:.2f} s simulated in {wall:.2f} s wall"
+          f" -> real-time factor {capture['realtime_factor']:.2f}")
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps({"nodes": N, "dt_s": problem.sim.dt_s, "phases": rows,
+                                           "capture": capture, "repeats": args.repeats}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,257 @@
+"""The ``tetheropt`` command line: demo, simulate, show, validate (and plan, track, study as they land).
+
+Every subcommand has ``--help``. Errors of tetheropt (bad input, diverged runs, failed plans)
+are printed in one line and exit with code 2; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+from .errors import ProblemError, SimulationDiverged, TetheroptError
+
+PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
+DEMO_SCENARIOS = (
+    ("paper static", "paper_capture.toml", {}),
+    ("paper tumbling", "paper_capture_tumbling.toml", {}),
+    ("paper static, grip off", "paper_capture.toml", {"robots.grip": False}),
+    ("physical static", "paper_capture_physical.toml", {}),
+    ("physical tumbling", "paper_capture_physical.toml", {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2]}),
+)
+SUMMARY_KEYS = ("captured", "capture_time_s", "enclosure", "max_enclosure", "robots_gripping", "grip_releases",
+                "relative_speed_m_s", "max_tension_n", "tension_margin", "max_penetration_m",
+                "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
+                "energy_balance_error", "realtime_factor")
+
+
+def parse_overrides(items: list[str] | None) -> dict:
+    """``["a.b=1", "c=[1, 2]"]`` -> ``{"a.b": 1, "c": [1, 2]}``; values are TOML (bare words are strings)."""
+    out = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ProblemError("--set", f"expected key=value (got {item!r})")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = raw
+    return out
+
+
+def resolve_problem_path(name: str) -> Path:
+    """A path as given, or a shipped problem by file name (``paper_capture`` or ``paper_capture.toml``)."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    for cand in (PROBLEMS_DIR / name, PROBLEMS_DIR / f"{name}.toml"):
+        if cand.is_file():
+            return cand
+    raise ProblemError("", f"problem file not found: {name} (shipped: "
+                           f"{', '.join(sorted(x.stem for x in PROBLEMS_DIR.glob('*.toml')))})")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "-"
+        if math.isinf(v):
+            return "inf"
+        return f"{v:.4g}"
+    return str(v)
+
+
+def metrics_table(columns: dict[str, dict], keys=SUMMARY_KEYS) -> str:
+    """Metrics side by side: one row per metric, one column per run."""
+    names = list(columns)
+    w0 = max(len(k) for k in keys)
+    widths = [max(len(n), 10) for n in names]
+    lines = ["  ".join([" " * w0] + [n.rjust(w) for n, w in zip(names, widths)])]
+    for k in keys:
+        lines.append("  ".join([k.ljust(w0)] + [_fmt(columns[n].get(k, "")).rjust(w)
+                                                for n, w in zip(names, widths)]))
+    return "\n".join(lines)
+
+
+def _write_outputs(traj, metrics: dict, out: Path, title: str) -> None:
+    from .viz import plot_energy, plot_snapshots
+
+    out.mkdir(parents=True, exist_ok=True)
+    traj.save(out / "trajectory.h5")
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
+    end = traj.t[-1]
+    times = [t for t in (0.0, 0.15, 0.25, 0.35, 0.5, 0.8, 1.5, end) if t <= end]
+    plot_snapshots(traj, out / "snapshots.png", times_s=times, title=title)
+    plot_energy(traj, out / "energy.png")
+
+
+def _simulate_one(problem, out: Path | None, title: str, progress: bool = True):
+    from .sim import simulate
+    from .sim.metrics import assess
+
+    try:
+        traj = simulate(problem, progress=progress)
+    except SimulationDiverged as exc:
+        if out is not None and exc.trajectory is not None and exc.trajectory.t.size > 1:
+            out.mkdir(parents=True, exist_ok=True)
+            exc.trajectory.save(out / "trajectory.h5")
+        raise
+    metrics = assess(traj)
+    if out is not None:
+        _write_outputs(traj, metrics, out, title)
+    return traj, metrics
+
+
+# --- subcommands --------------------------------------------------------------------------------
+def cmd_simulate(args) -> int:
+    from . import load_problem
+
+    problem = load_problem(resolve_problem_path(args.problem), parse_overrides(args.set))
+    out = Path(args.out) if args.out else Path("out") / problem.name
+    _, metrics = _simulate_one(problem, out, problem.name, progress=not args.quiet)
+    print(metrics_table({problem.name: metrics}))
+    print(f"\nwrote {out}/trajectory.h5, snapshots.png, energy.png, metrics.json")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from .sim.metrics import assess
+    from .sim.trajectory import Trajectory
+
+    traj = Trajectory.load(args.trajectory)
+    metrics = assess(traj)
+    name = traj.problem.get("name", Path(args.trajectory).stem)
+    print(f"{args.trajectory}: {traj.status} {traj.message}".rstrip())
+    print(metrics_table({name: metrics}))
+    if traj.events:
+        print("\nevents:")
+        for e in traj.events:
+            print(f"  t = {e['t']:.4f} s  robot {e['robot']}  {e['kind']}  ({e['value']:.4g})")
+    if args.plot:
+        from .viz import plot_energy, plot_snapshots
+
+        out = Path(args.plot)
+        plot_snapshots(traj, out / "snapshots.png", title=name)
+        plot_energy(traj, out / "energy.png")
+        print(f"\nwrote {out}/snapshots.png, energy.png")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from . import load_problem
+
+    out = Path(args.out)
+    columns, notes = {}, []
+    for title, fname, overrides in DEMO_SCENARIOS:
+        problem = load_problem(PROBLEMS_DIR / fname, overrides)
+        sub = out / title.replace(",", "").replace(" ", "_")
+        print(f"== {title}: {problem.description or problem.name}", flush=True)
+        try:
+            traj, metrics = _simulate_one(problem, sub, title, progress=not args.quiet)
+        except SimulationDiverged as exc:
+            columns[title] = {"captured": False}
+            notes.append(f"{title}: {exc}")
+            continue
+        columns[title] = metrics
+    table = metrics_table(columns)
+    print("\n" + table)
+    summary = out / "summary.md"
+    summary.write_text("# tetheropt demo: the paper's capture (§4)\n\n```\n" + table + "\n```\n"
+                       + "".join(f"\n- {n}" for n in notes))
+    print(f"\nwrote {out}/<scenario>/trajectory.h5, snapshots.png, energy.png, metrics.json and {summary}")
+    for n in notes:
+        print(n)
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .validation import format_checks, run_checks
+
+    checks = run_checks(args.only or None)
+    print(format_checks(checks))
+    failed = [c for c in checks if not c.passed]
+    print(f"\n{len(checks) - len(failed)} passed, {len(failed)} failed")
+    return 1 if failed else 0
+
+
+OPTIONAL_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.study.command")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tetheropt",
+        description="Plan, track and verify satellite capture by networks of tethered robots.\n\n"
+                    "Problems are TOML files (see problems/); change any key with --set key=value,\n"
+                    "e.g. --set target.angular_velocity_deg_s=[1,0.5,0.2] --set contact.stiffness=\"hertz\".",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("demo", help="the paper's capture, end to end (what `make demo` runs)",
+                       description="Simulate the paper's §4 scenarios (static and tumbling cube, grip on and off,"
+                                   " the K = 500 replication and a physically derived variant) and print their"
+                                   " capture metrics side by side; writes trajectories and pictures.")
+    p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("simulate", help="simulate one problem file",
+                       description="Simulate PROBLEM in the high-fidelity simulator and print its capture metrics."
+                                   " Writes trajectory.h5 (layout in the README), snapshots.png, energy.png and"
+                                   " metrics.json into --out.",
+                       epilog="example: tetheropt simulate paper_capture --set sim.duration_s=1.0 --out out/short")
+    p.add_argument("problem", help="problem file (a path, or the name of a file in problems/)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem key (repeatable)")
+    p.add_argument("--out", help="output folder (default: out/<problem name>)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("show", help="print the metrics of a saved trajectory (and redraw it)",
+                       description="Load a trajectory.h5, print its capture metrics and events; --plot DIR redraws"
+                                   " its snapshots and energy audit.")
+    p.add_argument("trajectory", help="a trajectory.h5 written by simulate or demo")
+    p.add_argument("--plot", metavar="DIR", help="write snapshots.png and energy.png into DIR")
+    p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("validate", help="verification cases: measured value next to the physical law's",
+                       description="Run the simulator's verification cases (conservation laws, analytic"
+                                   " solutions, restitution, friction, grips, time-step bound) and print, per law,"
+                                   " the measured and expected values. Exit code 1 if any fails.")
+    p.add_argument("--only", nargs="*", metavar="NAME", help="run only these checks")
+    p.set_defaults(func=cmd_validate)
+
+    for mod in OPTIONAL_COMMANDS:
+        try:
+            module = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("tetheropt"):
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TetheroptError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
