@@ -45,6 +45,18 @@ def quat_to_matrix(q, R):
 
 
 @njit(cache=True)
+def _power(x, p):
+    """x**p with the common exponents (1.5 of Hertz, 2 of Stribeck) without a pow call."""
+    if p == 1.5:
+        return x * math.sqrt(x)
+    if p == 2.0:
+        return x * x
+    if p == 1.0:
+        return x
+    return x**p
+
+
+@njit(cache=True)
 def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
     """Tension magnitude of eq. 1 (Kelvin-Voigt, slack in compression; a rope cannot push)."""
     if length <= rest:
@@ -56,7 +68,7 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
 @njit(cache=True)
 def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed):
     """Normal force of eqs. 4, 7, 8: K δ^n + μ δ^n δ̇ with μ = χ K / δ̇⁻, never pulling."""
-    dn = K * delta**exponent
+    dn = K * _power(delta, exponent)
     f = dn * (1.0 + chi * delta_rate / impact_speed)
     return f if f > 0.0 else 0.0
 
@@ -64,7 +76,11 @@ def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed):
 @njit(cache=True)
 def anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t):
     """Friction magnitude of eq. 9 (Stribeck/Anderson): f_N (μd + (μs−μd) e^{−(v/vs)^p}) tanh(k_t v)."""
-    return fn * (mu_d + (mu_s - mu_d) * math.exp(-((slip / v_s) ** p))) * math.tanh(k_t * slip)
+    x = _power(slip / v_s, p)
+    stribeck = math.exp(-x) if x < 745.0 else 0.0  # exp(-745) underflows to 0 in float64
+    ks = k_t * slip
+    slope = math.tanh(ks) if ks < 19.0 else 1.0  # tanh(19) = 1 to double precision
+    return fn * (mu_d + (mu_s - mu_d) * stribeck) * slope
 
 
 @njit(cache=True)
@@ -94,7 +110,7 @@ def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, m_eff, h):
     delta_rate = -vn
     if memory[idx] == 0.0:
         memory[idx] = max(delta_rate, prm[P_VMIN])
-    elastic = K * delta ** prm[P_EXP]
+    elastic = K * _power(delta, prm[P_EXP])
     fn = hertz_normal_force(K, prm[P_EXP], prm[P_CHI], delta, delta_rate, memory[idx])
     damp = fn - elastic  # the hysteresis part, c δ̇ with c = χ K δ^n / δ̇⁻
     if damp != 0.0 and delta_rate != 0.0:
@@ -144,7 +160,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                    edges, EA, damping, rest, tension, seg_K,
                    tpos, tvel, R, wrel, tload, verts, face_n, face_h,
                    node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, apply):
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, apply):
     """Forces on every node (frc) and on the target (tload) at the current state.
 
     With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
@@ -158,11 +174,14 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         frc[i, 2] = 0.0
     for k in range(6):
         tload[k] = 0.0
-    # --- tether, eqs. 1-3 -------------------------------------------------------------------
+    # --- tether, eqs. 1-3, and the aerodynamic drag on each element, eq. 10 ----------------------
+    rho = prm[P_RHO]
+    vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
     for e in range(E):
         i, j = edges[e, 0], edges[e, 1]
         rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
         L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        seg_len[e] = L
         T = 0.0
         if L > rest[e]:
             ex, ey, ez = rx / L, ry / L, rz / L
@@ -179,24 +198,16 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         tension[e] = T
         if apply and T > peaks[K_TENSION]:
             peaks[K_TENSION] = T
-    # --- aerodynamic drag, eq. 10 -----------------------------------------------------------
-    rho = prm[P_RHO]
-    if rho > 0.0:
-        vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
-        for e in range(E):
-            i, j = edges[e, 0], edges[e, 1]
-            rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-            L = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if L <= 0.0:
-                continue
+        if rho > 0.0 and L > 0.0:
             coef = 0.25 * rho * prm[P_CD] * prm[P_DIAM] * L
+            ex, ey, ez = rx / L, ry / L, rz / L
             for n in (i, j):
-                fx, fy, fz = cross_flow_drag(coef, vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz,
-                                             rx / L, ry / L, rz / L)
+                fx, fy, fz = cross_flow_drag(coef, vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz, ex, ey, ez)
                 frc[n, 0] += fx
                 frc[n, 1] += fy
                 frc[n, 2] += fz
                 audit[A_WORK_DRAG] += h * (fx * vel[n, 0] + fy * vel[n, 1] + fz * vel[n, 2])
+    if rho > 0.0:  # robots: sphere drag ½ρ c_d A |v| v
         for r in range(robot_nodes.shape[0]):
             n = robot_nodes[r]
             vx, vy, vz = vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz
@@ -253,7 +264,9 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
             rad = node_radius[i]
             node_depth[i] = 0.0
-            if dx * dx + dy * dy + dz * dz > (bound + rad) ** 2:  # broad phase: bounding sphere
+            d2 = dx * dx + dy * dy + dz * dz
+            node_dist[i] = math.sqrt(d2) if d2 < 4.0 * (bound + 1.0) ** 2 else 2.0 * (bound + 1.0)
+            if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
                 node_mem[i] = 0.0
                 continue
             # body-frame position p_b = R^T (x - x_t)
@@ -324,6 +337,10 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             for e in range(E):
                 i, j = edges[e, 0], edges[e, 1]
                 seg_depth[e] = 0.0
+                # broad phase: every point of the segment is within L/2 of an end node
+                if min(node_dist[i], node_dist[j]) - 0.5 * seg_len[e] > bound + rad:
+                    seg_mem[e] = 0.0
+                    continue
                 ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                 bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
                 # broad phase: the segment's bounding sphere against the target's
@@ -408,7 +425,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, vold, tload, R):
+            frc, vold, tload, R, node_dist, seg_len):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -433,7 +450,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
                        edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                        face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, True)
+                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, True)
         # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
         w_orbit = 0.0
         for i in range(N):
@@ -510,7 +527,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
                       verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, out):
+                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
@@ -519,7 +536,7 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
     compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
                    edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                    face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, False)
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, False)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
