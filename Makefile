@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 OUT     ?= out/demo
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-all bench clean
+.PHONY: demo test test-slow test-all bench validate clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -20,12 +20,20 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
 
+# pytest exits 5 when no test is marked slow: that is not a failure
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS); rc=$$?; if [ $$rc -eq 5 ]; then exit 0; else exit $$rc; fi
+
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+
+validate: $(STAMP)
+	$(BIN)/tetheropt validate
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_step.py
 	$(BIN)/python benchmarks/gjk_query.py
+	test ! -f benchmarks/plan_approach.py || $(BIN)/python benchmarks/plan_approach.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
