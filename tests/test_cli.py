@@ -1,0 +1,55 @@
+"""The command line: --help teaches every subcommand, bad input is one line + exit 2, runs write outputs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tetheropt.cli import build_parser, main, parse_overrides
+
+
+def test_every_subcommand_has_help(capsys):
+    """`tetheropt COMMAND --help` exits 0 and describes the command."""
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices  # noqa: SLF001 - argparse has no public API
+    assert {"demo", "simulate", "show", "validate"} <= set(commands)
+    for name in commands:
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+        assert len(capsys.readouterr().out) > 200
+
+
+def test_overrides_parse_as_toml_values():
+    """--set values are TOML: numbers, arrays, booleans; bare words stay strings."""
+    got = parse_overrides(["a.b=1.5", "c=[1, 0.5, 0.2]", "d=true", "e=hertz", 'f="x"'])
+    assert got == {"a.b": 1.5, "c": [1, 0.5, 0.2], "d": True, "e": "hertz", "f": "x"}
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "paper_capture", "--set", "tether.colour=1"], "tether.colour: unknown key"),
+    (["simulate", "paper_capture", "--set", "tether.diameter_m=-0.001"], "tether.diameter_m: must be > 0"),
+    (["simulate", "paper_capture", "--set", "sim.dt_s=2e-5"], "sim.dt_s:"),
+    (["simulate", "no_such_problem"], "problem file not found"),
+    (["simulate", "paper_capture", "--set", "tether.material=unobtainium"], "tether.material"),
+    (["show", "no_such_file.h5"], "not a readable HDF5 file"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys):
+    """A TetheroptError is printed as one line on stderr with the key path, exit code 2."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err, err
+
+
+def test_simulate_then_show(tmp_path, capsys):
+    """simulate writes trajectory.h5, pictures and metrics; show reads them back with the same metrics."""
+    out = tmp_path / "run"
+    assert main(["simulate", "paper_capture", "--quiet", "--out", str(out), "--set", "sim.duration_s=0.02"]) == 0
+    for name in ("trajectory.h5", "snapshots.png", "energy.png", "metrics.json"):
+        assert (out / name).stat().st_size > 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["captured"] is False and metrics["duration_s"] == pytest.approx(0.02)
+    capsys.readouterr()
+    assert main(["show", str(out / "trajectory.h5")]) == 0
+    assert "max_tension_n" in capsys.readouterr().out
