@@ -1,0 +1,301 @@
+"""Physics of the simulator: the verification cases of :mod:`tetheropt.validation` (the numbers
+``tetheropt validate`` prints), direct tests of the force laws, trajectory files and divergence.
+
+Each ``test_check_*`` asserts ``passed`` on the very :class:`~tetheropt.validation.Check` the CLI
+shows. Checks that fail because of a simulator defect found by this suite are listed in
+``validation.KNOWN_FAILURES`` and run as ``xfail(strict=True)``: they turn into errors as soon as
+the defect is fixed, so the entry (and the mark) must then be removed.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from tetheropt import validation as V
+from tetheropt.errors import SimulationDiverged, TetheroptError
+from tetheropt.sim import Simulator, Trajectory
+from tetheropt.sim import kernels as K
+
+
+def _run(name):
+    check = V.CHECKS[name]()
+    assert check.name == name
+    assert math.isfinite(check.measured), check
+    return check
+
+
+def _known(name):
+    """xfail(strict) for a check failing because of a known simulator defect."""
+    if name in V.KNOWN_FAILURES:
+        return pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES[name])
+    return []
+
+
+def _assert_passed(check):
+    assert check.passed, (f"{check.name}: measured {check.measured:.6g} {check.unit}, expected "
+                          f"{check.expected:.6g} ± {check.tolerance:.3g} ({check.law}; {check.note})")
+
+
+# ------------------------------------------------------------------- verification cases
+
+
+def test_check_momentum_linear():
+    """Σ m v of nodes + target is conserved through a capture with contact and friction."""
+    _assert_passed(_run("momentum_linear"))
+
+
+@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("momentum_angular", "n/a"))
+def test_check_momentum_angular():
+    """Σ r × m v + R I ω of nodes + target is conserved through a capture with friction."""
+    _assert_passed(_run("momentum_angular"))
+
+
+def test_check_momentum_angular_frictionless():
+    """Σ r × m v + R I ω is conserved with normal contact only (to the O(h) rotation-step error)."""
+    _assert_passed(_run("momentum_angular_frictionless"))
+
+
+@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_conservative", "n/a"))
+def test_check_energy_conservative():
+    """Damping off: |E − E0| ≤ h ω_max E0 and the error is O(h) (node and segment contacts)."""
+    _assert_passed(_run("energy_conservative"))
+
+
+def test_check_energy_conservative_nodes():
+    """Damping off, node contacts only: energy conserved to symplectic Euler's O(h) bound."""
+    _assert_passed(_run("energy_conservative_nodes"))
+
+
+@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_audit", "n/a"))
+def test_check_energy_audit():
+    """Paper-like capture: ΔE − (work in − dissipated) stays below 0.1 % of E0."""
+    _assert_passed(_run("energy_audit"))
+
+
+def test_check_energy_audit_nodes():
+    """Paper-like capture, node contacts only: the energy audit closes to 0.1 % of E0."""
+    _assert_passed(_run("energy_audit_nodes"))
+
+
+def test_check_slack_time():
+    """A released pre-stretched two-mass line goes slack after π/2 √(μ/k)."""
+    _assert_passed(_run("slack_time"))
+
+
+def test_check_slack_time_damped():
+    """With damping the Kelvin-Voigt tension k s + d ṡ vanishes where the damped solution says."""
+    _assert_passed(_run("slack_time_damped"))
+
+
+def test_check_tension_wave():
+    """A velocity step's tension front reaches distance x after x / √(E/ρ)."""
+    _assert_passed(_run("tension_wave"))
+
+
+def test_check_hcw_drift():
+    """A lone robot's free drift follows the closed-form HCW state-transition matrix."""
+    _assert_passed(_run("hcw_drift"))
+
+
+@pytest.mark.parametrize("law", ["calibrated", "flores", "lankarani_nikravesh"])
+def test_check_restitution(law):
+    """A bounce on a fixed face rebounds with the restitution the damping law predicts (1 %)."""
+    _assert_passed(_run(f"restitution_{law}"))
+
+
+def test_restitution_calibrated_hits_requested_e():
+    """The calibrated law reproduces the requested e itself, within 1 %."""
+    c = _run("restitution_calibrated")
+    assert abs(c.measured - 0.3) <= 0.003
+
+
+def test_lankarani_nikravesh_misses_low_e():
+    """Lankarani-Nikravesh (eq. 8) is a high-e law: at e = 0.3 it rebounds at more than twice e."""
+    c = _run("restitution_lankarani_nikravesh")
+    assert c.measured > 2 * 0.3
+
+
+def test_check_sliding_friction():
+    """A sphere pressed by F and sliding decelerates at μ_d F / m."""
+    _assert_passed(_run("sliding_friction"))
+
+
+def test_check_compression_force_free():
+    """A line shorter than its rest length carries exactly no force."""
+    _assert_passed(_run("compression_force_free"))
+
+
+def test_check_grip_follow():
+    """A slow touch grips; the robot then rides its body-fixed anchor on the tumbling target."""
+    _assert_passed(_run("grip_follow"))
+
+
+def test_check_grip_release():
+    """A gripper holds below grip_strength_n and lets go above it, at a load ≥ the strength."""
+    _assert_passed(_run("grip_release"))
+
+
+def test_check_dt_bound():
+    """The refused-step bound is 2(√(1+ζ²) − ζ)/ω of the two-mass line and the true stability limit."""
+    _assert_passed(_run("dt_bound"))
+
+
+def test_run_checks_and_table():
+    """run_checks by name returns Checks; format_checks prints law, numbers and verdict."""
+    checks = V.run_checks(["compression_force_free", "dt_bound"])
+    assert [c.name for c in checks] == ["compression_force_free", "dt_bound"]
+    table = V.format_checks(checks)
+    for c in checks:
+        assert c.name in table and c.law in table
+    assert "pass" in table and "2 of 2 checks passed" in table
+    with pytest.raises(TetheroptError, match="unknown check"):
+        V.run_checks(["no_such_check"])
+
+
+def test_every_check_has_a_test():
+    """Each registered case is exercised above (keeps CLI table and tests in step)."""
+    tested = {n[len("test_check_"):] for n in globals() if n.startswith("test_check_")}
+    for name in V.CHECKS:
+        assert name in tested or name.startswith("restitution_"), name
+
+
+# ------------------------------------------------------------------- force laws, directly
+
+
+def test_anderson_friction_limits():
+    """Eq. 9: 0 at zero slip, → μ_d f_N at large slip, peak near μ_s f_N just above zero slip."""
+    fn, mu_s, mu_d, vs, p, kt = 10.0, 0.7, 0.5, 1e-3, 2.0, 1e4
+    assert K.anderson_friction(fn, 0.0, mu_s, mu_d, vs, p, kt) == 0.0
+    assert K.anderson_friction(fn, 10.0, mu_s, mu_d, vs, p, kt) == pytest.approx(mu_d * fn, rel=1e-12)
+    v = np.logspace(-6, 1, 2000)
+    f = np.array([K.anderson_friction(fn, x, mu_s, mu_d, vs, p, kt) for x in v])
+    assert f.max() <= mu_s * fn
+    assert f.max() > 0.95 * mu_s * fn  # the static peak is reached (tanh saturates before Stribeck decays)
+    assert v[f.argmax()] < 2 * vs
+    assert np.all(f >= 0.0)
+
+
+def test_hertz_normal_force_never_pulls():
+    """Eqs. 4-8: the normal force is K δ^n without damping, grows with penetration rate, never < 0."""
+    K_, n, chi = 500.0, 1.5, 0.6825
+    assert K.hertz_normal_force(K_, n, 0.0, 0.01, -5.0, 1.0) == pytest.approx(K_ * 0.01**1.5)
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        delta, rate, imp = rng.uniform(0, 0.05), rng.normal(0, 5), rng.uniform(1e-3, 5)
+        assert K.hertz_normal_force(K_, n, chi, delta, rate, imp) >= 0.0
+    assert K.hertz_normal_force(K_, n, chi, 0.01, -10.0, 1.0) == 0.0  # fast separation: clamped, not pulling
+    assert K.hertz_normal_force(K_, n, chi, 0.01, 1.0, 1.0) > K.hertz_normal_force(K_, n, chi, 0.01, 0.0, 1.0)
+
+
+def test_cross_flow_drag_is_normal_to_element():
+    """Eq. 10: drag has no component along the element and opposes the normal velocity."""
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        e = rng.normal(size=3)
+        e /= np.linalg.norm(e)
+        v = rng.normal(size=3) * 100
+        f = np.array(K.cross_flow_drag(0.3, *v, *e))
+        assert abs(f @ e) <= 1e-12 * (1 + np.linalg.norm(f))
+        vp = v - (v @ e) * e
+        assert f @ vp <= 0.0
+        assert np.linalg.norm(f) == pytest.approx(0.3 * np.linalg.norm(vp) ** 2, rel=1e-12)
+    assert np.allclose(K.cross_flow_drag(0.3, 2.0, 0.0, 0.0, 1.0, 0.0, 0.0), 0.0)
+
+
+def test_kelvin_voigt_tension_only_when_stretched():
+    """Eq. 1: k (L − l0) + d L̇ when taut; zero when slack or when damping would make it push."""
+    assert K.kelvin_voigt_tension(100.0, 1.0, 1.01, 1.0, 0.0) == pytest.approx(1.0)
+    assert K.kelvin_voigt_tension(100.0, 1.0, 0.99, 1.0, 5.0) == 0.0
+    assert K.kelvin_voigt_tension(100.0, 1.0, 1.01, 1.0, -5.0) == 0.0
+
+
+def _segment_depth(a, b):
+    from tetheropt.geometry import box
+    from tetheropt.sim import gjk
+
+    P = box(1.0)
+    verts = np.ascontiguousarray(P.vertices - P.centroid)
+    fn = np.ascontiguousarray(P.face_normals)
+    fh = np.ascontiguousarray(P.face_offsets - P.face_normals @ P.centroid)
+    r = gjk.segment_query(*a, *b, verts, fn, fh, np.zeros(5, np.int64))
+    return -r[0], np.array(r[1:4]), r[4]
+
+
+@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_conservative", "n/a"))
+def test_segment_contact_force_is_gradient_of_its_depth():
+    """A segment dipping over a box edge: the force direction −∂δ/∂a must be (1−s) n (conservative)."""
+    a, b = np.array([0.40, 0.52, 0.0]), np.array([0.52, 0.40, 0.0])
+    depth, n, s = _segment_depth(a, b)
+    assert depth > 0
+    eps = 1e-7
+    grad = np.array([(_segment_depth(a + eps * e, b)[0] - _segment_depth(a - eps * e, b)[0]) / (2 * eps)
+                     for e in np.eye(3)])
+    # here grad = −(1−s)(n_x + n_y)/2 = (−0.25, −0.25, 0); the kernels use −(1−s) n = (−0.5, 0, 0)
+    np.testing.assert_allclose(grad, -(1 - s) * n, atol=1e-6)
+
+
+# ------------------------------------------------------------------- trajectories, divergence
+
+
+def _small_capture():
+    return V._capture_problem(**{"sim.duration_s": 0.3})
+
+
+def test_trajectory_hdf5_round_trip(tmp_path):
+    """Trajectory.save then Trajectory.load gives equal arrays, energy terms, events and metadata."""
+    p = V._problem(dict(V._GRIP, **{"sim.duration_s": 0.2}))
+    sim = Simulator(p)
+    w = p.target.angular_velocity_rad_s
+    r = np.array([0.601, 0.0, 0.0])
+    sim.state.pos[0], sim.state.vel[0] = r, np.cross(w, r) - [0.05, 0, 0]
+    traj = sim.run()
+    assert any(e["kind"] == "grip" for e in traj.events)
+    path = traj.save(tmp_path / "sub" / "traj.h5")
+    back = Trajectory.load(path)
+    for name in traj.__dataclass_fields__:
+        a, b = getattr(traj, name), getattr(back, name)
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+    assert back.energy.keys() == traj.energy.keys()
+    for k in traj.energy:
+        np.testing.assert_array_equal(traj.energy[k], back.energy[k], err_msg=k)
+    assert len(back.target_faces) == len(traj.target_faces) == 6
+    for f1, f2 in zip(traj.target_faces, back.target_faces):
+        np.testing.assert_array_equal(f1, f2)
+    assert back.events == traj.events
+    assert back.problem == traj.problem and back.status == traj.status == "completed"
+    assert back.dt_s == traj.dt_s and back.breaking_load_n == traj.breaking_load_n
+
+
+def test_trajectory_load_rejects_other_files(tmp_path):
+    bad = tmp_path / "x.h5"
+    bad.write_text("not hdf5")
+    with pytest.raises(TetheroptError, match="not a readable HDF5"):
+        Trajectory.load(bad)
+
+
+def test_divergence_keeps_partial_trajectory_energy_growth(tmp_path):
+    """Runaway energy stops the run with SimulationDiverged carrying what was simulated (and it saves)."""
+    p = _small_capture().with_overrides({"sim.energy_growth_limit": 0.5})  # any sample trips it
+    with pytest.raises(SimulationDiverged, match="runaway energy") as info:
+        Simulator(p).run()
+    traj = info.value.trajectory
+    assert traj is not None and traj.status == "diverged" and "runaway" in traj.message
+    assert 1 < len(traj.t) < round(p.sim.duration_s * p.sim.output_rate_hz) + 1
+    assert np.all(np.diff(traj.t) > 0) and traj.node_pos.shape[0] == len(traj.t)
+    back = Trajectory.load(traj.save(tmp_path / "diverged.h5"))
+    assert back.status == "diverged" and len(back.t) == len(traj.t)
+
+
+def test_divergence_keeps_partial_trajectory_non_finite():
+    """A non-finite node position stops the run naming a node and the time; samples before it are kept."""
+    p = _small_capture()
+    sim = Simulator(p)
+    sim.run(duration_s=0.05)
+    sim.state.vel[2, 0] = np.inf
+    with pytest.raises(SimulationDiverged, match=r"non-finite position of node \d+ at t") as info:
+        sim.run(duration_s=0.1)
+    traj = info.value.trajectory
+    assert traj.status == "diverged" and len(traj.t) >= 1
+    assert np.all(np.isfinite(traj.node_pos[0]))

@@ -1,0 +1,765 @@
+"""Verification of the simulator against physical laws with known answers (``tetheropt validate``).
+
+Each case builds a small problem, runs the simulator and compares one measured number with the
+reference it must reproduce (a conservation law, a closed-form solution, the contact law's own
+prediction), within a tolerance derived from the integrator's known error where one applies.
+``run_checks()`` runs them; ``format_checks()`` prints the table the CLI shows. The tests assert
+``passed`` on the same :class:`Check` objects, so the numbers a user sees are the tested ones.
+
+Cases (name: law — reference):
+
+- ``momentum_linear``, ``momentum_angular``: Σ m v and Σ r × m v + R I ω of nodes + target are
+  conserved through a capture with contact and friction (free dynamics, no drag, no thrust).
+- ``energy_conservative``: with every damping off, total mechanical energy is conserved to the
+  O(h) fluctuation of symplectic Euler, ½ h ω_max.
+- ``energy_audit``: with damping, drag, HCW and grips on (paper-like case) the audit closes:
+  ΔE = work in − dissipated.
+- ``slack_time``, ``slack_time_damped``: a released pre-stretched two-mass line goes slack after a
+  quarter period π/2 √(μ/k) (undamped) / at the zero of k s + d ṡ of the damped oscillator.
+- ``tension_wave``: a velocity step at one end of a long line reaches a distant element after
+  x / √(E/ρ) (the lumped chain's long-wave speed l0 √(k/m) = √(E/ρ)).
+- ``hcw_drift``: a lone robot drifts as the closed-form HCW state-transition matrix says.
+- ``restitution_*``: a sphere bouncing off a (very heavy) face rebounds with the restitution each
+  damping law predicts.
+- ``sliding_friction``: a robot pressed onto a face by a force F and sliding decelerates at μ_d F/m.
+- ``compression_force_free``: a line shorter than its rest length carries no force.
+- ``grip_follow``, ``grip_release``: a gripper closes on a slow touch, rides the tumbling target's
+  surface point, and lets go once its load exceeds ``robots.grip_strength_n`` (not before).
+- ``dt_bound``: an unstable ``sim.dt_s`` is refused; the bound equals 2(√(1+ζ²) − ζ)/ω of the
+  two-mass line, and it is the true stability limit of the integrator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .errors import ProblemError, TetheroptError
+from .orbit import hcw_stm
+from .problem import Problem, load_problem
+
+__all__ = ["Check", "CHECKS", "KNOWN_FAILURES", "run_checks", "format_checks"]
+
+
+@dataclass(frozen=True)
+class Check:
+    """One verification: ``passed`` iff |measured − expected| ≤ tolerance (same unit)."""
+
+    name: str
+    law: str  # the physical law checked and its reference, in words
+    measured: float
+    expected: float
+    tolerance: float
+    unit: str
+    passed: bool
+    note: str = ""  # extra numbers worth reading (reference values, other errors)
+
+    @property
+    def error(self) -> float:
+        return abs(self.measured - self.expected)
+
+
+def _check(name, law, measured, expected, tolerance, unit, note="", extra_ok=True) -> Check:
+    measured, expected, tolerance = float(measured), float(expected), float(tolerance)
+    ok = bool(math.isfinite(measured) and abs(measured - expected) <= tolerance and extra_ok)
+    return Check(name, law, measured, expected, tolerance, unit, ok, note)
+
+
+# --------------------------------------------------------------------------- problem helpers
+
+# Deep space, no air, nothing moving unless a case says so: the laws below hold exactly there.
+_BASE = {
+    "name": "validation",
+    "orbit": {"dynamics": "free"},
+    "aero": {"density_kg_m3": 0.0},
+    "target": {"shape": "none"},
+    "initial": {"position_m": [0.0, 0.0, 0.0], "velocity_m_s": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+    "robots": {"grip": False},
+    "sim": {"output_rate_hz": 1000.0, "control_rate_hz": 100.0},
+}
+
+
+def _problem(overrides: dict) -> Problem:
+    return load_problem(_BASE, overrides)
+
+
+def _sim(problem: Problem):
+    from .sim.simulator import Simulator
+
+    return Simulator(problem)
+
+
+def _quat_matrices(q: np.ndarray) -> np.ndarray:
+    """(T, 4) scalar-first unit quaternions -> (T, 3, 3) body -> LVLH rotations."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], 1)
+
+
+def _crossing(t: np.ndarray, f: np.ndarray, start: int = 0) -> float:
+    """First time after index ``start`` where ``f`` changes sign (+ to ≤ 0), linearly interpolated."""
+    for k in range(max(start, 1), len(f)):
+        if f[k - 1] > 0.0 >= f[k]:
+            return float(t[k - 1] + (t[k] - t[k - 1]) * f[k - 1] / (f[k - 1] - f[k]))
+    return math.nan
+
+
+# --------------------------------------------------------------------------- momentum
+
+def _capture_problem(**extra) -> Problem:
+    """A 5-node line swinging into a tumbling, non-cubic box (robots and tether both touch it)."""
+    o = {
+        "tether.topology": "line", "tether.nodes": 5, "tether.arm_length_m": 1.6, "robots.count": 2,
+        "robots.radius_m": 0.1,
+        "target.shape": "box", "target.size_m": [0.8, 0.6, 0.5], "target.mass_kg": 20.0,
+        "target.angular_velocity_deg_s": [20.0, -15.0, 30.0],
+        "initial.position_m": [0.2, -1.0, 0.05], "initial.velocity_m_s": [0.0, 2.0, 0.0],
+        "initial.normal": [0.0, 1.0, 0.0],
+        "contact.stiffness": 1e5, "contact.restitution": 0.5, "contact.damping_model": "calibrated",
+        "sim.dt_s": 1e-5, "sim.duration_s": 1.0, "sim.output_rate_hz": 500.0,
+    }
+    o.update(extra)
+    return _problem(o)
+
+
+def _momenta(traj, problem: Problem):
+    """Linear and angular momentum (about the LVLH origin) of nodes + target, and their scales."""
+    from .sim.model import compile_model
+
+    m = traj.node_mass
+    M = problem.target.mass_kg
+    I_b = compile_model(problem, check_dt=False).inertia
+    p_nodes = m[None, :, None] * traj.node_vel  # (T, N, 3)
+    p_t = M * traj.target_vel
+    P = p_nodes.sum(1) + p_t
+    R = _quat_matrices(traj.target_quat)
+    spin = np.einsum("tij,jk,tk->ti", R, I_b, traj.target_omega)  # free dynamics: ω_rel = ω
+    l_nodes = np.cross(traj.node_pos, p_nodes)
+    l_t = np.cross(traj.target_pos, p_t)
+    L = l_nodes.sum(1) + l_t + spin
+    p_scale = (np.linalg.norm(p_nodes, axis=2).sum(1) + np.linalg.norm(p_t, axis=1)).max()
+    l_scale = (np.linalg.norm(l_nodes, axis=2).sum(1) + np.linalg.norm(l_t, axis=1)
+               + np.linalg.norm(spin, axis=1)).max()
+    return P, L, p_scale, l_scale
+
+
+_MOMENTUM_CACHE: dict = {}
+
+
+def _momentum_run():
+    if "traj" not in _MOMENTUM_CACHE:
+        p = _capture_problem()
+        traj = _sim(p).run()
+        _MOMENTUM_CACHE["traj"], _MOMENTUM_CACHE["problem"] = traj, p
+    return _MOMENTUM_CACHE["traj"], _MOMENTUM_CACHE["problem"]
+
+
+def _contact_note(traj) -> str:
+    e = traj.energy
+    return (f"{int(traj.contact_count.max())} contacts at once, peak normal force "
+            f"{traj.peak_contact_force.max():.3g} N, friction dissipated {e['dissipated_friction'][-1]:.3g} J")
+
+
+def check_momentum_linear() -> Check:
+    """Σ m v (nodes + target) is constant through a capture with contact and friction."""
+    traj, p = _momentum_run()
+    P, _, scale, _ = _momenta(traj, p)
+    drift = float(np.linalg.norm(P - P[0], axis=1).max() / scale)
+    return _check("momentum_linear",
+                  "linear momentum Σm v of nodes + target conserved (free space, no drag/thrust; contact,"
+                  " friction, tether damping on): max |P(t) − P(0)| / max Σ|m v|",
+                  drift, 0.0, 1e-9, "rel", _contact_note(traj))
+
+
+def _angular_case(name: str, traj, p: Problem, what: str) -> Check:
+    _, L, _, scale = _momenta(traj, p)
+    drift = float(np.linalg.norm(L - L[0], axis=1).max() / scale)
+    from .sim.model import compile_model
+
+    I_b = compile_model(p, check_dt=False).inertia
+    w = float(np.linalg.norm(traj.target_omega, axis=1).max())
+    spin = float(np.linalg.norm(np.einsum("ij,tj->ti", I_b, traj.target_omega), axis=1).max())
+    h, T = p.sim.dt_s, float(traj.t[-1])
+    tol = h * T * w * w * spin / scale  # explicit Euler on Euler's equations: O(h) error h T ω² |Iω|
+    return _check(name,
+                  "angular momentum Σ r×m v + R I ω of nodes + target about the LVLH origin conserved"
+                  f" ({what}): max |L(t) − L(0)| / max Σ|L_i|",
+                  drift, 0.0, tol, "rel",
+                  f"{_contact_note(traj)}; tolerance h T ω² |Iω| / scale (explicit rotation step),"
+                  f" h = {h:g} s, ω_max = {w:.3g} rad/s")
+
+
+def check_momentum_angular() -> Check:
+    """Σ r × m v + R I ω (nodes + target, about the LVLH origin) is constant through the capture."""
+    traj, p = _momentum_run()
+    return _angular_case("momentum_angular", traj, p, "same capture, friction on")
+
+
+def check_momentum_angular_frictionless() -> Check:
+    """The same capture with friction off: only normal contact, tether and target rotation."""
+    p = _capture_problem(**{"friction.static": 0.0, "friction.dynamic": 0.0})
+    traj = _sim(p).run()
+    return _angular_case("momentum_angular_frictionless", traj, p, "same capture, friction off")
+
+
+# --------------------------------------------------------------------------- energy
+
+def _conservative_drift(segments: bool, dt: float):
+    p = _capture_problem(**{"tether.damping_ratio": 0.0, "friction.static": 0.0, "friction.dynamic": 0.0,
+                            "contact.restitution": 1.0, "contact.damping_model": "lankarani-nikravesh",
+                            "contact.segments": segments, "sim.dt_s": dt, "sim.duration_s": 0.6})
+    sim = _sim(p)
+    traj = sim.run()
+    E = traj.total_energy()
+    return float(np.abs(E - E[0]).max() / E[0]), sim.model.stable_dt_s, traj
+
+
+def _conservative_case(name: str, segments: bool) -> Check:
+    h = 2e-6
+    drift, h_max, traj = _conservative_drift(segments, h)
+    drift4, _, _ = _conservative_drift(segments, 4 * h)
+    # symplectic Euler conserves a modified energy H̃ with |E − H̃| ≤ ½ h |F·v| ≤ ½ h ω E per mode,
+    # so |E(t) − E(0)| ≤ h ω_max E, bounded for all t (no secular drift); ω_max = 2 / h_max.
+    # An integrator error is O(h): 4× the step must give about 4× the error (≥ 2× required).
+    bound = 2.0 * h / h_max
+    ratio = drift4 / drift if drift > 0 else math.inf
+    converges = drift < 1e-9 or ratio >= 2.0
+    seg = "node and segment (capsule) contacts" if segments else "node contacts only (contact.segments = false)"
+    return _check(name,
+                  "mechanical energy conserved with damping off (tether ξ=0, e=1 → χ=0, μ=0, no grip;"
+                  f" {seg}): max|E−E0|/E0 ≤ h ω_max, the O(h) energy error bound of symplectic Euler,"
+                  " and the error is O(h) (4× the step, ≈ 4× the error)",
+                  drift, 0.0, bound, "rel",
+                  f"h = {h:.3g} s, ω_max = {2 / h_max:.4g} rad/s; drift at 4h / drift at h = {ratio:.3g}"
+                  f" (O(h): ≈ 4, required ≥ 2); {_contact_note(traj)};"
+                  f" peak contact potential {traj.energy['contact_potential'].max():.3g} J",
+                  extra_ok=converges)
+
+
+def check_energy_conservative() -> Check:
+    """With all damping off, total mechanical energy stays within symplectic Euler's h ω_max."""
+    return _conservative_case("energy_conservative", True)
+
+
+def check_energy_conservative_nodes() -> Check:
+    """The same, tether segments not colliding (node contacts only)."""
+    return _conservative_case("energy_conservative_nodes", False)
+
+
+def _audit_case(name: str, segments: bool) -> Check:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "problems" / "paper_capture.toml"
+    src = path if path.is_file() else {}
+    p = load_problem(src, {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.6,
+                           "contact.segments": segments})
+    traj = _sim(p).run()
+    E0 = traj.total_energy()[0]
+    res = float(np.abs(traj.energy_residual()).max() / E0)
+    e = traj.energy
+    diss = sum(e[k][-1] for k in ("dissipated_tether", "dissipated_contact", "dissipated_friction",
+                                  "dissipated_grip"))
+    seg = "" if segments else ", contact.segments = false"
+    return _check(name,
+                  "energy audit of the paper-like capture ('x', 21 nodes, 15 m/s, HCW, drag, damping,"
+                  f" friction, grips{seg}) closes: max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
+                  res, 0.0, 1e-3, "rel",
+                  f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
+                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J")
+
+
+def check_energy_audit() -> Check:
+    """Paper-like case (drag, HCW, damping, friction, grips): ΔE = work in − dissipated."""
+    return _audit_case("energy_audit", True)
+
+
+def check_energy_audit_nodes() -> Check:
+    """The same audit with tether segments not colliding (node contacts only)."""
+    return _audit_case("energy_audit_nodes", False)
+
+
+# --------------------------------------------------------------------------- two-mass line
+
+def _two_mass(stretch: float, xi: float, dt: float = 5e-6):
+    p = _problem({"tether.topology": "line", "tether.nodes": 2, "robots.count": 2, "tether.arm_length_m": 1.0,
+                  "tether.damping_ratio": xi, "initial.normal": [0.0, 0.0, 1.0],
+                  "sim.dt_s": dt, "sim.duration_s": 0.02, "sim.output_rate_hz": 1.0 / dt})
+    sim = _sim(p)
+    m = sim.model
+    l0 = m.rest_length0[0]
+    c = sim.state.pos.mean(axis=0)
+    u = (sim.state.pos[1] - sim.state.pos[0]) / np.linalg.norm(sim.state.pos[1] - sim.state.pos[0])
+    sim.state.pos[0] = c - 0.5 * l0 * (1 + stretch) * u
+    sim.state.pos[1] = c + 0.5 * l0 * (1 + stretch) * u
+    sim.state.vel[:] = 0.0
+    traj = sim.run()
+    k = m.EA[0] / l0
+    d = m.damping[0]
+    mu = m.node_mass[0] * m.node_mass[1] / (m.node_mass[0] + m.node_mass[1])
+    x = traj.node_pos[:, 1] - traj.node_pos[:, 0]
+    L = np.linalg.norm(x, axis=1)
+    rate = np.einsum("ti,ti->t", traj.node_vel[:, 1] - traj.node_vel[:, 0], x / L[:, None])
+    unclamped = k * (L - l0) + d * rate  # the Kelvin-Voigt tension before its clamp at zero
+    return traj, k, d, mu, l0, _crossing(traj.t, unclamped), p
+
+
+def check_slack_time() -> Check:
+    """Undamped two-mass line released at 1 % stretch: tension vanishes at π/2 √(μ/k)."""
+    traj, k, d, mu, l0, t_slack, p = _two_mass(0.01, 0.0)
+    h = p.sim.dt_s
+    w = math.sqrt(k / mu)
+    expected = 0.5 * math.pi / w
+    tol = h + expected * (w * h) ** 2 / 24.0  # half-step stagger of symplectic Euler + its frequency error
+    return _check("slack_time",
+                  "released pre-stretched 2-mass line (ξ=0) goes slack after a quarter period π/2 √(μ/k),"
+                  " μ = m1 m2/(m1+m2)",
+                  t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
+                  f"k = {k:.5g} N/m, μ = {mu:.5g} kg; tolerance h + (T/4)(ωh)²/24, h = {h:.3g} s")
+
+
+def check_slack_time_damped() -> Check:
+    """Damped two-mass line: tension k s + d ṡ first vanishes where the damped solution says."""
+    from scipy.optimize import brentq
+
+    xi = 20.0  # material ξ of eq. 3 is per element mass; the 3 kg robots see ζ = ξ √(m_e / μ)
+    traj, k, d, mu, l0, t_slack, p = _two_mass(0.01, xi)
+    h = p.sim.dt_s
+    w = math.sqrt(k / mu)
+    z = d / (2.0 * math.sqrt(k * mu))
+    wd = w * math.sqrt(1.0 - z * z)
+    s0 = 0.01 * l0
+
+    def tension(t):  # μ s̈ + d ṡ + k s = 0, s(0) = s0, ṡ(0) = 0
+        e = math.exp(-z * w * t)
+        s = s0 * e * (math.cos(wd * t) + z * w / wd * math.sin(wd * t))
+        sd = -s0 * e * (w * w / wd) * math.sin(wd * t)
+        return k * s + d * sd
+
+    expected = brentq(tension, 1e-9, 0.5 * math.pi / wd)
+    tol = h + expected * (w * h) ** 2 / 24.0
+    return _check("slack_time_damped",
+                  "damped 2-mass line: Kelvin-Voigt tension k s + d ṡ first reaches 0 where the damped"
+                  " oscillator's solution says (before s = 0)",
+                  t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
+                  f"mode damping ratio ζ = {z:.3f}; undamped quarter period {0.5e3 * math.pi / w:.5g} ms")
+
+
+# --------------------------------------------------------------------------- tension wave
+
+def check_tension_wave() -> Check:
+    """A velocity step at one end of a 101-node line: the tension front travels at √(E/ρ)."""
+    nodes, length, v = 101, 10.0, 1.0
+    dt = 2e-6
+    p = _problem({"tether.topology": "line", "tether.nodes": nodes, "robots.count": 2, "tether.arm_length_m": length,
+                  "tether.damping_ratio": 0.0, "sim.dt_s": dt, "sim.duration_s": 2.4e-3,
+                  "sim.output_rate_hz": 1.0 / dt})
+    sim = _sim(p)
+    u = sim.state.pos[0] - sim.state.pos[-1]
+    sim.state.vel[0] = v * u / np.linalg.norm(u)  # the end robot pulls away from the line
+    traj = sim.run()
+    tet = p.tether
+    c = math.sqrt(tet.E_pa / tet.rho_kg_m3)
+    l0 = length / (nodes - 1)
+    j = 80  # element j joins nodes j and j+1; its centre is (j + ½) l0 from the pulled end
+    x = (j + 0.5) * l0
+    plateau = tet.area_m2 * math.sqrt(tet.E_pa * tet.rho_kg_m3) * v  # impedance ρ A c × v
+    t_half = _crossing(traj.t, 0.5 * plateau - traj.tension[:, j])
+    expected = x / c
+    # the lumped chain's front is an Airy profile of width (j/8)^{1/3} elements, l0/c each
+    airy = (j / 8.0) ** (1.0 / 3.0) * l0 / c
+    tol = airy + 2 * dt
+    # the half level of ∫_X^∞ Ai lies at X = −0.4096: the front's half point lags x/c by 0.41 widths
+    airy_pred = expected + 0.4096029560737012 * airy
+    return _check("tension_wave",
+                  "tension front of a velocity step reaches an element at distance x after x/√(E/ρ)"
+                  " (lumped chain: l0√(k/m) = √(E/ρ)); arrival = half the impedance tension ρAc·v",
+                  t_half * 1e3, expected * 1e3, tol * 1e3, "ms",
+                  f"x = {x:.3g} m, c = {c:.5g} m/s, measured front speed {x / t_half:.5g} m/s;"
+                  f" plateau ρAcv = {plateau:.3g} N, peak {traj.tension[:, j].max():.3g} N;"
+                  f" tolerance (j/8)^(1/3) l0/c + 2h; Airy-front prediction of the half point"
+                  f" {airy_pred * 1e3:.5g} ms (measured − that = {(t_half - airy_pred) * 1e6:+.2f} µs)")
+
+
+# --------------------------------------------------------------------------- HCW
+
+def _se_map(n: float, h: float) -> np.ndarray:
+    """One-step matrix of the kernels' semi-implicit Euler for HCW free drift (state [r, v])."""
+    A = np.zeros((3, 6))  # v̇ = A [r, v]
+    A[0, 0], A[0, 4] = 3 * n * n, 2 * n
+    A[1, 3] = -2 * n
+    A[2, 2] = -n * n
+    kick = np.eye(6)
+    kick[3:6, :] += h * A
+    drift = np.eye(6)
+    drift[0:3, 3:6] = h * np.eye(3)
+    return drift @ kick
+
+
+def check_hcw_drift() -> Check:
+    """A lone robot in free drift for one orbit against the closed-form HCW state transition."""
+    dt, periods = 1.0, 1.0
+    p = _problem({"orbit.dynamics": "hcw", "tether.topology": "none", "tether.nodes": 1, "robots.count": 1,
+                  "sim.dt_s": dt, "sim.output_rate_hz": 0.01, "sim.control_rate_hz": 0.01})
+    n = p.orbit.mean_motion_rad_s
+    T = round(periods * 2 * math.pi / n / dt) * dt
+    x0 = np.array([10.0, -50.0, 5.0, 0.01, -0.02, 0.005])
+    sim = _sim(p)
+    sim.state.pos[0], sim.state.vel[0] = x0[:3], x0[3:]
+    sim.run(duration_s=T)
+    got = np.concatenate([sim.state.pos[0], sim.state.vel[0]])
+    ref = hcw_stm(n, T) @ x0
+    err = float(np.linalg.norm(got[:3] - ref[:3]))
+    steps = int(round(T / dt))
+    se = np.linalg.matrix_power(_se_map(n, dt), steps) @ x0
+    predicted = float(np.linalg.norm(se[:3] - ref[:3]))  # the O(h) error of the scheme itself
+    tol = 1.5 * predicted + 1e-6
+    return _check("hcw_drift",
+                  "free drift of a lone robot under HCW matches the closed-form Clohessy-Wiltshire"
+                  " state-transition matrix after one orbit: |r_sim − Φ(T) x0|",
+                  err, 0.0, tol, "m",
+                  f"T = {T:.0f} s, h = {dt:g} s (n h = {n * dt:.2e}); O(h) error of semi-implicit Euler"
+                  f" predicted from its one-step map: {predicted:.3g} m (tolerance 1.5×); |r0| = 51 m")
+
+
+# --------------------------------------------------------------------------- restitution
+
+def _bounce(law: str, e: float, v: float = 2.0):
+    p = _problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.radius_m": 0.1,
+                  "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
+                  "friction.static": 0.0, "friction.dynamic": 0.0,
+                  "contact.stiffness": 1e6, "contact.restitution": e, "contact.damping_model": law,
+                  "initial.velocity_m_s": [0.0, v, 0.0],  # sizes the contact time-step check
+                  "sim.dt_s": 1e-5, "sim.duration_s": 0.06, "sim.output_rate_hz": 1000.0})
+    sim = _sim(p)
+    sim.state.pos[0] = [0.0, -0.5 - 0.1 - 0.005, 0.0]
+    sim.state.vel[0] = [0.0, v, 0.0]
+    traj = sim.run()
+    rel_before = v
+    rel_after = -(traj.node_vel[-1, 0, 1] - traj.target_vel[-1, 1])
+    if traj.contact_count[-1] != 0:
+        raise TetheroptError(f"restitution case ({law}, e = {e}): still in contact at the end of the bounce")
+    return rel_after / rel_before, p
+
+
+def _restitution_case(law: str, e: float = 0.3, others: tuple = (0.5, 0.8)) -> Check:
+    from .sim.contact_laws import hysteresis_factor, restitution_of
+
+    rows = []
+    for ei in (e, *others):
+        measured, p = _bounce(law, ei)
+        n = p.contact.exponent
+        chi = hysteresis_factor(law, ei, n)
+        rows.append((ei, measured, restitution_of(chi, n), chi))
+    _, measured, predicted, chi = rows[0]
+    ok = all(abs(m - q) <= 0.01 * q for _, m, q, _ in rows)
+    name = "restitution_" + law.replace("-", "_")
+    return _check(name,
+                  f"rebound/impact speed of a sphere on a fixed face ({law}, requested e = {e}) equals the"
+                  f" law's own restitution restitution_of(χ = {chi:.4g}, n = {n:g}), within 1 %",
+                  measured, predicted, 0.01 * predicted, "1",
+                  "; ".join(f"e = {ei}: measured {m:.4f}, law predicts {q:.4f} (misses e by {(q - ei) / ei:+.1%})"
+                            for ei, m, q, _ in rows),
+                  extra_ok=ok)
+
+
+def check_restitution_calibrated() -> Check:
+    return _restitution_case("calibrated")
+
+
+def check_restitution_flores() -> Check:
+    return _restitution_case("flores")
+
+
+def check_restitution_lankarani_nikravesh() -> Check:
+    return _restitution_case("lankarani-nikravesh")
+
+
+# --------------------------------------------------------------------------- friction
+
+def check_sliding_friction() -> Check:
+    """A robot pressed onto a face with force F slides to rest decelerating at μ_d F / m."""
+    F, v0, mass, K = 10.0, 1.0, 3.0, 1e6
+    p = _problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.mass_kg": mass,
+                  "robots.max_thrust_n": 2 * F,
+                  "target.shape": "box", "target.size_m": 4.0, "target.mass_kg": 1e9,
+                  "contact.stiffness": K, "contact.restitution": 0.3, "contact.damping_model": "calibrated",
+                  "sim.dt_s": 1e-4, "sim.duration_s": 0.5, "sim.output_rate_hz": 1000.0,
+                  "sim.control_rate_hz": 100.0})
+    sim = _sim(p)
+    r = p.robots.radius_m
+    depth = (F / K) ** (1.0 / p.contact.exponent)  # static equilibrium K δ^n = F
+    sim.state.pos[0] = [-1.0, 2.0 + r - depth, 0.0]  # on the +y face, sliding along +x
+    sim.state.vel[0] = [v0, 0.0, 0.0]
+    traj = sim.run(controller=lambda t, obs: np.array([[0.0, -F, 0.0]]))
+    vx = traj.node_vel[:, 0, 0]
+    sel = (vx < 0.9 * v0) & (vx > 0.2 * v0)
+    slope = np.polyfit(traj.t[sel], vx[sel], 1)[0]
+    expected = p.friction.dynamic * F / mass
+    return _check("sliding_friction",
+                  "a sphere pressed on a face by F and sliding (v ≫ v_s) decelerates at μ_d F / m"
+                  " (Anderson law, eq. 9, at large slip)",
+                  -slope, expected, 0.02 * expected, "m/s²",
+                  f"F = {F:g} N, m = {mass:g} kg, μ_d = {p.friction.dynamic}; fitted over"
+                  f" {0.9 * v0:g} > v > {0.2 * v0:g} m/s; speed at the end {abs(vx[-1]):.2g} m/s")
+
+
+# --------------------------------------------------------------------------- compression
+
+def check_compression_force_free() -> Check:
+    """A line shorter than its rest length carries exactly zero tension; its nodes fly straight."""
+    p = _problem({"tether.topology": "line", "tether.nodes": 6, "robots.count": 2, "tether.arm_length_m": 1.0,
+                  "sim.dt_s": 1e-5, "sim.duration_s": 0.1})
+    sim = _sim(p)
+    s = sim.state
+    c = s.pos.mean(axis=0)
+    rng = np.random.default_rng(1)
+    s.pos[:] = c + 0.5 * (s.pos - c) + rng.normal(0.0, 0.01, s.pos.shape)  # every element ≈ l0/2
+    s.vel[:] = rng.normal(0.0, 0.1, s.vel.shape)
+    x0, v0 = s.pos.copy(), s.vel.copy()
+    traj = sim.run()
+    ballistic = x0[None] + traj.t[:, None, None] * v0[None]
+    dev = float(np.abs(traj.node_pos - ballistic).max())
+    vel_dev = float(np.abs(traj.node_vel - v0[None]).max())
+    t_max = float(np.abs(traj.tension).max())
+    L = np.linalg.norm(np.diff(traj.node_pos, axis=1), axis=2)
+    slack = bool((L < traj.rest_length).all())
+    return _check("compression_force_free",
+                  "a rope cannot push: elements shorter than l0 carry tension exactly 0 and the nodes move"
+                  " ballistically (max |x − (x0 + v0 t)|)",
+                  dev, 0.0, 1e-12, "m",
+                  f"max tension {t_max:g} N, max |v − v0| {vel_dev:g} m/s, all elements slack: {slack}",
+                  extra_ok=(t_max == 0.0 and vel_dev == 0.0 and slack))
+
+
+# --------------------------------------------------------------------------- grips
+
+_GRIP = {"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.grip": True,
+         "robots.grip_strength_n": 50.0, "robots.max_thrust_n": 100.0,
+         "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 50.0,
+         "target.angular_velocity_deg_s": [0.0, 0.0, 20.0],
+         "contact.stiffness": 1e6, "contact.damping_model": "calibrated",
+         "sim.dt_s": 1e-4, "sim.output_rate_hz": 1000.0, "sim.control_rate_hz": 100.0}
+
+
+def _grip_sim(v_touch: float = 0.05):
+    p = _problem(_GRIP)
+    sim = _sim(p)
+    w = p.target.angular_velocity_rad_s
+    r = np.array([0.5 + p.robots.radius_m + 0.001, 0.0, 0.0])  # just off the +x face
+    sim.state.pos[0] = r
+    sim.state.vel[0] = np.cross(w, r) - v_touch * np.array([1.0, 0.0, 0.0])  # co-moving, closing slowly
+    return p, sim
+
+
+def _anchor_distance(traj, anchor_b):
+    R = _quat_matrices(traj.target_quat)
+    a = traj.target_pos + np.einsum("tij,j->ti", R, anchor_b)
+    return np.linalg.norm(traj.robot_pos[:, 0] - a, axis=1)
+
+
+def check_grip_follow() -> Check:
+    """A slow touch closes the gripper; the robot then rides its body-fixed anchor on the tumbling target."""
+    v = 0.05
+    p, sim = _grip_sim(v)
+    traj = sim.run(duration_s=1.5)
+    grips = [e for e in traj.events if e["kind"] == "grip"]
+    releases = [e for e in traj.events if e["kind"] == "release"]
+    k0 = int(np.searchsorted(traj.t, grips[0]["t"])) + 1 if grips else len(traj.t)
+    dist = _anchor_distance(traj, sim.state.grip_anchor[0])[k0:]
+    rob = p.robots
+    wg = math.sqrt(rob.grip_stiffness_n_m / rob.mass_kg)
+    w = float(np.linalg.norm(p.target.angular_velocity_rad_s))
+    # critically damped mount: excursion after a touch at v is ≤ v/(e ω_g) < v/ω_g; plus the
+    # centripetal load m ω² r that the spring carries while the target turns
+    v_touch = grips[0]["value"] if grips else v  # the relative speed at the touch (event value)
+    bound = max(v, v_touch) / wg + rob.mass_kg * w * w * 0.7 / rob.grip_stiffness_n_m
+    measured = float(dist.max()) if dist.size else math.nan
+    turned = math.degrees(w * (traj.t[-1] - (grips[0]["t"] if grips else 0.0)))
+    return _check("grip_follow",
+                  "a robot touching slower than grip_max_speed grips (event 'grip') and then stays at its"
+                  " body-fixed anchor while the target tumbles: max |x − anchor| ≤ v/ω_g + mω²r/k_g",
+                  measured, 0.0, bound, "m",
+                  f"{len(grips)} grip event(s) (touch speed {grips[0]['value'] if grips else math.nan:.3g} m/s),"
+                  f" {len(releases)} release(s); target turned {turned:.0f}° while gripped",
+                  extra_ok=(len(grips) == 1 and not releases))
+
+
+def check_grip_release() -> Check:
+    """A pull below grip_strength_n holds; above it the gripper lets go at a load ≥ the strength."""
+    p, sim = _grip_sim()
+    S = p.robots.grip_strength_n
+    t_hold, t_pull = 0.2, 0.6
+
+    def pull(t, obs):
+        R = _quat_matrices(obs.target_quat[None])[0]
+        f = 0.0 if t < t_hold else (0.8 * S if t < t_pull else 1.2 * S)
+        return (f * R[:, 0])[None, :]  # along the gripped +x face's outward normal
+
+    traj = sim.run(controller=pull, duration_s=1.0)
+    grips = [e for e in traj.events if e["kind"] == "grip"]
+    releases = [e for e in traj.events if e["kind"] == "release"]
+    early = [e for e in releases if e["t"] < t_pull]
+    load = releases[0]["value"] if releases else math.nan
+    # release within the first few steps of the pull: load between S and S plus one step's growth
+    ok = bool(grips) and not early and bool(releases) and load >= S
+    return _check("grip_release",
+                  "a gripper holds a 0.8×strength pull and lets go under a 1.2×strength pull at a load"
+                  " ≥ grip_strength_n (event 'release' value)",
+                  load, S, 0.2 * S, "N",
+                  f"{len(grips)} grip(s), releases at t = {[round(e['t'], 4) for e in releases]} s"
+                  f" (pull above strength from {t_pull} s), {len(early)} release(s) below strength",
+                  extra_ok=ok)
+
+
+# --------------------------------------------------------------------------- time step
+
+def check_dt_bound() -> Check:
+    """The refused-step bound equals the two-mass line's 2(√(1+ζ²) − ζ)/ω, and is the true limit."""
+    from .sim.model import compile_model
+
+    o = {"tether.topology": "line", "tether.nodes": 2, "robots.count": 2, "tether.arm_length_m": 1.0,
+         "robots.mass_kg": 1e-3, "tether.damping_ratio": 0.3, "sim.dt_s": 1e-7,
+         "sim.output_rate_hz": 1.0, "sim.control_rate_hz": 1.0, "sim.duration_s": 0.05}
+    p = _problem(o)
+    m = compile_model(p)
+    mass = m.node_mass[0]
+    k = m.EA[0] / m.rest_length0[0]
+    w = math.sqrt(2.0 * k / mass)
+    z = m.damping[0] / math.sqrt(2.0 * k * mass)
+    expected = 2.0 * (math.sqrt(1.0 + z * z) - z) / w
+    bound = m.stable_dt_s
+    # refusal: a step 1 % above the bound is a ProblemError naming sim.dt_s and the bound
+    refused = False
+    try:
+        compile_model(p.with_overrides({"sim.dt_s": 1.01 * bound}))
+    except ProblemError as exc:
+        refused = exc.path == "sim.dt_s" and f"{bound:.3g}" in str(exc)
+    compile_model(p.with_overrides({"sim.dt_s": 0.99 * bound}))  # accepted
+    # the bound is the real stability limit: opposite thrusts hold the line taut at s = F/k; the
+    # released line settles there below the bound and keeps oscillating (limit cycle) above it
+    F = 0.01
+    settle = {}
+    for f in (0.98, 1.02):
+        sim = _sim_unchecked(p.with_overrides({"sim.dt_s": f * bound}))
+        s = sim.state
+        u = (s.pos[1] - s.pos[0]) / np.linalg.norm(s.pos[1] - s.pos[0])
+        s.thrust[0], s.thrust[1] = -F * u, F * u
+        sim._advance(6000)  # noqa: SLF001 — raw substeps: an unstable run is the point here
+        settle[f] = float(abs(np.linalg.norm(s.pos[1] - s.pos[0]) - m.rest_length0[0] - F / k) / (F / k))
+    stable = settle[0.98] < 1e-3 and settle[1.02] > 0.1
+    return _check("dt_bound",
+                  "stable-step bound of a 2-mass line equals 2(√(1+ζ²) − ζ)/ω, ω = √(2k/m); a larger"
+                  " sim.dt_s is refused (ProblemError naming sim.dt_s and the bound)",
+                  bound * 1e6, expected * 1e6, 1e-9 * expected * 1e6, "µs",
+                  f"ζ = {z:.4f}, ω = {w:.5g} rad/s; refused at 1.01×: {refused}; |s − F/k|/(F/k) after 6000"
+                  f" steps: {settle[0.98]:.2g} at 0.98×, {settle[1.02]:.2g} at 1.02× the bound",
+                  extra_ok=refused and stable)
+
+
+def _sim_unchecked(problem: Problem):
+    from .sim.model import compile_model
+    from .sim.simulator import Simulator
+
+    return Simulator(problem, compile_model(problem, check_dt=False))
+
+
+# --------------------------------------------------------------------------- runner
+
+CHECKS: dict[str, Callable[[], Check]] = {
+    "momentum_linear": check_momentum_linear,
+    "momentum_angular": check_momentum_angular,
+    "momentum_angular_frictionless": check_momentum_angular_frictionless,
+    "energy_conservative": check_energy_conservative,
+    "energy_conservative_nodes": check_energy_conservative_nodes,
+    "energy_audit": check_energy_audit,
+    "energy_audit_nodes": check_energy_audit_nodes,
+    "slack_time": check_slack_time,
+    "slack_time_damped": check_slack_time_damped,
+    "tension_wave": check_tension_wave,
+    "hcw_drift": check_hcw_drift,
+    "restitution_calibrated": check_restitution_calibrated,
+    "restitution_flores": check_restitution_flores,
+    "restitution_lankarani_nikravesh": check_restitution_lankarani_nikravesh,
+    "sliding_friction": check_sliding_friction,
+    "compression_force_free": check_compression_force_free,
+    "grip_follow": check_grip_follow,
+    "grip_release": check_grip_release,
+    "dt_bound": check_dt_bound,
+}
+
+
+# Checks that fail because of a simulator defect found by this suite (tests mark them
+# xfail(strict=True) with these reasons; the table flags them). Remove an entry when fixed.
+_SEGMENT_NORMAL = ("segment (capsule) contact force is not the gradient of its potential: for a segment whose"
+                   " deepest point lies on an edge of the target (two face planes tie at s*),"
+                   " gjk._segment_planes returns one face normal n_A, but dδ/da = −(1−s)(λ n_A + (1−λ) n_B)"
+                   " with λ β_A + (1−λ) β_B = 0 (Danskin); kernels.compute_forces then applies"
+                   " f_N n_A (wrong direction, too large by 1/|λ n_A + (1−λ) n_B|), so energy is not"
+                   " conserved and the error does not shrink with h")
+KNOWN_FAILURES: dict[str, str] = {
+    "momentum_angular": ("friction reaction is applied to the target at the surface point c while the node"
+                         " receives it at its centre, (rad − δ) n away: the pair is equal and opposite but not"
+                         " collinear, so each friction force adds a torque (rad − δ) n × f_t (a robot sphere's"
+                         " spin, not modelled); kernels.compute_forces, node and segment contacts"),
+    "energy_conservative": _SEGMENT_NORMAL,
+    "energy_audit": _SEGMENT_NORMAL,
+}
+
+
+def run_checks(names: Iterable[str] | None = None) -> list[Check]:
+    """Run the named checks (all by default), in table order. A case that raises becomes a failed
+    Check carrying the error, so ``tetheropt validate`` always prints the whole table."""
+    names = list(CHECKS) if names is None else list(names)
+    unknown = [n for n in names if n not in CHECKS]
+    if unknown:
+        raise TetheroptError(f"unknown check {unknown[0]!r} (known: {', '.join(CHECKS)})")
+    out = []
+    for name in names:
+        try:
+            out.append(CHECKS[name]())
+        except (TetheroptError, AssertionError, FloatingPointError) as exc:
+            out.append(Check(name, CHECKS[name].__doc__ or name, math.nan, math.nan, math.nan, "", False,
+                             f"{type(exc).__name__}: {exc}"))
+    _MOMENTUM_CACHE.clear()
+    return out
+
+
+def _num(x: float) -> str:
+    if not math.isfinite(x):
+        return "—"
+    if x == 0.0:
+        return "0"
+    return f"{x:.4g}" if 1e-3 <= abs(x) < 1e5 else f"{x:.3e}"
+
+
+def format_checks(checks: list[Check], notes: bool = True) -> str:
+    """A plain-text table: name, measured, expected, tolerance, unit, pass/fail, then each law."""
+    head = ("check", "measured", "expected", "± tolerance", "unit", "result")
+    def verdict(c):
+        if c.passed:
+            return "pass" if c.name not in KNOWN_FAILURES else "pass (known defect fixed?)"
+        return "FAIL (known defect)" if c.name in KNOWN_FAILURES else "FAIL"
+
+    rows = [(c.name, _num(c.measured), _num(c.expected), _num(c.tolerance), c.unit, verdict(c)) for c in checks]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
+    line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
+    out = [line, "  ".join("-" * w for w in widths)]
+    for r in rows:
+        out.append("  ".join((v.ljust(w) if i in (0, 4, 5) else v.rjust(w)) for i, (v, w) in enumerate(zip(r, widths))))
+    n_fail = sum(not c.passed for c in checks)
+    out.append("")
+    out.append(f"{len(checks) - n_fail} of {len(checks)} checks passed" + (f", {n_fail} FAILED" if n_fail else ""))
+    out.append("")
+    for c in checks:
+        out.append(f"{c.name}: {c.law}")
+        if notes and c.note:
+            out.append(f"    {c.note}")
+        if not c.passed and c.name in KNOWN_FAILURES:
+            out.append(f"    known defect: {KNOWN_FAILURES[c.name]}")
+    return "\n".join(out)
