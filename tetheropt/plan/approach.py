@@ -1,0 +1,395 @@
+"""The approach problem (issue 3): from a deployment point to the capture plane.
+
+Built on :class:`~tetheropt.plan.transcription.MultipleShooting`. With ``d`` the approach
+direction (unit, LVLH), ``e1, e2`` the formation basis of the plane with normal ``d``
+(``topology.formation_basis``), ``c`` the target centre:
+
+- start: the formation at ``approach.start_*`` (relative to the target), rest shape, plane normal
+  ``d`` (what the simulator builds from ``initial.*`` with ``initial.normal = d``);
+- path (each interval, on its end state): thrust norm ``|F_i|² ≤ F_max²`` ("thrust bound");
+  fuel slack ``s_i² ≥ |F_i|²``, ``0 ≤ s_i ≤ F_max`` ("fuel slack", objective ``∫Σ s_i dt``, exact:
+  ``s_i = |F_i|`` at the optimum); keep-out ``|r − c|² ≥ R²`` for robots and hub, before
+  arrival ("keep-out"); every reduced element's strain ``δ/l0 ≤ strength/E`` ("tether strain");
+- arrival (at ``t = T``): hub at ``c − standoff·d`` ("arrival position"); each robot in its 'x'
+  corner: on the corner ray ``u_i`` in the plane, at a distance in ``[(1 − taut_tolerance)|ρ_i|,
+  |ρ_i|]`` from the hub, interior tether nodes on the chord ("arrival shape"); every node moving at
+  the target's velocity ``+ capture_speed·d`` ("arrival velocity").
+
+Topology ``'none'``: no hub node; the robots arrive at ``c − standoff·d + ρ_i`` (same window).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..errors import PlanFailed, ProblemError
+from ..orbit import hcw_stm
+from ..symbolic import FormationModel, quat_propagate_np, quat_to_matrix_np
+from ..topology import formation_basis
+from .result import Plan
+from .solver import SolverSettings, load_solver
+from .transcription import CACHE, MultipleShooting, raise_failed
+
+_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
+_MODELS: dict = {}
+
+
+def arrival_time_nominal(problem) -> float:
+    d = problem.approach.duration_s
+    return float(d) if not isinstance(d, tuple) else float(d[1])
+
+
+def approach_direction(problem) -> np.ndarray:
+    """Unit approach direction (LVLH). ``"face"``: minus the outward normal of the target face that
+    faces the start point at the arrival time, with the attitude propagated at the known spin."""
+    a = problem.approach
+    d = a.direction
+    if isinstance(d, str) and d != "face":
+        return np.asarray(_AXES[d], float)
+    if d == "face":
+        poly = problem.target.polyhedron
+        if poly is None:
+            raise ProblemError("approach.direction", "'face' needs a target shape (target.shape is 'none')")
+        q = quat_propagate_np(problem.target.attitude_quat, problem.target.angular_velocity_rad_s,
+                              arrival_time_nominal(problem))
+        normals = np.asarray(poly.face_normals, float) @ quat_to_matrix_np(q).T  # LVLH
+        towards_start = np.asarray(a.start_position_m, float)
+        towards_start /= max(np.linalg.norm(towards_start), 1e-12)
+        best = normals[int(np.argmax(normals @ towards_start))]
+        return -best / np.linalg.norm(best)
+    v = np.asarray(d, float)
+    return v / np.linalg.norm(v)
+
+
+def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationModel:
+    """A cached :class:`FormationModel` for the problem's structure and the settings."""
+    sub = settings.substeps
+    if sub == "auto":
+        rate = max(problem.orbit.mean_motion_rad_s, float(np.linalg.norm(problem.target.angular_velocity_rad_s)))
+        sub = max(1, math.ceil(dt_max * rate / 0.2))
+    t = problem.tether
+    qs = settings.tether_model == "quasi-static"
+    key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
+           settings.norm_eps_m, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+           problem.initial.yaw_deg, t.nodes)
+    if key not in _MODELS:
+        _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,
+                                      smoothing_m=settings.smoothing_m, norm_eps_m=settings.norm_eps_m,
+                                      quasi_static=qs)
+    return _MODELS[key]
+
+
+class ApproachNLP:
+    """The symbolic pieces of the approach problem for one model, size and objective kind."""
+
+    def __init__(self, model: FormationModel, N: int, objective: str, settings: SolverSettings, integrator: str):
+        self.model, self.N, self.objective = model, N, objective
+        m = model
+        R = m.robots
+        nx, nu = m.nx, m.nu
+        ns = R if objective == "fuel" else 0
+        self.ns = ns
+        x = ca.SX.sym("x", nx)
+        u = ca.SX.sym("u", nu)
+        s = ca.SX.sym("s", ns)
+        # extra parameters: d (3), e1 (3), e2 (3), standoff, capture speed
+        self.n_extra = 11
+        Pe = ca.SX.sym("Pe", self.n_extra)
+        d, e1, e2 = Pe[0:3], Pe[3:6], Pe[6:9]
+        standoff, vcap = Pe[9], Pe[10]
+        sl = m.slices
+        n3 = 3 * m.nodes
+        pos = ca.reshape(x[0:n3], 3, m.nodes)
+        vel = ca.reshape(x[n3:2 * n3], 3, m.nodes)
+        c = x[sl["target_pos"]]
+        cv = x[sl["target_vel"]]
+
+        # ---- path ----
+        F = ca.reshape(u, 3, R)
+        groups, rows = [], []
+        thrust = ca.sum1(F ** 2).T
+        rows.append(thrust)
+        groups.append(("thrust bound", R))
+        if ns:
+            rows.append(s ** 2 - thrust)
+            groups.append(("fuel slack", R))
+        centroid = ca.sum2(pos[:, :R]) / R
+        ko = [pos[:, i] for i in range(R)]
+        if m.tethered:
+            ko.append(pos[:, m.hub])
+        elif m.arms:
+            ko.append(centroid)
+        rows.append(ca.vertcat(*[ca.sumsqr(r - c) for r in ko]))
+        groups.append(("keep-out", len(ko)))
+        self.n_keepout = len(ko)
+        E = len(m.elements)
+        if E:
+            l0 = np.array([e.rest_length_m for e in m.elements])
+            rows.append(m.stretch(x) / l0)
+            groups.append(("tether strain", E))
+        elif m.arms:  # quasi-static: arm chord from the hub (centroid) to each robot
+            E = R
+            rows.append(ca.vertcat(*[ca.sqrt(ca.sumsqr(pos[:, i] - centroid) + m.norm_eps_m ** 2)
+                                     / m.arm_length_m - 1 for i in range(R)]))
+            groups.append(("tether strain", E))
+        self.E = E
+        self.path_groups = groups
+        self.path = ca.Function("path", [x, u, s, Pe], [ca.vertcat(*rows)])
+
+        # ---- terminal ----
+        hub_goal = c - standoff * d
+        # quasi-static arms: the shape is measured from the hub's goal point (measuring it from the
+        # robots' centroid would make the shape rows linearly dependent: Σ(r_i − centroid) = 0)
+        hub = pos[:, m.hub] if m.tethered else hub_goal
+        tg, tgroups = [], []
+        if m.tethered:
+            tg.append(hub - hub_goal)
+            tgroups.append(("arrival position", 3))
+        shape_eq, shape_rad = [], []
+        off = m.robot_offsets_m
+        for i in range(R):
+            ci = off[i] / np.linalg.norm(off[i])
+            ui = ci[0] * e1 + ci[1] * e2
+            wi = ca.cross(d, ui)
+            r = pos[:, i] - hub
+            shape_eq += [ca.dot(r, d), ca.dot(r, wi)]
+            shape_rad.append(ca.dot(r, ui) / np.linalg.norm(off[i]))
+        interior = []
+        for a in range(R if m.tethered else 0):
+            for j in range(1, m.M + 1):
+                interior.append(pos[:, m.interior_node(a, j)] - (hub + (j / (m.M + 1)) * (pos[:, a] - hub)))
+        tg += [ca.vertcat(*shape_eq), ca.vertcat(*shape_rad)] + interior
+        tgroups.append(("arrival shape", 2 * R + R + 3 * len(interior)))
+        tg.append(ca.vec(vel - ca.repmat(cv + vcap * d, 1, m.nodes)))
+        tgroups.append(("arrival velocity", 3 * m.nodes))
+        self.terminal_groups = tgroups
+        self.terminal = ca.Function("terminal", [x, Pe], [ca.vertcat(*tg)])
+        self.n_shape_eq = 2 * R
+
+        # ---- objective ----
+        dt = ca.SX.sym("dt")
+        if objective == "energy":
+            l = ca.sumsqr(u) * dt
+        elif objective == "fuel":
+            l = ca.sum1(s) * dt
+        else:
+            l = ca.SX(0)
+        stage = ca.Function("stage", [x, u, s, dt], [l])
+        self.ms = MultipleShooting(m, N, np_extra=self.n_extra, ns=ns, path=self.path, path_groups=groups,
+                                   terminal=self.terminal, terminal_groups=tgroups, stage_cost=stage,
+                                   time_weight=1.0 if objective == "time" else 0.0, defect=integrator,
+                                   ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
+                                   map_mode=settings.map_mode)
+
+
+def get_nlp(model, N, objective, settings, integrator) -> ApproachNLP:
+    key = ("approach", model.key, N, objective, integrator, settings.ipopt_key(), settings.expand, settings.map_mode)
+    return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator))
+
+
+def _state_names(model) -> list[str]:
+    names = []
+    for kind in ("node_pos", "node_vel"):
+        names += [f"{kind}[{i}].{c}" for i in range(model.nodes) for c in "xyz"]
+    names += [f"target_pos.{c}" for c in "xyz"] + [f"target_vel.{c}" for c in "xyz"]
+    names += [f"target_quat.{c}" for c in "wxyz"]
+    return names
+
+
+def _target_track(problem, t: np.ndarray, n: float) -> np.ndarray:
+    r0 = np.concatenate([problem.target.position_m, problem.target.velocity_m_s]).astype(float)
+    out = np.zeros((len(t), 10))
+    for k, tk in enumerate(t):
+        out[k, :6] = hcw_stm(n, tk) @ r0
+        out[k, 6:] = quat_propagate_np(problem.target.attitude_quat, problem.target.angular_velocity_rad_s, tk)
+    return out
+
+
+def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: SolverSettings | None = None,
+             raise_on_fail: bool = True) -> Plan:
+    """Plan the approach of ``problem.approach`` (see the module docstring) -> :class:`Plan`.
+
+    ``solver``: a solver file path, a mapping of its shape, or ``None`` (defaults).
+    ``warm_start``: a previous Plan of the same structure (primal point and multipliers reused).
+    Raises :class:`~tetheropt.errors.PlanFailed` (IPOPT's status, the violated constraint groups).
+    """
+    a = problem.approach
+    if a is None:
+        raise ProblemError("approach", "the problem has no [approach] section")
+    st = settings or load_solver(solver)
+    N = st.intervals or a.intervals
+    free = isinstance(a.duration_s, tuple)
+    Tlo, Thi = (a.duration_s if free else (a.duration_s, a.duration_s))
+    model = model_for(problem, st, Thi / N)
+    integrator = st.integrator if st.integrator != "auto" else ("imex" if model.tethered else "rk4")
+    t_build = time.perf_counter()
+    nlp = get_nlp(model, N, a.objective, st, integrator)
+    build_s = time.perf_counter() - t_build
+    ms = nlp.ms
+    R = model.robots
+    n_orb = problem.orbit.mean_motion_rad_s
+    pm = model.params()
+
+    d = approach_direction(problem)
+    basis = formation_basis(d)
+    e1, e2 = basis[0], basis[1]
+    target0 = np.concatenate([problem.target.position_m, problem.target.velocity_m_s, problem.target.attitude_quat])
+    hub0 = np.asarray(problem.target.position_m, float) + np.asarray(a.start_position_m, float)
+    vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
+    x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
+
+    Lc = max(float(np.linalg.norm(a.start_position_m)), 10.0 * model.arm_length_m, 1.0)
+    Vc = max(a.capture_speed_m_s, float(np.linalg.norm(a.start_velocity_m_s)), 1.0)
+    xs = np.ones(model.nx)
+    xs[model.slices["node_pos"]] = Lc
+    xs[model.slices["node_vel"]] = Vc
+    xs[model.slices["target_pos"]] = Lc
+    xs[model.slices["target_vel"]] = Vc
+    Pe = np.concatenate([d, e1, e2, [a.standoff_m, a.capture_speed_m_s]])
+    P = np.concatenate([pm, xs, MultipleShooting.defect_scale(model, xs), Pe])
+
+    # bounds on w
+    nx, nu, ns = model.nx, model.nu, nlp.ns
+    Fmax = problem.robots.max_thrust_n
+    lbx = np.full(ms.nw, -np.inf)
+    ubx = np.full(ms.nw, np.inf)
+    lbx[0:nx] = ubx[0:nx] = x0 / xs
+    o = ms.offsets
+    lbx[o["U"]:o["U"] + N * nu] = -Fmax
+    ubx[o["U"]:o["U"] + N * nu] = Fmax
+    if ns:
+        lbx[o["S"]:o["S"] + N * ns] = 0.0
+        ubx[o["S"]:o["S"] + N * ns] = Fmax
+    lbx[o["T"]], ubx[o["T"]] = Tlo, Thi
+
+    # bounds on g
+    lbg = np.zeros(ms.ng)
+    ubg = np.zeros(ms.ng)
+    base, npath = ms._path_block
+    blk_l = np.zeros((N, npath))
+    blk_u = np.zeros((N, npath))
+    col = 0
+    blk_l[:, col:col + R], blk_u[:, col:col + R] = 0.0, Fmax ** 2
+    col += R
+    if ns:
+        blk_l[:, col:col + R], blk_u[:, col:col + R] = 0.0, np.inf
+        col += R
+    K = nlp.n_keepout
+    blk_l[:, col:col + K], blk_u[:, col:col + K] = a.keep_out_radius_m ** 2, np.inf
+    blk_l[-1, col:col + K] = -np.inf  # "before arrival": not at the arrival node
+    col += K
+    if nlp.E:
+        blk_l[:, col:col + nlp.E], blk_u[:, col:col + nlp.E] = -np.inf, model.breaking_strain
+        col += nlp.E
+    lbg[base:base + N * npath] = blk_l.ravel()
+    ubg[base:base + N * npath] = blk_u.ravel()
+    # terminal: the radial shape rows are the window [(1 - tol), 1]
+    rows_term = base + N * npath
+    rad0 = rows_term + (3 if model.tethered else 0) + nlp.n_shape_eq
+    lbg[rad0:rad0 + R] = 1.0 - a.taut_tolerance
+    ubg[rad0:rad0 + R] = 1.0
+
+    # initial guess
+    if warm_start is not None:
+        if warm_start.w.shape != (ms.nw,) or warm_start.lam_g.shape != (ms.ng,):
+            raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
+                                             f" this problem {ms.nw})")
+        w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
+        w0[0:nx] = x0 / xs
+    else:
+        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax)
+        lam_g0 = lam_x0 = None
+
+    res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+    plan = _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st)
+    if not res.success and raise_on_fail:
+        T = Thi
+        dv_need = float(np.linalg.norm(a.capture_speed_m_s * d + problem.target.velocity_m_s - vel0))
+        dv_cap = Fmax / model.node_mass_kg[0] * T
+        hint = ""
+        if dv_need > dv_cap:
+            hint = (f"the arrival needs Δv ≥ {dv_need:.3g} m/s per robot but robots.max_thrust_n = {Fmax:g} N"
+                    f" gives at most {dv_cap:.3g} m/s in {T:g} s")
+        raise_failed(ms, res, lbg, ubg, plan, hint)
+    return plan
+
+
+def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax) -> np.ndarray:
+    """Cubic (Hermite) hub path from start to arrival, formation in its rest shape shrunk into the
+    taut window (so the guess carries no tension), thrust = what that path needs, clipped."""
+    a = problem.approach
+    T = 0.5 * (Tlo + Thi)
+    t = np.linspace(0.0, T, N + 1)
+    n = problem.orbit.mean_motion_rad_s
+    tgt = _target_track(problem, t, n)
+    hub0 = x0[model.slices["node_pos"]].reshape(model.nodes, 3)
+    h0 = hub0[model.hub] if model.tethered else hub0[: model.robots].mean(axis=0) - 0.0
+    if not model.tethered:
+        h0 = np.asarray(problem.target.position_m, float) + np.asarray(a.start_position_m, float)
+    v0 = x0[model.slices["node_vel"]][:3]
+    h1 = tgt[-1, :3] - a.standoff_m * d
+    v1 = tgt[-1, 3:6] + a.capture_speed_m_s * d
+    s = t / T
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    hub = h00[:, None] * h0 + h10[:, None] * T * v0 + h01[:, None] * h1 + h11[:, None] * T * v1
+    dh00, dh10, dh01, dh11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    hubv = (dh00[:, None] * h0 + dh10[:, None] * T * v0 + dh01[:, None] * h1 + dh11[:, None] * T * v1) / T
+    shrink = 1.0 - 0.5 * a.taut_tolerance
+    X = np.zeros((N + 1, model.nx))
+    for k in range(N + 1):
+        xk = model.formation_state(hub[k], hubv[k], d, tgt[k, :3], tgt[k, 3:6], tgt[k, 6:])
+        if k > 0 and model.tethered:
+            pos = xk[model.slices["node_pos"]].reshape(model.nodes, 3)
+            pos[:] = hub[k] + (pos - hub[k]) * shrink
+            xk[model.slices["node_pos"]] = pos.ravel()
+        X[k] = xk
+    X[0] = x0
+    acc = np.diff(hubv, axis=0) / np.diff(t)[:, None]
+    m = model.node_mass_kg[0]
+    F = np.zeros((N, model.robots, 3))
+    for k in range(N):
+        r, v = hub[k], hubv[k]
+        grav = np.array([3 * n * n * r[0] + 2 * n * v[1], -2 * n * v[0], -n * n * r[2]])
+        f = m * (acc[k] - grav)
+        nf = np.linalg.norm(f)
+        if nf > 0.95 * Fmax:
+            f *= 0.95 * Fmax / nf
+        F[k] = f
+    parts = [(X / xs).ravel(), F.reshape(N, -1).ravel()]
+    if nlp.ns:
+        parts.append(np.linalg.norm(F, axis=2).ravel() + 1e-3 * Fmax)
+    parts.append([T])
+    return np.concatenate(parts)
+
+
+def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st) -> Plan:
+    ms = nlp.ms
+    N, nx, nu = ms.N, ms.nx, ms.nu
+    w = res.w
+    X = w[0:(N + 1) * nx].reshape(N + 1, nx) * xs
+    o = ms.offsets
+    U = w[o["U"]:o["U"] + N * nu].reshape(N, model.robots, 3)
+    T = float(w[o["T"]])
+    t = np.linspace(0.0, T, N + 1)
+    settings = dict(model.settings)
+    settings.update({"intervals": N, "integrator": integrator, "solver_file": st.source,
+                     "ipopt": {k: v for k, v in st.ipopt.items()}})
+    a = problem.approach
+    meta = {"direction": d.tolist(), "standoff_m": a.standoff_m, "capture_speed_m_s": a.capture_speed_m_s,
+            "keep_out_radius_m": a.keep_out_radius_m, "taut_tolerance": a.taut_tolerance,
+            "max_thrust_n": problem.robots.max_thrust_n, "mean_motion_rad_s": problem.orbit.mean_motion_rad_s,
+            "start_position_m": list(a.start_position_m), "start_velocity_m_s": list(a.start_velocity_m_s),
+            "free_final_time": isinstance(a.duration_s, tuple), "hub_node": model.hub,
+            "node_count": model.nodes, "yaw_deg": problem.initial.yaw_deg}
+    return Plan(t=t, x=X, thrust=U, settings=settings, objective_kind=a.objective, objective=res.f,
+                status=res.status, success=res.success, iterations=res.iterations, build_s=build_s,
+                solve_s=res.solve_s, warm=res.warm, kind="approach", problem_name=problem.name, meta=meta,
+                state_names=_state_names(model), node_mass_kg=model.node_mass_kg.copy(), w=res.w,
+                lam_g=res.lam_g, lam_x=res.lam_x, P=P)
+
+
+__all__ = ["ApproachNLP", "PlanFailed", "approach", "approach_direction", "get_nlp", "model_for"]

@@ -1,0 +1,162 @@
+"""The :class:`Plan` and its HDF5 file; the open-loop controller.
+
+HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH frame)::
+
+    /                       attributes: format = "tetheropt-plan", version = 1, kind ("approach"),
+                            objective_kind ("energy" | "fuel" | "time"), objective (float),
+                            status (IPOPT return status), success (bool), iterations (int),
+                            build_s, solve_s (float, wall seconds), warm (bool),
+                            problem_name, settings_json (model + transcription settings, JSON),
+                            meta_json (direction, standoff, capture speed, ..., JSON)
+    /t                      (N+1,)            s      shooting-node times, t[0] = 0
+    /x                      (N+1, states)     SI     model state at the nodes (layout: /state_names)
+    /thrust                 (N, robots, 3)    N      piecewise-constant thrust on [t[k], t[k+1])
+    /state_names            (states,)         str    name of every state entry ("node_pos[3].y", ...)
+    /node_mass_kg           (nodes,)          kg     lumped masses of the model nodes
+    /robot_nodes            (robots,)         int    model node of each robot (0..R-1)
+    /solver/w               (nw,)                    IPOPT's primal solution (scaled)
+    /solver/lam_g           (ng,)                    constraint multipliers
+    /solver/lam_x           (nw,)                    bound multipliers
+    /solver/P               (np,)                    NLP parameter vector of the solve
+
+State entries: node_pos (nodes×3) then node_vel (nodes×3), target_pos (3), target_vel (3),
+target_quat (4, body->LVLH, scalar first); model nodes are the robots, then the hub, then the
+interior tether nodes arm by arm (see ``tetheropt.symbolic.model``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import TetheroptError
+
+
+@dataclass
+class Plan:
+    t: np.ndarray  # (N+1,) s
+    x: np.ndarray  # (N+1, states)
+    thrust: np.ndarray  # (N, robots, 3) N, LVLH
+    settings: dict  # model + transcription settings
+    objective_kind: str
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    build_s: float
+    solve_s: float
+    warm: bool = False
+    kind: str = "approach"
+    problem_name: str = ""
+    meta: dict = field(default_factory=dict)
+    state_names: list = field(default_factory=list)
+    node_mass_kg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    w: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lam_g: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lam_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    P: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def intervals(self) -> int:
+        return int(self.thrust.shape[0])
+
+    @property
+    def robots(self) -> int:
+        return int(self.thrust.shape[1])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1])
+
+    def robot_mass_kg(self) -> np.ndarray:
+        return self.node_mass_kg[: self.robots]
+
+    def delta_v_m_s(self) -> np.ndarray:
+        """Δv of each robot, ``∫|F|/m dt`` (robots,) m/s."""
+        dt = np.diff(self.t)
+        return (np.linalg.norm(self.thrust, axis=2) * dt[:, None]).sum(axis=0) / self.robot_mass_kg()
+
+    def states(self) -> dict:
+        """Named views (``node_pos`` (N+1, nodes, 3), ``target_quat`` (N+1, 4), ...)."""
+        nodes = len(self.node_mass_kg)
+        n3 = 3 * nodes
+        x = self.x
+        R = self.robots
+        pos = x[:, :n3].reshape(len(x), nodes, 3)
+        vel = x[:, n3:2 * n3].reshape(len(x), nodes, 3)
+        return {"node_pos": pos, "node_vel": vel, "robot_pos": pos[:, :R], "robot_vel": vel[:, :R],
+                "target_pos": x[:, 2 * n3:2 * n3 + 3], "target_vel": x[:, 2 * n3 + 3:2 * n3 + 6],
+                "target_quat": x[:, 2 * n3 + 6:2 * n3 + 10]}
+
+    # ---- files ----------------------------------------------------------------------------
+    def save(self, path) -> Path:
+        import h5py
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with h5py.File(path, "w") as h:
+            h.attrs.update({"format": "tetheropt-plan", "version": 1, "kind": self.kind,
+                            "objective_kind": self.objective_kind, "objective": float(self.objective),
+                            "status": self.status, "success": bool(self.success),
+                            "iterations": int(self.iterations), "build_s": float(self.build_s),
+                            "solve_s": float(self.solve_s), "warm": bool(self.warm),
+                            "problem_name": self.problem_name, "settings_json": json.dumps(self.settings),
+                            "meta_json": json.dumps(self.meta)})
+            h["t"] = self.t
+            h["x"] = self.x
+            h["thrust"] = self.thrust
+            h["state_names"] = np.array(self.state_names, dtype=h5py.string_dtype())
+            h["node_mass_kg"] = self.node_mass_kg
+            h["robot_nodes"] = np.arange(self.robots)
+            g = h.create_group("solver")
+            for k in ("w", "lam_g", "lam_x", "P"):
+                g[k] = getattr(self, k)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Plan":
+        import h5py
+
+        path = Path(path)
+        if not path.is_file():
+            raise TetheroptError(f"plan file not found: {path}")
+        with h5py.File(path, "r") as h:
+            if h.attrs.get("format") != "tetheropt-plan":
+                raise TetheroptError(f"{path}: not a tetheropt plan file")
+            a = h.attrs
+            return cls(t=h["t"][()], x=h["x"][()], thrust=h["thrust"][()],
+                       settings=json.loads(a["settings_json"]), objective_kind=str(a["objective_kind"]),
+                       objective=float(a["objective"]), status=str(a["status"]), success=bool(a["success"]),
+                       iterations=int(a["iterations"]), build_s=float(a["build_s"]), solve_s=float(a["solve_s"]),
+                       warm=bool(a["warm"]), kind=str(a["kind"]), problem_name=str(a["problem_name"]),
+                       meta=json.loads(a["meta_json"]),
+                       state_names=[s.decode() if isinstance(s, bytes) else str(s) for s in h["state_names"][()]],
+                       node_mass_kg=h["node_mass_kg"][()], w=h["solver/w"][()], lam_g=h["solver/lam_g"][()],
+                       lam_x=h["solver/lam_x"][()], P=h["solver/P"][()])
+
+
+class OpenLoop:
+    """Controller playing a plan's thrust: zero-order hold on ``[t[k], t[k+1])``, zero after the end.
+
+    ``controller(t, observation) -> (robots, 3)`` N, LVLH; ``t`` is time since the plan's start
+    (plus ``t0``).
+    """
+
+    def __init__(self, plan: Plan, t0: float = 0.0):
+        self.t = np.asarray(plan.t, float) + t0
+        self.thrust = np.asarray(plan.thrust, float)
+        self._zero = np.zeros(self.thrust.shape[1:])
+
+    def __call__(self, t, observation=None) -> np.ndarray:
+        if t < self.t[0] or t >= self.t[-1]:
+            return self._zero.copy()
+        k = int(np.searchsorted(self.t, t, side="right") - 1)
+        return self.thrust[min(k, len(self.thrust) - 1)].copy()
+
+
+def open_loop(plan: Plan, t0: float = 0.0) -> OpenLoop:
+    """A controller ``(t, observation) -> thrust (robots, 3)`` that plays ``plan`` open loop."""
+    return OpenLoop(plan, t0)

@@ -1,0 +1,249 @@
+"""One reusable direct multiple-shooting transcription (issue 3, DESIGN.md "Planning").
+
+Decision vector ``w = [X̃ (N+1)·nx, U N·nu, S N·ns, T]``: scaled states (the first fixed to the start
+state through ``lbx = ubx``) at the shooting nodes
+(``x = X̃ ∘ xscale``), piecewise-constant controls, optional per-interval slacks (e.g. the fuel
+objective's ``s ≥ |F|``), and the final time ``T`` (a fixed time is ``lbx = ubx``; IPOPT then
+treats it as a parameter), so fixed and free final time share one compiled NLP.
+
+Continuity (the "dynamics" group) is the defect of the model's discrete step over each interval
+``dt = T/N``, mapped over the intervals with ``casadi.Function.map``:
+
+- ``"rk4"``:  ``x_{k+1} − step(x_k, u_k, p, dt)``
+- ``"imex"``: ``x_{k+1} − step_imex(x_k, u_k, p, dt, x_{k+1})``: RK4 for orbit, thrust and target;
+  the tether's acceleration is taken at the interval's end state. The reduced tether's axial
+  modes (10³-10⁴ rad/s) are far faster than any shooting interval; explicit RK4 would need
+  thousands of substeps per interval. Evaluating the stiff force at the end of the interval
+  (backward-Euler in the tether, which the NLP solves as part of its constraints at no extra
+  cost) is stable for any ``dt`` and damps those modes, while the slow dynamics keep RK4
+  accuracy. It is first order in the tether force, which a planned approach keeps small.
+
+Path constraints ``c(x_{k+1}, u_k, s_k, P)`` (groups named by the builder) are applied on each
+interval (mapped); terminal ``c_N(x_N, P)``. All bounds (``lbg/ubg/lbx/ubx``), the parameter
+vector ``P`` and the initial guess are numbers given at solve time: a built
+:class:`MultipleShooting` is reused for every solve of the same structure.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import PlanFailed
+
+
+@dataclass
+class Group:
+    """A named block of constraint rows (for reporting which constraints a failed solve violates)."""
+    name: str
+    start: int
+    stop: int
+
+
+@dataclass
+class SolveResult:
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    g: np.ndarray
+    f: float
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+    warm: bool
+
+
+class MultipleShooting:
+    """Direct multiple shooting over a :class:`~tetheropt.symbolic.FormationModel`.
+
+    Parameters
+    ----------
+    model : FormationModel
+    N : int, shooting intervals
+    np_extra : int, length of the problem's own parameter vector ``P`` (besides ``p`` and ``x0``)
+    ns : int, slacks per interval
+    path : casadi.Function ``(x_next, u, s, P) -> g`` and its group names/sizes ``path_groups``
+    terminal : casadi.Function ``(x_N, P) -> g`` and ``terminal_groups``
+    stage_cost : casadi.Function ``(x, u, s, dt) -> l`` (summed over intervals), plus
+    time_weight : float, objective ``+= time_weight · T``
+    defect : "rk4" | "imex"
+    ipopt : dict of IPOPT options; warm : dict of IPOPT options for warm starts (merged)
+    """
+
+    def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
+                 stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
+                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial"):
+        t0 = time.perf_counter()
+        self.model, self.N, self.ns = model, int(N), int(ns)
+        nx, nu = model.nx, model.nu
+        self.nx, self.nu = nx, nu
+        self.defect_kind = defect
+        self.ipopt_options = dict(ipopt or {})
+        self.warm_options = dict(warm or {})
+        self.expand = expand
+
+        # parameter vector: [p_model, xscale, P_extra]; the initial state is fixed through lbx = ubx
+        self.np_model = model.np
+        self.n_par = model.np + 2 * nx + np_extra
+        P = ca.MX.sym("P", self.n_par)
+        pm = P[0:model.np]
+        xs = P[model.np:model.np + nx]
+        ds = P[model.np + nx:model.np + 2 * nx]  # defect row scale (mass-weighted, see defect_scale)
+        Pe = P[model.np + 2 * nx:]
+
+        nw = (N + 1) * nx + N * nu + N * ns + 1
+        self.nw = nw
+        w = ca.MX.sym("w", nw)
+        Xs = ca.reshape(w[0:(N + 1) * nx], nx, N + 1)
+        X = Xs * ca.repmat(xs, 1, N + 1)
+        o = (N + 1) * nx
+        U = ca.reshape(w[o:o + N * nu], nu, N)
+        o += N * nu
+        S = ca.reshape(w[o:o + N * ns], ns, N) if ns else ca.MX(0, N)
+        T = w[nw - 1]
+        dt = T / N
+        self.offsets = {"X": 0, "U": (N + 1) * nx, "S": (N + 1) * nx + N * nu, "T": nw - 1}
+
+        # continuity, mapped over the intervals
+        xk, uk, xk1 = ca.MX.sym("xk", nx), ca.MX.sym("uk", nu), ca.MX.sym("xk1", nx)
+        pp, hh, sc = ca.MX.sym("p", model.np), ca.MX.sym("dt"), ca.MX.sym("xs", nx)
+        if defect == "rk4":
+            pred = model.step(xk, uk, pp, hh)
+        elif defect == "imex":
+            pred = model.step_imex(xk, uk, pp, hh, xk1)
+        else:
+            raise ValueError(f"defect must be 'rk4' or 'imex' (got {defect!r})")
+        dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [(xk1 - pred) / sc])
+        dmap = dfun.map(N, map_mode)
+        g_dyn = dmap(X[:, :N], U, X[:, 1:], ca.repmat(pm, 1, N), ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
+        g_parts = [ca.vec(g_dyn)]
+        groups = [Group("dynamics (continuity)", 0, N * nx)]
+        row = N * nx
+
+        # path constraints on each interval (mapped), groups interleaved per interval
+        self.path_rows = 0
+        if path is not None and path.size1_out(0) > 0:
+            pmap = path.map(N, map_mode)
+            gp = pmap(X[:, 1:], U, S if ns else ca.MX.zeros(0, N), ca.repmat(Pe, 1, N))
+            npath = path.size1_out(0)
+            self.path_rows = npath
+            g_parts.append(ca.vec(gp))
+            # group rows: within each interval's block, the groups occupy fixed offsets
+            off = 0
+            for name, size in path_groups:
+                groups.append(Group(name, -(row + off), size))  # marker: strided group, decoded below
+                off += size
+            self._path_block = (row, npath)
+            row += N * npath
+        else:
+            self._path_block = (row, 0)
+        if terminal is not None and terminal.size1_out(0) > 0:
+            gt = terminal(X[:, N], Pe)
+            g_parts.append(gt)
+            off = 0
+            for name, size in terminal_groups:
+                groups.append(Group(name, row + off, row + off + size))
+                off += size
+            row += terminal.size1_out(0)
+        self.groups = groups
+        self.ng = row
+        g = ca.vertcat(*g_parts)
+
+        cmap = stage_cost.map(N, map_mode)
+        J = ca.sum2(cmap(X[:, :N], U, S if ns else ca.MX.zeros(0, N), ca.repmat(dt, 1, N))) + time_weight * T
+        self._nlp = {"x": w, "p": P, "f": J, "g": g}
+        self._solvers: dict[bool, ca.Function] = {}
+        self._solver(False)
+        self.build_s = time.perf_counter() - t0
+
+    @staticmethod
+    def defect_scale(model, xs):
+        """Row scale of the continuity defects: the state scale divided by the node's mass
+        relative to a robot's, so that a light tether node's rows read as a force balance
+        (``m Δv − dt ΣF``) rather than as accelerations of ``1/m`` size (the stiff, light nodes
+        would otherwise dominate IPOPT's Jacobian by 10³)."""
+        ds = np.array(xs, float)
+        m = model.node_mass_kg
+        w = m / m.max()
+        for kind in ("node_pos", "node_vel"):
+            sl = model.slices[kind]
+            ds[sl] = ds[sl] / np.repeat(w, 3)
+        return ds
+
+    def _solver(self, warm: bool) -> ca.Function:
+        if warm not in self._solvers:
+            opts = dict(self.ipopt_options)
+            if warm:
+                opts.update(self.warm_options)
+                opts["warm_start_init_point"] = "yes"
+            self._solvers[warm] = ca.nlpsol("approach_warm" if warm else "approach", "ipopt", self._nlp,
+                                            {"ipopt": opts, "print_time": False, "expand": self.expand,
+                                             "error_on_fail": False})
+        return self._solvers[warm]
+
+    def group_rows(self, grp: Group) -> np.ndarray:
+        if grp.start >= 0:
+            return np.arange(grp.start, grp.stop)
+        base, npath = self._path_block
+        off = -grp.start - base
+        return (base + np.arange(self.N)[:, None] * npath + off + np.arange(grp.stop)[None, :]).ravel()
+
+    def violations(self, g, lbg, ubg) -> list[tuple[str, float]]:
+        """Largest bound violation of each constraint group, largest first."""
+        g, lbg, ubg = map(np.asarray, (g, lbg, ubg))
+        viol = np.maximum(0, np.maximum(lbg - g, g - ubg))
+        out = [(grp.name, float(viol[self.group_rows(grp)].max(initial=0.0))) for grp in self.groups]
+        return sorted(out, key=lambda kv: -kv[1])
+
+    def solve(self, *, P, w0, lbx, ubx, lbg, ubg, lam_g0=None, lam_x0=None) -> SolveResult:
+        warm = lam_g0 is not None and lam_x0 is not None
+        solver = self._solver(warm)
+        args = dict(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        if warm:
+            args.update(lam_g0=lam_g0, lam_x0=lam_x0)
+        t0 = time.perf_counter()
+        sol = solver(**args)
+        solve_s = time.perf_counter() - t0
+        st = solver.stats()
+        return SolveResult(np.array(sol["x"]).ravel(), np.array(sol["lam_g"]).ravel(),
+                           np.array(sol["lam_x"]).ravel(), np.array(sol["g"]).ravel(), float(sol["f"]),
+                           str(st.get("return_status", "")), bool(st.get("success", False)),
+                           int(st.get("iter_count", -1)), solve_s, warm)
+
+
+class TranscriptionCache:
+    """Built transcriptions keyed by structure; a solve with a known key only changes numbers."""
+
+    def __init__(self):
+        self._items: dict = {}
+
+    def get(self, key, build):
+        if key not in self._items:
+            self._items[key] = build()
+            self._items[key].cached_hits = 0
+        else:
+            self._items[key].cached_hits += 1
+        return self._items[key]
+
+    def clear(self):
+        self._items.clear()
+
+
+CACHE = TranscriptionCache()
+
+
+def raise_failed(ms: MultipleShooting, res: SolveResult, lbg, ubg, plan, hint: str = "") -> None:
+    viol = ms.violations(res.g, lbg, ubg)
+    worst = [f"{name} (max violation {v:.3g})" for name, v in viol if v > 1e-6][:3]
+    msg = f"IPOPT: {res.status} after {res.iterations} iterations"
+    msg += "; violated: " + ", ".join(worst) if worst else "; no constraint group violated"
+    if hint:
+        msg += f"; {hint}"
+    raise PlanFailed(msg, res.status, plan)
+
+
+__all__ = ["CACHE", "Group", "MultipleShooting", "SolveResult", "TranscriptionCache", "raise_failed"]

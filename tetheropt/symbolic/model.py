@@ -1,0 +1,341 @@
+"""CasADi model of the formation and the target's relative motion (issue 3, DESIGN.md "Planning").
+
+State ``x`` (all LVLH, SI), in this order::
+
+    node_pos   (nodes, 3) m     model nodes: robots 0..R-1, then the hub, then the interior
+                                tether nodes arm by arm (arm a, node j = 1..M from the hub out)
+    node_vel   (nodes, 3) m/s
+    target_pos (3,)       m     target centre of mass
+    target_vel (3,)       m/s
+    target_quat (4,)      -     body -> LVLH, scalar first
+
+Input ``u``: thrust on each robot, (robots, 3) N, LVLH, flattened row by row.
+
+Parameters ``p`` (so that one compiled model serves many solves)::
+
+    p[0]    n, mean motion of the reference orbit, rad/s (0 = free space)
+    p[1:4]  target angular velocity, rad/s, body axes (held constant: torque-free spin of a body
+            with isotropic inertia, e.g. the paper's cube)
+
+Physics:
+
+- HCW relative motion for every node and the target (``orbit.hcw_matrices``):
+  ``ẍ = 3n²x + 2nẏ + fx/m,  ÿ = −2nẋ + fy/m,  z̈ = −n²z + fz/m``.
+- Reduced tether: each arm (hub to robot) is cut into ``M + 1`` equal Kelvin-Voigt elements of
+  rest length ``l0 = L/(M+1)`` (paper eqs. 1-3): ``k = EA/l0`` (eq. 2), ``d = 2ξ√(m_e k)`` with
+  ``m_e = ρ A l0`` the element's mass (eq. 3). Masses are lumped as in the simulator: half of each
+  element to each end node; robot nodes add ``robots.mass_kg``.
+- Smoothing (so that gradients exist): length ``ℓ = sqrt(|r|² + ε²)``, stretch ``δ = ℓ − l0``,
+  tension ``T = k s·softplus(δ/s) + σ(δ/s)·d·(v·r̂)`` with sharpness ``s`` (m) =
+  ``smoothing_m``. For ``δ ≫ s`` this is eq. 1 (error ``k s e^(−δ/s)``); for ``δ ≪ −s`` it is zero
+  (the slack tether carries ``k s e^(−|δ|/s)``). At ``δ = 0`` the smoothed tether carries
+  ``k s ln 2``.
+- Target: HCW point, attitude ``q̇ = ½ q ⊗ (0, ω)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ProblemError
+
+PARAM_NAMES = ("mean_motion_rad_s", "omega_x_rad_s", "omega_y_rad_s", "omega_z_rad_s")
+
+
+def softplus(z):
+    """Overflow-safe ``log(1 + exp(z))``."""
+    return ca.fmax(z, 0) + ca.log1p(ca.exp(-ca.fabs(z)))
+
+
+def sigmoid(z):
+    return 0.5 * (1 + ca.tanh(0.5 * z))
+
+
+def quat_mul(a, b):
+    """Hamilton product, scalar first."""
+    aw, av = a[0], a[1:4]
+    bw, bv = b[0], b[1:4]
+    return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
+
+
+def quat_to_matrix_np(q) -> np.ndarray:
+    """Rotation matrix body -> LVLH of a scalar-first unit quaternion."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def quat_propagate_np(q0, omega_body, t: float) -> np.ndarray:
+    """Exact attitude after ``t`` s of constant body rate: ``q(t) = q0 ⊗ exp(ω t / 2)``."""
+    w = np.asarray(omega_body, float)
+    ang = np.linalg.norm(w) * t
+    if ang < 1e-15:
+        return np.asarray(q0, float).copy()
+    axis = w / np.linalg.norm(w)
+    dq = np.concatenate([[np.cos(ang / 2)], np.sin(ang / 2) * axis])
+    a = np.asarray(q0, float)
+    out = np.concatenate([[a[0] * dq[0] - a[1:] @ dq[1:]], a[0] * dq[1:] + dq[0] * a[1:] + np.cross(a[1:], dq[1:])])
+    return out / np.linalg.norm(out)
+
+
+@dataclass(frozen=True)
+class TetherElement:
+    i: int  # node index (inner end)
+    j: int  # node index (outer end)
+    rest_length_m: float
+    stiffness_n_m: float  # k = EA/l0, eq. 2
+    damping_n_s_m: float  # d = 2ξ√(m_e k), eq. 3
+    arm: int
+
+
+class FormationModel:
+    """Robots (point masses, HCW + thrust), a reduced tether and the target, as CasADi Functions.
+
+    Parameters
+    ----------
+    problem : tetheropt.Problem
+    tether_nodes_per_arm : int
+        ``M`` interior nodes per arm (0: each robot joined to the hub by one element).
+    substeps : int
+        RK4 substeps per call of :attr:`step`.
+    smoothing_m : float
+        Sharpness ``s`` of the softplus slack (m of stretch).
+    norm_eps_m : float
+        ``ε`` of the smoothed norm ``sqrt(|r|² + ε²)``.
+
+    Functions (all ``casadi.Function``, SX inside)
+    ----------------------------------------------
+    ``f(x, u, p) -> xdot``                    continuous dynamics
+    ``step(x, u, p, dt) -> x_next``           RK4, ``substeps`` substeps of ``dt/substeps``
+    ``step_imex(x, u, p, dt, x_next) -> x``   RK4 of everything but the tether, with the tether's
+                                              acceleration held at its value in ``x_next``
+                                              (implicit in the stiff part; see :meth:`step_imex`)
+    ``quasi_static=True`` (planning over long intervals, see ``tetheropt.plan.approach``): no
+    tether nodes or forces; each robot carries its arm's mass ``ρ A L``; the arms enter only as
+    constraints (chord to the robots' centroid, i.e. the hub of a symmetric formation).
+
+    ``tension(x) -> (E,)`` N, ``stretch(x) -> (E,)`` m, ``tether_accel(x) -> (3·nodes,)`` m/s²
+    """
+
+    def __init__(self, problem, tether_nodes_per_arm: int = 0, *, substeps: int = 1,
+                 smoothing_m: float = 1e-3, norm_eps_m: float = 1e-6, quasi_static: bool = False):
+        if tether_nodes_per_arm < 0:
+            raise ProblemError("transcription.tether_nodes_per_arm", f"must be >= 0 (got {tether_nodes_per_arm})")
+        if substeps < 1:
+            raise ProblemError("transcription.substeps", f"must be >= 1 (got {substeps})")
+        if smoothing_m <= 0:
+            raise ProblemError("transcription.smoothing_m", f"must be > 0 (got {smoothing_m})")
+        topo = problem.topology
+        if topo.kind not in ("x", "star", "none"):
+            raise ProblemError("tether.topology", f"the planning model supports 'x', 'star' and 'none' (got {topo.kind!r})")
+        self.problem = problem
+        self.kind = topo.kind
+        self.quasi_static = bool(quasi_static) and topo.kind != "none"
+        self.arms = topo.kind != "none"  # the formation has tether arms (constraints know them)
+        self.tethered = self.arms and not self.quasi_static  # the tether is in the dynamics
+        self.M = int(tether_nodes_per_arm) if self.tethered else 0
+        self.substeps = int(substeps)
+        self.smoothing_m = float(smoothing_m)
+        self.norm_eps_m = float(norm_eps_m)
+        R = self.robots = problem.robots.count
+        t = problem.tether
+        L = t.arm_length_m
+        self.arm_length_m = L
+
+        # formation-frame rest positions of the robots (from the full topology) -> unit corners
+        self.robot_offsets_m = np.asarray(topo.positions_m[topo.robot_nodes], float)  # (R,3) formation frame
+        # nodes
+        self.hub = R if self.tethered else None
+        self.nodes = R + (1 + R * self.M if self.tethered else 0)
+        mass = np.full(self.nodes, 0.0)
+        mass[:R] = problem.robots.mass_kg
+        if self.quasi_static:  # each robot carries its arm's mass; no tether nodes or forces
+            mass[:R] += t.rho_kg_m3 * t.area_m2 * L
+        elements: list[TetherElement] = []
+        if self.tethered:
+            l0 = L / (self.M + 1)
+            EA = t.E_pa * t.area_m2
+            k = EA / l0
+            m_e = t.rho_kg_m3 * t.area_m2 * l0
+            d = 2.0 * t.xi * math.sqrt(m_e * k)
+            for a in range(R):
+                chain = [self.hub] + [self.interior_node(a, j) for j in range(1, self.M + 1)] + [a]
+                for i, j in zip(chain[:-1], chain[1:]):
+                    elements.append(TetherElement(i, j, l0, k, d, a))
+                    mass[i] += 0.5 * m_e
+                    mass[j] += 0.5 * m_e
+            self.element_mass_kg = m_e
+            self.breaking_strain = t.strength / t.E_pa
+        else:
+            self.element_mass_kg = 0.0
+            self.breaking_strain = t.strength / t.E_pa if self.arms else math.inf
+        self.node_mass_kg = mass
+        self.elements = tuple(elements)
+        self.nx = 6 * self.nodes + 10
+        self.nu = 3 * R
+        self.np = len(PARAM_NAMES)
+        n3 = 3 * self.nodes
+        self.slices = {
+            "node_pos": slice(0, n3),
+            "node_vel": slice(n3, 2 * n3),
+            "robot_pos": slice(0, 3 * R),
+            "robot_vel": slice(n3, n3 + 3 * R),
+            "tether_pos": slice(3 * R, n3),
+            "tether_vel": slice(n3 + 3 * R, 2 * n3),
+            "target_pos": slice(2 * n3, 2 * n3 + 3),
+            "target_vel": slice(2 * n3 + 3, 2 * n3 + 6),
+            "target_quat": slice(2 * n3 + 6, 2 * n3 + 10),
+        }
+        self._build()
+
+    # ---- layout helpers -------------------------------------------------------------------
+    def interior_node(self, arm: int, j: int) -> int:
+        """Model node index of interior node ``j`` (1..M, from the hub out) on ``arm``."""
+        return self.robots + 1 + arm * self.M + (j - 1)
+
+    @property
+    def key(self) -> tuple:
+        """Everything the compiled Functions depend on (cache key)."""
+        t = self.problem.tether
+        return (self.kind, self.quasi_static, self.robots, self.M, self.substeps, self.smoothing_m, self.norm_eps_m,
+                float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+                tuple(map(tuple, np.round(self.robot_offsets_m, 12))))
+
+    @property
+    def settings(self) -> dict:
+        return {"topology": self.kind, "tether_model": "quasi-static" if self.quasi_static else
+                ("dynamic" if self.tethered else "none"), "robots": self.robots, "tether_nodes_per_arm": self.M,
+                "substeps": self.substeps, "smoothing_m": self.smoothing_m, "norm_eps_m": self.norm_eps_m,
+                "nodes": self.nodes, "states": self.nx, "elements": len(self.elements)}
+
+    def unpack(self, x) -> dict:
+        """Named numpy views of a state vector ``(nx,)`` or trajectory ``(T, nx)``."""
+        x = np.asarray(x, float)
+        lead = x.shape[:-1]
+        out = {}
+        for name, sl in self.slices.items():
+            v = x[..., sl]
+            out[name] = v.reshape(lead + (-1, 3)) if name not in ("target_pos", "target_vel", "target_quat") else v
+        return out
+
+    def stiff_rate_rad_s(self) -> float:
+        """Upper bound of the taut tether's fastest eigenvalue magnitude (elementwise two-mass bound)."""
+        best = 0.0
+        m = self.node_mass_kg
+        for e in self.elements:
+            inv = 1 / m[e.i] + 1 / m[e.j]
+            best = max(best, math.sqrt(e.stiffness_n_m * inv) + e.damping_n_s_m * inv)
+        return best
+
+    def formation_state(self, hub_pos, hub_vel, normal, target_pos=(0, 0, 0), target_vel=(0, 0, 0),
+                        target_quat=(1, 0, 0, 0)) -> np.ndarray:
+        """State of the formation in its rest shape (arms straight, unstretched) in the plane with
+        ``normal`` (``topology.formation_basis``), all nodes moving at ``hub_vel``."""
+        from ..topology import formation_basis
+
+        basis = formation_basis(normal)
+        hub_pos = np.asarray(hub_pos, float)
+        pos = np.zeros((self.nodes, 3))
+        off = self.robot_offsets_m @ basis
+        pos[: self.robots] = hub_pos + off
+        if self.tethered:
+            pos[self.hub] = hub_pos
+            for a in range(self.robots):
+                for j in range(1, self.M + 1):
+                    pos[self.interior_node(a, j)] = hub_pos + off[a] * j / (self.M + 1)
+        vel = np.tile(np.asarray(hub_vel, float), (self.nodes, 1))
+        return np.concatenate([pos.ravel(), vel.ravel(), target_pos, target_vel, target_quat]).astype(float)
+
+    # ---- symbolic construction ------------------------------------------------------------
+    def _tether_terms(self, x):
+        n3 = 3 * self.nodes
+        pos = ca.reshape(x[0:n3], 3, self.nodes)
+        vel = ca.reshape(x[n3:2 * n3], 3, self.nodes)
+        s = self.smoothing_m
+        forces = [ca.SX.zeros(3, 1) for _ in range(self.nodes)]
+        tensions, stretches = [], []
+        for e in self.elements:
+            r = pos[:, e.j] - pos[:, e.i]
+            v = vel[:, e.j] - vel[:, e.i]
+            ell = ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+            rhat = r / ell
+            delta = ell - e.rest_length_m
+            z = delta / s
+            T = e.stiffness_n_m * s * softplus(z) + sigmoid(z) * e.damping_n_s_m * ca.dot(v, rhat)
+            forces[e.i] = forces[e.i] + T * rhat
+            forces[e.j] = forces[e.j] - T * rhat
+            tensions.append(T)
+            stretches.append(delta)
+        acc = ca.vertcat(*[forces[i] / self.node_mass_kg[i] for i in range(self.nodes)])
+        return acc, ca.vertcat(*tensions) if tensions else ca.SX(0, 1), \
+            ca.vertcat(*stretches) if stretches else ca.SX(0, 1)
+
+    def _build(self):
+        nx, nu = self.nx, self.nu
+        x = ca.SX.sym("x", nx)
+        u = ca.SX.sym("u", nu)
+        p = ca.SX.sym("p", self.np)
+        dt = ca.SX.sym("dt")
+        a_t = ca.SX.sym("a_tether", 3 * self.nodes)
+        n = p[0]
+        omega = p[1:4]
+        n3 = 3 * self.nodes
+        R = self.robots
+
+        def hcw_acc(r, v):
+            return ca.vertcat(3 * n * n * r[0] + 2 * n * v[1], -2 * n * v[0], -n * n * r[2])
+
+        acc_t, tens, stretch = self._tether_terms(x)
+        self.tether_accel = ca.Function("tether_accel", [x], [acc_t], ["x"], ["a"])
+        self.tension = ca.Function("tension", [x], [tens], ["x"], ["T"])
+        self.stretch = ca.Function("stretch", [x], [stretch], ["x"], ["delta"])
+
+        # dynamics with a given tether acceleration a_t
+        dpos, dvel = [], []
+        for i in range(self.nodes):
+            r = x[3 * i:3 * i + 3]
+            v = x[n3 + 3 * i:n3 + 3 * i + 3]
+            acc = hcw_acc(r, v) + a_t[3 * i:3 * i + 3]
+            if i < R:
+                acc = acc + u[3 * i:3 * i + 3] / self.node_mass_kg[i]
+            dpos.append(v)
+            dvel.append(acc)
+        tr = x[2 * n3:2 * n3 + 3]
+        tv = x[2 * n3 + 3:2 * n3 + 6]
+        q = x[2 * n3 + 6:2 * n3 + 10]
+        dq = 0.5 * quat_mul(q, ca.vertcat(0, omega))
+        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), dq)
+        self.f_ext = ca.Function("f_ext", [x, u, p, a_t], [xdot_ext], ["x", "u", "p", "a_tether"], ["xdot"])
+        self.f = ca.Function("f", [x, u, p], [self.f_ext(x, u, p, acc_t)], ["x", "u", "p"], ["xdot"])
+
+        def rk4(fun, x0, h, m):
+            xk = x0
+            for _ in range(m):
+                k1 = fun(xk)
+                k2 = fun(xk + h / 2 * k1)
+                k3 = fun(xk + h / 2 * k2)
+                k4 = fun(xk + h * k3)
+                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return xk
+
+        h = dt / self.substeps
+        self.step = ca.Function("step", [x, u, p, dt], [rk4(lambda y: self.f(y, u, p), x, h, self.substeps)],
+                                ["x", "u", "p", "dt"], ["x_next"])
+        xn = ca.SX.sym("x_next", nx)
+        a_n = self.tether_accel(xn)
+        self.step_imex = ca.Function(
+            "step_imex", [x, u, p, dt, xn], [rk4(lambda y: self.f_ext(y, u, p, a_n), x, h, self.substeps)],
+            ["x", "u", "p", "dt", "x_next"], ["x_next_pred"])
+
+    def params(self, mean_motion_rad_s: float | None = None, omega_body_rad_s=None) -> np.ndarray:
+        """The parameter vector ``p`` (defaults from the problem)."""
+        n = self.problem.orbit.mean_motion_rad_s if mean_motion_rad_s is None else mean_motion_rad_s
+        w = self.problem.target.angular_velocity_rad_s if omega_body_rad_s is None else omega_body_rad_s
+        return np.concatenate([[n], np.asarray(w, float)])
