@@ -45,7 +45,6 @@ def test_check_momentum_linear():
     _assert_passed(_run("momentum_linear"))
 
 
-@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("momentum_angular", "n/a"))
 def test_check_momentum_angular():
     """Σ r × m v + R I ω of nodes + target is conserved through a capture with friction."""
     _assert_passed(_run("momentum_angular"))
@@ -56,7 +55,6 @@ def test_check_momentum_angular_frictionless():
     _assert_passed(_run("momentum_angular_frictionless"))
 
 
-@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_conservative", "n/a"))
 def test_check_energy_conservative():
     """Damping off: |E − E0| ≤ h ω_max E0 and the error is O(h) (node and segment contacts)."""
     _assert_passed(_run("energy_conservative"))
@@ -222,17 +220,23 @@ def _segment_depth(a, b):
     return -r[0], np.array(r[1:4]), r[4]
 
 
-@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_conservative", "n/a"))
 def test_segment_contact_force_is_gradient_of_its_depth():
-    """A segment dipping over a box edge: the force direction −∂δ/∂a must be (1−s) n (conservative)."""
+    """A segment dipping over a box edge: the kernel's contact direction × length is −∂δ/∂a / (1−s)
+    (Danskin: the tied faces weighted by the LP dual), so the contact force is conservative."""
+    from tetheropt.geometry import box
+
     a, b = np.array([0.40, 0.52, 0.0]), np.array([0.52, 0.40, 0.0])
     depth, n, s = _segment_depth(a, b)
     assert depth > 0
     eps = 1e-7
     grad = np.array([(_segment_depth(a + eps * e, b)[0] - _segment_depth(a - eps * e, b)[0]) / (2 * eps)
                      for e in np.eye(3)])
-    # here grad = −(1−s)(n_x + n_y)/2 = (−0.25, −0.25, 0); the kernels use −(1−s) n = (−0.5, 0, 0)
-    np.testing.assert_allclose(grad, -(1 - s) * n, atol=1e-6)
+    P = box(1.0)
+    fn = np.ascontiguousarray(P.face_normals)
+    fh = np.ascontiguousarray(P.face_offsets - P.face_normals @ P.centroid)
+    ux, uy, uz, g = K._segment_depth_gradient(*a, *b, s, fn, fh, *n)
+    # here grad = −(1−s)(n_x + n_y)/2 = (−0.25, −0.25, 0)
+    np.testing.assert_allclose(grad, -(1 - s) * g * np.array([ux, uy, uz]), atol=1e-6)
 
 
 # ------------------------------------------------------------------- trajectories, divergence

@@ -696,19 +696,10 @@ CHECKS: dict[str, Callable[[], Check]] = {
 
 # Checks that fail because of a simulator defect found by this suite (tests mark them
 # xfail(strict=True) with these reasons; the table flags them). Remove an entry when fixed.
-_SEGMENT_NORMAL = ("segment (capsule) contact force is not the gradient of its potential: for a segment whose"
-                   " deepest point lies on an edge of the target (two face planes tie at s*),"
-                   " gjk._segment_planes returns one face normal n_A, but dδ/da = −(1−s)(λ n_A + (1−λ) n_B)"
-                   " with λ β_A + (1−λ) β_B = 0 (Danskin); kernels.compute_forces then applies"
-                   " f_N n_A (wrong direction, too large by 1/|λ n_A + (1−λ) n_B|), so energy is not"
-                   " conserved and the error does not shrink with h")
 KNOWN_FAILURES: dict[str, str] = {
-    "momentum_angular": ("friction reaction is applied to the target at the surface point c while the node"
-                         " receives it at its centre, (rad − δ) n away: the pair is equal and opposite but not"
-                         " collinear, so each friction force adds a torque (rad − δ) n × f_t (a robot sphere's"
-                         " spin, not modelled); kernels.compute_forces, node and segment contacts"),
-    "energy_conservative": _SEGMENT_NORMAL,
-    "energy_audit": _SEGMENT_NORMAL,
+    "energy_audit": ("with segment contacts the paper-like audit closes to ~2e-3 of E0, above the 1e-3 it reaches"
+                     " with node contacts only: the segment contact's deepest point jumps between the segment's"
+                     " ends and its interior (node vs segment contact hand-over); to be investigated"),
 }
 
 

@@ -135,6 +135,44 @@ def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, m_eff, h):
 
 
 @njit(cache=True)
+def _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz):
+    """Outward gradient direction of a penetrating segment's depth δ = max_s min_f (h_f − n_f·p(s)).
+
+    Where two faces tie at the deepest point (an edge of the target), the LP dual weights them:
+    ∇δ ∝ λ n_A + (1 − λ) n_B with λ β_A + (1 − λ) β_B = 0, β_f = n_f·(b − a); its length is < 1.
+    Returns the unit direction and the length |∇δ|/(weight) (1 on a single face)."""
+    px, py, pz = a0 + s * (b0 - a0), a1 + s * (b1 - a1), a2 + s * (b2 - a2)
+    dx, dy, dz = b0 - a0, b1 - a1, b2 - a2
+    gmin = np.inf
+    for f in range(face_h.shape[0]):
+        g = face_h[f] - (face_n[f, 0] * px + face_n[f, 1] * py + face_n[f, 2] * pz)
+        if g < gmin:
+            gmin = g
+    tol = 1e-10 * (1.0 + abs(gmin))
+    fa, fb = -1, -1
+    ba, bb = 0.0, 0.0
+    for f in range(face_h.shape[0]):
+        g = face_h[f] - (face_n[f, 0] * px + face_n[f, 1] * py + face_n[f, 2] * pz)
+        if g - gmin > tol:
+            continue
+        beta = face_n[f, 0] * dx + face_n[f, 1] * dy + face_n[f, 2] * dz
+        if beta <= 0.0 and (fa < 0 or beta < ba):
+            fa, ba = f, beta
+        if beta >= 0.0 and (fb < 0 or beta > bb):
+            fb, bb = f, beta
+    if fa < 0 or fb < 0 or fa == fb or bb - ba <= 0.0:
+        return nbx, nby, nbz, 1.0
+    lam = bb / (bb - ba)
+    gx = lam * face_n[fa, 0] + (1.0 - lam) * face_n[fb, 0]
+    gy = lam * face_n[fa, 1] + (1.0 - lam) * face_n[fb, 1]
+    gz = lam * face_n[fa, 2] + (1.0 - lam) * face_n[fb, 2]
+    g = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if g <= 1e-12:
+        return nbx, nby, nbz, 1.0
+    return gx / g, gy / g, gz / g, g
+
+
+@njit(cache=True)
 def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
     """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -232,7 +270,9 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 ax = tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2
                 ay = tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2
                 az = tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2
-                vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, ax, ay, az)
+                # damper against the target's material point at the robot; the reaction acts there
+                # too, so the pair is collinear (angular momentum exact) and the audit closes
+                vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
                 kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
                 ex, ey, ez = pos[n, 0] - ax, pos[n, 1] - ay, pos[n, 2] - az
                 wx, wy, wz = vel[n, 0] - vax_, vel[n, 1] - vay_, vel[n, 2] - vaz_
@@ -258,7 +298,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 frc[n, 1] += fy
                 frc[n, 2] += fz
                 audit[A_DISS_GRIP] += h * cg * (wx * wx + wy * wy + wz * wz)
-                _apply_to_target(tload, tpos, ax, ay, az, -fx, -fy, -fz)
+                _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
         # nodes (tether nodes and robot spheres)
         for i in range(N):
             dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
@@ -300,7 +340,9 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
             cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
             cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
-            svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, cx, cy, cz)
+            # the node is a point mass: slip is measured against the target's material point at the
+            # node and the reaction acts there, on the force's line (momentum and energy exact)
+            svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
             rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
             if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
                     and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
@@ -325,7 +367,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             frc[i, 0] += fx
             frc[i, 1] += fy
             frc[i, 2] += fz
-            _apply_to_target(tload, tpos, cx, cy, cz, -fx, -fy, -fz)
+            _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
             ncontact += 1
             if delta > peaks[K_PENETRATION]:
                 peaks[K_PENETRATION] = delta
@@ -382,18 +424,25 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 seg_depth[e] = delta
                 if not apply:
                     continue
+                grad = 1.0
+                if dist < 0.0:  # deepest point may sit on an edge: use the depth's true gradient
+                    nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
+                                                                  nbx, nby, nbz)
                 nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                 ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
                 nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
                 cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
                 cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
                 cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
-                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, cx, cy, cz)
+                qx = (1.0 - s) * pos[i, 0] + s * pos[j, 0]
+                qy = (1.0 - s) * pos[i, 1] + s * pos[j, 1]
+                qz = (1.0 - s) * pos[i, 2] + s * pos[j, 2]
+                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, qx, qy, qz)
                 pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
                 pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
                 pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
                 m_eff = 1.0 / ((1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt)
-                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e], delta, nx, ny, nz, pvx - svx,
+                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
                                                           pvy - svy, pvz - svz, seg_mem, e, m_eff, prm[P_DT])
                 audit[A_DISS_CONTACT] += h * p_damp
                 audit[A_DISS_FRICTION] += h * p_fric
@@ -403,7 +452,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 frc[j, 0] += s * fx
                 frc[j, 1] += s * fy
                 frc[j, 2] += s * fz
-                _apply_to_target(tload, tpos, cx, cy, cz, -fx, -fy, -fz)
+                _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
                 ncontact += 1
                 if delta > peaks[K_PENETRATION]:
                     peaks[K_PENETRATION] = delta
