@@ -228,6 +228,12 @@ class Approach(_Section):
                              f" (got {self.keep_out_radius_m}): the arrival point would be inside it")
         if not isinstance(self.direction, str) and np.linalg.norm(self.direction) < 1e-9:
             raise ValueError("approach.direction: must be a non-zero vector")
+        if self.direction == "face" and isinstance(self.duration_s, tuple):
+            raise ValueError("approach.direction: 'face' is predicted at the arrival time and needs a fixed"
+                             " duration_s (got a free final time)")
+        if np.linalg.norm(self.start_position_m) <= self.keep_out_radius_m:
+            raise ValueError(f"approach.start_position_m: starts inside the keep-out sphere"
+                             f" (radius {self.keep_out_radius_m} m)")
         return self
 
 

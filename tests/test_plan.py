@@ -1,0 +1,170 @@
+"""tetheropt.plan: the multiple-shooting approach planner against analytic optimal-control answers."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from tetheropt import PlanFailed, ProblemError, load_problem
+from tetheropt.orbit import hcw_matrices
+from tetheropt.plan import Plan, approach, load_solver, open_loop
+
+
+def single_robot(**approach_keys):
+    """One free robot (topology 'none'), no keep-out, exact arrival point (taut_tolerance 0)."""
+    a = {"start_position_m": [0.0, -1000.0, 0.0], "duration_s": 600.0, "intervals": 40, "standoff_m": 3.0,
+         "capture_speed_m_s": 2.0, "keep_out_radius_m": 0.0, "taut_tolerance": 0.0, "objective": "energy"}
+    a.update(approach_keys)
+    return {"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1, "max_thrust_n": 50.0},
+            "approach": a}
+
+
+def _robot_states(plan):
+    s = plan.states()
+    return np.concatenate([s["robot_pos"][:, 0], s["robot_vel"][:, 0]], axis=1)
+
+
+def _gramians(n, T, N):
+    A, B = hcw_matrices(n)
+    dt = T / N
+    M = np.zeros((9, 9))
+    M[:6, :6], M[:6, 6:] = A, B
+    E = expm(M * dt)
+    Ad, Bd = E[:6, :6], E[:6, 6:]
+    Wd = np.zeros((6, 6))
+    P = np.eye(6)
+    for _ in range(N):  # Σ Ad^j Bd Bd' Ad'^j
+        Wd += P @ Bd @ Bd.T @ P.T
+        P = Ad @ P
+    # continuous Gramian by Van Loan: expm([[-A, BB'], [0, A']] T)
+    V = np.zeros((12, 12))
+    V[:6, :6], V[:6, 6:], V[6:, 6:] = -A, B @ B.T, A.T
+    EV = expm(V * T)
+    Wc = EV[6:, 6:].T @ EV[:6, 6:]
+    return expm(A * T), Ad, Wd, Wc
+
+
+def test_energy_optimal_matches_discrete_and_continuous_minimum_energy():
+    """Minimum-energy control of a linear system (HCW): for piecewise-constant thrust the optimum of
+    Σ|F_k|² dt to reach x_f from x_0 is m² dt rᵀ W_d⁻¹ r, W_d the discrete controllability Gramian,
+    r = x_f − A_dᴺ x_0 (Kalman); with continuous thrust m² rᵀ W_c⁻¹ r (W_c: continuous Gramian). The
+    planner's cost matches the discrete value to 1e-6 and approaches the continuous one as O(1/N²)."""
+    costs, conts = {}, None
+    for N in (20, 40, 80):
+        prob = load_problem(single_robot(intervals=N))
+        plan = approach(prob)
+        xs = _robot_states(plan)
+        m, T, n = prob.robots.mass_kg, plan.duration_s, prob.orbit.mean_motion_rad_s
+        Phi, Ad, Wd, Wc = _gramians(n, T, N)
+        r = xs[-1] - Phi @ xs[0]
+        Jd = m * m * (T / N) * r @ np.linalg.solve(Wd, r)
+        conts = m * m * r @ np.linalg.solve(Wc, r)
+        assert plan.objective == pytest.approx(Jd, rel=1e-6)
+        costs[N] = plan.objective
+        # the arrival is the commanded one: standoff before the target, capture speed along +y
+        np.testing.assert_allclose(xs[-1, 3:], [0, 2.0, 0], atol=1e-7)
+    e = {N: costs[N] - conts for N in costs}
+    assert all(v > 0 for v in e.values())
+    assert e[20] / e[40] == pytest.approx(4.0, rel=0.05)
+    assert e[40] / e[80] == pytest.approx(4.0, rel=0.05)
+
+
+def test_fuel_objective_is_bang_off_bang():
+    """Minimum-fuel double integrator (|a| ≤ a_max, x: 0 → D, v: 0 → v_c in T): accelerate to v1,
+    coast, brake to v_c, with v1² − v1(a T + v_c) + a D + v_c²/2 = 0 and fuel m(2 v1 − v_c)."""
+    D, T, Fmax, vc = 100.0, 30.0, 3.0, 1.0
+    spec = single_robot(start_position_m=[0.0, -D - 3.0, 0.0], duration_s=T, intervals=60, objective="fuel",
+                        capture_speed_m_s=vc)
+    spec["robots"]["max_thrust_n"] = Fmax
+    spec["orbit"] = {"dynamics": "free"}
+    prob = load_problem(spec)
+    plan = approach(prob)
+    a = Fmax / prob.robots.mass_kg
+    v1 = ((a * T + vc) - np.sqrt((a * T + vc) ** 2 - 4 * (a * D + vc ** 2 / 2))) / 2
+    assert plan.objective == pytest.approx(prob.robots.mass_kg * (2 * v1 - vc), rel=0.01)
+    mag = np.linalg.norm(plan.thrust[:, 0], axis=1)
+    between = np.sum((mag > 0.02 * Fmax) & (mag < 0.98 * Fmax))
+    assert between <= 3  # only the switching intervals
+    on = mag > 0.98 * Fmax
+    assert on[0] and on[-1] and not on[len(on) // 2]  # bang ... off ... bang
+
+
+def test_free_final_time_minimum_time_saturates_the_thrust_bound():
+    """Minimum-time double integrator (bang-bang): peak speed v_p² = a D + v_c²/2, T* = (2 v_p − v_c)/a;
+    the thrust norm is at its bound on every interval but the switching one."""
+    D, Fmax, vc = 100.0, 3.0, 1.0
+    spec = single_robot(start_position_m=[0.0, -D - 3.0, 0.0], duration_s=[5.0, 60.0], intervals=40,
+                        objective="time", capture_speed_m_s=vc)
+    spec["robots"]["max_thrust_n"] = Fmax
+    spec["orbit"] = {"dynamics": "free"}
+    prob = load_problem(spec)
+    plan = approach(prob)
+    a = Fmax / prob.robots.mass_kg
+    vp = np.sqrt(a * D + vc ** 2 / 2)
+    assert plan.duration_s == pytest.approx((2 * vp - vc) / a, rel=0.01)
+    mag = np.linalg.norm(plan.thrust[:, 0], axis=1)
+    assert np.sum(mag > Fmax * (1 - 1e-6)) >= len(mag) - 1
+
+
+def test_unreachable_capture_speed_raises_plan_failed_naming_the_group():
+    """Infeasible request: 15 m/s with 0.01 N on 3 kg in 60 s (Δv ≤ 0.2 m/s) -> PlanFailed with IPOPT's
+    own status and the violated constraint group."""
+    spec = single_robot(duration_s=60.0, capture_speed_m_s=15.0, intervals=20)
+    spec["robots"]["max_thrust_n"] = 0.01
+    with pytest.raises(PlanFailed) as info:
+        approach(load_problem(spec))
+    err = info.value
+    assert err.status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Maximum_Iterations_Exceeded")
+    assert err.status in str(err)
+    assert any(g in str(err) for g in ("arrival velocity", "dynamics (continuity)", "arrival position"))
+    assert "max_thrust_n" in str(err)
+    assert err.plan is not None
+
+
+def test_inconsistent_approach_keys_fail_validation():
+    """Problem validation names the key: 'face' needs a fixed time; keep-out inside the standoff."""
+    with pytest.raises(ProblemError, match="approach.direction"):
+        load_problem(single_robot(direction="face", duration_s=[100.0, 200.0], objective="time"))
+    with pytest.raises(ProblemError, match="approach.keep_out_radius_m"):
+        load_problem(single_robot(keep_out_radius_m=5.0))
+
+
+def test_solver_file_unknown_keys_are_errors(tmp_path):
+    """Solver files: unknown sections/keys/IPOPT options are errors that name the key."""
+    with pytest.raises(ProblemError, match="transcription.substep"):
+        load_solver({"transcription": {"substep": 2}})
+    with pytest.raises(ProblemError, match="ipopt.tolerance"):
+        load_solver({"ipopt": {"tolerance": 1e-6}})
+    p = tmp_path / "s.toml"
+    p.write_text("[ipopt]\ntol = 1e-6\n[warm_start]\nmu_init = 1e-5\n")
+    assert load_solver(p).ipopt["tol"] == 1e-6
+
+
+def test_formation_plan_arrives_in_shape_and_warm_start_resolves(tmp_path):
+    """4 robots 'x' (quasi-static arms): arrival shape, keep-out, thrust norm bound; a warm re-solve of
+    a perturbed problem (spin, capture speed) takes fewer iterations; HDF5 round trip; zero-order hold."""
+    spec = {"robots": {"max_thrust_n": 2.0},
+            "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30,
+                         "capture_speed_m_s": 5.0}}
+    prob = load_problem(spec)
+    plan = approach(prob)
+    s = plan.states()
+    hub = np.array([0, -3.0, 0])
+    rel = s["robot_pos"][-1] - hub
+    assert np.allclose(rel[:, 1], 0, atol=1e-6)  # in the capture plane (normal +y)
+    chord = np.linalg.norm(rel, axis=1)
+    assert np.all(chord <= 2.0 + 1e-6) and np.all(chord >= 2.0 * 0.98 - 1e-6)
+    np.testing.assert_allclose(s["robot_vel"][-1], np.tile([0, 5.0, 0], (4, 1)), atol=1e-6)
+    assert np.all(np.linalg.norm(plan.thrust, axis=2) <= 2.0 * (1 + 1e-6))
+    prob2 = prob.with_overrides({"target.angular_velocity_deg_s": [1, 0.5, 0.2], "approach.capture_speed_m_s": 5.5})
+    warm = approach(prob2, warm_start=plan)
+    cold = approach(prob2)
+    assert warm.success and warm.iterations < cold.iterations
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
+    path = plan.save(tmp_path / "plan.h5")
+    back = Plan.load(path)
+    np.testing.assert_array_equal(back.thrust, plan.thrust)
+    assert back.status == plan.status and back.settings == plan.settings
+    ctl = open_loop(back)
+    k = 7
+    np.testing.assert_array_equal(ctl(0.5 * (plan.t[k] + plan.t[k + 1]), None), plan.thrust[k])
+    assert not ctl(plan.t[-1] + 1.0, None).any()

@@ -1,0 +1,81 @@
+"""tetheropt.symbolic: the CasADi formation model against HCW (orbit.py) and the tether law (paper eqs. 1-3)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from tetheropt import load_problem
+from tetheropt.orbit import hcw_matrices
+from tetheropt.symbolic import FormationModel
+
+
+def _free_problem(**over):
+    base = {"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1}, "orbit": {"altitude_km": 500.0}}
+    base.update(over)
+    return load_problem(base)
+
+
+def test_hcw_part_of_f_equals_hcw_matrices():
+    """HCW (Clohessy & Wiltshire 1960; orbit.hcw_matrices): ∂f/∂(r, v) = A(n), ∂f/∂F = B/m for a robot."""
+    prob = _free_problem()
+    m = FormationModel(prob)
+    n = prob.orbit.mean_motion_rad_s
+    x, u = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu)
+    J = ca.Function("J", [x, u], [ca.jacobian(m.f(x, u, m.params()), x), ca.jacobian(m.f(x, u, m.params()), u)])
+    x0 = m.formation_state([10.0, -300.0, 5.0], [0.1, 0.2, -0.3], [0, 1, 0])
+    Jx, Ju = (np.array(v) for v in J(x0, np.zeros(3)))
+    A, B = hcw_matrices(n)
+    idx = np.r_[m.slices["robot_pos"].start:m.slices["robot_pos"].stop, m.slices["robot_vel"].start:m.slices["robot_vel"].stop]
+    np.testing.assert_allclose(Jx[np.ix_(idx, idx)], A, atol=1e-15)
+    np.testing.assert_allclose(Ju[idx], B / prob.robots.mass_kg, atol=1e-15)
+    # the target obeys the same HCW law
+    it = np.r_[m.slices["target_pos"].start:m.slices["target_vel"].stop]
+    np.testing.assert_allclose(Jx[np.ix_(it, it)], A, atol=1e-15)
+
+
+def test_step_matches_matrix_exponential():
+    """RK4 discrete step vs the exact HCW transition expm(A dt) (free drift, 10 s, LEO)."""
+    from scipy.linalg import expm
+
+    prob = _free_problem()
+    m = FormationModel(prob, substeps=2)
+    A, _ = hcw_matrices(prob.orbit.mean_motion_rad_s)
+    x0 = m.formation_state([10.0, -300.0, 5.0], [0.1, 0.2, -0.3], [0, 1, 0])
+    x1 = np.array(m.step(x0, np.zeros(3), m.params(), 10.0)).ravel()
+    idx = np.r_[0:3, 3:6]
+    np.testing.assert_allclose(x1[idx], expm(A * 10.0) @ x0[idx], rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("M", [0, 1, 3])
+def test_reduced_tether_static_tension_is_k_times_stretch(M):
+    """Paper eqs. 1-2 (Kelvin-Voigt, k = EA/l0), as in the simulator: a reduced element stretched by δ
+    (≫ the smoothing) at rest carries T = k δ; the robot feels −T r̂; slack elements carry ~0."""
+    prob = load_problem({})
+    m = FormationModel(prob, M)
+    t = prob.tether
+    l0 = t.arm_length_m / (M + 1)
+    k = t.E_pa * t.area_m2 / l0
+    x = m.formation_state([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0, 1, 0])
+    pos = x[m.slices["node_pos"]].reshape(m.nodes, 3)
+    # stretch the outermost element of arm 0 by δ = 5 cm (move robot 0 outwards), shrink arm 1's chord
+    delta = 0.05  # 50 smoothing lengths: the softplus error k s e^(-50) is negligible
+    r = pos[0] - (pos[m.interior_node(0, M)] if M else pos[m.hub])
+    rhat = r / np.linalg.norm(r)
+    pos[0] += delta * rhat
+    inner = pos[m.hub] if M == 0 else pos[m.interior_node(1, M)]
+    pos[1] = inner + (pos[1] - inner) * (1 - 0.02)  # 2 % slack
+    x[m.slices["node_pos"]] = pos.ravel()
+    T = np.array(m.tension(x)).ravel()
+    outer0 = (M + 1) * 0 + M  # elements are listed arm by arm, hub outwards
+    np.testing.assert_allclose(T[outer0], k * delta, rtol=1e-9)
+    slack = 0.02 * l0  # documented residue of the softplus: k s e^(-slack/s)
+    assert 0 < T[(M + 1) * 1 + M] <= 1.01 * k * m.smoothing_m * np.exp(-slack / m.smoothing_m)
+    xdot = np.array(m.f(x, np.zeros(m.nu), m.params(0.0))).ravel()
+    acc0 = xdot[m.slices["robot_vel"]][:3]
+    np.testing.assert_allclose(acc0 * m.node_mass_kg[0], -k * delta * rhat, rtol=1e-9)
+    # masses: half of each element to each end (ρ A l0), robots add robots.mass_kg
+    m_e = t.rho_kg_m3 * t.area_m2 * l0
+    np.testing.assert_allclose(m.node_mass_kg[0], prob.robots.mass_kg + m_e / 2)
+    np.testing.assert_allclose(m.node_mass_kg[m.hub], 4 * m_e / 2)
+    # damping of eq. 3
+    assert m.elements[0].damping_n_s_m == pytest.approx(2 * t.xi * np.sqrt(m_e * k))
