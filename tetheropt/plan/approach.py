@@ -232,7 +232,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     ms = nlp.ms
     R = model.robots
     n_orb = problem.orbit.mean_motion_rad_s
-    pm = model.params()
+    pm = model.params(n_orb, problem.target.angular_velocity_rad_s)  # this problem's numbers, not the cached model's
 
     d = approach_direction(problem)
     basis = formation_basis(d)
