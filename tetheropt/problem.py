@@ -168,6 +168,8 @@ class Friction(_Section):
 class Aero(_Section):
     drag_coefficient: NonNeg = 2.2
     density_kg_m3: NonNeg | Literal["auto"] = "auto"
+    # multi-rate: drag is re-evaluated every this long and held in between (0 = every step)
+    update_interval_s: NonNeg = 1e-4
 
 
 class Initial(_Section):

@@ -16,7 +16,7 @@ from numba import njit
 from .gjk import _point_planes, max_face_violation, point_query, segment_query
 from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
-                    P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
+                    P_DRAG_EVERY, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 
 # energy audit accumulators (J)
@@ -173,6 +173,23 @@ def _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby,
 
 
 @njit(cache=True)
+def _nearest_face(px, py, pz, face_n, face_h):
+    """max_f (n_f·p − h_f), its face, and whether another face ties within 1e-12 m (a ridge)."""
+    best = -np.inf
+    second = -np.inf
+    fb = 0
+    for f in range(face_h.shape[0]):
+        g = face_n[f, 0] * px + face_n[f, 1] * py + face_n[f, 2] * pz - face_h[f]
+        if g > best:
+            second = best
+            best = g
+            fb = f
+        elif g > second:
+            second = g
+    return best, fb, best - second < 1e-12
+
+
+@njit(cache=True)
 def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
     """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -194,7 +211,43 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 
 
 @njit(cache=True)
-def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
+    """Aerodynamic forces (N, 3) into ``fdrag``: eq. 10 on every tether element, half to each end
+    node, and sphere drag ½ρ c_d A |v| v on the robots; velocities relative to the air."""
+    rho = prm[P_RHO]
+    vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
+    drag_k = 0.25 * rho * prm[P_CD] * prm[P_DIAM]
+    for i in range(pos.shape[0]):
+        fdrag[i, 0] = 0.0
+        fdrag[i, 1] = 0.0
+        fdrag[i, 2] = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if L <= 0.0:
+            continue
+        ex, ey, ez = rx / L, ry / L, rz / L
+        coef = drag_k * L
+        fx, fy, fz = cross_flow_drag(coef, vel[i, 0] - vax, vel[i, 1] - vay, vel[i, 2] - vaz, ex, ey, ez)
+        fdrag[i, 0] += fx
+        fdrag[i, 1] += fy
+        fdrag[i, 2] += fz
+        fx, fy, fz = cross_flow_drag(coef, vel[j, 0] - vax, vel[j, 1] - vay, vel[j, 2] - vaz, ex, ey, ez)
+        fdrag[j, 0] += fx
+        fdrag[j, 1] += fy
+        fdrag[j, 2] += fz
+    for r in range(robot_nodes.shape[0]):
+        n = robot_nodes[r]
+        vx, vy, vz = vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz
+        c = rho * drag_area[n] * math.sqrt(vx * vx + vy * vy + vz * vz)
+        fdrag[n, 0] -= c * vx
+        fdrag[n, 1] -= c * vy
+        fdrag[n, 2] -= c * vz
+
+
+@njit(cache=True)
+def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                    edges, EA, damping, rest, tension, seg_K,
                    tpos, tvel, R, wrel, tload, verts, face_n, face_h,
                    node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
@@ -212,52 +265,42 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         frc[i, 2] = 0.0
     for k in range(6):
         tload[k] = 0.0
-    # --- tether, eqs. 1-3, and the aerodynamic drag on each element, eq. 10 ----------------------
-    rho = prm[P_RHO]
-    vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
+    # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops)
+    d_tether = 0.0
+    peak_t = 0.0
     for e in range(E):
         i, j = edges[e, 0], edges[e, 1]
         rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
         L = math.sqrt(rx * rx + ry * ry + rz * rz)
         seg_len[e] = L
         T = 0.0
-        if L > rest[e]:
-            ex, ey, ez = rx / L, ry / L, rz / L
+        l0 = rest[e]
+        if L > l0:
+            inv_l = 1.0 / L
+            ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
             rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
-            k = EA[e] / rest[e]
-            T = kelvin_voigt_tension(k, damping[e], L, rest[e], rate)
-            audit[A_DISS_TETHER] += h * (T - k * (L - rest[e])) * rate
+            k = EA[e] / l0
+            T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
+            d_tether += (T - k * (L - l0)) * rate
             frc[i, 0] += T * ex
             frc[i, 1] += T * ey
             frc[i, 2] += T * ez
             frc[j, 0] -= T * ex
             frc[j, 1] -= T * ey
             frc[j, 2] -= T * ez
+            if T > peak_t:
+                peak_t = T
         tension[e] = T
-        if apply and T > peaks[K_TENSION]:
-            peaks[K_TENSION] = T
-        if rho > 0.0 and L > 0.0:
-            coef = 0.25 * rho * prm[P_CD] * prm[P_DIAM] * L
-            ex, ey, ez = rx / L, ry / L, rz / L
-            for n in (i, j):
-                fx, fy, fz = cross_flow_drag(coef, vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz, ex, ey, ez)
-                frc[n, 0] += fx
-                frc[n, 1] += fy
-                frc[n, 2] += fz
-                audit[A_WORK_DRAG] += h * (fx * vel[n, 0] + fy * vel[n, 1] + fz * vel[n, 2])
-    if rho > 0.0:  # robots: sphere drag ½ρ c_d A |v| v
-        for r in range(robot_nodes.shape[0]):
-            n = robot_nodes[r]
-            vx, vy, vz = vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz
-            s = math.sqrt(vx * vx + vy * vy + vz * vz)
-            c = rho * drag_area[n] * s
-            frc[n, 0] -= c * vx
-            frc[n, 1] -= c * vy
-            frc[n, 2] -= c * vz
-            audit[A_WORK_DRAG] -= h * c * (vx * vel[n, 0] + vy * vel[n, 1] + vz * vel[n, 2])
+    audit[A_DISS_TETHER] += h * d_tether
+    if apply and peak_t > peaks[K_TENSION]:
+        peaks[K_TENSION] = peak_t
     # --- contact with the target, eqs. 4-9 ----------------------------------------------------
     if prm[P_TARGET_ON] > 0.0:
         ncontact = 0
+        d_contact = 0.0
+        d_fric = 0.0
+        peak_pen = 0.0
+        peak_fc = 0.0
         bound = prm[P_T_RADIUS]
         inv_mt = 1.0 / prm[P_T_MASS]
         # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
@@ -305,7 +348,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             rad = node_radius[i]
             node_depth[i] = 0.0
             d2 = dx * dx + dy * dy + dz * dz
-            node_dist[i] = math.sqrt(d2) if d2 < 4.0 * (bound + 1.0) ** 2 else 2.0 * (bound + 1.0)
+            node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
             if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
                 node_mem[i] = 0.0
                 continue
@@ -328,10 +371,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             node_depth[i] = delta
             if not apply:
                 continue
-            is_robot = -1
-            for r in range(robot_nodes.shape[0]):
-                if robot_nodes[r] == i:
-                    is_robot = r
+            is_robot = node_robot[i]
             if is_robot >= 0 and grip_on[is_robot] != 0:
                 continue  # a closed gripper holds the robot; its contact is the grip
             nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
@@ -362,17 +402,15 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 continue
             fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
                                                       1.0 / (inv_mass[i] + inv_mt), prm[P_DT])
-            audit[A_DISS_CONTACT] += h * p_damp
-            audit[A_DISS_FRICTION] += h * p_fric
+            d_contact += p_damp
+            d_fric += p_fric
             frc[i, 0] += fx
             frc[i, 1] += fy
             frc[i, 2] += fz
             _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
             ncontact += 1
-            if delta > peaks[K_PENETRATION]:
-                peaks[K_PENETRATION] = delta
-            if fn > peaks[K_CONTACT_FORCE]:
-                peaks[K_CONTACT_FORCE] = fn
+            peak_pen = max(peak_pen, delta)
+            peak_fc = max(peak_fc, fn)
         # tether segments (capsules) touching the target between their end nodes
         if prm[P_SEGMENTS] > 0.0:
             rad = prm[P_TETHER_R]
@@ -380,7 +418,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 i, j = edges[e, 0], edges[e, 1]
                 seg_depth[e] = 0.0
                 # broad phase: every point of the segment is within L/2 of an end node
-                if min(node_dist[i], node_dist[j]) - 0.5 * seg_len[e] > bound + rad:
+                if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
                     seg_mem[e] = 0.0
                     continue
                 ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
@@ -401,9 +439,19 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 # mid phase: both ends beyond one face plane -> separated; both inside -> the
                 # node contacts already act (the segment lies inside the convex target)
                 separated = False
-                ga = max_face_violation(a0, a1, a2, face_n, face_h)
-                gb = max_face_violation(b0, b1, b2, face_n, face_h)
+                ga, fa, tie_a = _nearest_face(a0, a1, a2, face_n, face_h)
+                gb, fb, tie_b = _nearest_face(b0, b1, b2, face_n, face_h)
                 if ga <= 0.0 and gb <= 0.0:
+                    seg_mem[e] = 0.0
+                    continue
+                # one end inside: if moving toward the other end leaves the inside end's (unique)
+                # nearest face, the depth along the segment peaks at that end -> a node contact
+                if ga <= 0.0 and not tie_a and (face_n[fa, 0] * (b0 - a0) + face_n[fa, 1] * (b1 - a1)
+                                                + face_n[fa, 2] * (b2 - a2)) >= 0.0:
+                    seg_mem[e] = 0.0
+                    continue
+                if gb <= 0.0 and not tie_b and (face_n[fb, 0] * (a0 - b0) + face_n[fb, 1] * (a1 - b1)
+                                                + face_n[fb, 2] * (a2 - b2)) >= 0.0:
                     seg_mem[e] = 0.0
                     continue
                 for f in range(face_h.shape[0]):
@@ -444,8 +492,8 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 m_eff = 1.0 / ((1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt)
                 fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
                                                           pvy - svy, pvz - svz, seg_mem, e, m_eff, prm[P_DT])
-                audit[A_DISS_CONTACT] += h * p_damp
-                audit[A_DISS_FRICTION] += h * p_fric
+                d_contact += p_damp
+                d_fric += p_fric
                 frc[i, 0] += (1.0 - s) * fx
                 frc[i, 1] += (1.0 - s) * fy
                 frc[i, 2] += (1.0 - s) * fz
@@ -454,12 +502,14 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 frc[j, 2] += s * fz
                 _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
                 ncontact += 1
-                if delta > peaks[K_PENETRATION]:
-                    peaks[K_PENETRATION] = delta
-                if fn > peaks[K_CONTACT_FORCE]:
-                    peaks[K_CONTACT_FORCE] = fn
-        if apply and ncontact > peaks[K_CONTACTS]:
-            peaks[K_CONTACTS] = ncontact
+                peak_pen = max(peak_pen, delta)
+                peak_fc = max(peak_fc, fn)
+        audit[A_DISS_CONTACT] += h * d_contact
+        audit[A_DISS_FRICTION] += h * d_fric
+        if apply:
+            peaks[K_CONTACTS] = max(peaks[K_CONTACTS], ncontact)
+            peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
+            peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
     # --- thrust ------------------------------------------------------------------------------
     for r in range(robot_nodes.shape[0]):
         n = robot_nodes[r]
@@ -469,12 +519,12 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
 
 
 @njit(cache=True)
-def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes,
+def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, vold, tload, R, node_dist, seg_len):
+            frc, tload, R, node_dist, seg_len, fdrag):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -488,7 +538,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     wrel = np.empty(3)  # allocated once per call, outside the substep loop
     wb = np.empty(3)
     t = t0
+    drag_on = prm[P_RHO] > 0.0
+    drag_every = max(1, int(prm[P_DRAG_EVERY]))
+    if not drag_on:
+        for i in range(N):
+            fdrag[i, 0] = 0.0
+            fdrag[i, 1] = 0.0
+            fdrag[i, 2] = 0.0
     for step in range(n_steps):
+        if drag_on and step % drag_every == 0:  # multi-rate: drag is smooth and tiny, held between updates
+            drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
         quat_to_matrix(tquat, R)
         # angular velocity relative to LVLH, body and LVLH axes: ω_rel = ω − Rᵀ n ẑ
         wb[0] = tomega[0] - n_mean * R[2, 0]
@@ -496,32 +555,37 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         wb[2] = tomega[2] - n_mean * R[2, 2]
         for a in range(3):
             wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
-        compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+        compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                        edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                        face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
                        grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, True)
         # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
         w_orbit = 0.0
+        w_thrust = 0.0
+        w_drag = 0.0
+        nn = n_mean * n_mean
         for i in range(N):
-            m = node_mass[i]
-            ox = 3.0 * n_mean * n_mean * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
+            ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
             oy = -2.0 * n_mean * vel[i, 0]
-            oz = -n_mean * n_mean * pos[i, 2]
-            for a in range(3):
-                vold[i, a] = vel[i, a]
-            vel[i, 0] += h * (frc[i, 0] * inv_mass[i] + ox)
-            vel[i, 1] += h * (frc[i, 1] * inv_mass[i] + oy)
-            vel[i, 2] += h * (frc[i, 2] * inv_mass[i] + oz)
-            w_orbit += 0.5 * h * m * (ox * (vel[i, 0] + vold[i, 0]) + oy * (vel[i, 1] + vold[i, 1])
-                                      + oz * (vel[i, 2] + vold[i, 2]))
-            pos[i, 0] += h * vel[i, 0]
-            pos[i, 1] += h * vel[i, 1]
-            pos[i, 2] += h * vel[i, 2]
-        for r in range(robot_nodes.shape[0]):
-            n = robot_nodes[r]
-            audit[A_WORK_THRUST] += 0.5 * h * (thrust[r, 0] * (vel[n, 0] + vold[n, 0])
-                                               + thrust[r, 1] * (vel[n, 1] + vold[n, 1])
-                                               + thrust[r, 2] * (vel[n, 2] + vold[n, 2]))
+            oz = -nn * pos[i, 2]
+            v0x, v0y, v0z = vel[i, 0], vel[i, 1], vel[i, 2]
+            im = inv_mass[i]
+            dx_, dy_, dz_ = fdrag[i, 0], fdrag[i, 1], fdrag[i, 2]
+            v1x = v0x + h * ((frc[i, 0] + dx_) * im + ox)
+            v1y = v0y + h * ((frc[i, 1] + dy_) * im + oy)
+            v1z = v0z + h * ((frc[i, 2] + dz_) * im + oz)
+            vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
+            w_orbit += node_mass[i] * (ox * (v1x + v0x) + oy * (v1y + v0y) + oz * (v1z + v0z))
+            w_drag += dx_ * (v1x + v0x) + dy_ * (v1y + v0y) + dz_ * (v1z + v0z)
+            r = node_robot[i]
+            if r >= 0:
+                w_thrust += thrust[r, 0] * (v1x + v0x) + thrust[r, 1] * (v1y + v0y) + thrust[r, 2] * (v1z + v0z)
+            pos[i, 0] += h * v1x
+            pos[i, 1] += h * v1y
+            pos[i, 2] += h * v1z
+        w_orbit *= 0.5 * h
+        audit[A_WORK_THRUST] += 0.5 * h * w_thrust
+        audit[A_WORK_DRAG] += 0.5 * h * w_drag
         # --- target: translation under HCW, rotation by Euler's equations
         if target_on:
             ox = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
@@ -573,7 +637,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 
 
 @njit(cache=True)
-def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+                      thrust,
                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
                       verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, out):
@@ -582,7 +647,7 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
     quat_to_matrix(tquat, R)
     wrel = np.zeros(3)
-    compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, thrust,
+    compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                    edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                    face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
                    grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, False)

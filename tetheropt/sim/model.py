@@ -19,7 +19,7 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
 # indices into SimModel.prm (float64 scalars used by the kernels)
 (P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
- P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_SIZE) = range(28)
+ P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_SIZE) = range(29)
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
@@ -34,6 +34,7 @@ class SimModel:
     node_radius: np.ndarray  # (N,) m, contact radius: tether radius, or robot radius
     node_K: np.ndarray  # (N,) N/m^n, Hertz stiffness K of eq. 4 for each node against the target
     robot_nodes: np.ndarray  # (R,) int, robot i is node robot_nodes[i]
+    node_robot: np.ndarray  # (N,) int, the robot a node is, or -1 for tether nodes
     robot_mass: np.ndarray  # (R,) kg
     drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot spheres (0 for tether nodes)
     edges: np.ndarray  # (E, 2) int
@@ -136,6 +137,8 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                                   bm.youngs_modulus_pa, bm.poisson_ratio)
     else:
         K_tether = K_robot = float(con.stiffness)
+    node_robot = np.full(N, -1, np.int64)
+    node_robot[topo.robot_nodes] = np.arange(rob.count)
     node_K = np.full(N, K_tether)
     node_K[topo.robot_nodes] = K_robot
     seg_K = np.full(E, K_tether)
@@ -167,6 +170,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_GRIP_C] = 2.0 * rob.grip_damping_ratio * math.sqrt(rob.mass_kg * rob.grip_stiffness_n_m)
     prm[P_GRIP_RETRY] = rob.grip_retry_s
     prm[P_TETHER_R] = tether_r
+    prm[P_DRAG_EVERY] = max(1, int(round(problem.aero.update_interval_s / problem.sim.dt_s)))
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
     # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or
@@ -191,7 +195,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         raise ProblemError("sim.dt_s", f"{problem.sim.dt_s:.3g} s is unstable for the stiffest element, {what}:"
                            f" largest stable step {dt_max:.3g} s (use at most {0.9 * dt_max:.2g} s)")
     return SimModel(problem=problem, node_mass=node_mass, inv_mass=1.0 / node_mass, node_radius=node_radius,
-                    node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64),
+                    node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64), node_robot=node_robot,
                     robot_mass=np.full(rob.count, rob.mass_kg), drag_area=drag_area,
                     edges=topo.edges.astype(np.int64), EA=EA, damping=damping, rest_length0=l0.copy(),
                     seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, inertia=inertia,

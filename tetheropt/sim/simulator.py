@@ -49,18 +49,18 @@ class Simulator:
     def _advance(self, n_steps: int) -> float:
         m, s, w = self.model, self.state, self.state.scratch
         return K.advance(n_steps, s.t, m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius,
-                         m.drag_area, m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension,
+                         m.drag_area, m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension,
                          m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
                          m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm,
                          s.seg_mem, s.seg_depth, s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at,
-                         s.audit, s.peaks, s.events, s.ecount, w["frc"], w["vold"], w["tload"], w["R"],
-                         w["node_dist"], w["seg_len"])
+                         s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
+                         w["node_dist"], w["seg_len"], w["fdrag"])
 
     def energy_terms(self) -> np.ndarray:
         """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
         m, s, w = self.model, self.state, self.state.scratch
         K.mechanical_energy(m.prm, s.t, s.pos, s.vel, m.node_mass, m.inv_mass, m.node_K, m.node_radius, m.drag_area,
-                            m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K,
+                            m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K,
                             s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia, m.verts,
                             m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth,
                             s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,

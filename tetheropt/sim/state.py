@@ -67,8 +67,9 @@ def initial_state(model: SimModel) -> SimState:
         thrust=np.zeros((R_, 3)), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
-    st.scratch = {"frc": np.zeros((N, 3)), "vold": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
-                  "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E)}
+    st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
+                  "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E),
+                  "fdrag": np.zeros((N, 3))}
     return st
 
 
