@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -56,22 +57,24 @@ def reference_kernel(n_steps, h, pos, vel, inv_mass, edges, k, d, rest, frc):
                 pos[i, a] += h * vel[i, a]
 
 
-def time_reference(sim: Simulator, steps: int) -> float:
+def time_pair(sim: Simulator, steps: int, blocks: int) -> tuple[list[float], list[float]]:
+    """Per-step times of the full simulator and of the reference kernel on the same state,
+    measured in alternating short blocks so that both see the same machine load."""
     m, s = sim.model, sim.state
     pos, vel = s.pos.copy(), s.vel.copy()
     frc = np.zeros_like(pos)
     args = (sim.problem.sim.dt_s, pos, vel, m.inv_mass, m.edges, m.EA / s.rest, m.damping, s.rest.copy(), frc)
     reference_kernel(2, *args)
-    t0 = time.perf_counter()
-    reference_kernel(steps, *args)
-    return (time.perf_counter() - t0) / steps
-
-
-def time_full(sim: Simulator, steps: int) -> float:
     sim._advance(2)
-    t0 = time.perf_counter()
-    sim._advance(steps)
-    return (time.perf_counter() - t0) / steps
+    full, ref = [], []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        reference_kernel(steps, *args)
+        ref.append((time.perf_counter() - t0) / steps)
+        t0 = time.perf_counter()
+        sim._advance(steps)
+        full.append((time.perf_counter() - t0) / steps)
+    return full, ref
 
 
 def wrapping_simulator(problem) -> Simulator:
@@ -96,8 +99,9 @@ def main() -> None:
         for _ in range(args.repeats):
             sim = Simulator(problem) if phase == "flight" else wrapping_simulator(problem)
             contacts = int(np.count_nonzero(sim.state.node_depth) + np.count_nonzero(sim.state.seg_depth))
-            ref.append(time_reference(sim, args.steps))
-            full.append(time_full(sim, args.steps))
+            f_, r_ = time_pair(sim, args.steps // 10, 10)
+            full += f_
+            ref += r_
         f, r = statistics.median(full), statistics.median(ref)
         rows.append({"phase": phase, "contacts": contacts, "full_us_step": f * 1e6, "reference_us_step": r * 1e6,
                      "full_ns_node_step": f * 1e9 / N, "reference_ns_node_step": r * 1e9 / N, "ratio": f / r})
@@ -107,7 +111,8 @@ def main() -> None:
         walls.append(traj.wall_time_s)
     wall = statistics.median(walls)
     capture = {"simulated_s": float(traj.t[-1]), "wall_s": wall, "realtime_factor": float(traj.t[-1]) / wall}
-    print(f"paper capture: {N} nodes, dt = {problem.sim.dt_s:g} s, medians of {args.repeats} runs, one core\n")
+    print(f"paper capture: {N} nodes, dt = {problem.sim.dt_s:g} s, medians of {10 * args.repeats} alternating"
+          f" blocks of {args.steps // 10} steps, one core; load average {os.getloadavg()[0]:.2f}\n")
     print(f"{'phase':10s} {'contacts':>8s} {'full µs/step':>13s} {'ref µs/step':>12s} {'full ns/node-step':>18s}"
           f" {'ref ns/node-step':>17s} {'ratio':>6s}")
     for r in rows:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .gjk import _point_planes, max_face_violation, point_query, segment_query
+from .gjk import point_query, segment_query
 from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
                     P_DRAG_EVERY, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
@@ -250,8 +250,9 @@ def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
 def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                    edges, EA, damping, rest, tension, seg_K,
                    tpos, tvel, R, wrel, tload, verts, face_n, face_h,
-                   node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, apply):
+                   node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
+                   node_face, apply):
     """Forces on every node (frc) and on the target (tload) at the current state.
 
     With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
@@ -349,6 +350,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             node_depth[i] = 0.0
             d2 = dx * dx + dy * dy + dz * dz
             node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
+            node_sep[i] = np.inf
             if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
                 node_mem[i] = 0.0
                 continue
@@ -356,12 +358,16 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
             by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
             bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-            sep = max_face_violation(bx, by, bz, face_n, face_h)  # lower bound of the distance
+            # max face violation: a lower bound of the distance; inside (≤ 0) it is minus the depth
+            sep, fnear, tie = _nearest_face(bx, by, bz, face_n, face_h)
+            node_sep[i] = sep
+            node_face[i] = -1 if tie else fnear
             if sep > rad:
                 node_mem[i] = 0.0
                 continue
-            if sep <= 0.0:
-                dist, nbx, nby, nbz, cbx, cby, cbz = _point_planes(bx, by, bz, face_n, face_h)
+            if sep <= 0.0:  # inside: depth and normal from the nearest face plane
+                dist, nbx, nby, nbz = sep, face_n[fnear, 0], face_n[fnear, 1], face_n[fnear, 2]
+                cbx, cby, cbz = bx - sep * nbx, by - sep * nby, bz - sep * nbz
             else:
                 dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
             delta = rad - dist
@@ -414,13 +420,55 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         # tether segments (capsules) touching the target between their end nodes
         if prm[P_SEGMENTS] > 0.0:
             rad = prm[P_TETHER_R]
+            # conservative advancement: a segment's gap to the target shrinks at most as fast as its
+            # faster end node moves relative to the target's points, |v − v_t| + |ω_rel| R_bound. In
+            # symplectic Euler the last step moved every body by h × its current velocity, so the
+            # clearance left from an earlier query is decreased by that bound (5 % margin for the
+            # change of ω within the step) before it is trusted
+            w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
             for e in range(E):
                 i, j = edges[e, 0], edges[e, 1]
                 seg_depth[e] = 0.0
                 # broad phase: every point of the segment is within L/2 of an end node
                 if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
                     seg_mem[e] = 0.0
+                    seg_clear[e] = 0.0
                     continue
+                # both ends inside: the segment lies inside the convex target and its node contacts
+                # act; one end inside whose (unique) nearest face the segment leaves: the depth
+                # along the segment peaks at that end, again a node contact
+                sa, sb = node_sep[i], node_sep[j]
+                if sa <= 0.0 and sb <= 0.0:
+                    seg_mem[e] = 0.0
+                    continue
+                if sa <= 0.0 and node_face[i] >= 0:
+                    f = node_face[i]
+                    ux, uy, uz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+                    if ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
+                            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
+                            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz
+                            >= 0.0):
+                        seg_mem[e] = 0.0
+                        continue
+                if sb <= 0.0 and node_face[j] >= 0:
+                    f = node_face[j]
+                    ux, uy, uz = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2]
+                    if ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
+                            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
+                            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz
+                            >= 0.0):
+                        seg_mem[e] = 0.0
+                        continue
+                if seg_clear[e] > 0.0:
+                    if apply:
+                        dvi = ((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2
+                               + (vel[i, 2] - tvel[2]) ** 2)
+                        dvj = ((vel[j, 0] - tvel[0]) ** 2 + (vel[j, 1] - tvel[1]) ** 2
+                               + (vel[j, 2] - tvel[2]) ** 2)
+                        seg_clear[e] -= h * (1.05 * math.sqrt(max(dvi, dvj)) + w_r)
+                    if seg_clear[e] > 0.0:
+                        seg_mem[e] = 0.0
+                        continue
                 ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                 bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
                 # broad phase: the segment's bounding sphere against the target's
@@ -436,35 +484,24 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 b0 = R[0, 0] * bx_ + R[1, 0] * by_ + R[2, 0] * bz_
                 b1 = R[0, 1] * bx_ + R[1, 1] * by_ + R[2, 1] * bz_
                 b2 = R[0, 2] * bx_ + R[1, 2] * by_ + R[2, 2] * bz_
-                # mid phase: both ends beyond one face plane -> separated; both inside -> the
-                # node contacts already act (the segment lies inside the convex target)
+                # mid phase: both ends beyond one face plane -> separated
                 separated = False
-                ga, fa, tie_a = _nearest_face(a0, a1, a2, face_n, face_h)
-                gb, fb, tie_b = _nearest_face(b0, b1, b2, face_n, face_h)
-                if ga <= 0.0 and gb <= 0.0:
-                    seg_mem[e] = 0.0
-                    continue
-                # one end inside: if moving toward the other end leaves the inside end's (unique)
-                # nearest face, the depth along the segment peaks at that end -> a node contact
-                if ga <= 0.0 and not tie_a and (face_n[fa, 0] * (b0 - a0) + face_n[fa, 1] * (b1 - a1)
-                                                + face_n[fa, 2] * (b2 - a2)) >= 0.0:
-                    seg_mem[e] = 0.0
-                    continue
-                if gb <= 0.0 and not tie_b and (face_n[fb, 0] * (a0 - b0) + face_n[fb, 1] * (a1 - b1)
-                                                + face_n[fb, 2] * (a2 - b2)) >= 0.0:
-                    seg_mem[e] = 0.0
-                    continue
+                gap = 0.0
                 for f in range(face_h.shape[0]):
-                    if (face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f] > rad and
-                            face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f] > rad):
+                    g = min(face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f],
+                            face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f])
+                    if g > rad:
                         separated = True
-                        break
+                        gap = max(gap, g - rad)  # a separating face plane bounds the distance below
                 if separated:
                     seg_mem[e] = 0.0
+                    seg_clear[e] = gap
                     continue
                 dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
                                                                       face_h, seg_warm[e])
                 delta = rad - dist
+                if delta < 0.0:
+                    seg_clear[e] = -delta
                 # an end point is a node contact; the segment acts only between its nodes
                 if delta <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
                     seg_mem[e] = 0.0
@@ -522,9 +559,9 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
-            node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
+            node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag):
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -557,8 +594,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
         compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                        edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
-                       face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, True)
+                       face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
+                       node_face, True)
         # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
         w_orbit = 0.0
         w_thrust = 0.0
@@ -640,8 +678,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
                       thrust,
                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
-                      verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, out):
+                      verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, node_sep,
+                      node_face, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
@@ -649,8 +688,9 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
     wrel = np.zeros(3)
     compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                    edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
-                   face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, False)
+                   face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
+                   node_face, False)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

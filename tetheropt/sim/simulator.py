@@ -52,9 +52,10 @@ class Simulator:
                          m.drag_area, m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension,
                          m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
                          m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm,
-                         s.seg_mem, s.seg_depth, s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at,
+                         s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at,
                          s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
-                         w["node_dist"], w["seg_len"], w["fdrag"])
+                         w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"],
+                         w["node_face"])
 
     def energy_terms(self) -> np.ndarray:
         """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
@@ -63,8 +64,9 @@ class Simulator:
                             m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K,
                             s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia, m.verts,
                             m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth,
-                            s.seg_warm, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,
-                            s.audit, w["frc"], w["tload"], w["R"], w["node_dist"], w["seg_len"], w["energy"])
+                            s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,
+                            s.audit, w["frc"], w["tload"], w["R"], w["node_dist"], w["seg_len"], w["node_sep"],
+                            w["node_face"], w["energy"])
         return w["energy"].copy()
 
     def observe(self) -> Observation:

@@ -30,6 +30,7 @@ class SimState:
     seg_mem: np.ndarray  # (E,) m/s, as node_mem for tether segments
     seg_depth: np.ndarray  # (E,) m
     seg_warm: np.ndarray  # (E, 5) int
+    seg_clear: np.ndarray  # (E,) m, lower bound of each segment's gap to the target (0: unknown)
     grip_on: np.ndarray  # (R,) int, 1 while robot r's gripper holds the target
     grip_anchor: np.ndarray  # (R, 3) m, body-frame anchor of each closed grip
     grip_free_at: np.ndarray  # (R,) s, earliest time a released gripper may close again
@@ -62,14 +63,14 @@ def initial_state(model: SimModel) -> SimState:
         target_pos=np.asarray(p.target.position_m, float).copy(),
         target_vel=np.asarray(p.target.velocity_m_s, float).copy(), target_quat=q.copy(), target_omega=omega,
         node_mem=np.zeros(N), node_depth=np.zeros(N), node_warm=np.zeros((N, 5), np.int64),
-        seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64),
+        seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64), seg_clear=np.zeros(E),
         grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
         thrust=np.zeros((R_, 3)), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
     st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
                   "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E),
-                  "fdrag": np.zeros((N, 3))}
+                  "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64)}
     return st
 
 
