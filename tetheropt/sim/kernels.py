@@ -16,7 +16,7 @@ from numba import njit
 from .gjk import point_query, segment_query
 from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
-                    P_DRAG_EVERY, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
+                    P_DRAG_EVERY, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 
 # energy audit accumulators (J)
@@ -252,7 +252,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                    tpos, tvel, R, wrel, tload, verts, face_n, face_h,
                    node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                    grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, apply):
+                   node_face, min_d2, contact_flag, apply):
     """Forces on every node (frc) and on the target (tload) at the current state.
 
     With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
@@ -269,11 +269,14 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
     # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops)
     d_tether = 0.0
     peak_t = 0.0
+    lmax = 0.0
     for e in range(E):
         i, j = edges[e, 0], edges[e, 1]
         rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
         L = math.sqrt(rx * rx + ry * ry + rz * rz)
         seg_len[e] = L
+        if L > lmax:
+            lmax = L
         T = 0.0
         l0 = rest[e]
         if L > l0:
@@ -296,7 +299,14 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
     if apply and peak_t > peaks[K_TENSION]:
         peaks[K_TENSION] = peak_t
     # --- contact with the target, eqs. 4-9 ----------------------------------------------------
-    if prm[P_TARGET_ON] > 0.0:
+    # skipped while every node is farther than the target's bounding sphere + the largest node
+    # radius + half the longest element (then no node, robot or segment can touch); the pass after
+    # contact ends still runs once, to clear the contact memories
+    reach = prm[P_T_RADIUS] + prm[P_RMAX] + 0.5 * lmax
+    near = min_d2 <= reach * reach
+    if prm[P_TARGET_ON] > 0.0 and (near or not apply or contact_flag[0] != 0):
+        if apply:
+            contact_flag[0] = 1 if near else 0
         ncontact = 0
         d_contact = 0.0
         d_fric = 0.0
@@ -561,7 +571,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face):
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -582,6 +592,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             fdrag[i, 0] = 0.0
             fdrag[i, 1] = 0.0
             fdrag[i, 2] = 0.0
+    # squared distance of the nearest node to the target's centre: far away, contact is skipped
+    min_d2 = np.inf
+    for i in range(N):
+        d2 = (pos[i, 0] - tpos[0]) ** 2 + (pos[i, 1] - tpos[1]) ** 2 + (pos[i, 2] - tpos[2]) ** 2
+        if d2 < min_d2:
+            min_d2 = d2
     for step in range(n_steps):
         if drag_on and step % drag_every == 0:  # multi-rate: drag is smooth and tiny, held between updates
             drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
@@ -596,35 +612,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                        edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                        face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                        grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                       node_face, True)
-        # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
+                       node_face, min_d2, contact_flag, True)
+        # --- target (first, so that node distances below refer to its new position): translation
+        # under HCW, rotation by Euler's equations
         w_orbit = 0.0
-        w_thrust = 0.0
-        w_drag = 0.0
-        nn = n_mean * n_mean
-        for i in range(N):
-            ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
-            oy = -2.0 * n_mean * vel[i, 0]
-            oz = -nn * pos[i, 2]
-            v0x, v0y, v0z = vel[i, 0], vel[i, 1], vel[i, 2]
-            im = inv_mass[i]
-            dx_, dy_, dz_ = fdrag[i, 0], fdrag[i, 1], fdrag[i, 2]
-            v1x = v0x + h * ((frc[i, 0] + dx_) * im + ox)
-            v1y = v0y + h * ((frc[i, 1] + dy_) * im + oy)
-            v1z = v0z + h * ((frc[i, 2] + dz_) * im + oz)
-            vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
-            w_orbit += node_mass[i] * (ox * (v1x + v0x) + oy * (v1y + v0y) + oz * (v1z + v0z))
-            w_drag += dx_ * (v1x + v0x) + dy_ * (v1y + v0y) + dz_ * (v1z + v0z)
-            r = node_robot[i]
-            if r >= 0:
-                w_thrust += thrust[r, 0] * (v1x + v0x) + thrust[r, 1] * (v1y + v0y) + thrust[r, 2] * (v1z + v0z)
-            pos[i, 0] += h * v1x
-            pos[i, 1] += h * v1y
-            pos[i, 2] += h * v1z
-        w_orbit *= 0.5 * h
-        audit[A_WORK_THRUST] += 0.5 * h * w_thrust
-        audit[A_WORK_DRAG] += 0.5 * h * w_drag
-        # --- target: translation under HCW, rotation by Euler's equations
         if target_on:
             ox = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
             oy = -2.0 * n_mean * tvel[0]
@@ -666,6 +657,35 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             qn = math.sqrt(tquat[0] ** 2 + tquat[1] ** 2 + tquat[2] ** 2 + tquat[3] ** 2)
             for a in range(4):
                 tquat[a] /= qn
+        # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
+        w_thrust = 0.0
+        w_drag = 0.0
+        nn = n_mean * n_mean
+        min_d2 = np.inf
+        for i in range(N):
+            ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
+            oy = -2.0 * n_mean * vel[i, 0]
+            oz = -nn * pos[i, 2]
+            v0x, v0y, v0z = vel[i, 0], vel[i, 1], vel[i, 2]
+            im = inv_mass[i]
+            dx_, dy_, dz_ = fdrag[i, 0], fdrag[i, 1], fdrag[i, 2]
+            v1x = v0x + h * ((frc[i, 0] + dx_) * im + ox)
+            v1y = v0y + h * ((frc[i, 1] + dy_) * im + oy)
+            v1z = v0z + h * ((frc[i, 2] + dz_) * im + oz)
+            vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
+            w_orbit += node_mass[i] * (ox * (v1x + v0x) + oy * (v1y + v0y) + oz * (v1z + v0z))
+            w_drag += dx_ * (v1x + v0x) + dy_ * (v1y + v0y) + dz_ * (v1z + v0z)
+            r = node_robot[i]
+            if r >= 0:
+                w_thrust += thrust[r, 0] * (v1x + v0x) + thrust[r, 1] * (v1y + v0y) + thrust[r, 2] * (v1z + v0z)
+            px_, py_, pz_ = pos[i, 0] + h * v1x, pos[i, 1] + h * v1y, pos[i, 2] + h * v1z
+            pos[i, 0], pos[i, 1], pos[i, 2] = px_, py_, pz_
+            d2 = (px_ - tpos[0]) ** 2 + (py_ - tpos[1]) ** 2 + (pz_ - tpos[2]) ** 2
+            if d2 < min_d2:
+                min_d2 = d2
+        w_orbit *= 0.5 * h
+        audit[A_WORK_THRUST] += 0.5 * h * w_thrust
+        audit[A_WORK_DRAG] += 0.5 * h * w_drag
         audit[A_WORK_ORBIT] += w_orbit
         t = t0 + (step + 1) * h
     for i in range(N):
@@ -680,7 +700,7 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
                       verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, node_sep,
-                      node_face, out):
+                      node_face, contact_flag, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
@@ -690,7 +710,7 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
                    edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                    face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                    grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, False)
+                   node_face, 0.0, contact_flag, False)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -19,7 +19,7 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
 # indices into SimModel.prm (float64 scalars used by the kernels)
 (P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
- P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_SIZE) = range(29)
+ P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_SIZE) = range(30)
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
@@ -170,6 +170,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_GRIP_C] = 2.0 * rob.grip_damping_ratio * math.sqrt(rob.mass_kg * rob.grip_stiffness_n_m)
     prm[P_GRIP_RETRY] = rob.grip_retry_s
     prm[P_TETHER_R] = tether_r
+    prm[P_RMAX] = float(node_radius.max())
     prm[P_DRAG_EVERY] = max(1, int(round(problem.aero.update_interval_s / problem.sim.dt_s)))
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
