@@ -1,0 +1,202 @@
+"""tetheropt.mpc / tetheropt.nav: the OSQP LTV-MPC tracker, its disturbances and its bad-input errors.
+
+Factory case: four free robots (topology 'none', so the simulator is fast) planned 40 m along
+V-bar to the 15 m/s capture plane in 10 s (20 intervals, 20 N thrusters), exact arrival shape.
+The plant is the high-fidelity simulator (dt 1e-4 s) unless a test says otherwise. The MPC
+weights of these tests suit a 10 s approach (stiffer than the 600 s LEO defaults of
+solvers/osqp_mpc.toml).
+"""
+
+import json
+import warnings
+from types import SimpleNamespace
+
+import control
+import numpy as np
+import pytest
+
+from tetheropt import load_problem
+from tetheropt.mpc import PlanMismatch, SettingsError, Tracker, fly, load_settings
+from tetheropt.nav import DisturbedCase
+from tetheropt.plan import approach
+
+CONTRACT = {"initial_position_sigma_m": 0.5, "initial_velocity_sigma_m_s": 0.01, "thrust_noise_sigma": 0.01,
+            "thrust_bias": 0.02, "thrust_misalignment_deg": 0.5, "nav_position_sigma_m": 0.05,
+            "nav_velocity_sigma_m_s": 0.005, "seed": 7}
+SHORT = {"tether.topology": "none", "tether.nodes": 4, "approach.start_position_m": [0, -40, 0],
+         "approach.duration_s": 10.0, "approach.intervals": 20, "approach.taut_tolerance": 0.0,
+         "robots.max_thrust_n": 20.0, "sim.duration_s": 0.2, "sim.dt_s": 1e-4, "sim.output_rate_hz": 100.0}
+
+
+def short_problem(**extra):
+    return load_problem("problems/approach_leo.toml", {**SHORT, **extra})
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return short_problem(disturbances=CONTRACT)
+
+
+@pytest.fixture(scope="module")
+def plan(problem):
+    return approach(problem)
+
+
+@pytest.fixture(scope="module")
+def stiff():
+    """Settings for the 10 s approach."""
+    return load_settings("solvers/osqp_mpc.toml").with_values(position_weight=100.0, velocity_weight=10.0,
+                                                              thrust_weight=1.0)
+
+
+@pytest.fixture(scope="module")
+def flights(problem, plan, stiff):
+    """Closed and open loop on the same disturbed case (seed 7, the issue's contract values)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        closed = fly(plan, problem, "mpc", settings=stiff)
+        opened = fly(plan, problem, "open-loop", settings=stiff)
+    return closed, opened
+
+
+def _obs(tr, k, dy):
+    y = tr.y_ref[k] + dy
+    R = tr.robots
+    z = np.zeros(3)
+    return SimpleNamespace(robot_pos=y[:3 * R].reshape(R, 3), robot_vel=y[3 * R:].reshape(R, 3), target_pos=z,
+                           target_vel=z)
+
+
+def test_first_move_is_the_lqr_gain_when_constraints_are_inactive(problem, plan, stiff):
+    """Finite-horizon MPC with the DARE terminal cost is infinite-horizon LQR when no constraint is
+    active: the first move equals −K δy with K = control.dlqr(A, B, Q, R) on the tracker's own
+    linearisation (2 s horizon, robots 40 m from the keep-out sphere, thrust far from its bound)."""
+    s = stiff.with_values(horizon=100, osqp={"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True,
+                                             "max_iter": 100000})
+    tr = Tracker(problem, plan, s)
+    rng = np.random.default_rng(1)
+    k = 30
+    j = tr.jk[k]
+    K, _, _ = control.dlqr(tr.A[j], tr.B[j], tr.Q, tr.R)
+    for _ in range(3):
+        dy = np.r_[0.01 * rng.standard_normal(12), 1e-3 * rng.standard_normal(12)]
+        du, ok = tr.solve(k, dy)
+        assert ok
+        np.testing.assert_allclose(du, -K @ dy, rtol=1e-6, atol=1e-8)
+    assert tr.stats()["keep_out_slack_max_m"] < 1e-9
+
+
+def test_tracking_error_below_a_millimetre_without_disturbances(plan, stiff):
+    """No disturbances, the simulator as plant (free robots, symplectic Euler at 1e-4 s, thrust held
+    at 50 Hz): every robot stays within 1e-3 m of the reference along the whole approach."""
+    nominal = short_problem()
+    f = fly(plan, nominal, "mpc", settings=stiff)
+    assert f.tracking_error_m.shape[0] >= 490
+    assert f.metrics["tracking_error_max_m"] < 1e-3
+    assert f.metrics["mpc_failures"] == 0
+
+
+def test_every_applied_thrust_satisfies_the_norm_bound(problem, flights):
+    """Every command of the tracker (and every thrust the simulator applied) is within
+    robots.max_thrust_n; the commands also satisfy the stated facet polytope."""
+    closed, _ = flights
+    fmax = problem.robots.max_thrust_n
+    assert np.linalg.norm(closed.commands, axis=2).max() <= fmax * (1 + 1e-12)
+    assert np.linalg.norm(closed.trajectory.thrust, axis=2).max() <= fmax * (1 + 1e-9)
+    tr = closed.tracker
+    g = np.einsum("fa,nra->nrf", tr.G, closed.commands)
+    assert g.max() <= tr.h_unit * fmax * (1 + 1e-4)
+    assert tr.clipped == 0
+
+
+def test_closed_loop_miss_at_least_ten_times_smaller_than_open_loop(flights):
+    """Same seed, same disturbed case (0.5 m / 0.01 m/s start errors, 1 % thrust noise, 2 % bias,
+    0.5° misalignment, 5 cm / 5 mm/s nav errors): the tracker's miss at the capture plane
+    (position, velocity, formation shape) is at least 10× smaller than open loop's."""
+    closed, opened = flights
+    c, o = closed.metrics, opened.metrics
+    assert c["disturbed"] and o["disturbed"] and c["seed"] == o["seed"]
+    for key in ("miss_position_m", "miss_velocity_m_s", "miss_shape_m"):
+        assert 10 * c[key] <= o[key], (key, c[key], o[key])
+    assert c["mpc_failures"] == 0
+
+
+def test_same_seed_gives_the_same_disturbed_case(problem):
+    """One seed -> identical start errors, thruster biases, misalignments and noise sequences,
+    whatever the controller; another seed -> another case."""
+    a, b, other = DisturbedCase(problem), DisturbedCase(problem), DisturbedCase(problem, seed=8)
+    np.testing.assert_array_equal(a.dpos, b.dpos)
+    np.testing.assert_array_equal(a.thrusters.bias, b.thrusters.bias)
+    np.testing.assert_array_equal(a.thrusters.rotation, b.thrusters.rotation)
+    F = np.ones((4, 3))
+    np.testing.assert_array_equal(a.thrusters(F), b.thrusters(F))
+    assert not np.allclose(a.dpos, other.dpos)
+    assert np.allclose(np.abs(a.thrusters.bias), 0.02)
+    for Rm in a.thrusters.rotation:  # misalignment: a rotation by 0.5°
+        assert np.isclose(np.degrees(np.arccos((np.trace(Rm) - 1) / 2)), 0.5)
+
+
+def test_injected_qp_failure_falls_back_and_is_counted(problem, plan, stiff):
+    """A QP that does not return "solved" (injected; and OSQP stopped after 1 iteration) gives the
+    plan's feed-forward + LQR feedback, finite, counted as a failure."""
+    tr = Tracker(problem, plan, stiff)
+    k, dy = 40, np.r_[np.full(12, 0.05), np.zeros(12)]
+    tr.fail_next = 3
+    for i in range(3):
+        cmd = tr((k + i) * tr.dt, _obs(tr, k + i, dy))
+        assert np.all(np.isfinite(cmd))
+        expect = (tr.u_ref[k + i] - tr.Kgain[tr.jk[k + i]] @ dy).reshape(4, 3)
+        np.testing.assert_allclose(cmd, expect, rtol=1e-12)
+    assert tr.fallbacks == 3 and tr.stats()["status_counts"]["injected failure"] == 3
+    one = Tracker(problem, plan, stiff.with_values(osqp={"max_iter": 1, "check_termination": 1}))
+    cmd = one(k * one.dt, _obs(one, k, dy))
+    assert np.all(np.isfinite(cmd)) and one.fallbacks == 1
+    assert "maximum iterations reached" in one.stats()["status_counts"]
+
+
+def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
+    """Unknown keys (in [mpc], in [osqp], unknown sections) and a horizon longer than the plan fail
+    with the key path in the message."""
+    f = tmp_path / "mpc.toml"
+    f.write_text("[mpc]\nhorizn = 30\n")
+    with pytest.raises(SettingsError, match=r"mpc\.horizn: unknown key"):
+        load_settings(f)
+    with pytest.raises(SettingsError, match=r"osqp\.eps_abss: unknown OSQP setting"):
+        load_settings({"osqp": {"eps_abss": 1e-3}})
+    with pytest.raises(SettingsError, match=r"solver: unknown section"):
+        load_settings({"solver": {}})
+    with pytest.raises(SettingsError, match=r"mpc\.thrust_facets"):
+        load_settings({"mpc": {"thrust_facets": 5}})
+    with pytest.raises(SettingsError, match=r"mpc\.horizon: 600 stages .* longer than the plan \(10 s\)"):
+        Tracker(problem, plan, {"mpc": {"horizon": 600}})
+    with pytest.raises(SettingsError, match=r"mpc\.rate_hz"):
+        Tracker(problem, plan, {"mpc": {"rate_hz": 40.0}})
+
+
+def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan):
+    """A plan solved for a different problem is refused, and the message names what differs."""
+    with pytest.raises(PlanMismatch, match=r"approach\.start_position_m: plan \[0\.0, -40\.0, 0\.0\] vs problem"):
+        Tracker(short_problem(**{"approach.start_position_m": [0, -50, 0]}), plan)
+    with pytest.raises(PlanMismatch, match=r"robots\.max_thrust_n"):
+        Tracker(short_problem(**{"robots.max_thrust_n": 10.0}), plan)
+    with pytest.raises(PlanMismatch, match=r"approach-leo.*orbit \(mean motion"):
+        Tracker(load_problem("problems/approach_geo.toml", SHORT), plan)
+
+
+def test_track_cli_writes_trajectory_and_plots(tmp_path, problem, plan, capsys):
+    """`tetheropt track` prints the miss, capture metrics, Δv and solve-time statistics and writes
+    trajectory.h5, track.json and the two plots."""
+    from tetheropt.cli import main
+
+    plan_file = plan.save(tmp_path / "plan.h5")
+    sets = [f"--set={k}={json.dumps(v)}" for k, v in SHORT.items()]
+    rc = main(["track", "problems/approach_leo.toml", "--plan", str(plan_file), "--out", str(tmp_path / "o"),
+               "--quiet", "--no-disturbances", *sets])
+    out = capsys.readouterr().out
+    assert rc == 0
+    for text in ("miss at the capture plane", "capture:", "Δv per robot", "step ms: median", "failures"):
+        assert text in out
+    for name in ("trajectory.h5", "track.json", "tracking_error.png", "thrust.png"):
+        assert (tmp_path / "o" / name).is_file()
+    data = json.loads((tmp_path / "o" / "track.json").read_text())
+    assert data["mode"] == "closed-loop" and data["mpc_failures"] == 0

@@ -1,0 +1,140 @@
+"""MPC in the loop: fly a plan in the simulator with the problem's disturbances (issue 4).
+
+:func:`fly` builds the disturbed case of ``problem.disturbances`` (:class:`tetheropt.nav.DisturbedCase`:
+initial dispersion, thruster errors, navigation errors, one seed), wraps the controller in it and
+hands it to :func:`tetheropt.plan.verify`, which builds the simulation (approach start, capture
+window), flies it and computes the miss at the capture plane and the capture metrics — so closed
+and open loop are measured by the same code. The initial dispersion has to be applied to the
+simulator's state before the run, which ``verify`` offers no hook for: for the duration of the
+call, ``tetheropt.sim.simulate`` is replaced (under a lock) by one that applies it.
+"""
+
+from __future__ import annotations
+
+import threading
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import TetheroptError
+
+_LOCK = threading.Lock()
+
+
+@contextmanager
+def _simulate_prepared(prepare):
+    import tetheropt.sim as simpkg
+    from ..sim import Simulator
+
+    original = simpkg.simulate
+
+    def simulate(problem, controller=None, progress=None):
+        sim = Simulator(problem)
+        prepare(sim)
+        return sim.run(controller, progress=progress)
+
+    with _LOCK:
+        simpkg.simulate = simulate
+        try:
+            yield
+        finally:
+            simpkg.simulate = original
+
+
+@dataclass
+class Flight:
+    """One flight: ``metrics`` (verify's miss and capture metrics + tracking numbers), the
+    simulator's ``trajectory``, the controller's ``commands`` and the ``delivered`` thrust
+    (both (n, R, 3) N at the control instants ``times``), the ``tracker`` (or None)."""
+
+    mode: str
+    metrics: dict
+    trajectory: object
+    times: np.ndarray
+    commands: np.ndarray
+    delivered: np.ndarray
+    tracker: object = None
+    tracking_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tracking_error_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n, R) m
+
+
+def tracking_error(tracker, traj) -> tuple[np.ndarray, np.ndarray]:
+    """Position error of each robot relative to the target against the tracker's reference, at the
+    trajectory samples that fall on the MPC grid before the plan's end: ``(t (n,), err (n, R) m)``."""
+    t = np.asarray(traj.t)
+    k = np.rint((t - tracker.t0) / tracker.dt).astype(int)
+    on = (np.abs(t - tracker.t0 - k * tracker.dt) < 1e-6 * tracker.dt) & (k >= 0) & (k < tracker.K)
+    R = tracker.robots
+    rn = np.asarray(traj.robot_nodes)
+    rel = traj.node_pos[on][:, rn] - traj.target_pos[on][:, None, :]
+    ref = tracker.y_ref[k[on], :3 * R].reshape(-1, R, 3)
+    return t[on], np.linalg.norm(rel - ref, axis=2)
+
+
+def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = True, progress: bool = False,
+        capture_window_s: float | None = None, tracker=None) -> Flight:
+    """Fly ``plan`` in the simulator from the approach start through the capture window.
+
+    ``controller``: ``"mpc"`` (a :class:`~tetheropt.mpc.Tracker` with ``settings``, or the given
+    ``tracker``), ``"open-loop"`` (the plan's thrust), or any ``controller(t, obs)``.
+    ``disturbed``: apply ``problem.disturbances`` (same seed -> the same disturbed case for every
+    controller). Returns a :class:`Flight`; ``flight.metrics`` has every key of
+    :func:`tetheropt.plan.verify` plus ``mode``, ``delta_v_m_s`` (per robot, delivered),
+    ``plan_delta_v_m_s``, ``actuator_saturations``, ``max_command_n``, tracking-error summary and,
+    under the tracker, its solve-time statistics (``mpc_*``)."""
+    from ..nav import DisturbedCase
+    from ..plan import open_loop, verify
+    from .tracker import Tracker, check_plan
+
+    check_plan(plan, problem)
+    if controller == "mpc":
+        mode = "closed-loop"
+        if tracker is None:
+            tracker = Tracker(problem, plan, settings) if settings is not None else Tracker(problem, plan)
+        else:
+            tracker.reset()
+        ctl = tracker
+    elif controller == "open-loop":
+        mode, ctl = "open-loop", open_loop(plan)
+    elif callable(controller):
+        mode, ctl = "custom", controller
+    else:
+        raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
+    case = DisturbedCase(problem) if disturbed else DisturbedCase(problem.with_overrides({"disturbances": {}}))
+    wrapped = case.wrap(ctl)
+    with _simulate_prepared(case.prepare):
+        metrics, traj = verify(plan, problem, wrapped, capture_window_s=capture_window_s, progress=progress,
+                               return_trajectory=True)
+    times = np.array([c[0] for c in wrapped.commands])
+    cmds = np.array([c[1] for c in wrapped.commands]).reshape(len(times), plan.robots, 3)
+    dlv = np.array([c[1] for c in wrapped.delivered]).reshape(len(times), plan.robots, 3)
+    # Δv actually delivered over the approach (the command is held for one control interval)
+    dt_c = 1.0 / problem.sim.control_rate_hz
+    before = times < plan.duration_s - 1e-9
+    dv = (np.linalg.norm(dlv[before], axis=2) * dt_c).sum(axis=0) / problem.robots.mass_kg
+    metrics = dict(metrics)
+    metrics.update({
+        "mode": mode,
+        "disturbed": bool(disturbed and case.any),
+        "seed": case.seed,
+        "delta_v_m_s": dv.tolist(),
+        "plan_delta_v_m_s": plan.delta_v_m_s().tolist(),
+        "actuator_saturations": int(case.thrusters.saturations),
+        "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
+        "initial_dispersion_reflected": int(case.applied.get("reflected", 0)),
+    })
+    ref = tracker if tracker is not None else None
+    if ref is None:  # a reference for the tracking error of open-loop flights
+        try:
+            ref = Tracker(problem, plan, settings) if settings is not None else Tracker(problem, plan)
+        except TetheroptError:
+            ref = None
+    te_t, te = (tracking_error(ref, traj) if ref is not None else (np.zeros(0), np.zeros((0, plan.robots))))
+    if te.size:
+        metrics["tracking_error_max_m"] = float(te.max())
+        metrics["tracking_error_rms_m"] = float(np.sqrt(np.mean(te ** 2)))
+    if mode == "closed-loop":
+        for k, v in tracker.stats().items():
+            metrics[f"mpc_{k}"] = v
+    return Flight(mode, metrics, traj, times, cmds, dlv, tracker if mode == "closed-loop" else None, te_t, te)

@@ -1,0 +1,580 @@
+"""The OSQP linear time-varying MPC tracker (issue 4, DESIGN.md "Tracking (mpc/)").
+
+What the tracker controls and observes
+--------------------------------------
+The robots only. Its state is the robots' positions and velocities *relative to the target*
+(``y = [r_i − c, v_i − ċ]``, 6R numbers, robot by robot, positions first), measured by the
+observation's ``robot_pos/robot_vel`` and ``target_pos/target_vel``. Tether nodes are not
+observable on a real formation, so they are not estimated: the linearisation keeps only the
+robots' block of the plan model's Jacobian (for the planner's default quasi-static or 'none'
+models that block *is* the model; with a dynamic reduced tether the tether-node couplings are
+dropped, i.e. treated as following the plan). The target is uncontrolled; its plan trajectory is
+part of the reference.
+
+Reference and linearisation (once per plan)
+-------------------------------------------
+The MPC grid is ``t_k = k·dt``, ``dt = 1/mpc.rate_hz``. The reference ``x_ref[k]`` is the plan's
+model flown from the plan node at or before ``t_k`` under the plan's piecewise-constant thrust
+``u_ref[k]`` (the plan's own interval); past the plan's end the reference coasts (zero thrust,
+the passive capture). The discrete step ``x⁺ = Φ(x, u)`` of the plan's ``FormationModel`` is
+linearised with CasADi Jacobians at every plan node ``(x_j, u_j)`` (and at the arrival state
+with zero thrust, for the coast): ``A_j = ∂Φ/∂x``, ``B_j = ∂Φ/∂u`` (robots' blocks). Stage ``k``
+of the horizon uses the linearisation of the plan interval holding ``t_k``. The deviation dynamics
+``δy_{k+1} = A δy_k + B δu_k + c_k`` carry the exact defect ``c_k = y(Φ(x_ref[k], u_ref[k])) −
+y(x_ref[k+1])`` (zero inside an interval; it absorbs the restart at plan nodes).
+
+The QP (built once; OSQP set up once)
+-------------------------------------
+Variables ``z = [δy_0 … δy_N, δu_0 … δu_{N−1}, s_1 … s_N]``::
+
+    min  Σ_{k<N} δy_kᵀ Q δy_k + δu_kᵀ R δu_k  +  δy_Nᵀ S δy_N  +  ρ Σ s       (all × ½ in OSQP's form)
+    s.t. δy_0 = y_obs − y_ref[k0]                                             initial state
+         δy_{k+1} − A_k δy_k − B_k δu_k = c_k                                 dynamics
+         G (u_ref,k + δu_k) <= (1 − margin)·h·F_max       each robot          thrust polytope
+         n_kᵀ (p_ref,k + δp_k) + s_k >= keep_out_radius    robots (+ hub ≈ centroid), t_k < T
+         s_k >= 0
+
+``S`` and the fallback gain ``K`` come from the discrete algebraic Riccati equation
+(``control.dlqr(A_j, B_j, Q, R)``) of the interval of the terminal stage. ``G, h``: the
+polyhedral inner approximation of each robot's thrust ball (:mod:`.polytope`). The keep-out
+sphere is linearised about the plan node at the window's start, for all its stages (``n`` the unit
+vector from the target to the point there; a horizon of a second barely turns it, and one normal
+per window changes the matrix once per plan node instead of at every step): the half-space ``n·(p − c) >= R`` lies outside the sphere, so the
+linear constraint is conservative; the slack with the L1 penalty ``ρ`` is exact (``s = 0``
+whenever the hard constraint is feasible and ``ρ`` exceeds its multiplier) and keeps the QP
+feasible always.
+
+Per call only ``l, u`` change (initial state, defect window, thrust bounds, keep-out bounds) and,
+when the horizon slides over a new plan node, the values of ``A`` (and the terminal block of
+``P``) in their fixed sparsity pattern, and only the entries whose values changed. OSQP is warm
+started from the previous solution shifted by one stage. A status other than "solved" falls back
+to ``u_ref − K δy`` (limited to the thrust ball), counted in :attr:`Tracker.fallbacks`; the
+tracker never returns NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import TetheroptError
+from .polytope import inner_polytope
+from .settings import MPCSettings, SettingsError, load_settings, DEFAULT_FILE
+
+
+class PlanMismatch(TetheroptError, ValueError):
+    """The plan was solved for a different problem; the message names every mismatch."""
+
+
+# ---------------------------------------------------------------------------------------------
+def check_plan(plan, problem) -> None:
+    """Refuse a plan solved for a different problem: compare what the Plan stores (meta, settings,
+    masses, initial target state, parameters) with the problem. Raises :class:`PlanMismatch`."""
+    from ..plan import approach_direction
+
+    if problem.approach is None:
+        raise PlanMismatch("the problem has no [approach] section: nothing to track")
+    meta, a = plan.meta, problem.approach
+    bad: list[str] = []
+
+    def cmp(key, plan_value, problem_value, rtol=1e-9, atol=1e-12):
+        pv, qv = np.asarray(plan_value, float), np.asarray(problem_value, float)
+        if pv.shape != qv.shape or not np.allclose(pv, qv, rtol=rtol, atol=atol):
+            bad.append(f"{key}: plan {np.round(pv, 12).tolist()} vs problem {np.round(qv, 12).tolist()}")
+
+    if plan.kind != "approach":
+        bad.append(f"plan kind: {plan.kind!r}, the tracker tracks 'approach' plans")
+    if plan.robots != problem.robots.count:
+        bad.append(f"robots.count: plan {plan.robots} vs problem {problem.robots.count}")
+        raise PlanMismatch("plan does not match the problem: " + "; ".join(bad))
+    topo = plan.settings.get("topology")
+    if topo is not None and topo != problem.tether.topology:
+        bad.append(f"tether.topology: plan {topo!r} vs problem {problem.tether.topology!r}")
+    for key, prob_val in (("start_position_m", a.start_position_m), ("start_velocity_m_s", a.start_velocity_m_s),
+                          ("standoff_m", a.standoff_m), ("capture_speed_m_s", a.capture_speed_m_s),
+                          ("keep_out_radius_m", a.keep_out_radius_m)):
+        if key in meta:
+            cmp(f"approach.{key}", meta[key], prob_val)
+    if "max_thrust_n" in meta:
+        cmp("robots.max_thrust_n", meta["max_thrust_n"], problem.robots.max_thrust_n)
+    if "mean_motion_rad_s" in meta:
+        cmp("orbit (mean motion, rad/s)", meta["mean_motion_rad_s"], problem.orbit.mean_motion_rad_s)
+    if "yaw_deg" in meta:
+        cmp("initial.yaw_deg", meta["yaw_deg"], problem.initial.yaw_deg)
+    if "direction" in meta and not isinstance(a.duration_s, tuple):
+        cmp("approach.direction", meta["direction"], approach_direction(problem), rtol=1e-6, atol=1e-9)
+    if not isinstance(a.duration_s, tuple):
+        cmp("approach.duration_s", plan.duration_s, a.duration_s, rtol=1e-6)
+    if len(plan.node_mass_kg):
+        m = problem.robots.mass_kg
+        if plan.settings.get("tether_model") == "quasi-static":
+            t = problem.tether
+            m = m + t.rho_kg_m3 * t.area_m2 * t.arm_length_m
+        if plan.settings.get("tether_model") != "dynamic":  # dynamic: robots also carry half an element
+            cmp("robots.mass_kg (model robot mass)", plan.node_mass_kg[: plan.robots], np.full(plan.robots, m))
+    st = plan.states()
+    cmp("target.position_m", st["target_pos"][0], problem.target.position_m)
+    cmp("target.velocity_m_s", st["target_vel"][0], problem.target.velocity_m_s)
+    cmp("target.attitude_quat", st["target_quat"][0], problem.target.attitude_quat)
+    if len(plan.P) >= 4:
+        cmp("target.angular_velocity_deg_s", np.rad2deg(plan.P[1:4]), problem.target.angular_velocity_deg_s)
+    if bad:
+        name = f" (plan solved for {plan.problem_name!r}, problem is {problem.name!r})" \
+            if plan.problem_name != problem.name else ""
+        raise PlanMismatch("plan does not match the problem" + name + ": " + "; ".join(bad))
+
+
+def plan_model(problem, plan, dt: float):
+    """The plan's :class:`~tetheropt.symbolic.FormationModel` (same tether model and nodes as the
+    plan), with enough RK4 substeps for one MPC step ``dt``."""
+    from ..symbolic import FormationModel
+
+    s = plan.settings
+    tm = s.get("tether_model", "quasi-static")
+    M = int(s.get("tether_nodes_per_arm", 0)) if tm == "dynamic" else 0
+    kw = dict(smoothing_m=float(s.get("smoothing_m", 1e-3)), norm_eps_m=float(s.get("norm_eps_m", 1e-6)),
+              quasi_static=(tm == "quasi-static"))
+    model = FormationModel(problem, M, substeps=1, **kw)
+    rate = max(problem.orbit.mean_motion_rad_s, float(np.linalg.norm(problem.target.angular_velocity_rad_s)),
+               model.stiff_rate_rad_s() / 5.0)  # RK4 is stable to |λ h| ≈ 2.8; keep the tether at 0.2·that
+    sub = max(1, math.ceil(dt * rate / 0.2))
+    if sub > 1:
+        model = FormationModel(problem, M, substeps=sub, **kw)
+    if model.nx != plan.x.shape[1]:
+        raise PlanMismatch(f"plan state has {plan.x.shape[1]} entries, the problem's model {model.nx}"
+                           f" (tether model {tm!r}, {M} nodes per arm)")
+    return model
+
+
+# ---------------------------------------------------------------------------------------------
+class _Entries:
+    """Sparse matrix entries with a source each: a constant, or a per-interval table value of a
+    horizon stage (so that the matrix can be refilled for any window from the tables)."""
+
+    def __init__(self):
+        self.r, self.c, self.v, self.stage, self.local = [], [], [], [], []
+
+    def const(self, rows, cols, vals):
+        self.r.append(np.asarray(rows).ravel()), self.c.append(np.asarray(cols).ravel())
+        vals = np.broadcast_to(np.asarray(vals, float), np.asarray(rows).shape).ravel()
+        self.v.append(vals), self.stage.append(np.full(vals.size, -1)), self.local.append(np.full(vals.size, -1))
+
+    def var(self, rows, cols, stage, local):
+        n = np.asarray(rows).size
+        self.r.append(np.asarray(rows).ravel()), self.c.append(np.asarray(cols).ravel())
+        self.v.append(np.zeros(n)), self.stage.append(np.full(n, stage)), self.local.append(np.asarray(local).ravel())
+
+    def build(self, shape, upper=False):
+        r, c = np.concatenate(self.r).astype(np.int64), np.concatenate(self.c).astype(np.int64)
+        v = np.concatenate(self.v)
+        stage, local = np.concatenate(self.stage), np.concatenate(self.local)
+        if upper and np.any(r > c):
+            raise AssertionError("P entries must be upper triangular")
+        order = sp.coo_matrix((np.arange(1, r.size + 1, dtype=float), (r, c)), shape=shape).tocsc()
+        order.sort_indices()
+        if order.nnz != r.size:
+            raise AssertionError("duplicate QP matrix entries")
+        perm = order.data.astype(np.int64) - 1
+        mat = sp.csc_matrix((v[perm], order.indices.copy(), order.indptr.copy()), shape=shape)
+        return mat, stage[perm], local[perm]
+
+
+class Tracker:
+    """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
+
+    ``tracker(t, observation) -> thrust (robots, 3)`` N, LVLH; ``t`` counts from the plan's start
+    plus ``t0``. Before the start and after the plan's end it commands zero (the passive capture).
+    Between its own sample instants (``sim.control_rate_hz`` a multiple of ``mpc.rate_hz``) it
+    holds the last command.
+
+    Attributes after construction: ``A, B`` (J+1, 6R, 6R)/(J+1, 6R, 3R) linearisations per plan
+    interval (the last: the coast), ``Q, R`` weights, ``S, K`` (J+1, …) DARE solution and LQR gain,
+    ``G, h`` thrust polytope; after flying: :meth:`stats`, :attr:`fallbacks`.
+    """
+
+    def __init__(self, problem, plan, settings=DEFAULT_FILE, *, t0: float = 0.0):
+        import osqp
+
+        s = load_settings(settings)
+        self.settings, self.problem, self.plan, self.t0 = s, problem, plan, float(t0)
+        check_plan(plan, problem)
+        dt = self.dt = s.dt_s
+        N = self.N = s.horizon
+        T = plan.duration_s
+        if N * dt > T + 1e-9:
+            raise SettingsError("mpc.horizon", f"{N} stages × {dt:g} s = {N * dt:g} s is longer than the plan"
+                                f" ({T:g} s); use at most {int(T / dt + 1e-9)} stages")
+        ratio = problem.sim.control_rate_hz / s.rate_hz
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise SettingsError("mpc.rate_hz", f"sim.control_rate_hz = {problem.sim.control_rate_hz:g} must be an"
+                                f" integer multiple of mpc.rate_hz = {s.rate_hz:g}")
+        t_build = time.perf_counter()
+        model = self.model = plan_model(problem, plan, dt)
+        R = self.robots = plan.robots
+        self.fmax = float(problem.robots.max_thrust_n)
+        self.nxr, self.nu = 6 * R, 3 * R
+        n3 = 3 * model.nodes
+        self._ridx = np.r_[0:3 * R, n3:n3 + 3 * R]
+        self._tidx = np.r_[2 * n3:2 * n3 + 3, 2 * n3 + 3:2 * n3 + 6]
+        self.p = model.params()
+        J = self.J = plan.intervals
+        self.K = int(math.ceil(T / dt - 1e-9))  # first grid index at or after the plan's end
+        self._reference(plan, model, dt, N)
+        self._linearise(plan, model, dt)
+        self._weights_and_lqr()
+        self._keep_out(plan, problem)
+        self._build_qp()
+        self._prob = osqp.OSQP()
+        self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
+        self.build_s = time.perf_counter() - t_build
+        self.reset()
+
+    # ---- reference ---------------------------------------------------------------------------
+    def _reference(self, plan, model, dt, N):
+        K, J = self.K, plan.intervals
+        n = K + N + 1
+        tk = np.arange(n) * dt
+        T = plan.duration_s
+        jk = np.searchsorted(plan.t, tk + 1e-9 * dt, side="right") - 1
+        jk = np.clip(jk, 0, J - 1)
+        jk[tk >= T - 1e-9 * dt] = J  # the coast after arrival
+        self.jk = jk
+        u_int = np.concatenate([plan.thrust.reshape(J, -1), np.zeros((1, 3 * plan.robots))])  # (J+1, 3R)
+        self.u_int = u_int
+        self.u_ref = u_int[jk]  # (n, 3R)
+        node_x = np.concatenate([plan.x[:J], plan.x[-1:]])
+        node_t = np.concatenate([plan.t[:J], plan.t[-1:]])
+        step = model.step
+        xr = np.zeros((n, model.nx))
+        for k in range(n):
+            j = jk[k]
+            if k == 0 or j != jk[k - 1]:
+                tau = tk[k] - node_t[j]
+                xr[k] = node_x[j] if tau < 1e-12 else np.asarray(step(node_x[j], u_int[j], self.p, tau)).ravel()
+            else:
+                xr[k] = np.asarray(step(xr[k - 1], u_int[j], self.p, dt)).ravel()
+        self.x_ref = xr
+        self.y_ref = self.relative(xr)
+        xn = np.asarray(step.map(n)(xr.T, self.u_ref.T, np.tile(self.p[:, None], (1, n)), dt)).T
+        self.defect = self.relative(xn)[:-1] - self.y_ref[1:]  # (n−1, 6R)
+        self.t_grid = tk
+
+    def relative(self, x_full: np.ndarray) -> np.ndarray:
+        """Robots' state relative to the target, ``(…, 6R)``, from model states ``(…, nx)``."""
+        x = np.asarray(x_full, float)
+        tp, tv = x[..., self._tidx[:3]], x[..., self._tidx[3:]]
+        R = self.robots
+        r = x[..., self._ridx]
+        pos = r[..., :3 * R] - np.tile(tp, R)
+        vel = r[..., 3 * R:] - np.tile(tv, R)
+        return np.concatenate([pos, vel], axis=-1)
+
+    def _linearise(self, plan, model, dt):
+        x = ca.SX.sym("x", model.nx)
+        u = ca.SX.sym("u", model.nu)
+        p = ca.SX.sym("p", model.np)
+        h = ca.SX.sym("h")
+        xn = model.step(x, u, p, h)
+        ridx = [int(i) for i in self._ridx]
+        jac = ca.Function("mpc_jac", [x, u, p, h], [ca.jacobian(xn, x)[ridx, ridx], ca.jacobian(xn, u)[ridx, :]])
+        J = plan.intervals
+        X = np.concatenate([plan.x[:J], plan.x[-1:]])  # linearisation points: plan nodes (+ arrival, coast)
+        U = self.u_int
+        A = np.zeros((J + 1, self.nxr, self.nxr))
+        B = np.zeros((J + 1, self.nxr, self.nu))
+        jm = jac.map(J + 1)
+        Am, Bm = jm(X.T, U.T, np.tile(self.p[:, None], (1, J + 1)), dt)
+        Am, Bm = np.asarray(Am), np.asarray(Bm)
+        for j in range(J + 1):
+            A[j] = Am[:, j * self.nxr:(j + 1) * self.nxr]
+            B[j] = Bm[:, j * self.nu:(j + 1) * self.nu]
+        self.A, self.B = A, B
+
+    def _weights_and_lqr(self):
+        import control
+
+        s, R = self.settings, self.robots
+        self.Q = np.diag(np.r_[np.full(3 * R, s.position_weight), np.full(3 * R, s.velocity_weight)])
+        self.R = s.thrust_weight * np.eye(self.nu)
+        Jn = self.A.shape[0]
+        self.S = np.zeros((Jn, self.nxr, self.nxr))
+        self.Kgain = np.zeros((Jn, self.nu, self.nxr))
+        for j in range(Jn):
+            if j and np.array_equal(self.A[j], self.A[j - 1]) and np.array_equal(self.B[j], self.B[j - 1]):
+                self.S[j], self.Kgain[j] = self.S[j - 1], self.Kgain[j - 1]
+                continue
+            K, S, _ = control.dlqr(self.A[j], self.B[j], self.Q, self.R)
+            self.S[j], self.Kgain[j] = 0.5 * (S + S.T), K
+
+    def _keep_out(self, plan, problem):
+        """Keep-out points (robots, + the hub ≈ robots' centroid for tethered formations), their
+        unit normals at each plan node, and the lower bounds along the grid."""
+        R = self.robots
+        self.centroid = problem.tether.topology != "none"
+        nk = self.nk = R + (1 if self.centroid else 0)
+        radius = float(problem.approach.keep_out_radius_m)
+        Y = self.relative(np.concatenate([plan.x[:self.J], plan.x[-1:]]))  # (J+1, 6R)
+        pos = Y[:, :3 * R].reshape(-1, R, 3)
+        pts = np.concatenate([pos, pos.mean(axis=1, keepdims=True)], axis=1) if self.centroid else pos
+        nrm = pts / np.maximum(np.linalg.norm(pts, axis=2, keepdims=True), 1e-12)  # (J+1, nk, 3)
+        self.ko_normal = nrm
+        yr = self.y_ref[:, :3 * R].reshape(-1, R, 3)
+        pr = np.concatenate([yr, yr.mean(axis=1, keepdims=True)], axis=1) if self.centroid else yr
+        self._ko_pts = pr  # (n, nk, 3) reference points relative to the target
+        self._ko_active = (self.t_grid < plan.duration_s - 1e-9) & (radius > 0)  # before arrival only
+        self._ko_radius = radius
+
+    def keep_out_lower(self, k: int) -> np.ndarray:
+        """Lower bounds of the keep-out rows of stages k+1..k+N, ``R − n·p_ref`` (−inf when inactive)."""
+        sl = slice(k + 1, k + self.N + 1)
+        lb = self._ko_radius - np.einsum("kia,ia->ki", self._ko_pts[sl], self.ko_normal[self.jk[k]])
+        lb[~self._ko_active[sl]] = -np.inf
+        return lb.ravel()
+
+    # ---- the QP ------------------------------------------------------------------------------
+    def _build_qp(self):
+        s, N, R = self.settings, self.N, self.robots
+        nxr, nu, nk = self.nxr, self.nu, self.nk
+        G, hunit = inner_polytope(s.thrust_facets)
+        self.G, self.h_unit = G, hunit
+        nf = G.shape[0]
+        cap = (1.0 - s.thrust_margin) * hunit * self.fmax
+        # per-interval thrust-bound rhs: cap − G u_ref (J+1, R·nf)
+        self.h_int = (cap - np.einsum("fa,jra->jrf", G, self.u_int.reshape(-1, R, 3))).reshape(len(self.u_int), -1)
+
+        iy = lambda k: k * nxr  # noqa: E731
+        iu = lambda k: (N + 1) * nxr + k * nu  # noqa: E731
+        is_ = lambda k: (N + 1) * nxr + N * nu + (k - 1) * nk  # noqa: E731
+        nz = (N + 1) * nxr + N * nu + N * nk
+        r_dyn = nxr
+        r_in = r_dyn + N * nxr
+        r_ko = r_in + N * R * nf
+        r_sb = r_ko + N * nk
+        m = r_sb + N * nk
+        self.nz, self.m = nz, m
+        self.rows = {"init": slice(0, nxr), "dyn": slice(r_dyn, r_in), "thrust": slice(r_in, r_ko),
+                     "keep_out": slice(r_ko, r_sb), "slack": slice(r_sb, m)}
+        self.cols = {"dy": slice(0, (N + 1) * nxr), "du": slice((N + 1) * nxr, (N + 1) * nxr + N * nu),
+                     "s": slice((N + 1) * nxr + N * nu, nz)}
+
+        # per-interval tables of the variable entries: −A (pattern), −B (pattern), keep-out normals
+        maskA = np.any(self.A != 0, axis=0)
+        maskB = np.any(self.B != 0, axis=0)
+        aI, aJ = np.nonzero(maskA)
+        bI, bJ = np.nonzero(maskB)
+        nA, nB = aI.size, bI.size
+        Jn = self.A.shape[0]
+        ko_coef = self.ko_normal[:, :R, :].reshape(Jn, -1)  # (the keep-out bound below uses the same n)  # robot rows: n on the robot's position
+        parts = [-self.A[:, aI, aJ], -self.B[:, bI, bJ], ko_coef]
+        if self.centroid:
+            parts.append(np.tile(self.ko_normal[:, R, :] / R, (1, R)))  # centroid row: n/R on every robot
+        self.Atab = np.concatenate(parts, axis=1)
+        oA, oB, oN, oC = 0, nA, nA + nB, nA + nB + 3 * R
+
+        E = _Entries()
+        E.const(np.arange(nxr), iy(0) + np.arange(nxr), 1.0)
+        for k in range(N):
+            rb = r_dyn + k * nxr
+            E.var(rb + aI, iy(k) + aJ, k, oA + np.arange(nA))
+            E.var(rb + bI, iu(k) + bJ, k, oB + np.arange(nB))
+            E.const(rb + np.arange(nxr), iy(k + 1) + np.arange(nxr), 1.0)
+            for r in range(R):  # thrust polytope of robot r at stage k
+                rr = r_in + k * R * nf + r * nf + np.repeat(np.arange(nf), 3)
+                cc = iu(k) + 3 * r + np.tile(np.arange(3), nf)
+                E.const(rr, cc, G.ravel())
+        for k in range(1, N + 1):
+            rb = r_ko + (k - 1) * nk
+            for i in range(R):
+                E.var(np.full(3, rb + i), iy(k) + 3 * i + np.arange(3), k, oN + 3 * i + np.arange(3))
+            if self.centroid:
+                E.var(np.full(3 * R, rb + R), iy(k) + np.arange(3 * R), k, oC + np.arange(3 * R))
+            E.const(rb + np.arange(nk), is_(k) + np.arange(nk), 1.0)
+            E.const(r_sb + (k - 1) * nk + np.arange(nk), is_(k) + np.arange(nk), 1.0)
+        A, self._a_stage, self._a_local = E.build((m, nz))
+        self._a_var = np.nonzero(self._a_stage >= 0)[0]
+        self._a_ko = self._a_local[self._a_var] >= oN  # keep-out entries (normals) among the variable ones
+
+        # P: Q on δy_0..δy_{N−1}, S (upper triangle, union pattern) on δy_N, R on δu, nothing on s
+        Smask = np.triu(np.any(np.abs(self.S) > 1e-14 * np.abs(self.S).max(), axis=0))
+        sI, sJ = np.nonzero(Smask)
+        self.Ptab = self.S[:, sI, sJ]
+        Pe = _Entries()
+        qd = np.diag(self.Q)
+        for k in range(N):
+            Pe.const(iy(k) + np.arange(nxr), iy(k) + np.arange(nxr), qd)
+            Pe.const(iu(k) + np.arange(nu), iu(k) + np.arange(nu), np.diag(self.R))
+        Pe.var(iy(N) + sI, iy(N) + sJ, N, np.arange(sI.size))
+        P, self._p_stage, self._p_local = Pe.build((nz, nz), upper=True)
+        self._p_var = np.nonzero(self._p_stage >= 0)[0]
+
+        self._q = np.zeros(nz)
+        self._q[self.cols["s"]] = s.keep_out_penalty
+        self._l = np.full(m, -np.inf)
+        self._u = np.full(m, np.inf)
+        self._l[self.rows["slack"]] = 0.0
+        self._A, self._P = A, P
+        self._window = None
+        self._fill_window(0, setup=True)
+        self._l[self.rows["init"]] = self._u[self.rows["init"]] = 0.0
+        self._l[self.rows["dyn"]] = self._u[self.rows["dyn"]] = self.defect[0:N].ravel()
+        self._u[self.rows["thrust"]] = self.h_int[self.jk[0:N]].ravel()
+        self._l[self.rows["keep_out"]] = self.keep_out_lower(0)
+
+        # warm-start shift maps (new = old[map])
+        def shift(blocks):
+            idx = []
+            for start, size, count in blocks:
+                b = np.arange(count)
+                src = np.minimum(b + 1, count - 1)
+                idx.append((start + src[:, None] * size + np.arange(size)).ravel())
+            return np.concatenate(idx)
+
+        self._xshift = shift([(0, nxr, N + 1), (iu(0), nu, N), (is_(1), nk, N)])
+        # duals: init ← dyn[0] (the costate moves down one stage), dyn[k] ← dyn[k+1], …
+        yinit = r_dyn + np.arange(nxr)
+        self._yshift = np.concatenate([yinit, shift([(r_dyn, nxr, N), (r_in, R * nf, N), (r_ko, nk, N),
+                                                     (r_sb, nk, N)])])
+
+    def _fill_window(self, k0: int, setup: bool = False) -> None:
+        """Put the linearisations of stages k0..k0+N into A's and P's values (changed entries only)."""
+        win = self.jk[k0:k0 + self.N + 1].copy()
+        win_ko = self.jk[k0]  # keep-out normals: the plan node at the window's start, for every stage
+        key = (win, win_ko)
+        if self._window is not None and np.array_equal(win, self._window[0]) and win_ko == self._window[1]:
+            return
+        self._window = key
+        rows = np.where(self._a_ko, win_ko, win[self._a_stage[self._a_var]])
+        av = self.Atab[rows, self._a_local[self._a_var]]
+        pv = self.Ptab[win[self._p_stage[self._p_var]], self._p_local[self._p_var]]
+        if setup:
+            self._A.data[self._a_var] = av
+            self._P.data[self._p_var] = pv
+            return
+        kw = {}
+        ch = np.nonzero(self._A.data[self._a_var] != av)[0]
+        if ch.size:
+            self._A.data[self._a_var[ch]] = av[ch]
+            kw.update(Ax=av[ch], Ax_idx=self._a_var[ch])
+        ch = np.nonzero(self._P.data[self._p_var] != pv)[0]
+        if ch.size:
+            self._P.data[self._p_var[ch]] = pv[ch]
+            kw.update(Px=pv[ch], Px_idx=self._p_var[ch])
+        if kw:
+            self._prob.update(**kw)
+            self.matrix_updates += 1
+
+    # ---- running -----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the last command and the statistics (a new flight)."""
+        self._last_k = None
+        self._last_cmd = np.zeros((self.robots, 3))
+        self.fallbacks = 0
+        self.clipped = 0
+        self.matrix_updates = 0
+        self.slack_max_m = 0.0  # largest keep-out slack in an accepted solution (0: never intruded)
+        self.status_counts: dict[str, int] = {}
+        self._step_s: list[float] = []
+        self._solve_s: list[float] = []
+        self._iters: list[int] = []
+        self._x_prev = None
+        self._y_prev = None
+        self.fail_next = 0  # tests: make the next n solves report a failure (an injected QP failure)
+
+    def deviation(self, obs, k: int) -> np.ndarray:
+        """``δy = y_obs − y_ref[k]`` (6R,) from an observation."""
+        R = self.robots
+        pos = (np.asarray(obs.robot_pos, float) - np.asarray(obs.target_pos, float)).ravel()
+        vel = (np.asarray(obs.robot_vel, float) - np.asarray(obs.target_vel, float)).ravel()
+        y = np.empty(6 * R)
+        y[:3 * R], y[3 * R:] = pos, vel
+        return y - self.y_ref[k]
+
+    def solve(self, k: int, dy: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The MPC move at grid index ``k`` for deviation ``dy``: ``(δu_0 (3R,), solved)``.
+
+        Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
+        N = self.N
+        l, u, rows = self._l, self._u, self.rows
+        l[rows["init"]] = dy
+        u[rows["init"]] = dy
+        c = self.defect[k:k + N].ravel()
+        l[rows["dyn"]] = c
+        u[rows["dyn"]] = c
+        u[rows["thrust"]] = self.h_int[self.jk[k:k + N]].ravel()
+        l[rows["keep_out"]] = self.keep_out_lower(k)
+        self._fill_window(k)
+        self._prob.update(l=l, u=u)
+        ws = self.settings.warm_start
+        if self._x_prev is not None and ws == "shift":
+            self._prob.warm_start(x=self._x_prev[self._xshift], y=self._y_prev[self._yshift])
+        elif ws == "none":
+            self._prob.warm_start(x=np.zeros(self.nz), y=np.zeros(self.m))
+        t0 = time.perf_counter()
+        res = self._prob.solve(raise_error=False)
+        self._solve_s.append(time.perf_counter() - t0)
+        status = res.info.status
+        self._iters.append(int(res.info.iter))
+        ok = res.info.status_val == 1 or (self.settings.accept_inaccurate and res.info.status_val == 2)
+        if self.fail_next > 0:
+            self.fail_next -= 1
+            ok, status = False, "injected failure"
+        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+        if ok:
+            x = res.x
+            ok = bool(np.all(np.isfinite(x)))
+        if ok:
+            self._x_prev, self._y_prev = x, res.y
+            self.slack_max_m = max(self.slack_max_m, float(x[self.cols["s"]].max(initial=0.0)))
+            return x[self.cols["du"]][:self.nu].copy(), True
+        self.fallbacks += 1
+        self._x_prev = self._y_prev = None
+        du = -self.Kgain[self.jk[k]] @ dy
+        return (du if np.all(np.isfinite(du)) else np.zeros(self.nu)), False
+
+    def __call__(self, t: float, obs) -> np.ndarray:
+        tau = float(t) - self.t0
+        if tau < -1e-9 or tau >= self.plan.duration_s - 1e-9:
+            return np.zeros((self.robots, 3))
+        k = int(math.floor(tau / self.dt + 1e-6))
+        if k >= self.K:
+            return np.zeros((self.robots, 3))
+        if k == self._last_k:
+            return self._last_cmd.copy()
+        t_start = time.perf_counter()
+        dy = self.deviation(obs, k)
+        if not np.all(np.isfinite(dy)):
+            du, _ = np.zeros(self.nu), False
+            self.fallbacks += 1
+        else:
+            du, _ = self.solve(k, dy)
+        cmd = (self.u_ref[k] + du).reshape(self.robots, 3)
+        norm = np.linalg.norm(cmd, axis=1)
+        over = norm > self.fmax
+        if np.any(over):  # only the fallback or OSQP's tolerance can get here; counted
+            self.clipped += int(over.sum())
+            cmd[over] *= (self.fmax / norm[over])[:, None]
+        self._last_k, self._last_cmd = k, cmd
+        self._step_s.append(time.perf_counter() - t_start)
+        return cmd.copy()
+
+    # ---- reporting ---------------------------------------------------------------------------
+    def stats(self) -> dict:
+        """Solve-time statistics (ms), OSQP iterations, status counts, fallbacks."""
+        def q(v, p):
+            return float(np.percentile(v, p) * 1e3) if len(v) else float("nan")
+
+        st, so = np.asarray(self._step_s), np.asarray(self._solve_s)
+        return {"steps": len(st), "step_median_ms": q(st, 50), "step_p99_ms": q(st, 99),
+                "step_max_ms": float(st.max() * 1e3) if len(st) else float("nan"),
+                "solve_median_ms": q(so, 50), "solve_p99_ms": q(so, 99),
+                "solve_max_ms": float(so.max() * 1e3) if len(so) else float("nan"),
+                "iterations_median": float(np.median(self._iters)) if self._iters else float("nan"),
+                "failures": int(self.fallbacks), "clipped": int(self.clipped),
+                "matrix_updates": int(self.matrix_updates), "keep_out_slack_max_m": float(self.slack_max_m), "status_counts": dict(self.status_counts),
+                "build_s": float(self.build_s), "horizon": self.N, "rate_hz": self.settings.rate_hz,
+                "variables": int(self.nz), "constraints": int(self.m), "thrust_facets": int(self.G.shape[0]),
+                "thrust_inradius": float(self.h_unit)}
