@@ -574,7 +574,8 @@ class Tracker:
                 "solve_max_ms": float(so.max() * 1e3) if len(so) else float("nan"),
                 "iterations_median": float(np.median(self._iters)) if self._iters else float("nan"),
                 "failures": int(self.fallbacks), "clipped": int(self.clipped),
-                "matrix_updates": int(self.matrix_updates), "keep_out_slack_max_m": float(self.slack_max_m), "status_counts": dict(self.status_counts),
+                "matrix_updates": int(self.matrix_updates), "keep_out_slack_max_m": float(self.slack_max_m),
+                "status_counts": dict(self.status_counts),
                 "build_s": float(self.build_s), "horizon": self.N, "rate_hz": self.settings.rate_hz,
                 "variables": int(self.nz), "constraints": int(self.m), "thrust_facets": int(self.G.shape[0]),
                 "thrust_inradius": float(self.h_unit)}
