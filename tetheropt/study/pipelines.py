@@ -4,8 +4,10 @@
 - ``"plan+simulate"``: :func:`tetheropt.plan.approach` plans the approach of ``[approach]``, then
   :func:`tetheropt.plan.verify` flies the plan open loop in the simulator (approach + capture
   window): the miss at the capture plane and the capture metrics.
-- ``"plan+track"``: as ``plan+simulate``, with the MPC tracker ``tetheropt.mpc.Tracker(problem, plan)``
-  as the controller (available once the tracker lands; a study naming it fails to load before).
+- ``"plan+track"``: as ``plan+simulate``, flown by the MPC tracker: :func:`tetheropt.mpc.fly`
+  (``Tracker(problem, plan)`` in the loop, with the problem's ``[disturbances]`` applied), or,
+  without ``fly``, ``verify`` with ``tetheropt.mpc.Tracker(problem, plan)`` as the controller.
+  A study naming it fails to load where ``tetheropt.mpc`` is not available.
 
 Metrics are those of the functions above; the simulator's own status is renamed ``sim_status``
 (a row's ``status`` is the case's: ``ok`` or ``failed``).
@@ -24,10 +26,17 @@ SIMULATE_METRICS = (
 VERIFY_METRICS = (
     "crossed_capture_plane", "plan_arrival_time_s", "sim_crossing_time_s", "arrival_time_error_s",
     "miss_position_m", "miss_velocity_m_s", "miss_shape_m", "plan_speed_m_s", "sim_speed_m_s",
-    "plan_arm_chord_m", "sim_arm_chord_m", "sim_wall_s", "robots", "plan_delta_v_m_s", "plan_solve_s",
+    "plan_arm_chord_m", "sim_arm_chord_m", "sim_wall_s", "robots", "plan_delta_v_m_s", "plan_delta_v_max_m_s",
+    "plan_solve_s",
 )
 # columns whose values are timings (differ between runs of the same case)
 TIMING_COLUMNS = ("wall_s", "wall_time_s", "realtime_factor", "sim_wall_s", "plan_solve_s")
+TIMING_PREFIXES = ("mpc_step_", "mpc_solve_", "mpc_build_s")
+
+
+def is_timing(column: str) -> bool:
+    """A column of wall-clock times (differs between runs of the same case)."""
+    return column in TIMING_COLUMNS or column.startswith(TIMING_PREFIXES)
 
 
 def known_metrics(pipeline: str) -> set[str] | None:
@@ -63,26 +72,31 @@ def run_pipeline(pipeline: str, problem_data: dict, solver: dict | None = None):
         return _rename_status(assess(traj)), traj
     from ..plan import approach, verify
 
+    if pipeline not in ("plan+simulate", "plan+track"):
+        raise ValueError(f"unknown pipeline {pipeline!r}")
     t0 = time.perf_counter()
     plan = approach(problem, solver)
     solve_s = time.perf_counter() - t0
-    controller = None
-    if pipeline == "plan+track":
-        from ..mpc import Tracker
+    if pipeline == "plan+simulate":
+        out, traj = verify(plan, problem, None, return_trajectory=True)
+    else:
+        from .. import mpc
 
-        controller = Tracker(problem, plan)
-    elif pipeline != "plan+simulate":
-        raise ValueError(f"unknown pipeline {pipeline!r}")
-    out, traj = verify(plan, problem, controller, return_trajectory=True)
+        if hasattr(mpc, "fly"):  # the tracker's own flight: applies the problem's [disturbances]
+            flight = mpc.fly(plan, problem, "mpc")
+            out, traj = dict(flight.metrics), flight.trajectory
+        else:
+            out, traj = verify(plan, problem, mpc.Tracker(problem, plan), return_trajectory=True)
     out = _rename_status(out)
     out["plan_solve_s"] = solve_s
     try:
-        out["plan_delta_v_m_s"] = float(max(plan.delta_v_m_s()))
+        dv = [float(x) for x in plan.delta_v_m_s()]
+        out["plan_delta_v_max_m_s"] = max(dv)
+        out.setdefault("plan_delta_v_m_s", dv)
     except Exception:  # noqa: BLE001 - a plan without the per-robot Δv still gives its other metrics
         pass
-    if controller is not None and callable(getattr(controller, "metrics", None)):
-        for k, v in controller.metrics().items():
-            out.setdefault(k, v)
+    if isinstance(out.get("delta_v_m_s"), list) and out["delta_v_m_s"]:
+        out["delta_v_max_m_s"] = float(max(out["delta_v_m_s"]))
     return out, traj
 
 

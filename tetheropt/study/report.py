@@ -78,6 +78,23 @@ def _is_numeric(values) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
+def _axis_keys(desc: dict, axis: str) -> list[str]:
+    return desc.get("grid_keys", {}).get(axis, [axis])
+
+
+def _axis_label(desc: dict, axis: str) -> str:
+    """A grid axis (or drawn key) as an axis label; a zipped axis by its first key."""
+    labels = desc.get("labels", {})
+    keys = _axis_keys(desc, axis)
+    first = labels.get(axis) or labels.get(keys[0]) or keys[0]
+    return first + (f" (with {', '.join(keys[1:])})" if len(keys) > 1 else "")
+
+
+def _axis_values(desc: dict, axis: str) -> list:
+    vals = desc["grid"][axis]
+    return [v[0] for v in vals] if len(_axis_keys(desc, axis)) > 1 else vals
+
+
 # --- figures -------------------------------------------------------------------------------------
 def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
     """One heat map a ``metrics.heatmap`` metric over the first two grid parameters."""
@@ -86,8 +103,7 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
     if len(keys) < 2:
         return []
     kx, ky = keys[0], keys[1]
-    xs, ys = grid[kx], grid[ky]
-    labels = desc.get("labels", {})
+    xs, ys = _axis_values(desc, kx), _axis_values(desc, ky)
     success = desc["metrics"]["success"]
     out = []
     for m in desc["metrics"]["heatmap"]:
@@ -106,8 +122,8 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
         fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(xs), 1.0 + 0.6 * len(ys)))
         finite = Z[np.isfinite(Z)]
         vmin, vmax = (0.0, 1.0) if m == success else (float(finite.min()), float(finite.max()))
-        cmap = plt.get_cmap("RdYlGn" if m in (success, "tension_margin", "enclosure") else "viridis_r").copy()
-        cmap.set_bad("#d9d9d9")
+        cmap = plt.get_cmap("RdYlGn" if m in (success, "tension_margin", "enclosure") else "viridis_r")
+        cmap = cmap.with_extremes(bad="#d9d9d9")
         im = ax.imshow(np.ma.masked_invalid(np.where(np.isinf(Z), np.nan, Z)), origin="lower", aspect="auto",
                        cmap=cmap, vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1e-12)
         for i in range(len(ys)):
@@ -116,14 +132,14 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
                         fontsize=7, color="#111")
         ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], fontsize=8)
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=8)
-        ax.set_xlabel(labels.get(kx, kx))
-        ax.set_ylabel(labels.get(ky, ky))
+        ax.set_xlabel(_axis_label(desc, kx))
+        ax.set_ylabel(_axis_label(desc, ky))
         title = "success rate" + f" ({success})" if m == success else m
         ax.set_title(title, fontsize=10)
         fig.colorbar(im, ax=ax, shrink=0.85)
         extra = [k for k in keys[2:]]
         spread = desc["draws"] > 0 or desc["repeats"] > 1 or extra
-        cap = f"{m} over {labels.get(kx, kx)} × {labels.get(ky, ky)}"
+        cap = f"{m} over {_axis_label(desc, kx)} × {_axis_label(desc, ky)}"
         if spread:
             cap += " (each cell: mean over " + ", ".join(
                 (["draws"] if desc["draws"] else []) + (["repeats"] if desc["repeats"] > 1 else []) + extra) + ")"
@@ -134,10 +150,10 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
 
 def curves(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
     """Metric versus each varied parameter, with the Monte-Carlo spread."""
-    params = desc["parameters"][:6]
+    params = (list(desc["grid"]) + list(desc["distributions"]))[:6]
     if not params:
         return []
-    grid, labels = desc["grid"], desc.get("labels", {})
+    grid = desc["grid"]
     success = desc["metrics"]["success"]
     metrics = list(dict.fromkeys([success] + list(desc["metrics"]["plot"])))
     ok_rows = [(c, r) for c, r in zip(desc["case_list"], table.rows) if r.get("status") == "ok"]
@@ -149,10 +165,10 @@ def curves(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
         fig, axes = plt.subplots(1, len(params), figsize=(4.2 * len(params), 3.2), squeeze=False)
         for ax, p in zip(axes[0], params):
             if p in grid:
-                _grid_curve(ax, p, m, grid, desc, ok_rows, vals, labels)
+                _grid_curve(ax, p, grid, desc, ok_rows, vals)
             else:
                 _draw_scatter(ax, p, ok_rows, vals)
-            ax.set_xlabel(labels.get(p, p), fontsize=8)
+            ax.set_xlabel(_axis_label(desc, p), fontsize=8)
             ax.set_ylabel(("success rate" if m == success else m), fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
@@ -165,10 +181,10 @@ def curves(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
     return out
 
 
-def _grid_curve(ax, p, m, grid, desc, ok_rows, vals, labels) -> None:
+def _grid_curve(ax, p, grid, desc, ok_rows, vals) -> None:
     keys = list(grid)
     pi = keys.index(p)
-    xs = grid[p]
+    xs = _axis_values(desc, p)
     numeric = _is_numeric(xs)
     xpos = np.asarray(xs, float) if numeric else np.arange(len(xs))
     others = [k for k in keys if k != p]
@@ -182,7 +198,8 @@ def _grid_curve(ax, p, m, grid, desc, ok_rows, vals, labels) -> None:
                 continue
             per_x[gi[pi]].append(v)
         mean = np.array([np.nanmean(a) if a and np.any(~np.isnan(a)) else np.nan for a in per_x])
-        label = f"{labels.get(group_key, group_key)} = {_fmt(grid[group_key][g])}" if g is not None else None
+        label = (f"{_axis_label(desc, group_key)} = {_fmt(_axis_values(desc, group_key)[g])}"
+                 if g is not None else None)
         line, = ax.plot(xpos, mean, marker="o", ms=3, lw=1.4, label=label)
         if any(len(a) > 1 for a in per_x):
             lo = [np.nanpercentile(a, 10) if a and np.any(~np.isnan(a)) else np.nan for a in per_x]
@@ -222,7 +239,8 @@ def _varied(desc: dict) -> list[tuple[str, str]]:
     labels = desc.get("labels", {})
     rows = []
     for k, v in desc["grid"].items():
-        rows.append((k + (f" ({labels[k]})" if k in labels else ""), f"grid, {len(v)} values: {_fmt(v)}"))
+        lab = labels.get(k) or labels.get(_axis_keys(desc, k)[0])
+        rows.append((k + (f" ({lab})" if lab else ""), f"grid, {len(v)} values: {_fmt(v)}"))
     for k, d in desc["distributions"].items():
         args = ", ".join(f"{a} = {_fmt(b)}" for a, b in d.items() if a != "dist" and b is not None)
         rows.append((k + (f" ({labels[k]})" if k in labels else ""), f"{d['dist']} ({args}), {desc['draws']} draws"))
@@ -261,6 +279,7 @@ def write_report(study_dir) -> tuple[Path, Path]:
     setup = [("pipeline", desc["pipeline"]), ("base problem", f"{base.get('name', '')} — {base.get('description', '')}"),
              ("study file", desc["source"]), ("seed", str(desc["seed"]))]
     fixed = [(k, _fmt(v)) for k, v in desc.get("set", {}).items()]
+    fixed += [(k, "(unset: the default)") for k in desc.get("unset", [])]
     cols = _table_columns(desc, table)
     by_case = {int(r["case"]): r for r in table.rows}
     case_keys = {c["case"]: c["key"] for c in desc["case_list"]}

@@ -225,7 +225,6 @@ def run(spec, executor="processes", out=None, *, workers: int | None = None, sca
     study = spec if isinstance(spec, Study) else load_study(spec, scale=scale, overrides=overrides)
     out = Path(out) if out is not None else default_out(study)
     cases_dir = out / "cases"
-    cases_dir.mkdir(parents=True, exist_ok=True)
 
     unique = study.unique_cases()
     done, failed = set(), 0
@@ -239,7 +238,8 @@ def run(spec, executor="processes", out=None, *, workers: int | None = None, sca
         pending = pending[:max_cases]
 
     warm = unique[0].problem if unique else None
-    with open_executor(executor, workers, warm) as (ex, shared_fs, label):
+    with open_executor(executor, workers, warm) as (ex, shared_fs, label):  # a Dask address is reached here
+        cases_dir.mkdir(parents=True, exist_ok=True)
         write_study_json(study, out)
         live = ex
         try:

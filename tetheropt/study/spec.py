@@ -13,12 +13,15 @@ vary (a full grid and/or Monte-Carlo draws), and what to tabulate, plot and keep
     repeats = 1                        # each case repeated with repeat_seed_key set to a new seed
     repeat_seed_key = "disturbances.seed"
 
+    unset = ["tether.youngs_modulus_pa"]   # base-problem keys removed (back to their defaults)
+
     [set]                              # fixed overrides of the base problem, for every case
     "tether.nodes" = 61
 
     [grid]                             # full factorial; values: a list, or {start, stop, num[, log]}
     "initial.velocity_m_s[1]" = {start = 5.0, stop = 25.0, num = 5}
     "target.angular_velocity_deg_s[0]" = [0.0, 5.0, 10.0]
+    "robots.count, tether.nodes" = [[3, 46], [4, 61], [5, 76]]   # zipped: keys that vary together
 
     [distributions]                    # Monte-Carlo; one table a key
     "target.mass_kg" = {dist = "uniform", low = 100.0, high = 300.0}
@@ -45,7 +48,9 @@ vary (a full grid and/or Monte-Carlo draws), and what to tabulate, plot and keep
     grid."initial.velocity_m_s[1]" = {start = 5.0, stop = 25.0, num = 21}   # distributions, draws, repeats
 
 Dotted keys name problem keys (``tether.diameter_m``); ``key[i]`` sets element ``i`` of a vector
-key (``initial.velocity_m_s[1]``: the along-track speed). Keys may be written quoted
+key (``initial.velocity_m_s[1]``: the along-track speed). A grid axis named ``"a, b"`` sets keys
+``a`` and ``b`` together from each value ``[va, vb]`` (one axis of the grid, one table column a key;
+plots use the first key). Keys may be written quoted
 (``"tether.nodes" = 61``) or as TOML dotted keys (``tether.nodes = 61``): both mean the same.
 
 Cases: every grid point × every draw × every repeat, numbered in that order (grid slowest). The
@@ -216,6 +221,7 @@ class StudyFile(_Section):
     draws: Annotated[int, Field(ge=0)] = 0
     repeats: Annotated[int, Field(ge=1)] = 1
     repeat_seed_key: str = "sim.seed"
+    unset: list[str] = []
     set: dict[str, Any] = {}
     grid: dict[str, GridValues] = {}
     distributions: dict[str, Distribution] = {}
@@ -284,6 +290,11 @@ def set_key(data: dict, key: str, value) -> dict:
     from ..problem import apply_overrides
 
     return apply_overrides(data, {base: vec})
+
+
+def axis_keys(axis: str) -> list[str]:
+    """The problem keys of a grid axis: ``"a, b"`` -> ``["a", "b"]``, ``"a"`` -> ``["a"]``."""
+    return [k.strip() for k in axis.split(",")]
 
 
 def _problem_key_check(key: str) -> ProblemError | None:
@@ -365,7 +376,7 @@ class Study:
     scale: str | None
     base_problem: dict                # base problem with [set] applied, resolved
     solver: dict | None
-    grid: dict[str, list]             # study key -> values
+    grid: dict[str, list]             # grid axis -> values (a zipped axis "a, b": values [va, vb])
     draws: dict[str, list]            # study key -> the `draws` samples
     distributions: dict = field(default_factory=dict)   # study key -> Uniform | LogUniform | Normal
     cases: list[Case] = field(default_factory=list)
@@ -381,7 +392,7 @@ class Study:
     @property
     def parameters(self) -> list[str]:
         """Varied study keys: grid keys then Monte-Carlo keys (table columns, in this order)."""
-        return list(self.grid) + list(self.draws)
+        return [k for axis in self.grid for k in axis_keys(axis)] + list(self.draws)
 
     def label(self, key: str) -> str:
         return self.spec.labels.get(key, key)
@@ -401,7 +412,8 @@ class Study:
             "name": self.name, "description": self.spec.description, "source": self.source, "scale": self.scale,
             "pipeline": self.pipeline, "seed": self.spec.seed, "repeats": self.spec.repeats,
             "repeat_seed_key": self.spec.repeat_seed_key,
-            "grid": self.grid, "distributions": {k: v.model_dump() for k, v in self.distributions.items()},
+            "grid": self.grid, "grid_keys": {a: axis_keys(a) for a in self.grid}, "unset": list(self.spec.unset),
+            "distributions": {k: v.model_dump() for k, v in self.distributions.items()},
             "draws": self.spec.draws, "set": self.spec.set, "labels": dict(self.spec.labels),
             "metrics": self.spec.metrics.model_dump(), "keep": self.spec.keep.model_dump(),
             "parameters": self.parameters, "cases": len(self.cases), "unique_cases": len(self.unique_cases()),
@@ -426,7 +438,7 @@ def _read(source) -> tuple[dict, str, Path | None]:
 
 
 def _validate_schema(raw: dict) -> StudyFile:
-    unknown = _unknown_key_error(raw, StudyFile)
+    unknown = _unknown_key_error({k: v for k, v in raw.items() if k != "scale"}, StudyFile)
     if unknown is not None:
         raise StudyError(unknown.path, unknown.reason)
     for name, sc in (raw.get("scale") or {}).items():
@@ -513,12 +525,13 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
     _pipeline_available(spec.pipeline)
 
     # keys: known problem keys, no key both in the grid and drawn
-    for sec, keys in (("set", eff_set), ("grid", grid_spec), ("distributions", dists)):
-        for key in keys:
-            e = _problem_key_check(key)
-            if e is not None:
-                raise StudyError(f"{sec}.{key}", f"unknown problem key {e.path} ({e.reason})")
-    both = set(grid_spec) & set(dists)
+    for sec, keys in (("unset", spec.unset), ("set", eff_set), ("grid", grid_spec), ("distributions", dists)):
+        for axis in keys:
+            for key in axis_keys(axis) if sec == "grid" else [axis]:
+                e = _problem_key_check(key)
+                if e is not None:
+                    raise StudyError(f"{sec}.{axis}", f"unknown problem key {e.path} ({e.reason})")
+    both = {k for a in grid_spec for k in axis_keys(a)} & set(dists)
     if both:
         raise StudyError(f"distributions.{sorted(both)[0]}", "is also in [grid]: vary a key one way only")
     e = _problem_key_check(spec.repeat_seed_key)
@@ -529,7 +542,7 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
     if draws_n and not dists:
         raise StudyError("draws", f"draws = {draws_n} but [distributions] is empty")
     for k in list(spec.labels):
-        if k not in grid_spec and k not in dists:
+        if k not in grid_spec and k not in dists and not any(k in axis_keys(a) for a in grid_spec):
             raise StudyError(f"labels.{k}", "labels a key that is neither in [grid] nor in [distributions]")
 
     grid: dict[str, list] = {}
@@ -537,6 +550,12 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
         values = vals.values() if isinstance(vals, Range) else list(vals)
         if not values:
             raise StudyError(f"grid.{key}", "empty list of values: the grid would have no case")
+        nk = len(axis_keys(key))
+        if nk > 1:
+            bad = next((v for v in values if not isinstance(v, list) or len(v) != nk), None)
+            if bad is not None:
+                raise StudyError(f"grid.{key}", f"a zipped axis of {nk} keys needs values of {nk} elements"
+                                                f" (got {bad!r})")
         grid[key] = values
 
     rng = np.random.default_rng(spec.seed)
@@ -546,6 +565,8 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
     problem_path = resolve_problem_path(spec.problem, base_dir)
     try:
         base = load_problem(problem_path, {}).to_dict()
+        for key in spec.unset:
+            _unset(base, key)
         for key, value in eff_set.items():
             base = set_key(base, key, value)
         base = load_problem(base).to_dict()
@@ -566,6 +587,17 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
     if keep_max >= len(study.cases):
         raise StudyError("keep.cases", f"case {keep_max} does not exist (the study has {len(study.cases)} cases)")
     return study
+
+
+def _unset(data: dict, key: str) -> None:
+    node = data
+    parts = key.split(".")
+    for p in parts[:-1]:
+        node = node.get(p) if isinstance(node, dict) else None
+        if node is None:
+            return
+    if isinstance(node, dict):
+        node.pop(parts[-1], None)
 
 
 def _check_metrics(spec: StudyFile) -> None:
@@ -595,11 +627,15 @@ def _make_cases(study: Study, base: dict, grid: dict, draws: dict, n_draws: int,
     for gi in grid_points:
         for d in draw_ids:
             for r in range(repeats):
-                params = {k: grid[k][i] for k, i in zip(grid_keys, gi)}
+                params = {}
+                for axis, i in zip(grid_keys, gi):
+                    keys = axis_keys(axis)
+                    params.update({keys[0]: grid[axis][i]} if len(keys) == 1 else dict(zip(keys, grid[axis][i])))
                 if n_draws:
                     params.update({k: draws[k][d] for k in draw_keys})
                 data = base
-                section = {k: "grid" for k in grid_keys} | {k: "distributions" for k in draw_keys}
+                section = {k: f"grid.{a}" for a in grid_keys for k in axis_keys(a)}
+                section |= {k: f"distributions.{k}" for k in draw_keys}
                 try:
                     for k, v in params.items():
                         data = set_key(data, k, v)
@@ -612,7 +648,7 @@ def _make_cases(study: Study, base: dict, grid: dict, draws: dict, n_draws: int,
                 except ProblemError as exc:
                     key = next((k for k in params if exc.path and (k == exc.path or k.startswith(exc.path + "[")
                                                                   or exc.path.startswith(k))), None)
-                    where = f"{section[key]}.{key}" if key else "case"
+                    where = section[key] if key else "case"
                     shown = ", ".join(f"{k} = {_short(v)}" for k, v in params.items())
                     raise StudyError(where, f"case {len(cases)} ({shown}): {exc}") from None
                 cases.append(Case(index=len(cases), params=params, grid_index=gi, draw=d if n_draws else 0,

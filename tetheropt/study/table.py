@@ -18,9 +18,11 @@
                              tetheropt_version, columns (JSON list of names, table order)
     /columns/<name>   (n_cases,)  one dataset a column, named by the column name; dtype float64
                       (numbers, NaN where missing; booleans with gaps as 1.0 / 0.0 / NaN),
-                      int64 (integers, no gaps), bool (no gaps), or UTF-8
-                      strings (text; vectors as JSON); attrs: kind = "meta" | "parameter" |
-                      "metric", units (from the name's suffix: _s, _m, _n, _m_s, _deg_s, ...)
+                      int64 (integers, no gaps), bool (no gaps), or UTF-8 strings (text;
+                      vectors as JSON); attrs: kind = "meta" | "parameter" | "metric",
+                      logical = "bool" | "int" | "float" | "str" | "json" (the values' type
+                      before storage), units (from the name's suffix: _s, _m, _n, _m_s, _deg_s, ...)
+                      Metrics of cases that did not succeed are NaN / "" (None when read back).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .pipelines import TIMING_COLUMNS
+from .pipelines import is_timing
 
 META_COLUMNS = ("case", "key", "draw", "repeat")
 STATUS_COLUMNS = ("status", "error", "wall_s")
@@ -94,6 +96,9 @@ class StudyTable:
         self.columns = seen
         self.metrics = [c for c in seen if c not in META_COLUMNS and c not in STATUS_COLUMNS
                         and c not in self.parameters]
+        for r in rows:  # every row has every column; a case that did not run has None for its metrics
+            for c in seen:
+                r.setdefault(c, None)
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -123,8 +128,7 @@ class StudyTable:
 
     def comparable(self, timing: bool = False) -> list[dict]:
         """Rows without the timing columns (wall times differ between runs of the same case)."""
-        drop = set() if timing else set(TIMING_COLUMNS)
-        return [{k: v for k, v in r.items() if k not in drop} for r in self.rows]
+        return [{k: v for k, v in r.items() if timing or not is_timing(k)} for r in self.rows]
 
     def equals(self, other: "StudyTable") -> bool:
         """Same cases, parameters, statuses, errors and metrics (NaN equal to NaN); timings ignored."""
@@ -176,8 +180,9 @@ class StudyTable:
                     f.attrs[k] = v
                 g = f.create_group("columns")
                 for c in self.columns:
-                    data = _h5_column([r.get(c) for r in self.rows])
+                    data, logical = _h5_column([r.get(c) for r in self.rows])
                     ds = g.create_dataset(c, data=data)
+                    ds.attrs["logical"] = logical
                     ds.attrs["kind"] = ("meta" if c in META_COLUMNS or c in STATUS_COLUMNS
                                         else "parameter" if c in self.parameters else "metric")
                     ds.attrs["units"] = units_of(c)
@@ -202,22 +207,18 @@ class StudyTable:
             g = f["columns"]
             data = {c: g[c][()] for c in columns}
             kinds = {c: g[c].attrs["kind"] for c in columns}
+            logical = {c: g[c].attrs.get("logical", "") for c in columns}
             name = str(f.attrs.get("study", ""))
         n = len(next(iter(data.values()))) if data else 0
         rows = []
         for i in range(n):
             row = {}
             for c in columns:
-                v = data[c][i]
-                if isinstance(v, bytes):
-                    v = v.decode()
-                elif isinstance(v, np.bool_):
-                    v = bool(v)
-                elif isinstance(v, np.integer):
-                    v = int(v)
-                elif isinstance(v, np.floating):
-                    v = float(v)
-                row[c] = v
+                row[c] = _from_h5(data[c][i], logical[c])
+            if row.get("status") != "ok":
+                for c in columns:
+                    if kinds[c] == "metric":
+                        row[c] = None
             rows.append(row)
         return cls(rows, [c for c in columns if kinds[c] == "parameter"], name)
 
@@ -234,16 +235,40 @@ def _csv_cell(v) -> str:
     return str(v)
 
 
-def _h5_column(vals: list):
+def _h5_column(vals: list) -> tuple[np.ndarray, str]:
+    """-> (data, logical type: "bool" | "int" | "float" | "str" | "json")."""
     import h5py
 
     present = [v for v in vals if v is not None]
-    if present and all(isinstance(v, (bool, np.bool_)) for v in present) and len(present) == len(vals):
-        return np.array(vals, bool)
-    if present and all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in present) \
-            and len(present) == len(vals):
-        return np.array(vals, np.int64)
+    full = len(present) == len(vals)
+    is_bool = bool(present) and all(isinstance(v, (bool, np.bool_)) for v in present)
+    is_int = bool(present) and all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+                                   for v in present)
+    if is_bool and full:
+        return np.array(vals, bool), "bool"
+    if is_int and full:
+        return np.array(vals, np.int64), "int"
     if all(_is_num(v) or isinstance(v, (bool, np.bool_)) for v in present):
-        return np.array([np.nan if v is None else float(v) for v in vals], float)
-    text = ["" if v is None else json.dumps(v) if isinstance(v, (list, tuple, dict)) else str(v) for v in vals]
-    return np.array(text, dtype=h5py.string_dtype("utf-8"))
+        logical = "bool" if is_bool else "int" if is_int else "float"
+        return np.array([np.nan if v is None else float(v) for v in vals], float), logical
+    if any(isinstance(v, (list, tuple, dict)) for v in present):
+        text = ["" if v is None else json.dumps(v) for v in vals]
+        return np.array(text, dtype=h5py.string_dtype("utf-8")), "json"
+    text = ["" if v is None else str(v) for v in vals]
+    return np.array(text, dtype=h5py.string_dtype("utf-8")), "str"
+
+
+def _from_h5(v, logical: str):
+    if isinstance(v, bytes):
+        v = v.decode()
+    if logical == "json":
+        return json.loads(v) if v else None
+    if isinstance(v, (np.floating, float)):
+        if math.isnan(v) and logical in ("bool", "int"):
+            return None
+        return bool(v) if logical == "bool" else int(v) if logical == "int" else float(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
