@@ -77,6 +77,16 @@ def time_pair(sim: Simulator, steps: int, blocks: int) -> tuple[list[float], lis
     return full, ref
 
 
+def flight_simulator(problem) -> Simulator:
+    """The net in free flight, 3 m before the cube, every element stretched by 1e-5 (0.2 N): the
+    full simulator and the reference then do the same element work (a net exactly at rest length
+    would let the reference skip every element as slack while HCW and drag keep the real one taut)."""
+    sim = Simulator(problem)
+    hub = sim.state.pos[0].copy()
+    sim.state.pos[:] = hub + (sim.state.pos - hub) * (1.0 + 1e-5)
+    return sim
+
+
 def wrapping_simulator(problem) -> Simulator:
     """A simulator advanced to the middle of the wrap (0.3 s: ~60-80 contacts active)."""
     sim = Simulator(problem)
@@ -97,7 +107,7 @@ def main() -> None:
         full, ref = [], []
         contacts = 0
         for _ in range(args.repeats):
-            sim = Simulator(problem) if phase == "flight" else wrapping_simulator(problem)
+            sim = flight_simulator(problem) if phase == "flight" else wrapping_simulator(problem)
             contacts = int(np.count_nonzero(sim.state.node_depth) + np.count_nonzero(sim.state.seg_depth))
             f_, r_ = time_pair(sim, args.steps // 10, 10)
             full += f_

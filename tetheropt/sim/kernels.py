@@ -66,11 +66,22 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
 
 
 @njit(cache=True)
-def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed):
-    """Normal force of eqs. 4, 7, 8: K δ^n + μ δ^n δ̇ with μ = χ K / δ̇⁻, never pulling."""
-    dn = K * _power(delta, exponent)
-    f = dn * (1.0 + chi * delta_rate / impact_speed)
-    return f if f > 0.0 else 0.0
+def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
+    """(f_N, K δ^n) of eqs. 4, 7, 8: f_N = K δ^n + c δ̇ with c = χ K δ^n / δ̇⁻, never pulling.
+
+    With ``h_inv_m = h / m_eff > 0`` the damping term is applied in its implicit-Euler form
+    c δ̇ / (1 + h c / m_eff), stable for the stiff c of light tether nodes (equal to the explicit
+    law when h c / m_eff is small)."""
+    elastic = K * _power(delta, exponent)
+    c = chi * elastic / impact_speed
+    f = elastic + c * delta_rate / (1.0 + h_inv_m * c)
+    return (f if f > 0.0 else 0.0), elastic
+
+
+@njit(cache=True)
+def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m=0.0):
+    """Normal force of eqs. 4, 7, 8 (see :func:`_hertz`)."""
+    return _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m)[0]
 
 
 @njit(cache=True)
@@ -96,42 +107,33 @@ def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
 
 
 @njit(cache=True)
-def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, m_eff, h):
+def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, inv_m_eff, h):
     """Normal (eqs. 4-8) + friction (eq. 9) force on the body touching the target.
 
     (n) points from the target to the body, rv is the body's velocity relative to the target's
-    surface point. ``memory[idx]`` keeps the episode's impact speed δ̇⁻ (0 = not in contact).
-    The velocity-proportional parts (hysteresis damping, and friction in its steep tanh region,
-    slope μ f_N k_t) are stiff for light tether nodes: each is applied as its implicit-Euler
-    value c v / (1 + h c / m_eff), exact for the linear law and stable for any step; far from
-    zero speed it equals the explicit law. Returns the force, its normal magnitude and the
-    damping and friction powers."""
+    material point there. ``memory[idx]`` keeps the episode's impact speed δ̇⁻ (0 = not in
+    contact). The velocity-proportional parts (hysteresis damping, and friction in its steep tanh
+    region, slope μ f_N k_t) are stiff for light tether nodes: each is applied in its implicit-Euler
+    form c v / (1 + h c / m_eff), exact for the linear law and stable for any step; far from zero
+    speed it equals the explicit law. Returns the force, its normal magnitude and the damping
+    and friction powers."""
     vn = rvx * nx + rvy * ny + rvz * nz
     delta_rate = -vn
     if memory[idx] == 0.0:
         memory[idx] = max(delta_rate, prm[P_VMIN])
-    elastic = K * _power(delta, prm[P_EXP])
-    fn = hertz_normal_force(K, prm[P_EXP], prm[P_CHI], delta, delta_rate, memory[idx])
-    damp = fn - elastic  # the hysteresis part, c δ̇ with c = χ K δ^n / δ̇⁻
-    if damp != 0.0 and delta_rate != 0.0:
-        c = damp / delta_rate
-        if c > 0.0:
-            damp = damp / (1.0 + h * c / m_eff)
-            fn = elastic + damp
-            if fn < 0.0:
-                fn = 0.0
-                damp = -elastic
+    h_inv_m = h * inv_m_eff
+    fn, elastic = _hertz(K, prm[P_EXP], prm[P_CHI], delta, delta_rate, memory[idx], h_inv_m)
     tx, ty, tz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
     slip = math.sqrt(tx * tx + ty * ty + tz * tz)
-    ft = 0.0
+    ft = 0.0  # friction force per unit slip velocity (implicit in its linear region)
     if slip > 0.0 and prm[P_MU_S] > 0.0:
-        c = anderson_friction(fn, slip, prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT]) / slip
-        ft = c / (1.0 + h * c / m_eff)
+        f = anderson_friction(fn, slip, prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT])
+        ft = f / (slip + h_inv_m * f)
     fx = fn * nx - ft * tx
     fy = fn * ny - ft * ty
     fz = fn * nz - ft * tz
     # dissipated powers: damping (f_N − Kδ^n) δ̇ and friction f_t |v_t|
-    return fx, fy, fz, fn, damp * delta_rate, ft * slip * slip
+    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip
 
 
 @njit(cache=True)
@@ -252,7 +254,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                    tpos, tvel, R, wrel, tload, verts, face_n, face_h,
                    node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                    grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, min_d2, contact_flag, apply):
+                   node_face, min_d2, contact_flag, stiff, apply):
     """Forces on every node (frc) and on the target (tload) at the current state.
 
     With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
@@ -283,7 +285,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             inv_l = 1.0 / L
             ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
             rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
-            k = EA[e] / l0
+            k = stiff[e]
             T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
             d_tether += (T - k * (L - l0)) * rate
             frc[i, 0] += T * ex
@@ -417,7 +419,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 node_depth[i] = 0.0
                 continue
             fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
-                                                      1.0 / (inv_mass[i] + inv_mt), prm[P_DT])
+                                                      inv_mass[i] + inv_mt, prm[P_DT])
             d_contact += p_damp
             d_fric += p_fric
             frc[i, 0] += fx
@@ -536,9 +538,9 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
                 pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
                 pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
-                m_eff = 1.0 / ((1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt)
+                inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
                 fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
-                                                          pvy - svy, pvz - svz, seg_mem, e, m_eff, prm[P_DT])
+                                                          pvy - svy, pvz - svz, seg_mem, e, inv_m_eff, prm[P_DT])
                 d_contact += p_damp
                 d_fric += p_fric
                 frc[i, 0] += (1.0 - s) * fx
@@ -571,7 +573,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag):
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -592,6 +594,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             fdrag[i, 0] = 0.0
             fdrag[i, 1] = 0.0
             fdrag[i, 2] = 0.0
+    for e in range(edges.shape[0]):  # k = EA / l0 (eq. 2); rest lengths are fixed within a call
+        stiff[e] = EA[e] / rest[e]
     # squared distance of the nearest node to the target's centre: far away, contact is skipped
     min_d2 = np.inf
     for i in range(N):
@@ -612,7 +616,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                        edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                        face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                        grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                       node_face, min_d2, contact_flag, True)
+                       node_face, min_d2, contact_flag, stiff, True)
         # --- target (first, so that node distances below refer to its new position): translation
         # under HCW, rotation by Euler's equations
         w_orbit = 0.0
@@ -700,17 +704,19 @@ def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius
                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
                       verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, node_sep,
-                      node_face, contact_flag, out):
+                      node_face, contact_flag, stiff, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
     quat_to_matrix(tquat, R)
     wrel = np.zeros(3)
+    for e in range(edges.shape[0]):
+        stiff[e] = EA[e] / rest[e]
     compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
                    edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
                    face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                    grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, 0.0, contact_flag, False)
+                   node_face, 0.0, contact_flag, stiff, False)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -55,7 +55,7 @@ class Simulator:
                          s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at,
                          s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
                          w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"],
-                         w["node_face"], w["contact_flag"])
+                         w["node_face"], w["contact_flag"], w["stiff"])
 
     def energy_terms(self) -> np.ndarray:
         """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
@@ -66,7 +66,7 @@ class Simulator:
                             m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth,
                             s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,
                             s.audit, w["frc"], w["tload"], w["R"], w["node_dist"], w["seg_len"], w["node_sep"],
-                            w["node_face"], w["contact_flag"], w["energy"])
+                            w["node_face"], w["contact_flag"], w["stiff"], w["energy"])
         return w["energy"].copy()
 
     def observe(self) -> Observation:
