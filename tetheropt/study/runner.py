@@ -6,7 +6,8 @@ Study folder (``out``)::
                           (number, key, parameters); written before the first case runs
     cases/<key>.json      one finished case (written atomically: temporary file, fsync, os.replace):
                           key, status ("ok" | "failed"), error, traceback, wall_s, metrics,
-                          pipeline, tetheropt_version, problem (resolved), host, pid, finished_at
+                          pipeline, tetheropt_version, problem (resolved), host, pid, finished_at,
+                          started_unix_s, finished_unix_s
     kept/<key>.h5         trajectories of the kept cases (best, worst, boundary, named), with
     kept/<key>.png        their snapshots
     results.csv, results.h5   the table (layout in :mod:`tetheropt.study.table`)
@@ -86,6 +87,7 @@ def run_case(task: dict) -> dict:
     from .. import __version__
     from .pipelines import run_pipeline
 
+    started = time.time()
     t0 = time.perf_counter()
     metrics, traj, error, tb = {}, None, "", ""
     try:
@@ -99,7 +101,7 @@ def run_case(task: dict) -> dict:
     rec = {"key": task["key"], "status": status, "error": error, "wall_s": wall, "metrics": metrics,
            "pipeline": task["pipeline"], "tetheropt_version": __version__, "host": socket.gethostname(),
            "pid": os.getpid(), "finished_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-           "traceback": tb, "problem": task["problem"]}
+           "started_unix_s": started, "finished_unix_s": time.time(), "traceback": tb, "problem": task["problem"]}
     if task.get("write_dir"):
         atomic_write_bytes(Path(task["write_dir"]) / f"{task['key']}.json", record_bytes(rec))
     if task.get("keep") and traj is not None:
