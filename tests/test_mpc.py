@@ -173,7 +173,7 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
         Tracker(problem, plan, {"mpc": {"rate_hz": 40.0}})
 
 
-def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan):
+def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan, tmp_path):
     """A plan solved for a different problem is refused, and the message names what differs."""
     with pytest.raises(PlanMismatch, match=r"approach\.start_position_m: plan \[0\.0, -40\.0, 0\.0\] vs problem"):
         Tracker(short_problem(**{"approach.start_position_m": [0, -50, 0]}), plan)
@@ -181,6 +181,12 @@ def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan):
         Tracker(short_problem(**{"robots.max_thrust_n": 10.0}), plan)
     with pytest.raises(PlanMismatch, match=r"approach-leo.*orbit \(mean motion"):
         Tracker(load_problem("problems/approach_geo.toml", SHORT), plan)
+    # keys the plan's own meta does not cover are caught through the problem the plan stores,
+    # also after a round trip through plan.h5
+    with pytest.raises(PlanMismatch, match=r"target\.size_m: plan 1\.15 vs problem 2\.0"):
+        Tracker(short_problem(**{"target.size_m": 2.0}), plan)
+    with pytest.raises(PlanMismatch, match=r"tether\.arm_length_m"):
+        Tracker(short_problem(**{"tether.arm_length_m": 3.0}), type(plan).load(plan.save(tmp_path / "p.h5")))
 
 
 def test_track_cli_writes_trajectory_and_plots(tmp_path, problem, plan, capsys):

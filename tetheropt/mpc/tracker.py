@@ -71,6 +71,26 @@ class PlanMismatch(TetheroptError, ValueError):
 
 
 # ---------------------------------------------------------------------------------------------
+# sections that may differ between the planned and the flown case: the simulator's settings and
+# the disturbances are properties of the flight, not of the plan
+_FLIGHT_ONLY = ("name", "description", "sim", "disturbances", "initial")
+
+
+def _problem_differences(planned: dict, flown: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two problem dicts (flight-only sections skipped)."""
+    out = []
+    for key in sorted(set(planned) | set(flown)):
+        if not prefix and key in _FLIGHT_ONLY:
+            continue
+        a, b = planned.get(key), flown.get(key)
+        path = f"{prefix}{key}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _problem_differences(a, b, path + ".")
+        elif a != b:
+            out.append(f"{path}: plan {a!r} vs problem {b!r}")
+    return out
+
+
 def check_plan(plan, problem) -> None:
     """Refuse a plan solved for a different problem: compare what the Plan stores (meta, settings,
     masses, initial target state, parameters) with the problem. Raises :class:`PlanMismatch`."""
@@ -122,6 +142,8 @@ def check_plan(plan, problem) -> None:
     cmp("target.attitude_quat", st["target_quat"][0], problem.target.attitude_quat)
     if len(plan.P) >= 4:
         cmp("target.angular_velocity_deg_s", np.rad2deg(plan.P[1:4]), problem.target.angular_velocity_deg_s)
+    if plan.problem:  # the plan carries its problem: every key that shapes the plan must agree
+        bad += _problem_differences(plan.problem, problem.to_dict())
     if bad:
         name = f" (plan solved for {plan.problem_name!r}, problem is {problem.name!r})" \
             if plan.problem_name != problem.name else ""

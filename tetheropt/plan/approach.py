@@ -389,7 +389,7 @@ def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st) -> P
                 status=res.status, success=res.success, iterations=res.iterations, build_s=build_s,
                 solve_s=res.solve_s, warm=res.warm, kind="approach", problem_name=problem.name, meta=meta,
                 state_names=_state_names(model), node_mass_kg=model.node_mass_kg.copy(), w=res.w,
-                lam_g=res.lam_g, lam_x=res.lam_x, P=P)
+                lam_g=res.lam_g, lam_x=res.lam_x, P=P, problem=problem.to_dict())
 
 
 __all__ = ["ApproachNLP", "PlanFailed", "approach", "approach_direction", "get_nlp", "model_for"]

@@ -7,7 +7,8 @@ HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH
                             status (IPOPT return status), success (bool), iterations (int),
                             build_s, solve_s (float, wall seconds), warm (bool),
                             problem_name, settings_json (model + transcription settings, JSON),
-                            meta_json (direction, standoff, capture speed, ..., JSON)
+                            meta_json (direction, standoff, capture speed, ..., JSON),
+                            problem_json (the resolved problem the plan was solved for, JSON)
     /t                      (N+1,)            s      shooting-node times, t[0] = 0
     /x                      (N+1, states)     SI     model state at the nodes (layout: /state_names)
     /thrust                 (N, robots, 3)    N      piecewise-constant thrust on [t[k], t[k+1])
@@ -58,6 +59,7 @@ class Plan:
     lam_g: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lam_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     P: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    problem: dict = field(default_factory=dict)  # the resolved problem (Problem.to_dict()) it was solved for
 
     @property
     def intervals(self) -> int:
@@ -104,7 +106,7 @@ class Plan:
                             "iterations": int(self.iterations), "build_s": float(self.build_s),
                             "solve_s": float(self.solve_s), "warm": bool(self.warm),
                             "problem_name": self.problem_name, "settings_json": json.dumps(self.settings),
-                            "meta_json": json.dumps(self.meta)})
+                            "meta_json": json.dumps(self.meta), "problem_json": json.dumps(self.problem)})
             h["t"] = self.t
             h["x"] = self.x
             h["thrust"] = self.thrust
@@ -135,7 +137,8 @@ class Plan:
                        meta=json.loads(a["meta_json"]),
                        state_names=[s.decode() if isinstance(s, bytes) else str(s) for s in h["state_names"][()]],
                        node_mass_kg=h["node_mass_kg"][()], w=h["solver/w"][()], lam_g=h["solver/lam_g"][()],
-                       lam_x=h["solver/lam_x"][()], P=h["solver/P"][()])
+                       lam_x=h["solver/lam_x"][()], P=h["solver/P"][()],
+                       problem=json.loads(a["problem_json"]) if "problem_json" in a else {})
 
 
 class OpenLoop:
@@ -149,8 +152,11 @@ class OpenLoop:
         self.t = np.asarray(plan.t, float) + t0
         self.thrust = np.asarray(plan.thrust, float)
         self._zero = np.zeros(self.thrust.shape[1:])
+        # simulator clocks are sums of steps: 0.49999999 s means the interval that starts at 0.5 s
+        self._tol = 1e-9 * float(np.min(np.diff(self.t))) if len(self.t) > 1 else 0.0
 
     def __call__(self, t, observation=None) -> np.ndarray:
+        t = t + self._tol
         if t < self.t[0] or t >= self.t[-1]:
             return self._zero.copy()
         k = int(np.searchsorted(self.t, t, side="right") - 1)
