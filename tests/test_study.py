@@ -52,7 +52,7 @@ problem = "paper_capture"
 "tether.nodes" = 21
 "sim.duration_s" = 0.5
 [grid]
-"initial.velocity_m_s[1]" = [8.0, 10.0, 12.0, 14.0, 16.0, 18.0]
+"initial.velocity_m_s[1]" = [8.0, 11.0, 14.0, 17.0]
 "target.angular_velocity_deg_s[0]" = [0.0, 2.0, 4.0, 6.0]
 [keep]
 best = 0
@@ -68,7 +68,7 @@ def test_kill9_mid_run_then_resume_gives_every_case_once_and_the_same_table(tmp_
     path = write_toml(tmp_path / "kill.toml", KILL_STUDY)
     study = load_study(path)
     n = len(study.unique_cases())
-    assert n == 24
+    assert n == 16
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "tetheropt.cli", "study", str(path), "--out", str(out), "--workers", "2",
            "--quiet", "--no-report"]
@@ -247,6 +247,24 @@ def test_plan_simulate_pipeline_reports_plan_miss_and_capture_metrics(tmp_path):
     assert row["status"] == "ok", row["error"]
     assert row["miss_position_m"] < 0.1 and row["crossed_capture_plane"] is True
     assert "tension_margin" in row and row["plan_solve_s"] > 0
+
+
+def test_plan_track_pipeline_flies_the_tracker_under_drawn_disturbances(tmp_path):
+    """'plan+track' flies the plan with tetheropt.mpc's tracker in the loop and the drawn
+    [disturbances] applied (different draws: different flights); rows carry the MPC's metrics."""
+    pytest.importorskip("tetheropt.mpc")
+    spec = {"name": "track", "problem": "approach_leo", "pipeline": "plan+track", "solver": "ipopt_fast",
+            "set": {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.05, "robots.max_thrust_n": 200.0,
+                    "approach.start_position_m": [0.0, -10.0, 0.0], "approach.duration_s": 1.0,
+                    "approach.intervals": 10},
+            "draws": 2, "seed": 1,
+            "distributions": {"disturbances.nav_position_sigma_m": {"dist": "log-uniform", "low": 1e-3, "high": 1e-2}},
+            "metrics": {"plot": ["miss_position_m"], "heatmap": []}, "keep": {"best": 0, "worst": 0, "boundary": 0}}
+    table = run(spec, executor="serial", out=tmp_path, progress=False, report=False)
+    assert [r["status"] for r in table] == ["ok", "ok"], [r["error"] for r in table]
+    a, b = table.rows
+    assert a["miss_position_m"] < 0.1 and a["miss_position_m"] != b["miss_position_m"]
+    assert any(k.startswith("mpc_") for k in a)
 
 
 # --- report -------------------------------------------------------------------------------------

@@ -124,8 +124,12 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
         vmin, vmax = (0.0, 1.0) if m == success else (float(finite.min()), float(finite.max()))
         cmap = plt.get_cmap("RdYlGn" if m in (success, "tension_margin", "enclosure") else "viridis_r")
         cmap = cmap.with_extremes(bad="#d9d9d9")
+        if m == "tension_margin" and vmin < 1.0 < vmax:  # red below 1: the tether breaks
+            norm = matplotlib.colors.TwoSlopeNorm(vmin=vmin, vcenter=1.0, vmax=vmax)
+        else:
+            norm = matplotlib.colors.Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1e-12)
         im = ax.imshow(np.ma.masked_invalid(np.where(np.isinf(Z), np.nan, Z)), origin="lower", aspect="auto",
-                       cmap=cmap, vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1e-12)
+                       cmap=cmap, norm=norm)
         for i in range(len(ys)):
             for j in range(len(xs)):
                 ax.text(j, i, _fmt(float(Z[i, j])) if not np.isnan(Z[i, j]) else "–", ha="center", va="center",
@@ -162,15 +166,21 @@ def curves(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
         vals = [_num(r.get(m)) if not (m == success and r.get(m) is None) else 0.0 for _, r in ok_rows]
         if not vals or np.all(np.isnan(vals)):
             continue
-        fig, axes = plt.subplots(1, len(params), figsize=(4.2 * len(params), 3.2), squeeze=False)
-        for ax, p in zip(axes[0], params):
+        ncol = min(3, len(params))
+        nrow = -(-len(params) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.1 * nrow), squeeze=False)
+        for ax in axes.flat[len(params):]:
+            ax.set_visible(False)
+        for ax, p in zip(axes.flat, params):
             if p in grid:
                 _grid_curve(ax, p, grid, desc, ok_rows, vals)
             else:
                 _draw_scatter(ax, p, ok_rows, vals)
+                if desc["distributions"][p].get("dist") == "log-uniform":
+                    ax.set_xscale("log")
             ax.set_xlabel(_axis_label(desc, p), fontsize=8)
             ax.set_ylabel(("success rate" if m == success else m), fontsize=8)
-            ax.tick_params(labelsize=7)
+            ax.tick_params(which="both", labelsize=7)
             ax.grid(alpha=0.3)
         fig.tight_layout()
         spread = desc["draws"] > 0 or desc["repeats"] > 1

@@ -33,7 +33,8 @@ vary (a full grid and/or Monte-Carlo draws), and what to tabulate, plot and keep
 
     [metrics]
     table = ["captured", "capture_time_s", "tension_margin", "max_penetration_m"]
-    plot = ["capture_time_s", "tension_margin", "max_penetration_m"]
+    plot = ["capture_time_s", "tension_margin", "max_penetration_m"]     # curves against each parameter
+    heatmap = ["captured", "capture_time_s", "tension_margin"]           # over the first two grid axes
     success = "captured"               # a boolean metric: heat maps of success, the success boundary
 
     [keep]                             # trajectories kept (and drawn in the report) for these cases

@@ -110,8 +110,10 @@ class StudyTable:
         return self.rows[i]
 
     def __repr__(self) -> str:
-        ok = sum(r.get("status") == "ok" for r in self.rows)
-        return f"StudyTable({self.name!r}: {len(self)} cases, {ok} ok, {len(self) - ok} failed, {len(self.columns)} columns)"
+        st = [r.get("status") for r in self.rows]
+        pending = f", {st.count('pending')} not run" if "pending" in st else ""
+        return (f"StudyTable({self.name!r}: {len(self)} cases, {st.count('ok')} ok, {st.count('failed')} failed"
+                f"{pending}, {len(self.columns)} columns)")
 
     def column(self, name: str) -> np.ndarray:
         """One column as an array (float with NaN for numbers/booleans-with-gaps, else object)."""
