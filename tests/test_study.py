@@ -61,10 +61,13 @@ boundary = 0
 """
 
 
-def test_kill9_mid_run_then_resume_gives_every_case_once_and_the_same_table(tmp_path):
-    """`kill -9` of the whole study (runner and workers) mid-run loses no finished case; the rerun runs
-    only the missing cases (finished records byte-identical), each case has exactly one record, and
-    the table equals an uninterrupted run's (timings aside)."""
+@pytest.mark.parametrize("victim", ["process group", "runner only"])
+def test_kill9_mid_run_then_resume_gives_every_case_once_and_the_same_table(tmp_path, victim):
+    """`kill -9` mid-run, of the whole study (runner and workers) or of the runner alone (its
+    workers then exit by themselves), loses no finished case; the rerun runs only the missing cases
+    (finished records byte-identical), each case has exactly one record, and the table equals an
+    uninterrupted run's (timings aside)."""
+    psutil = pytest.importorskip("psutil")
     path = write_toml(tmp_path / "kill.toml", KILL_STUDY)
     study = load_study(path)
     n = len(study.unique_cases())
@@ -78,8 +81,14 @@ def test_kill9_mid_run_then_resume_gives_every_case_once_and_the_same_table(tmp_
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "the study did not start"
         time.sleep(0.02)
-    os.killpg(proc.pid, signal.SIGKILL)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    if victim == "process group":
+        os.killpg(proc.pid, signal.SIGKILL)
+    else:
+        os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
+    gone, alive = psutil.wait_procs(workers, timeout=15)
+    assert not alive, f"workers left running after the runner died: {alive}"
     before = records(out)
     assert 3 <= len(before) < n, f"killed after {len(before)} of {n} cases: not mid-run"
     for blob in before.values():  # every record on disk is whole

@@ -59,6 +59,23 @@ def _init_worker(problem_data: dict | None) -> None:
     warm_kernels(problem_data)
 
 
+def _init_pool_worker(problem_data: dict | None) -> None:
+    """Process-pool initializer: warm the kernels, and exit when the runner dies (``kill -9`` of the
+    runner alone would otherwise leave its workers waiting forever)."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="tetheropt-parent-watch", daemon=True).start()
+    _init_worker(problem_data)
+
+
 def _json_default(v):
     import numpy as np
 
@@ -116,7 +133,7 @@ def open_executor(executor, workers: int | None, warm_problem: dict | None):
     if executor is None or executor == "processes":
         n = workers or os.cpu_count() or 1
         ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                    initializer=_init_worker, initargs=(warm_problem,))
+                                    initializer=_init_pool_worker, initargs=(warm_problem,))
         try:
             yield ex, True, f"{n} local processes"
         finally:
