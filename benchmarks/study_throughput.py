@@ -12,6 +12,8 @@ Cases: the paper's capture with 61 tether nodes at dt 10 µs for ``--duration`` 
   the steady state (first case started -> last case finished, from the records' timestamps).
 - overhead per case (1 worker): steady-state span / N − loop_s / N, i.e. what the runner adds
   between the cases: dispatch, pickling, the record write; the one-time start-up is listed apart.
+- machine ceiling: the same cases split over 2 bare processes (plain loops, started together after
+  warming, no runner): how much 2 cores of this machine give at all.
 
 Targets (issue 5): 2 workers ≥ 1.8 × 1 worker; overhead < 5 % of the case time. The machine's load
 is measured (os.getloadavg) before and after: on a shared machine other processes take cores.
@@ -58,6 +60,33 @@ def runner_pass(study, workers: int, folder: Path) -> dict:
             "mean_case_wall_s": sum(r["wall_s"] for r in recs) / len(recs), "parent_cpu_s": parent_cpu}
 
 
+def _bare_worker(problems, pipeline, barrier, queue) -> None:
+    from tetheropt.study.pipelines import run_pipeline, warm_kernels
+
+    warm_kernels(problems[0])
+    barrier.wait()
+    t0 = time.perf_counter()
+    for p in problems:
+        run_pipeline(pipeline, p, None)
+    queue.put(time.perf_counter() - t0)
+
+
+def bare_parallel(study, k: int) -> float:
+    """The machine's own ceiling: k plain loops in k processes started together (no runner) -> wall s."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    problems = [c.problem for c in study.unique_cases()]
+    barrier, queue = ctx.Barrier(k), ctx.Queue()
+    procs = [ctx.Process(target=_bare_worker, args=(problems[i::k], study.pipeline, barrier, queue)) for i in range(k)]
+    for pr in procs:
+        pr.start()
+    times = [queue.get() for _ in procs]
+    for pr in procs:
+        pr.join()
+    return max(times)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=16)
@@ -75,7 +104,7 @@ def main() -> None:
     n = len(cases)
 
     warm_kernels(cases[0].problem)
-    loops, ones, twos = [], [], []
+    loops, ones, twos, bares = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.rounds):
             t0 = time.perf_counter()
@@ -84,6 +113,7 @@ def main() -> None:
             loops.append(time.perf_counter() - t0)
             ones.append(runner_pass(study, 1, Path(tmp) / f"w1-{k}"))
             twos.append(runner_pass(study, 2, Path(tmp) / f"w2-{k}"))
+            bares.append(bare_parallel(study, 2))
     load_after = os.getloadavg()
     loop_s = min(loops)
     one = min(ones, key=lambda r: r["steady_s"])
@@ -105,6 +135,8 @@ def main() -> None:
         "runner_s_per_case_1_worker": per_case_runner,
         "overhead_s_per_case": overhead, "overhead_fraction": overhead / per_case_loop,
         "speedup_2_vs_1_total": speedup_total, "speedup_2_vs_1_steady": speedup_steady,
+        "bare_2_process_loop_s_all": bares, "bare_2_process_speedup": loop_s / min(bares),
+        "runner_2_workers_fraction_of_ceiling": min(bares) / two["steady_s"],
         "targets": {"speedup_2_vs_1": 1.8, "overhead_fraction": 0.05},
     }
     print(f"{n} cases of {args.duration} s simulated; {os.cpu_count()} cores;"
@@ -116,6 +148,9 @@ def main() -> None:
               f"   (start-up {r['startup_s']:.2f} s, cases {r['steady_s']:.2f} s, table {r['finish_s']:.2f} s)"
               f"   {r['cases_per_min_total']:7.1f} cases/min total, {r['cases_per_min_steady']:7.1f} steady")
     print(f"  speed-up 2 vs 1 worker: {speedup_total:.2f}× total, {speedup_steady:.2f}× steady   (target ≥ 1.8×)")
+    print(f"  machine ceiling: 2 bare loops in 2 processes (no runner) {min(bares):.2f} s ="
+          f" {loop_s / min(bares):.2f}× the plain loop; the runner's 2-worker steady rate is"
+          f" {100 * (n / two['steady_s']) / (n / min(bares)):.0f} % of that ceiling")
     print(f"  runner overhead: {overhead * 1e3:+.1f} ms a case = {100 * overhead / per_case_loop:+.1f} % of the"
           f" case time (target < 5 %); one-time start-up {one['startup_s']:.2f} s (spawn, import, warm kernels)")
     print(f"  runner's own CPU in the parent: {1e3 * one['parent_cpu_s'] / n:.1f} ms a case"
