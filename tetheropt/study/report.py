@@ -132,8 +132,10 @@ def heatmaps(desc: dict, table: StudyTable) -> list[tuple[str, bytes, str]]:
                        cmap=cmap, norm=norm)
         for i in range(len(ys)):
             for j in range(len(xs)):
-                ax.text(j, i, _fmt(float(Z[i, j])) if not np.isnan(Z[i, j]) else "–", ha="center", va="center",
-                        fontsize=7, color="#111")
+                z = float(Z[i, j])
+                r, g, b, _ = cmap(norm(z)) if np.isfinite(z) else (0.85, 0.85, 0.85, 1.0)
+                ink = "#111" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "#fff"
+                ax.text(j, i, _fmt(z) if not np.isnan(z) else "–", ha="center", va="center", fontsize=7, color=ink)
         ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], fontsize=8)
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=8)
         ax.set_xlabel(_axis_label(desc, kx))
@@ -318,6 +320,12 @@ def write_report(study_dir) -> tuple[Path, Path]:
     parts.append("</table>")
     hm = [f for f in figs if f[0].startswith("heatmap_")]
     cv = [f for f in figs if f[0].startswith("curve_")]
+    wanted = (desc["metrics"]["heatmap"] if len(desc["grid"]) >= 2 else []) + desc["metrics"]["plot"]
+    drawn = {name.split("_", 1)[1] for name, _, _ in figs}
+    empty = [m for m in dict.fromkeys(wanted) if _safe(m) not in drawn]
+    note = f"Not drawn, no case has a value: {', '.join(empty)}." if empty else ""
+    if note:
+        parts.append(f"<p class='muted'>{h(note)}</p>")
     for head, group in (("Capture envelope", hm), ("Metrics versus parameters", cv)):
         if group:
             parts.append(f"<h2>{head}</h2>")
@@ -361,6 +369,8 @@ def write_report(study_dir) -> tuple[Path, Path]:
     md += [f"| `{k}` | {_md(v)} |" for k, v in _varied(desc)]
     md += ["", "### Setup", "", "| | |", "| --- | --- |"]
     md += [f"| {_md(k)} | {_md(v)} |" for k, v in setup + [(f"fixed: {k}", v) for k, v in fixed]]
+    if note:
+        md += ["", f"*{_md(note)}*"]
     for head, group in (("Capture envelope", hm), ("Metrics versus parameters", cv)):
         if group:
             md += ["", f"## {head}", ""]
