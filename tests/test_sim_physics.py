@@ -303,3 +303,20 @@ def test_divergence_keeps_partial_trajectory_non_finite():
     traj = info.value.trajectory
     assert traj.status == "diverged" and len(traj.t) >= 1
     assert np.all(np.isfinite(traj.node_pos[0]))
+
+
+@pytest.mark.slow
+def test_physical_variant_energy_audit_regression():
+    """Energy audit of the physically derived capture (K from eqs. 5-6, 6.2e8 N/m^1.5 for a tether
+    node) over its first 0.6 s at the shipped dt = 1e-6 s. Known defect: nodes dragged over the
+    cube's edges by kN tensions chatter, so the audit does not close to the integrator's O(h) of
+    the soft case; measured 7.2 % (16 % with the damping clamped after the implicit step, 90 % at
+    dt = 3e-6 s). This guards against regressions until edge contact is fixed; it is no
+    statement that 10 % is acceptable."""
+    from tetheropt import load_problem
+    from tetheropt.sim import simulate
+
+    p = load_problem("problems/paper_capture_physical.toml", {"sim.duration_s": 0.6})
+    traj = simulate(p)
+    err = float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0])
+    assert err < 0.10, err

@@ -69,13 +69,25 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
 def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
     """(f_N, K δ^n) of eqs. 4, 7, 8: f_N = K δ^n + c δ̇ with c = χ K δ^n / δ̇⁻, never pulling.
 
-    With ``h_inv_m = h / m_eff > 0`` the damping term is applied in its implicit-Euler form
-    c δ̇ / (1 + h c / m_eff), stable for the stiff c of light tether nodes (equal to the explicit
-    law when h c / m_eff is small)."""
+    With ``h_inv_m = h / m_eff > 0`` the damping part of the (clamped) law is applied in its
+    implicit-Euler form d / (1 + h c_eff / m_eff), c_eff = d / δ̇, stable for the stiff c of light
+    tether nodes (equal to the explicit law when h c / m_eff is small). Clamping before the
+    implicit step keeps a separating contact pushing with most of its elastic force; clamping
+    after it would switch the force off abruptly, which doubled the physical variant's audit
+    error (7 % -> 16 % at dt = 1e-6 s)."""
     elastic = K * _power(delta, exponent)
-    c = chi * elastic / impact_speed
-    f = elastic + c * delta_rate / (1.0 + h_inv_m * c)
-    return (f if f > 0.0 else 0.0), elastic
+    f = elastic * (1.0 + chi * delta_rate / impact_speed)
+    if f < 0.0:
+        f = 0.0
+    damp = f - elastic
+    if damp != 0.0 and delta_rate != 0.0:
+        c = damp / delta_rate
+        if c > 0.0:
+            damp = damp / (1.0 + h_inv_m * c)
+            f = elastic + damp
+            if f < 0.0:
+                f = 0.0
+    return f, elastic
 
 
 @njit(cache=True)
