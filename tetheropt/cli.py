@@ -162,13 +162,50 @@ def cmd_demo(args) -> int:
         columns[title] = metrics
     table = metrics_table(columns)
     print("\n" + table)
+    approach_text = "" if args.no_approach else _demo_approach(out / "approach", quiet=args.quiet)
     summary = out / "summary.md"
     summary.write_text("# tetheropt demo: the paper's capture (§4)\n\n```\n" + table + "\n```\n"
-                       + "".join(f"\n- {n}" for n in notes))
+                       + "".join(f"\n- {n}" for n in notes)
+                       + (f"\n\n## Planned and tracked approach\n\n```\n{approach_text}\n```\n" if approach_text else ""))
     print(f"\nwrote {out}/<scenario>/trajectory.h5, snapshots.png, energy.png, metrics.json and {summary}")
     for n in notes:
         print(n)
     return 0
+
+
+DEMO_APPROACH = {"approach.start_position_m": [0.0, -400.0, 0.0], "approach.duration_s": 60.0,
+                 "approach.intervals": 60, "sim.duration_s": 2.0}
+
+
+def _demo_approach(out: Path, quiet: bool) -> str:
+    """Plan an approach (400 m in 60 s to 15 m/s, LEO) and fly it in the simulator under the MPC
+    tracker with the problem's disturbances, through the capture; returns the printed summary."""
+    from . import load_problem
+    from .mpc import fly
+    from .plan import approach
+
+    problem = load_problem(PROBLEMS_DIR / "approach_leo.toml", DEMO_APPROACH)
+    print("\n== planned and tracked approach: approach_leo.toml shortened to 400 m / 60 s, MPC with"
+          " the [disturbances], then the passive capture", flush=True)
+    plan = approach(problem)
+    out.mkdir(parents=True, exist_ok=True)
+    plan.save(out / "plan.h5")
+    flight = fly(plan, problem, "mpc", progress=not quiet)
+    flight.trajectory.save(out / "trajectory.h5")
+    m = flight.metrics
+    dv = ", ".join(f"{v:.2f}" for v in plan.delta_v_m_s())
+    lines = [f"plan      {plan.status}, {plan.iterations} IPOPT iterations, {plan.solve_s:.2f} s; Δv per robot {dv} m/s",
+             f"miss      position {m['miss_position_m']:.3f} m, velocity {m['miss_velocity_m_s']:.3f} m/s,"
+             f" shape {m['miss_shape_m']:.3f} m (closed loop, seed {m.get('seed')})",
+             f"MPC       step median {m['mpc_step_median_ms']:.2f} ms, p99 {m['mpc_step_p99_ms']:.2f} ms,"
+             f" failures {m['mpc_failures']}",
+             f"capture   captured {_fmt(m['captured'])}, max tension {m['max_tension_n']:.4g} N,"
+             f" penetration {m['max_penetration_m']:.3g} m"]
+    text = "\n".join(lines)
+    print(text)
+    print(f"wrote {out}/plan.h5, trajectory.h5 (compare open loop: tetheropt track approach_leo --plan"
+          f" {out}/plan.h5 --open-loop {' '.join(f'--set {k}={json.dumps(v)}' for k, v in DEMO_APPROACH.items())})")
+    return text
 
 
 def cmd_validate(args) -> int:
@@ -197,9 +234,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the paper's capture, end to end (what `make demo` runs)",
                        description="Simulate the paper's §4 scenarios (static and tumbling cube, grip on and off,"
                                    " the K = 500 replication and a physically derived variant) and print their"
-                                   " capture metrics side by side; writes trajectories and pictures.")
+                                   " capture metrics side by side; then plan an approach to the capture speed,"
+                                   " fly it under the MPC tracker with thruster and navigation errors and report"
+                                   " the miss and the capture. Writes trajectories, plans and pictures.")
     p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--no-approach", action="store_true",
+                   help="skip the planned + MPC-tracked approach (about a minute)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("simulate", help="simulate one problem file",
