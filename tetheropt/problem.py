@@ -358,21 +358,23 @@ def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
     return out
 
 
+def read_toml(path: str | Path, what: str = "file", error: type[ProblemError] = ProblemError) -> dict:
+    """Parse a TOML file; a missing or malformed file raises ``error`` naming it (one line)."""
+    path = Path(path)
+    if not path.is_file():
+        raise error("", f"{what} not found: {path}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise error("", f"{path}: not valid TOML: {exc}") from None
+
+
 def load_problem(source: str | Path | Mapping, overrides: Mapping[str, Any] | None = None) -> Problem:
     """Load, override and validate a problem (TOML path or mapping) -> frozen :class:`Problem`.
 
     Raises :class:`ProblemError` naming the key path and the reason.
     """
-    if isinstance(source, Mapping):
-        data = dict(source)
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise ProblemError("", f"problem file not found: {path}")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ProblemError("", f"{path}: not valid TOML: {exc}") from None
+    data = dict(source) if isinstance(source, Mapping) else read_toml(source, "problem file")
     data = apply_overrides(data, overrides)
     unknown = _unknown_key_error(data, Problem)
     if unknown is not None:

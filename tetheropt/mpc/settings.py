@@ -22,12 +22,12 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ProblemError
+from ..problem import read_toml
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
 FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
@@ -133,10 +133,7 @@ def load_settings(source: str | Path | Mapping | MPCSettings | None = DEFAULT_FI
         data, name = dict(source), "mapping"
     else:
         path = _resolve(source)
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise SettingsError("", f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, "settings file", SettingsError)
         name = str(path)
     for key in data:
         if key not in ("mpc", "osqp"):

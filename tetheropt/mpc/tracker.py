@@ -63,7 +63,7 @@ import scipy.sparse as sp
 
 from ..errors import TetheroptError
 from .polytope import inner_polytope
-from .settings import MPCSettings, SettingsError, load_settings, DEFAULT_FILE
+from .settings import DEFAULT_FILE, SettingsError, load_settings
 
 
 class PlanMismatch(TetheroptError, ValueError):
@@ -243,7 +243,7 @@ class Tracker:
         self._ridx = np.r_[0:3 * R, n3:n3 + 3 * R]
         self._tidx = np.r_[2 * n3:2 * n3 + 3, 2 * n3 + 3:2 * n3 + 6]
         self.p = model.params()
-        J = self.J = plan.intervals
+        self.J = plan.intervals
         self.K = int(math.ceil(T / dt - 1e-9))  # first grid index at or after the plan's end
         self._reference(plan, model, dt, N)
         self._linearise(plan, model, dt)
@@ -337,7 +337,7 @@ class Tracker:
         unit normals at each plan node, and the lower bounds along the grid."""
         R = self.robots
         self.centroid = problem.tether.topology != "none"
-        nk = self.nk = R + (1 if self.centroid else 0)
+        self.nk = R + (1 if self.centroid else 0)
         radius = float(problem.approach.keep_out_radius_m)
         Y = self.relative(np.concatenate([plan.x[:self.J], plan.x[-1:]]))  # (J+1, 6R)
         pos = Y[:, :3 * R].reshape(-1, R, 3)

@@ -51,31 +51,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _parse_sets(items) -> dict:
-    import tomllib
-
-    out = {}
-    for item in items or []:
-        key, sep, val = item.partition("=")
-        if not sep or not key:
-            raise ProblemError("--set", f"expected KEY=VALUE (got {item!r})")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {val}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = val
-    return out
-
-
-def _resolve(problem: str) -> Path:
-    p = Path(problem)
-    if p.is_file():
-        return p
-    for cand in (Path("problems") / problem, Path("problems") / f"{problem}.toml"):
-        if cand.is_file():
-            return cand
-    raise ProblemError("", f"problem file not found: {problem}")
-
-
 def plot_plan(plan, out: Path) -> list[Path]:
     import matplotlib
 
@@ -158,8 +133,10 @@ def run(args) -> int:
     from .. import load_problem
     from .approach import approach
 
-    path = _resolve(args.problem)
-    problem = load_problem(path, _parse_sets(args.set))
+    from ..cli import parse_overrides, resolve_problem_path
+
+    path = resolve_problem_path(args.problem)
+    problem = load_problem(path, parse_overrides(args.set))
     if problem.approach is None:
         raise ProblemError("approach", f"{path}: the problem has no [approach] section to plan")
     out = Path(args.out or Path("out") / "plan" / problem.name)

@@ -14,11 +14,11 @@ Unknown sections and keys are errors naming the key (``ProblemError``).
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ProblemError
+from ..problem import read_toml
 
 _TRANSCRIPTION = {
     "intervals": (int, type(None)),
@@ -99,14 +99,8 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
     if isinstance(source, dict):
         data = source
     else:
-        path = Path(source)
-        name = str(path)
-        if not path.is_file():
-            raise ProblemError("", f"solver file not found: {path}")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ProblemError("", f"{path}: not valid TOML: {exc}") from None
+        name = str(source)
+        data = read_toml(source, "solver file")
     for sec in data:
         if sec not in ("transcription", "ipopt", "warm_start"):
             raise ProblemError(sec, "unknown section (allowed: transcription, ipopt, warm_start)")

@@ -204,6 +204,18 @@ def _nearest_face(px, py, pz, face_n, face_h):
 
 
 @njit(cache=True)
+def _leaves_face(R, face_n, f, pos, i, j):
+    """Does the direction node i -> node j leave node i's nearest face f (n_f · (x_j − x_i) ≥ 0)?
+    ``f < 0`` (a tie: node i on a ridge) answers no, so the segment is queried in full."""
+    if f < 0:
+        return False
+    ux, uy, uz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+    return ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
+            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
+            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz) >= 0.0
+
+
+@njit(cache=True)
 def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
     """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -391,7 +403,6 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 continue
             if sep <= 0.0:  # inside: depth and normal from the nearest face plane
                 dist, nbx, nby, nbz = sep, face_n[fnear, 0], face_n[fnear, 1], face_n[fnear, 2]
-                cbx, cby, cbz = bx - sep * nbx, by - sep * nby, bz - sep * nbz
             else:
                 dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
             delta = rad - dist
@@ -407,9 +418,6 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
             ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
             nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
-            cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
-            cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
-            cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
             # the node is a point mass: slip is measured against the target's material point at the
             # node and the reaction acts there, on the force's line (momentum and energy exact)
             svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
@@ -465,24 +473,10 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 if sa <= 0.0 and sb <= 0.0:
                     seg_mem[e] = 0.0
                     continue
-                if sa <= 0.0 and node_face[i] >= 0:
-                    f = node_face[i]
-                    ux, uy, uz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-                    if ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
-                            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
-                            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz
-                            >= 0.0):
-                        seg_mem[e] = 0.0
-                        continue
-                if sb <= 0.0 and node_face[j] >= 0:
-                    f = node_face[j]
-                    ux, uy, uz = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2]
-                    if ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
-                            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
-                            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz
-                            >= 0.0):
-                        seg_mem[e] = 0.0
-                        continue
+                if ((sa <= 0.0 and _leaves_face(R, face_n, node_face[i], pos, i, j))
+                        or (sb <= 0.0 and _leaves_face(R, face_n, node_face[j], pos, j, i))):
+                    seg_mem[e] = 0.0
+                    continue
                 if seg_clear[e] > 0.0:
                     if apply:
                         dvi = ((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2
@@ -540,9 +534,6 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                 ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
                 nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
-                cx = tpos[0] + R[0, 0] * cbx + R[0, 1] * cby + R[0, 2] * cbz
-                cy = tpos[1] + R[1, 0] * cbx + R[1, 1] * cby + R[1, 2] * cbz
-                cz = tpos[2] + R[2, 0] * cbx + R[2, 1] * cby + R[2, 2] * cbz
                 qx = (1.0 - s) * pos[i, 0] + s * pos[j, 0]
                 qy = (1.0 - s) * pos[i, 1] + s * pos[j, 1]
                 qz = (1.0 - s) * pos[i, 2] + s * pos[j, 2]

@@ -69,7 +69,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,7 +78,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ProblemError
-from ..problem import Problem, _fmt_error, _unknown_key_error, load_problem
+from ..problem import Problem, _fmt_error, _unknown_key_error, load_problem, read_toml
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 PROBLEMS_DIR = ROOT / "problems"
@@ -336,7 +335,7 @@ def resolve_solver(name: str | None, base_dir: Path | None = None) -> dict | Non
     cands += [p, SOLVERS_DIR / name, SOLVERS_DIR / f"{name}.toml"]
     for c in cands:
         if c.is_file():
-            data = tomllib.loads(c.read_text())
+            data = read_toml(c, "solver file", StudyError)
             from ..plan.solver import load_solver
 
             try:
@@ -432,10 +431,7 @@ def _read(source) -> tuple[dict, str, Path | None]:
         if path is None:
             shipped = ", ".join(sorted(x.stem for x in STUDIES_DIR.glob("*.toml")))
             raise StudyError("", f"study file not found: {source} (shipped: {shipped})")
-    try:
-        return tomllib.loads(path.read_text()), str(path), path.parent
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError("", f"{path}: not valid TOML: {exc}") from None
+    return read_toml(path, "study file", StudyError), str(path), path.parent
 
 
 def _validate_schema(raw: dict) -> StudyFile:
