@@ -65,7 +65,6 @@ def test_check_energy_conservative_nodes():
     _assert_passed(_run("energy_conservative_nodes"))
 
 
-@pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES.get("energy_audit", "n/a"))
 def test_check_energy_audit():
     """Paper-like capture: ΔE − (work in − dissipated) stays below 0.1 % of E0."""
     _assert_passed(_run("energy_audit"))

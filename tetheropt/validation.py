@@ -271,7 +271,8 @@ def _audit_case(name: str, segments: bool) -> Check:
                   f" friction, grips{seg}) closes: max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
                   res, 0.0, 1e-3, "rel",
                   f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
-                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J")
+                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J, contact switching"
+                  f" {e['work_switching'][-1]:.3g} J")
 
 
 def check_energy_audit() -> Check:
@@ -696,11 +697,7 @@ CHECKS: dict[str, Callable[[], Check]] = {
 
 # Checks that fail because of a simulator defect found by this suite (tests mark them
 # xfail(strict=True) with these reasons; the table flags them). Remove an entry when fixed.
-KNOWN_FAILURES: dict[str, str] = {
-    "energy_audit": ("with segment contacts the paper-like audit closes to ~2e-3 of E0, above the 1e-3 it reaches"
-                     " with node contacts only: the segment contact's deepest point jumps between the segment's"
-                     " ends and its interior (node vs segment contact hand-over); to be investigated"),
-}
+KNOWN_FAILURES: dict[str, str] = {}
 
 
 def run_checks(names: Iterable[str] | None = None) -> list[Check]:

@@ -21,7 +21,12 @@ from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP
 
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
- A_WORK_ORBIT, A_SIZE) = range(8)
+ A_WORK_ORBIT, A_WORK_SWITCH, A_SIZE) = range(9)
+# A_WORK_SWITCH: energy that contact switching adds (+) or removes (−) where the penalty model is
+# not continuous: a contact episode that starts already penetrating (a released gripper, a
+# segment taking over from its end node), one that ends penetrating (a gripper latching, a
+# segment handing over to its end node). Booked so that the audit stays a closed balance and the
+# size of these model discontinuities is visible.
 # running maxima since the last output
 (K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
 # event kinds
@@ -336,6 +341,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         ncontact = 0
         d_contact = 0.0
         d_fric = 0.0
+        w_switch = 0.0
         peak_pen = 0.0
         peak_fc = 0.0
         bound = prm[P_T_RADIUS]
@@ -425,6 +431,8 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
                     and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
                 grip_on[is_robot] = 1
+                ne_ = prm[P_EXP]
+                w_switch -= node_K[i] * _power(delta, ne_) * delta / (ne_ + 1.0)
                 grip_anchor[is_robot, 0] = bx
                 grip_anchor[is_robot, 1] = by
                 grip_anchor[is_robot, 2] = bz
@@ -438,6 +446,8 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 node_mem[i] = 0.0
                 node_depth[i] = 0.0
                 continue
+            if node_mem[i] == 0.0:  # a new episode: its potential appears at once
+                w_switch += node_K[i] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
             fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
                                                       inv_mass[i] + inv_mt, prm[P_DT])
             d_contact += p_damp
@@ -460,6 +470,10 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
             for e in range(E):
                 i, j = edges[e, 0], edges[e, 1]
+                prev_depth = seg_depth[e] if seg_mem[e] != 0.0 else 0.0
+                if apply and prev_depth > 0.0:
+                    # book the episode as ended; re-booked below (+) if it goes on
+                    w_switch -= seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
                 seg_depth[e] = 0.0
                 # broad phase: every point of the segment is within L/2 of an end node
                 if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
@@ -542,6 +556,10 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
                 pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
                 inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
+                if seg_mem[e] == 0.0:  # a new episode: its potential appears at once
+                    w_switch += seg_K[e] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
+                else:  # it goes on: undo the booking of its end above
+                    w_switch += seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
                 fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
                                                           pvy - svy, pvz - svz, seg_mem, e, inv_m_eff, prm[P_DT])
                 d_contact += p_damp
@@ -558,6 +576,8 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 peak_fc = max(peak_fc, fn)
         audit[A_DISS_CONTACT] += h * d_contact
         audit[A_DISS_FRICTION] += h * d_fric
+        if apply:
+            audit[A_WORK_SWITCH] += w_switch
         if apply:
             peaks[K_CONTACTS] = max(peaks[K_CONTACTS], ncontact)
             peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)

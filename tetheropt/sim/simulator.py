@@ -206,6 +206,7 @@ class _Recorder:
         e["contact_potential"][k], e["grip_potential"][k] = terms[3], terms[4]
         e["dissipated_tether"][k], e["dissipated_contact"][k] = a[K.A_DISS_TETHER], a[K.A_DISS_CONTACT]
         e["dissipated_friction"][k], e["dissipated_grip"][k] = a[K.A_DISS_FRICTION], a[K.A_DISS_GRIP]
+        e["work_switching"][k] = a[K.A_WORK_SWITCH]
         e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],
                                                                        a[K.A_WORK_ORBIT])
         S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT]

@@ -28,7 +28,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
                            contact_potential, grip_potential, dissipated_tether,
                            dissipated_contact, dissipated_friction, dissipated_grip,
-                           work_thrust, work_drag, work_orbit
+                           work_thrust, work_drag, work_orbit, work_switching (energy that
+                           contact switching adds or removes: grip latch/release, node <-> segment)
     /events                (K, 4)      [t s, kind (1 grip, 2 release), robot, value]
 """
 
@@ -45,7 +46,7 @@ from ..errors import TetheroptError
 
 ENERGY_TERMS = ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential", "grip_potential",
                 "dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
-                "work_thrust", "work_drag", "work_orbit")
+                "work_thrust", "work_drag", "work_orbit", "work_switching")
 EVENT_KINDS = {1: "grip", 2: "release"}
 FORMAT = "tetheropt-trajectory"
 VERSION = 1
@@ -114,7 +115,7 @@ class Trajectory:
     def energy_residual(self) -> np.ndarray:
         """(T,) J, what the audit does not explain: ΔE − (work in − dissipated)."""
         e = self.energy
-        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"]
+        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"] + e.get("work_switching", 0.0)
         diss = e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
         E = self.total_energy()
         return (E - E[0]) - (work - diss)
