@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tetheropt import validation as V
-from tetheropt.errors import SimulationDiverged, TetheroptError
+from tetheropt.errors import ProblemError, SimulationDiverged, TetheroptError
 from tetheropt.sim import Simulator, Trajectory
 from tetheropt.sim import kernels as K
 
@@ -305,17 +305,35 @@ def test_divergence_keeps_partial_trajectory_non_finite():
 
 
 @pytest.mark.slow
-def test_physical_variant_energy_audit_regression():
+def test_physical_variant_energy_audit():
     """Energy audit of the physically derived capture (K from eqs. 5-6, 6.2e8 N/m^1.5 for a tether
-    node) over its first 0.6 s at the shipped dt = 1e-6 s. Known defect: nodes dragged over the
-    cube's edges by kN tensions chatter, so the audit does not close to the integrator's O(h) of
-    the soft case; measured 7.2 % (16 % with the damping clamped after the implicit step, 90 % at
-    dt = 3e-6 s). This guards against regressions until edge contact is fixed; it is no
-    statement that 10 % is acceptable."""
+    node, edges rounded by 5 mm) over its first 0.6 s at the shipped dt = 1e-6 s closes to 1 %
+    (measured 0.16 %; 7.2 % with sharp edges, where the stiff contact normal flips across an edge)."""
     from tetheropt import load_problem
     from tetheropt.sim import simulate
 
     p = load_problem("problems/paper_capture_physical.toml", {"sim.duration_s": 0.6})
     traj = simulate(p)
     err = float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0])
-    assert err < 0.10, err
+    assert err < 0.01, err
+
+
+def test_rounded_edges_core_and_distance():
+    """target.edge_radius_m: the contact core is the box shrunk by r, and the rounded body's signed
+    distance (core distance − r) near a corner is |p − corner_core| − r (a sphere around the corner)."""
+    from tetheropt.geometry import box
+    from tetheropt.sim import gjk
+    from tetheropt.sim.model import rounded_core
+
+    P = box(1.0)
+    r = 0.1
+    core, h = rounded_core(np.ascontiguousarray(P.vertices), np.ascontiguousarray(P.face_normals),
+                           np.ascontiguousarray(P.face_offsets), r)
+    np.testing.assert_allclose(np.sort(np.abs(core).ravel()), np.full(24, 0.4), atol=1e-12)
+    np.testing.assert_allclose(h, 0.4, atol=1e-12)
+    p = np.array([0.55, 0.6, 0.52])
+    d = gjk.point_query(*p, np.ascontiguousarray(core), np.ascontiguousarray(P.face_normals), h,
+                        np.zeros(5, np.int64))[0]
+    assert d - r == pytest.approx(np.linalg.norm(p - 0.4) - r, abs=1e-12)
+    with pytest.raises(ProblemError, match="target.edge_radius_m"):
+        rounded_core(P.vertices, P.face_normals, P.face_offsets, 0.3)

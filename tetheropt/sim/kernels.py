@@ -16,7 +16,7 @@ from numba import njit
 from .gjk import point_query, segment_query
 from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
-                    P_DRAG_EVERY, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
+                    P_DRAG_EVERY, P_EDGE_R, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 
 # energy audit accumulators (J)
@@ -388,7 +388,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
         # nodes (tether nodes and robot spheres)
         for i in range(N):
             dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
-            rad = node_radius[i]
+            rad = node_radius[i] + prm[P_EDGE_R]  # the core inflated by the edge radius is the body
             node_depth[i] = 0.0
             d2 = dx * dx + dy * dy + dz * dz
             node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
@@ -461,7 +461,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
             peak_fc = max(peak_fc, fn)
         # tether segments (capsules) touching the target between their end nodes
         if prm[P_SEGMENTS] > 0.0:
-            rad = prm[P_TETHER_R]
+            rad = prm[P_TETHER_R] + prm[P_EDGE_R]
             # conservative advancement: a segment's gap to the target shrinks at most as fast as its
             # faster end node moves relative to the target's points, |v − v_t| + |ω_rel| R_bound. In
             # symplectic Euler the last step moved every body by h × its current velocity, so the

@@ -19,7 +19,7 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
 # indices into SimModel.prm (float64 scalars used by the kernels)
 (P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
- P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_SIZE) = range(30)
+ P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_EDGE_R, P_SIZE) = range(31)
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
@@ -42,9 +42,12 @@ class SimModel:
     damping: np.ndarray  # (E,) N s/m, d = 2ξ√(m_e k) = 2ξ A √(ρ E) (eq. 3; independent of l0)
     rest_length0: np.ndarray  # (E,) m, initial rest lengths (the state holds the current ones)
     seg_K: np.ndarray  # (E,) N/m^n, Hertz K of a tether segment (capsule) against the target
-    verts: np.ndarray  # (V, 3) m, target vertices, body frame, centred on its centre of mass
+    verts: np.ndarray  # (V, 3) m, vertices of the target's contact core (the polytope shrunk by
+    #   target.edge_radius_m; the contact surface is the core inflated by that radius), body frame,
+    #   centred on the centre of mass; the polytope itself when the edges are sharp
     face_n: np.ndarray  # (F, 3) outward unit face normals, body frame
-    face_h: np.ndarray  # (F,) m, face offsets: inside ⇔ n·x ≤ h
+    face_h: np.ndarray  # (F,) m, core face offsets: inside the core ⇔ n·x ≤ h
+    shape_verts: np.ndarray  # (V, 3) m, the target polytope's own vertices (for pictures, metrics)
     inertia: np.ndarray  # (3, 3) kg m², target inertia about its centre of mass, body frame
     inv_inertia: np.ndarray  # (3, 3)
     prm: np.ndarray  # (P_SIZE,) scalar constants, indexed by P_*
@@ -95,6 +98,25 @@ def _stable_dt(node_mass, edges, k, d, contact_k_peak) -> tuple[float, str]:
     return min(bounds)
 
 
+def rounded_core(verts: np.ndarray, face_n: np.ndarray, face_h: np.ndarray, radius_m: float):
+    """Contact core of a polytope with edges rounded by ``radius_m``: the polytope shrunk by that
+    radius (faces moved inward), whose inflation by a sphere of the same radius is the rounded
+    body. Returns (core vertices (V, 3), core face offsets (F,)); the polytope for radius 0."""
+    if radius_m <= 0.0:
+        return verts, face_h
+    inradius = float(face_h.min())  # the centre of mass is inside: distance to the nearest face
+    if radius_m >= 0.5 * inradius:
+        raise ProblemError("target.edge_radius_m", f"must be below half the target's inradius {0.5 * inradius:.4g} m"
+                           f" (got {radius_m})")
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+    h = face_h - radius_m
+    hs = HalfspaceIntersection(np.hstack([face_n, -h[:, None]]), np.zeros(3))
+    pts = hs.intersections
+    core = pts[ConvexHull(pts).vertices]
+    return np.ascontiguousarray(core), np.ascontiguousarray(h)
+
+
 def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     """Compile the static arrays of ``problem``; refuse an unstable ``sim.dt_s``."""
     topo = problem.topology
@@ -118,12 +140,14 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     target_on = poly is not None
     if target_on:
         com = poly.centroid
-        verts = np.ascontiguousarray(poly.vertices - com)
+        shape_verts = np.ascontiguousarray(poly.vertices - com)
         face_n = np.ascontiguousarray(poly.face_normals)
         face_h = np.ascontiguousarray(poly.face_offsets - poly.face_normals @ com)
+        verts, face_h = rounded_core(shape_verts, face_n, face_h, tgt.edge_radius_m)
         inertia = poly.inertia(tgt.mass_kg)
-        t_radius = float(np.linalg.norm(verts, axis=1).max())
+        t_radius = float(np.linalg.norm(shape_verts, axis=1).max())
     else:
+        shape_verts = np.zeros((0, 3))
         verts = np.zeros((1, 3))
         face_n = np.zeros((1, 3))
         face_h = np.zeros(1)
@@ -171,6 +195,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_GRIP_RETRY] = rob.grip_retry_s
     prm[P_TETHER_R] = tether_r
     prm[P_RMAX] = float(node_radius.max())
+    prm[P_EDGE_R] = tgt.edge_radius_m if target_on else 0.0
     prm[P_DRAG_EVERY] = max(1, int(round(problem.aero.update_interval_s / problem.sim.dt_s)))
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
@@ -199,6 +224,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                     node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64), node_robot=node_robot,
                     robot_mass=np.full(rob.count, rob.mass_kg), drag_area=drag_area,
                     edges=topo.edges.astype(np.int64), EA=EA, damping=damping, rest_length0=l0.copy(),
-                    seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, inertia=inertia,
+                    seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, shape_verts=shape_verts,
+                    inertia=inertia,
                     inv_inertia=np.linalg.inv(inertia), prm=prm, breaking_load_n=tet.breaking_load_n,
                     stable_dt_s=dt_max)

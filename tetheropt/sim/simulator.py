@@ -225,7 +225,7 @@ class _Recorder:
         poly = sim.problem.target.polyhedron
         faces = [np.asarray(f, np.int64) for f in poly.faces] if poly is not None else []
         return Trajectory(**S, energy={k: v[:n] for k, v in self.energy.items()}, node_mass=m.node_mass.copy(),
-                          edges=m.edges.copy(), robot_nodes=m.robot_nodes.copy(), target_vertices=m.verts.copy(),
+                          edges=m.edges.copy(), robot_nodes=m.robot_nodes.copy(), target_vertices=m.shape_verts.copy(),
                           target_faces=faces, events=list(self.events), problem=sim.problem.to_dict(),
                           dt_s=sim.problem.sim.dt_s, wall_time_s=wall_s, breaking_load_n=m.breaking_load_n)
 
