@@ -112,6 +112,9 @@ class Target(_Section):
     material: Literal["aluminium", "cfrp", "steel"] = "aluminium"
     angular_velocity_deg_s: Vec3 = (0.0, 0.0, 0.0)
     attitude_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    # edges and corners rounded with this radius (contact only; 0 = sharp): real panels and frames
+    # are not knife-edged, and a rounded edge gives a contact normal that turns smoothly
+    edge_radius_m: NonNeg = 0.0
     position_m: Vec3 = (0.0, 0.0, 0.0)
     velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
 
