@@ -168,3 +168,53 @@ def test_formation_plan_arrives_in_shape_and_warm_start_resolves(tmp_path):
     k = 7
     np.testing.assert_array_equal(ctl(0.5 * (plan.t[k] + plan.t[k + 1]), None), plan.thrust[k])
     assert not ctl(plan.t[-1] + 1.0, None).any()
+
+
+def _taut_formation(**approach_keys):
+    a = {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30, "capture_speed_m_s": 5.0,
+         "taut_phase_s": 20.0, "arm_tension_n": 0.2}
+    a.update(approach_keys)
+    return load_problem({"robots": {"max_thrust_n": 2.0}, "approach": a})
+
+
+def test_taut_phase_thrusts_outward_with_the_arm_tension_and_holds_the_chord():
+    """Taut phase (quasi-static 'x', last 20 s = 5 intervals of 4 s, T = 0.2 N): every arm's chord from
+    the robots' centroid is its length L at each state of the phase (window at arrival), and the
+    outward component of each robot's thrust beyond the formation's common thrust, (F_i − F̄)·û_i,
+    equals the tension T (force balance of the rigid 'x': m a = F_i − T û_i for every robot, and
+    Σ û_i = 0; differential gravity over 2 m is ~1e-5 N). Without the phase (T = 0) that outward
+    thrust stays near zero."""
+    prob = _taut_formation()
+    plan = approach(prob)
+    N, nt, L, T = plan.intervals, plan.meta["taut_intervals"], prob.tether.arm_length_m, 0.2
+    assert nt == 5 and plan.success
+    rp = plan.states()["robot_pos"]
+    rel = rp - rp.mean(axis=1, keepdims=True)
+    chord = np.linalg.norm(rel, axis=2)
+    np.testing.assert_allclose(chord[N - nt:N], L, atol=1e-6)
+    assert np.all(chord[N] <= L + 1e-6) and np.all(chord[N] >= L * (1 - prob.approach.taut_tolerance) - 1e-6)
+    def outward(p):  # interval k's internal thrust against the directions of its end state
+        r = p.states()["robot_pos"]
+        u = (r - r.mean(axis=1, keepdims=True))[1:]
+        u /= np.linalg.norm(u, axis=2, keepdims=True)
+        return np.einsum("krj,krj->kr", p.thrust - p.thrust.mean(axis=1, keepdims=True), u)
+
+    np.testing.assert_allclose(outward(plan)[N - nt:], T, atol=1e-3)
+    slack = approach(_taut_formation(arm_tension_n=0.0))
+    assert slack.meta["taut_intervals"] == 0
+    assert np.abs(outward(slack)[N - nt:]).max() < 0.1 * T
+
+
+def test_taut_phase_keys_fail_validation_naming_the_key():
+    """approach.arm_tension_n < 0 and a taut phase longer than the (shortest) duration are errors that
+    name the key; a phase equal to the duration is accepted."""
+    with pytest.raises(ProblemError, match="approach.arm_tension_n"):
+        load_problem(single_robot(arm_tension_n=-0.1))
+    with pytest.raises(ProblemError, match="approach.taut_phase_s"):
+        load_problem(single_robot(taut_phase_s=601.0))
+    with pytest.raises(ProblemError, match="approach.taut_phase_s"):
+        load_problem(single_robot(taut_phase_s=-1.0))
+    with pytest.raises(ProblemError, match="approach.taut_phase_s"):
+        load_problem(single_robot(duration_s=[100.0, 200.0], objective="time", taut_phase_s=150.0))
+    assert load_problem(single_robot(taut_phase_s=600.0)).approach.taut_phase_s == 600.0
+    assert load_problem(single_robot()).approach.taut_phase_s == "all"

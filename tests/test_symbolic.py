@@ -79,3 +79,25 @@ def test_reduced_tether_static_tension_is_k_times_stretch(M):
     np.testing.assert_allclose(m.node_mass_kg[m.hub], 4 * m_e / 2)
     # damping of eq. 3
     assert m.elements[0].damping_n_s_m == pytest.approx(2 * t.xi * np.sqrt(m_e * k))
+
+
+def test_quasi_static_arm_tension_pulls_each_robot_towards_the_centroid():
+    """Quasi-static arms with the tension parameter p[4] = T: each robot's acceleration gains
+    −T û_i / m_i (û_i from the robots' centroid to robot i); with all chords equal the pulls cancel
+    (Σ m_i Δa_i = 0); T = 0 (the default params()) leaves the dynamics unchanged."""
+    prob = load_problem({})
+    m = FormationModel(prob, quasi_static=True)
+    R = m.robots
+    x = m.formation_state([1.0, -50.0, 2.0], [0.0, 3.0, 0.0], [0, 1, 0])
+    u = np.zeros(m.nu)
+    T = 0.3
+    p0 = m.params()
+    assert p0[4] == 0.0
+    f0 = np.array(m.f(x, u, p0)).ravel()
+    f1 = np.array(m.f(x, u, m.params(arm_tension_n=T))).ravel()
+    pos = x[m.slices["robot_pos"]].reshape(R, 3)
+    uhat = (pos - pos.mean(axis=0)) / np.linalg.norm(pos - pos.mean(axis=0), axis=1, keepdims=True)
+    da = (f1 - f0)[m.slices["robot_vel"]].reshape(R, 3)
+    np.testing.assert_allclose(da, -T * uhat / m.node_mass_kg[:R, None], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose((m.node_mass_kg[:R, None] * da).sum(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_array_equal(np.delete(f1 - f0, np.r_[m.slices["robot_vel"]]), 0.0)

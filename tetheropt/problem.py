@@ -221,9 +221,38 @@ class Approach(_Section):
     objective: Literal["energy", "fuel", "time"] = "energy"
     keep_out_radius_m: NonNeg = 2.5
     taut_tolerance: Annotated[float, Field(ge=0, lt=1)] = 0.02
+    # Taut phase: during the last ``taut_phase_s`` of the approach ("all": the whole approach;
+    # rounded up to whole shooting intervals; 0: none) the planner holds the 'x' rigid and open
+    # (each robot at its rest corner from the robots' centroid, so each arm at its length L) with
+    # every arm carrying ``arm_tension_n``: each robot feels −T û (û from the hub to the robot), so
+    # the plan thrusts outward to hold the net open while it accelerates. A slack quasi-static arm
+    # pulls nothing, and the real, nearly massless tether's hub then trails behind the robots.
+    # Defaults for the 1 mm Technora 'x' of 2 m arms (μ = ρA = 1.09e-3 kg/m, arm mass m_a = 2.2 g):
+    # - tension: a massless hub held by 4 arms of tension T against the arms' inertial load μa
+    #   (uniform, the robots' acceleration a) trails by δ = m_a a L / (2T); at the largest
+    #   acceleration 1 N thrusters give 3 kg robots (0.33 m/s²) T = 0.1 N keeps δ ≈ 7 mm (measured
+    #   in the simulator, 400 m / 60 s at the thrust bound: hub lag ≤ 1 cm). The tether's damping
+    #   loads are smaller still: the arm's axial damping 2ξ√(m_e k)/30 ≈ 0.09 N·s/m at the cm/s of a
+    #   settling arm gives ~1 mN; aero drag at 500 km is ~1e-7 N per arm. 0.1 N is 10 % of a 1 N
+    #   thruster's bound.
+    # - phase: the slowest arm mode is the transverse fundamental of an arm fixed at the robot and
+    #   free at the near-massless hub, ω = (π/2L)√(T/μ) = 7.5 rad/s at 0.1 N (the axial robot-on-arm
+    #   mode, √(EA/(L m)) ≈ 57 rad/s, is faster); with ξ = 0.3 it settles to 2 % in 4/(ξω) ≈ 1.8 s:
+    #   a taut arm follows the robots within seconds. But a final phase (tried: 10 s of 60 s) comes
+    #   too late: during the slack part any acceleration lets the hub trail until the arms are taut
+    #   in a cone (1.2 m behind, pulling the open-loop robots inwards to 1.5 m), and taking that up
+    #   is a snap (hub whipping ±1 m, ~1 kN), not a 2 s settle: miss_shape 1.22 m against 1.61 m
+    #   without the phase, 0.01 m with the whole approach taut. Hence "all": the tether is straight at
+    #   rest at the start and the only transient is the 2 s settle as the robots start to accelerate.
+    taut_phase_s: NonNeg | Literal["all"] = "all"
+    arm_tension_n: NonNeg = 0.1
 
     @model_validator(mode="after")
     def _consistent(self):
+        shortest = self.duration_s[0] if isinstance(self.duration_s, tuple) else self.duration_s
+        if self.taut_phase_s != "all" and self.taut_phase_s > shortest:
+            raise ValueError(f"approach.taut_phase_s: must not exceed the approach's (shortest) duration"
+                             f" {shortest} s (got {self.taut_phase_s})")
         if isinstance(self.duration_s, tuple) and self.duration_s[0] >= self.duration_s[1]:
             raise ValueError(f"approach.duration_s: [min, max] needs min < max (got {list(self.duration_s)})")
         if self.objective == "time" and not isinstance(self.duration_s, tuple):

@@ -9,11 +9,21 @@ direction (unit, LVLH), ``e1, e2`` the formation basis of the plane with normal 
 - path (each interval, on its end state): thrust norm ``|F_i|² ≤ F_max²`` ("thrust bound");
   fuel slack ``s_i² ≥ |F_i|²``, ``0 ≤ s_i ≤ F_max`` ("fuel slack", objective ``∫Σ s_i dt``, exact:
   ``s_i = |F_i|`` at the optimum); keep-out ``|r − c|² ≥ R²`` for robots and hub, before
-  arrival ("keep-out"); every reduced element's strain ``δ/l0 ≤ strength/E`` ("tether strain");
+  arrival ("keep-out"); every reduced element's strain ``δ/l0 ≤ strength/E`` ("tether strain";
+  quasi-static arms: chord from the centroid ``≤ L (1 + F_max/EA)``, the stretch a thruster holds);
 - arrival (at ``t = T``): hub at ``c − standoff·d`` ("arrival position"); each robot in its 'x'
   corner: on the corner ray ``u_i`` in the plane, at a distance in ``[(1 − taut_tolerance)|ρ_i|,
   |ρ_i|]`` from the hub, interior tether nodes on the chord ("arrival shape"); every node moving at
   the target's velocity ``+ capture_speed·d`` ("arrival velocity").
+- taut phase (quasi-static arms; ``approach.taut_phase_s``, "all" by default, else rounded up to
+  whole intervals): on the last ``n_taut`` intervals every arm carries ``approach.arm_tension_n``:
+  the model's tension parameter (``FormationModel`` ``p[4]``, set per interval through the
+  transcription's ``stage_params``) pulls each robot with ``−T û_i`` towards the centroid, and the
+  phase's states hold the 'x' rigid and open ("taut shape": robots 0..R−2 at their rest corners
+  ``ρ_i`` from the centroid, so every chord is ``L``; "taut shape velocity": no relative motion
+  where the phase opens). The plan then thrusts outward with ``T`` on every robot. A slack
+  quasi-static arm pulls nothing, and the real, nearly massless tether's hub trails behind the
+  robots' plane (measured: 1.2 m at 400 m / 60 s); held taut it trails by ``m_arm a L / 2T``.
 
 Topology ``'none'``: no hub node; the robots arrive at ``c − standoff·d + ρ_i`` (same window).
 """
@@ -93,6 +103,7 @@ class ApproachNLP:
         nx, nu = m.nx, m.nu
         ns = R if objective == "fuel" else 0
         self.ns = ns
+        self.n_taut_rows = 0  # rows of each 'taut shape' group
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", nu)
         s = ca.SX.sym("s", ns)
@@ -136,6 +147,17 @@ class ApproachNLP:
             rows.append(ca.vertcat(*[ca.sqrt(ca.sumsqr(pos[:, i] - centroid) + m.norm_eps_m ** 2)
                                      / m.arm_length_m - 1 for i in range(R)]))
             groups.append(("tether strain", E))
+            # taut phase: robots 0..R-2 at their rest corners ρ_i (plane basis e1, e2, normal d)
+            # from the centroid (robot R-1 follows: Σ(r_i − c) = Σρ_i = 0), and their velocities
+            # relative to the centroid's (held at 0 where the phase opens); free elsewhere
+            vc = ca.sum2(vel[:, :R]) / R
+            off = m.robot_offsets_m
+            rows.append(ca.vertcat(*[pos[:, i] - centroid - (off[i, 0] * e1 + off[i, 1] * e2 + off[i, 2] * d)
+                                     for i in range(R - 1)]))
+            groups.append(("taut shape", 3 * (R - 1)))
+            rows.append(ca.vertcat(*[vel[:, i] - vc for i in range(R - 1)]))
+            groups.append(("taut shape velocity", 3 * (R - 1)))
+            self.n_taut_rows = 3 * (R - 1)
         self.E = E
         self.path_groups = groups
         self.path = ca.Function("path", [x, u, s, Pe], [ca.vertcat(*rows)])
@@ -183,7 +205,7 @@ class ApproachNLP:
                                    terminal=self.terminal, terminal_groups=tgroups, stage_cost=stage,
                                    time_weight=1.0 if objective == "time" else 0.0, defect=integrator,
                                    ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
-                                   map_mode=settings.map_mode)
+                                   map_mode=settings.map_mode, stage_params=1)  # p[4]: arm tension
 
 
 def get_nlp(model, N, objective, settings, integrator) -> ApproachNLP:
@@ -250,7 +272,10 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     xs[model.slices["target_pos"]] = Lc
     xs[model.slices["target_vel"]] = Vc
     Pe = np.concatenate([d, e1, e2, [a.standoff_m, a.capture_speed_m_s]])
-    P = np.concatenate([pm, xs, MultipleShooting.defect_scale(model, xs), Pe])
+    n_taut = taut_intervals(problem, N, model)
+    tension = np.zeros(N)
+    tension[N - n_taut:] = a.arm_tension_n
+    P = np.concatenate([pm, xs, MultipleShooting.defect_scale(model, xs), Pe, tension])
 
     # bounds on w
     nx, nu, ns = model.nx, model.nu, nlp.ns
@@ -273,6 +298,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     blk_l = np.zeros((N, npath))
     blk_u = np.zeros((N, npath))
     col = 0
+    k0 = max(N - n_taut - 1, 0)  # first path row of the taut phase (row k holds x_{k+1})
     blk_l[:, col:col + R], blk_u[:, col:col + R] = 0.0, Fmax ** 2
     col += R
     if ns:
@@ -283,8 +309,29 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     blk_l[-1, col:col + K] = -np.inf  # "before arrival": not at the arrival node
     col += K
     if nlp.E:
-        blk_l[:, col:col + nlp.E], blk_u[:, col:col + nlp.E] = -np.inf, model.breaking_strain
+        # dynamic tether: each element below its breaking strain. Quasi-static arms: an arm carries
+        # no tension in the model, so its chord may not exceed L by more than the stretch the robots'
+        # thrusters could hold against it (F_max/EA, 5e-5 for the LEO problem); the breaking strain
+        # (12 %) would let the plan stretch a 2 m arm by up to 24 cm, which the real tether resists with kN
+        ub = model.breaking_strain if model.tethered else Fmax / (problem.tether.E_pa * problem.tether.area_m2)
+        blk_l[:, col:col + nlp.E], blk_u[:, col:col + nlp.E] = -np.inf, ub
         col += nlp.E
+    if nlp.n_taut_rows:
+        # taut phase, states x_{N−n_taut} … x_{N−1} (path row k holds x_{k+1}; x_N: the arrival
+        # rows): the 'x' rigid and open, each robot at its corner of the rest shape from the
+        # centroid, so each arm at its length L (an arm carrying T stretches by T/EA ~ 1e-5 of it).
+        # Held exactly, not in the taut window: in a window the robots would fall inwards under T
+        # (a slack arm pulling); and only the shape, not the chords: with the chords alone the
+        # optimiser spins the 'x' so that T is centripetal (less outward thrust) and arrives after a
+        # half flip. The relative velocities are 0 where the phase opens (else the robots bounce
+        # between the nodes); held at every node they would be redundant (and degenerate).
+        nr = nlp.n_taut_rows
+        blk_l[:, col:col + 2 * nr], blk_u[:, col:col + 2 * nr] = -np.inf, np.inf
+        if n_taut:
+            blk_l[k0:N - 1, col:col + nr] = blk_u[k0:N - 1, col:col + nr] = 0.0
+            if N - n_taut >= 1:  # (a phase from t = 0 opens at the start state, at rest in its shape)
+                blk_l[k0, col + nr:col + 2 * nr] = blk_u[k0, col + nr:col + 2 * nr] = 0.0
+        col += 2 * nr
     lbg[base:base + N * npath] = blk_l.ravel()
     ubg[base:base + N * npath] = blk_u.ravel()
     # terminal: the radial shape rows are the window [(1 - tol), 1]
@@ -301,11 +348,11 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
         w0[0:nx] = x0 / xs
     else:
-        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax)
+        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension)
         lam_g0 = lam_x0 = None
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
-    plan = _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st)
+    plan = _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_taut)
     if not res.success and raise_on_fail:
         T = Thi
         dv_need = float(np.linalg.norm(a.capture_speed_m_s * d + problem.target.velocity_m_s - vel0))
@@ -318,9 +365,24 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     return plan
 
 
-def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax) -> np.ndarray:
+def taut_intervals(problem, N: int, model) -> int:
+    """Shooting intervals of the taut phase: the last ``approach.taut_phase_s`` rounded up to whole
+    intervals of the shortest admissible duration (0 without quasi-static arms or tension)."""
+    a = problem.approach
+    if not model.quasi_static or a.arm_tension_n <= 0:
+        return 0
+    if a.taut_phase_s == "all":
+        return N
+    if a.taut_phase_s <= 0:
+        return 0
+    Tlo = a.duration_s[0] if isinstance(a.duration_s, tuple) else a.duration_s
+    return min(N, math.ceil(a.taut_phase_s * N / Tlo - 1e-9))
+
+
+def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -> np.ndarray:
     """Cubic (Hermite) hub path from start to arrival, formation in its rest shape shrunk into the
-    taut window (so the guess carries no tension), thrust = what that path needs, clipped."""
+    taut window (so the guess carries no tension), thrust = what that path needs (plus the arm
+    tension, outward, in the taut phase), clipped."""
     a = problem.approach
     T = 0.5 * (Tlo + Thi)
     t = np.linspace(0.0, T, N + 1)
@@ -351,14 +413,14 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax) -> np.ndar
     acc = np.diff(hubv, axis=0) / np.diff(t)[:, None]
     m = model.node_mass_kg[0]
     F = np.zeros((N, model.robots, 3))
+    off = model.robot_offsets_m @ formation_basis(d)
+    out = off / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-12)
     for k in range(N):
         r, v = hub[k], hubv[k]
         grav = np.array([3 * n * n * r[0] + 2 * n * v[1], -2 * n * v[0], -n * n * r[2]])
-        f = m * (acc[k] - grav)
-        nf = np.linalg.norm(f)
-        if nf > 0.95 * Fmax:
-            f *= 0.95 * Fmax / nf
-        F[k] = f
+        f = m * (acc[k] - grav) + tension[k] * out
+        nf = np.linalg.norm(f, axis=1, keepdims=True)
+        F[k] = f * np.minimum(1.0, 0.95 * Fmax / np.maximum(nf, 1e-300))
     parts = [(X / xs).ravel(), F.reshape(N, -1).ravel()]
     if nlp.ns:
         parts.append(np.linalg.norm(F, axis=2).ravel() + 1e-3 * Fmax)
@@ -366,7 +428,7 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax) -> np.ndar
     return np.concatenate(parts)
 
 
-def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st) -> Plan:
+def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_taut=0) -> Plan:
     ms = nlp.ms
     N, nx, nu = ms.N, ms.nx, ms.nu
     w = res.w
@@ -384,7 +446,8 @@ def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st) -> P
             "max_thrust_n": problem.robots.max_thrust_n, "mean_motion_rad_s": problem.orbit.mean_motion_rad_s,
             "start_position_m": list(a.start_position_m), "start_velocity_m_s": list(a.start_velocity_m_s),
             "free_final_time": isinstance(a.duration_s, tuple), "hub_node": model.hub,
-            "node_count": model.nodes, "yaw_deg": problem.initial.yaw_deg}
+            "node_count": model.nodes, "yaw_deg": problem.initial.yaw_deg,
+            "taut_phase_s": a.taut_phase_s, "arm_tension_n": a.arm_tension_n, "taut_intervals": int(n_taut)}
     return Plan(t=t, x=X, thrust=U, settings=settings, objective_kind=a.objective, objective=res.f,
                 status=res.status, success=res.success, iterations=res.iterations, build_s=build_s,
                 solve_s=res.solve_s, warm=res.warm, kind="approach", problem_name=problem.name, meta=meta,
@@ -392,4 +455,4 @@ def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st) -> P
                 lam_g=res.lam_g, lam_x=res.lam_x, P=P, problem=problem.to_dict())
 
 
-__all__ = ["ApproachNLP", "PlanFailed", "approach", "approach_direction", "get_nlp", "model_for"]
+__all__ = ["ApproachNLP", "PlanFailed", "approach", "approach_direction", "get_nlp", "model_for", "taut_intervals"]

@@ -15,7 +15,10 @@ Plan the formation's approach of PROBLEM's [approach] section with direct multip
 (IPOPT): from approach.start_position_m to the capture plane approach.standoff_m in front of the
 target, at approach.capture_speed_m_s along approach.direction, in the formation's shape with the
 arms taut, thrust norm <= robots.max_thrust_n, outside the keep-out sphere, no tether element past
-its breaking strain. Objective: approach.objective ("energy", "fuel" or "time").
+its breaking strain. In the last approach.taut_phase_s (quasi-static arms) every arm carries
+approach.arm_tension_n and the 'x' is held rigid and open: the plan thrusts outward with that
+tension, so the real tether's hub is pulled into the robots' plane. Objective: approach.objective
+("energy", "fuel" or "time").
 
 Prints status, objective, Δv per robot, IPOPT iterations and times; writes into --out:
   plan.h5         the plan (layout: tetheropt.plan.result module docstring / README)
@@ -109,6 +112,10 @@ def summary(plan) -> str:
         f"peak |F|    {np.linalg.norm(plan.thrust, axis=2).max():.4g} N (bound {plan.meta.get('max_thrust_n')} N)",
         f"time        build {plan.build_s:.3f} s, solve {plan.solve_s:.3f} s",
     ]
+    nt = int(plan.meta.get("taut_intervals", 0))
+    if nt:
+        lines.insert(-1, f"taut phase  last {nt} intervals ({plan.duration_s * nt / plan.intervals:.4g} s),"
+                         f" arm tension {plan.meta.get('arm_tension_n')} N")
     return "\n".join(lines)
 
 

@@ -18,6 +18,10 @@ Continuity (the "dynamics" group) is the defect of the model's discrete step ove
   cost) is stable for any ``dt`` and damps those modes, while the slow dynamics keep RK4
   accuracy. It is first order in the tether force, which a planned approach keeps small.
 
+Per-interval model parameters: the last ``stage_params`` entries of the model's ``p`` (e.g. the
+quasi-static arms' tension, ``FormationModel`` ``p[4]``) take their value on interval ``k`` from a
+block ``Z (stage_params × N)`` at the end of ``P`` (numbers at solve time, like all of ``P``).
+
 Path constraints ``c(x_{k+1}, u_k, s_k, P)`` (groups named by the builder) are applied on each
 interval (mapped); terminal ``c_N(x_N, P)``. All bounds (``lbg/ubg/lbx/ubx``), the parameter
 vector ``P`` and the initial guess are numbers given at solve time: a built
@@ -65,6 +69,8 @@ class MultipleShooting:
     model : FormationModel
     N : int, shooting intervals
     np_extra : int, length of the problem's own parameter vector ``P`` (besides ``p`` and ``x0``)
+    stage_params : int, trailing model parameters given per interval: ``P`` ends with their
+        ``(stage_params, N)`` block, column ``k`` replacing ``p[np − stage_params:]`` on interval ``k``
     ns : int, slacks per interval
     path : casadi.Function ``(x_next, u, s, P) -> g`` and its group names/sizes ``path_groups``
     terminal : casadi.Function ``(x_N, P) -> g`` and ``terminal_groups``
@@ -76,7 +82,7 @@ class MultipleShooting:
 
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
                  stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
-                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial"):
+                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial", stage_params: int = 0):
         t0 = time.perf_counter()
         self.model, self.N, self.ns = model, int(N), int(ns)
         nx, nu = model.nx, model.nu
@@ -86,14 +92,24 @@ class MultipleShooting:
         self.warm_options = dict(warm or {})
         self.expand = expand
 
-        # parameter vector: [p_model, xscale, P_extra]; the initial state is fixed through lbx = ubx
+        # parameter vector: [p_model, xscale, defect scale, P_extra, Z]; the initial state is fixed
+        # through lbx = ubx
+        nz = int(stage_params)
+        if not 0 <= nz <= model.np:
+            raise ValueError(f"stage_params must be in [0, {model.np}] (got {stage_params})")
+        self.stage_params = nz
         self.np_model = model.np
-        self.n_par = model.np + 2 * nx + np_extra
+        self.n_par = model.np + 2 * nx + np_extra + nz * N
         P = ca.MX.sym("P", self.n_par)
         pm = P[0:model.np]
         xs = P[model.np:model.np + nx]
         ds = P[model.np + nx:model.np + 2 * nx]  # defect row scale (mass-weighted, see defect_scale)
-        Pe = P[model.np + 2 * nx:]
+        o_e = model.np + 2 * nx
+        Pe = P[o_e:o_e + np_extra]
+        PM = ca.repmat(pm, 1, N)
+        if nz:
+            Z = ca.reshape(P[o_e + np_extra:], nz, N)
+            PM = ca.vertcat(ca.repmat(pm[0:model.np - nz], 1, N), Z)
 
         nw = (N + 1) * nx + N * nu + N * ns + 1
         self.nw = nw
@@ -119,7 +135,7 @@ class MultipleShooting:
             raise ValueError(f"defect must be 'rk4' or 'imex' (got {defect!r})")
         dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [(xk1 - pred) / sc])
         dmap = dfun.map(N, map_mode)
-        g_dyn = dmap(X[:, :N], U, X[:, 1:], ca.repmat(pm, 1, N), ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
+        g_dyn = dmap(X[:, :N], U, X[:, 1:], PM, ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
         g_parts = [ca.vec(g_dyn)]
         groups = [Group("dynamics (continuity)", 0, N * nx)]
         row = N * nx

@@ -16,6 +16,11 @@ Parameters ``p`` (so that one compiled model serves many solves)::
     p[0]    n, mean motion of the reference orbit, rad/s (0 = free space)
     p[1:4]  target angular velocity, rad/s, body axes (held constant: torque-free spin of a body
             with isotropic inertia, e.g. the paper's cube)
+    p[4]    arm tension T, N (quasi-static model only; 0 = slack arms, the default): each robot
+            feels ``−T û_i``, ``û_i`` the smoothed unit vector from the robots' centroid (the hub of
+            the symmetric formation) to robot ``i``. With every chord equal, ``Σ û_i ∝ Σ(r_i − c)
+            = 0``: the internal forces cancel. The planner sets it per shooting interval (the
+            approach's taut phase, ``tetheropt.plan.approach``); other users leave it at 0.
 
 Physics:
 
@@ -43,7 +48,7 @@ import numpy as np
 
 from ..errors import ProblemError
 
-PARAM_NAMES = ("mean_motion_rad_s", "omega_x_rad_s", "omega_y_rad_s", "omega_z_rad_s")
+PARAM_NAMES = ("mean_motion_rad_s", "omega_x_rad_s", "omega_y_rad_s", "omega_z_rad_s", "arm_tension_n")
 
 
 def softplus(z):
@@ -119,7 +124,8 @@ class FormationModel:
                                               (implicit in the stiff part; see :meth:`step_imex`)
     ``quasi_static=True`` (planning over long intervals, see ``tetheropt.plan.approach``): no
     tether nodes or forces; each robot carries its arm's mass ``ρ A L``; the arms enter only as
-    constraints (chord to the robots' centroid, i.e. the hub of a symmetric formation).
+    constraints (chord to the robots' centroid, i.e. the hub of a symmetric formation) and, when
+    the parameter ``p[4]`` (arm tension) is non-zero, through the pull ``−T û_i`` on each robot.
 
     ``tension(x) -> (E,)`` N, ``stretch(x) -> (E,)`` m, ``tether_accel(x) -> (3·nodes,)`` m/s²
     """
@@ -297,6 +303,15 @@ class FormationModel:
         self.tension = ca.Function("tension", [x], [tens], ["x"], ["T"])
         self.stretch = ca.Function("stretch", [x], [stretch], ["x"], ["delta"])
 
+        # quasi-static taut arms: each robot pulled towards the centroid by the tension p[4]
+        pull = [ca.SX.zeros(3, 1) for _ in range(R)]
+        if self.quasi_static:
+            rob = ca.reshape(x[0:3 * R], 3, R)
+            c = ca.sum2(rob) / R
+            for i in range(R):
+                r = rob[:, i] - c
+                pull[i] = -p[4] * r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+
         # dynamics with a given tether acceleration a_t
         dpos, dvel = [], []
         for i in range(self.nodes):
@@ -304,7 +319,7 @@ class FormationModel:
             v = x[n3 + 3 * i:n3 + 3 * i + 3]
             acc = hcw_acc(r, v) + a_t[3 * i:3 * i + 3]
             if i < R:
-                acc = acc + u[3 * i:3 * i + 3] / self.node_mass_kg[i]
+                acc = acc + (u[3 * i:3 * i + 3] + pull[i]) / self.node_mass_kg[i]
             dpos.append(v)
             dvel.append(acc)
         tr = x[2 * n3:2 * n3 + 3]
@@ -334,8 +349,9 @@ class FormationModel:
             "step_imex", [x, u, p, dt, xn], [rk4(lambda y: self.f_ext(y, u, p, a_n), x, h, self.substeps)],
             ["x", "u", "p", "dt", "x_next"], ["x_next_pred"])
 
-    def params(self, mean_motion_rad_s: float | None = None, omega_body_rad_s=None) -> np.ndarray:
-        """The parameter vector ``p`` (defaults from the problem)."""
+    def params(self, mean_motion_rad_s: float | None = None, omega_body_rad_s=None,
+               arm_tension_n: float = 0.0) -> np.ndarray:
+        """The parameter vector ``p`` (defaults from the problem; arms slack)."""
         n = self.problem.orbit.mean_motion_rad_s if mean_motion_rad_s is None else mean_motion_rad_s
         w = self.problem.target.angular_velocity_rad_s if omega_body_rad_s is None else omega_body_rad_s
-        return np.concatenate([[n], np.asarray(w, float)])
+        return np.concatenate([[n], np.asarray(w, float), [float(arm_tension_n)]])
