@@ -173,19 +173,20 @@ def cmd_demo(args) -> int:
     return 0
 
 
-DEMO_APPROACH = {"approach.start_position_m": [0.0, -400.0, 0.0], "approach.duration_s": 60.0,
-                 "approach.intervals": 60, "sim.duration_s": 2.0}
+DEMO_APPROACH = {"approach.start_position_m": [0.0, -600.0, 0.0], "approach.duration_s": 90.0,
+                 "approach.intervals": 90, "sim.duration_s": 2.0}
 
 
 def _demo_approach(out: Path, quiet: bool) -> str:
-    """Plan an approach (400 m in 60 s to 15 m/s, LEO) and fly it in the simulator under the MPC
+    """Plan an approach (600 m in 90 s to 15 m/s, LEO; peak thrust 0.7 N, inside the tracker's
+    14-facet thrust polytope (80.7 % of the 1 N bound)) and fly it in the simulator under the MPC
     tracker with the problem's disturbances, through the capture; returns the printed summary."""
     from . import load_problem
     from .mpc import fly
     from .plan import approach
 
     problem = load_problem(PROBLEMS_DIR / "approach_leo.toml", DEMO_APPROACH)
-    print("\n== planned and tracked approach: approach_leo.toml shortened to 400 m / 60 s, MPC with"
+    print("\n== planned and tracked approach: approach_leo.toml shortened to 600 m / 90 s, MPC with"
           " the [disturbances], then the passive capture", flush=True)
     plan = approach(problem)
     out.mkdir(parents=True, exist_ok=True)
