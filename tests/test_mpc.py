@@ -206,3 +206,18 @@ def test_track_cli_writes_trajectory_and_plots(tmp_path, problem, plan, capsys):
         assert (tmp_path / "o" / name).is_file()
     data = json.loads((tmp_path / "o" / "track.json").read_text())
     assert data["mode"] == "closed-loop" and data["mpc_failures"] == 0
+
+
+def test_reference_carries_the_plans_arm_tension():
+    """A tethered plan with taut arms (approach.arm_tension_n): the tracker's reference, integrated
+    from each plan node with the plan's own model and tension, meets the next node (defects at the
+    RK4 level); integrating it with the arms slack instead would drift outward by ½ (T/m) Δt²."""
+    p = load_problem("problems/approach_leo.toml", {"approach.start_position_m": [0, -100, 0],
+                                                    "approach.duration_s": 20.0, "approach.intervals": 20,
+                                                    "approach.arm_tension_n": 0.5, "robots.max_thrust_n": 5.0})
+    pl = approach(p)
+    assert pl.meta["taut_intervals"] > 0
+    tr = Tracker(p, pl)
+    pos_defect = np.abs(tr.defect[:, :3 * pl.robots]).max()
+    drift = 0.5 * 0.5 / float(pl.robot_mass_kg()[0]) * (1.0 / tr.settings.rate_hz) ** 2
+    assert pos_defect < 1e-3 * drift, (pos_defect, drift)

@@ -242,8 +242,14 @@ class Tracker:
         n3 = 3 * model.nodes
         self._ridx = np.r_[0:3 * R, n3:n3 + 3 * R]
         self._tidx = np.r_[2 * n3:2 * n3 + 3, 2 * n3 + 3:2 * n3 + 6]
-        self.p = model.params()
         self.J = plan.intervals
+        # model parameters per plan interval (+ the coast): the arms' tension of the plan's taut
+        # phase acts on the robots as in the planner's model, so reference and linearisation agree
+        self.p = model.params()
+        self.p_int = np.tile(self.p, (self.J + 1, 1))
+        tension, n_taut = float(plan.meta.get("arm_tension_n", 0.0)), int(plan.meta.get("taut_intervals", 0))
+        if tension > 0.0 and n_taut > 0 and len(self.p) > 4:
+            self.p_int[self.J - n_taut:, 4] = tension
         self.K = int(math.ceil(T / dt - 1e-9))  # first grid index at or after the plan's end
         self._reference(plan, model, dt, N)
         self._linearise(plan, model, dt)
@@ -276,12 +282,12 @@ class Tracker:
             j = jk[k]
             if k == 0 or j != jk[k - 1]:
                 tau = tk[k] - node_t[j]
-                xr[k] = node_x[j] if tau < 1e-12 else np.asarray(step(node_x[j], u_int[j], self.p, tau)).ravel()
+                xr[k] = node_x[j] if tau < 1e-12 else np.asarray(step(node_x[j], u_int[j], self.p_int[j], tau)).ravel()
             else:
-                xr[k] = np.asarray(step(xr[k - 1], u_int[j], self.p, dt)).ravel()
+                xr[k] = np.asarray(step(xr[k - 1], u_int[j], self.p_int[j], dt)).ravel()
         self.x_ref = xr
         self.y_ref = self.relative(xr)
-        xn = np.asarray(step.map(n)(xr.T, self.u_ref.T, np.tile(self.p[:, None], (1, n)), dt)).T
+        xn = np.asarray(step.map(n)(xr.T, self.u_ref.T, self.p_int[jk].T, dt)).T
         self.defect = self.relative(xn)[:-1] - self.y_ref[1:]  # (n−1, 6R)
         self.t_grid = tk
 
@@ -309,7 +315,7 @@ class Tracker:
         A = np.zeros((J + 1, self.nxr, self.nxr))
         B = np.zeros((J + 1, self.nxr, self.nu))
         jm = jac.map(J + 1)
-        Am, Bm = jm(X.T, U.T, np.tile(self.p[:, None], (1, J + 1)), dt)
+        Am, Bm = jm(X.T, U.T, self.p_int.T, dt)
         Am, Bm = np.asarray(Am), np.asarray(Bm)
         for j in range(J + 1):
             A[j] = Am[:, j * self.nxr:(j + 1) * self.nxr]
