@@ -221,6 +221,18 @@ def _leaves_face(R, face_n, f, pos, i, j):
 
 
 @njit(cache=True)
+def _record_event(events, ecount, t, kind, robot, value):
+    """Append [t, kind, robot, value] to the event buffer (drained by the simulator each call)."""
+    if ecount[0] < MAX_EVENTS:
+        k = ecount[0]
+        events[k, 0] = t
+        events[k, 1] = kind
+        events[k, 2] = robot
+        events[k, 3] = value
+        ecount[0] += 1
+
+
+@njit(cache=True)
 def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
     """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -372,13 +384,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                     # the spring's stored energy is lost when the gripper tears free
                     audit[A_DISS_GRIP] += 0.5 * kg * (ex * ex + ey * ey + ez * ez)
                     grip_free_at[r] = t + prm[P_GRIP_RETRY]
-                    if ecount[0] < MAX_EVENTS:
-                        k = ecount[0]
-                        events[k, 0] = t
-                        events[k, 1] = EV_RELEASE
-                        events[k, 2] = r
-                        events[k, 3] = math.sqrt(fx * fx + fy * fy + fz * fz)
-                        ecount[0] += 1
+                    _record_event(events, ecount, t, EV_RELEASE, r, math.sqrt(fx * fx + fy * fy + fz * fz))
                     continue
                 frc[n, 0] += fx
                 frc[n, 1] += fy
@@ -436,13 +442,7 @@ def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_ar
                 grip_anchor[is_robot, 0] = bx
                 grip_anchor[is_robot, 1] = by
                 grip_anchor[is_robot, 2] = bz
-                if ecount[0] < MAX_EVENTS:
-                    k = ecount[0]
-                    events[k, 0] = t
-                    events[k, 1] = EV_GRIP
-                    events[k, 2] = is_robot
-                    events[k, 3] = math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz)
-                    ecount[0] += 1
+                _record_event(events, ecount, t, EV_GRIP, is_robot, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
                 node_mem[i] = 0.0
                 node_depth[i] = 0.0
                 continue
