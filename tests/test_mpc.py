@@ -90,7 +90,7 @@ def test_tracking_error_below_a_millimetre_without_disturbances(plan, stiff):
     """No disturbances, the simulator as plant (free robots, symplectic Euler at 1e-4 s, thrust held
     at 50 Hz): every robot stays within 1e-3 m of the reference along the whole approach."""
     nominal = short_problem()
-    f = fly(plan, nominal, "mpc", settings=stiff)
+    f = fly(plan, nominal, "mpc", settings=stiff, disturbed=False)  # approach_leo ships disturbances
     assert f.tracking_error_m.shape[0] >= 490
     assert f.metrics["tracking_error_max_m"] < 1e-3
     assert f.metrics["mpc_failures"] == 0

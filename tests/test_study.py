@@ -266,6 +266,7 @@ def test_plan_track_pipeline_flies_the_tracker_under_drawn_disturbances(tmp_path
             "set": {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.05, "robots.max_thrust_n": 200.0,
                     "approach.start_position_m": [0.0, -10.0, 0.0], "approach.duration_s": 1.0,
                     "approach.intervals": 10},
+            "unset": ["disturbances"],  # approach_leo ships disturbances: only the drawn one acts here
             "draws": 2, "seed": 1,
             "distributions": {"disturbances.nav_position_sigma_m": {"dist": "log-uniform", "low": 1e-3, "high": 1e-2}},
             "metrics": {"plot": ["miss_position_m"], "heatmap": []}, "keep": {"best": 0, "worst": 0, "boundary": 0}}
