@@ -290,307 +290,6 @@ def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
 
 
 @njit(cache=True)
-def compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
-                   edges, EA, damping, rest, tension, seg_K,
-                   tpos, tvel, R, wrel, tload, verts, face_n, face_h,
-                   node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, min_d2, contact_flag, stiff, apply):
-    """Forces on every node (frc) and on the target (tload) at the current state.
-
-    With ``apply = False`` nothing is remembered (contact memory, grips, events) and only the
-    contact depths are written: used for the energy audit at output instants."""
-    N = pos.shape[0]
-    E = edges.shape[0]
-    h = prm[P_DT] if apply else 0.0  # audit increments are h × power
-    for i in range(N):
-        frc[i, 0] = 0.0
-        frc[i, 1] = 0.0
-        frc[i, 2] = 0.0
-    for k in range(6):
-        tload[k] = 0.0
-    # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops)
-    d_tether = 0.0
-    peak_t = 0.0
-    lmax = 0.0
-    for e in range(E):
-        i, j = edges[e, 0], edges[e, 1]
-        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-        L = math.sqrt(rx * rx + ry * ry + rz * rz)
-        seg_len[e] = L
-        if L > lmax:
-            lmax = L
-        T = 0.0
-        l0 = rest[e]
-        if L > l0:
-            inv_l = 1.0 / L
-            ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
-            rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
-            k = stiff[e]
-            T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
-            d_tether += (T - k * (L - l0)) * rate
-            frc[i, 0] += T * ex
-            frc[i, 1] += T * ey
-            frc[i, 2] += T * ez
-            frc[j, 0] -= T * ex
-            frc[j, 1] -= T * ey
-            frc[j, 2] -= T * ez
-            if T > peak_t:
-                peak_t = T
-        tension[e] = T
-    audit[A_DISS_TETHER] += h * d_tether
-    if apply and peak_t > peaks[K_TENSION]:
-        peaks[K_TENSION] = peak_t
-    # --- contact with the target, eqs. 4-9 ----------------------------------------------------
-    # skipped while every node is farther than the target's bounding sphere + the largest node
-    # radius + half the longest element (then no node, robot or segment can touch); the pass after
-    # contact ends still runs once, to clear the contact memories
-    reach = prm[P_T_RADIUS] + prm[P_RMAX] + 0.5 * lmax
-    near = min_d2 <= reach * reach
-    if prm[P_TARGET_ON] > 0.0 and (near or not apply or contact_flag[0] != 0):
-        if apply:
-            contact_flag[0] = 1 if near else 0
-        ncontact = 0
-        d_contact = 0.0
-        d_fric = 0.0
-        w_switch = 0.0
-        peak_pen = 0.0
-        peak_fc = 0.0
-        bound = prm[P_T_RADIUS]
-        inv_mt = 1.0 / prm[P_T_MASS]
-        # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
-        if prm[P_GRIP_ON] > 0.0:
-            for r in range(robot_nodes.shape[0]):
-                if grip_on[r] == 0:
-                    continue
-                n = robot_nodes[r]
-                ab0, ab1, ab2 = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
-                ax = tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2
-                ay = tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2
-                az = tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2
-                # damper against the target's material point at the robot; the reaction acts there
-                # too, so the pair is collinear (angular momentum exact) and the audit closes
-                vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
-                kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
-                ex, ey, ez = pos[n, 0] - ax, pos[n, 1] - ay, pos[n, 2] - az
-                wx, wy, wz = vel[n, 0] - vax_, vel[n, 1] - vay_, vel[n, 2] - vaz_
-                fx = -kg * ex - cg * wx
-                fy = -kg * ey - cg * wy
-                fz = -kg * ez - cg * wz
-                if not apply:
-                    continue
-                if math.sqrt(fx * fx + fy * fy + fz * fz) > prm[P_GRIP_STRENGTH]:
-                    grip_on[r] = 0
-                    # the spring's stored energy is lost when the gripper tears free
-                    audit[A_DISS_GRIP] += 0.5 * kg * (ex * ex + ey * ey + ez * ez)
-                    grip_free_at[r] = t + prm[P_GRIP_RETRY]
-                    _record_event(events, ecount, t, EV_RELEASE, r, math.sqrt(fx * fx + fy * fy + fz * fz))
-                    continue
-                frc[n, 0] += fx
-                frc[n, 1] += fy
-                frc[n, 2] += fz
-                audit[A_DISS_GRIP] += h * cg * (wx * wx + wy * wy + wz * wz)
-                _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
-        # nodes (tether nodes and robot spheres)
-        for i in range(N):
-            dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
-            rad = node_radius[i] + prm[P_EDGE_R]  # the core inflated by the edge radius is the body
-            node_depth[i] = 0.0
-            d2 = dx * dx + dy * dy + dz * dz
-            node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
-            node_sep[i] = np.inf
-            if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
-                node_mem[i] = 0.0
-                continue
-            # body-frame position p_b = R^T (x - x_t)
-            bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
-            by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
-            bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-            # max face violation: a lower bound of the distance; inside (≤ 0) it is minus the depth
-            sep, fnear, tie = _nearest_face(bx, by, bz, face_n, face_h)
-            node_sep[i] = sep
-            node_face[i] = -1 if tie else fnear
-            if sep > rad:
-                node_mem[i] = 0.0
-                continue
-            if sep <= 0.0:  # inside: depth and normal from the nearest face plane
-                dist, nbx, nby, nbz = sep, face_n[fnear, 0], face_n[fnear, 1], face_n[fnear, 2]
-            else:
-                dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
-            delta = rad - dist
-            if delta <= 0.0:
-                node_mem[i] = 0.0
-                continue
-            node_depth[i] = delta
-            if not apply:
-                continue
-            is_robot = node_robot[i]
-            if is_robot >= 0 and grip_on[is_robot] != 0:
-                continue  # a closed gripper holds the robot; its contact is the grip
-            nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
-            ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
-            nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
-            # the node is a point mass: slip is measured against the target's material point at the
-            # node and the reaction acts there, on the force's line (momentum and energy exact)
-            svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
-            rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
-            if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
-                    and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
-                grip_on[is_robot] = 1
-                ne_ = prm[P_EXP]
-                w_switch -= node_K[i] * _power(delta, ne_) * delta / (ne_ + 1.0)
-                grip_anchor[is_robot, 0] = bx
-                grip_anchor[is_robot, 1] = by
-                grip_anchor[is_robot, 2] = bz
-                _record_event(events, ecount, t, EV_GRIP, is_robot, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
-                node_mem[i] = 0.0
-                node_depth[i] = 0.0
-                continue
-            if node_mem[i] == 0.0:  # a new episode: its potential appears at once
-                w_switch += node_K[i] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
-            fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
-                                                      inv_mass[i] + inv_mt, prm[P_DT])
-            d_contact += p_damp
-            d_fric += p_fric
-            frc[i, 0] += fx
-            frc[i, 1] += fy
-            frc[i, 2] += fz
-            _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
-            ncontact += 1
-            peak_pen = max(peak_pen, delta)
-            peak_fc = max(peak_fc, fn)
-        # tether segments (capsules) touching the target between their end nodes
-        if prm[P_SEGMENTS] > 0.0:
-            rad = prm[P_TETHER_R] + prm[P_EDGE_R]
-            # conservative advancement: a segment's gap to the target shrinks at most as fast as its
-            # faster end node moves relative to the target's points, |v − v_t| + |ω_rel| R_bound. In
-            # symplectic Euler the last step moved every body by h × its current velocity, so the
-            # clearance left from an earlier query is decreased by that bound (5 % margin for the
-            # change of ω within the step) before it is trusted
-            w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
-            for e in range(E):
-                i, j = edges[e, 0], edges[e, 1]
-                prev_depth = seg_depth[e] if seg_mem[e] != 0.0 else 0.0
-                if apply and prev_depth > 0.0:
-                    # book the episode as ended; re-booked below (+) if it goes on
-                    w_switch -= seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
-                seg_depth[e] = 0.0
-                # broad phase: every point of the segment is within L/2 of an end node
-                if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
-                    seg_mem[e] = 0.0
-                    seg_clear[e] = 0.0
-                    continue
-                # both ends inside: the segment lies inside the convex target and its node contacts
-                # act; one end inside whose (unique) nearest face the segment leaves: the depth
-                # along the segment peaks at that end, again a node contact
-                sa, sb = node_sep[i], node_sep[j]
-                if sa <= 0.0 and sb <= 0.0:
-                    seg_mem[e] = 0.0
-                    continue
-                if ((sa <= 0.0 and _leaves_face(R, face_n, node_face[i], pos, i, j))
-                        or (sb <= 0.0 and _leaves_face(R, face_n, node_face[j], pos, j, i))):
-                    seg_mem[e] = 0.0
-                    continue
-                if seg_clear[e] > 0.0:
-                    if apply:
-                        dvi = ((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2
-                               + (vel[i, 2] - tvel[2]) ** 2)
-                        dvj = ((vel[j, 0] - tvel[0]) ** 2 + (vel[j, 1] - tvel[1]) ** 2
-                               + (vel[j, 2] - tvel[2]) ** 2)
-                        seg_clear[e] -= h * (1.05 * math.sqrt(max(dvi, dvj)) + w_r)
-                    if seg_clear[e] > 0.0:
-                        seg_mem[e] = 0.0
-                        continue
-                ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
-                bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
-                # broad phase: the segment's bounding sphere against the target's
-                mx, my, mz = 0.5 * (ax + bx_), 0.5 * (ay + by_), 0.5 * (az + bz_)
-                hx, hy, hz = 0.5 * (bx_ - ax), 0.5 * (by_ - ay), 0.5 * (bz_ - az)
-                half = math.sqrt(hx * hx + hy * hy + hz * hz)
-                if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
-                    seg_mem[e] = 0.0
-                    continue
-                a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
-                a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
-                a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
-                b0 = R[0, 0] * bx_ + R[1, 0] * by_ + R[2, 0] * bz_
-                b1 = R[0, 1] * bx_ + R[1, 1] * by_ + R[2, 1] * bz_
-                b2 = R[0, 2] * bx_ + R[1, 2] * by_ + R[2, 2] * bz_
-                # mid phase: both ends beyond one face plane -> separated
-                separated = False
-                gap = 0.0
-                for f in range(face_h.shape[0]):
-                    g = min(face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f],
-                            face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f])
-                    if g > rad:
-                        separated = True
-                        gap = max(gap, g - rad)  # a separating face plane bounds the distance below
-                if separated:
-                    seg_mem[e] = 0.0
-                    seg_clear[e] = gap
-                    continue
-                dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
-                                                                      face_h, seg_warm[e])
-                delta = rad - dist
-                if delta < 0.0:
-                    seg_clear[e] = -delta
-                # an end point is a node contact; the segment acts only between its nodes
-                if delta <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
-                    seg_mem[e] = 0.0
-                    continue
-                seg_depth[e] = delta
-                if not apply:
-                    continue
-                grad = 1.0
-                if dist < 0.0:  # deepest point may sit on an edge: use the depth's true gradient
-                    nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
-                                                                  nbx, nby, nbz)
-                nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
-                ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
-                nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
-                qx = (1.0 - s) * pos[i, 0] + s * pos[j, 0]
-                qy = (1.0 - s) * pos[i, 1] + s * pos[j, 1]
-                qz = (1.0 - s) * pos[i, 2] + s * pos[j, 2]
-                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, qx, qy, qz)
-                pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
-                pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
-                pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
-                inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
-                if seg_mem[e] == 0.0:  # a new episode: its potential appears at once
-                    w_switch += seg_K[e] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
-                else:  # it goes on: undo the booking of its end above
-                    w_switch += seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
-                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
-                                                          pvy - svy, pvz - svz, seg_mem, e, inv_m_eff, prm[P_DT])
-                d_contact += p_damp
-                d_fric += p_fric
-                frc[i, 0] += (1.0 - s) * fx
-                frc[i, 1] += (1.0 - s) * fy
-                frc[i, 2] += (1.0 - s) * fz
-                frc[j, 0] += s * fx
-                frc[j, 1] += s * fy
-                frc[j, 2] += s * fz
-                _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
-                ncontact += 1
-                peak_pen = max(peak_pen, delta)
-                peak_fc = max(peak_fc, fn)
-        audit[A_DISS_CONTACT] += h * d_contact
-        audit[A_DISS_FRICTION] += h * d_fric
-        if apply:
-            audit[A_WORK_SWITCH] += w_switch
-        if apply:
-            peaks[K_CONTACTS] = max(peaks[K_CONTACTS], ncontact)
-            peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
-            peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
-    # --- thrust ------------------------------------------------------------------------------
-    for r in range(robot_nodes.shape[0]):
-        n = robot_nodes[r]
-        frc[n, 0] += thrust[r, 0]
-        frc[n, 1] += thrust[r, 1]
-        frc[n, 2] += thrust[r, 2]
-
-
-@njit(cache=True)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
@@ -601,10 +300,18 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
     added to every body); Euler's equations and quaternion kinematics for the target. Returns a
-    negative node index − 1 if a position became non-finite (the caller raises)."""
-    h = prm[P_DT]
+    negative node index − 1 if a position became non-finite (the caller raises).
+
+    ``n_steps = 0`` only evaluates the forces at the current state with nothing remembered (contact
+    memory, grips, events, audit, drag) and the contact depths written: the energy audit's
+    evaluation at output instants. The forces are written inline in the substep loop, not called:
+    a call with this many arrays costs ~180 reference-count operations per step (about 1 µs, as
+    much as the whole tether), which a single function never pays."""
+    apply = n_steps > 0
+    h = prm[P_DT] if apply else 0.0  # evaluation mode books nothing (audit increments are h × power)
     n_mean = prm[P_N]
     N = pos.shape[0]
+    E = edges.shape[0]
     t_mass = prm[P_T_MASS]
     target_on = prm[P_TARGET_ON] > 0.0
     wrel = np.empty(3)  # allocated once per call, outside the substep loop
@@ -625,8 +332,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         d2 = (pos[i, 0] - tpos[0]) ** 2 + (pos[i, 1] - tpos[1]) ** 2 + (pos[i, 2] - tpos[2]) ** 2
         if d2 < min_d2:
             min_d2 = d2
-    for step in range(n_steps):
-        if drag_on and step % drag_every == 0:  # multi-rate: drag is smooth and tiny, held between updates
+    for step in range(max(n_steps, 1)):
+        if apply and drag_on and step % drag_every == 0:  # multi-rate: drag is smooth and tiny, held between updates
             drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
         quat_to_matrix(tquat, R)
         # angular velocity relative to LVLH, body and LVLH axes: ω_rel = ω − Rᵀ n ẑ
@@ -635,11 +342,294 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         wb[2] = tomega[2] - n_mean * R[2, 2]
         for a in range(3):
             wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
-        compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
-                       edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
-                       face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-                       grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                       node_face, min_d2, contact_flag, stiff, True)
+        # === forces on every node (frc) and on the target (tload) at (x, v) ===================
+        for i in range(N):
+            frc[i, 0] = 0.0
+            frc[i, 1] = 0.0
+            frc[i, 2] = 0.0
+        for k in range(6):
+            tload[k] = 0.0
+        # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops)
+        d_tether = 0.0
+        peak_t = 0.0
+        lmax = 0.0
+        for e in range(E):
+            i, j = edges[e, 0], edges[e, 1]
+            rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+            L = math.sqrt(rx * rx + ry * ry + rz * rz)
+            seg_len[e] = L
+            if L > lmax:
+                lmax = L
+            T = 0.0
+            l0 = rest[e]
+            if L > l0:
+                inv_l = 1.0 / L
+                ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
+                rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+                k = stiff[e]
+                T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
+                d_tether += (T - k * (L - l0)) * rate
+                frc[i, 0] += T * ex
+                frc[i, 1] += T * ey
+                frc[i, 2] += T * ez
+                frc[j, 0] -= T * ex
+                frc[j, 1] -= T * ey
+                frc[j, 2] -= T * ez
+                if T > peak_t:
+                    peak_t = T
+            tension[e] = T
+        audit[A_DISS_TETHER] += h * d_tether
+        if apply and peak_t > peaks[K_TENSION]:
+            peaks[K_TENSION] = peak_t
+        # --- contact with the target, eqs. 4-9 ----------------------------------------------------
+        # skipped while every node is farther than the target's bounding sphere + the largest node
+        # radius + half the longest element (then no node, robot or segment can touch); the pass after
+        # contact ends still runs once, to clear the contact memories
+        reach = prm[P_T_RADIUS] + prm[P_RMAX] + 0.5 * lmax
+        near = min_d2 <= reach * reach
+        if prm[P_TARGET_ON] > 0.0 and (near or not apply or contact_flag[0] != 0):
+            if apply:
+                contact_flag[0] = 1 if near else 0
+            ncontact = 0
+            d_contact = 0.0
+            d_fric = 0.0
+            w_switch = 0.0
+            peak_pen = 0.0
+            peak_fc = 0.0
+            bound = prm[P_T_RADIUS]
+            inv_mt = 1.0 / prm[P_T_MASS]
+            # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
+            if prm[P_GRIP_ON] > 0.0:
+                for r in range(robot_nodes.shape[0]):
+                    if grip_on[r] == 0:
+                        continue
+                    n = robot_nodes[r]
+                    ab0, ab1, ab2 = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
+                    ax = tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2
+                    ay = tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2
+                    az = tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2
+                    # damper against the target's material point at the robot; the reaction acts there
+                    # too, so the pair is collinear (angular momentum exact) and the audit closes
+                    vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
+                    kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
+                    ex, ey, ez = pos[n, 0] - ax, pos[n, 1] - ay, pos[n, 2] - az
+                    wx, wy, wz = vel[n, 0] - vax_, vel[n, 1] - vay_, vel[n, 2] - vaz_
+                    fx = -kg * ex - cg * wx
+                    fy = -kg * ey - cg * wy
+                    fz = -kg * ez - cg * wz
+                    if not apply:
+                        continue
+                    if math.sqrt(fx * fx + fy * fy + fz * fz) > prm[P_GRIP_STRENGTH]:
+                        grip_on[r] = 0
+                        # the spring's stored energy is lost when the gripper tears free
+                        audit[A_DISS_GRIP] += 0.5 * kg * (ex * ex + ey * ey + ez * ez)
+                        grip_free_at[r] = t + prm[P_GRIP_RETRY]
+                        _record_event(events, ecount, t, EV_RELEASE, r, math.sqrt(fx * fx + fy * fy + fz * fz))
+                        continue
+                    frc[n, 0] += fx
+                    frc[n, 1] += fy
+                    frc[n, 2] += fz
+                    audit[A_DISS_GRIP] += h * cg * (wx * wx + wy * wy + wz * wz)
+                    _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
+            # nodes (tether nodes and robot spheres)
+            for i in range(N):
+                dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+                rad = node_radius[i] + prm[P_EDGE_R]  # the core inflated by the edge radius is the body
+                node_depth[i] = 0.0
+                d2 = dx * dx + dy * dy + dz * dz
+                node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
+                node_sep[i] = np.inf
+                if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
+                    node_mem[i] = 0.0
+                    continue
+                # body-frame position p_b = R^T (x - x_t)
+                bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+                by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+                bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+                # max face violation: a lower bound of the distance; inside (≤ 0) it is minus the depth
+                sep, fnear, tie = _nearest_face(bx, by, bz, face_n, face_h)
+                node_sep[i] = sep
+                node_face[i] = -1 if tie else fnear
+                if sep > rad:
+                    node_mem[i] = 0.0
+                    continue
+                if sep <= 0.0:  # inside: depth and normal from the nearest face plane
+                    dist, nbx, nby, nbz = sep, face_n[fnear, 0], face_n[fnear, 1], face_n[fnear, 2]
+                else:
+                    dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
+                delta = rad - dist
+                if delta <= 0.0:
+                    node_mem[i] = 0.0
+                    continue
+                node_depth[i] = delta
+                if not apply:
+                    continue
+                is_robot = node_robot[i]
+                if is_robot >= 0 and grip_on[is_robot] != 0:
+                    continue  # a closed gripper holds the robot; its contact is the grip
+                nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
+                ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
+                nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
+                # the node is a point mass: slip is measured against the target's material point at the
+                # node and the reaction acts there, on the force's line (momentum and energy exact)
+                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
+                rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
+                if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
+                        and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
+                    grip_on[is_robot] = 1
+                    ne_ = prm[P_EXP]
+                    w_switch -= node_K[i] * _power(delta, ne_) * delta / (ne_ + 1.0)
+                    grip_anchor[is_robot, 0] = bx
+                    grip_anchor[is_robot, 1] = by
+                    grip_anchor[is_robot, 2] = bz
+                    _record_event(events, ecount, t, EV_GRIP, is_robot, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
+                    node_mem[i] = 0.0
+                    node_depth[i] = 0.0
+                    continue
+                if node_mem[i] == 0.0:  # a new episode: its potential appears at once
+                    w_switch += node_K[i] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
+                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
+                                                          inv_mass[i] + inv_mt, prm[P_DT])
+                d_contact += p_damp
+                d_fric += p_fric
+                frc[i, 0] += fx
+                frc[i, 1] += fy
+                frc[i, 2] += fz
+                _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
+                ncontact += 1
+                peak_pen = max(peak_pen, delta)
+                peak_fc = max(peak_fc, fn)
+            # tether segments (capsules) touching the target between their end nodes
+            if prm[P_SEGMENTS] > 0.0:
+                rad = prm[P_TETHER_R] + prm[P_EDGE_R]
+                # conservative advancement: a segment's gap to the target shrinks at most as fast as its
+                # faster end node moves relative to the target's points, |v − v_t| + |ω_rel| R_bound. In
+                # symplectic Euler the last step moved every body by h × its current velocity, so the
+                # clearance left from an earlier query is decreased by that bound (5 % margin for the
+                # change of ω within the step) before it is trusted
+                w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
+                for e in range(E):
+                    i, j = edges[e, 0], edges[e, 1]
+                    prev_depth = seg_depth[e] if seg_mem[e] != 0.0 else 0.0
+                    if apply and prev_depth > 0.0:
+                        # book the episode as ended; re-booked below (+) if it goes on
+                        w_switch -= seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
+                    seg_depth[e] = 0.0
+                    # broad phase: every point of the segment is within L/2 of an end node
+                    if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
+                        seg_mem[e] = 0.0
+                        seg_clear[e] = 0.0
+                        continue
+                    # both ends inside: the segment lies inside the convex target and its node contacts
+                    # act; one end inside whose (unique) nearest face the segment leaves: the depth
+                    # along the segment peaks at that end, again a node contact
+                    sa, sb = node_sep[i], node_sep[j]
+                    if sa <= 0.0 and sb <= 0.0:
+                        seg_mem[e] = 0.0
+                        continue
+                    if ((sa <= 0.0 and _leaves_face(R, face_n, node_face[i], pos, i, j))
+                            or (sb <= 0.0 and _leaves_face(R, face_n, node_face[j], pos, j, i))):
+                        seg_mem[e] = 0.0
+                        continue
+                    if seg_clear[e] > 0.0:
+                        if apply:
+                            dvi = ((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2
+                                   + (vel[i, 2] - tvel[2]) ** 2)
+                            dvj = ((vel[j, 0] - tvel[0]) ** 2 + (vel[j, 1] - tvel[1]) ** 2
+                                   + (vel[j, 2] - tvel[2]) ** 2)
+                            seg_clear[e] -= h * (1.05 * math.sqrt(max(dvi, dvj)) + w_r)
+                        if seg_clear[e] > 0.0:
+                            seg_mem[e] = 0.0
+                            continue
+                    ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+                    bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
+                    # broad phase: the segment's bounding sphere against the target's
+                    mx, my, mz = 0.5 * (ax + bx_), 0.5 * (ay + by_), 0.5 * (az + bz_)
+                    hx, hy, hz = 0.5 * (bx_ - ax), 0.5 * (by_ - ay), 0.5 * (bz_ - az)
+                    half = math.sqrt(hx * hx + hy * hy + hz * hz)
+                    if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
+                        seg_mem[e] = 0.0
+                        continue
+                    a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
+                    a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
+                    a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
+                    b0 = R[0, 0] * bx_ + R[1, 0] * by_ + R[2, 0] * bz_
+                    b1 = R[0, 1] * bx_ + R[1, 1] * by_ + R[2, 1] * bz_
+                    b2 = R[0, 2] * bx_ + R[1, 2] * by_ + R[2, 2] * bz_
+                    # mid phase: both ends beyond one face plane -> separated
+                    separated = False
+                    gap = 0.0
+                    for f in range(face_h.shape[0]):
+                        g = min(face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f],
+                                face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f])
+                        if g > rad:
+                            separated = True
+                            gap = max(gap, g - rad)  # a separating face plane bounds the distance below
+                    if separated:
+                        seg_mem[e] = 0.0
+                        seg_clear[e] = gap
+                        continue
+                    dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
+                                                                          face_h, seg_warm[e])
+                    delta = rad - dist
+                    if delta < 0.0:
+                        seg_clear[e] = -delta
+                    # an end point is a node contact; the segment acts only between its nodes
+                    if delta <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
+                        seg_mem[e] = 0.0
+                        continue
+                    seg_depth[e] = delta
+                    if not apply:
+                        continue
+                    grad = 1.0
+                    if dist < 0.0:  # deepest point may sit on an edge: use the depth's true gradient
+                        nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
+                                                                      nbx, nby, nbz)
+                    nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
+                    ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
+                    nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
+                    qx = (1.0 - s) * pos[i, 0] + s * pos[j, 0]
+                    qy = (1.0 - s) * pos[i, 1] + s * pos[j, 1]
+                    qz = (1.0 - s) * pos[i, 2] + s * pos[j, 2]
+                    svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, qx, qy, qz)
+                    pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
+                    pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
+                    pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
+                    inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
+                    if seg_mem[e] == 0.0:  # a new episode: its potential appears at once
+                        w_switch += seg_K[e] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
+                    else:  # it goes on: undo the booking of its end above
+                        w_switch += seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
+                    fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
+                                                              pvy - svy, pvz - svz, seg_mem, e, inv_m_eff, prm[P_DT])
+                    d_contact += p_damp
+                    d_fric += p_fric
+                    frc[i, 0] += (1.0 - s) * fx
+                    frc[i, 1] += (1.0 - s) * fy
+                    frc[i, 2] += (1.0 - s) * fz
+                    frc[j, 0] += s * fx
+                    frc[j, 1] += s * fy
+                    frc[j, 2] += s * fz
+                    _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
+                    ncontact += 1
+                    peak_pen = max(peak_pen, delta)
+                    peak_fc = max(peak_fc, fn)
+            audit[A_DISS_CONTACT] += h * d_contact
+            audit[A_DISS_FRICTION] += h * d_fric
+            if apply:
+                audit[A_WORK_SWITCH] += w_switch
+            if apply:
+                peaks[K_CONTACTS] = max(peaks[K_CONTACTS], ncontact)
+                peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
+                peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
+        # --- thrust ------------------------------------------------------------------------------
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            frc[n, 0] += thrust[r, 0]
+            frc[n, 1] += thrust[r, 1]
+            frc[n, 2] += thrust[r, 2]
+        if not apply:
+            break
         # --- target (first, so that node distances below refer to its new position): translation
         # under HCW, rotation by Euler's equations
         w_orbit = 0.0
@@ -722,24 +712,22 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 
 
 @njit(cache=True)
-def mechanical_energy(prm, t, pos, vel, node_mass, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
-                      thrust,
-                      edges, EA, damping, rest, tension, seg_K, tpos, tvel, tquat, tomega, inertia,
-                      verts, face_n, face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-                      grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, frc, tload, R, node_dist, seg_len, node_sep,
-                      node_face, contact_flag, stiff, out):
+def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+                      thrust, edges, EA, damping, rest, tension, seg_K,
+                      tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
+                      node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+                      grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+                      frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
-    Also refreshes ``tension`` and the contact depths (no memory, grip or event changes)."""
-    quat_to_matrix(tquat, R)
-    wrel = np.zeros(3)
-    for e in range(edges.shape[0]):
-        stiff[e] = EA[e] / rest[e]
-    compute_forces(prm, t, pos, vel, frc, inv_mass, node_K, node_radius, drag_area, robot_nodes, node_robot, thrust,
-                   edges, EA, damping, rest, tension, seg_K, tpos, tvel, R, wrel, tload, verts, face_n,
-                   face_h, node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-                   grip_on, grip_anchor, grip_free_at, peaks, events, ecount, audit, node_dist, seg_len, node_sep,
-                   node_face, 0.0, contact_flag, stiff, False)
+    Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
+    :func:`advance`'s arrays in its order."""
+    advance(0, t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+            thrust, edges, EA, damping, rest, tension, seg_K,
+            tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
+            node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
+            grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -46,28 +46,25 @@ class Simulator:
         self.thrust_saturations = 0
 
     # --- one call into numba --------------------------------------------------------------
-    def _advance(self, n_steps: int) -> float:
+    def _arrays(self) -> tuple:
+        """Everything ``kernels.advance`` reads or writes after its time argument, in its order."""
         m, s, w = self.model, self.state, self.state.scratch
-        return K.advance(n_steps, s.t, m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius,
-                         m.drag_area, m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension,
-                         m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
-                         m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm,
-                         s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at,
-                         s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
-                         w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"],
-                         w["node_face"], w["contact_flag"], w["stiff"])
+        return (m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
+                m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K, s.target_pos,
+                s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, m.verts, m.face_n, m.face_h,
+                s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on,
+                s.grip_anchor, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
+                w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
+                w["stiff"])
+
+    def _advance(self, n_steps: int) -> float:
+        return K.advance(n_steps, self.state.t, *self._arrays())
 
     def energy_terms(self) -> np.ndarray:
         """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
-        m, s, w = self.model, self.state, self.state.scratch
-        K.mechanical_energy(m.prm, s.t, s.pos, s.vel, m.node_mass, m.inv_mass, m.node_K, m.node_radius, m.drag_area,
-                            m.robot_nodes, m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K,
-                            s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia, m.verts,
-                            m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth,
-                            s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_free_at, s.peaks, s.events, s.ecount,
-                            s.audit, w["frc"], w["tload"], w["R"], w["node_dist"], w["seg_len"], w["node_sep"],
-                            w["node_face"], w["contact_flag"], w["stiff"], w["energy"])
-        return w["energy"].copy()
+        out = self.state.scratch["energy"]
+        K.mechanical_energy(self.state.t, *self._arrays(), out)
+        return out.copy()
 
     def observe(self) -> Observation:
         s, rn = self.state, self.model.robot_nodes
