@@ -49,7 +49,7 @@ def quat_to_matrix(q, R):
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _power(x, p):
     """x**p with the common exponents (1.5 of Hertz, 2 of Stribeck) without a pow call."""
     if p == 1.5:
@@ -61,7 +61,7 @@ def _power(x, p):
     return x**p
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
     """Tension magnitude of eq. 1 (Kelvin-Voigt, slack in compression; a rope cannot push)."""
     if length <= rest:
@@ -70,7 +70,7 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
     return t if t > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
     """(f_N, K δ^n) of eqs. 4, 7, 8: f_N = K δ^n + c δ̇ with c = χ K δ^n / δ̇⁻, never pulling.
 
@@ -101,7 +101,7 @@ def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_
     return _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t):
     """Friction magnitude of eq. 9 (Stribeck/Anderson): f_N (μd + (μs−μd) e^{−(v/vs)^p}) tanh(k_t v)."""
     x = _power(slip / v_s, p)
@@ -123,34 +123,43 @@ def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
     return -coef * s * px, -coef * s * py, -coef * s * pz
 
 
-@njit(cache=True)
-def _contact(prm, K, delta, nx, ny, nz, rvx, rvy, rvz, memory, idx, inv_m_eff, h):
+@njit(cache=True, inline='always')
+def contact_law(prm):
+    """The contact law's constants (n, χ, v_min, μs, μd, v_s, p, k_t) as a tuple, for :func:`_contact`."""
+    return (prm[P_EXP], prm[P_CHI], prm[P_VMIN], prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT])
+
+
+@njit(cache=True, inline='always')
+def _contact(law, K, delta, nx, ny, nz, rvx, rvy, rvz, impact_speed, inv_m_eff, h):
     """Normal (eqs. 4-8) + friction (eq. 9) force on the body touching the target.
 
     (n) points from the target to the body, rv is the body's velocity relative to the target's
-    material point there. ``memory[idx]`` keeps the episode's impact speed δ̇⁻ (0 = not in
-    contact). The velocity-proportional parts (hysteresis damping, and friction in its steep tanh
+    material point there. ``impact_speed`` is the episode's δ̇⁻ (0: a new episode, which starts
+    now; the value to keep is returned last). ``law`` = (n, χ, v_min, μs, μd, v_s, p, k_t), see
+    :func:`contact_law`: scalars and a tuple only, so the inlined law costs no reference counting.
+    The velocity-proportional parts (hysteresis damping, and friction in its steep tanh
     region, slope μ f_N k_t) are stiff for light tether nodes: each is applied in its implicit-Euler
     form c v / (1 + h c / m_eff), exact for the linear law and stable for any step; far from zero
     speed it equals the explicit law. Returns the force, its normal magnitude and the damping
     and friction powers."""
     vn = rvx * nx + rvy * ny + rvz * nz
     delta_rate = -vn
-    if memory[idx] == 0.0:
-        memory[idx] = max(delta_rate, prm[P_VMIN])
+    exponent, chi, v_min, mu_s, mu_d, v_s, p, k_t = law
+    if impact_speed == 0.0:
+        impact_speed = max(delta_rate, v_min)
     h_inv_m = h * inv_m_eff
-    fn, elastic = _hertz(K, prm[P_EXP], prm[P_CHI], delta, delta_rate, memory[idx], h_inv_m)
+    fn, elastic = _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m)
     tx, ty, tz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
     slip = math.sqrt(tx * tx + ty * ty + tz * tz)
     ft = 0.0  # friction force per unit slip velocity (implicit in its linear region)
-    if slip > 0.0 and prm[P_MU_S] > 0.0:
-        f = anderson_friction(fn, slip, prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT])
+    if slip > 0.0 and mu_s > 0.0:
+        f = anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t)
         ft = f / (slip + h_inv_m * f)
     fx = fn * nx - ft * tx
     fy = fn * ny - ft * ty
     fz = fn * nz - ft * tz
     # dissipated powers: damping (f_N − Kδ^n) δ̇ and friction f_t |v_t|
-    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip
+    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip, impact_speed
 
 
 @njit(cache=True)
@@ -191,33 +200,32 @@ def _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby,
     return gx / g, gy / g, gz / g, g
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _nearest_face(px, py, pz, face_n, face_h):
-    """max_f (n_f·p − h_f), its face, and whether another face ties within 1e-12 m (a ridge)."""
+    """max_f (n_f·p − h_f), its face, and whether another face ties within 1e-12 m (a ridge).
+
+    Written with selects, not branches: which face is nearest changes from node to node, and a
+    mispredicted branch per face cost more than the arithmetic."""
     best = -np.inf
     second = -np.inf
     fb = 0
     for f in range(face_h.shape[0]):
         g = face_n[f, 0] * px + face_n[f, 1] * py + face_n[f, 2] * pz - face_h[f]
-        if g > best:
-            second = best
-            best = g
-            fb = f
-        elif g > second:
-            second = g
+        second = max(second, min(g, best))  # the runner-up after g is seen
+        fb = f if g > best else fb
+        best = max(best, g)
     return best, fb, best - second < 1e-12
 
 
-@njit(cache=True)
-def _leaves_face(R, face_n, f, pos, i, j):
+@njit(cache=True, inline='always')
+def _leaves_face(face_nw, f, pos, i, j):
     """Does the direction node i -> node j leave node i's nearest face f (n_f · (x_j − x_i) ≥ 0)?
-    ``f < 0`` (a tie: node i on a ridge) answers no, so the segment is queried in full."""
+    ``face_nw``: face normals in LVLH. ``f < 0`` (a tie: node i on a ridge) answers no, so the
+    segment is queried in full."""
     if f < 0:
         return False
-    ux, uy, uz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-    return ((R[0, 0] * face_n[f, 0] + R[0, 1] * face_n[f, 1] + R[0, 2] * face_n[f, 2]) * ux
-            + (R[1, 0] * face_n[f, 0] + R[1, 1] * face_n[f, 1] + R[1, 2] * face_n[f, 2]) * uy
-            + (R[2, 0] * face_n[f, 0] + R[2, 1] * face_n[f, 1] + R[2, 2] * face_n[f, 2]) * uz) >= 0.0
+    return (face_nw[f, 0] * (pos[j, 0] - pos[i, 0]) + face_nw[f, 1] * (pos[j, 1] - pos[i, 1])
+            + face_nw[f, 2] * (pos[j, 2] - pos[i, 2])) >= 0.0
 
 
 @njit(cache=True)
@@ -232,7 +240,7 @@ def _record_event(events, ecount, t, kind, robot, value):
         ecount[0] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
     """LVLH velocity of the target's material point at p: v + ω_rel × (p − x)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -241,7 +249,7 @@ def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
             tvel[2] + wrel[0] * ry - wrel[1] * rx)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
     """Add force f at point p (LVLH) to the target's force (0:3) and torque about its CoM (3:6)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -295,7 +303,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff):
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -398,6 +406,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             peak_fc = 0.0
             bound = prm[P_T_RADIUS]
             inv_mt = 1.0 / prm[P_T_MASS]
+            law = contact_law(prm)
+            # face planes in LVLH (n_w = R n_b, h_w = h + n_w · x_t): node tests need no rotation
+            for f in range(face_h.shape[0]):
+                for a in range(3):
+                    face_nw[f, a] = R[a, 0] * face_n[f, 0] + R[a, 1] * face_n[f, 1] + R[a, 2] * face_n[f, 2]
+                face_hw[f] = face_h[f] + face_nw[f, 0] * tpos[0] + face_nw[f, 1] * tpos[1] + face_nw[f, 2] * tpos[2]
             # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
             if prm[P_GRIP_ON] > 0.0:
                 for r in range(robot_nodes.shape[0]):
@@ -442,21 +456,24 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
                     node_mem[i] = 0.0
                     continue
-                # body-frame position p_b = R^T (x - x_t)
-                bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
-                by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
-                bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-                # max face violation: a lower bound of the distance; inside (≤ 0) it is minus the depth
-                sep, fnear, tie = _nearest_face(bx, by, bz, face_n, face_h)
+                # max face violation (face planes in LVLH): a lower bound of the distance; inside
+                # (≤ 0) it is minus the depth
+                sep, fnear, tie = _nearest_face(pos[i, 0], pos[i, 1], pos[i, 2], face_nw, face_hw)
                 node_sep[i] = sep
                 node_face[i] = -1 if tie else fnear
                 if sep > rad:
                     node_mem[i] = 0.0
                     continue
                 if sep <= 0.0:  # inside: depth and normal from the nearest face plane
-                    dist, nbx, nby, nbz = sep, face_n[fnear, 0], face_n[fnear, 1], face_n[fnear, 2]
-                else:
+                    dist, nx, ny, nz = sep, face_nw[fnear, 0], face_nw[fnear, 1], face_nw[fnear, 2]
+                else:  # outside every face plane but near: GJK in the body frame
+                    bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz  # p_b = Rᵀ (x − x_t)
+                    by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+                    bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
                     dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
+                    nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
+                    ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
+                    nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
                 delta = rad - dist
                 if delta <= 0.0:
                     node_mem[i] = 0.0
@@ -467,9 +484,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 is_robot = node_robot[i]
                 if is_robot >= 0 and grip_on[is_robot] != 0:
                     continue  # a closed gripper holds the robot; its contact is the grip
-                nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
-                ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
-                nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
                 # the node is a point mass: slip is measured against the target's material point at the
                 # node and the reaction acts there, on the force's line (momentum and energy exact)
                 svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
@@ -479,17 +493,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     grip_on[is_robot] = 1
                     ne_ = prm[P_EXP]
                     w_switch -= node_K[i] * _power(delta, ne_) * delta / (ne_ + 1.0)
-                    grip_anchor[is_robot, 0] = bx
-                    grip_anchor[is_robot, 1] = by
-                    grip_anchor[is_robot, 2] = bz
+                    for a in range(3):  # body-fixed anchor Rᵀ (x − x_t)
+                        grip_anchor[is_robot, a] = R[0, a] * dx + R[1, a] * dy + R[2, a] * dz
                     _record_event(events, ecount, t, EV_GRIP, is_robot, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
                     node_mem[i] = 0.0
                     node_depth[i] = 0.0
                     continue
                 if node_mem[i] == 0.0:  # a new episode: its potential appears at once
                     w_switch += node_K[i] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
-                fx, fy, fz, fn, p_damp, p_fric = _contact(prm, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz, node_mem, i,
-                                                          inv_mass[i] + inv_mt, prm[P_DT])
+                fx, fy, fz, fn, p_damp, p_fric, node_mem[i] = _contact(law, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz,
+                                                                       node_mem[i], inv_mass[i] + inv_mt, prm[P_DT])
                 d_contact += p_damp
                 d_fric += p_fric
                 frc[i, 0] += fx
@@ -527,8 +540,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     if sa <= 0.0 and sb <= 0.0:
                         seg_mem[e] = 0.0
                         continue
-                    if ((sa <= 0.0 and _leaves_face(R, face_n, node_face[i], pos, i, j))
-                            or (sb <= 0.0 and _leaves_face(R, face_n, node_face[j], pos, j, i))):
+                    if ((sa <= 0.0 and _leaves_face(face_nw, node_face[i], pos, i, j))
+                            or (sb <= 0.0 and _leaves_face(face_nw, node_face[j], pos, j, i))):
                         seg_mem[e] = 0.0
                         continue
                     if seg_clear[e] > 0.0:
@@ -600,8 +613,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         w_switch += seg_K[e] * _power(delta, prm[P_EXP]) * delta / (prm[P_EXP] + 1.0)
                     else:  # it goes on: undo the booking of its end above
                         w_switch += seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
-                    fx, fy, fz, fn, p_damp, p_fric = _contact(prm, seg_K[e] * grad, delta, nx, ny, nz, pvx - svx,
-                                                              pvy - svy, pvz - svz, seg_mem, e, inv_m_eff, prm[P_DT])
+                    fx, fy, fz, fn, p_damp, p_fric, seg_mem[e] = _contact(law, seg_K[e] * grad, delta, nx, ny, nz,
+                                                                          pvx - svx, pvy - svy, pvz - svz, seg_mem[e],
+                                                                          inv_m_eff, prm[P_DT])
                     d_contact += p_damp
                     d_fric += p_fric
                     frc[i, 0] += (1.0 - s) * fx
@@ -717,7 +731,8 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-                      frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, out):
+                      frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
+                      face_hw, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -727,7 +742,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff)
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -71,7 +71,8 @@ def initial_state(model: SimModel) -> SimState:
     st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
                   "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E),
                   "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
-                  "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E)}
+                  "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),
+                  "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float)}
     return st
 
 
