@@ -64,10 +64,8 @@ def _power(x, p):
 @njit(cache=True, inline='always')
 def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
     """Tension magnitude of eq. 1 (Kelvin-Voigt, slack in compression; a rope cannot push)."""
-    if length <= rest:
-        return 0.0
     t = k * (length - rest) + d * stretch_rate
-    return t if t > 0.0 else 0.0
+    return t if (length > rest) & (t > 0.0) else 0.0  # a select, no branch (see the tether loop)
 
 
 @njit(cache=True, inline='always')
@@ -298,12 +296,36 @@ def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
 
 
 @njit(cache=True)
+def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
+    """Work (J) of the forces held constant since the snapshot (x_win, v_win): drag and thrust.
+
+    With x_{k+1} = x_k + h v_{k+1}, the audit's Σ_k F·(v_k + v_{k+1}) h/2 of a constant F equals
+    F·(Δx − (h/2)Δv) exactly, so the window is booked at its end instead of on every node every
+    step. Returns (drag work, thrust work) and takes a new snapshot."""
+    w_drag = 0.0
+    for i in range(pos.shape[0]):
+        for a in range(3):
+            w_drag += fdrag[i, a] * (pos[i, a] - x_win[i, a] - 0.5 * h * (vel[i, a] - v_win[i, a]))
+    w_thrust = 0.0
+    for r in range(robot_nodes.shape[0]):
+        n = robot_nodes[r]
+        for a in range(3):
+            w_thrust += thrust[r, a] * (pos[n, a] - x_win[n, a] - 0.5 * h * (vel[n, a] - v_win[n, a]))
+    for i in range(pos.shape[0]):
+        for a in range(3):
+            x_win[i, a] = pos[i, a]
+            v_win[i, a] = vel[i, a]
+    return w_drag, w_thrust
+
+
+@njit(cache=True)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw):
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            x_win, v_win):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -340,9 +362,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         d2 = (pos[i, 0] - tpos[0]) ** 2 + (pos[i, 1] - tpos[1]) ** 2 + (pos[i, 2] - tpos[2]) ** 2
         if d2 < min_d2:
             min_d2 = d2
+    if apply:  # drag and thrust are held over windows of drag_every steps; their work is booked per window
+        held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h)
     for step in range(max(n_steps, 1)):
-        if apply and drag_on and step % drag_every == 0:  # multi-rate: drag is smooth and tiny, held between updates
-            drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
+        if apply and step % drag_every == 0:
+            if step > 0:
+                w_d, w_t = held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h)
+                audit[A_WORK_DRAG] += w_d
+                audit[A_WORK_THRUST] += w_t
+            if drag_on:  # multi-rate: drag is smooth and tiny, held between updates
+                drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
         quat_to_matrix(tquat, R)
         # angular velocity relative to LVLH, body and LVLH axes: ω_rel = ω − Rᵀ n ẑ
         wb[0] = tomega[0] - n_mean * R[2, 0]
@@ -350,14 +379,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         wb[2] = tomega[2] - n_mean * R[2, 2]
         for a in range(3):
             wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
-        # === forces on every node (frc) and on the target (tload) at (x, v) ===================
+        # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
-            frc[i, 0] = 0.0
-            frc[i, 1] = 0.0
-            frc[i, 2] = 0.0
+            frc[i, 0] = fdrag[i, 0]
+            frc[i, 1] = fdrag[i, 1]
+            frc[i, 2] = fdrag[i, 2]
         for k in range(6):
             tload[k] = 0.0
-        # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops)
+        # --- tether, eqs. 1-3 (audit and peak sums in locals: += on array elements serialises loops).
+        # Branch-free: while wrapping, taut and slack elements alternate unpredictably and a
+        # mispredicted branch per element cost more than the arithmetic a slack element wastes
         d_tether = 0.0
         peak_t = 0.0
         lmax = 0.0
@@ -689,8 +720,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             for a in range(4):
                 tquat[a] /= qn
         # --- nodes: HCW + forces, semi-implicit Euler; power bookkeeping with v̄ = (v⁻ + v⁺)/2
-        w_thrust = 0.0
-        w_drag = 0.0
         nn = n_mean * n_mean
         min_d2 = np.inf
         for i in range(N):
@@ -699,26 +728,23 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             oz = -nn * pos[i, 2]
             v0x, v0y, v0z = vel[i, 0], vel[i, 1], vel[i, 2]
             im = inv_mass[i]
-            dx_, dy_, dz_ = fdrag[i, 0], fdrag[i, 1], fdrag[i, 2]
-            v1x = v0x + h * ((frc[i, 0] + dx_) * im + ox)
-            v1y = v0y + h * ((frc[i, 1] + dy_) * im + oy)
-            v1z = v0z + h * ((frc[i, 2] + dz_) * im + oz)
+            v1x = v0x + h * (frc[i, 0] * im + ox)
+            v1y = v0y + h * (frc[i, 1] * im + oy)
+            v1z = v0z + h * (frc[i, 2] * im + oz)
             vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
             w_orbit += node_mass[i] * (ox * (v1x + v0x) + oy * (v1y + v0y) + oz * (v1z + v0z))
-            w_drag += dx_ * (v1x + v0x) + dy_ * (v1y + v0y) + dz_ * (v1z + v0z)
-            r = node_robot[i]
-            if r >= 0:
-                w_thrust += thrust[r, 0] * (v1x + v0x) + thrust[r, 1] * (v1y + v0y) + thrust[r, 2] * (v1z + v0z)
             px_, py_, pz_ = pos[i, 0] + h * v1x, pos[i, 1] + h * v1y, pos[i, 2] + h * v1z
             pos[i, 0], pos[i, 1], pos[i, 2] = px_, py_, pz_
             d2 = (px_ - tpos[0]) ** 2 + (py_ - tpos[1]) ** 2 + (pz_ - tpos[2]) ** 2
             if d2 < min_d2:
                 min_d2 = d2
         w_orbit *= 0.5 * h
-        audit[A_WORK_THRUST] += 0.5 * h * w_thrust
-        audit[A_WORK_DRAG] += 0.5 * h * w_drag
         audit[A_WORK_ORBIT] += w_orbit
         t = t0 + (step + 1) * h
+    if apply:
+        w_d, w_t = held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h)
+        audit[A_WORK_DRAG] += w_d
+        audit[A_WORK_THRUST] += w_t
     for i in range(N):
         if not (math.isfinite(pos[i, 0]) and math.isfinite(pos[i, 1]) and math.isfinite(pos[i, 2])):
             return -(i + 1.0)
@@ -732,7 +758,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
                       frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
-                      face_hw, out):
+                      face_hw, x_win, v_win, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -742,7 +768,8 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw)
+            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            x_win, v_win)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

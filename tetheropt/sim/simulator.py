@@ -55,7 +55,7 @@ class Simulator:
                 s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on,
                 s.grip_anchor, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
                 w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
-                w["stiff"], w["face_nw"], w["face_hw"])
+                w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"])
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())

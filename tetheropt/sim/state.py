@@ -72,7 +72,8 @@ def initial_state(model: SimModel) -> SimState:
                   "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E),
                   "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
                   "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),
-                  "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float)}
+                  "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
+                  "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3))}
     return st
 
 
