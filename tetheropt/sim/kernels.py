@@ -79,17 +79,11 @@ def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
     after it would switch the force off abruptly, which doubled the physical variant's audit
     error (7 % -> 16 % at dt = 1e-6 s)."""
     elastic = K * _power(delta, exponent)
-    f = elastic * (1.0 + chi * delta_rate / impact_speed)
-    if f < 0.0:
-        f = 0.0
-    damp = f - elastic
-    if damp != 0.0 and delta_rate != 0.0:
-        c = damp / delta_rate
-        if c > 0.0:
-            damp = damp / (1.0 + h_inv_m * c)
-            f = elastic + damp
-            if f < 0.0:
-                f = 0.0
+    c = chi * elastic / impact_speed  # eq. 8: c = χ K δ^n / δ̇⁻ (≥ 0)
+    if elastic + c * delta_rate >= 0.0:  # the usual case: implicit damping c δ̇ / (1 + h c / m)
+        f = elastic + c * delta_rate / (1.0 + h_inv_m * c)
+    else:  # the explicit law would pull: clamped to 0, i.e. damping −Kδ^n with c_eff = Kδ^n / (−δ̇)
+        f = elastic - elastic / (1.0 + h_inv_m * elastic / -delta_rate)
     return f, elastic
 
 
