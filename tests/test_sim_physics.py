@@ -271,6 +271,17 @@ def test_trajectory_hdf5_round_trip(tmp_path):
     assert back.dt_s == traj.dt_s and back.breaking_load_n == traj.breaking_load_n
 
 
+def test_trajectory_ends_at_the_duration():
+    """The last sample is the state at sim.duration_s, also when the duration is not a whole number
+    of output intervals (here 10.5 of them): no simulated time goes unrecorded."""
+    p = _small_capture().with_overrides({"sim.duration_s": 0.0105, "sim.output_rate_hz": 1000.0})
+    sim = Simulator(p)
+    traj = sim.run()
+    assert traj.t[-1] == pytest.approx(0.0105, abs=1e-12) == sim.state.t
+    assert len(traj.t) == 12 and np.all(np.diff(traj.t) > 0) and traj.node_pos.shape[0] == 12
+    assert np.array_equal(traj.node_pos[-1], sim.state.pos)
+
+
 def test_trajectory_load_rejects_other_files(tmp_path):
     bad = tmp_path / "x.h5"
     bad.write_text("not hdf5")

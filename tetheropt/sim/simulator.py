@@ -99,7 +99,7 @@ class Simulator:
         total = int(round((duration_s if duration_s is not None else p.sim.duration_s) / dt))
         out_every = max(1, int(round(1.0 / (p.sim.output_rate_hz * dt))))
         ctl_every = max(1, int(round(1.0 / (p.sim.control_rate_hz * dt))))
-        n_out = total // out_every + 1
+        n_out = total // out_every + 1 + (1 if total % out_every else 0)  # the end is always a sample
         rec = _Recorder(m, n_out)
         wall0 = time.perf_counter()
         base_audit = s.audit.copy()
@@ -125,7 +125,7 @@ class Simulator:
                 if bar is not None:
                     bar.update((nxt - step) * dt)
                 step = nxt
-                if step % out_every == 0:
+                if step % out_every == 0 or step == total:
                     rec.sample(k_out, self, base_audit)
                     work_in = abs(rec.series["energy_work"][k_out])
                     if rec.energy_total(k_out) > p.sim.energy_growth_limit * (e_ref + work_in):
