@@ -48,3 +48,22 @@ def inner_polytope(count: int) -> tuple[np.ndarray, float]:
     hs = HalfspaceIntersection(np.hstack([G, -np.ones((len(G), 1))]), np.zeros(3))
     rho = float(np.max(np.linalg.norm(hs.intersections, axis=1)))  # vertex radius of {G F <= 1}
     return G, 1.0 / rho
+
+
+def paired_normals(G: np.ndarray, tol: float = 1e-12) -> tuple[np.ndarray, bool]:
+    """``(G_rows, two_sided)``: for a centrally symmetric facet set (every normal's opposite is a
+    normal too) one normal of each opposite pair, so that ``G F <= h`` is ``−h <= G_rows F <= h``
+    (half the rows, the same polytope); otherwise ``(G, False)``."""
+    rows, used = [], np.zeros(len(G), bool)
+    for a in range(len(G)):
+        if used[a]:
+            continue
+        d = np.linalg.norm(G + G[a], axis=1)
+        d[used] = np.inf
+        d[a] = np.inf
+        b = int(np.argmin(d))
+        if d[b] > tol:
+            return G, False
+        used[a] = used[b] = True
+        rows.append(G[a])
+    return np.asarray(rows), True

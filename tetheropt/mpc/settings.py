@@ -30,7 +30,8 @@ from ..errors import ProblemError
 from ..problem import read_toml
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
-FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
+FACET_FAMILIES = (6, 8, 14, 26)
+WARM_STARTS = ("predict", "shift", "previous", "none")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 
 DEFAULT_OSQP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False, "warm_starting": True,
                 "adaptive_rho": True, "check_termination": 10, "verbose": False}
@@ -90,8 +91,8 @@ def _validated(s: MPCSettings) -> MPCSettings:
         bad("thrust_margin", f"must be in [0, 0.5) (got {s.thrust_margin!r})")
     if not isinstance(s.accept_inaccurate, bool):
         bad("accept_inaccurate", f"must be true or false (got {s.accept_inaccurate!r})")
-    if s.warm_start not in ("shift", "previous", "none"):
-        bad("warm_start", f"must be one of ['shift', 'previous', 'none'] (got {s.warm_start!r})")
+    if s.warm_start not in WARM_STARTS:
+        bad("warm_start", f"must be one of {list(WARM_STARTS)} (got {s.warm_start!r})")
     _check_osqp(s.osqp)
     return s
 

@@ -62,8 +62,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import TetheroptError
-from .polytope import inner_polytope
+from .polytope import inner_polytope, paired_normals
 from .settings import DEFAULT_FILE, SettingsError, load_settings
+
+
+SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× largest entry) are merged
 
 
 class PlanMismatch(TetheroptError, ValueError):
@@ -320,6 +323,19 @@ class Tracker:
         for j in range(J + 1):
             A[j] = Am[:, j * self.nxr:(j + 1) * self.nxr]
             B[j] = Bm[:, j * self.nu:(j + 1) * self.nu]
+        # intervals whose linearisations agree with the last distinct one to SAME_ATOL of the
+        # largest entry share its matrices (the plan model's Jacobians along a straight approach
+        # differ between plan nodes only by the roundoff of their evaluation, ~1e-16): the QP's
+        # matrices then change only where the model really changes, not at every plan node
+        self.lin_index = np.zeros(J + 1, dtype=np.int64)
+        rep = 0
+        for j in range(1, J + 1):
+            if np.abs(A[j] - A[rep]).max() <= SAME_ATOL * np.abs(A[rep]).max() and \
+                    np.abs(B[j] - B[rep]).max() <= SAME_ATOL * np.abs(B[rep]).max():
+                A[j], B[j] = A[rep], B[rep]
+            else:
+                rep = j
+            self.lin_index[j] = rep
         self.A, self.B = A, B
 
     def _weights_and_lqr(self):
@@ -356,6 +372,20 @@ class Tracker:
         self._ko_active = (self.t_grid < plan.duration_s - 1e-9) & (radius > 0)  # before arrival only
         self._ko_radius = radius
 
+    def _keep_out_lower_cached(self, k: int) -> np.ndarray:
+        """:meth:`keep_out_lower` from a per-plan-node table (the normal is the window start's)."""
+        j = self.jk[k]
+        if self._ko_cache[0] != j:
+            k_first = int(np.searchsorted(self.jk, j))
+            k_last = int(np.searchsorted(self.jk, j, side="right"))  # windows starting in [k_first, k_last)
+            sl = slice(k_first + 1, min(k_last + self.N, len(self.jk)))
+            lb = self._ko_radius - np.einsum("kia,ia->ki", self._ko_pts[sl], self.ko_normal[j])
+            lb[~self._ko_active[sl]] = -np.inf
+            self._ko_cache = (j, k_first, lb.ravel())
+        _, k_first, lb = self._ko_cache
+        o = (k - k_first) * self.nk
+        return lb[o:o + self.N * self.nk]
+
     def keep_out_lower(self, k: int) -> np.ndarray:
         """Lower bounds of the keep-out rows of stages k+1..k+N, ``R − n·p_ref`` (−inf when inactive)."""
         sl = slice(k + 1, k + self.N + 1)
@@ -369,10 +399,16 @@ class Tracker:
         nxr, nu, nk = self.nxr, self.nu, self.nk
         G, hunit = inner_polytope(s.thrust_facets)
         self.G, self.h_unit = G, hunit
-        nf = G.shape[0]
+        # one two-sided row  −cap <= g·F <= cap  per pair of opposite facets (the symmetric
+        # families: 14 facets -> 7 rows, the same polytope), else one row per facet
+        Grow, self.two_sided = paired_normals(G)
+        self.G_rows = Grow
+        nf = Grow.shape[0]
         cap = (1.0 - s.thrust_margin) * hunit * self.fmax
-        # per-interval thrust-bound rhs: cap − G u_ref (J+1, R·nf)
-        self.h_int = (cap - np.einsum("fa,jra->jrf", G, self.u_int.reshape(-1, R, 3))).reshape(len(self.u_int), -1)
+        # per-interval thrust-bound rhs: cap − g u_ref and −cap − g u_ref (J+1, R·nf)
+        gu = np.einsum("fa,jra->jrf", Grow, self.u_int.reshape(-1, R, 3)).reshape(len(self.u_int), -1)
+        self.h_int = cap - gu
+        self.hl_int = -cap - gu if self.two_sided else np.full_like(gu, -np.inf)
 
         iy = lambda k: k * nxr  # noqa: E731
         iu = lambda k: (N + 1) * nxr + k * nu  # noqa: E731
@@ -413,7 +449,7 @@ class Tracker:
             for r in range(R):  # thrust polytope of robot r at stage k
                 rr = r_in + k * R * nf + r * nf + np.repeat(np.arange(nf), 3)
                 cc = iu(k) + 3 * r + np.tile(np.arange(3), nf)
-                E.const(rr, cc, G.ravel())
+                E.const(rr, cc, Grow.ravel())
         for k in range(1, N + 1):
             rb = r_ko + (k - 1) * nk
             for i in range(R):
@@ -445,12 +481,30 @@ class Tracker:
         self._u = np.full(m, np.inf)
         self._l[self.rows["slack"]] = 0.0
         self._A, self._P = A, P
-        self._window = None
+        self._window = self._window_fast = None
+        self._lin_grid = self.lin_index[self.jk]
         self._fill_window(0, setup=True)
         self._l[self.rows["init"]] = self._u[self.rows["init"]] = 0.0
         self._l[self.rows["dyn"]] = self._u[self.rows["dyn"]] = self.defect[0:N].ravel()
         self._u[self.rows["thrust"]] = self.h_int[self.jk[0:N]].ravel()
+        self._l[self.rows["thrust"]] = self.hl_int[self.jk[0:N]].ravel()
         self._l[self.rows["keep_out"]] = self.keep_out_lower(0)
+        self._pred_cache: dict = {}
+        self._A_ineq = None  # CSR rows of the thrust and keep-out constraints (predictor's check)
+        # per-step data laid out along the grid, so that a window is a contiguous slice
+        self._r_in, self._r_ko, self._r_sb = r_in, r_ko, r_sb
+        self._defect_flat = np.ascontiguousarray(self.defect).ravel()
+        self._hu_grid = np.ascontiguousarray(self.h_int[self.jk])
+        self._hl_grid = np.ascontiguousarray(self.hl_int[self.jk])
+        self._lin_grid = self.lin_index[self.jk]
+        changes = np.r_[0, np.cumsum(self._lin_grid[1:] != self._lin_grid[:-1])]
+        n = len(self.jk)
+        self._uniform = np.zeros(n, bool)  # window k..k+N uses one linearisation
+        self._uniform[:n - N] = changes[N:] == changes[:n - N]
+        self._ybuf = np.zeros(m)
+        self._s_cols = self.cols["s"]
+        self._du0 = slice(self.cols["du"].start, self.cols["du"].start + nu)
+        self._ko_cache = (None, None)
 
         # warm-start shift maps (new = old[map])
         def shift(blocks):
@@ -469,9 +523,14 @@ class Tracker:
 
     def _fill_window(self, k0: int, setup: bool = False) -> None:
         """Put the linearisations of stages k0..k0+N into A's and P's values (changed entries only)."""
-        win = self.jk[k0:k0 + self.N + 1].copy()
         win_ko = self.jk[k0]  # keep-out normals: the plan node at the window's start, for every stage
+        # a window of one linearisation: its values depend only on that one and the keep-out node
+        fast = (int(self._lin_grid[k0]), int(win_ko)) if not setup and self._uniform[k0] else None
+        if fast is not None and fast == self._window_fast:
+            return
+        win = self.jk[k0:k0 + self.N + 1].copy()
         key = (win, win_ko)
+        self._window_fast = fast
         if self._window is not None and np.array_equal(win, self._window[0]) and win_ko == self._window[1]:
             return
         self._window = key
@@ -494,6 +553,52 @@ class Tracker:
         if kw:
             self._prob.update(**kw)
             self.matrix_updates += 1
+            self._A_ineq = None
+
+    # ---- the predicted warm start ------------------------------------------------------------
+    def _predictor(self, rep: int):
+        """The QP's solution with no thrust or keep-out row active, as an affine function of the
+        initial deviation: ``(x, y) = (x0, y0) + Z δy``, from the KKT system of the equality rows
+        (initial state, dynamics, slack pinned at 0) of a window whose stages all use the
+        linearisation ``rep``. Defects are left out (they are ~1e-8 m; OSQP takes them up)."""
+        from scipy.sparse.linalg import splu
+
+        if rep in self._pred_cache:
+            return self._pred_cache[rep]
+        nz, rows = self.nz, self.rows
+        E = np.r_[np.arange(rows["init"].start, rows["dyn"].stop), np.arange(rows["slack"].start, rows["slack"].stop)]
+        AE = self._A.tocsr()[E]
+        P = self._P
+        Pf = (P + P.T - sp.diags(P.diagonal())).tocsc()
+        K = sp.bmat([[Pf, AE.T], [AE, None]], format="csc")
+        lu = splu(K)
+        rhs = np.zeros((nz + E.size, self.nxr + 1))
+        rhs[:nz, 0] = -self._q
+        rhs[nz + np.arange(self.nxr), 1 + np.arange(self.nxr)] = 1.0  # init rows come first in E
+        sol = lu.solve(rhs)
+        # (x rows, y rows of E) and the y of the pinned slack: y = −penalty exactly
+        out = (sol[:nz, 0].copy(), np.ascontiguousarray(sol[:nz, 1:]), E, sol[nz:, 0].copy(),
+               np.ascontiguousarray(sol[nz:, 1:]))
+        self._pred_cache[rep] = out
+        return out
+
+    def _predict(self, k: int, dy: np.ndarray):
+        """Warm start ``(x, y)``: the solution with no thrust or keep-out row active when it
+        satisfies every thrust and keep-out row (then it is the QP's optimum, up to the defects),
+        else None (the caller shifts the previous solution). Only for windows of one
+        linearisation (``self._uniform[k]``)."""
+        x0, Zx, E, y0, Zy = self._predictor(int(self._lin_grid[k]))
+        x = x0 + Zx @ dy
+        if self._A_ineq is None:
+            self._A_ineq = self._A.tocsr()[self._r_in:self._r_sb]
+        ax = self._A_ineq @ x
+        if (ax > self._u[self._r_in:self._r_sb]).any() or (ax < self._l[self._r_in:self._r_sb]).any():
+            return None
+        y = self._ybuf
+        ye = y0 + Zy @ dy
+        y[:self._r_in] = ye[:self._r_in]
+        y[self._r_sb:] = ye[self._r_in:]
+        return x, y
 
     # ---- running -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -503,6 +608,7 @@ class Tracker:
         self.fallbacks = 0
         self.clipped = 0
         self.matrix_updates = 0
+        self.predicted = 0  # solves warm-started from the predicted (no active row) solution
         self.slack_max_m = 0.0  # largest keep-out slack in an accepted solution (0: never intruded)
         self.status_counts: dict[str, int] = {}
         self._step_s: list[float] = []
@@ -525,19 +631,25 @@ class Tracker:
         """The MPC move at grid index ``k`` for deviation ``dy``: ``(δu_0 (3R,), solved)``.
 
         Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
-        N = self.N
-        l, u, rows = self._l, self._u, self.rows
-        l[rows["init"]] = dy
-        u[rows["init"]] = dy
-        c = self.defect[k:k + N].ravel()
-        l[rows["dyn"]] = c
-        u[rows["dyn"]] = c
-        u[rows["thrust"]] = self.h_int[self.jk[k:k + N]].ravel()
-        l[rows["keep_out"]] = self.keep_out_lower(k)
+        N, nx = self.N, self.nxr
+        l, u = self._l, self._u
+        r_in, r_ko, r_sb = self._r_in, self._r_ko, self._r_sb
+        l[:nx] = dy
+        u[:nx] = dy
+        c = self._defect_flat[k * nx:(k + N) * nx]
+        l[nx:r_in] = c
+        u[nx:r_in] = c
+        u[r_in:r_ko] = self._hu_grid[k:k + N].ravel()
+        l[r_in:r_ko] = self._hl_grid[k:k + N].ravel()
+        l[r_ko:r_sb] = self._keep_out_lower_cached(k)
         self._fill_window(k)
         self._prob.update(l=l, u=u)
         ws = self.settings.warm_start
-        if self._x_prev is not None and ws == "shift":
+        pred = self._predict(k, dy) if ws == "predict" and self._uniform[k] else None
+        if pred is not None:
+            self._prob.warm_start(x=pred[0], y=pred[1])
+            self.predicted += 1
+        elif self._x_prev is not None and ws in ("shift", "predict"):
             self._prob.warm_start(x=self._x_prev[self._xshift], y=self._y_prev[self._yshift])
         elif ws == "none":
             self._prob.warm_start(x=np.zeros(self.nz), y=np.zeros(self.m))
@@ -553,11 +665,13 @@ class Tracker:
         self.status_counts[status] = self.status_counts.get(status, 0) + 1
         if ok:
             x = res.x
-            ok = bool(np.all(np.isfinite(x)))
+            ok = bool(np.isfinite(x).all())
         if ok:
             self._x_prev, self._y_prev = x, res.y
-            self.slack_max_m = max(self.slack_max_m, float(x[self.cols["s"]].max(initial=0.0)))
-            return x[self.cols["du"]][:self.nu].copy(), True
+            smax = float(x[self._s_cols].max(initial=0.0))
+            if smax > self.slack_max_m:
+                self.slack_max_m = smax
+            return x[self._du0].copy(), True
         self.fallbacks += 1
         self._x_prev = self._y_prev = None
         du = -self.Kgain[self.jk[k]] @ dy
@@ -580,7 +694,7 @@ class Tracker:
         else:
             du, _ = self.solve(k, dy)
         cmd = (self.u_ref[k] + du).reshape(self.robots, 3)
-        norm = np.linalg.norm(cmd, axis=1)
+        norm = np.sqrt(np.einsum("ra,ra->r", cmd, cmd))
         over = norm > self.fmax
         if np.any(over):  # only the fallback or OSQP's tolerance can get here; counted
             self.clipped += int(over.sum())
@@ -602,8 +716,10 @@ class Tracker:
                 "solve_max_ms": float(so.max() * 1e3) if len(so) else float("nan"),
                 "iterations_median": float(np.median(self._iters)) if self._iters else float("nan"),
                 "failures": int(self.fallbacks), "clipped": int(self.clipped),
-                "matrix_updates": int(self.matrix_updates), "keep_out_slack_max_m": float(self.slack_max_m),
+                "matrix_updates": int(self.matrix_updates), "predicted_warm_starts": int(self.predicted),
+                "keep_out_slack_max_m": float(self.slack_max_m),
                 "status_counts": dict(self.status_counts),
                 "build_s": float(self.build_s), "horizon": self.N, "rate_hz": self.settings.rate_hz,
                 "variables": int(self.nz), "constraints": int(self.m), "thrust_facets": int(self.G.shape[0]),
+                "thrust_rows_per_robot": int(self.G_rows.shape[0]),
                 "thrust_inradius": float(self.h_unit)}
