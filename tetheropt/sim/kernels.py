@@ -69,8 +69,9 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
 
 
 @njit(cache=True, inline='always')
-def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
-    """(f_N, K δ^n) of eqs. 4, 7, 8: f_N = K δ^n + c δ̇ with c = χ K δ^n / δ̇⁻, never pulling.
+def _hertz(K, exponent, chi_per_impact, delta, delta_rate, h_inv_m):
+    """(f_N, K δ^n) of eqs. 4, 7, 8: f_N = K δ^n + c δ̇ with c = χ K δ^n / δ̇⁻, never pulling
+    (``chi_per_impact`` = χ / δ̇⁻, kept per contact episode so that no step divides by δ̇⁻).
 
     With ``h_inv_m = h / m_eff > 0`` the damping part of the (clamped) law is applied in its
     implicit-Euler form d / (1 + h c_eff / m_eff), c_eff = d / δ̇, stable for the stiff c of light
@@ -79,7 +80,7 @@ def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
     after it would switch the force off abruptly, which doubled the physical variant's audit
     error (7 % -> 16 % at dt = 1e-6 s)."""
     elastic = K * _power(delta, exponent)
-    c = chi * elastic / impact_speed  # eq. 8: c = χ K δ^n / δ̇⁻ (≥ 0)
+    c = chi_per_impact * elastic  # eq. 8: c = χ K δ^n / δ̇⁻ (≥ 0)
     if elastic + c * delta_rate >= 0.0:  # the usual case: implicit damping c δ̇ / (1 + h c / m)
         f = elastic + c * delta_rate / (1.0 + h_inv_m * c)
     else:  # the explicit law would pull: clamped to 0, i.e. damping −Kδ^n with c_eff = Kδ^n / (−δ̇)
@@ -90,13 +91,19 @@ def _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m):
 @njit(cache=True)
 def hertz_normal_force(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m=0.0):
     """Normal force of eqs. 4, 7, 8 (see :func:`_hertz`)."""
-    return _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m)[0]
+    return _hertz(K, exponent, chi / impact_speed, delta, delta_rate, h_inv_m)[0]
 
 
 @njit(cache=True, inline='always')
 def anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t):
     """Friction magnitude of eq. 9 (Stribeck/Anderson): f_N (μd + (μs−μd) e^{−(v/vs)^p}) tanh(k_t v)."""
-    x = _power(slip / v_s, p)
+    return _anderson(fn, slip, mu_s, mu_d, 1.0 / v_s, p, k_t)
+
+
+@njit(cache=True, inline='always')
+def _anderson(fn, slip, mu_s, mu_d, inv_vs, p, k_t):
+    """:func:`anderson_friction` with 1/v_s given (no division in the step)."""
+    x = _power(slip * inv_vs, p)
     stribeck = math.exp(-x) if x < 745.0 else 0.0  # exp(-745) underflows to 0 in float64
     ks = k_t * slip
     slope = math.tanh(ks) if ks < 19.0 else 1.0  # tanh(19) = 1 to double precision
@@ -117,17 +124,17 @@ def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
 
 @njit(cache=True, inline='always')
 def contact_law(prm):
-    """The contact law's constants (n, χ, v_min, μs, μd, v_s, p, k_t) as a tuple, for :func:`_contact`."""
-    return (prm[P_EXP], prm[P_CHI], prm[P_VMIN], prm[P_MU_S], prm[P_MU_D], prm[P_VS], prm[P_PEXP], prm[P_KT])
+    """The contact law's constants (n, χ, v_min, μs, μd, 1/v_s, p, k_t) as a tuple, for :func:`_contact`."""
+    return (prm[P_EXP], prm[P_CHI], prm[P_VMIN], prm[P_MU_S], prm[P_MU_D], 1.0 / prm[P_VS], prm[P_PEXP], prm[P_KT])
 
 
 @njit(cache=True, inline='always')
-def _contact(law, K, delta, nx, ny, nz, rvx, rvy, rvz, impact_speed, inv_m_eff, h):
+def _contact(law, K, delta, nx, ny, nz, rvx, rvy, rvz, inv_impact, inv_m_eff, h):
     """Normal (eqs. 4-8) + friction (eq. 9) force on the body touching the target.
 
     (n) points from the target to the body, rv is the body's velocity relative to the target's
-    material point there. ``impact_speed`` is the episode's δ̇⁻ (0: a new episode, which starts
-    now; the value to keep is returned last). ``law`` = (n, χ, v_min, μs, μd, v_s, p, k_t), see
+    material point there. ``inv_impact`` is the episode's 1/δ̇⁻ (0: a new episode, which starts
+    now; the value to keep is returned last). ``law`` = (n, χ, v_min, μs, μd, 1/v_s, p, k_t), see
     :func:`contact_law`: scalars and a tuple only, so the inlined law costs no reference counting.
     The velocity-proportional parts (hysteresis damping, and friction in its steep tanh
     region, slope μ f_N k_t) are stiff for light tether nodes: each is applied in its implicit-Euler
@@ -136,22 +143,22 @@ def _contact(law, K, delta, nx, ny, nz, rvx, rvy, rvz, impact_speed, inv_m_eff, 
     and friction powers."""
     vn = rvx * nx + rvy * ny + rvz * nz
     delta_rate = -vn
-    exponent, chi, v_min, mu_s, mu_d, v_s, p, k_t = law
-    if impact_speed == 0.0:
-        impact_speed = max(delta_rate, v_min)
+    exponent, chi, v_min, mu_s, mu_d, inv_vs, p, k_t = law
+    if inv_impact == 0.0:
+        inv_impact = 1.0 / max(delta_rate, v_min)
     h_inv_m = h * inv_m_eff
-    fn, elastic = _hertz(K, exponent, chi, delta, delta_rate, impact_speed, h_inv_m)
+    fn, elastic = _hertz(K, exponent, chi * inv_impact, delta, delta_rate, h_inv_m)
     tx, ty, tz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
     slip = math.sqrt(tx * tx + ty * ty + tz * tz)
     ft = 0.0  # friction force per unit slip velocity (implicit in its linear region)
     if slip > 0.0 and mu_s > 0.0:
-        f = anderson_friction(fn, slip, mu_s, mu_d, v_s, p, k_t)
+        f = _anderson(fn, slip, mu_s, mu_d, inv_vs, p, k_t)
         ft = f / (slip + h_inv_m * f)
     fx = fn * nx - ft * tx
     fy = fn * ny - ft * ty
     fz = fn * nz - ft * tz
     # dissipated powers: damping (f_N − Kδ^n) δ̇ and friction f_t |v_t|
-    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip, impact_speed
+    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip, inv_impact
 
 
 @njit(cache=True)

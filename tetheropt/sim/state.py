@@ -24,10 +24,10 @@ class SimState:
     target_vel: np.ndarray  # (3,) m/s
     target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
     target_omega: np.ndarray  # (3,) rad/s, inertial angular velocity in body axes
-    node_mem: np.ndarray  # (N,) m/s, impact speed δ̇⁻ of each node's contact episode (0: none)
+    node_mem: np.ndarray  # (N,) s/m, 1/δ̇⁻ of each node's contact episode, δ̇⁻ its impact speed (0: none)
     node_depth: np.ndarray  # (N,) m, current penetration of each node
     node_warm: np.ndarray  # (N, 5) int, GJK warm-start simplex of each node
-    seg_mem: np.ndarray  # (E,) m/s, as node_mem for tether segments
+    seg_mem: np.ndarray  # (E,) s/m, as node_mem for tether segments
     seg_depth: np.ndarray  # (E,) m
     seg_warm: np.ndarray  # (E, 5) int
     seg_clear: np.ndarray  # (E,) m, lower bound of each segment's gap to the target (0: unknown)
