@@ -1,24 +1,37 @@
 """Approach planner benchmark (issue 3): build, first solve and warm re-solve vs a plain casadi.Opti.
 
-For N intervals and tether model (quasi-static arms; dynamic reduced tether with M nodes per arm),
-times (medians of --repeat runs, wall s) of:
-  tetheropt  build  = transcription build (map over intervals, expand to SX, nlpsol);
-             first  = first solve (cold); warm = re-solve of a perturbed problem (capture speed +5 %,
-             spin) from the previous Plan with its multipliers (IPOPT warm-start options);
-             cached = build + first solve of a *new problem of the same structure* (the cache hit:
-             what a study case pays)
-  opti       the same NLP (same model step, path and terminal Functions, same bounds) written plainly
-             with casadi.Opti: one subject_to per interval, no map, no expand; warm = opti.set_initial
-             of the previous solution incl. lam_g, same IPOPT warm-start options.
+Problem: problems/approach_leo.toml (4 robots 'x', 1 km in 600 s to 15 m/s, taut arms) with N
+intervals and the planner's tether model: quasi-static arms ("qs"), or the dynamic reduced tether
+with M interior nodes per arm (Radau IIA collocation in formation coordinates).
+
+  tetheropt  build+first = wall time of the first approach() call (model, transcription build,
+             initial guess, cold IPOPT solve); build = the transcription build alone; first = the
+             cold solve alone;
+             warm = re-solve of the perturbed problem (capture speed 15 -> 15.75 m/s, target spin
+             0 -> (1, 0.5, 0.2) deg/s) from the nominal Plan, primal point and both multiplier
+             vectors (lam_x, lam_g), with the solver file's [warm_start] IPOPT options
+             (warm_start_init_point = yes, mu_init, warm_start_*_push/frac); timed on the second
+             such call (the first builds the warm-start nlpsol: reported as warm_first_call_s);
+             cached = build+first of a new problem of the same structure (what a study case pays).
+  opti       the SAME NLP written plainly with casadi.Opti: the same model step / collocation,
+             path and terminal Functions, one subject_to per group and interval (no map, no
+             expand, no scaling), the same bounds, the same per-interval arm tension, the same
+             initial guess (ours, unscaled) and IPOPT options; the perturbation enters through
+             opti.parameter (same numbers as ours); warm = set_initial of the nominal solution and
+             its lam_g (Opti's bounds are constraints, so lam_g carries all multipliers) with the
+             same [warm_start] options; timed on the second call, like ours.
+Timings are wall seconds, medians over --repeat runs, ours and Opti interleaved (same load).
 Writes benchmarks/results/plan_approach.json.
 
-  .venv/bin/python benchmarks/plan_approach.py [--repeat 3] [--sizes 50 100 200] [--dynamic 0 1 3]
+  .venv/bin/python benchmarks/plan_approach.py [--repeat 3] [--sizes 50 100 200] [--models qs 0 1 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -28,154 +41,231 @@ import numpy as np
 
 from tetheropt import load_problem
 from tetheropt.plan import CACHE, approach
-from tetheropt.plan.approach import get_nlp, model_for
-from tetheropt.plan.solver import load_solver
+from tetheropt.plan.transcription import MultipleShooting
+
+AP = importlib.import_module("tetheropt.plan.approach")  # the module (the package exports the function)
+PERTURB = {"approach.capture_speed_m_s": 15.75, "target.angular_velocity_deg_s": [1, 0.5, 0.2]}
 
 
 def problem(N):
     return load_problem("problems/approach_leo.toml", {"approach.intervals": N})
 
 
-def perturbed(p):
-    return p.with_overrides({"approach.capture_speed_m_s": 15.75, "target.angular_velocity_deg_s": [1, 0.5, 0.2]})
+def solver_for(model: str, max_iter: int, wall: float):
+    tr = {"tether_model": "quasi-static"} if model == "qs" else {"tether_model": "dynamic",
+                                                                 "tether_nodes_per_arm": int(model)}
+    return {"transcription": tr, "ipopt": {"max_iter": max_iter, "max_wall_time": wall}}
+
+
+class Capture:
+    """Records the numbers MultipleShooting.solve is called with (to give Opti the same NLP)."""
+
+    def __init__(self):
+        self.calls = []
+        self._orig = MultipleShooting.solve
+
+    def __enter__(self):
+        cap = self
+
+        def solve(ms, **kw):
+            cap.calls.append((ms, {k: (None if v is None else np.array(v, float)) for k, v in kw.items()}))
+            return cap._orig(ms, **kw)
+
+        MultipleShooting.solve = solve
+        return self
+
+    def __exit__(self, *exc):
+        MultipleShooting.solve = self._orig
 
 
 def ours(N, solver):
     CACHE.clear()
+    AP._MODELS.clear()
     p = problem(N)
-    t0 = time.perf_counter()
-    plan = approach(p, solver, raise_on_fail=False)
-    build_first = time.perf_counter() - t0
-    warm = approach(perturbed(p), solver, warm_start=plan, raise_on_fail=False)
-    warm2 = approach(perturbed(p), solver, warm_start=plan, raise_on_fail=False)  # warm solver exists now
+    with Capture() as cap:
+        t0 = time.perf_counter()
+        plan = approach(p, solver, raise_on_fail=False)
+        build_first = time.perf_counter() - t0
+        pp = p.with_overrides(PERTURB)
+        warm1 = approach(pp, solver, warm_start=plan, raise_on_fail=False)
+        warm2 = approach(pp, solver, warm_start=plan, raise_on_fail=False)  # the warm nlpsol exists now
+    nominal, perturbed = cap.calls[0][1], cap.calls[1][1]
+    ms = cap.calls[0][0]
     t0 = time.perf_counter()
     again = approach(p.with_overrides({"approach.capture_speed_m_s": 14.5}), solver, raise_on_fail=False)
     cached = time.perf_counter() - t0
-    return {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
-            "first_iter": plan.iterations, "status": plan.status, "warm_s": warm2.solve_s,
-            "warm_first_call_s": warm.solve_s, "warm_iter": warm2.iterations, "warm_status": warm2.status,
-            "cached_build_first_s": cached, "cached_iter": again.iterations}
+    row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
+           "first_iter": plan.iterations, "status": plan.status, "warm_s": warm2.solve_s,
+           "warm_first_call_s": warm1.solve_s, "warm_iter": warm2.iterations, "warm_status": warm2.status,
+           "cached_build_first_s": cached, "cached_iter": again.iterations, "variables": ms.nw,
+           "constraints": ms.ng, "objective": plan.objective, "warm_objective": warm2.objective}
+    return row, (ms, nominal, perturbed, plan)
 
 
-def opti(N, solver):
-    """The same NLP in casadi.Opti, plainly (built from the same symbolic pieces)."""
-    st = load_solver(solver)
-    p = problem(N)
-    a = p.approach
-    T = float(a.duration_s)
-    model = model_for(p, st, T / N)
-    integrator = "imex" if model.tethered else "rk4"
-    nlp = get_nlp(model, N, a.objective, st, integrator)  # only its path/terminal Functions are used
-    # numbers: take them from a tetheropt solve's setup (same P, bounds)
-    ref = approach(p, solver, raise_on_fail=False)
-    ms = nlp.ms
-    nx, nu = model.nx, model.nu
-    P = ref.P
-    pm = P[:model.np]
-    Pe = P[model.np + 2 * nx:]
-    x0 = ref.x[0]
-    Fmax = p.robots.max_thrust_n
+def _subject(o, g, lb, ub):
+    """Plain constraints lb <= g <= ub, row kinds split as one writes them by hand."""
+    lb, ub = np.asarray(lb, float), np.asarray(ub, float)
+    eq = np.where(lb == ub)[0]
+    lo = np.where((lb != ub) & np.isfinite(lb) & ~np.isfinite(ub))[0]
+    up = np.where((lb != ub) & ~np.isfinite(lb) & np.isfinite(ub))[0]
+    both = np.where((lb != ub) & np.isfinite(lb) & np.isfinite(ub))[0]
+    for idx, kind in ((eq, "eq"), (lo, "lo"), (up, "up"), (both, "both")):
+        if len(idx) == 0:
+            continue
+        gi = g[idx.tolist()]
+        if kind == "eq":
+            o.subject_to(gi == lb[idx])
+        elif kind == "lo":
+            o.subject_to(gi >= lb[idx])
+        elif kind == "up":
+            o.subject_to(gi <= ub[idx])
+        else:
+            o.subject_to(o.bounded(lb[idx], gi, ub[idx]))
 
-    def build(prob):
-        t0 = time.perf_counter()
-        o = ca.Opti()
-        X = o.variable(nx, N + 1)
-        U = o.variable(nu, N)
-        par = o.parameter(len(Pe))
-        o.subject_to(X[:, 0] == x0)
-        dt = T / N
-        J = 0
-        for k in range(N):
-            if integrator == "rk4":
-                o.subject_to(X[:, k + 1] == model.step(X[:, k], U[:, k], pm, dt))
-            else:
-                o.subject_to(X[:, k + 1] == model.step_imex(X[:, k], U[:, k], pm, dt, X[:, k + 1]))
-            g = nlp.path(X[:, k + 1], U[:, k], ca.MX(0, 1), par)
-            R = model.robots
-            o.subject_to(g[0:R] <= Fmax ** 2)
-            K = nlp.n_keepout
-            if k < N - 1:
-                o.subject_to(g[R:R + K] >= a.keep_out_radius_m ** 2)
-            o.subject_to(g[R + K:R + K + nlp.E] <= model.breaking_strain)
-            o.subject_to(o.bounded(-Fmax, U[:, k], Fmax))
-            J = J + ca.sumsqr(U[:, k]) * dt
-        gt = nlp.terminal(X[:, N], par)
-        R = model.robots
-        rad0 = (3 if model.tethered else 0) + 2 * R
-        o.subject_to(gt[:rad0] == 0)
-        o.subject_to(o.bounded(1 - a.taut_tolerance, gt[rad0:rad0 + R], 1.0))
-        o.subject_to(gt[rad0 + R:] == 0)
-        o.minimize(J)
-        o.set_value(par, Pe)
-        o.set_initial(X, ref.x.T)  # same initial guess quality is not available plainly: use a straight line
-        lin = np.linspace(0, 1, N + 1)
-        guess = np.outer(x0, 1 - lin) + np.outer(ref.x[-1], lin)
-        o.set_initial(X, guess)
-        opts = dict(st.ipopt)
-        o.solver("ipopt", {"print_time": False, "error_on_fail": False}, opts)
-        return o, X, U, par, time.perf_counter() - t0
 
-    o, X, U, par, tb = build(p)
+def opti(N, solver, ref):
+    """The same NLP in casadi.Opti, plainly; ``ref`` = (ms, nominal solve args, perturbed args, plan)."""
+    ms, nom, per, plan = ref
+    model, st = ms.model, AP.load_solver(solver)
+    nx, nu, np_m, nz = model.nx, model.nu, model.np, ms.stage_params
+    nlp = next(v for v in CACHE._items.values() if getattr(v, "ms", None) is ms)
+    P = nom["P"]
+    xs = P[np_m:np_m + nx]
+    o_e = np_m + 2 * nx
+    n_extra = nlp.n_extra
+    t0 = time.perf_counter()
+    o = ca.Opti()
+    X = o.variable(nx, N + 1)
+    U = o.variable(nu, N)
+    nc = ms.nc
+    Cst = o.variable(nc, N) if nc else None
+    p_model = o.parameter(np_m)
+    p_extra = o.parameter(n_extra)
+    p_stage = o.parameter(nz, N)
+    x_init = o.parameter(nx)
+    T = float(nom["lbx"][ms.offsets["T"]])
+    dt = T / N
+    lbg, ubg = nom["lbg"], nom["ubg"]
+    nrow = ms.defect_rows
+    base, npath = ms._path_block
+    o.subject_to(X[:, 0] == x_init)
+    J = 0
+    for k in range(N):
+        pk = ca.vertcat(p_model[0:np_m - nz], p_stage[:, k])
+        if ms.defect_kind == "radau":
+            o.subject_to(model.collocation(X[:, k], Cst[:, k], X[:, k + 1], U[:, k], pk, dt) == 0)
+        else:
+            o.subject_to(X[:, k + 1] == model.step(X[:, k], U[:, k], pk, dt))
+        g = nlp.path(X[:, k + 1], U[:, k], ca.MX(0, 1), p_extra)
+        _subject(o, g, lbg[base + k * npath:base + (k + 1) * npath], ubg[base + k * npath:base + (k + 1) * npath])
+        J = J + ca.sumsqr(U[:, k]) * dt
+    rt = base + N * npath
+    _subject(o, nlp.terminal(X[:, N], p_extra), lbg[rt:], ubg[rt:])
+    Fmax = float(nom["ubx"][ms.offsets["U"]])
+    o.subject_to(o.bounded(-Fmax, ca.vec(U), Fmax))
+    o.minimize(J)
+
+    def set_numbers(args):
+        Pv = args["P"]
+        o.set_value(p_model, Pv[0:np_m])
+        o.set_value(p_extra, Pv[o_e:o_e + n_extra])
+        o.set_value(p_stage, Pv[o_e + n_extra:].reshape(N, nz).T if nz else np.zeros((0, N)))
+        x0 = ms.decode(args["lbx"][0:nx], xs)
+        o.set_value(x_init, x0)
+
+    # the same initial guess as ours (unscaled)
+    w0 = nom["w0"]
+    o.set_initial(X, ms.decode(w0[0:(N + 1) * nx].reshape(N + 1, nx), xs).T)
+    o.set_initial(U, w0[ms.offsets["U"]:ms.offsets["U"] + N * nu].reshape(N, nu).T)
+    if nc:
+        Cw = w0[ms.offsets["C"]:ms.offsets["C"] + N * nc].reshape(N, nc // nx, nx)
+        o.set_initial(Cst, ms.decode(Cw, xs).reshape(N, nc).T)
+    set_numbers(nom)
+    o.solver("ipopt", {"print_time": False, "error_on_fail": False}, dict(st.ipopt))
+    build = time.perf_counter() - t0
     t0 = time.perf_counter()
     sol = o.solve()
-    t_first = time.perf_counter() - t0
-    it_first = o.stats()["iter_count"]
-    status = o.stats()["return_status"]
-    # warm: perturbed capture speed through the parameter, previous solution + multipliers
-    Pe2 = Pe.copy()
-    Pe2[10] = 15.75
-    o2 = o.copy() if hasattr(o, "copy") else o
-    o.set_value(par, Pe2)
-    o.set_initial(sol.value_variables())
-    o.set_initial(o.lam_g, sol.value(o.lam_g))
+    first = time.perf_counter() - t0
+    s1 = o.stats()
+    row = {"build_s": build, "first_solve_s": first, "build_first_s": build + first, "first_iter": s1["iter_count"],
+           "status": s1["return_status"], "objective": float(sol.value(J))}
+    if not s1.get("success", False):
+        row.update(warm_s=float("nan"), warm_iter=-1, warm_status="not run (cold solve failed)")
+        return row
+    xopt, lam = sol.value_variables(), sol.value(o.lam_g)
     opts = dict(st.ipopt)
     opts.update(st.warm_start)
     opts["warm_start_init_point"] = "yes"
     o.solver("ipopt", {"print_time": False, "error_on_fail": False}, opts)
-    t0 = time.perf_counter()
-    o.solve()
-    t_warm = time.perf_counter() - t0
-    return {"build_s": tb, "first_solve_s": t_first, "build_first_s": tb + t_first, "first_iter": it_first,
-            "status": status, "warm_s": t_warm, "warm_iter": o.stats()["iter_count"],
-            "warm_status": o.stats()["return_status"]}
+    set_numbers(per)
+    times = []
+    for _ in range(2):  # the first call builds the warm solver; time the second, as ours
+        o.set_initial(xopt)
+        o.set_initial(o.lam_g, lam)
+        t0 = time.perf_counter()
+        sw = o.solve()
+        times.append(time.perf_counter() - t0)
+    s2 = o.stats()
+    row.update(warm_s=times[1], warm_first_call_s=times[0], warm_iter=s2["iter_count"], warm_status=s2["return_status"],
+               warm_objective=float(sw.value(J)))
+    return row
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 100, 200])
-    ap.add_argument("--dynamic", type=int, nargs="*", default=[0, 1, 3],
-                    help="M values for the dynamic reduced tether (run at the smallest size only)")
+    ap.add_argument("--models", nargs="*", default=["qs", "0", "1", "3"],
+                    help="'qs' (quasi-static arms) and/or M values of the dynamic reduced tether")
+    ap.add_argument("--dynamic-sizes", type=int, nargs="*", default=None,
+                    help="sizes for the dynamic tether (default: --sizes)")
+    ap.add_argument("--max-iter", type=int, default=1000)
+    ap.add_argument("--dynamic-max-iter", type=int, default=150)
+    ap.add_argument("--wall", type=float, default=300.0, help="IPOPT max_wall_time per solve (s)")
+    ap.add_argument("--out", default="benchmarks/results/plan_approach.json")
     args = ap.parse_args()
-    cases = [(N, "quasi-static", None) for N in args.sizes]
-    cases += [(min(args.sizes), "dynamic", M) for M in args.dynamic]
+    cases = []
+    for m in args.models:
+        for N in (args.sizes if m == "qs" or args.dynamic_sizes is None else args.dynamic_sizes):
+            cases.append((N, m))
+    load0 = os.getloadavg()
     rows = []
-    for N, tm, M in cases:
-        solver = {"transcription": {"tether_model": tm, **({"tether_nodes_per_arm": M} if M is not None else {})},
-                  "ipopt": {"max_iter": 300 if tm == "dynamic" else 1000}}
-        rep = args.repeat if tm == "quasi-static" else 1
-        ours_runs = [ours(N, solver) for _ in range(rep)]
-        opti_runs = [opti(N, solver) for _ in range(rep)]
-        med = lambda runs, k: statistics.median(r[k] for r in runs)  # noqa: E731
-        row = {"N": N, "tether_model": tm, "M": M,
-               "ours": {k: med(ours_runs, k) if isinstance(ours_runs[0][k], (int, float)) else ours_runs[0][k]
-                        for k in ours_runs[0]},
-               "opti": {k: med(opti_runs, k) if isinstance(opti_runs[0][k], (int, float)) else opti_runs[0][k]
-                        for k in opti_runs[0]}}
-        o, b = row["ours"], row["opti"]
+    out = Path(args.out)
+    for N, m in cases:
+        solver = solver_for(m, args.max_iter if m == "qs" else args.dynamic_max_iter, args.wall)
+        rep = args.repeat if m == "qs" else 1
+        ours_runs, opti_runs = [], []
+        t_case = time.perf_counter()
+        for _ in range(rep):
+            r, ref = ours(N, solver)
+            ours_runs.append(r)
+            opti_runs.append(opti(N, solver, ref))
+
+        def med(runs):
+            out = {}
+            for k in runs[0]:
+                vals = [r.get(k) for r in runs]
+                out[k] = statistics.median(vals) if all(isinstance(v, (int, float)) for v in vals) else vals[0]
+            return out
+
+        o, b = med(ours_runs), med(opti_runs)
+        row = {"N": N, "tether_model": "quasi-static" if m == "qs" else "dynamic", "M": None if m == "qs" else int(m),
+               "repeat": rep, "ours": o, "opti": b, "case_wall_s": time.perf_counter() - t_case,
+               "load_after": os.getloadavg()}
         row["ratio_build_first"] = o["build_first_s"] / b["build_first_s"]
         row["ratio_cached_build_first"] = o["cached_build_first_s"] / b["build_first_s"]
-        row["ratio_warm"] = o["warm_s"] / b["warm_s"]
+        row["ratio_warm"] = o["warm_s"] / b["warm_s"] if b["warm_s"] == b["warm_s"] else float("nan")
         rows.append(row)
-        print(f"N={N:4d} {tm:12s} M={M!s:4s} | ours build {o['build_s']:.3f} first {o['first_solve_s']:.3f}"
-              f" ({o['first_iter']} it, {o['status']}) warm {o['warm_s']:.3f} ({o['warm_iter']} it)"
-              f" cached {o['cached_build_first_s']:.3f} | opti build {b['build_s']:.3f} first {b['first_solve_s']:.3f}"
-              f" ({b['first_iter']} it, {b['status']}) warm {b['warm_s']:.3f} ({b['warm_iter']} it) |"
-              f" ratios build+first {row['ratio_build_first']:.2f} cached {row['ratio_cached_build_first']:.2f}"
-              f" warm {row['ratio_warm']:.2f}", flush=True)
-    out = Path("benchmarks/results/plan_approach.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "repeat": args.repeat}, indent=2, default=str))
+        print(f"N={N:4d} {m:>3s} | ours build {o['build_s']:.3f} first {o['first_solve_s']:.3f} build+first"
+              f" {o['build_first_s']:.3f} ({o['first_iter']} it, {o['status']}) warm {o['warm_s']:.3f}"
+              f" ({o['warm_iter']} it, {o['warm_status']}) cached {o['cached_build_first_s']:.3f}"
+              f" | opti build {b['build_s']:.3f} first {b['first_solve_s']:.3f} ({b['first_iter']} it, {b['status']})"
+              f" warm {b['warm_s']:.3f} ({b['warm_iter']} it, {b['warm_status']}) | ratios build+first"
+              f" {row['ratio_build_first']:.2f} cached {row['ratio_cached_build_first']:.2f} warm {row['ratio_warm']:.2f}"
+              f" | {row['case_wall_s']:.0f} s, load {row['load_after'][0]:.2f}", flush=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"rows": rows, "repeat": args.repeat, "load_before": load0,
+                                   "cpu_count": os.cpu_count()}, indent=2, default=str))
     print(f"wrote {out}")
 
 

@@ -78,18 +78,23 @@ def approach_direction(problem) -> np.ndarray:
 def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationModel:
     """A cached :class:`FormationModel` for the problem's structure and the settings."""
     sub = settings.substeps
+    qs = settings.tether_model == "quasi-static"
     if sub == "auto":
-        rate = max(problem.orbit.mean_motion_rad_s, float(np.linalg.norm(problem.target.angular_velocity_rad_s)))
+        # RK4 substeps: rate·dt <= 0.2. Without tether dynamics the step propagates the target's
+        # attitude exactly (FormationModel._lti_rk4): only the orbit rate counts, and the spin (a
+        # study parameter) leaves the structure alone; the dynamic tether's RK4 steps f, spin included
+        rate = problem.orbit.mean_motion_rad_s
+        if not qs and problem.tether.topology != "none":
+            rate = max(rate, float(np.linalg.norm(problem.target.angular_velocity_rad_s)))
         sub = max(1, math.ceil(dt_max * rate / 0.2))
     t = problem.tether
-    qs = settings.tether_model == "quasi-static"
     key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
-           settings.norm_eps_m, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+           settings.norm_eps_m, settings.radau_stages, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
            problem.initial.yaw_deg, t.nodes)
     if key not in _MODELS:
         _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,
                                       smoothing_m=settings.smoothing_m, norm_eps_m=settings.norm_eps_m,
-                                      quasi_static=qs)
+                                      quasi_static=qs, radau_stages=settings.radau_stages)
     return _MODELS[key]
 
 
@@ -104,6 +109,7 @@ class ApproachNLP:
         ns = R if objective == "fuel" else 0
         self.ns = ns
         self.n_taut_rows = 0  # rows of each 'taut shape' group
+        self.n_tension_rows = 0  # rows of the dynamic tether's 'arm tension' group
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", nu)
         s = ca.SX.sym("s", ns)
@@ -142,6 +148,10 @@ class ApproachNLP:
             l0 = np.array([e.rest_length_m for e in m.elements])
             rows.append(m.stretch(x) / l0)
             groups.append(("tether strain", E))
+            # taut phase of the dynamic tether: every element carries at least the arm tension
+            rows.append(m.tension(x))
+            groups.append(("arm tension", E))
+            self.n_tension_rows = E
         elif m.arms:  # quasi-static: arm chord from the hub (centroid) to each robot
             E = R
             rows.append(ca.vertcat(*[ca.sqrt(ca.sumsqr(pos[:, i] - centroid) + m.norm_eps_m ** 2)
@@ -205,7 +215,8 @@ class ApproachNLP:
                                    terminal=self.terminal, terminal_groups=tgroups, stage_cost=stage,
                                    time_weight=1.0 if objective == "time" else 0.0, defect=integrator,
                                    ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
-                                   map_mode=settings.map_mode, stage_params=1)  # p[4]: arm tension
+                                   map_mode=settings.map_mode, stage_params=1,  # p[4]: arm tension
+                                   coordinates=model.formation_coordinates() if model.tethered else None)
 
 
 def get_nlp(model, N, objective, settings, integrator) -> ApproachNLP:
@@ -247,7 +258,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     free = isinstance(a.duration_s, tuple)
     Tlo, Thi = (a.duration_s if free else (a.duration_s, a.duration_s))
     model = model_for(problem, st, Thi / N)
-    integrator = st.integrator if st.integrator != "auto" else ("imex" if model.tethered else "rk4")
+    integrator = st.integrator if st.integrator != "auto" else ("radau" if model.tethered else "rk4")
     t_build = time.perf_counter()
     nlp = get_nlp(model, N, a.objective, st, integrator)
     build_s = time.perf_counter() - t_build
@@ -263,6 +274,9 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     hub0 = np.asarray(problem.target.position_m, float) + np.asarray(a.start_position_m, float)
     vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
     x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
+    n_taut = taut_intervals(problem, N, model)
+    if model.tethered:  # the reduced tether at rest in its smoothed law's equilibrium length
+        x0 = tether_at_tension(model, x0, a.arm_tension_n if n_taut == N else 0.0)
 
     Lc = max(float(np.linalg.norm(a.start_position_m)), 10.0 * model.arm_length_m, 1.0)
     Vc = max(a.capture_speed_m_s, float(np.linalg.norm(a.start_velocity_m_s)), 1.0)
@@ -271,18 +285,30 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     xs[model.slices["node_vel"]] = Vc
     xs[model.slices["target_pos"]] = Lc
     xs[model.slices["target_vel"]] = Vc
+    ds = MultipleShooting.defect_scale(model, xs)  # rows: absolute states (mass-weighted)
+    if ms.coordinates is not None:  # formation coordinates: offsets from the centroid, in metres and m/s
+        n3 = 3 * model.nodes
+        c = slice(3 * (R - 1), 3 * R)
+        cen = xs[c].copy(), xs[n3:n3 + 3 * R][c].copy()
+        xs[0:n3] = model.arm_length_m
+        xs[n3:2 * n3] = 1.0
+        xs[c], xs[n3 + 3 * (R - 1):n3 + 3 * R] = cen
+        # the tether nodes' rows: kinematics in metres of offset; momentum as a force balance
+        # (m Δv − dt ΣF, mass relative to the heaviest node, per m/s)
+        wm = model.node_mass_kg / model.node_mass_kg.max()
+        ds[3 * R:n3] = model.arm_length_m
+        ds[n3 + 3 * R:2 * n3] = 1.0 / np.repeat(wm[R:], 3)
     Pe = np.concatenate([d, e1, e2, [a.standoff_m, a.capture_speed_m_s]])
-    n_taut = taut_intervals(problem, N, model)
     tension = np.zeros(N)
     tension[N - n_taut:] = a.arm_tension_n
-    P = np.concatenate([pm, xs, MultipleShooting.defect_scale(model, xs), Pe, tension])
+    P = np.concatenate([pm, xs, ds, Pe, tension])
 
     # bounds on w
     nx, nu, ns = model.nx, model.nu, nlp.ns
     Fmax = problem.robots.max_thrust_n
     lbx = np.full(ms.nw, -np.inf)
     ubx = np.full(ms.nw, np.inf)
-    lbx[0:nx] = ubx[0:nx] = x0 / xs
+    lbx[0:nx] = ubx[0:nx] = ms.encode(x0, xs)
     o = ms.offsets
     lbx[o["U"]:o["U"] + N * nu] = -Fmax
     ubx[o["U"]:o["U"] + N * nu] = Fmax
@@ -316,6 +342,12 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         ub = model.breaking_strain if model.tethered else Fmax / (problem.tether.E_pa * problem.tether.area_m2)
         blk_l[:, col:col + nlp.E], blk_u[:, col:col + nlp.E] = -np.inf, ub
         col += nlp.E
+    if nlp.n_tension_rows:  # dynamic tether: tension >= T on the taut phase's states (arrival included)
+        E = nlp.n_tension_rows
+        blk_l[:, col:col + E], blk_u[:, col:col + E] = -np.inf, np.inf
+        if n_taut:
+            blk_l[N - n_taut:, col:col + E] = a.arm_tension_n
+        col += E
     if nlp.n_taut_rows:
         # taut phase, states x_{N−n_taut} … x_{N−1} (path row k holds x_{k+1}; x_N: the arrival
         # rows): the 'x' rigid and open, each robot at its corner of the rest shape from the
@@ -346,7 +378,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
             raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
                                              f" this problem {ms.nw})")
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
-        w0[0:nx] = x0 / xs
+        w0[0:nx] = ms.encode(x0, xs)
     else:
         w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension)
         lam_g0 = lam_x0 = None
@@ -365,11 +397,29 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     return plan
 
 
+def tether_at_tension(model, x, tension_n: float) -> np.ndarray:
+    """``x`` with the reduced tether's arms straightened about the hub so that every element, at
+    rest, carries ``tension_n`` in the smoothed law: ``k s softplus(δ/s) = T`` ⇒ ``δ = s ln(e^(T/ks) − 1)``
+    (``T = 0``: 1e-9 of ``k s``, i.e. slack by ``20.7 s``; the smoothed tether at its rest length
+    carries ``k s ln 2``, several N for the shipped cord)."""
+    x = np.array(x, float)
+    e = model.elements[0]
+    ks = e.stiffness_n_m * model.smoothing_m
+    y = max(float(tension_n), 1e-9 * ks) / ks
+    delta = model.smoothing_m * (math.log(math.expm1(y)) if y < 30 else y)
+    scale = 1.0 + delta / e.rest_length_m
+    pos = x[model.slices["node_pos"]].reshape(model.nodes, 3)
+    hub = pos[model.hub].copy()
+    pos[:] = hub + (pos - hub) * scale
+    x[model.slices["node_pos"]] = pos.ravel()
+    return x
+
+
 def taut_intervals(problem, N: int, model) -> int:
     """Shooting intervals of the taut phase: the last ``approach.taut_phase_s`` rounded up to whole
-    intervals of the shortest admissible duration (0 without quasi-static arms or tension)."""
+    intervals of the shortest admissible duration (0 without tether arms or tension)."""
     a = problem.approach
-    if not model.quasi_static or a.arm_tension_n <= 0:
+    if not model.arms or a.arm_tension_n <= 0:
         return 0
     if a.taut_phase_s == "all":
         return N
@@ -395,20 +445,29 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -
     v0 = x0[model.slices["node_vel"]][:3]
     h1 = tgt[-1, :3] - a.standoff_m * d
     v1 = tgt[-1, 3:6] + a.capture_speed_m_s * d
-    s = t / T
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    hub = h00[:, None] * h0 + h10[:, None] * T * v0 + h01[:, None] * h1 + h11[:, None] * T * v1
-    dh00, dh10, dh01, dh11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    hubv = (dh00[:, None] * h0 + dh10[:, None] * T * v0 + dh01[:, None] * h1 + dh11[:, None] * T * v1) / T
     shrink = 1.0 - 0.5 * a.taut_tolerance
-    X = np.zeros((N + 1, model.nx))
-    for k in range(N + 1):
-        xk = model.formation_state(hub[k], hubv[k], d, tgt[k, :3], tgt[k, 3:6], tgt[k, 6:])
-        if k > 0 and model.tethered:
-            pos = xk[model.slices["node_pos"]].reshape(model.nodes, 3)
-            pos[:] = hub[k] + (pos - hub[k]) * shrink
-            xk[model.slices["node_pos"]] = pos.ravel()
-        X[k] = xk
+
+    def states_at(tt, ten):
+        """Formation states along the cubic hub path at times ``tt`` (``ten``: arm tension there)."""
+        s = np.asarray(tt, float) / T
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        hub = h00[:, None] * h0 + h10[:, None] * T * v0 + h01[:, None] * h1 + h11[:, None] * T * v1
+        dh00, dh10, dh01, dh11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+        hubv = (dh00[:, None] * h0 + dh10[:, None] * T * v0 + dh01[:, None] * h1 + dh11[:, None] * T * v1) / T
+        tg = _target_track(problem, tt, n)
+        out = np.zeros((len(s), model.nx))
+        for k in range(len(s)):
+            xk = model.formation_state(hub[k], hubv[k], d, tg[k, :3], tg[k, 3:6], tg[k, 6:])
+            if model.tethered and ten[k] > 0:  # taut: each element at its tension's length
+                xk = tether_at_tension(model, xk, ten[k])
+            elif model.tethered:
+                pos = xk[model.slices["node_pos"]].reshape(model.nodes, 3)
+                pos[:] = hub[k] + (pos - hub[k]) * shrink
+                xk[model.slices["node_pos"]] = pos.ravel()
+            out[k] = xk
+        return out, hub, hubv
+
+    X, hub, hubv = states_at(t, np.concatenate([[tension[0] if N else 0.0], tension]))
     X[0] = x0
     acc = np.diff(hubv, axis=0) / np.diff(t)[:, None]
     m = model.node_mass_kg[0]
@@ -421,9 +480,14 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -
         f = m * (acc[k] - grav) + tension[k] * out
         nf = np.linalg.norm(f, axis=1, keepdims=True)
         F[k] = f * np.minimum(1.0, 0.95 * Fmax / np.maximum(nf, 1e-300))
-    parts = [(X / xs).ravel(), F.reshape(N, -1).ravel()]
+    parts = [nlp.ms.encode(X, xs).ravel(), F.reshape(N, -1).ravel()]
     if nlp.ns:
         parts.append(np.linalg.norm(F, axis=2).ravel() + 1e-3 * Fmax)
+    if nlp.ms.nc:  # Radau stages: the same path at the collocation points
+        from ..symbolic.model import RADAU_IIA
+        c = RADAU_IIA[model.radau_stages][1][:-1]
+        st = np.stack([states_at(t[:-1] + cj * (T / N), tension)[0] for cj in c], axis=1)  # (N, stages-1, nx)
+        parts.append(nlp.ms.encode(st, xs).ravel())
     parts.append([T])
     return np.concatenate(parts)
 
@@ -432,7 +496,7 @@ def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_ta
     ms = nlp.ms
     N, nx, nu = ms.N, ms.nx, ms.nu
     w = res.w
-    X = w[0:(N + 1) * nx].reshape(N + 1, nx) * xs
+    X = ms.decode(w[0:(N + 1) * nx].reshape(N + 1, nx), xs)
     o = ms.offsets
     U = w[o["U"]:o["U"] + N * nu].reshape(N, model.robots, 3)
     T = float(w[o["T"]])

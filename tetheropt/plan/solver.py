@@ -4,7 +4,7 @@ Sections::
 
     [transcription]   intervals (optional: overrides approach.intervals), tether_nodes_per_arm,
                       substeps ("auto" or int), tether_model ("quasi-static" | "dynamic"),
-                      integrator ("auto" | "rk4" | "imex"),
+                      integrator ("auto" | "rk4" | "imex" | "radau"), radau_stages (1-3),
                       smoothing_m, norm_eps_m, expand, map_mode
     [ipopt]           IPOPT options (names checked against a list of known options)
     [warm_start]      IPOPT options used instead of/in addition to [ipopt] for warm starts
@@ -25,6 +25,7 @@ _TRANSCRIPTION = {
     "tether_nodes_per_arm": (int,),
     "substeps": (int, str),
     "integrator": (str,),
+    "radau_stages": (int,),
     "tether_model": (str,),
     "smoothing_m": (float, int),
     "norm_eps_m": (float, int),
@@ -47,6 +48,9 @@ _IPOPT = {
     "required_infeasibility_reduction": float, "max_soc": int, "line_search_method": str,
     "print_timing_statistics": str, "mu_target": float, "nlp_lower_bound_inf": float,
     "nlp_upper_bound_inf": float, "honor_original_bounds": str, "check_derivatives_for_naninf": str,
+    "theta_max_fact": float, "theta_min_fact": float, "watchdog_shortened_iter_trigger": int,
+    "mumps_pivot_order": int, "mumps_permuting_scaling": int, "mumps_scaling": int, "mumps_mem_percent": int,
+    "mumps_pivtol": float, "linear_system_scaling": str, "neg_curv_test_tol": float, "alpha_for_y": str, "constr_mult_init_max": float, "bound_mult_init_method": str, "nlp_scaling_max_gradient": float,
 }
 
 DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 1000, "print_level": 0, "sb": "yes", "linear_solver": "mumps",
@@ -62,6 +66,7 @@ class SolverSettings:
     tether_nodes_per_arm: int = 0
     substeps: int | str = "auto"
     integrator: str = "auto"
+    radau_stages: int = 2
     tether_model: str = "quasi-static"
     smoothing_m: float = 1e-3
     norm_eps_m: float = 1e-6
@@ -115,8 +120,11 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
         raise ProblemError("transcription.substeps", f"must be 'auto' or an integer >= 1 (got {tr['substeps']!r})")
     if isinstance(tr.get("substeps"), int) and tr["substeps"] < 1:
         raise ProblemError("transcription.substeps", f"must be >= 1 (got {tr['substeps']})")
-    if tr.get("integrator", "auto") not in ("auto", "rk4", "imex"):
-        raise ProblemError("transcription.integrator", f"must be one of 'auto', 'rk4', 'imex' (got {tr['integrator']!r})")
+    if tr.get("integrator", "auto") not in ("auto", "rk4", "imex", "radau"):
+        raise ProblemError("transcription.integrator",
+                           f"must be one of 'auto', 'rk4', 'imex', 'radau' (got {tr['integrator']!r})")
+    if tr.get("radau_stages", 2) not in (1, 2, 3):
+        raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {tr['radau_stages']})")
     if tr.get("tether_model", "quasi-static") not in ("quasi-static", "dynamic"):
         raise ProblemError("transcription.tether_model", f"must be 'quasi-static' or 'dynamic' (got {tr['tether_model']!r})")
     if tr.get("map_mode", "serial") not in ("serial", "unroll", "thread", "openmp"):

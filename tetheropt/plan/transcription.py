@@ -82,7 +82,8 @@ class MultipleShooting:
 
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
                  stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
-                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial", stage_params: int = 0):
+                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial", stage_params: int = 0,
+                 coordinates: np.ndarray | None = None):
         t0 = time.perf_counter()
         self.model, self.N, self.ns = model, int(N), int(ns)
         nx, nu = model.nx, model.nu
@@ -111,34 +112,59 @@ class MultipleShooting:
             Z = ca.reshape(P[o_e + np_extra:], nz, N)
             PM = ca.vertcat(ca.repmat(pm[0:model.np - nz], 1, N), Z)
 
-        nw = (N + 1) * nx + N * nu + N * ns + 1
+        # implicit (Radau IIA) defects carry the collocation stages before x_{k+1} as variables
+        self.nc = (model.radau_stages - 1) * nx if defect == "radau" else 0
+        nc = self.nc
+        nw = (N + 1) * nx + N * nu + N * ns + N * nc + 1
         self.nw = nw
         w = ca.MX.sym("w", nw)
+        # decision variables in (scaled) coordinates x̃ with x = C x̃ (identity: the state itself)
+        self.coordinates = None if coordinates is None else np.asarray(coordinates, float)
+        self._Cinv = None if coordinates is None else np.linalg.inv(self.coordinates)
+        Cm = None if coordinates is None else ca.sparsify(ca.DM(self.coordinates))
         Xs = ca.reshape(w[0:(N + 1) * nx], nx, N + 1)
         X = Xs * ca.repmat(xs, 1, N + 1)
+        if Cm is not None:
+            X = ca.mtimes(Cm, X)
         o = (N + 1) * nx
         U = ca.reshape(w[o:o + N * nu], nu, N)
         o += N * nu
         S = ca.reshape(w[o:o + N * ns], ns, N) if ns else ca.MX(0, N)
+        o += N * ns
+        C = ca.reshape(w[o:o + N * nc], nc, N) * ca.repmat(xs, nc // nx, N) if nc else None
+        if nc and Cm is not None:
+            C = ca.mtimes(ca.diagcat(*([Cm] * (nc // nx))), C)
         T = w[nw - 1]
         dt = T / N
-        self.offsets = {"X": 0, "U": (N + 1) * nx, "S": (N + 1) * nx + N * nu, "T": nw - 1}
+        self.offsets = {"X": 0, "U": (N + 1) * nx, "S": (N + 1) * nx + N * nu, "C": o, "T": nw - 1}
 
         # continuity, mapped over the intervals
         xk, uk, xk1 = ca.MX.sym("xk", nx), ca.MX.sym("uk", nu), ca.MX.sym("xk1", nx)
         pp, hh, sc = ca.MX.sym("p", model.np), ca.MX.sym("dt"), ca.MX.sym("xs", nx)
-        if defect == "rk4":
-            pred = model.step(xk, uk, pp, hh)
-        elif defect == "imex":
-            pred = model.step_imex(xk, uk, pp, hh, xk1)
+        if defect == "radau":
+            ck = ca.MX.sym("ck", nc)
+            stages = model.radau_stages
+            res = model.collocation(xk, ck, xk1, uk, pp, hh) / ca.repmat(sc, stages, 1)
+            dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc, ck], [res]).expand()
+            dmap = dfun.map(N, map_mode)
+            g_dyn = dmap(X[:, :N], U, X[:, 1:], PM, ca.repmat(dt, 1, N), ca.repmat(ds, 1, N),
+                         C if nc else ca.MX(0, N))
+            nrow = stages * nx
         else:
-            raise ValueError(f"defect must be 'rk4' or 'imex' (got {defect!r})")
-        dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [(xk1 - pred) / sc])
-        dmap = dfun.map(N, map_mode)
-        g_dyn = dmap(X[:, :N], U, X[:, 1:], PM, ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
+            if defect == "rk4":
+                pred = model.step(xk, uk, pp, hh)
+            elif defect == "imex":
+                pred = model.step_imex(xk, uk, pp, hh, xk1)
+            else:
+                raise ValueError(f"defect must be 'rk4', 'imex' or 'radau' (got {defect!r})")
+            dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [(xk1 - pred) / sc]).expand()
+            dmap = dfun.map(N, map_mode)
+            g_dyn = dmap(X[:, :N], U, X[:, 1:], PM, ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
+            nrow = nx
         g_parts = [ca.vec(g_dyn)]
-        groups = [Group("dynamics (continuity)", 0, N * nx)]
-        row = N * nx
+        groups = [Group("dynamics (continuity)", 0, N * nrow)]
+        row = N * nrow
+        self.defect_rows = nrow
 
         # path constraints on each interval (mapped), groups interleaved per interval
         self.path_rows = 0
@@ -176,6 +202,18 @@ class MultipleShooting:
         self._solver(False)
         self.build_s = time.perf_counter() - t0
 
+    def encode(self, x, xs) -> np.ndarray:
+        """States ``(..., nx)`` -> their decision-variable values (coordinates, scaled)."""
+        x = np.asarray(x, float)
+        if self._Cinv is not None:
+            x = x @ self._Cinv.T
+        return x / xs
+
+    def decode(self, w_x, xs) -> np.ndarray:
+        """Decision-variable values ``(..., nx)`` -> states."""
+        x = np.asarray(w_x, float) * xs
+        return x @ self.coordinates.T if self.coordinates is not None else x
+
     @staticmethod
     def defect_scale(model, xs):
         """Row scale of the continuity defects: the state scale divided by the node's mass
@@ -191,14 +229,23 @@ class MultipleShooting:
         return ds
 
     def _solver(self, warm: bool) -> ca.Function:
+        """The cold (``warm=False``) or warm-start nlpsol. Both are the same NLP with other IPOPT
+        options: the warm one reuses the cold one's derivative Functions (gradient, constraint
+        Jacobian, Hessian of the Lagrangian) instead of differentiating the NLP again, so that
+        it costs no second build."""
         if warm not in self._solvers:
             opts = dict(self.ipopt_options)
+            extra = {}
             if warm:
                 opts.update(self.warm_options)
                 opts["warm_start_init_point"] = "yes"
+                cold = self._solver(False)
+                extra = {"grad_f": cold.get_function("nlp_grad_f"), "jac_g": cold.get_function("nlp_jac_g")}
+                if opts.get("hessian_approximation", "exact") == "exact":
+                    extra["hess_lag"] = cold.get_function("nlp_hess_l")
             self._solvers[warm] = ca.nlpsol("approach_warm" if warm else "approach", "ipopt", self._nlp,
                                             {"ipopt": opts, "print_time": False, "expand": self.expand,
-                                             "error_on_fail": False})
+                                             "error_on_fail": False, "calc_lam_p": False, **extra})
         return self._solvers[warm]
 
     def group_rows(self, grp: Group) -> np.ndarray:

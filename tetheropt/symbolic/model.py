@@ -48,6 +48,16 @@ import numpy as np
 
 from ..errors import ProblemError
 
+# Radau IIA Butcher matrices (Hairer & Wanner II, Table 5.5/5.6): stages -> (A, c); order 2s - 1
+_S6 = math.sqrt(6.0)
+RADAU_IIA = {
+    1: ([[1.0]], [1.0]),  # implicit Euler
+    2: ([[5 / 12, -1 / 12], [3 / 4, 1 / 4]], [1 / 3, 1.0]),
+    3: ([[(88 - 7 * _S6) / 360, (296 - 169 * _S6) / 1800, (-2 + 3 * _S6) / 225],
+         [(296 + 169 * _S6) / 1800, (88 + 7 * _S6) / 360, (-2 - 3 * _S6) / 225],
+         [(16 - _S6) / 36, (16 + _S6) / 36, 1 / 9]], [(4 - _S6) / 10, (4 + _S6) / 10, 1.0]),
+}
+
 PARAM_NAMES = ("mean_motion_rad_s", "omega_x_rad_s", "omega_y_rad_s", "omega_z_rad_s", "arm_tension_n")
 
 
@@ -131,7 +141,8 @@ class FormationModel:
     """
 
     def __init__(self, problem, tether_nodes_per_arm: int = 0, *, substeps: int = 1,
-                 smoothing_m: float = 1e-3, norm_eps_m: float = 1e-6, quasi_static: bool = False):
+                 smoothing_m: float = 1e-3, norm_eps_m: float = 1e-6, quasi_static: bool = False,
+                 radau_stages: int = 2):
         if tether_nodes_per_arm < 0:
             raise ProblemError("transcription.tether_nodes_per_arm", f"must be >= 0 (got {tether_nodes_per_arm})")
         if substeps < 1:
@@ -148,6 +159,9 @@ class FormationModel:
         self.tethered = self.arms and not self.quasi_static  # the tether is in the dynamics
         self.M = int(tether_nodes_per_arm) if self.tethered else 0
         self.substeps = int(substeps)
+        if radau_stages not in RADAU_IIA:
+            raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {radau_stages})")
+        self.radau_stages = int(radau_stages)
         self.smoothing_m = float(smoothing_m)
         self.norm_eps_m = float(norm_eps_m)
         R = self.robots = problem.robots.count
@@ -210,7 +224,8 @@ class FormationModel:
     def key(self) -> tuple:
         """Everything the compiled Functions depend on (cache key)."""
         t = self.problem.tether
-        return (self.kind, self.quasi_static, self.robots, self.M, self.substeps, self.smoothing_m, self.norm_eps_m,
+        return (self.kind, self.quasi_static, self.robots, self.M, self.substeps, self.radau_stages, self.smoothing_m,
+                self.norm_eps_m,
                 float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
                 tuple(map(tuple, np.round(self.robot_offsets_m, 12))))
 
@@ -239,6 +254,31 @@ class FormationModel:
             inv = 1 / m[e.i] + 1 / m[e.j]
             best = max(best, math.sqrt(e.stiffness_n_m * inv) + e.damping_n_s_m * inv)
         return best
+
+    def formation_coordinates(self) -> np.ndarray:
+        """Linear map ``x = C x̃`` from formation coordinates to the state (``(nx, nx)``, invertible).
+
+        ``x̃`` has the state's layout, but in the node slots: robots 0..R−2 hold their offset from
+        the robots' centroid, the slot of robot R−1 holds the centroid itself (its offset is minus
+        the others' sum), the tether nodes hold their offset from the centroid; the same for the
+        velocities; the target is unchanged. In absolute coordinates the reduced tether's stretch
+        (mm, against k = EA/l0 ~ 10⁴ N/m) is a difference of positions of 1 km: an NLP in them
+        sees curvatures of k/s · (1 km)², and IPOPT's Newton steps fail (measured: restoration
+        failure from the first iterations). In formation coordinates a stretch is a difference of
+        metre-sized offsets."""
+        nx, R, n3 = self.nx, self.robots, 3 * self.nodes
+        C = np.eye(nx)
+        c = R - 1  # slot of the centroid
+        for base in (0, n3):
+            blk = np.zeros((self.nodes, self.nodes))
+            for i in range(self.nodes):
+                blk[i, c] = 1.0
+                if i != c:
+                    blk[i, i] = 1.0
+            for j in range(R - 1):
+                blk[c, j] = -1.0
+            C[base:base + n3, base:base + n3] = np.kron(blk, np.eye(3))
+        return C
 
     def formation_state(self, hub_pos, hub_vel, normal, target_pos=(0, 0, 0), target_vel=(0, 0, 0),
                         target_quat=(1, 0, 0, 0)) -> np.ndarray:
@@ -341,13 +381,86 @@ class FormationModel:
             return xk
 
         h = dt / self.substeps
-        self.step = ca.Function("step", [x, u, p, dt], [rk4(lambda y: self.f(y, u, p), x, h, self.substeps)],
-                                ["x", "u", "p", "dt"], ["x_next"])
+        if self.tethered:
+            x_next = rk4(lambda y: self.f(y, u, p), x, h, self.substeps)
+        else:
+            x_next = self._lti_rk4(x, u, p, h, pull)
+        self.step = ca.Function("step", [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
         xn = ca.SX.sym("x_next", nx)
         a_n = self.tether_accel(xn)
         self.step_imex = ca.Function(
             "step_imex", [x, u, p, dt, xn], [rk4(lambda y: self.f_ext(y, u, p, a_n), x, h, self.substeps)],
             ["x", "u", "p", "dt", "x_next"], ["x_next_pred"])
+
+        # Radau IIA collocation (implicit, L-stable, stiffly accurate: the last stage is x_next)
+        s_c = self.radau_stages
+        A_r = RADAU_IIA[s_c][0]
+        xc = ca.SX.sym("x_stages", nx * (s_c - 1))
+        stages = [xc[j * nx:(j + 1) * nx] for j in range(s_c - 1)] + [xn]
+        fs = [self.f(X, u, p) for X in stages]
+        res = [stages[j] - x - dt * sum(float(A_r[j][l]) * fs[l] for l in range(s_c)) for j in range(s_c)]
+        self.collocation = ca.Function("collocation", [x, xc, xn, u, p, dt], [ca.vertcat(*res)],
+                                       ["x", "x_stages", "x_next", "u", "p", "dt"], ["residual"])
+
+    def _lti_rk4(self, x, u, p, h, pull):
+        """RK4 of the model without tether forces, written as its matrices: for ``ẋ = A x + b``
+        (HCW per node; ``b`` the thrust and the arm pull, held over the step at their values at
+        ``x``) ``substeps`` RK4 steps of ``h`` give exactly ``x⁺ = Pᵐ x + (Σ_{j<m} Pʲ) h Q b`` with
+        ``P = I + Z + Z²/2 + Z³/6 + Z⁴/24``, ``Q = I + Z/2 + Z²/6 + Z³/24``, ``Z = hA``: the same
+        numbers as stepping RK4 on ``f`` (the pull is the only state-dependent force: held at its
+        start value, it is exact while the 'x' keeps its orientation, as in the taut phase), at a
+        fraction of the expression size, so that the NLP's Jacobian and Hessian stay small (per
+        interval: Jacobian 15.3 k -> 2.3 k, Hessian 38 k -> 2.6 k instructions). The target's
+        attitude ``q̇ = ½ q ⊗ (0, ω)`` is propagated exactly (its matrix exponential), so the spin
+        needs no substeps and does not change the discretisation (a study varying the spin keeps
+        one compiled NLP)."""
+        n = p[0]
+        omega = p[1:4]
+        m = self.substeps
+        n3 = 3 * self.nodes
+        R = self.robots
+
+        def powers(Z, k):
+            out = [ca.SX.eye(Z.shape[0])]
+            for _ in range(k):
+                out.append(ca.mtimes(out[-1], Z))
+            return out
+
+        A6 = ca.SX.zeros(6, 6)
+        A6[0:3, 3:6] = ca.SX.eye(3)
+        A6[3, 0] = 3 * n * n
+        A6[3, 4] = 2 * n
+        A6[4, 3] = -2 * n
+        A6[5, 2] = -n * n
+        Z = powers(h * A6, 4)
+        P6 = Z[0] + Z[1] + Z[2] / 2 + Z[3] / 6 + Z[4] / 24
+        Q6 = Z[0] + Z[1] / 2 + Z[2] / 6 + Z[3] / 24
+        Pm = powers(P6, m)
+        S6 = sum(Pm[:m][1:], Pm[0])  # Σ_{j<m} Pʲ
+        G6 = ca.mtimes(S6, Q6)[:, 3:6] * h  # response to a constant acceleration
+        Pm6 = Pm[m]
+        wq = omega
+        Om = 0.5 * ca.vertcat(ca.horzcat(0, -wq[0], -wq[1], -wq[2]),
+                              ca.horzcat(wq[0], 0, wq[2], -wq[1]),
+                              ca.horzcat(wq[1], -wq[2], 0, wq[0]),
+                              ca.horzcat(wq[2], wq[1], -wq[0], 0))  # q ⊗ (0, ω) = 2 Om q
+        # the attitude exactly: (Om H)² = −φ² I with φ = |ω| H / 2, so exp(Om H) = cos φ I + (sin φ / φ) Om H
+        H = h * m
+        phi = ca.sqrt(ca.sumsqr(wq) + 1e-30) * H / 2  # (+1e-30: differentiable in ω at ω = 0)
+        small = phi < 1e-4
+        sinc = small * (1 - phi ** 2 / 6 + phi ** 4 / 120) + (1 - small) * ca.sin(phi) / ca.fmax(phi, 1e-12)
+        Pq = ca.cos(phi) * ca.SX.eye(4) + sinc * H * Om
+        pos_next, vel_next = [], []
+        for i in range(self.nodes):
+            rv = ca.vertcat(x[3 * i:3 * i + 3], x[n3 + 3 * i:n3 + 3 * i + 3])
+            y = ca.mtimes(Pm6, rv)
+            if i < R:
+                y = y + ca.mtimes(G6, (u[3 * i:3 * i + 3] + pull[i]) / self.node_mass_kg[i])
+            pos_next.append(y[0:3])
+            vel_next.append(y[3:6])
+        tgt = ca.mtimes(Pm6, x[2 * n3:2 * n3 + 6])
+        q_next = ca.mtimes(Pq, x[2 * n3 + 6:2 * n3 + 10])
+        return ca.vertcat(*pos_next, *vel_next, tgt, q_next)
 
     def params(self, mean_motion_rad_s: float | None = None, omega_body_rad_s=None,
                arm_tension_n: float = 0.0) -> np.ndarray:
