@@ -218,3 +218,49 @@ def test_taut_phase_keys_fail_validation_naming_the_key():
         load_problem(single_robot(duration_s=[100.0, 200.0], objective="time", taut_phase_s=150.0))
     assert load_problem(single_robot(taut_phase_s=600.0)).approach.taut_phase_s == 600.0
     assert load_problem(single_robot()).approach.taut_phase_s == "all"
+
+
+def test_thrust_fraction_leaves_headroom_and_is_validated():
+    """approach.thrust_fraction f: the plan's thrust norm bound is f·robots.max_thrust_n. On the
+    minimum-time double integrator the answer is the bang-bang one for a = f·F_max/m (T* = (2 v_p −
+    v_c)/a, v_p² = a D + v_c²/2) with the thrust at f·F_max; f outside (0, 1] fails validation
+    naming the key; the default 1.0 plans with the whole bound."""
+    D, Fmax, vc, f = 100.0, 3.0, 1.0, 0.5
+    spec = single_robot(start_position_m=[0.0, -D - 3.0, 0.0], duration_s=[5.0, 60.0], intervals=40,
+                        objective="time", capture_speed_m_s=vc, thrust_fraction=f)
+    spec["robots"]["max_thrust_n"] = Fmax
+    spec["orbit"] = {"dynamics": "free"}
+    prob = load_problem(spec)
+    plan = approach(prob)
+    a = f * Fmax / prob.robots.mass_kg
+    vp = np.sqrt(a * D + vc ** 2 / 2)
+    assert plan.duration_s == pytest.approx((2 * vp - vc) / a, rel=0.01)
+    mag = np.linalg.norm(plan.thrust[:, 0], axis=1)
+    assert mag.max() <= f * Fmax * (1 + 1e-6)
+    assert np.sum(mag > f * Fmax * (1 - 1e-6)) >= len(mag) - 1
+    assert plan.meta["plan_max_thrust_n"] == pytest.approx(f * Fmax)
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ProblemError, match="approach.thrust_fraction"):
+            load_problem(single_robot(thrust_fraction=bad))
+    assert load_problem(single_robot()).approach.thrust_fraction == 1.0
+
+
+def test_target_spin_is_a_number_not_a_structure():
+    """The target's attitude is propagated exactly in the planner's step, so a study changing the
+    spin (here 0 -> 5 deg/s on 12 s intervals, which used to raise the RK4 substeps from 1 to 6) reuses the
+    compiled NLP: the second plan is a cache hit with no build, and its predicted attitude at
+    arrival is the exact rotation."""
+    from tetheropt.plan import CACHE
+    from tetheropt.symbolic import quat_propagate_np
+
+    spec = {"robots": {"max_thrust_n": 2.0},
+            "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 10,
+                         "capture_speed_m_s": 5.0}}
+    CACHE.clear()
+    approach(load_problem(spec))
+    spun = load_problem(spec, {"target.angular_velocity_deg_s": [5.0, 0.0, 2.0]})
+    plan = approach(spun)
+    assert len(CACHE._items) == 1 and next(iter(CACHE._items.values())).cached_hits == 1
+    assert plan.build_s < 0.05
+    q = quat_propagate_np(spun.target.attitude_quat, spun.target.angular_velocity_rad_s, plan.duration_s)
+    np.testing.assert_allclose(plan.states()["target_quat"][-1], q, atol=1e-12)

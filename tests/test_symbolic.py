@@ -6,7 +6,7 @@ import pytest
 
 from tetheropt import load_problem
 from tetheropt.orbit import hcw_matrices
-from tetheropt.symbolic import FormationModel
+from tetheropt.symbolic import FormationModel, quat_propagate_np
 
 
 def _free_problem(**over):
@@ -101,3 +101,84 @@ def test_quasi_static_arm_tension_pulls_each_robot_towards_the_centroid():
     np.testing.assert_allclose(da, -T * uhat / m.node_mass_kg[:R, None], rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose((m.node_mass_kg[:R, None] * da).sum(axis=0), 0.0, atol=1e-12)
     np.testing.assert_array_equal(np.delete(f1 - f0, np.r_[m.slices["robot_vel"]]), 0.0)
+
+
+def test_lti_step_is_rk4_of_f_and_the_attitude_is_exact():
+    """Without tether dynamics ``step`` is RK4 written as matrices (FormationModel._lti_rk4): with
+    the arms slack (p[4] = 0) it equals ``substeps`` classical RK4 steps of ``f`` for the robots
+    and the target's HCW motion to roundoff, and the target's attitude equals the exact rotation
+    q0 ⊗ exp(ω t / 2) (quat_propagate_np), also for a fast spin."""
+    prob = load_problem({"target": {"angular_velocity_deg_s": [20.0, -10.0, 5.0]}})
+    for sub in (1, 3):
+        m = FormationModel(prob, quasi_static=True, substeps=sub)
+        x = m.formation_state([30.0, -400.0, 7.0], [0.2, 4.0, -0.1], [0, 1, 0], [1.0, 2.0, 3.0], [0.01, 0.0, -0.02])
+        q0 = np.array([0.9, 0.1, 0.3, 0.2]) / np.linalg.norm([0.9, 0.1, 0.3, 0.2])
+        x[m.slices["target_quat"]] = q0
+        u = np.random.default_rng(1).normal(size=m.nu) * 0.3
+        p = m.params()
+        h = 6.0 / sub
+        y = x.copy()
+        for _ in range(sub):
+            f = lambda z: np.array(m.f(z, u, p)).ravel()  # noqa: E731
+            k1 = f(y); k2 = f(y + h / 2 * k1); k3 = f(y + h / 2 * k2); k4 = f(y + h * k3)  # noqa: E702
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        got = np.array(m.step(x, u, p, 6.0)).ravel()
+        q = m.slices["target_quat"]
+        rest = np.ones(m.nx, bool)
+        rest[q] = False
+        np.testing.assert_allclose(got[rest], y[rest], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(got[q], quat_propagate_np(q0, prob.target.angular_velocity_rad_s, 6.0), atol=1e-13)
+        assert np.abs(y[q] - got[q]).max() > 1e-8  # (RK4 of the attitude would not be exact)
+
+
+def _radau_step(m, x, u, p, dt):
+    """Solve the model's Radau IIA collocation equations for one step (Newton, casadi.rootfinder)."""
+    nc = m.nx * (m.radau_stages - 1)
+    z = ca.SX.sym("z", nc + m.nx)
+    res = m.collocation(x, z[:nc], z[nc:], u, p, dt)
+    rf = ca.rootfinder("rf", "newton", ca.Function("r", [z], [res]), {"abstol": 1e-10, "max_iter": 100})
+    guess = np.tile(x, m.radau_stages)
+    return np.array(rf(guess)).ravel()[nc:]
+
+
+@pytest.mark.parametrize("M", [0, 1])
+def test_radau_step_of_the_reduced_tether_conserves_momentum_and_dissipates(M):
+    """The dynamic tether's implicit step (Radau IIA, 2 stages) in free space, from a formation
+    whose arms are stretched 1 mm and moving apart: internal forces only, so the total momentum
+    Σ m_i v_i is conserved exactly (the scheme is linear in f) for any step — here 0.5 s, ~1500
+    times the hub's axial period — and the mechanical energy (kinetic + k δ²/2 of the
+    elements) does not grow: the L-stable step damps the stiff modes instead of exploding, as
+    explicit RK4 does at this step."""
+    prob = load_problem({"orbit": {"dynamics": "free"}})
+    m = FormationModel(prob, M, smoothing_m=1e-6)
+    x = m.formation_state([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0, 1, 0])
+    pos = x[m.slices["node_pos"]].reshape(m.nodes, 3)
+    vel = x[m.slices["node_vel"]].reshape(m.nodes, 3)
+    hub = pos[m.hub].copy()
+    pos[:] = hub + (pos - hub) * (1 + 1e-3 / m.arm_length_m)
+    vel[: m.robots] += 0.01 * (pos[: m.robots] - hub)  # arms opening
+    x[m.slices["node_pos"]] = pos.ravel()
+    x[m.slices["node_vel"]] = vel.ravel()
+    mass = m.node_mass_kg[:, None]
+    u = np.zeros(m.nu)
+    p = m.params(0.0, [0.0, 0.0, 0.0])
+
+    def energy(y):
+        v = y[m.slices["node_vel"]].reshape(m.nodes, 3)
+        d = np.array(m.stretch(y)).ravel()
+        k = np.array([e.stiffness_n_m for e in m.elements])
+        return 0.5 * float((mass * v * v).sum()) + 0.5 * float((k * np.maximum(d, 0) ** 2).sum())
+
+    y = x
+    e0, mom0 = energy(x), (mass * vel).sum(axis=0)
+    for _ in range(4):
+        y = _radau_step(m, y, u, p, 0.5)
+        v = y[m.slices["node_vel"]].reshape(m.nodes, 3)
+        np.testing.assert_allclose((mass * v).sum(axis=0), mom0, rtol=0, atol=1e-9)
+        assert energy(y) <= e0 * (1 + 1e-9)
+    assert np.all(np.isfinite(y))
+    rk4 = FormationModel(prob, M, smoothing_m=1e-6, substeps=1).step
+    rk = x
+    for _ in range(4):  # the same four steps with explicit RK4
+        rk = np.array(rk4(rk, u, p, 0.5)).ravel()
+    assert not np.all(np.isfinite(rk)) or energy(rk) > 1e3 * e0

@@ -246,6 +246,10 @@ class Approach(_Section):
     #   rest at the start and the only transient is the 2 s settle as the robots start to accelerate.
     taut_phase_s: NonNeg | Literal["all"] = "all"
     arm_tension_n: NonNeg = 0.1
+    # Thrust headroom: the plan may use at most this fraction of robots.max_thrust_n (on each
+    # robot's thrust norm), leaving the rest to a tracker (the MPC's inner polytope guarantees
+    # 80.7 % of the ball; disturbances need more). 1.0: the whole bound.
+    thrust_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
 
     @model_validator(mode="after")
     def _consistent(self):

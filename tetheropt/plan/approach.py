@@ -6,11 +6,13 @@ direction (unit, LVLH), ``e1, e2`` the formation basis of the plane with normal 
 
 - start: the formation at ``approach.start_*`` (relative to the target), rest shape, plane normal
   ``d`` (what the simulator builds from ``initial.*`` with ``initial.normal = d``);
-- path (each interval, on its end state): thrust norm ``|F_i|² ≤ F_max²`` ("thrust bound");
+- path (each interval, on its end state): thrust norm ``|F_i|² ≤ F_max²`` ("thrust bound";
+  ``F_max = robots.max_thrust_n · approach.thrust_fraction``, the headroom left to a tracker);
   fuel slack ``s_i² ≥ |F_i|²``, ``0 ≤ s_i ≤ F_max`` ("fuel slack", objective ``∫Σ s_i dt``, exact:
   ``s_i = |F_i|`` at the optimum); keep-out ``|r − c|² ≥ R²`` for robots and hub, before
   arrival ("keep-out"); every reduced element's strain ``δ/l0 ≤ strength/E`` ("tether strain";
   quasi-static arms: chord from the centroid ``≤ L (1 + F_max/EA)``, the stretch a thruster holds);
+  dynamic tether, taut phase: every element's tension ``≥ approach.arm_tension_n`` ("arm tension");
 - arrival (at ``t = T``): hub at ``c − standoff·d`` ("arrival position"); each robot in its 'x'
   corner: on the corner ray ``u_i`` in the plane, at a distance in ``[(1 − taut_tolerance)|ρ_i|,
   |ρ_i|]`` from the hub, interior tether nodes on the chord ("arrival shape"); every node moving at
@@ -305,7 +307,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
 
     # bounds on w
     nx, nu, ns = model.nx, model.nu, nlp.ns
-    Fmax = problem.robots.max_thrust_n
+    Fmax = problem.robots.max_thrust_n * a.thrust_fraction  # the plan's bound (approach.thrust_fraction)
     lbx = np.full(ms.nw, -np.inf)
     ubx = np.full(ms.nw, np.inf)
     lbx[0:nx] = ubx[0:nx] = ms.encode(x0, xs)
@@ -339,7 +341,8 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         # no tension in the model, so its chord may not exceed L by more than the stretch the robots'
         # thrusters could hold against it (F_max/EA, 5e-5 for the LEO problem); the breaking strain
         # (12 %) would let the plan stretch a 2 m arm by up to 24 cm, which the real tether resists with kN
-        ub = model.breaking_strain if model.tethered else Fmax / (problem.tether.E_pa * problem.tether.area_m2)
+        ub = model.breaking_strain if model.tethered else \
+            problem.robots.max_thrust_n / (problem.tether.E_pa * problem.tether.area_m2)
         blk_l[:, col:col + nlp.E], blk_u[:, col:col + nlp.E] = -np.inf, ub
         col += nlp.E
     if nlp.n_tension_rows:  # dynamic tether: tension >= T on the taut phase's states (arrival included)
@@ -391,7 +394,9 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         dv_cap = Fmax / model.node_mass_kg[0] * T
         hint = ""
         if dv_need > dv_cap:
-            hint = (f"the arrival needs Δv ≥ {dv_need:.3g} m/s per robot but robots.max_thrust_n = {Fmax:g} N"
+            bound = f"robots.max_thrust_n = {problem.robots.max_thrust_n:g} N" + (
+                f" × approach.thrust_fraction = {a.thrust_fraction:g}" if a.thrust_fraction < 1 else "")
+            hint = (f"the arrival needs Δv ≥ {dv_need:.3g} m/s per robot but {bound}"
                     f" gives at most {dv_cap:.3g} m/s in {T:g} s")
         raise_failed(ms, res, lbg, ubg, plan, hint)
     return plan
@@ -507,7 +512,8 @@ def _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_ta
     a = problem.approach
     meta = {"direction": d.tolist(), "standoff_m": a.standoff_m, "capture_speed_m_s": a.capture_speed_m_s,
             "keep_out_radius_m": a.keep_out_radius_m, "taut_tolerance": a.taut_tolerance,
-            "max_thrust_n": problem.robots.max_thrust_n, "mean_motion_rad_s": problem.orbit.mean_motion_rad_s,
+            "max_thrust_n": problem.robots.max_thrust_n, "thrust_fraction": a.thrust_fraction,
+            "plan_max_thrust_n": problem.robots.max_thrust_n * a.thrust_fraction, "mean_motion_rad_s": problem.orbit.mean_motion_rad_s,
             "start_position_m": list(a.start_position_m), "start_velocity_m_s": list(a.start_velocity_m_s),
             "free_final_time": isinstance(a.duration_s, tuple), "hub_node": model.hub,
             "node_count": model.nodes, "yaw_deg": problem.initial.yaw_deg,
