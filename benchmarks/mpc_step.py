@@ -13,9 +13,15 @@ Columns, all measured in the same run, per step, ms:
   updates when the window crosses a plan node, warm start, solve, extraction, checks);
 - ``bare``: the ``OSQP.solve()`` call inside it (the floor: the same QP, data and warm start);
 - ``cvxpy``: the same MPC written with cvxpy Parameters (x0, defect window, thrust bounds,
-  keep-out bounds; A, B, G constant as the plan is LTI), solved by OSQP with the same tolerances
-  and warm start, fed the same states as the tracker saw (skipped with a message when cvxpy is
-  not installed: ``pip install -e .[bench]``).
+  keep-out bounds; A, B, S, G and the keep-out normals constant: its steps lie in one plan
+  interval and one linearisation, checked), solved by OSQP with the same OSQP options and the
+  same warm start (the tracker's warm-start point of each step, computed from cvxpy's own
+  previous solution outside the timing and handed to cvxpy's cached solver), fed the same states
+  as the tracker saw. The QP is checked to be the tracker's: same variables, same P and q, every
+  cvxpy row one tracker row or one side of a two-sided one (cvxpy has no two-sided rows, so the
+  thrust rows appear twice there); ``cvxpy_move_diff_max_n`` is the largest difference of the
+  first moves after its warm-up. Skipped with a message when cvxpy is not installed
+  (``pip install -e .[bench]``).
 
 Writes ``benchmarks/results/mpc_step.json``. Run: ``python benchmarks/mpc_step.py [--steps N]``.
 """
@@ -31,6 +37,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import scipy.sparse as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 DISTURBANCES = {"initial_position_sigma_m": 0.5, "initial_velocity_sigma_m_s": 0.01, "thrust_noise_sigma": 0.01,
@@ -61,7 +68,7 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
     y[:3 * R] += case.dpos.ravel()
     y[3 * R:] += case.dvel.ravel()
     zeros = np.zeros(3)
-    seen, true_dev = [], []
+    seen, true_dev, moves = [], [], []
     for i in range(steps):
         obs = SimpleNamespace(robot_pos=y[:3 * R].reshape(R, 3), robot_vel=y[3 * R:].reshape(R, 3),
                               target_pos=zeros, target_vel=zeros)
@@ -69,6 +76,8 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         if record_states:
             seen.append(tracker.deviation(obs, k + i))
         cmd = tracker((k + i) * tracker.dt + tracker.t0, obs)
+        if record_states:
+            moves.append(cmd.ravel() - tracker.u_ref[k + i])
         f = case.thrusters(cmd).ravel()
         j = tracker.jk[k + i]
         # exact linear plant: deviation dynamics around the reference
@@ -76,59 +85,171 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         true_dev.append(dy)
         dy = tracker.A[j] @ dy + tracker.B[j] @ (f - tracker.u_ref[k + i]) + tracker.defect[k + i]
         y = tracker.y_ref[k + i + 1] + dy
-    return (seen, np.asarray(true_dev)) if record_states else np.asarray(true_dev)
+    return (seen, np.asarray(true_dev), moves) if record_states else np.asarray(true_dev)
 
 
 class CvxpyMPC:
-    """The tracker's QP written in cvxpy with Parameters (same variables, costs, constraints)."""
+    """The tracker's QP written in cvxpy with Parameters: the same variables (δy_0..N, δu, keep-out
+    slacks), costs, constraints (thrust rows two-sided as ``lo <= g·u <= hi``: cvxpy writes each
+    side as its own row), OSQP options and warm start (the tracker's warm-start point of each step,
+    mapped into cvxpy's variable and row order and handed to cvxpy's cached OSQP solver, which
+    warm-starts from its cached result).
 
-    def __init__(self, tracker):
+    A, B, S and the keep-out normals are constants: the windows it is run on use one linearisation
+    and one keep-out node (checked), as the plan is LTI there."""
+
+    def __init__(self, tracker, k_first: int, k_last: int):
         import cvxpy as cp
 
         tr, N = tracker, tracker.N
-        self.tr = tr
-        j = tr.jk[len(tr.jk) // 2]
+        self.tr, self.cp = tr, cp
+        ko_nodes = set(int(tr.jk[k]) for k in range(k_first, k_last))
+        if len(ko_nodes) != 1 or not all(tr._uniform[k_first:k_last]) or \
+                len(set(tr._lin_grid[k_first:k_last + N + 1])) != 1:
+            raise ValueError("the cvxpy baseline needs steps of one plan node and one linearisation")
+        j = tr.jk[k_first]
         A, B, S = tr.A[j], tr.B[j], tr.S[j]
         nx, nu, nk, R = tr.nxr, tr.nu, tr.nk, tr.robots
-        nf = tr.G.shape[0]
+        nf = tr.G_rows.shape[0]
         self.y0 = cp.Parameter(nx)
         self.c = cp.Parameter((N, nx))
-        self.h = cp.Parameter((N, R * nf))
+        self.hu = cp.Parameter((N, R * nf))
+        self.hl = cp.Parameter((N, R * nf))
         self.lb = cp.Parameter((N, nk))
-        self.nrm = tr.ko_normal[j]
-        Y = cp.Variable((N + 1, nx))
-        U = cp.Variable((N, nu))
-        s = cp.Variable((N, nk))
-        Gb = np.kron(np.eye(R), tr.G)
+        nrm = tr.ko_normal[j]
+        # one Variable per stage, so that quad_form needs no auxiliary variables (cvxpy adds one
+        # per entry for a quad_form of a slice): exactly the tracker's variables
+        Y = [cp.Variable(nx) for _ in range(N + 1)]
+        U = [cp.Variable(nu) for _ in range(N)]
+        s = [cp.Variable(nk) for _ in range(N)]
+        Gb = np.kron(np.eye(R), tr.G_rows)
         C = np.zeros((nk, nx))  # keep-out rows on the position part
         for i in range(R):
-            C[i, 3 * i:3 * i + 3] = self.nrm[i]
+            C[i, 3 * i:3 * i + 3] = nrm[i]
         if tr.centroid:
-            C[R, :3 * R] = np.tile(self.nrm[R] / R, R)
+            C[R, :3 * R] = np.tile(nrm[R] / R, R)
         cost = 0
-        cons = [Y[0] == self.y0, s >= 0]
+        cons = [Y[0] == self.y0]
         for k in range(N):
-            cost += cp.quad_form(Y[k], tr.Q) + cp.quad_form(U[k], tr.R)
-            cons += [Y[k + 1] == A @ Y[k] + B @ U[k] + self.c[k], Gb @ U[k] <= self.h[k],
-                     C @ Y[k + 1] + s[k] >= self.lb[k]]
-        cost += cp.quad_form(Y[N], S) + 2 * tr.settings.keep_out_penalty * cp.sum(s)
-        self.prob = cp.Problem(cp.Minimize(0.5 * cost), cons)
-        self.U = U
-        o = tr.settings.osqp
-        self.opts = {k: o[k] for k in ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho",
-                                       "check_termination") if k in o}
-        if "polishing" in self.opts:
-            self.opts["polish"] = self.opts.pop("polishing")
+            cons += [Y[k + 1] == A @ Y[k] + B @ U[k] + self.c[k], Gb @ U[k] <= self.hu[k]]
+            if tr.two_sided:
+                cons += [Gb @ U[k] >= self.hl[k]]
+            cons += [C @ Y[k + 1] + s[k] >= self.lb[k]]
+            cost += 0.5 * cp.quad_form(Y[k], tr.Q) + 0.5 * cp.quad_form(U[k], tr.R)
+        cons += [sk >= 0 for sk in s]
+        cost += 0.5 * cp.quad_form(Y[N], S) + tr.settings.keep_out_penalty * cp.sum(cp.hstack(s))
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        self.Y, self.U, self.s = Y, U, s
+        self.opts = {k: v for k, v in tr.settings.osqp.items() if k not in ("verbose", "warm_starting")}
+        self.prev = None  # the previous solution in the tracker's variable and row order
+        self._map = self._ws = None
+        self.iters = []
 
-    def step(self, k, dy):
+    def _set(self, k, dy):
         tr, N = self.tr, self.tr.N
         self.y0.value = dy
         self.c.value = tr.defect[k:k + N]
-        self.h.value = tr.h_int[tr.jk[k:k + N]]
+        self.hu.value = tr.h_int[tr.jk[k:k + N]]
+        self.hl.value = tr.hl_int[tr.jk[k:k + N]]
         lb = tr.keep_out_lower(k).reshape(N, tr.nk)
-        self.lb.value = np.where(np.isfinite(lb), lb, -1e9)
+        if not np.all(np.isfinite(lb)):
+            raise ValueError("the cvxpy baseline runs before arrival (finite keep-out bounds)")
+        self.lb.value = lb
+
+    def _build_map(self):
+        """cvxpy's OSQP columns and rows <- the tracker's (matched entry by entry, checked)."""
+        cp, tr = self.cp, self.tr
+        data, _, _ = self.prob.get_problem_data(cp.OSQP)
+        pp = data[cp.settings.PARAM_PROB]
+        col = np.empty(tr.nz, dtype=np.int64)  # tracker column -> cvxpy column
+        nx, nu, nk = tr.nxr, tr.nu, tr.nk
+        for vars_, sl, size in ((self.Y, tr.cols["dy"], nx), (self.U, tr.cols["du"], nu), (self.s, tr.cols["s"], nk)):
+            for i, var in enumerate(vars_):
+                col[sl.start + i * size:sl.start + (i + 1) * size] = pp.var_id_to_col[var.id] + np.arange(size)
+        n = data["n_var"]
+        if n != tr.nz:
+            raise AssertionError(f"cvxpy has {n} variables, the tracker {tr.nz}")
+        inv = np.empty(n, dtype=np.int64)
+        inv[col] = np.arange(tr.nz)
+        # the same cost: P and q
+        Pt = sp.csc_matrix(tr._P)
+        Pfull_t = Pt + Pt.T - sp.diags(Pt.diagonal())
+        Pfull_c = sp.csc_matrix(data["P"])[col][:, col]
+        Pfull_c = Pfull_c + sp.triu(Pfull_c, 1).T if sp.tril(Pfull_c, -1).nnz == 0 else Pfull_c  # upper only
+        if abs(Pfull_t - Pfull_c).max() > 1e-9 * abs(Pfull_t).max():
+            raise AssertionError("cvxpy's P is not the tracker's")
+        if np.abs(np.asarray(data["q"])[col] - tr._q).max() > 1e-12:
+            raise AssertionError("cvxpy's q is not the tracker's")
+        # rows: match each cvxpy row to a tracker row by its entries (sign: which side)
+        At = sp.csr_matrix(tr._A)
+        keys = {}
+        for r in range(At.shape[0]):
+            a, b = At.indptr[r], At.indptr[r + 1]
+            nzm = At.data[a:b] != 0  # explicit zeros (the box facets' rows) are no entries
+            cc, vv = col[At.indices[a:b][nzm]], At.data[a:b][nzm]
+            o = np.argsort(cc)
+            keys[(tuple(cc[o]), tuple(np.round(vv[o], 12)))] = r
+        Ac = sp.csr_matrix(sp.vstack([data["A"], data["F"]]))
+        n_eq = data["A"].shape[0]
+        rows, sign = np.empty(Ac.shape[0], dtype=np.int64), np.empty(Ac.shape[0])
+        for r in range(Ac.shape[0]):
+            a, b = Ac.indptr[r], Ac.indptr[r + 1]
+            nzm = Ac.data[a:b] != 0
+            cc, vv = Ac.indices[a:b][nzm], Ac.data[a:b][nzm]
+            o = np.argsort(cc)
+            for sg in (1.0, -1.0):
+                key = (tuple(cc[o]), tuple(np.round(sg * vv[o], 12)))
+                if key in keys:
+                    rows[r], sign[r] = keys[key], sg
+                    break
+            else:
+                raise AssertionError(f"cvxpy row {r} matches no tracker row")
+        counts = np.bincount(rows, minlength=tr.m)
+        if np.any(counts == 0):
+            raise AssertionError("some tracker rows have no cvxpy row")
+        self._map = (col, inv, rows, sign, n_eq)
+
+    def _to_cvxpy(self, x, y):
+        col, inv, rows, sign, n_eq = self._map
+        xc = x[inv]
+        yc = sign * y[rows]
+        yc[n_eq:] = np.maximum(yc[n_eq:], 0.0)  # an inequality row is one side of a tracker row
+        return xc, yc
+
+    def _from_cvxpy(self, xc, yc):
+        col, inv, rows, sign, n_eq = self._map
+        y = np.zeros(self.tr.m)
+        np.add.at(y, rows, sign * yc)
+        return xc[col], y
+
+    def prepare(self, k, dy):
+        """The tracker's warm-start point for step ``k`` from cvxpy's own previous solution, in
+        cvxpy's order (not timed: the baseline gets it for free)."""
+        tr = self.tr
+        self._ws = None
+        if self._map is not None:
+            tr.set_step(k, dy)  # the tracker's bounds, for its predictor's check
+            prev = self.prev or (None, None)
+            ws = tr.warm_point(k, dy, prev[0], prev[1])
+            if ws is not None:
+                self._ws = self._to_cvxpy(ws[0], ws[1])
+
+    def step(self, k, dy):
+        """One MPC step (timed): parameters, the warm start from :meth:`prepare` handed to cvxpy's
+        cached OSQP solver, cvxpy's solve. Returns the first move."""
+        self._set(k, dy)
+        cache = self.prob._solver_cache
+        if self._ws is not None:
+            solver, old_data, res = cache["OSQP"]
+            cache["OSQP"] = (solver, old_data, SimpleNamespace(x=self._ws[0], y=self._ws[1], info=res.info))
         self.prob.solve(solver="OSQP", warm_start=True, **self.opts)
-        return self.U.value[0]
+        if self._map is None:
+            self.tr.set_step(k, dy)  # the tracker's matrices of this window
+            self._build_map()
+        res = self.prob._solver_cache["OSQP"][2]
+        self.iters.append(int(res.info.iter))
+        self.prev = self._from_cvxpy(np.asarray(res.x), np.asarray(res.y)) if res.info.status_val == 1 else None
+        return self.U[0].value
 
 
 def pct(v, p):
@@ -158,26 +279,33 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
             tr = Tracker(problem, plan, base.with_values(horizon=N))
         k_start = tr.K // 2 - steps // 2
         closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
-        seen, _ = closed_loop(tr, problem, steps, k_start, record_states=True)
+        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True)
         st = tr.stats()
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(tr._step_s, 50),
                "tracker_p99_ms": pct(tr._step_s, 99), "bare_median_ms": pct(tr._solve_s, 50),
                "bare_p99_ms": pct(tr._solve_s, 99), "iterations_median": st["iterations_median"],
                "iterations_p99": float(np.percentile(tr._iters, 99)), "failures": st["failures"],
-               "matrix_updates": st["matrix_updates"]}
+               "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
+               "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}
         row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
         row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
         if have_cvxpy:
-            cm = CvxpyMPC(tr)
-            times = []
-            for i, dy in enumerate(seen[: max(50, steps // 4)]):
+            n_cvx = min(len(seen), max(50, steps // 4))
+            cm = CvxpyMPC(tr, k_start, k_start + n_cvx)
+            times, moves = [], []
+            for i, dy in enumerate(seen[:n_cvx]):
+                cm.prepare(k_start + i, dy)
                 t0 = time.perf_counter()
-                cm.step(k_start + i, dy)
+                moves.append(cm.step(k_start + i, dy))
                 times.append(time.perf_counter() - t0)
             row["cvxpy_median_ms"] = pct(times[5:], 50)
             row["cvxpy_p99_ms"] = pct(times[5:], 99)
+            row["cvxpy_iterations_median"] = float(np.median(cm.iters[5:]))
             row["cvxpy_over_tracker"] = row["cvxpy_median_ms"] / row["tracker_median_ms"]
+            # the same QP: cvxpy's first moves against the tracker's on the same states
+            row["cvxpy_move_diff_max_n"] = float(np.max(np.abs(np.asarray(moves[5:]) - np.asarray(du_seen[5:n_cvx]))))
+            row["cvxpy_rows"] = int(cm._map[2].size)
         rows.append(row)
         print_row(row, header=len(rows) == 1)
     return rows
@@ -186,9 +314,10 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
 def print_row(r, header=False):
     if header:
         print(f"{'robots':>6} {'states':>6} {'N':>4} {'tracker med/p99 ms':>19} {'bare med/p99 ms':>17}"
-              f" {'ratio med/p99':>14} {'iters med/p99':>14} {'cvxpy med ms':>12} {'cvxpy/trk':>9} {'fail':>4}")
-    cv = f"{r['cvxpy_median_ms']:12.2f} {r['cvxpy_over_tracker']:9.1f}" if "cvxpy_median_ms" in r \
-        else f"{'skipped':>12} {'-':>9}"
+              f" {'ratio med/p99':>14} {'iters med/p99':>14} {'cvxpy med ms':>12} {'cvxpy/trk':>9} {'cvx it':>6}"
+              f" {'fail':>4}")
+    cv = f"{r['cvxpy_median_ms']:12.2f} {r['cvxpy_over_tracker']:9.1f} {r['cvxpy_iterations_median']:6.0f}" \
+        if "cvxpy_median_ms" in r else f"{'skipped':>12} {'-':>9} {'-':>6}"
     print(f"{r['robots']:>6} {r['states']:>6} {r['horizon']:>4} {r['tracker_median_ms']:9.3f}/{r['tracker_p99_ms']:<9.3f}"
           f" {r['bare_median_ms']:8.3f}/{r['bare_p99_ms']:<8.3f} {r['ratio_median']:6.2f}/{r['ratio_p99']:<7.2f}"
           f" {r['iterations_median']:6.0f}/{r['iterations_p99']:<7.0f} {cv} {r['failures']:>4}")

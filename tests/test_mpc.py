@@ -148,7 +148,8 @@ def test_injected_qp_failure_falls_back_and_is_counted(problem, plan, stiff):
         expect = (tr.u_ref[k + i] - tr.Kgain[tr.jk[k + i]] @ dy).reshape(4, 3)
         np.testing.assert_allclose(cmd, expect, rtol=1e-12)
     assert tr.fallbacks == 3 and tr.stats()["status_counts"]["injected failure"] == 3
-    one = Tracker(problem, plan, stiff.with_values(osqp={"max_iter": 1, "check_termination": 1}))
+    # cold: the predicted warm start would be this QP's optimum, accepted after one iteration
+    one = Tracker(problem, plan, stiff.with_values(warm_start="none", osqp={"max_iter": 1, "check_termination": 1}))
     cmd = one(k * one.dt, _obs(one, k, dy))
     assert np.all(np.isfinite(cmd)) and one.fallbacks == 1
     assert "maximum iterations reached" in one.stats()["status_counts"]

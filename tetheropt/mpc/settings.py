@@ -12,7 +12,9 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     thrust_margin = 1e-3      # the polytope is scaled to (1 − margin)·max_thrust_n (OSQP's tolerance)
     keep_out_penalty = 1e2    # exact L1 penalty on the keep-out slack, per m (exact above the multiplier)
     accept_inaccurate = false # accept OSQP's "solved inaccurate" (else: fall back to the LQR)
-    warm_start = "shift"      # "shift" (previous solution moved one stage), "previous" or "none"
+    warm_start = "predict"    # "predict" (the no-active-row solution when it satisfies every row,
+                              # else "shift"), "shift" (previous solution moved one stage),
+                              # "previous" (OSQP's last iterate) or "none" (cold)
 
     [osqp]                    # passed to OSQP's setup(); names checked against OSQP itself
     eps_abs = 1e-4
@@ -34,7 +36,7 @@ FACET_FAMILIES = (6, 8, 14, 26)
 WARM_STARTS = ("predict", "shift", "previous", "none")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 
 DEFAULT_OSQP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False, "warm_starting": True,
-                "adaptive_rho": True, "check_termination": 10, "verbose": False}
+                "adaptive_rho": True, "check_termination": 1, "verbose": False}
 
 
 class SettingsError(ProblemError):
@@ -52,7 +54,7 @@ class MPCSettings:
     thrust_margin: float = 1e-3
     keep_out_penalty: float = 1e2
     accept_inaccurate: bool = False
-    warm_start: str = "shift"
+    warm_start: str = "predict"
     osqp: dict = field(default_factory=lambda: dict(DEFAULT_OSQP))
     source: str = "defaults"
 

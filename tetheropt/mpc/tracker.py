@@ -631,6 +631,19 @@ class Tracker:
         """The MPC move at grid index ``k`` for deviation ``dy``: ``(δu_0 (3R,), solved)``.
 
         Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
+        self.set_step(k, dy)
+        ws = self.warm_point(k, dy, self._x_prev, self._y_prev)
+        if ws is not None:
+            self._prob.warm_start(x=ws[0], y=ws[1])
+            self.predicted += ws[2]
+        t0 = time.perf_counter()
+        res = self._prob.solve(raise_error=False)
+        self._solve_s.append(time.perf_counter() - t0)
+        return self._accept(k, dy, res)
+
+    def set_step(self, k: int, dy: np.ndarray) -> None:
+        """Load step ``k``'s data into the QP: bounds (initial state, defects, thrust, keep-out)
+        and, where the window changed, matrix values."""
         N, nx = self.N, self.nxr
         l, u = self._l, self._u
         r_in, r_ko, r_sb = self._r_in, self._r_ko, self._r_sb
@@ -644,18 +657,23 @@ class Tracker:
         l[r_ko:r_sb] = self._keep_out_lower_cached(k)
         self._fill_window(k)
         self._prob.update(l=l, u=u)
+
+    def warm_point(self, k: int, dy: np.ndarray, x_prev, y_prev):
+        """The warm start of step ``k`` (after :meth:`set_step`) under ``mpc.warm_start``:
+        ``(x, y, predicted)``, or None to let OSQP start from its last iterate ("previous", or no
+        accepted previous solution to shift)."""
         ws = self.settings.warm_start
-        pred = self._predict(k, dy) if ws == "predict" and self._uniform[k] else None
-        if pred is not None:
-            self._prob.warm_start(x=pred[0], y=pred[1])
-            self.predicted += 1
-        elif self._x_prev is not None and ws in ("shift", "predict"):
-            self._prob.warm_start(x=self._x_prev[self._xshift], y=self._y_prev[self._yshift])
-        elif ws == "none":
-            self._prob.warm_start(x=np.zeros(self.nz), y=np.zeros(self.m))
-        t0 = time.perf_counter()
-        res = self._prob.solve(raise_error=False)
-        self._solve_s.append(time.perf_counter() - t0)
+        if ws == "predict" and self._uniform[k]:
+            pred = self._predict(k, dy)
+            if pred is not None:
+                return pred[0], pred[1], True
+        if x_prev is not None and ws in ("shift", "predict"):
+            return x_prev[self._xshift], y_prev[self._yshift], False
+        if ws == "none":
+            return np.zeros(self.nz), np.zeros(self.m), False
+        return None
+
+    def _accept(self, k: int, dy: np.ndarray, res):
         status = res.info.status
         self._iters.append(int(res.info.iter))
         ok = res.info.status_val == 1 or (self.settings.accept_inaccurate and res.info.status_val == 2)
