@@ -222,3 +222,103 @@ def test_reference_carries_the_plans_arm_tension():
     pos_defect = np.abs(tr.defect[:, :3 * pl.robots]).max()
     drift = 0.5 * 0.5 / float(pl.robot_mass_kg()[0]) * (1.0 / tr.settings.rate_hz) ** 2
     assert pos_defect < 1e-3 * drift, (pos_defect, drift)
+
+
+@pytest.mark.parametrize("count", [6, 8, 14, 26])
+def test_two_sided_thrust_rows_are_the_same_polytope(count):
+    """The symmetric facet families become one two-sided row per pair of opposite facets: half the
+    rows, and −h <= G_rows F <= h holds exactly where G F <= h does (random and boundary points)."""
+    from tetheropt.mpc.polytope import inner_polytope, paired_normals
+
+    G, h = inner_polytope(count)
+    rows, two = paired_normals(G)
+    assert two and rows.shape == (count // 2, 3)
+    rng = np.random.default_rng(0)
+    F = rng.standard_normal((4000, 3))
+    F *= (rng.uniform(0.5, 1.1, 4000) * h / np.max(F @ G.T, axis=1))[:, None]  # around the boundary
+    inside = np.all(F @ G.T <= h, axis=1)
+    inside_rows = np.all(np.abs(F @ rows.T) <= h, axis=1)
+    assert 0 < inside.sum() < len(F)
+    np.testing.assert_array_equal(inside, inside_rows)
+    # a lattice that is not centrally symmetric keeps one row per facet
+    G20, _ = inner_polytope(20)
+    rows20, two20 = paired_normals(G20)
+    assert not two20 and rows20.shape == G20.shape
+
+
+def test_tracker_qp_holds_two_sided_thrust_rows(problem, plan, stiff):
+    """7 thrust rows per robot and stage for the 14-facet polytope, bounds −cap − g·u_ref and
+    cap − g·u_ref around the plan's thrust."""
+    tr = Tracker(problem, plan, stiff)
+    assert tr.two_sided and tr.G.shape[0] == 14 and tr.G_rows.shape[0] == 7
+    rows = tr.rows["thrust"]
+    assert rows.stop - rows.start == tr.N * tr.robots * 7
+    cap = (1 - stiff.thrust_margin) * tr.h_unit * tr.fmax
+    np.testing.assert_allclose(tr._u[rows] + tr._l[rows], -2 * np.einsum(
+        "fa,kra->krf", tr.G_rows, tr.u_ref[:tr.N].reshape(tr.N, tr.robots, 3)).ravel(), atol=1e-12)
+    np.testing.assert_allclose(tr._u[rows] - tr._l[rows], 2 * cap)
+
+
+def test_merged_linearisations_differ_only_by_roundoff(problem, plan, stiff):
+    """Plan intervals whose linearisations agree to SAME_ATOL of the largest entry share one set
+    of matrices; the shared set is within that of every interval's own Jacobians."""
+    from tetheropt.mpc import tracker as trk
+
+    tr = Tracker(problem, plan, stiff)
+    merged = tr.A.copy(), tr.B.copy()
+    assert len(set(tr.lin_index.tolist())) < tr.J + 1  # the straight approach: few distinct ones
+    saved = trk.SAME_ATOL
+    trk.SAME_ATOL = -1.0  # nothing merged: every interval's own Jacobians
+    try:
+        own = Tracker(problem, plan, stiff)
+    finally:
+        trk.SAME_ATOL = saved
+    assert len(set(own.lin_index.tolist())) == tr.J + 1
+    for M, O in zip(merged, (own.A, own.B)):
+        assert np.abs(M - O).max() <= saved * np.abs(O).max()
+
+
+def test_predicted_warm_start_is_the_optimum_and_gives_the_shifted_moves(problem, plan, stiff):
+    """With no thrust or keep-out row active the predicted warm start is the QP's optimum: OSQP
+    accepts it after one iteration, and the move equals a tight-tolerance cold solve; along a
+    disturbed flight segment 'predict' and 'shift' give the same moves to OSQP's tolerance."""
+    tight = stiff.with_values(warm_start="none", osqp={"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True,
+                                                       "max_iter": 100000})
+    ref = Tracker(problem, plan, tight)
+    pred = Tracker(problem, plan, stiff.with_values(warm_start="predict", osqp={"max_iter": 1}))
+    rng = np.random.default_rng(3)
+    for k in (30, 60, 90):
+        dy = np.r_[0.01 * rng.standard_normal(12), 1e-3 * rng.standard_normal(12)]
+        du, ok = pred.solve(k, dy)
+        assert ok and pred._iters[-1] == 1
+        du_ref, ok_ref = ref.solve(k, dy)
+        assert ok_ref
+        np.testing.assert_allclose(du, du_ref, atol=1e-8 * np.abs(du_ref).max())
+    assert pred.predicted == 3
+    # 1 m off the plan: the thrust rows bind (16.1 N of the polytope's 0.807 × 20 N), the prediction
+    # is refused and OSQP iterates from the shifted solution
+    sat = Tracker(problem, plan, stiff.with_values(warm_start="predict"))
+    du, ok = sat.solve(100, np.r_[np.full(12, 1.0), np.zeros(12)])
+    assert ok and sat.predicted == 0 and sat._iters[-1] > 1
+    assert np.linalg.norm((sat.u_ref[100] + du).reshape(4, 3), axis=1).max() > 0.99 * sat.h_unit * sat.fmax
+    # a decaying deviation, binding at first: 'predict' is at least as close to the tight solve
+    # as 'shift' (measured: 7e-5 N against 8e-3 N), to OSQP's tolerance
+    a = Tracker(problem, plan, stiff.with_values(warm_start="predict"))
+    b = Tracker(problem, plan, stiff.with_values(warm_start="shift"))
+    y = np.r_[np.full(12, 1.2), np.full(12, 0.01)]
+    err_a, err_b = [], []
+    for k in range(40, 80):
+        dy = y * (1 - (k - 40) / 40)
+        (du_a, ok_a), (du_b, ok_b), (du_t, ok_t) = a.solve(k, dy), b.solve(k, dy), ref.solve(k, dy)
+        assert ok_a and ok_b and ok_t
+        err_a.append(np.abs(du_a - du_t).max())
+        err_b.append(np.abs(du_b - du_t).max())
+    assert 0 < a.predicted < 40
+    assert max(err_a) <= max(err_b) and max(err_a) <= 1e-4 * problem.robots.max_thrust_n
+
+
+def test_warm_start_key_is_validated():
+    """mpc.warm_start takes 'predict', 'shift', 'previous' or 'none'; anything else names the key."""
+    assert load_settings({"mpc": {"warm_start": "predict"}}).warm_start == "predict"
+    with pytest.raises(SettingsError, match=r"mpc\.warm_start: must be one of \['predict', 'shift'"):
+        load_settings({"mpc": {"warm_start": "guess"}})
