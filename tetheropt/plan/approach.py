@@ -103,7 +103,8 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
 class ApproachNLP:
     """The symbolic pieces of the approach problem for one model, size and objective kind."""
 
-    def __init__(self, model: FormationModel, N: int, objective: str, settings: SolverSettings, integrator: str):
+    def __init__(self, model: FormationModel, N: int, objective: str, settings: SolverSettings, integrator: str,
+                 taut_all: bool = False):
         self.model, self.N, self.objective = model, N, objective
         m = model
         R = m.robots
@@ -111,6 +112,8 @@ class ApproachNLP:
         ns = R if objective == "fuel" else 0
         self.ns = ns
         self.n_taut_rows = 0  # rows of each 'taut shape' group
+        self.taut_vel = False  # the 'taut shape velocity' group exists
+        self.taut_all = bool(taut_all)
         self.n_tension_rows = 0  # rows of the dynamic tether's 'arm tension' group
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", nu)
@@ -155,10 +158,14 @@ class ApproachNLP:
             groups.append(("arm tension", E))
             self.n_tension_rows = E
         elif m.arms:  # quasi-static: arm chord from the hub (centroid) to each robot
-            E = R
-            rows.append(ca.vertcat(*[ca.sqrt(ca.sumsqr(pos[:, i] - centroid) + m.norm_eps_m ** 2)
-                                     / m.arm_length_m - 1 for i in range(R)]))
-            groups.append(("tether strain", E))
+            # (a taut phase over the whole approach pins every chord at L on x_1 … x_{N−1} and the
+            # arrival window holds x_N: the strain rows and the phase-opening velocity rows would be
+            # redundant or free on every interval, and each free row costs IPOPT a slack: dropped)
+            E = 0 if taut_all else R
+            if E:
+                rows.append(ca.vertcat(*[ca.sqrt(ca.sumsqr(pos[:, i] - centroid) + m.norm_eps_m ** 2)
+                                         / m.arm_length_m - 1 for i in range(R)]))
+                groups.append(("tether strain", E))
             # taut phase: robots 0..R-2 at their rest corners ρ_i (plane basis e1, e2, normal d)
             # from the centroid (robot R-1 follows: Σ(r_i − c) = Σρ_i = 0), and their velocities
             # relative to the centroid's (held at 0 where the phase opens); free elsewhere
@@ -167,8 +174,10 @@ class ApproachNLP:
             rows.append(ca.vertcat(*[pos[:, i] - centroid - (off[i, 0] * e1 + off[i, 1] * e2 + off[i, 2] * d)
                                      for i in range(R - 1)]))
             groups.append(("taut shape", 3 * (R - 1)))
-            rows.append(ca.vertcat(*[vel[:, i] - vc for i in range(R - 1)]))
-            groups.append(("taut shape velocity", 3 * (R - 1)))
+            if not taut_all:
+                rows.append(ca.vertcat(*[vel[:, i] - vc for i in range(R - 1)]))
+                groups.append(("taut shape velocity", 3 * (R - 1)))
+            self.taut_vel = not taut_all
             self.n_taut_rows = 3 * (R - 1)
         self.E = E
         self.path_groups = groups
@@ -221,9 +230,13 @@ class ApproachNLP:
                                    coordinates=model.formation_coordinates() if model.tethered else None)
 
 
-def get_nlp(model, N, objective, settings, integrator) -> ApproachNLP:
-    key = ("approach", model.key, N, objective, integrator, settings.ipopt_key(), settings.expand, settings.map_mode)
-    return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator))
+def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False) -> ApproachNLP:
+    """The cached :class:`ApproachNLP` of this structure (``taut_all``: quasi-static arms taut over
+    the whole approach, which drops the groups that would be redundant or free)."""
+    taut_all = bool(taut_all) and model.quasi_static
+    key = ("approach", model.key, N, objective, integrator, settings.ipopt_key(), settings.expand, settings.map_mode,
+           taut_all)
+    return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator, taut_all))
 
 
 def _state_names(model) -> list[str]:
@@ -261,8 +274,9 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     Tlo, Thi = (a.duration_s if free else (a.duration_s, a.duration_s))
     model = model_for(problem, st, Thi / N)
     integrator = st.integrator if st.integrator != "auto" else ("radau" if model.tethered else "rk4")
+    n_taut = taut_intervals(problem, N, model)
     t_build = time.perf_counter()
-    nlp = get_nlp(model, N, a.objective, st, integrator)
+    nlp = get_nlp(model, N, a.objective, st, integrator, taut_all=n_taut == N)
     build_s = time.perf_counter() - t_build
     ms = nlp.ms
     R = model.robots
@@ -276,7 +290,6 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     hub0 = np.asarray(problem.target.position_m, float) + np.asarray(a.start_position_m, float)
     vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
     x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
-    n_taut = taut_intervals(problem, N, model)
     if model.tethered:  # the reduced tether at rest in its smoothed law's equilibrium length
         x0 = tether_at_tension(model, x0, a.arm_tension_n if n_taut == N else 0.0)
 
@@ -361,12 +374,13 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         # half flip. The relative velocities are 0 where the phase opens (else the robots bounce
         # between the nodes); held at every node they would be redundant (and degenerate).
         nr = nlp.n_taut_rows
-        blk_l[:, col:col + 2 * nr], blk_u[:, col:col + 2 * nr] = -np.inf, np.inf
+        ncol = 2 * nr if nlp.taut_vel else nr
+        blk_l[:, col:col + ncol], blk_u[:, col:col + ncol] = -np.inf, np.inf
         if n_taut:
             blk_l[k0:N - 1, col:col + nr] = blk_u[k0:N - 1, col:col + nr] = 0.0
             if N - n_taut >= 1:  # (a phase from t = 0 opens at the start state, at rest in its shape)
                 blk_l[k0, col + nr:col + 2 * nr] = blk_u[k0, col + nr:col + 2 * nr] = 0.0
-        col += 2 * nr
+        col += ncol
     lbg[base:base + N * npath] = blk_l.ravel()
     ubg[base:base + N * npath] = blk_u.ravel()
     # terminal: the radial shape rows are the window [(1 - tol), 1]

@@ -78,11 +78,15 @@ class MultipleShooting:
     time_weight : float, objective ``+= time_weight · T``
     defect : "rk4" | "imex"
     ipopt : dict of IPOPT options; warm : dict of IPOPT options for warm starts (merged)
+    expand : True (NLP expanded to SX), False (MX graph over mapped SX Functions) or "auto" (MX for
+        the first solve of the structure, SX from the second on: see :meth:`_expanded`)
+    coordinates : optional ``(nx, nx)`` matrix ``C``: the decision variables are ``x̃`` with
+        ``x = C (x̃ ∘ xscale)`` (e.g. ``FormationModel.formation_coordinates``)
     """
 
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
                  stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
-                 warm: dict | None = None, expand: bool = True, map_mode: str = "serial", stage_params: int = 0,
+                 warm: dict | None = None, expand: bool | str = "auto", map_mode: str = "serial", stage_params: int = 0,
                  coordinates: np.ndarray | None = None):
         t0 = time.perf_counter()
         self.model, self.N, self.ns = model, int(N), int(ns)
@@ -198,7 +202,9 @@ class MultipleShooting:
         cmap = stage_cost.map(N, map_mode)
         J = ca.sum2(cmap(X[:, :N], U, S if ns else ca.MX.zeros(0, N), ca.repmat(dt, 1, N))) + time_weight * T
         self._nlp = {"x": w, "p": P, "f": J, "g": g}
-        self._solvers: dict[bool, ca.Function] = {}
+        self._solvers: dict[tuple, ca.Function] = {}
+        self.solver_build_s: dict[tuple, float] = {}  # wall s of each nlpsol's construction
+        self.n_solves = 0
         self._solver(False)
         self.build_s = time.perf_counter() - t0
 
@@ -228,25 +234,40 @@ class MultipleShooting:
             ds[sl] = ds[sl] / np.repeat(w, 3)
         return ds
 
-    def _solver(self, warm: bool) -> ca.Function:
-        """The cold (``warm=False``) or warm-start nlpsol. Both are the same NLP with other IPOPT
-        options: the warm one reuses the cold one's derivative Functions (gradient, constraint
-        Jacobian, Hessian of the Lagrangian) instead of differentiating the NLP again, so that
-        it costs no second build."""
-        if warm not in self._solvers:
+    def _expanded(self) -> bool:
+        """Whether the next solve uses the NLP expanded to SX. ``expand = "auto"``: the first solve
+        of a structure runs on the MX graph (its derivatives are mapped SX Functions of one
+        interval: a build of ~0.3 s at N = 50 instead of ~1.2 s for the expanded NLP, at a few
+        times the evaluation cost per iteration); from the second solve on (a warm start, a study
+        case, a re-plan) the expanded NLP is built once and used (evaluations ~7x faster)."""
+        if self.expand == "auto":
+            return self.n_solves >= 1
+        return bool(self.expand)
+
+    def _solver(self, warm: bool, expanded: bool | None = None) -> ca.Function:
+        """The cold (``warm=False``) or warm-start nlpsol, on the expanded (SX) or MX NLP. Cold and
+        warm are the same NLP with other IPOPT options: the warm one reuses the cold one's
+        derivative Functions (gradient, constraint Jacobian, Hessian of the Lagrangian) instead of
+        differentiating the NLP again, so that it costs no second build."""
+        expanded = self._expanded() if expanded is None else expanded
+        key = (warm, expanded)
+        if key not in self._solvers:
+            t0 = time.perf_counter()
             opts = dict(self.ipopt_options)
             extra = {}
             if warm:
                 opts.update(self.warm_options)
                 opts["warm_start_init_point"] = "yes"
-                cold = self._solver(False)
+                cold = self._solver(False, expanded)
                 extra = {"grad_f": cold.get_function("nlp_grad_f"), "jac_g": cold.get_function("nlp_jac_g")}
                 if opts.get("hessian_approximation", "exact") == "exact":
                     extra["hess_lag"] = cold.get_function("nlp_hess_l")
-            self._solvers[warm] = ca.nlpsol("approach_warm" if warm else "approach", "ipopt", self._nlp,
-                                            {"ipopt": opts, "print_time": False, "expand": self.expand,
-                                             "error_on_fail": False, "calc_lam_p": False, **extra})
-        return self._solvers[warm]
+            name = ("approach_warm" if warm else "approach") + ("" if expanded else "_mx")
+            self._solvers[key] = ca.nlpsol(name, "ipopt", self._nlp,
+                                           {"ipopt": opts, "print_time": False, "expand": expanded,
+                                            "error_on_fail": False, "calc_lam_p": False, **extra})
+            self.solver_build_s[key] = time.perf_counter() - t0
+        return self._solvers[key]
 
     def group_rows(self, grp: Group) -> np.ndarray:
         if grp.start >= 0:
@@ -271,6 +292,7 @@ class MultipleShooting:
         t0 = time.perf_counter()
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
+        self.n_solves += 1
         st = solver.stats()
         return SolveResult(np.array(sol["x"]).ravel(), np.array(sol["lam_g"]).ravel(),
                            np.array(sol["lam_x"]).ravel(), np.array(sol["g"]).ravel(), float(sol["f"]),
