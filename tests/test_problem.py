@@ -235,3 +235,13 @@ def test_problem_is_frozen():
     with pytest.raises(TypeError):
         p.initial.velocity_m_s[1] = 0.0  # tuples, not lists
     assert p.robots.mass_kg == 3.0
+
+
+def test_problem_equality_by_value_after_caching():
+    """Two loads of one file are equal and hash alike, also after their topology and target geometry
+    (cached arrays) were built; a changed key makes them differ."""
+    p, q = load_problem(PAPER), load_problem(PAPER)
+    _ = p.topology, q.topology
+    assert p == q and hash(p) == hash(q) and len({p, q}) == 1
+    assert p != p.with_overrides({"sim.duration_s": 1.0})
+    assert p.tether == q.tether and p.tether != p.with_overrides({"tether.damping_ratio": 0.1}).tether

@@ -32,6 +32,24 @@ Vec3 = tuple[float, float, float]
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False, ignored_types=(cached_property,))
 
+    # equality and hash by the fields only: a cached_property (topology, geometry) lands in the
+    # instance __dict__, which pydantic's own __eq__ would compare (arrays: ambiguous truth value)
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(getattr(self, k) == getattr(other, k) for k in type(self).model_fields)
+
+    def __hash__(self):
+        return hash(tuple(_hashable(getattr(self, k)) for k in type(self).model_fields))
+
+
+def _hashable(value):
+    if isinstance(value, (list, tuple)):
+        return tuple(_hashable(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _hashable(v)) for k, v in value.items()))
+    return value
+
 
 class Orbit(_Section):
     altitude_km: Annotated[float, Field(ge=100, le=100000)] = 500.0
