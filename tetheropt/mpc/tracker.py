@@ -261,6 +261,8 @@ class Tracker:
         self._build_qp()
         self._prob = osqp.OSQP()
         self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
+        if s.warm_start == "predict" and self._uniform[0]:
+            self._predictor(int(self._lin_grid[0]))  # the first window's, at build time
         self.build_s = time.perf_counter() - t_build
         self.reset()
 
@@ -502,6 +504,7 @@ class Tracker:
         self._uniform = np.zeros(n, bool)  # window k..k+N uses one linearisation
         self._uniform[:n - N] = changes[N:] == changes[:n - N]
         self._ybuf = np.zeros(m)
+        self._nE = r_in + (m - r_sb)  # equality rows of the predictor: init, dynamics, pinned slacks
         self._s_cols = self.cols["s"]
         self._du0 = slice(self.cols["du"].start, self.cols["du"].start + nu)
         self._ko_cache = (None, None)
@@ -576,29 +579,37 @@ class Tracker:
         rhs[:nz, 0] = -self._q
         rhs[nz + np.arange(self.nxr), 1 + np.arange(self.nxr)] = 1.0  # init rows come first in E
         sol = lu.solve(rhs)
-        # (x rows, y rows of E) and the y of the pinned slack: y = −penalty exactly
-        out = (sol[:nz, 0].copy(), np.ascontiguousarray(sol[:nz, 1:]), E, sol[nz:, 0].copy(),
-               np.ascontiguousarray(sol[nz:, 1:]))
+        # [x; y of the E rows] = sol[:, 0] + sol[:, 1:] δy  (the y of a pinned slack: −penalty)
+        out = (np.ascontiguousarray(sol[:, 0]), np.ascontiguousarray(sol[:, 1:]))
         self._pred_cache[rep] = out
         return out
+
+    def _predictor_rows(self, rep: int):
+        """The predictor of :meth:`_predictor` with the thrust and keep-out rows' values appended
+        (``A_ineq x``, so one product gives the solution and its check); rebuilt when the
+        keep-out normals change."""
+        if self._A_ineq is None or self._A_ineq[0] != rep:
+            w0, W = self._predictor(rep)
+            Ai = self._A.tocsr()[self._r_in:self._r_sb]
+            nz = self.nz
+            self._A_ineq = (rep, np.r_[w0, Ai @ w0[:nz]], np.vstack([W, (Ai @ W[:nz]).reshape(-1, W.shape[1])]))
+        return self._A_ineq[1], self._A_ineq[2]
 
     def _predict(self, k: int, dy: np.ndarray):
         """Warm start ``(x, y)``: the solution with no thrust or keep-out row active when it
         satisfies every thrust and keep-out row (then it is the QP's optimum, up to the defects),
         else None (the caller shifts the previous solution). Only for windows of one
         linearisation (``self._uniform[k]``)."""
-        x0, Zx, E, y0, Zy = self._predictor(int(self._lin_grid[k]))
-        x = x0 + Zx @ dy
-        if self._A_ineq is None:
-            self._A_ineq = self._A.tocsr()[self._r_in:self._r_sb]
-        ax = self._A_ineq @ x
+        w0, W = self._predictor_rows(int(self._lin_grid[k]))
+        w = w0 + W @ dy
+        nz, nE = self.nz, self._nE
+        ax = w[nz + nE:]
         if (ax > self._u[self._r_in:self._r_sb]).any() or (ax < self._l[self._r_in:self._r_sb]).any():
             return None
         y = self._ybuf
-        ye = y0 + Zy @ dy
-        y[:self._r_in] = ye[:self._r_in]
-        y[self._r_sb:] = ye[self._r_in:]
-        return x, y
+        y[:self._r_in] = w[nz:nz + self._r_in]
+        y[self._r_sb:] = w[nz + self._r_in:nz + nE]
+        return w[:nz], y
 
     # ---- running -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -620,12 +631,12 @@ class Tracker:
 
     def deviation(self, obs, k: int) -> np.ndarray:
         """``δy = y_obs − y_ref[k]`` (6R,) from an observation."""
-        R = self.robots
-        pos = (np.asarray(obs.robot_pos, float) - np.asarray(obs.target_pos, float)).ravel()
-        vel = (np.asarray(obs.robot_vel, float) - np.asarray(obs.target_vel, float)).ravel()
-        y = np.empty(6 * R)
-        y[:3 * R], y[3 * R:] = pos, vel
-        return y - self.y_ref[k]
+        n3 = 3 * self.robots
+        y = np.empty(2 * n3)
+        np.subtract(obs.robot_pos, obs.target_pos, out=y[:n3].reshape(-1, 3))
+        np.subtract(obs.robot_vel, obs.target_vel, out=y[n3:].reshape(-1, 3))
+        y -= self.y_ref[k]
+        return y
 
     def solve(self, k: int, dy: np.ndarray) -> tuple[np.ndarray, bool]:
         """The MPC move at grid index ``k`` for deviation ``dy``: ``(δu_0 (3R,), solved)``.
