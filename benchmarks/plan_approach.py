@@ -87,18 +87,27 @@ def ours(N, solver):
         plan = approach(p, solver, raise_on_fail=False)
         build_first = time.perf_counter() - t0
         pp = p.with_overrides(PERTURB)
-        warm1 = approach(pp, solver, warm_start=plan, raise_on_fail=False)
-        warm2 = approach(pp, solver, warm_start=plan, raise_on_fail=False)  # the warm nlpsol exists now
-    nominal, perturbed = cap.calls[0][1], cap.calls[1][1]
+        if plan.success:
+            warm1 = approach(pp, solver, warm_start=plan, raise_on_fail=False)
+            warm2 = approach(pp, solver, warm_start=plan, raise_on_fail=False)  # the warm nlpsol exists now
+        else:  # a warm start from a failed solve measures nothing; record the perturbed problem's numbers only
+            warm1 = warm2 = None
+            approach(pp, {**solver, "ipopt": {**solver["ipopt"], "max_iter": 0}}, raise_on_fail=False)
+    nominal, perturbed = cap.calls[0][1], cap.calls[-1][1]
     ms = cap.calls[0][0]
+    row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
+           "first_iter": plan.iterations, "status": plan.status, "variables": ms.nw, "constraints": ms.ng,
+           "objective": plan.objective}
+    if warm2 is None:
+        row.update(warm_s=float("nan"), warm_first_call_s=float("nan"), warm_iter=-1,
+                   warm_status="not run (cold solve failed)", cached_build_first_s=float("nan"), cached_iter=-1)
+        return row, (ms, nominal, perturbed, plan)
     t0 = time.perf_counter()
     again = approach(p.with_overrides({"approach.capture_speed_m_s": 14.5}), solver, raise_on_fail=False)
     cached = time.perf_counter() - t0
-    row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
-           "first_iter": plan.iterations, "status": plan.status, "warm_s": warm2.solve_s,
-           "warm_first_call_s": warm1.solve_s, "warm_iter": warm2.iterations, "warm_status": warm2.status,
-           "cached_build_first_s": cached, "cached_iter": again.iterations, "variables": ms.nw,
-           "constraints": ms.ng, "objective": plan.objective, "warm_objective": warm2.objective}
+    row.update(warm_s=warm2.solve_s, warm_first_call_s=warm1.solve_s, warm_iter=warm2.iterations,
+               warm_status=warm2.status, cached_build_first_s=cached, cached_iter=again.iterations,
+               warm_objective=warm2.objective)
     return row, (ms, nominal, perturbed, plan)
 
 
@@ -163,6 +172,15 @@ def opti(N, solver, ref):
     _subject(o, nlp.terminal(X[:, N], p_extra), lbg[rt:], ubg[rt:])
     Fmax = float(nom["ubx"][ms.offsets["U"]])
     o.subject_to(o.bounded(-Fmax, ca.vec(U), Fmax))
+    if getattr(nlp, "taut_all", False):
+        # the rigid 'x' of the taut phase: ours fixes the robots' offsets from the centroid (formation
+        # coordinates, lbx = ubx); written plainly, each robot 0..R-2 at its corner from the centroid
+        R = model.robots
+        corners = nom["lbx"][nx:nx + 3 * (R - 1)] * xs[0:3 * (R - 1)]
+        for k in range(1, N):
+            pos = ca.reshape(X[0:3 * R, k], 3, R)
+            c = ca.sum2(pos) / R
+            o.subject_to(ca.vec(pos[:, 0:R - 1] - ca.repmat(c, 1, R - 1)) == corners)
     o.minimize(J)
 
     def set_numbers(args):
@@ -184,12 +202,12 @@ def opti(N, solver, ref):
     o.solver("ipopt", {"print_time": False, "error_on_fail": False}, dict(st.ipopt))
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = o.solve()
+    sol = o.solve_limited()
     first = time.perf_counter() - t0
     s1 = o.stats()
     row = {"build_s": build, "first_solve_s": first, "build_first_s": build + first, "first_iter": s1["iter_count"],
            "status": s1["return_status"], "objective": float(sol.value(J))}
-    if not s1.get("success", False):
+    if not s1.get("success", False) or not plan.success:
         row.update(warm_s=float("nan"), warm_iter=-1, warm_status="not run (cold solve failed)")
         return row
     xopt, lam = sol.value_variables(), sol.value(o.lam_g)
@@ -203,7 +221,7 @@ def opti(N, solver, ref):
         o.set_initial(xopt)
         o.set_initial(o.lam_g, lam)
         t0 = time.perf_counter()
-        sw = o.solve()
+        sw = o.solve_limited()
         times.append(time.perf_counter() - t0)
     s2 = o.stats()
     row.update(warm_s=times[1], warm_first_call_s=times[0], warm_iter=s2["iter_count"], warm_status=s2["return_status"],
@@ -254,7 +272,7 @@ def main():
                "load_after": os.getloadavg()}
         row["ratio_build_first"] = o["build_first_s"] / b["build_first_s"]
         row["ratio_cached_build_first"] = o["cached_build_first_s"] / b["build_first_s"]
-        row["ratio_warm"] = o["warm_s"] / b["warm_s"] if b["warm_s"] == b["warm_s"] else float("nan")
+        row["ratio_warm"] = o["warm_s"] / b["warm_s"]
         rows.append(row)
         print(f"N={N:4d} {m:>3s} | ours build {o['build_s']:.3f} first {o['first_solve_s']:.3f} build+first"
               f" {o['build_first_s']:.3f} ({o['first_iter']} it, {o['status']}) warm {o['warm_s']:.3f}"

@@ -169,16 +169,20 @@ class ApproachNLP:
             # taut phase: robots 0..R-2 at their rest corners ρ_i (plane basis e1, e2, normal d)
             # from the centroid (robot R-1 follows: Σ(r_i − c) = Σρ_i = 0), and their velocities
             # relative to the centroid's (held at 0 where the phase opens); free elsewhere
-            vc = ca.sum2(vel[:, :R]) / R
-            off = m.robot_offsets_m
-            rows.append(ca.vertcat(*[pos[:, i] - centroid - (off[i, 0] * e1 + off[i, 1] * e2 + off[i, 2] * d)
-                                     for i in range(R - 1)]))
-            groups.append(("taut shape", 3 * (R - 1)))
+            # (taut over the whole approach: the decision variables are formation coordinates, the
+            # robots' offsets from the centroid, and the shape is held by fixing the offsets of
+            # robots 0..R-2 at their corners through lbx = ubx on x_1 … x_{N−1}: IPOPT removes fixed
+            # variables, so the shape costs neither rows nor variables)
             if not taut_all:
+                vc = ca.sum2(vel[:, :R]) / R
+                off = m.robot_offsets_m
+                rows.append(ca.vertcat(*[pos[:, i] - centroid - (off[i, 0] * e1 + off[i, 1] * e2 + off[i, 2] * d)
+                                         for i in range(R - 1)]))
+                groups.append(("taut shape", 3 * (R - 1)))
                 rows.append(ca.vertcat(*[vel[:, i] - vc for i in range(R - 1)]))
                 groups.append(("taut shape velocity", 3 * (R - 1)))
-            self.taut_vel = not taut_all
-            self.n_taut_rows = 3 * (R - 1)
+                self.taut_vel = True
+                self.n_taut_rows = 3 * (R - 1)
         self.E = E
         self.path_groups = groups
         self.path = ca.Function("path", [x, u, s, Pe], [ca.vertcat(*rows)])
@@ -227,7 +231,8 @@ class ApproachNLP:
                                    time_weight=1.0 if objective == "time" else 0.0, defect=integrator,
                                    ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
                                    map_mode=settings.map_mode, stage_params=1,  # p[4]: arm tension
-                                   coordinates=model.formation_coordinates() if model.tethered else None)
+                                   coordinates=model.formation_coordinates() if model.tethered or taut_all
+                                   else None)
 
 
 def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False) -> ApproachNLP:
@@ -331,6 +336,10 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         lbx[o["S"]:o["S"] + N * ns] = 0.0
         ubx[o["S"]:o["S"] + N * ns] = Fmax
     lbx[o["T"]], ubx[o["T"]] = Tlo, Thi
+    if nlp.taut_all and N > 1:  # the 'x' rigid at its corners on x_1 … x_{N−1} (offset slots of robots 0..R−2)
+        corners = (model.robot_offsets_m @ basis)[: R - 1].ravel() / xs[0:3 * (R - 1)]
+        for k in range(1, N):
+            lbx[k * nx:k * nx + 3 * (R - 1)] = ubx[k * nx:k * nx + 3 * (R - 1)] = corners
 
     # bounds on g
     lbg = np.zeros(ms.ng)
