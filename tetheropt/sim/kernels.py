@@ -325,7 +325,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
@@ -397,7 +397,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             i, j = edges[e, 0], edges[e, 1]
             rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
             L = math.sqrt(rx * rx + ry * ry + rz * rz)
-            seg_len[e] = L
             if L > lmax:
                 lmax = L
             T = 0.0
@@ -417,7 +416,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[j, 2] -= T * ez
                 if T > peak_t:
                     peak_t = T
-            tension[e] = T
+            if not apply:  # tensions are output, refreshed by the evaluation at each sample
+                tension[e] = T
         audit[A_DISS_TETHER] += h * d_tether
         if apply and peak_t > peaks[K_TENSION]:
             peaks[K_TENSION] = peak_t
@@ -547,6 +547,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             # tether segments (capsules) touching the target between their end nodes
             if prm[P_SEGMENTS] > 0.0:
                 rad = prm[P_TETHER_R] + prm[P_EDGE_R]
+                seg_reach2 = (bound + rad + 0.5 * lmax) ** 2  # every point of a segment is within L/2 of an end
                 # conservative advancement: a segment's gap to the target shrinks at most as fast as its
                 # faster end node moves relative to the target's points, |v − v_t| + |ω_rel| R_bound. In
                 # symplectic Euler the last step moved every body by h × its current velocity, so the
@@ -561,7 +562,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         w_switch -= seg_K[e] * _power(prev_depth, prm[P_EXP]) * prev_depth / (prm[P_EXP] + 1.0)
                     seg_depth[e] = 0.0
                     # broad phase: every point of the segment is within L/2 of an end node
-                    if min(node_dist[i], node_dist[j]) > (bound + rad + 0.5 * seg_len[e]) ** 2:
+                    if min(node_dist[i], node_dist[j]) > seg_reach2:
                         seg_mem[e] = 0.0
                         seg_clear[e] = 0.0
                         continue
@@ -758,7 +759,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-                      frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
+                      frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
@@ -769,7 +770,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, seg_len, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win)
     ke = 0.0
     for i in range(pos.shape[0]):

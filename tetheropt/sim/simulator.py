@@ -54,7 +54,7 @@ class Simulator:
                 s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, m.verts, m.face_n, m.face_h,
                 s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on,
                 s.grip_anchor, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
-                w["node_dist"], w["seg_len"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
+                w["node_dist"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
                 w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"])
 
     def _advance(self, n_steps: int) -> float:

@@ -19,7 +19,7 @@ class SimState:
     pos: np.ndarray  # (N, 3) m, node positions
     vel: np.ndarray  # (N, 3) m/s, node velocities
     rest: np.ndarray  # (E,) m, current rest lengths (reels change them)
-    tension: np.ndarray  # (E,) N, element tensions at the last force evaluation
+    tension: np.ndarray  # (E,) N, element tensions at the last output sample (energy_terms refreshes them)
     target_pos: np.ndarray  # (3,) m, target centre of mass
     target_vel: np.ndarray  # (3,) m/s
     target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
@@ -69,7 +69,7 @@ def initial_state(model: SimModel) -> SimState:
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
     st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
-                  "energy": np.zeros(5), "node_dist": np.zeros(N), "seg_len": np.zeros(E),
+                  "energy": np.zeros(5), "node_dist": np.zeros(N),
                   "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
                   "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),
                   "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
