@@ -227,12 +227,15 @@ class CvxpyMPC:
         cvxpy's order (not timed: the baseline gets it for free)."""
         tr = self.tr
         self._ws = None
+        predicted = False
         if self._map is not None:
             tr.set_step(k, dy)  # the tracker's bounds, for its predictor's check
             prev = self.prev or (None, None)
             ws = tr.warm_point(k, dy, prev[0], prev[1])
             if ws is not None:
                 self._ws = self._to_cvxpy(ws[0], ws[1])
+                predicted = ws[2]
+        self.opts["check_termination"] = tr.check_termination(predicted)  # as the tracker would
 
     def step(self, k, dy):
         """One MPC step (timed): parameters, the warm start from :meth:`prepare` handed to cvxpy's

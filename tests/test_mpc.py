@@ -322,3 +322,16 @@ def test_warm_start_key_is_validated():
     assert load_settings({"mpc": {"warm_start": "predict"}}).warm_start == "predict"
     with pytest.raises(SettingsError, match=r"mpc\.warm_start: must be one of \['predict', 'shift'"):
         load_settings({"mpc": {"warm_start": "guess"}})
+
+
+def test_predicted_check_termination_is_validated_and_used(problem, plan, stiff):
+    """mpc.predicted_check_termination (integer >= 1) is OSQP's check_termination for solves from
+    the prediction; solves that iterate use osqp.check_termination."""
+    with pytest.raises(SettingsError, match=r"mpc\.predicted_check_termination: must be an integer >= 1"):
+        load_settings({"mpc": {"predicted_check_termination": 0}})
+    tr = Tracker(problem, plan, stiff.with_values(predicted_check_termination=1, osqp={"check_termination": 10}))
+    assert tr.check_termination(True) == 1 and tr.check_termination(False) == 10
+    du, ok = tr.solve(30, np.r_[np.full(12, 0.01), np.zeros(12)])  # predicted: one iteration
+    assert ok and tr.predicted == 1 and tr._iters[-1] == 1 and tr._prob.settings.check_termination == 1
+    du, ok = tr.solve(31, np.r_[np.full(12, 1.0), np.zeros(12)])  # binding: iterates, checked every 10
+    assert ok and tr.predicted == 1 and tr._iters[-1] % 10 == 0 and tr._prob.settings.check_termination == 10

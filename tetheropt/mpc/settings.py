@@ -15,6 +15,9 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     warm_start = "predict"    # "predict" (the no-active-row solution when it satisfies every row,
                               # else "shift"), "shift" (previous solution moved one stage),
                               # "previous" (OSQP's last iterate) or "none" (cold)
+    predicted_check_termination = 1  # OSQP's check_termination for a solve warm-started from the
+                              # prediction (an optimum: accepted after one iteration); the others
+                              # use osqp.check_termination
 
     [osqp]                    # passed to OSQP's setup(); names checked against OSQP itself
     eps_abs = 1e-4
@@ -36,7 +39,7 @@ FACET_FAMILIES = (6, 8, 14, 26)
 WARM_STARTS = ("predict", "shift", "previous", "none")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 
 DEFAULT_OSQP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False, "warm_starting": True,
-                "adaptive_rho": True, "check_termination": 1, "verbose": False}
+                "adaptive_rho": True, "check_termination": 10, "verbose": False}
 
 
 class SettingsError(ProblemError):
@@ -55,6 +58,7 @@ class MPCSettings:
     keep_out_penalty: float = 1e2
     accept_inaccurate: bool = False
     warm_start: str = "predict"
+    predicted_check_termination: int = 1
     osqp: dict = field(default_factory=lambda: dict(DEFAULT_OSQP))
     source: str = "defaults"
 
@@ -93,6 +97,9 @@ def _validated(s: MPCSettings) -> MPCSettings:
         bad("thrust_margin", f"must be in [0, 0.5) (got {s.thrust_margin!r})")
     if not isinstance(s.accept_inaccurate, bool):
         bad("accept_inaccurate", f"must be true or false (got {s.accept_inaccurate!r})")
+    v = s.predicted_check_termination
+    if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+        bad("predicted_check_termination", f"must be an integer >= 1 (got {v!r})")
     if s.warm_start not in WARM_STARTS:
         bad("warm_start", f"must be one of {list(WARM_STARTS)} (got {s.warm_start!r})")
     _check_osqp(s.osqp)

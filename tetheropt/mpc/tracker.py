@@ -261,6 +261,7 @@ class Tracker:
         self._build_qp()
         self._prob = osqp.OSQP()
         self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
+        self._ct = self._ct_iterating = int(self._prob.settings.check_termination)
         if s.warm_start == "predict" and self._uniform[0]:
             self._predictor(int(self._lin_grid[0]))  # the first window's, at build time
         self.build_s = time.perf_counter() - t_build
@@ -647,6 +648,10 @@ class Tracker:
         if ws is not None:
             self._prob.warm_start(x=ws[0], y=ws[1])
             self.predicted += ws[2]
+        ct = self.check_termination(ws is not None and ws[2])
+        if ct != self._ct:
+            self._prob.update_settings(check_termination=ct)
+            self._ct = ct
         t0 = time.perf_counter()
         res = self._prob.solve(raise_error=False)
         self._solve_s.append(time.perf_counter() - t0)
@@ -668,6 +673,12 @@ class Tracker:
         l[r_ko:r_sb] = self._keep_out_lower_cached(k)
         self._fill_window(k)
         self._prob.update(l=l, u=u)
+
+    def check_termination(self, predicted: bool) -> int:
+        """OSQP's check_termination for a solve: ``mpc.predicted_check_termination`` when warm
+        started from the prediction (an optimum, accepted after one iteration), else
+        ``osqp.check_termination`` (iterating: checking residuals costs)."""
+        return self.settings.predicted_check_termination if predicted else self._ct_iterating
 
     def warm_point(self, k: int, dy: np.ndarray, x_prev, y_prev):
         """The warm start of step ``k`` (after :meth:`set_step`) under ``mpc.warm_start``:
