@@ -48,6 +48,7 @@ from .transcription import CACHE, MultipleShooting, raise_failed
 
 _AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 _MODELS: dict = {}
+CORNER_TENSION_FACTOR = 2.0  # dynamic tether, rigid 'x': corners where each element carries this × arm_tension_n
 
 
 def arrival_time_nominal(problem) -> float:
@@ -238,7 +239,7 @@ class ApproachNLP:
 def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False) -> ApproachNLP:
     """The cached :class:`ApproachNLP` of this structure (``taut_all``: quasi-static arms taut over
     the whole approach, which drops the groups that would be redundant or free)."""
-    taut_all = bool(taut_all) and model.quasi_static
+    taut_all = bool(taut_all) and model.arms
     key = ("approach", model.key, N, objective, integrator, settings.ipopt_key(), settings.expand, settings.map_mode,
            taut_all)
     return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator, taut_all))
@@ -296,7 +297,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
     x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
     if model.tethered:  # the reduced tether at rest in its smoothed law's equilibrium length
-        x0 = tether_at_tension(model, x0, a.arm_tension_n if n_taut == N else 0.0)
+        x0 = tether_at_tension(model, x0, CORNER_TENSION_FACTOR * a.arm_tension_n if n_taut == N else 0.0)
 
     Lc = max(float(np.linalg.norm(a.start_position_m)), 10.0 * model.arm_length_m, 1.0)
     Vc = max(a.capture_speed_m_s, float(np.linalg.norm(a.start_velocity_m_s)), 1.0)
@@ -337,7 +338,12 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         ubx[o["S"]:o["S"] + N * ns] = Fmax
     lbx[o["T"]], ubx[o["T"]] = Tlo, Thi
     if nlp.taut_all and N > 1:  # the 'x' rigid at its corners on x_1 … x_{N−1} (offset slots of robots 0..R−2)
-        corners = (model.robot_offsets_m @ basis)[: R - 1].ravel() / xs[0:3 * (R - 1)]
+        stretch = 1.0
+        if model.tethered:  # the chord at which every element carries the arm tension (tether_at_tension)
+            xt = tether_at_tension(model, model.formation_state(np.zeros(3), np.zeros(3), d),
+                                   CORNER_TENSION_FACTOR * a.arm_tension_n)
+            stretch = float(np.linalg.norm(xt[0:3])) / model.arm_length_m
+        corners = stretch * (model.robot_offsets_m @ basis)[: R - 1].ravel() / xs[0:3 * (R - 1)]
         for k in range(1, N):
             lbx[k * nx:k * nx + 3 * (R - 1)] = ubx[k * nx:k * nx + 3 * (R - 1)] = corners
 
@@ -406,7 +412,8 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
         w0[0:nx] = ms.encode(x0, xs)
     else:
-        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension)
+        geo = tension * (CORNER_TENSION_FACTOR if model.tethered and nlp.taut_all else 1.0)
+        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, geo)
         lam_g0 = lam_x0 = None
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
