@@ -23,12 +23,18 @@ Columns, all measured in the same run, per step, ms:
   first moves after its warm-up. Skipped with a message when cvxpy is not installed
   (``pip install -e .[bench]``).
 
+The timed loops run with the objects of the set-up frozen out of Python's cyclic garbage collector
+(``gc.freeze()``, as a real-time control process would do): otherwise a full collection over the
+process's CasADi and cvxpy objects stalls one step in ~15 by ~4 ms, for the tracker and cvxpy
+alike, and the p99 measures that.
+
 Writes ``benchmarks/results/mpc_step.json``. Run: ``python benchmarks/mpc_step.py [--steps N]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -282,6 +288,8 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
             tr = Tracker(problem, plan, base.with_values(horizon=N))
         k_start = tr.K // 2 - steps // 2
         closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
+        gc.collect()
+        gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
         seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True)
         st = tr.stats()
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
@@ -309,6 +317,7 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
             # the same QP: cvxpy's first moves against the tracker's on the same states
             row["cvxpy_move_diff_max_n"] = float(np.max(np.abs(np.asarray(moves[5:]) - np.asarray(du_seen[5:n_cvx]))))
             row["cvxpy_rows"] = int(cm._map[2].size)
+        gc.unfreeze()
         rows.append(row)
         print_row(row, header=len(rows) == 1)
     return rows
