@@ -276,6 +276,14 @@ def test_merged_linearisations_differ_only_by_roundoff(problem, plan, stiff):
     assert len(set(own.lin_index.tolist())) == tr.J + 1
     for M, O in zip(merged, (own.A, own.B)):
         assert np.abs(M - O).max() <= saved * np.abs(O).max()
+    # unmerged, every window spans two linearisations (25 steps per plan interval, 30 stages): no
+    # prediction, the shifted warm start, the same moves to OSQP's tolerance
+    dy = np.r_[np.full(12, 0.02), np.zeros(12)]
+    for k in range(30, 36):
+        (du_m, ok_m), (du_o, ok_o) = tr.solve(k, dy), own.solve(k, dy)
+        assert ok_m and ok_o
+        np.testing.assert_allclose(du_o, du_m, atol=1e-4 * problem.robots.max_thrust_n)
+    assert own.predicted == 0 and tr.predicted == 6
 
 
 def test_predicted_warm_start_is_the_optimum_and_gives_the_shifted_moves(problem, plan, stiff):
