@@ -329,6 +329,29 @@ def test_physical_variant_energy_audit():
     assert err < 0.01, err
 
 
+def test_dt_bound_of_the_physical_variant_is_where_its_audit_breaks():
+    """The start-up step bound is a stability statement. In the physical variant (K from eqs. 5-6)
+    a node's own contact and those of the two segments beside it can press at once, on top of its
+    elements; counting them puts the bound between 2e-6 s, where the energy audit closes (< 1 %),
+    and 3e-6 s, where the contact chatters and the audit is lost (> 10 %, run anyway here), and
+    3e-6 s is refused. (Counting one contact alone gave 4.5e-6 s: 3e-6 s passed and was wrong.)"""
+    from tetheropt import load_problem
+    from tetheropt.sim.model import compile_model
+
+    def audit(dt):
+        p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": dt, "sim.duration_s": 0.4})
+        traj = Simulator(p, compile_model(p, check_dt=False)).run()
+        return float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0])
+
+    p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": 1e-7})
+    bound = compile_model(p).stable_dt_s
+    assert 2e-6 < bound < 3e-6, bound
+    with pytest.raises(ProblemError, match="sim.dt_s.*in contact"):
+        compile_model(p.with_overrides({"sim.dt_s": 3e-6}))
+    assert audit(2e-6) < 0.01
+    assert audit(3e-6) > 0.1
+
+
 def test_rounded_edges_core_and_distance():
     """target.edge_radius_m: the contact core is the box shrunk by r, and the rounded body's signed
     distance (core distance − r) near a corner is |p − corner_core| − r (a sphere around the corner)."""

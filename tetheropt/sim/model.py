@@ -69,7 +69,8 @@ def _stable_dt(node_mass, edges, k, d, contact_k_peak) -> tuple[float, str]:
     The linearised taut network along each axis is ``M ẍ + D ẋ + K x = 0`` with K, D the weighted
     graph Laplacians of k and d. For its top mode (ω² = λ_max(M⁻¹K), damping ratio ζ from the
     Rayleigh quotient of D), the semi-implicit Euler map is stable iff h < 2(√(1+ζ²) − ζ)/ω.
-    A contact adds its linearised stiffness ``contact_k_peak`` (N/m) to the lightest node.
+    A contact adds its linearised stiffness ``contact_k_peak`` (N/m) to the lightest node, in the
+    same eigenproblem (a node in contact is still held by its elements: the two stiffnesses add).
     """
     n = node_mass.size
     bounds = []
@@ -82,14 +83,17 @@ def _stable_dt(node_mass, edges, k, d, contact_k_peak) -> tuple[float, str]:
                 L[j, j] += w
                 L[i, j] -= w
                 L[j, i] -= w
+        light = int(np.argmin(node_mass))
+        Kl[light, light] += contact_k_peak
         s = 1.0 / np.sqrt(node_mass)
         A = Kl * s[:, None] * s[None, :]
         w2, vecs = np.linalg.eigh(A)
         v = vecs[:, -1] * s  # top mode in physical coordinates (M-orthonormal)
         omega = math.sqrt(max(w2[-1], 0.0))
         zeta = float(v @ Dl @ v) / (2.0 * omega) if omega > 0 else 0.0
-        bounds.append((2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta) / omega, f"tether element (ω = {omega:.4g} rad/s, ζ = {zeta:.3g})"))
-    if contact_k_peak > 0:
+        what = "tether element" if contact_k_peak <= 0 else "tether element with the lightest node in contact"
+        bounds.append((2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta) / omega, f"{what} (ω = {omega:.4g} rad/s, ζ = {zeta:.3g})"))
+    elif contact_k_peak > 0:
         m = float(node_mass.min())
         omega = math.sqrt(contact_k_peak / m)
         bounds.append((2.0 / omega, f"Hertz contact of the lightest node (ω = {omega:.4g} rad/s)"))
@@ -213,6 +217,11 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         if E > 0:
             delta = max(delta, (tet.breaking_load_n / Kc) ** (1.0 / ne))
         k_contact = ne * Kc * delta ** (ne - 1.0)
+        # the node's own contact and those of the segments on either side of it can press at once
+        # (a segment's force goes to its end nodes by (1 − s), s): up to 1 + degree contacts
+        if con.segments and E > 0:
+            degree = np.bincount(topo.edges.ravel(), minlength=node_mass.size)[np.argmin(node_mass)]
+            k_contact *= 1.0 + float(degree)
         k_grip = rob.grip_stiffness_n_m if rob.grip else 0.0
         k_contact = max(k_contact, k_grip * float(node_mass.min()) / rob.mass_kg)
     k_e = EA / l0
