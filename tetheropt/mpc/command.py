@@ -86,7 +86,8 @@ def report(m: dict) -> str:
                      f" {m['mpc_steps']} steps")
         lines.append(f"  step ms: median {_f(m['mpc_step_median_ms'])}  p99 {_f(m['mpc_step_p99_ms'])}"
                      f"  max {_f(m['mpc_step_max_ms'])}   (OSQP solve: median {_f(m['mpc_solve_median_ms'])}"
-                     f"  p99 {_f(m['mpc_solve_p99_ms'])})   iterations median {_f(m['mpc_iterations_median'])}")
+                     f"  p99 {_f(m['mpc_solve_p99_ms'])})   iterations median {_f(m['mpc_iterations_median'])}"
+                     f"   warm starts from the prediction {m.get('mpc_predicted_warm_starts', 0)}")
         lines.append(f"  failures (fallback to plan + LQR) {m['mpc_failures']}   statuses {m['mpc_status_counts']}"
                      f"   keep-out slack max {_f(m['mpc_keep_out_slack_max_m'], ' m')}")
     return "\n".join(lines)
