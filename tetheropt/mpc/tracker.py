@@ -67,6 +67,10 @@ from .settings import DEFAULT_FILE, SettingsError, load_settings
 
 
 SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× largest entry) are merged
+# lower bound of a keep-out row past the plan's end: no deviation reaches it (the row cannot bind),
+# but it is finite, so the row stays an inequality for OSQP, whose rho vector (and KKT factorisation)
+# would otherwise change at every step as the horizon slides past arrival (measured: ~0.9 ms a step)
+KEEP_OUT_OFF_M = 1e9
 
 
 class PlanMismatch(TetheroptError, ValueError):
@@ -383,17 +387,18 @@ class Tracker:
             k_last = int(np.searchsorted(self.jk, j, side="right"))  # windows starting in [k_first, k_last)
             sl = slice(k_first + 1, min(k_last + self.N, len(self.jk)))
             lb = self._ko_radius - np.einsum("kia,ia->ki", self._ko_pts[sl], self.ko_normal[j])
-            lb[~self._ko_active[sl]] = -np.inf
+            lb[~self._ko_active[sl]] = -KEEP_OUT_OFF_M
             self._ko_cache = (j, k_first, lb.ravel())
         _, k_first, lb = self._ko_cache
         o = (k - k_first) * self.nk
         return lb[o:o + self.N * self.nk]
 
     def keep_out_lower(self, k: int) -> np.ndarray:
-        """Lower bounds of the keep-out rows of stages k+1..k+N, ``R − n·p_ref`` (−inf when inactive)."""
+        """Lower bounds of the keep-out rows of stages k+1..k+N, ``R − n·p_ref`` (−KEEP_OUT_OFF_M
+        when inactive: past the plan's end)."""
         sl = slice(k + 1, k + self.N + 1)
         lb = self._ko_radius - np.einsum("kia,ia->ki", self._ko_pts[sl], self.ko_normal[self.jk[k]])
-        lb[~self._ko_active[sl]] = -np.inf
+        lb[~self._ko_active[sl]] = -KEEP_OUT_OFF_M
         return lb.ravel()
 
     # ---- the QP ------------------------------------------------------------------------------
