@@ -343,3 +343,19 @@ def test_predicted_check_termination_is_validated_and_used(problem, plan, stiff)
     assert ok and tr.predicted == 1 and tr._iters[-1] == 1 and tr._prob.settings.check_termination == 1
     du, ok = tr.solve(31, np.r_[np.full(12, 1.0), np.zeros(12)])  # binding: iterates, checked every 10
     assert ok and tr.predicted == 1 and tr._iters[-1] % 10 == 0 and tr._prob.settings.check_termination == 10
+
+
+def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stiff):
+    """Past the plan's end the keep-out rows get −KEEP_OUT_OFF_M (finite, so OSQP's constraint
+    types do not change as the horizon slides past arrival), which no deviation reaches."""
+    from tetheropt.mpc.tracker import KEEP_OUT_OFF_M
+
+    tr = Tracker(problem, plan, stiff)
+    k = tr.K - 5
+    lb = tr.keep_out_lower(k).reshape(tr.N, tr.nk)
+    assert np.all(np.isfinite(lb))
+    past = tr.t_grid[k + 1:k + tr.N + 1] >= plan.duration_s - 1e-9
+    assert past.sum() >= tr.N - 5 and np.all(lb[past] == -KEEP_OUT_OFF_M)
+    np.testing.assert_array_equal(tr._keep_out_lower_cached(k), lb.ravel())
+    du, ok = tr.solve(k, np.r_[np.full(12, 0.05), np.zeros(12)])
+    assert ok and tr.slack_max_m < 1e-9
