@@ -264,3 +264,32 @@ def test_target_spin_is_a_number_not_a_structure():
     assert plan.build_s < 0.05
     q = quat_propagate_np(spun.target.attitude_quat, spun.target.angular_velocity_rad_s, plan.duration_s)
     np.testing.assert_allclose(plan.states()["target_quat"][-1], q, atol=1e-12)
+
+
+@pytest.mark.parametrize("tether", ["quasi-static", "dynamic"])
+def test_structured_derivatives_equal_casadi_autodiff(tether):
+    """The default transcription (expand = "structured") assembles the constraint Jacobian and
+    the Hessian of the Lagrangian from one interval's derivatives; they equal CasADi's own
+    derivatives of the whole NLP (MX autodiff) at a point and random multipliers: the quasi-static
+    'x' (RK4 step, formation coordinates, fixed offsets) and the dynamic tether (M = 1, Radau
+    collocation stages)."""
+    from tetheropt.plan import CACHE
+
+    spec = {"robots": {"max_thrust_n": 2.0},
+            "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 6,
+                         "capture_speed_m_s": 5.0}}
+    solver = {"transcription": {"tether_model": tether, "tether_nodes_per_arm": 1, "expand": False},
+              "ipopt": {"max_iter": 2}}
+    CACHE.clear()
+    plan = approach(load_problem(spec), solver, raise_on_fail=False)
+    ms = next(iter(CACHE._items.values())).ms
+    ours = ms.structured_derivatives()
+    ref = ms._solver(False, False)
+    lam = np.random.default_rng(3).normal(size=ms.ng)
+    J0 = ref.get_function("nlp_jac_g")(plan.w, plan.P)[1].full()
+    J1 = ours["jac_g"](plan.w, plan.P)[1].full()
+    np.testing.assert_allclose(J1, J0, rtol=0, atol=1e-12 * np.abs(J0).max())
+    H0 = ref.get_function("nlp_hess_l")(plan.w, plan.P, 0.7, lam).full()
+    H1 = ours["hess_lag"](plan.w, plan.P, 0.7, lam).full()
+    np.testing.assert_allclose(H1, H0, rtol=0, atol=1e-12 * np.abs(H0).max())
+    assert np.abs(H0).max() > 0 and ms.nc == (ms.nx if tether == "dynamic" else 0)

@@ -27,6 +27,22 @@ direction (unit, LVLH), ``e1, e2`` the formation basis of the plane with normal 
   quasi-static arm pulls nothing, and the real, nearly massless tether's hub trails behind the
   robots' plane (measured: 1.2 m at 400 m / 60 s); held taut it trails by ``m_arm a L / 2T``.
 
+Taut over the whole approach (``taut_phase_s = "all"``, the shipped problems): the decision
+variables are formation coordinates (``FormationModel.formation_coordinates``: the robots' offsets
+from their centroid) and the 'x' is held by fixing the offsets of robots 0..R−2 through
+``lbx = ubx`` on ``x_1 … x_{N−1}`` (IPOPT removes fixed variables), instead of the 'taut shape'
+rows; the strain rows (redundant then) and the phase-opening velocity rows (free then) are left
+out. A shorter phase keeps the rows.
+
+Dynamic reduced tether (``transcription.tether_model = "dynamic"``, experimental): Radau IIA
+collocation (``integrator = "radau"``), formation coordinates (tether nodes as offsets from the
+centroid: a mm stretch is then not the difference of two km-sized positions), rows of the tether
+nodes scaled as force balances, the start state and guess at the tension's length
+(``tether_at_tension``); in a whole-approach taut phase the robots' offsets are fixed at the
+corners where each element carries ``CORNER_TENSION_FACTOR · arm_tension_n`` and the
+"arm tension" rows require ``≥ arm_tension_n``. IPOPT does not converge on the shipped problems
+(README, "Planning the approach").
+
 Topology ``'none'``: no hub node; the robots arrive at ``c − standoff·d + ρ_i`` (same window).
 """
 
@@ -465,9 +481,10 @@ def taut_intervals(problem, N: int, model) -> int:
 
 
 def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -> np.ndarray:
-    """Cubic (Hermite) hub path from start to arrival, formation in its rest shape shrunk into the
-    taut window (so the guess carries no tension), thrust = what that path needs (plus the arm
-    tension, outward, in the taut phase), clipped."""
+    """Cubic (Hermite) hub path from start to arrival; the formation in its rest shape (dynamic
+    tether: taut intervals at the length where each element carries ``tension``, slack ones shrunk
+    into the taut window); Radau stages on the same path at their collocation times; thrust =
+    what that path needs (plus the arm tension, outward, in the taut phase), clipped."""
     a = problem.approach
     T = 0.5 * (Tlo + Thi)
     t = np.linspace(0.0, T, N + 1)

@@ -70,7 +70,7 @@ class SolverSettings:
     tether_model: str = "quasi-static"
     smoothing_m: float = 1e-3
     norm_eps_m: float = 1e-6
-    expand: bool | str = "auto"
+    expand: bool | str = "structured"
     map_mode: str = "serial"
     ipopt: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT))
     warm_start: dict = field(default_factory=lambda: dict(DEFAULT_WARM))
@@ -127,8 +127,9 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
         raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {tr['radau_stages']})")
     if tr.get("tether_model", "quasi-static") not in ("quasi-static", "dynamic"):
         raise ProblemError("transcription.tether_model", f"must be 'quasi-static' or 'dynamic' (got {tr['tether_model']!r})")
-    if isinstance(tr.get("expand"), str) and tr["expand"] != "auto":
-        raise ProblemError("transcription.expand", f"must be true, false or 'auto' (got {tr['expand']!r})")
+    if isinstance(tr.get("expand"), str) and tr["expand"] not in ("auto", "structured"):
+        raise ProblemError("transcription.expand",
+                           f"must be true, false, 'auto' or 'structured' (got {tr['expand']!r})")
     if tr.get("map_mode", "serial") not in ("serial", "unroll", "thread", "openmp"):
         raise ProblemError("transcription.map_mode", f"must be serial, unroll, thread or openmp (got {tr['map_mode']!r})")
     if tr.get("intervals") is not None and not 2 <= tr["intervals"] <= 5000:

@@ -1,15 +1,21 @@
 """One reusable direct multiple-shooting transcription (issue 3, DESIGN.md "Planning").
 
-Decision vector ``w = [X̃ (N+1)·nx, U N·nu, S N·ns, T]``: scaled states (the first fixed to the start
-state through ``lbx = ubx``) at the shooting nodes
-(``x = X̃ ∘ xscale``), piecewise-constant controls, optional per-interval slacks (e.g. the fuel
-objective's ``s ≥ |F|``), and the final time ``T`` (a fixed time is ``lbx = ubx``; IPOPT then
-treats it as a parameter), so fixed and free final time share one compiled NLP.
+Decision vector ``w = [X̃ (N+1)·nx, U N·nu, S N·ns, C N·nc, T]``: scaled states (the first fixed to
+the start state through ``lbx = ubx``) at the shooting nodes (``x = X̃ ∘ xscale``, or
+``x = Cm (X̃ ∘ xscale)`` in given linear coordinates, e.g. the formation's: offsets from the robots'
+centroid), piecewise-constant controls, optional per-interval slacks (e.g. the fuel objective's
+``s ≥ |F|``), the collocation stages of an implicit defect, and the final time ``T`` (a fixed time is
+``lbx = ubx``; IPOPT then treats it as a parameter), so fixed and free final time share one
+compiled NLP. Fixed variables (``lbx = ubx``) are removed by IPOPT (``make_parameter``).
 
 Continuity (the "dynamics" group) is the defect of the model's discrete step over each interval
 ``dt = T/N``, mapped over the intervals with ``casadi.Function.map``:
 
 - ``"rk4"``:  ``x_{k+1} − step(x_k, u_k, p, dt)``
+- ``"radau"``: the model's Radau IIA collocation equations (``FormationModel.collocation``) with
+  the stages before ``x_{k+1}`` as extra variables ``C`` (``(stages − 1)·nx`` per interval): an
+  implicit, L-stable step of order ``2·stages − 1`` for the dynamic tether (its axial modes,
+  10³-10⁴ rad/s, are damped by the step instead of resolved);
 - ``"imex"``: ``x_{k+1} − step_imex(x_k, u_k, p, dt, x_{k+1})``: RK4 for orbit, thrust and target;
   the tether's acceleration is taken at the interval's end state. The reduced tether's axial
   modes (10³-10⁴ rad/s) are far faster than any shooting interval; explicit RK4 would need
@@ -78,15 +84,17 @@ class MultipleShooting:
     time_weight : float, objective ``+= time_weight · T``
     defect : "rk4" | "imex"
     ipopt : dict of IPOPT options; warm : dict of IPOPT options for warm starts (merged)
-    expand : True (NLP expanded to SX), False (MX graph over mapped SX Functions) or "auto" (MX for
-        the first solve of the structure, SX from the second on: see :meth:`_expanded`)
+    expand : "structured" (the default: constraint Jacobian and Lagrangian Hessian assembled from
+        one interval's SX derivatives, :meth:`structured_derivatives`), True (the whole NLP
+        expanded to SX and differentiated), False (MX graph over mapped SX Functions, MX
+        derivatives) or "auto" (MX for the first solve of the structure, SX from the second on)
     coordinates : optional ``(nx, nx)`` matrix ``C``: the decision variables are ``x̃`` with
         ``x = C (x̃ ∘ xscale)`` (e.g. ``FormationModel.formation_coordinates``)
     """
 
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
                  stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
-                 warm: dict | None = None, expand: bool | str = "auto", map_mode: str = "serial", stage_params: int = 0,
+                 warm: dict | None = None, expand: bool | str = "structured", map_mode: str = "serial", stage_params: int = 0,
                  coordinates: np.ndarray | None = None):
         t0 = time.perf_counter()
         self.model, self.N, self.ns = model, int(N), int(ns)
@@ -202,9 +210,13 @@ class MultipleShooting:
         cmap = stage_cost.map(N, map_mode)
         J = ca.sum2(cmap(X[:, :N], U, S if ns else ca.MX.zeros(0, N), ca.repmat(dt, 1, N))) + time_weight * T
         self._nlp = {"x": w, "p": P, "f": J, "g": g}
+        self._parts = dict(path=path if (path is not None and path.size1_out(0) > 0) else None,
+                           terminal=terminal if (terminal is not None and terminal.size1_out(0) > 0) else None,
+                           stage_cost=stage_cost, time_weight=float(time_weight), np_extra=int(np_extra), Cm=Cm)
         self._solvers: dict[tuple, ca.Function] = {}
         self.solver_build_s: dict[tuple, float] = {}  # wall s of each nlpsol's construction
         self.n_solves = 0
+        self._structured = None
         self._solver(False)
         self.build_s = time.perf_counter() - t0
 
@@ -234,6 +246,106 @@ class MultipleShooting:
             ds[sl] = ds[sl] / np.repeat(w, 3)
         return ds
 
+    def structured_derivatives(self) -> dict:
+        """The constraint Jacobian and the Hessian of the Lagrangian assembled from one interval's
+        derivatives (``jac_g``, ``hess_lag`` for nlpsol). Interval ``k`` sees only
+        ``z_k = [x̃_k, u_k, s_k, c_k, x̃_{k+1}, T]``: its defect and path rows and its stage cost are
+        differentiated once, symbolically (SX, a few thousand instructions), mapped over the
+        intervals, and placed with a constant selection matrix ``E`` (``z = E w``):
+        ``J = blkdiag(J_k) E``, ``H = Eᵀ blkdiag(H_k) E`` (+ the terminal block). The build no longer
+        differentiates the whole NLP (superlinear in N), and the evaluation runs SX code."""
+        N, nx, nu, ns, nc = self.N, self.nx, self.nu, self.ns, self.nc
+        model, parts = self.model, self._parts
+        npm, nz, ne = self.np_model, self.stage_params, parts["np_extra"]
+        Cm = parts["Cm"]
+        o = self.offsets
+        nzl = 2 * nx + nu + ns + nc + 1
+        zk = ca.SX.sym("z", nzl)
+        xs_, ds_ = ca.SX.sym("xs", nx), ca.SX.sym("ds", nx)
+        pk, pe = ca.SX.sym("p", npm), ca.SX.sym("pe", ne)
+        sig = ca.SX.sym("sigma")
+
+        def unscale(v):
+            v = v * xs_
+            return ca.mtimes(ca.SX(Cm), v) if Cm is not None else v
+
+        xk = unscale(zk[0:nx])
+        uk = zk[nx:nx + nu]
+        sk = zk[nx + nu:nx + nu + ns]
+        ck_s = zk[nx + nu + ns:nx + nu + ns + nc]
+        xk1 = unscale(zk[nx + nu + ns + nc:2 * nx + nu + ns + nc])
+        T = zk[nzl - 1]
+        dt = T / N
+        if self.defect_kind == "radau":
+            ck = ca.vertcat(*[unscale(ck_s[j * nx:(j + 1) * nx]) for j in range(nc // nx)]) if nc else ca.SX(0, 1)
+            dres = model.collocation(xk, ck, xk1, uk, pk, dt) / ca.repmat(ds_, model.radau_stages, 1)
+        elif self.defect_kind == "imex":
+            dres = (xk1 - model.step_imex(xk, uk, pk, dt, xk1)) / ds_
+        else:
+            dres = (xk1 - model.step(xk, uk, pk, dt)) / ds_
+        rows = [dres]
+        npath = self._path_block[1]
+        if parts["path"] is not None:
+            rows.append(parts["path"](xk1, uk, sk, pe))
+        lam = ca.SX.sym("lam", self.defect_rows + npath)
+        gk = ca.vertcat(*rows)
+        lk = sig * parts["stage_cost"](xk, uk, sk, dt) + ca.dot(lam, gk)
+        Hk, _ = ca.hessian(lk, zk)
+        fj = ca.Function("interval_jacobian", [zk, pk, xs_, ds_, pe], [ca.jacobian(gk, zk)])
+        fh = ca.Function("interval_hessian", [zk, pk, xs_, ds_, pe, sig, lam], [Hk])
+        # selection z = E w
+        rws, cls = [], []
+        for k in range(N):
+            idx = np.r_[k * nx:(k + 1) * nx, o["U"] + k * nu:o["U"] + (k + 1) * nu,
+                        o["S"] + k * ns:o["S"] + (k + 1) * ns, o["C"] + k * nc:o["C"] + (k + 1) * nc,
+                        (k + 1) * nx:(k + 2) * nx, [self.nw - 1]]
+            rws += list(range(k * nzl, (k + 1) * nzl))
+            cls += list(idx)
+        E = ca.DM.triplet(rws, cls, ca.DM.ones(len(rws)), N * nzl, self.nw)
+
+        w = ca.MX.sym("w", self.nw)
+        P = ca.MX.sym("P", self.n_par)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        Zl = ca.reshape(ca.mtimes(E, w), nzl, N)
+        pm = P[0:npm]
+        PM = ca.repmat(pm, 1, N)
+        if nz:
+            PM = ca.vertcat(ca.repmat(pm[0:npm - nz], 1, N), ca.reshape(P[npm + 2 * nx + ne:], nz, N))
+        xsP, dsP = P[npm:npm + nx], P[npm + nx:npm + 2 * nx]
+        PeP = P[npm + 2 * nx:npm + 2 * nx + ne]
+        nd = self.defect_rows
+        base = N * nd
+        L = ca.vertcat(ca.reshape(lam_g[0:base], nd, N), ca.reshape(lam_g[base:base + N * npath], npath, N))
+        rep = (Zl, PM, ca.repmat(xsP, 1, N), ca.repmat(dsP, 1, N), ca.repmat(PeP, 1, N))
+        Jm = fj.map(N, "serial")(*rep)
+        Hm = fh.map(N, "serial")(*rep, lam_f, L)
+        Jb = ca.diagcat(*ca.horzsplit(Jm, nzl))
+        Hb = ca.diagcat(*ca.horzsplit(Hm, nzl))
+        Jk = ca.mtimes(Jb, ca.MX(E))  # rows interval-major: [defect_k; path_k] per interval
+        # reorder rows to the NLP's layout (all defects, then all path rows)
+        perm = np.r_[[k * (nd + npath) + i for k in range(N) for i in range(nd)],
+                     [k * (nd + npath) + nd + i for k in range(N) for i in range(npath)]].astype(int)
+        J_int = Jk[perm.tolist(), :]
+        H = ca.mtimes(ca.MX(E.T), ca.mtimes(Hb, ca.MX(E)))
+        parts_J = [J_int]
+        if parts["terminal"] is not None:
+            xN_s = ca.SX.sym("xN", nx)
+            tg = parts["terminal"](unscale(xN_s), pe)
+            lt = ca.SX.sym("lt", tg.shape[0])
+            ftj = ca.Function("terminal_jacobian", [xN_s, xs_, pe], [ca.jacobian(tg, xN_s)])
+            fth = ca.Function("terminal_hessian", [xN_s, xs_, pe, lt], [ca.hessian(ca.dot(lt, tg), xN_s)[0]])
+            nt = tg.shape[0]
+            Jt = ftj(w[N * nx:(N + 1) * nx], xsP, PeP)
+            Ht = fth(w[N * nx:(N + 1) * nx], xsP, PeP, lam_g[self.ng - nt:])
+            Et = ca.DM.triplet(list(range(nx)), list(range(N * nx, (N + 1) * nx)), ca.DM.ones(nx), nx, self.nw)
+            parts_J.append(ca.mtimes(Jt, ca.MX(Et)))
+            H = H + ca.mtimes(ca.MX(Et.T), ca.mtimes(Ht, ca.MX(Et)))
+        g_fun = ca.Function("g", [self._nlp["x"], self._nlp["p"]], [self._nlp["g"]])
+        jac = ca.Function("nlp_jac_g", [w, P], [g_fun(w, P), ca.vertcat(*parts_J)], ["x", "p"], ["g", "jac_g_x"])
+        hess = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [ca.triu(H)], ["x", "p", "lam_f", "lam_g"],
+                           ["triu_hess_gamma_x_x"])
+        return {"jac_g": jac, "hess_lag": hess}
+
     def _expanded(self) -> bool:
         """Whether the next solve uses the NLP expanded to SX. ``expand = "auto"``: the first solve
         of a structure runs on the MX graph (its derivatives are mapped SX Functions of one
@@ -242,6 +354,8 @@ class MultipleShooting:
         case, a re-plan) the expanded NLP is built once and used (evaluations ~7x faster)."""
         if self.expand == "auto":
             return self.n_solves >= 1
+        if self.expand == "structured":
+            return False
         return bool(self.expand)
 
     def _solver(self, warm: bool, expanded: bool | None = None) -> ca.Function:
@@ -255,6 +369,10 @@ class MultipleShooting:
             t0 = time.perf_counter()
             opts = dict(self.ipopt_options)
             extra = {}
+            if self.expand == "structured":
+                if self._structured is None:
+                    self._structured = self.structured_derivatives()
+                extra = dict(self._structured)
             if warm:
                 opts.update(self.warm_options)
                 opts["warm_start_init_point"] = "yes"
