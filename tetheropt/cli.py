@@ -144,6 +144,11 @@ def cmd_show(args) -> int:
     return 0
 
 
+DEMO_READING = ("How to read it: penetration, 'captured' and the energy audit are converged in the time step;\n"
+                "relative_speed_m_s, max_tension_n and target_final_spin_deg_s of these single runs are not\n"
+                "(they change by up to 3× between dt = 5 and 0.6 µs): run studies/dt_convergence.toml (README).")
+
+
 def cmd_demo(args) -> int:
     from . import load_problem
 
@@ -160,7 +165,7 @@ def cmd_demo(args) -> int:
             notes.append(f"{title}: {exc}")
             continue
         columns[title] = metrics
-    table = metrics_table(columns)
+    table = metrics_table(columns) + "\n\n" + DEMO_READING
     print("\n" + table)
     approach_text = "" if args.no_approach else _demo_approach(out / "approach", quiet=args.quiet)
     summary = out / "summary.md"
