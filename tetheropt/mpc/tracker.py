@@ -73,6 +73,12 @@ SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× l
 KEEP_OUT_OFF_M = 1e9
 
 
+def _all_finite(v: np.ndarray) -> bool:
+    """No NaN or inf in ``v``: its sum of squares is finite (one product), or, when that
+    overflowed or is not finite, every entry checked."""
+    return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
+
+
 class PlanMismatch(TetheroptError, ValueError):
     """The plan was solved for a different problem; the message names every mismatch."""
 
@@ -212,6 +218,43 @@ class _Entries:
         return mat, stage[perm], local[perm]
 
 
+
+class _Prediction:
+    """The predicted warm start of one linearisation laid out for :meth:`Tracker._predict`:
+    ``x = x0 + Wx δy`` and ``y = y0 + Wy δy`` over the contiguous row ranges that depend on
+    ``δy`` (written into persistent buffers; the other rows are constants: the slacks, their
+    rows' duals, the inactive rows' zero duals), the keep-out rows ``A_ko (x0 + W δy)`` with
+    their row norms, and views for the thrust check on ``δu``."""
+
+    def __init__(self, tr, rep, w0, W):
+        nz, nE, r_in, r_ko, r_sb, m = tr.nz, tr._nE, tr._r_in, tr._r_ko, tr._r_sb, tr.m
+        self.rep = rep
+
+        def split(w0_full, W_full):
+            dep = np.nonzero(np.any(W_full != 0, axis=1))[0]
+            a, b = (int(dep[0]), int(dep[-1]) + 1) if dep.size else (0, 0)
+            v = np.array(w0_full, dtype=float)
+            w0r = v[a:b].copy() if np.any(v[a:b] != 0) else None
+            return v, v[a:b], np.ascontiguousarray(W_full[a:b]), w0r
+
+        self.x, self.xv, self.Wx, self.w0x = split(w0[:nz], W[:nz])
+        # y in the QP's row order: the equality rows' duals from the KKT solution, 0 elsewhere
+        Wy, y0 = np.zeros((m, W.shape[1])), np.zeros(m)
+        Wy[:r_in], y0[:r_in] = W[nz:nz + r_in], w0[nz:nz + r_in]
+        Wy[r_sb:], y0[r_sb:] = W[nz + r_in:nz + nE], w0[nz + r_in:nz + nE]
+        self.y, self.yv, self.Wy, self.w0y = split(y0, Wy)
+        du = tr.cols["du"]
+        self.du = self.x[du].reshape(-1, 3)  # (N·R, 3) view: robot by robot, stage by stage
+        nf = tr.G_rows.shape[0]
+        self.thr = np.empty((self.du.shape[0], nf))
+        self.bthr = np.empty(self.thr.shape, bool)
+        Ako = tr._A.tocsr()[r_ko:r_sb]
+        self.Wko = np.ascontiguousarray(Ako @ W[:nz])
+        self.w0ko = Ako @ w0[:nz]
+        self.ko_norm = np.linalg.norm(self.Wko, axis=1)
+        self.tau2, self.tau2_key = None, None
+
+
 class Tracker:
     """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
 
@@ -266,6 +309,11 @@ class Tracker:
         self._prob = osqp.OSQP()
         self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
         self._ct = self._ct_iterating = int(self._prob.settings.check_termination)
+        self._ct_predicted = int(s.predicted_check_termination)
+        self._ws_mode = s.warm_start
+        self._accept_status = (1, 2) if s.accept_inaccurate else (1,)  # OSQP's solved (, inaccurate)
+        self._fmax2 = self.fmax * self.fmax * (1 - 1e-12)  # below: no robot's command can be clipped
+        self._T_end = plan.duration_s - 1e-9
         if s.warm_start == "predict" and self._uniform[0]:
             self._predictor(int(self._lin_grid[0]))  # the first window's, at build time
         self.build_s = time.perf_counter() - t_build
@@ -498,7 +546,7 @@ class Tracker:
         self._l[self.rows["thrust"]] = self.hl_int[self.jk[0:N]].ravel()
         self._l[self.rows["keep_out"]] = self.keep_out_lower(0)
         self._pred_cache: dict = {}
-        self._A_ineq = None  # CSR rows of the thrust and keep-out constraints (predictor's check)
+        self._A_ineq = None  # the predictor's step data (_Prediction), rebuilt when A changes
         # per-step data laid out along the grid, so that a window is a contiguous slice
         self._r_in, self._r_ko, self._r_sb = r_in, r_ko, r_sb
         self._defect_flat = np.ascontiguousarray(self.defect).ravel()
@@ -509,7 +557,35 @@ class Tracker:
         n = len(self.jk)
         self._uniform = np.zeros(n, bool)  # window k..k+N uses one linearisation
         self._uniform[:n - N] = changes[N:] == changes[:n - N]
-        self._ybuf = np.zeros(m)
+        # per-step lookups done in Python (a list index costs a fraction of a numpy scalar's):
+        # the window's key when all its stages use one linearisation (its values then depend
+        # only on that one and the keep-out node), else −1; the thrust bounds' key when all its
+        # stages lie in one plan interval (bounds h_int[j] at every stage), else −1
+        jk, Jn = self.jk, len(self.u_int)
+        self._fast_keys = np.where(self._uniform, self._lin_grid * Jn + jk, -1).tolist()
+        one = np.zeros(n, bool)
+        one[:n - N + 1] = jk[:n - N + 1] == jk[N - 1:]
+        self._thr_keys = np.where(one, jk, -1).tolist()
+        self._thr_loaded = -2  # the key of the thrust bounds in l, u (−2: set up for window 0)
+        self._uniform_list = self._uniform.tolist()
+        self._lin_list = self._lin_grid.tolist()
+        nx = nxr
+        self._l_init, self._u_init = self._l[:nx], self._u[:nx]
+        self._l_dyn, self._u_dyn = self._l[nx:r_in], self._u[nx:r_in]
+        self._l_in, self._u_in = self._l[r_in:r_ko], self._u[r_in:r_ko]
+        self._l_ko = self._l[r_ko:r_sb]
+        # the predictor's thrust check: the rows' bounds as (N·R, nf) views, and per window the
+        # room max |δu| may use without reaching any row: min over its rows of
+        # min(hu, −hl)/‖g‖₁ (1e-6 relative margin for the exact check's roundoff)
+        self._G_rows_T = np.ascontiguousarray(Grow.T)
+        self._u_thr = self._u[r_in:r_ko].reshape(N * R, nf)
+        self._l_thr = self._l[r_in:r_ko].reshape(N * R, nf)
+        g1 = np.tile(np.abs(Grow).sum(axis=1), R)
+        room = (np.minimum(self._hu_grid, -self._hl_grid) / g1).min(axis=1)  # per grid point
+        room_k = np.lib.stride_tricks.sliding_window_view(room, N).min(axis=1) * (1 - 1e-6)
+        self._thrust_room = np.full(n, -1.0)
+        self._thrust_room[:room_k.size] = np.where(room_k > 0, room_k, -1.0)
+        self._thrust_room = self._thrust_room.tolist()
         self._nE = r_in + (m - r_sb)  # equality rows of the predictor: init, dynamics, pinned slacks
         self._s_cols = self.cols["s"]
         self._du0 = slice(self.cols["du"].start, self.cols["du"].start + nu)
@@ -534,8 +610,8 @@ class Tracker:
         """Put the linearisations of stages k0..k0+N into A's and P's values (changed entries only)."""
         win_ko = self.jk[k0]  # keep-out normals: the plan node at the window's start, for every stage
         # a window of one linearisation: its values depend only on that one and the keep-out node
-        fast = (int(self._lin_grid[k0]), int(win_ko)) if not setup and self._uniform[k0] else None
-        if fast is not None and fast == self._window_fast:
+        fast = self._fast_keys[k0] if not setup else -1
+        if fast >= 0 and fast == self._window_fast:
             return
         win = self.jk[k0:k0 + self.N + 1].copy()
         key = (win, win_ko)
@@ -590,32 +666,66 @@ class Tracker:
         self._pred_cache[rep] = out
         return out
 
-    def _predictor_rows(self, rep: int):
-        """The predictor of :meth:`_predictor` with the thrust and keep-out rows' values appended
-        (``A_ineq x``, so one product gives the solution and its check); rebuilt when the
-        keep-out normals change."""
-        if self._A_ineq is None or self._A_ineq[0] != rep:
+    def _predictor_rows(self, rep: int) -> "_Prediction":
+        """The predictor of :meth:`_predictor` laid out for the per-step product (rebuilt when the
+        keep-out normals change, i.e. when the QP's matrix values change): only the rows of
+        ``x`` and ``y`` that depend on ``δy`` are multiplied (the slacks' and their rows' values
+        are constants), the thrust rows are checked on ``δu`` through the polytope, and the
+        keep-out rows (``A_ko x``) carry their row norms for the step's no-product bound."""
+        pp = self._A_ineq
+        if pp is None or pp.rep != rep:
             w0, W = self._predictor(rep)
-            Ai = self._A.tocsr()[self._r_in:self._r_sb]
-            nz = self.nz
-            self._A_ineq = (rep, np.r_[w0, Ai @ w0[:nz]], np.vstack([W, (Ai @ W[:nz]).reshape(-1, W.shape[1])]))
-        return self._A_ineq[1], self._A_ineq[2]
+            pp = self._A_ineq = _Prediction(self, rep, w0, W)
+        return pp
+
+    def _ko_bound(self, pp: "_Prediction", k: int) -> float:
+        """Squared bound on ‖δy‖ below which no keep-out row of the window of ``k`` can be
+        violated by the prediction (``|a_i·x| <= ‖a_i W‖ ‖δy‖``, a 1e-6 relative margin for
+        the exact check's roundoff); −1 when none is known. One table per plan node."""
+        if self._ko_cache[0] != self.jk[k]:
+            self._keep_out_lower_cached(k)  # (set_step has loaded the window's plan node)
+        j, k_first, table = self._ko_cache
+        if pp.tau2_key != (j, k_first):
+            n = self.N * self.nk
+            win = np.lib.stride_tricks.sliding_window_view(table, n)[::self.nk]  # (windows, N·nk)
+            s = pp.w0ko - win  # rows' room above their lower bound at dy = 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(pp.ko_norm > 0, s / pp.ko_norm, np.where(s >= 0, np.inf, -np.inf))
+            tau = r.min(axis=1, initial=np.inf) * (1 - 1e-6)
+            pp.tau2 = np.where(tau > 0, tau * tau, -1.0)
+            pp.tau2_key = (j, k_first)
+        i = k - k_first
+        return float(pp.tau2[i]) if i < pp.tau2.size else -1.0
 
     def _predict(self, k: int, dy: np.ndarray):
         """Warm start ``(x, y)``: the solution with no thrust or keep-out row active when it
         satisfies every thrust and keep-out row (then it is the QP's optimum, up to the defects),
         else None (the caller shifts the previous solution). Only for windows of one
-        linearisation (``self._uniform[k]``)."""
-        w0, W = self._predictor_rows(int(self._lin_grid[k]))
-        w = w0 + W @ dy
-        nz, nE = self.nz, self._nE
-        ax = w[nz + nE:]
-        if (ax > self._u[self._r_in:self._r_sb]).any() or (ax < self._l[self._r_in:self._r_sb]).any():
-            return None
-        y = self._ybuf
-        y[:self._r_in] = w[nz:nz + self._r_in]
-        y[self._r_sb:] = w[nz + self._r_in:nz + nE]
-        return w[:nz], y
+        linearisation (``self._uniform[k]``). The returned arrays are the predictor's buffers
+        (overwritten by the next call)."""
+        pp = self._A_ineq
+        if pp is None or pp.rep != self._lin_list[k]:
+            pp = self._predictor_rows(self._lin_list[k])
+        # keep-out rows: provably inactive below the window's bound on ‖δy‖, else checked exactly
+        if not dy.dot(dy) <= self._ko_bound(pp, k):
+            ko = pp.Wko @ dy
+            ko += pp.w0ko
+            if (ko < self._l[self._r_ko:self._r_sb]).any():
+                return None
+        np.matmul(pp.Wx, dy, out=pp.xv)
+        if pp.w0x is not None:
+            pp.xv += pp.w0x
+        # thrust rows G δu_k (two-sided): the window's margin bounds max |δu| (‖g‖₁ max|δu|
+        # >= |g·δu|), else checked exactly
+        du = pp.du
+        if max(du.max(), -du.min()) > self._thrust_room[k]:
+            thr = np.matmul(du, self._G_rows_T, out=pp.thr)
+            if np.greater(thr, self._u_thr, out=pp.bthr).any() or np.less(thr, self._l_thr, out=pp.bthr).any():
+                return None
+        np.matmul(pp.Wy, dy, out=pp.yv)
+        if pp.w0y is not None:
+            pp.yv += pp.w0y
+        return pp.x, pp.y
 
     # ---- running -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -650,10 +760,13 @@ class Tracker:
         Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
         self.set_step(k, dy)
         ws = self.warm_point(k, dy, self._x_prev, self._y_prev)
+        predicted = False
         if ws is not None:
-            self._prob.warm_start(x=ws[0], y=ws[1])
-            self.predicted += ws[2]
-        ct = self.check_termination(ws is not None and ws[2])
+            x, y, predicted = ws
+            self._prob.warm_start(x=x, y=y)
+            if predicted:
+                self.predicted += 1
+        ct = self._ct_predicted if predicted else self._ct_iterating
         if ct != self._ct:
             self._prob.update_settings(check_termination=ct)
             self._ct = ct
@@ -665,32 +778,35 @@ class Tracker:
     def set_step(self, k: int, dy: np.ndarray) -> None:
         """Load step ``k``'s data into the QP: bounds (initial state, defects, thrust, keep-out)
         and, where the window changed, matrix values."""
-        N, nx = self.N, self.nxr
-        l, u = self._l, self._u
-        r_in, r_ko, r_sb = self._r_in, self._r_ko, self._r_sb
-        l[:nx] = dy
-        u[:nx] = dy
-        c = self._defect_flat[k * nx:(k + N) * nx]
-        l[nx:r_in] = c
-        u[nx:r_in] = c
-        u[r_in:r_ko] = self._hu_grid[k:k + N].ravel()
-        l[r_in:r_ko] = self._hl_grid[k:k + N].ravel()
-        l[r_ko:r_sb] = self._keep_out_lower_cached(k)
-        self._fill_window(k)
-        self._prob.update(l=l, u=u)
+        self._l_init[:] = dy
+        self._u_init[:] = dy
+        nx = self.nxr
+        c = self._defect_flat[k * nx:(k + self.N) * nx]
+        self._l_dyn[:] = c
+        self._u_dyn[:] = c
+        key = self._thr_keys[k]
+        if key < 0 or key != self._thr_loaded:  # the thrust bounds change only across plan nodes
+            self._u_in[:] = self._hu_grid[k:k + self.N].ravel()
+            self._l_in[:] = self._hl_grid[k:k + self.N].ravel()
+            self._thr_loaded = key
+        self._l_ko[:] = self._keep_out_lower_cached(k)
+        fast = self._fast_keys[k]
+        if fast < 0 or fast != self._window_fast:
+            self._fill_window(k)
+        self._prob.update(l=self._l, u=self._u)
 
     def check_termination(self, predicted: bool) -> int:
         """OSQP's check_termination for a solve: ``mpc.predicted_check_termination`` when warm
         started from the prediction (an optimum, accepted after one iteration), else
         ``osqp.check_termination`` (iterating: checking residuals costs)."""
-        return self.settings.predicted_check_termination if predicted else self._ct_iterating
+        return self._ct_predicted if predicted else self._ct_iterating
 
     def warm_point(self, k: int, dy: np.ndarray, x_prev, y_prev):
         """The warm start of step ``k`` (after :meth:`set_step`) under ``mpc.warm_start``:
         ``(x, y, predicted)``, or None to let OSQP start from its last iterate ("previous", or no
         accepted previous solution to shift)."""
-        ws = self.settings.warm_start
-        if ws == "predict" and self._uniform[k]:
+        ws = self._ws_mode
+        if ws == "predict" and self._uniform_list[k]:
             pred = self._predict(k, dy)
             if pred is not None:
                 return pred[0], pred[1], True
@@ -701,16 +817,17 @@ class Tracker:
         return None
 
     def _accept(self, k: int, dy: np.ndarray, res):
-        status = res.info.status
-        self._iters.append(int(res.info.iter))
-        ok = res.info.status_val == 1 or (self.settings.accept_inaccurate and res.info.status_val == 2)
+        info = res.info
+        self._iters.append(int(info.iter))
+        ok = info.status_val in self._accept_status
+        status = info.status
         if self.fail_next > 0:
             self.fail_next -= 1
             ok, status = False, "injected failure"
         self.status_counts[status] = self.status_counts.get(status, 0) + 1
         if ok:
             x = res.x
-            ok = bool(np.isfinite(x).all())
+            ok = _all_finite(x)
         if ok:
             self._x_prev, self._y_prev = x, res.y
             smax = float(x[self._s_cols].max(initial=0.0))
@@ -724,7 +841,7 @@ class Tracker:
 
     def __call__(self, t: float, obs) -> np.ndarray:
         tau = float(t) - self.t0
-        if tau < -1e-9 or tau >= self.plan.duration_s - 1e-9:
+        if tau < -1e-9 or tau >= self._T_end:
             return np.zeros((self.robots, 3))
         k = int(math.floor(tau / self.dt + 1e-6))
         if k >= self.K:
@@ -733,17 +850,21 @@ class Tracker:
             return self._last_cmd.copy()
         t_start = time.perf_counter()
         dy = self.deviation(obs, k)
-        if not np.all(np.isfinite(dy)):
-            du, _ = np.zeros(self.nu), False
+        if not _all_finite(dy):
+            du = np.zeros(self.nu)
             self.fallbacks += 1
         else:
             du, _ = self.solve(k, dy)
-        cmd = (self.u_ref[k] + du).reshape(self.robots, 3)
-        norm = np.sqrt(np.einsum("ra,ra->r", cmd, cmd))
-        over = norm > self.fmax
-        if np.any(over):  # only the fallback or OSQP's tolerance can get here; counted
-            self.clipped += int(over.sum())
-            cmd[over] *= (self.fmax / norm[over])[:, None]
+        cmd = self.u_ref[k] + du
+        if cmd.dot(cmd) > self._fmax2:  # else no robot's norm can exceed max_thrust_n
+            cmd = cmd.reshape(self.robots, 3)
+            norm = np.sqrt(np.einsum("ra,ra->r", cmd, cmd))
+            over = norm > self.fmax
+            if over.any():  # only the fallback or OSQP's tolerance can get here; counted
+                self.clipped += int(over.sum())
+                cmd[over] *= (self.fmax / norm[over])[:, None]
+        else:
+            cmd = cmd.reshape(self.robots, 3)
         self._last_k, self._last_cmd = k, cmd
         self._step_s.append(time.perf_counter() - t_start)
         return cmd.copy()
