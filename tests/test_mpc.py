@@ -359,3 +359,74 @@ def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stif
     np.testing.assert_array_equal(tr._keep_out_lower_cached(k), lb.ravel())
     du, ok = tr.solve(k, np.r_[np.full(12, 0.05), np.zeros(12)])
     assert ok and tr.slack_max_m < 1e-9
+
+
+@pytest.mark.parametrize("blocks", [True, False])
+def test_predictor_step_product_and_checks_match_the_full_product(problem, plan, stiff, monkeypatch, blocks):
+    """The per-step predictor (only the rows that depend on δy; free robots: one small product
+    per distinct decoupled block; thrust rows checked on δu through the polytope, first by a bound
+    on max|δu|; keep-out rows skipped below a bound on ‖δy‖) gives the warm start and the accept
+    decision of the full product ``(x, y) = w0 + W δy`` checked on every thrust and keep-out row,
+    at deviations from inactive to binding; the dense path (blocks disabled) too."""
+    from tetheropt.mpc import tracker as trk
+
+    if not blocks:
+        monkeypatch.setattr(trk._Prediction, "_blocks", staticmethod(lambda *a, **kw: None))
+    tr = Tracker(problem, plan, stiff)
+    nz, r_in, r_ko, r_sb = tr.nz, tr._r_in, tr._r_ko, tr._r_sb
+    rng = np.random.default_rng(11)
+    seen = {"accepted": 0, "refused": 0, "thrust_exact": 0, "ko_exact": 0}
+    for k in (10, 30, 60, 95):
+        for scale in (1e-3, 0.05, 0.3, 1.0, 3.0, 1e3):
+            dy = scale * np.r_[rng.standard_normal(12), 0.1 * rng.standard_normal(12)]
+            tr.set_step(k, dy)
+            w0, W = tr._predictor(int(tr._lin_grid[k]))
+            w = w0 + W @ dy
+            x_full = w[:nz]
+            y_full = np.zeros(tr.m)
+            y_full[:r_in] = w[nz:nz + r_in]
+            y_full[r_sb:] = w[nz + r_in:]
+            ax = tr._A.tocsr()[r_in:r_sb] @ x_full
+            ok_full = not ((ax > tr._u[r_in:r_sb]).any() or (ax < tr._l[r_in:r_sb]).any())
+            pred = tr._predict(k, dy)
+            assert (pred is not None) == ok_full, (k, scale)
+            pp = tr._A_ineq
+            assert (pp.blocks is not None) == blocks
+            seen["ko_exact"] += not dy @ dy <= tr._ko_bound(pp, k)
+            if pred is not None:
+                seen["accepted"] += 1
+                seen["thrust_exact"] += max(pp.du.max(), -pp.du.min()) > tr._thrust_room[k]
+                np.testing.assert_allclose(pred[0], x_full, rtol=0, atol=1e-12 * np.abs(x_full).max())
+                np.testing.assert_allclose(pred[1], y_full, rtol=0, atol=1e-12 * np.abs(y_full).max())
+                # the bounds that skipped a check were right: every row holds
+                if dy @ dy <= tr._ko_bound(pp, k):
+                    assert np.all(ax[r_ko - r_in:] >= tr._l[r_ko:r_sb])
+            else:
+                seen["refused"] += 1
+    assert seen["accepted"] and seen["refused"] and seen["thrust_exact"] and seen["ko_exact"], seen
+
+
+def test_all_finite():
+    """_all_finite: one product, falling back to the entries when the sum of squares overflows."""
+    from tetheropt.mpc.tracker import _all_finite
+
+    assert _all_finite(np.array([1.0, -2.0]))
+    with np.errstate(over="ignore"):
+        assert _all_finite(np.array([1e200, -1e200]))  # the sum of squares overflows, entries finite
+    assert not _all_finite(np.array([1.0, np.nan])) and not _all_finite(np.array([np.inf, 1.0]))
+
+
+def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, plan, stiff):
+    """A fallback far off the plan commands more than max_thrust_n: clipped to the ball, counted;
+    a command within it is returned unchanged."""
+    tr = Tracker(problem, plan, stiff)
+    k, dy = 40, np.r_[np.full(12, 50.0), np.zeros(12)]
+    tr.fail_next = 1
+    cmd = tr(k * tr.dt, _obs(tr, k, dy))
+    raw = (tr.u_ref[k] - tr.Kgain[tr.jk[k]] @ dy).reshape(4, 3)
+    n = np.linalg.norm(raw, axis=1)
+    assert n.min() > tr.fmax and tr.clipped == 4
+    np.testing.assert_allclose(cmd, raw * (tr.fmax / n)[:, None], rtol=1e-12)
+    assert np.linalg.norm(cmd, axis=1).max() <= tr.fmax * (1 + 1e-12)
+    cmd = tr((k + 1) * tr.dt, _obs(tr, k + 1, np.r_[np.full(12, 1e-3), np.zeros(12)]))
+    assert tr.clipped == 4 and np.linalg.norm(cmd, axis=1).max() < tr.fmax

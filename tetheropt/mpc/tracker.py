@@ -74,8 +74,9 @@ KEEP_OUT_OFF_M = 1e9
 
 
 def _all_finite(v: np.ndarray) -> bool:
-    """No NaN or inf in ``v``: its sum of squares is finite (one product), or, when that
-    overflowed or is not finite, every entry checked."""
+    """No NaN or inf in ``v``: its sum of squares is finite (one product), or, when that is
+    not finite (NaN/inf entries, or finite ones past 1e154, where NumPy warns of the overflow),
+    every entry checked."""
     return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
 
 
@@ -230,19 +231,24 @@ class _Prediction:
         nz, nE, r_in, r_ko, r_sb, m = tr.nz, tr._nE, tr._r_in, tr._r_ko, tr._r_sb, tr.m
         self.rep = rep
 
-        def split(w0_full, W_full):
-            dep = np.nonzero(np.any(W_full != 0, axis=1))[0]
-            a, b = (int(dep[0]), int(dep[-1]) + 1) if dep.size else (0, 0)
-            v = np.array(w0_full, dtype=float)
-            w0r = v[a:b].copy() if np.any(v[a:b] != 0) else None
-            return v, v[a:b], np.ascontiguousarray(W_full[a:b]), w0r
+        # x and y in one buffer (views), y in the QP's row order: the equality rows' duals from
+        # the KKT solution, 0 on the inactive rows
+        xy0, Wxy = np.zeros(nz + m), np.zeros((nz + m, W.shape[1]))
+        xy0[:nz], Wxy[:nz] = w0[:nz], W[:nz]
+        xy0[nz:nz + r_in], Wxy[nz:nz + r_in] = w0[nz:nz + r_in], W[nz:nz + r_in]
+        xy0[nz + r_sb:], Wxy[nz + r_sb:] = w0[nz + r_in:nz + nE], W[nz + r_in:nz + nE]
+        self.xy = xy0
+        self.x, self.y = xy0[:nz], xy0[nz:]
 
-        self.x, self.xv, self.Wx, self.w0x = split(w0[:nz], W[:nz])
-        # y in the QP's row order: the equality rows' duals from the KKT solution, 0 elsewhere
-        Wy, y0 = np.zeros((m, W.shape[1])), np.zeros(m)
-        Wy[:r_in], y0[:r_in] = W[nz:nz + r_in], w0[nz:nz + r_in]
-        Wy[r_sb:], y0[r_sb:] = W[nz + r_in:nz + nE], w0[nz + r_in:nz + nE]
-        self.y, self.yv, self.Wy, self.w0y = split(y0, Wy)
+        def split(lo, hi):  # the contiguous range of rows in [lo, hi) that depend on δy
+            dep = lo + np.nonzero(np.any(Wxy[lo:hi] != 0, axis=1))[0]
+            a, b = (int(dep[0]), int(dep[-1]) + 1) if dep.size else (lo, lo)
+            w0r = xy0[a:b].copy() if np.any(xy0[a:b] != 0) else None
+            return a, b, xy0[a:b], np.ascontiguousarray(Wxy[a:b]), w0r
+
+        xa, xb, self.xv, self.Wx, self.w0x = split(0, nz)
+        ya, yb, self.yv, self.Wy, self.w0y = split(nz, nz + m)
+        self.blocks = self._blocks(Wxy, np.r_[xa:xb, ya:yb], xy0)
         du = tr.cols["du"]
         self.du = self.x[du].reshape(-1, 3)  # (N·R, 3) view: robot by robot, stage by stage
         nf = tr.G_rows.shape[0]
@@ -254,6 +260,53 @@ class _Prediction:
         self.ko_norm = np.linalg.norm(self.Wko, axis=1)
         self.tau2, self.tau2_key = None, None
 
+    @staticmethod
+    def _blocks(Wxy, rows, xy0, max_types=4):
+        """When no row mixes the deviation's entries of different groups (free robots: each
+        robot's in-plane and out-of-plane deviations drive only their own solution), and the
+        groups' blocks of ``W`` come in at most ``max_types`` distinct values (identical robots:
+        one in-plane and one out-of-plane block), the product as one small matrix product per
+        distinct block, all its groups' deviations as columns: ``(types, positions in xy, their
+        constants or None, output)`` with ``types = [(W_t, column indices, D_t, out_t)]``;
+        None when the deviation is coupled or the blocks differ."""
+        from scipy.sparse.csgraph import connected_components
+
+        Wr = Wxy[rows]
+        nzm = Wr != 0
+        has = nzm.any(axis=1)
+        if not has.any():
+            return None
+        M = sp.csr_matrix(nzm.astype(float))
+        nb, lab = connected_components(M.T @ M, directed=False)
+        if nb < 2:
+            return None
+        rowlab = lab[np.argmax(nzm, axis=1)]
+        groups = []  # (rows, cols, W block) of each group of deviation entries
+        for g in range(nb):
+            c, r = np.nonzero(lab == g)[0], np.nonzero(has & (rowlab == g))[0]
+            if r.size:
+                groups.append((r, c, Wr[np.ix_(r, c)]))
+        kinds: list[list] = []  # [W, [groups]] of each distinct block
+        for grp in groups:
+            for kind in kinds:
+                if kind[0].shape == grp[2].shape and np.array_equal(kind[0], grp[2]):
+                    kind[1].append(grp)
+                    break
+            else:
+                if len(kinds) == max_types:
+                    return None
+                kinds.append([grp[2], [grp]])
+        out = np.empty(sum(W.shape[0] * len(g) for W, g in kinds))
+        types, dst, o = [], [], 0
+        for W, grps in kinds:
+            n = W.shape[0] * len(grps)
+            cols = np.stack([g[1] for g in grps], axis=1)  # (block columns, groups)
+            types.append((np.ascontiguousarray(W), cols, np.empty(cols.shape), out[o:o + n].reshape(W.shape[0], len(grps))))
+            dst.append(rows[np.stack([g[0] for g in grps], axis=1)].ravel())  # out_t's row-major order
+            o += n
+        dst = np.concatenate(dst)
+        w0d = xy0[dst].copy() if np.any(xy0[dst] != 0) else None
+        return types, dst, w0d, out
 
 class Tracker:
     """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
@@ -712,9 +765,16 @@ class Tracker:
             ko += pp.w0ko
             if (ko < self._l[self._r_ko:self._r_sb]).any():
                 return None
-        np.matmul(pp.Wx, dy, out=pp.xv)
-        if pp.w0x is not None:
-            pp.xv += pp.w0x
+        if pp.blocks is not None:  # x and y together, one product per distinct block
+            types, dst, w0d, out = pp.blocks
+            for W_t, cols, D_t, out_t in types:
+                np.take(dy, cols, out=D_t)
+                np.matmul(W_t, D_t, out=out_t)
+            pp.xy[dst] = out if w0d is None else out + w0d
+        else:
+            np.matmul(pp.Wx, dy, out=pp.xv)
+            if pp.w0x is not None:
+                pp.xv += pp.w0x
         # thrust rows G δu_k (two-sided): the window's margin bounds max |δu| (‖g‖₁ max|δu|
         # >= |g·δu|), else checked exactly
         du = pp.du
@@ -722,9 +782,10 @@ class Tracker:
             thr = np.matmul(du, self._G_rows_T, out=pp.thr)
             if np.greater(thr, self._u_thr, out=pp.bthr).any() or np.less(thr, self._l_thr, out=pp.bthr).any():
                 return None
-        np.matmul(pp.Wy, dy, out=pp.yv)
-        if pp.w0y is not None:
-            pp.yv += pp.w0y
+        if pp.blocks is None:
+            np.matmul(pp.Wy, dy, out=pp.yv)
+            if pp.w0y is not None:
+                pp.yv += pp.w0y
         return pp.x, pp.y
 
     # ---- running -----------------------------------------------------------------------------
