@@ -293,20 +293,16 @@ class MultipleShooting:
         Hk, _ = ca.hessian(lk, zk)
         fj = ca.Function("interval_jacobian", [zk, pk, xs_, ds_, pe], [ca.jacobian(gk, zk)])
         fh = ca.Function("interval_hessian", [zk, pk, xs_, ds_, pe, sig, lam], [Hk])
-        # selection z = E w
-        rws, cls = [], []
-        for k in range(N):
-            idx = np.r_[k * nx:(k + 1) * nx, o["U"] + k * nu:o["U"] + (k + 1) * nu,
-                        o["S"] + k * ns:o["S"] + (k + 1) * ns, o["C"] + k * nc:o["C"] + (k + 1) * nc,
-                        (k + 1) * nx:(k + 2) * nx, [self.nw - 1]]
-            rws += list(range(k * nzl, (k + 1) * nzl))
-            cls += list(idx)
-        E = ca.DM.triplet(rws, cls, ca.DM.ones(len(rws)), N * nzl, self.nw)
+        # where z_k sits in w
+        idx = [np.r_[k * nx:(k + 1) * nx, o["U"] + k * nu:o["U"] + (k + 1) * nu,
+                     o["S"] + k * ns:o["S"] + (k + 1) * ns, o["C"] + k * nc:o["C"] + (k + 1) * nc,
+                     (k + 1) * nx:(k + 2) * nx, [self.nw - 1]].astype(int) for k in range(N)]
+        Zsel = np.concatenate(idx)
 
         w = ca.MX.sym("w", self.nw)
         P = ca.MX.sym("P", self.n_par)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
-        Zl = ca.reshape(ca.mtimes(E, w), nzl, N)
+        Zl = ca.reshape(w[Zsel.tolist()], nzl, N)
         pm = P[0:npm]
         PM = ca.repmat(pm, 1, N)
         if nz:
@@ -319,15 +315,20 @@ class MultipleShooting:
         rep = (Zl, PM, ca.repmat(xsP, 1, N), ca.repmat(dsP, 1, N), ca.repmat(PeP, 1, N))
         Jm = fj.map(N, "serial")(*rep)
         Hm = fh.map(N, "serial")(*rep, lam_f, L)
-        Jb = ca.diagcat(*ca.horzsplit(Jm, nzl))
-        Hb = ca.diagcat(*ca.horzsplit(Hm, nzl))
-        Jk = ca.mtimes(Jb, ca.MX(E))  # rows interval-major: [defect_k; path_k] per interval
-        # reorder rows to the NLP's layout (all defects, then all path rows)
-        perm = np.r_[[k * (nd + npath) + i for k in range(N) for i in range(nd)],
-                     [k * (nd + npath) + nd + i for k in range(N) for i in range(npath)]].astype(int)
-        J_int = Jk[perm.tolist(), :]
-        H = ca.mtimes(ca.MX(E.T), ca.mtimes(Hb, ca.MX(E)))
-        parts_J = [J_int]
+        # place the interval blocks' nonzeros: the Jacobian's are a permutation of them, the
+        # Hessian's (upper triangle) sums where consecutive intervals share x̃_{k+1} and T
+        jr, jc = (np.asarray(v, int) for v in fj.sparsity_out(0).get_triplet())
+        hr, hc = (np.asarray(v, int) for v in fh.sparsity_out(0).get_triplet())
+        Jrows, Jcols, Hrows, Hcols, Hsrc = [], [], [], [], []
+        for k in range(N):
+            Jrows.append(np.where(jr < nd, k * nd + jr, base + k * npath + (jr - nd)))
+            Jcols.append(idx[k][jc])
+            gr, gc = idx[k][hr], idx[k][hc]
+            up = gr <= gc
+            Hrows.append(gr[up]); Hcols.append(gc[up]); Hsrc.append(k * len(hr) + np.nonzero(up)[0])  # noqa: E702
+        J_nz = [Jm.nz[list(range(N * len(jr)))]]
+        H_nz = [Hm.nz[list(range(N * len(hr)))]]
+        nHloc = N * len(hr)
         if parts["terminal"] is not None:
             xN_s = ca.SX.sym("xN", nx)
             tg = parts["terminal"](unscale(xN_s), pe)
@@ -337,12 +338,27 @@ class MultipleShooting:
             nt = tg.shape[0]
             Jt = ftj(w[N * nx:(N + 1) * nx], xsP, PeP)
             Ht = fth(w[N * nx:(N + 1) * nx], xsP, PeP, lam_g[self.ng - nt:])
-            Et = ca.DM.triplet(list(range(nx)), list(range(N * nx, (N + 1) * nx)), ca.DM.ones(nx), nx, self.nw)
-            parts_J.append(ca.mtimes(Jt, ca.MX(Et)))
-            H = H + ca.mtimes(ca.MX(Et.T), ca.mtimes(Ht, ca.MX(Et)))
+            tr, tc = (np.asarray(v, int) for v in ftj.sparsity_out(0).get_triplet())
+            Jrows.append(self.ng - nt + tr)
+            Jcols.append(N * nx + tc)
+            J_nz.append(Jt.nz[list(range(len(tr)))])
+            thr, thc = (np.asarray(v, int) for v in fth.sparsity_out(0).get_triplet())
+            up = thr <= thc
+            Hrows.append(N * nx + thr[up]); Hcols.append(N * nx + thc[up]); Hsrc.append(nHloc + np.nonzero(up)[0])  # noqa: E702
+            H_nz.append(Ht.nz[list(range(len(thr)))])
+            nHloc += len(thr)
+        Jrows, Jcols = np.concatenate(Jrows), np.concatenate(Jcols)
+        spJ, mJ = ca.Sparsity.triplet(self.ng, self.nw, Jrows.tolist(), Jcols.tolist(), True)
+        inv = np.empty(spJ.nnz(), int)
+        inv[np.asarray(mJ, int)] = np.arange(len(Jrows))  # (no duplicates in the Jacobian)
+        J = ca.MX(spJ, ca.vertcat(*J_nz)[inv.tolist()])
+        Hrows, Hcols, Hsrc = np.concatenate(Hrows), np.concatenate(Hcols), np.concatenate(Hsrc)
+        spH, mH = ca.Sparsity.triplet(self.nw, self.nw, Hrows.tolist(), Hcols.tolist(), True)
+        S = ca.DM.triplet(list(map(int, mH)), Hsrc.tolist(), ca.DM.ones(len(Hsrc)), spH.nnz(), nHloc)
+        H = ca.MX(spH, ca.mtimes(S, ca.vertcat(*H_nz)))
         g_fun = ca.Function("g", [self._nlp["x"], self._nlp["p"]], [self._nlp["g"]])
-        jac = ca.Function("nlp_jac_g", [w, P], [g_fun(w, P), ca.vertcat(*parts_J)], ["x", "p"], ["g", "jac_g_x"])
-        hess = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [ca.triu(H)], ["x", "p", "lam_f", "lam_g"],
+        jac = ca.Function("nlp_jac_g", [w, P], [g_fun(w, P), J], ["x", "p"], ["g", "jac_g_x"])
+        hess = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
                            ["triu_hess_gamma_x_x"])
         return {"jac_g": jac, "hess_lag": hess}
 
