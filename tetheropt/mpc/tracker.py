@@ -254,7 +254,13 @@ class _Prediction:
         nf = tr.G_rows.shape[0]
         self.thr = np.empty((self.du.shape[0], nf))
         self.bthr = np.empty(self.thr.shape, bool)
-        Ako = tr._A.tocsr()[r_ko:r_sb]
+        self.set_keep_out(tr, w0, W)
+
+    def set_keep_out(self, tr, w0, W):
+        """The keep-out rows' part (``A_ko`` holds the window's normals: redone when they change;
+        the rest depends on the linearisation only)."""
+        nz = tr.nz
+        Ako = tr._A.tocsr()[tr._r_ko:tr._r_sb]
         self.Wko = np.ascontiguousarray(Ako @ W[:nz])
         self.w0ko = Ako @ w0[:nz]
         self.ko_norm = np.linalg.norm(self.Wko, axis=1)
@@ -599,6 +605,7 @@ class Tracker:
         self._l[self.rows["thrust"]] = self.hl_int[self.jk[0:N]].ravel()
         self._l[self.rows["keep_out"]] = self.keep_out_lower(0)
         self._pred_cache: dict = {}
+        self._pp_cache: dict = {}  # _Prediction per linearisation (keep-out part redone per node)
         self._A_ineq = None  # the predictor's step data (_Prediction), rebuilt when A changes
         # per-step data laid out along the grid, so that a window is a contiguous slice
         self._r_in, self._r_ko, self._r_sb = r_in, r_ko, r_sb
@@ -720,15 +727,21 @@ class Tracker:
         return out
 
     def _predictor_rows(self, rep: int) -> "_Prediction":
-        """The predictor of :meth:`_predictor` laid out for the per-step product (rebuilt when the
-        keep-out normals change, i.e. when the QP's matrix values change): only the rows of
+        """The predictor of :meth:`_predictor` laid out for the per-step product (one per
+        linearisation, its keep-out part redone when the keep-out normals, i.e. the QP's matrix
+        values, change): only the rows of
         ``x`` and ``y`` that depend on ``δy`` are multiplied (the slacks' and their rows' values
         are constants), the thrust rows are checked on ``δu`` through the polytope, and the
         keep-out rows (``A_ko x``) carry their row norms for the step's no-product bound."""
         pp = self._A_ineq
         if pp is None or pp.rep != rep:
             w0, W = self._predictor(rep)
-            pp = self._A_ineq = _Prediction(self, rep, w0, W)
+            pp = self._pp_cache.get(rep)
+            if pp is None:
+                pp = self._pp_cache[rep] = _Prediction(self, rep, w0, W)
+            else:
+                pp.set_keep_out(self, w0, W)
+            self._A_ineq = pp
         return pp
 
     def _ko_bound(self, pp: "_Prediction", k: int) -> float:
