@@ -430,3 +430,26 @@ def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, pl
     assert np.linalg.norm(cmd, axis=1).max() <= tr.fmax * (1 + 1e-12)
     cmd = tr((k + 1) * tr.dt, _obs(tr, k + 1, np.r_[np.full(12, 1e-3), np.zeros(12)]))
     assert tr.clipped == 4 and np.linalg.norm(cmd, axis=1).max() < tr.fmax
+
+
+def test_set_step_loads_the_windows_bounds_and_matrix_in_any_order(problem, plan, stiff):
+    """set_step skips the thrust bounds and the matrix values when the window's keys say they
+    are unchanged: in any order of steps (across plan nodes, backwards) the QP holds exactly the
+    bounds and matrix values of a tracker loaded at that step directly."""
+    short = stiff.with_values(horizon=10)  # windows inside one plan interval (25 steps) and across
+    tr = Tracker(problem, plan, short)
+    dy = np.r_[np.full(12, 0.01), np.zeros(12)]
+    r_in, r_ko, N = tr._r_in, tr._r_ko, tr.N
+    ks = (0, 1, 5, 15, 16, 14, 24, 25, 26, 3, 60, 59, 130, 131)
+    assert {tr._thr_keys[k] >= 0 for k in ks} == {True, False} and min(tr._fast_keys[k] for k in ks) >= 0
+    for k in ks:
+        tr.set_step(k, dy)
+        np.testing.assert_array_equal(tr._u[r_in:r_ko], tr.h_int[tr.jk[k:k + N]].ravel())
+        np.testing.assert_array_equal(tr._l[r_in:r_ko], tr.hl_int[tr.jk[k:k + N]].ravel())
+        np.testing.assert_array_equal(tr._l[tr._r_ko:tr._r_sb], tr.keep_out_lower(k))
+        fresh = Tracker(problem, plan, short)
+        fresh.set_step(k, dy)
+        np.testing.assert_array_equal(tr._A.data, fresh._A.data)
+        np.testing.assert_array_equal(tr._P.data, fresh._P.data)
+        np.testing.assert_array_equal(tr._l, fresh._l)
+        np.testing.assert_array_equal(tr._u, fresh._u)
