@@ -12,6 +12,9 @@ Columns, all measured in the same run, per step, ms:
 - ``tracker``: the whole ``tracker(t, observation)`` call (deviation, vector updates, matrix
   updates when the window crosses a plan node, warm start, solve, extraction, checks);
 - ``bare``: the ``OSQP.solve()`` call inside it (the floor: the same QP, data and warm start);
+- ``own``: the tracker's own work per step, the whole call minus its solve (µs, median and p99
+  of the per-step differences): OSQP's ``update`` and ``warm_start`` calls, the prediction and
+  its checks, the deviation, the bookkeeping;
 - ``cvxpy``: the same MPC written with cvxpy Parameters (x0, defect window, thrust bounds,
   keep-out bounds; A, B, S, G and the keep-out normals constant: its steps lie in one plan
   interval and one linearisation, checked), solved by OSQP with the same OSQP options and the
@@ -299,6 +302,9 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
                "iterations_p99": float(np.percentile(tr._iters, 99)), "failures": st["failures"],
                "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
                "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}
+        # the tracker's own work per step (the whole call minus its solve), step by step
+        row["overhead_median_ms"] = pct(np.subtract(tr._step_s, tr._solve_s), 50)
+        row["overhead_p99_ms"] = pct(np.subtract(tr._step_s, tr._solve_s), 99)
         row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
         row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
         if have_cvxpy:
@@ -326,12 +332,14 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
 def print_row(r, header=False):
     if header:
         print(f"{'robots':>6} {'states':>6} {'N':>4} {'tracker med/p99 ms':>19} {'bare med/p99 ms':>17}"
-              f" {'ratio med/p99':>14} {'iters med/p99':>14} {'cvxpy med ms':>12} {'cvxpy/trk':>9} {'cvx it':>6}"
+              f" {'ratio med/p99':>14} {'own us med/p99':>15} {'iters med/p99':>14} {'cvxpy med ms':>12}"
+              f" {'cvxpy/trk':>9} {'cvx it':>6}"
               f" {'fail':>4}")
     cv = f"{r['cvxpy_median_ms']:12.2f} {r['cvxpy_over_tracker']:9.1f} {r['cvxpy_iterations_median']:6.0f}" \
         if "cvxpy_median_ms" in r else f"{'skipped':>12} {'-':>9} {'-':>6}"
     print(f"{r['robots']:>6} {r['states']:>6} {r['horizon']:>4} {r['tracker_median_ms']:9.3f}/{r['tracker_p99_ms']:<9.3f}"
           f" {r['bare_median_ms']:8.3f}/{r['bare_p99_ms']:<8.3f} {r['ratio_median']:6.2f}/{r['ratio_p99']:<7.2f}"
+          f" {r['overhead_median_ms'] * 1e3:7.0f}/{r['overhead_p99_ms'] * 1e3:<7.0f}"
           f" {r['iterations_median']:6.0f}/{r['iterations_p99']:<7.0f} {cv} {r['failures']:>4}")
 
 
