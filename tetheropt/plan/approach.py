@@ -121,7 +121,7 @@ class ApproachNLP:
     """The symbolic pieces of the approach problem for one model, size and objective kind."""
 
     def __init__(self, model: FormationModel, N: int, objective: str, settings: SolverSettings, integrator: str,
-                 taut_all: bool = False):
+                 taut_all: bool = False, known_target: bool = False):
         self.model, self.N, self.objective = model, N, objective
         m = model
         R = m.robots
@@ -249,16 +249,23 @@ class ApproachNLP:
                                    ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
                                    map_mode=settings.map_mode, stage_params=1,  # p[4]: arm tension
                                    coordinates=model.formation_coordinates() if model.tethered or taut_all
-                                   else None)
+                                   else None,
+                                   known_states=np.r_[model.slices["target_pos"].start:model.slices["target_quat"].stop]
+                                   if known_target else None)
+        self.known_target = bool(known_target)
 
 
-def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False) -> ApproachNLP:
+def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False,
+            known_target: bool = False) -> ApproachNLP:
     """The cached :class:`ApproachNLP` of this structure (``taut_all``: quasi-static arms taut over
-    the whole approach, which drops the groups that would be redundant or free)."""
+    the whole approach, which drops the groups that would be redundant or free; ``known_target``:
+    fixed final time and an explicit step, so the uncontrolled target's trajectory is computed
+    ahead and fixed instead of solved for)."""
     taut_all = bool(taut_all) and model.arms
+    known_target = bool(known_target) and integrator in ("rk4", "imex")
     key = ("approach", model.key, N, objective, integrator, settings.ipopt_key(), settings.expand, settings.map_mode,
-           taut_all)
-    return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator, taut_all))
+           taut_all, known_target)
+    return CACHE.get(key, lambda: ApproachNLP(model, N, objective, settings, integrator, taut_all, known_target))
 
 
 def _state_names(model) -> list[str]:
@@ -298,7 +305,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     integrator = st.integrator if st.integrator != "auto" else ("radau" if model.tethered else "rk4")
     n_taut = taut_intervals(problem, N, model)
     t_build = time.perf_counter()
-    nlp = get_nlp(model, N, a.objective, st, integrator, taut_all=n_taut == N)
+    nlp = get_nlp(model, N, a.objective, st, integrator, taut_all=n_taut == N, known_target=not free)
     build_s = time.perf_counter() - t_build
     ms = nlp.ms
     R = model.robots
@@ -353,6 +360,13 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         lbx[o["S"]:o["S"] + N * ns] = 0.0
         ubx[o["S"]:o["S"] + N * ns] = Fmax
     lbx[o["T"]], ubx[o["T"]] = Tlo, Thi
+    if nlp.known_target:  # the target's trajectory under the same discrete step, fixed (its rows are left out)
+        tsl = np.r_[model.slices["target_pos"].start:model.slices["target_quat"].stop]
+        xk = x0.copy()
+        zero_u = np.zeros(nu)
+        for k in range(1, N + 1):
+            xk = np.array(model.step(xk, zero_u, pm, Thi / N)).ravel()  # (target rows: independent of the rest)
+            lbx[k * nx + tsl] = ubx[k * nx + tsl] = xk[tsl] / xs[tsl]
     if nlp.taut_all and N > 1:  # the 'x' rigid at its corners on x_1 … x_{N−1} (offset slots of robots 0..R−2)
         stretch = 1.0
         if model.tethered:  # the chord at which every element carries the arm tension (tether_at_tension)

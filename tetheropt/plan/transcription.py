@@ -95,7 +95,7 @@ class MultipleShooting:
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
                  stage_cost, time_weight: float, defect: str = "rk4", ipopt: dict | None = None,
                  warm: dict | None = None, expand: bool | str = "structured", map_mode: str = "serial", stage_params: int = 0,
-                 coordinates: np.ndarray | None = None):
+                 coordinates: np.ndarray | None = None, known_states=None):
         t0 = time.perf_counter()
         self.model, self.N, self.ns = model, int(N), int(ns)
         nx, nu = model.nx, model.nu
@@ -124,6 +124,14 @@ class MultipleShooting:
             Z = ca.reshape(P[o_e + np_extra:], nz, N)
             PM = ca.vertcat(ca.repmat(pm[0:model.np - nz], 1, N), Z)
 
+        # states known in advance (e.g. the uncontrolled target at a fixed final time): the caller
+        # fixes them through lbx = ubx at every node (IPOPT removes fixed variables) and their
+        # continuity rows are left out; explicit defects only
+        known = sorted(set(int(i) for i in (known_states if known_states is not None else [])))
+        if known and defect == "radau":
+            raise ValueError("known_states needs an explicit defect ('rk4' or 'imex')")
+        self.known_states = known
+        self._keep = [i for i in range(nx) if i not in set(known)]
         # implicit (Radau IIA) defects carry the collocation stages before x_{k+1} as variables
         self.nc = (model.radau_stages - 1) * nx if defect == "radau" else 0
         nc = self.nc
@@ -169,10 +177,10 @@ class MultipleShooting:
                 pred = model.step_imex(xk, uk, pp, hh, xk1)
             else:
                 raise ValueError(f"defect must be 'rk4', 'imex' or 'radau' (got {defect!r})")
-            dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [(xk1 - pred) / sc]).expand()
+            dfun = ca.Function("defect", [xk, uk, xk1, pp, hh, sc], [((xk1 - pred) / sc)[self._keep]]).expand()
             dmap = dfun.map(N, map_mode)
             g_dyn = dmap(X[:, :N], U, X[:, 1:], PM, ca.repmat(dt, 1, N), ca.repmat(ds, 1, N))
-            nrow = nx
+            nrow = len(self._keep)
         g_parts = [ca.vec(g_dyn)]
         groups = [Group("dynamics (continuity)", 0, N * nrow)]
         row = N * nrow
@@ -280,9 +288,9 @@ class MultipleShooting:
             ck = ca.vertcat(*[unscale(ck_s[j * nx:(j + 1) * nx]) for j in range(nc // nx)]) if nc else ca.SX(0, 1)
             dres = model.collocation(xk, ck, xk1, uk, pk, dt) / ca.repmat(ds_, model.radau_stages, 1)
         elif self.defect_kind == "imex":
-            dres = (xk1 - model.step_imex(xk, uk, pk, dt, xk1)) / ds_
+            dres = ((xk1 - model.step_imex(xk, uk, pk, dt, xk1)) / ds_)[self._keep]
         else:
-            dres = (xk1 - model.step(xk, uk, pk, dt)) / ds_
+            dres = ((xk1 - model.step(xk, uk, pk, dt)) / ds_)[self._keep]
         rows = [dres]
         npath = self._path_block[1]
         if parts["path"] is not None:
