@@ -258,12 +258,23 @@ def test_target_spin_is_a_number_not_a_structure():
                          "capture_speed_m_s": 5.0}}
     CACHE.clear()
     approach(load_problem(spec))
-    spun = load_problem(spec, {"target.angular_velocity_deg_s": [5.0, 0.0, 2.0]})
+    spun = load_problem(spec, {"target.angular_velocity_deg_s": [5.0, 0.0, 2.0], "target.position_m": [20.0, -5.0, 3.0],
+                               "target.velocity_m_s": [0.01, 0.03, -0.02]})
     plan = approach(spun)
     assert len(CACHE._items) == 1 and next(iter(CACHE._items.values())).cached_hits == 1
     assert plan.build_s < 0.05
     q = quat_propagate_np(spun.target.attitude_quat, spun.target.angular_velocity_rad_s, plan.duration_s)
     np.testing.assert_allclose(plan.states()["target_quat"][-1], q, atol=1e-12)
+    # at a fixed final time the target's trajectory is computed ahead and fixed, its continuity rows
+    # left out; it is the model's own discrete step (HCW to RK4 accuracy: ~1e-9 m here)
+    ms = next(iter(CACHE._items.values())).ms
+    assert ms.defect_rows == ms.nx - 10
+    from tetheropt.orbit import hcw_stm
+    tp = plan.states()["target_pos"]
+    r0 = np.r_[spun.target.position_m, spun.target.velocity_m_s]
+    exact = np.array([hcw_stm(spun.orbit.mean_motion_rad_s, t) @ r0 for t in plan.t])[:, :3]
+    np.testing.assert_allclose(tp, exact, atol=1e-6)
+    assert np.abs(exact[-1] - exact[0]).max() > 1.0  # (the target does move)
 
 
 @pytest.mark.parametrize("tether", ["quasi-static", "dynamic"])
