@@ -23,11 +23,12 @@ from numba import njit
 
 import tetheropt
 from tetheropt.sim import Simulator, simulate
+from tetheropt.sim.kernels import FASTMATH
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)  # the simulator's own flags: same compiler for both
 def reference_kernel(n_steps, h, pos, vel, inv_mass, edges, k, d, rest, frc):
     """Kelvin-Voigt springs (eq. 1) and semi-implicit Euler, nothing else."""
     N = pos.shape[0]
@@ -97,7 +98,10 @@ def wrapping_simulator(problem) -> Simulator:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--steps", type=int, default=20000, help="steps per repeat and phase")
+    ap.add_argument("--block", type=int, default=250,
+                    help="steps per timed block (short blocks: a preemption by another process spoils one"
+                         " short block, not the median)")
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "sim_step.json"))
     args = ap.parse_args()
     problem = tetheropt.load_problem(ROOT / "problems" / "paper_capture.toml")
@@ -109,7 +113,7 @@ def main() -> None:
         for _ in range(args.repeats):
             sim = flight_simulator(problem) if phase == "flight" else wrapping_simulator(problem)
             contacts = int(np.count_nonzero(sim.state.node_depth) + np.count_nonzero(sim.state.seg_depth))
-            f_, r_ = time_pair(sim, args.steps // 10, 10)
+            f_, r_ = time_pair(sim, args.block, max(1, args.steps // args.block))
             full += f_
             ref += r_
         f, r = statistics.median(full), statistics.median(ref)
@@ -121,8 +125,9 @@ def main() -> None:
         walls.append(traj.wall_time_s)
     wall = statistics.median(walls)
     capture = {"simulated_s": float(traj.t[-1]), "wall_s": wall, "realtime_factor": float(traj.t[-1]) / wall}
-    print(f"paper capture: {N} nodes, dt = {problem.sim.dt_s:g} s, medians of {10 * args.repeats} alternating"
-          f" blocks of {args.steps // 10} steps, one core; load average {os.getloadavg()[0]:.2f}\n")
+    print(f"paper capture: {N} nodes, dt = {problem.sim.dt_s:g} s, medians of"
+          f" {max(1, args.steps // args.block) * args.repeats} alternating"
+          f" blocks of {args.block} steps, one core; load average {os.getloadavg()[0]:.2f}\n")
     print(f"{'phase':10s} {'contacts':>8s} {'full µs/step':>13s} {'ref µs/step':>12s} {'full ns/node-step':>18s}"
           f" {'ref ns/node-step':>17s} {'ratio':>6s}")
     for r in rows:

@@ -319,7 +319,12 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     return w_drag, w_thrust
 
 
-@njit(cache=True)
+# fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
+# diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros
+FASTMATH = {"contract", "arcp", "nsz"}
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
