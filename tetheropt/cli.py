@@ -144,9 +144,10 @@ def cmd_show(args) -> int:
     return 0
 
 
-DEMO_READING = ("How to read it: penetration, 'captured' and the energy audit are converged in the time step;\n"
-                "relative_speed_m_s, max_tension_n and target_final_spin_deg_s of these single runs are not\n"
-                "(they change by up to 3× between dt = 5 and 0.6 µs): run studies/dt_convergence.toml (README).")
+DEMO_READING = ("How to read it: 'captured' and the energy audit hold at every time step tried; penetration\n"
+                "converges as the step shrinks (paper K: 0.33 m at the shipped 5 µs, 0.28 m at 1.25 µs and below);\n"
+                "relative_speed_m_s, max_tension_n and target_final_spin_deg_s of these single runs do not\n"
+                "converge (up to 3× apart between 5 and 0.6 µs): see studies/dt_convergence.toml and the README.")
 
 
 def cmd_demo(args) -> int:
