@@ -320,11 +320,13 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
 
 
 # fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
-# diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros
+# diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
+# error_model="numpy" a division by zero gives inf/NaN (no Python check per division): a run that
+# produced one ends as SimulationDiverged at the finite check, as any other blow-up
 FASTMATH = {"contract", "arcp", "nsz"}
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
