@@ -119,6 +119,7 @@ def main() -> None:
         f, r = statistics.median(full), statistics.median(ref)
         rows.append({"phase": phase, "contacts": contacts, "full_us_step": f * 1e6, "reference_us_step": r * 1e6,
                      "full_ns_node_step": f * 1e9 / N, "reference_ns_node_step": r * 1e9 / N, "ratio": f / r})
+    simulate(problem.with_overrides({"sim.duration_s": 0.01}))  # compile everything a run calls first
     walls = []
     for _ in range(max(1, args.repeats // 2)):
         traj = simulate(problem)
