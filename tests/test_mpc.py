@@ -190,6 +190,21 @@ def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan, tmp_path
         Tracker(short_problem(**{"tether.arm_length_m": 3.0}), type(plan).load(plan.save(tmp_path / "p.h5")))
 
 
+def test_plan_saved_before_a_new_key_is_checked_against_its_default(plan):
+    """A plan whose stored problem predates a key (here approach.thrust_fraction, added with a
+    default that keeps the old behaviour) is accepted for a problem at that default and refused,
+    naming the key, for one that sets it."""
+    import copy
+    import dataclasses
+
+    stored = copy.deepcopy(plan.problem)
+    del stored["approach"]["thrust_fraction"]
+    old = dataclasses.replace(plan, problem=stored)
+    Tracker(short_problem(disturbances=CONTRACT), old)
+    with pytest.raises(PlanMismatch, match=r"approach\.thrust_fraction: plan 1\.0 vs problem 0\.9"):
+        Tracker(short_problem(**{"approach.thrust_fraction": 0.9}), old)
+
+
 def test_track_cli_writes_trajectory_and_plots(tmp_path, problem, plan, capsys):
     """`tetheropt track` prints the miss, capture metrics, Δv and solve-time statistics and writes
     trajectory.h5, track.json and the two plots."""

@@ -105,6 +105,18 @@ def _problem_differences(planned: dict, flown: dict, prefix: str = "") -> list[s
     return out
 
 
+def _with_defaults(stored: dict) -> dict:
+    """A plan's stored problem with today's defaults filled in for keys it predates (a plan saved
+    before ``approach.thrust_fraction`` existed was solved as that key's default says); as stored
+    if it no longer validates (then every difference is named)."""
+    from ..problem import load_problem
+
+    try:
+        return load_problem(stored).to_dict()
+    except TetheroptError:
+        return stored
+
+
 def check_plan(plan, problem) -> None:
     """Refuse a plan solved for a different problem: compare what the Plan stores (meta, settings,
     masses, initial target state, parameters) with the problem. Raises :class:`PlanMismatch`."""
@@ -157,7 +169,7 @@ def check_plan(plan, problem) -> None:
     if len(plan.P) >= 4:
         cmp("target.angular_velocity_deg_s", np.rad2deg(plan.P[1:4]), problem.target.angular_velocity_deg_s)
     if plan.problem:  # the plan carries its problem: every key that shapes the plan must agree
-        bad += _problem_differences(plan.problem, problem.to_dict())
+        bad += _problem_differences(_with_defaults(plan.problem), problem.to_dict())
     if bad:
         name = f" (plan solved for {plan.problem_name!r}, problem is {problem.name!r})" \
             if plan.problem_name != problem.name else ""
