@@ -46,12 +46,11 @@ def parse_overrides(items: list[str] | None) -> dict:
 
 def resolve_problem_path(name: str) -> Path:
     """A path as given, or a shipped problem by file name (``paper_capture`` or ``paper_capture.toml``)."""
-    p = Path(name)
-    if p.is_file():
-        return p
-    for cand in (PROBLEMS_DIR / name, PROBLEMS_DIR / f"{name}.toml"):
-        if cand.is_file():
-            return cand
+    from .problem import find_file
+
+    found = find_file(name, PROBLEMS_DIR)
+    if found is not None:
+        return found
     raise ProblemError("", f"problem file not found: {name} (shipped: "
                            f"{', '.join(sorted(x.stem for x in PROBLEMS_DIR.glob('*.toml')))})")
 

@@ -412,6 +412,15 @@ def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
     return out
 
 
+def find_file(name: str, folder: Path, base_dir: Path | None = None) -> Path | None:
+    """``name`` as a path (relative to ``base_dir`` first, when given, then to the working folder),
+    else a file of ``folder`` by name, with or without ``.toml``; None when there is none."""
+    p = Path(name)
+    cands = [base_dir / p] if base_dir is not None and not p.is_absolute() else []
+    cands += [p, folder / name, folder / f"{name}.toml"]
+    return next((c for c in cands if c.is_file()), None)
+
+
 def read_toml(path: str | Path, what: str = "file", error: type[ProblemError] = ProblemError) -> dict:
     """Parse a TOML file; a missing or malformed file raises ``error`` naming it (one line)."""
     path = Path(path)

@@ -78,7 +78,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ProblemError
-from ..problem import Problem, _fmt_error, _unknown_key_error, load_problem, read_toml
+from ..problem import Problem, _fmt_error, _unknown_key_error, find_file, load_problem, read_toml
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 PROBLEMS_DIR = ROOT / "problems"
@@ -313,14 +313,9 @@ def _problem_key_check(key: str) -> ProblemError | None:
 # --- resolution ----------------------------------------------------------------------------------
 def resolve_problem_path(name: str, base_dir: Path | None = None) -> Path:
     """A study's ``problem``: a path (relative to the study file, then to the working folder) or a shipped name."""
-    cands = []
-    p = Path(name)
-    if base_dir is not None and not p.is_absolute():
-        cands.append(base_dir / p)
-    cands += [p, PROBLEMS_DIR / name, PROBLEMS_DIR / f"{name}.toml"]
-    for c in cands:
-        if c.is_file():
-            return c
+    found = find_file(name, PROBLEMS_DIR, base_dir)
+    if found is not None:
+        return found
     shipped = ", ".join(sorted(x.stem for x in PROBLEMS_DIR.glob("*.toml")))
     raise StudyError("problem", f"problem file not found: {name} (shipped: {shipped})")
 
@@ -328,21 +323,16 @@ def resolve_problem_path(name: str, base_dir: Path | None = None) -> Path:
 def resolve_solver(name: str | None, base_dir: Path | None = None) -> dict | None:
     if name is None:
         return None
-    cands = []
-    p = Path(name)
-    if base_dir is not None and not p.is_absolute():
-        cands.append(base_dir / p)
-    cands += [p, SOLVERS_DIR / name, SOLVERS_DIR / f"{name}.toml"]
-    for c in cands:
-        if c.is_file():
-            data = read_toml(c, "solver file", StudyError)
-            from ..plan.solver import load_solver
+    c = find_file(name, SOLVERS_DIR, base_dir)
+    if c is not None:
+        data = read_toml(c, "solver file", StudyError)
+        from ..plan.solver import load_solver
 
-            try:
-                load_solver(data)
-            except ProblemError as exc:
-                raise StudyError(f"solver ({c.name}): {exc.path}", exc.reason) from None
-            return data
+        try:
+            load_solver(data)
+        except ProblemError as exc:
+            raise StudyError(f"solver ({c.name}): {exc.path}", exc.reason) from None
+        return data
     shipped = ", ".join(sorted(x.stem for x in SOLVERS_DIR.glob("*.toml")))
     raise StudyError("solver", f"solver file not found: {name} (shipped: {shipped})")
 
