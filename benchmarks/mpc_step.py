@@ -15,6 +15,10 @@ Columns, all measured in the same run, per step, ms:
 - ``own``: the tracker's own work per step, the whole call minus its solve (µs, median and p99
   of the per-step differences): OSQP's ``update`` and ``warm_start`` calls, the prediction and
   its checks, the deviation, the bookkeeping;
+- ``plain``: the same QP of every step solved by a second OSQP instance used plainly (set up
+  once with the same options, the step's bounds and matrix values copied in untimed, ``solve()``
+  warm-started by OSQP itself from its previous solution): what the step costs without the
+  tracker's predicted warm start; ``trk/plain`` is the tracker's whole step over it;
 - ``cvxpy``: the same MPC written with cvxpy Parameters (x0, defect window, thrust bounds,
   keep-out bounds; A, B, S, G and the keep-out normals constant: its steps lie in one plan
   interval and one linearisation, checked), solved by OSQP with the same OSQP options and the
@@ -65,8 +69,40 @@ def make_case(robots: int):
     return problem, approach(problem)
 
 
-def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False):
-    """Fly ``steps`` MPC steps on the tracker's own linear model with thruster and nav errors."""
+class PlainOSQP:
+    """The tracker's QP of every step solved by a second OSQP instance used plainly: the same
+    P, q, A, l, u and [osqp] options, set up once, the step's bounds (and matrix values when the
+    window changed) copied in untimed, then ``solve()`` timed with OSQP's own warm start (its
+    previous solution, as left). The floor as a user of OSQP without the tracker's predictor
+    would see it (the issue's "for scale" numbers)."""
+
+    def __init__(self, tr):
+        import osqp
+
+        self.tr = tr
+        self.prob = osqp.OSQP()
+        self.prob.setup(tr._P.copy(), tr._q, tr._A.copy(), tr._l, tr._u, **tr.settings.osqp)
+        self.updates = tr.matrix_updates
+        self.solve_s, self.iters, self.move_diff = [], [], []
+
+    def step(self, du_tracker):
+        tr = self.tr
+        kw = {"l": tr._l, "u": tr._u}
+        if tr.matrix_updates != self.updates:
+            kw.update(Px=tr._P.data, Ax=tr._A.data)
+            self.updates = tr.matrix_updates
+        self.prob.update(**kw)
+        t0 = time.perf_counter()
+        res = self.prob.solve(raise_error=False)
+        self.solve_s.append(time.perf_counter() - t0)
+        self.iters.append(int(res.info.iter))
+        if res.info.status_val == 1:
+            self.move_diff.append(float(np.abs(res.x[tr._du0] - du_tracker).max()))
+
+
+def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, plain=None):
+    """Fly ``steps`` MPC steps on the tracker's own linear model with thruster and nav errors
+    (``plain``: a :class:`PlainOSQP` that solves each step's QP after the tracker)."""
     from tetheropt.nav import DisturbedCase
 
     case = DisturbedCase(problem)
@@ -87,6 +123,8 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         cmd = tracker((k + i) * tracker.dt + tracker.t0, obs)
         if record_states:
             moves.append(cmd.ravel() - tracker.u_ref[k + i])
+        if plain is not None:
+            plain.step(cmd.ravel() - tracker.u_ref[k + i])
         f = case.thrusters(cmd).ravel()
         j = tracker.jk[k + i]
         # exact linear plant: deviation dynamics around the reference
@@ -293,7 +331,8 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
         gc.collect()
         gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
-        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True)
+        plain = PlainOSQP(tr)
+        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, plain=plain)
         st = tr.stats()
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(tr._step_s, 50),
@@ -307,6 +346,13 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         row["overhead_p99_ms"] = pct(np.subtract(tr._step_s, tr._solve_s), 99)
         row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
         row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
+        # OSQP used plainly on the same QPs (its own warm start); the first 20 solves warm it up
+        row["plain_median_ms"] = pct(plain.solve_s[20:], 50)
+        row["plain_p99_ms"] = pct(plain.solve_s[20:], 99)
+        row["plain_iterations_median"] = float(np.median(plain.iters[20:]))
+        row["tracker_over_plain_median"] = row["tracker_median_ms"] / row["plain_median_ms"]
+        row["tracker_over_plain_p99"] = row["tracker_p99_ms"] / row["plain_p99_ms"]
+        row["plain_move_diff_max_n"] = float(max(plain.move_diff[20:], default=float("nan")))
         if have_cvxpy:
             n_cvx = min(len(seen), max(50, steps // 4))
             cm = CvxpyMPC(tr, k_start, k_start + n_cvx)
@@ -333,14 +379,17 @@ def print_row(r, header=False):
     if header:
         print(f"{'robots':>6} {'states':>6} {'N':>4} {'tracker med/p99 ms':>19} {'bare med/p99 ms':>17}"
               f" {'ratio med/p99':>14} {'own us med/p99':>15} {'iters med/p99':>14} {'cvxpy med ms':>12}"
-              f" {'cvxpy/trk':>9} {'cvx it':>6}"
+              f" {'cvxpy/trk':>9} {'cvx it':>6} {'plain med/p99 ms':>17} {'trk/plain':>10} {'pl it':>5}"
               f" {'fail':>4}")
     cv = f"{r['cvxpy_median_ms']:12.2f} {r['cvxpy_over_tracker']:9.1f} {r['cvxpy_iterations_median']:6.0f}" \
         if "cvxpy_median_ms" in r else f"{'skipped':>12} {'-':>9} {'-':>6}"
     print(f"{r['robots']:>6} {r['states']:>6} {r['horizon']:>4} {r['tracker_median_ms']:9.3f}/{r['tracker_p99_ms']:<9.3f}"
           f" {r['bare_median_ms']:8.3f}/{r['bare_p99_ms']:<8.3f} {r['ratio_median']:6.2f}/{r['ratio_p99']:<7.2f}"
           f" {r['overhead_median_ms'] * 1e3:7.0f}/{r['overhead_p99_ms'] * 1e3:<7.0f}"
-          f" {r['iterations_median']:6.0f}/{r['iterations_p99']:<7.0f} {cv} {r['failures']:>4}")
+          f" {r['iterations_median']:6.0f}/{r['iterations_p99']:<7.0f} {cv}"
+          f" {r['plain_median_ms']:8.3f}/{r['plain_p99_ms']:<8.3f}"
+          f" {r['tracker_over_plain_median']:4.2f}/{r['tracker_over_plain_p99']:<5.2f} {r['plain_iterations_median']:5.0f}"
+          f" {r['failures']:>4}")
 
 
 def main(argv=None):

@@ -379,6 +379,15 @@ class Tracker:
         self._build_qp()
         self._prob = osqp.OSQP()
         self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
+        # OSQP's public update() clips l and u to ±OSQP_INFTY into new arrays on every call (half
+        # of its cost at N = 10): the bounds are kept clipped here instead, so the per-step call
+        # goes straight to the solver's own vector update (the public one when it is missing)
+        big = float(self._prob.constant("OSQP_INFTY"))
+        for v in (self._l, self._u, self._hl_grid, self._hu_grid):
+            np.clip(v, -big, big, out=v)
+        vec = getattr(getattr(self._prob, "_solver", None), "update_data_vec", None)
+        self._update_bounds = (lambda: vec(q=None, l=self._l, u=self._u)) if vec is not None else \
+            (lambda: self._prob.update(l=self._l, u=self._u))
         self._ct = self._ct_iterating = int(self._prob.settings.check_termination)
         self._ct_predicted = int(s.predicted_check_termination)
         self._ws_mode = s.warm_start
@@ -879,7 +888,7 @@ class Tracker:
         fast = self._fast_keys[k]
         if fast < 0 or fast != self._window_fast:
             self._fill_window(k)
-        self._prob.update(l=self._l, u=self._u)
+        self._update_bounds()
 
     def check_termination(self, predicted: bool) -> int:
         """OSQP's check_termination for a solve: ``mpc.predicted_check_termination`` when warm
