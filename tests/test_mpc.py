@@ -421,14 +421,16 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
     assert seen["accepted"] and seen["refused"] and seen["thrust_exact"] and seen["ko_exact"], seen
 
 
-def test_all_finite():
-    """_all_finite: one product, falling back to the entries when the sum of squares overflows."""
-    from tetheropt.mpc.tracker import _all_finite
+def test_solution_check_finite_max():
+    """An OSQP solution is accepted only when every entry is finite (NaN and ±inf refused, also
+    next to entries whose squares would overflow); its largest keep-out slack is max(0, s)."""
+    from tetheropt.mpc.kernels import finite_max
 
-    assert _all_finite(np.array([1.0, -2.0]))
-    with np.errstate(over="ignore"):
-        assert _all_finite(np.array([1e200, -1e200]))  # the sum of squares overflows, entries finite
-    assert not _all_finite(np.array([1.0, np.nan])) and not _all_finite(np.array([np.inf, 1.0]))
+    assert finite_max(np.array([1.0, -2.0, 0.5]), 1, 3) == 0.5
+    assert finite_max(np.array([1.0, -2.0, -0.5]), 1, 3) == 0.0
+    assert finite_max(np.array([1e200, -1e200, 3.0]), 2, 3) == 3.0
+    for bad in (np.nan, np.inf, -np.inf):
+        assert np.isnan(finite_max(np.array([1.0, bad, 0.0]), 2, 3))
 
 
 def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, plan, stiff):

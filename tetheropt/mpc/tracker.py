@@ -47,7 +47,11 @@ feasible always.
 Per call only ``l, u`` change (initial state, defect window, thrust bounds, keep-out bounds) and,
 when the horizon slides over a new plan node, the values of ``A`` (and the terminal block of
 ``P``) in their fixed sparsity pattern, and only the entries whose values changed. OSQP is warm
-started from the previous solution shifted by one stage. A status other than "solved" falls back
+started from the prediction (``mpc.warm_start = "predict"``: the solution with no thrust or
+keep-out row active, an affine function of the deviation, used when it satisfies every row, as it
+is then the optimum) or else from the previous solution shifted by one stage. The per-step work
+around OSQP's calls (deviation, bounds, prediction and its checks) is one compiled call
+(:mod:`.kernels`). A status other than "solved" falls back
 to ``u_ref − K δy`` (limited to the thrust ball), counted in :attr:`Tracker.fallbacks`; the
 tracker never returns NaN.
 """
@@ -62,6 +66,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import TetheroptError
+from . import kernels
 from .polytope import inner_polytope, paired_normals
 from .settings import DEFAULT_FILE, SettingsError, load_settings
 
@@ -71,13 +76,6 @@ SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× l
 # but it is finite, so the row stays an inequality for OSQP, whose rho vector (and KKT factorisation)
 # would otherwise change at every step as the horizon slides past arrival (measured: ~0.9 ms a step)
 KEEP_OUT_OFF_M = 1e9
-
-
-def _all_finite(v: np.ndarray) -> bool:
-    """No NaN or inf in ``v``: its sum of squares is finite (one product), or, when that is
-    not finite (NaN/inf entries, or finite ones past 1e154, where NumPy warns of the overflow),
-    every entry checked."""
-    return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
 
 
 class PlanMismatch(TetheroptError, ValueError):
@@ -233,14 +231,15 @@ class _Entries:
 
 
 class _Prediction:
-    """The predicted warm start of one linearisation laid out for :meth:`Tracker._predict`:
-    ``x = x0 + Wx δy`` and ``y = y0 + Wy δy`` over the contiguous row ranges that depend on
-    ``δy`` (written into persistent buffers; the other rows are constants: the slacks, their
-    rows' duals, the inactive rows' zero duals), the keep-out rows ``A_ko (x0 + W δy)`` with
-    their row norms, and views for the thrust check on ``δu``."""
+    """The predicted warm start of one linearisation laid out for :func:`.kernels.predict`:
+    ``x = x0 + Wx δy`` and ``y = y0 + Wy δy`` on the rows that depend on ``δy`` (written into the
+    persistent buffer ``xy``; the other rows are constants: the slacks, their rows' duals, the
+    inactive rows' zero duals), as one small matrix per distinct decoupled block of ``W`` (free
+    robots, identical blocks) or one dense block, packed flat; the keep-out rows
+    ``A_ko (x0 + W δy)`` with their row norms; the thrust rows' view on ``δu``."""
 
     def __init__(self, tr, rep, w0, W):
-        nz, nE, r_in, r_ko, r_sb, m = tr.nz, tr._nE, tr._r_in, tr._r_ko, tr._r_sb, tr.m
+        nz, nE, r_in, r_sb, m = tr.nz, tr._nE, tr._r_in, tr._r_sb, tr.m
         self.rep = rep
 
         # x and y in one buffer (views), y in the QP's row order: the equality rows' duals from
@@ -251,21 +250,26 @@ class _Prediction:
         xy0[nz + r_sb:], Wxy[nz + r_sb:] = w0[nz + r_in:nz + nE], W[nz + r_in:nz + nE]
         self.xy = xy0
         self.x, self.y = xy0[:nz], xy0[nz:]
-
-        def split(lo, hi):  # the contiguous range of rows in [lo, hi) that depend on δy
-            dep = lo + np.nonzero(np.any(Wxy[lo:hi] != 0, axis=1))[0]
-            a, b = (int(dep[0]), int(dep[-1]) + 1) if dep.size else (lo, lo)
-            w0r = xy0[a:b].copy() if np.any(xy0[a:b] != 0) else None
-            return a, b, xy0[a:b], np.ascontiguousarray(Wxy[a:b]), w0r
-
-        xa, xb, self.xv, self.Wx, self.w0x = split(0, nz)
-        ya, yb, self.yv, self.Wy, self.w0y = split(nz, nz + m)
-        self.blocks = self._blocks(Wxy, np.r_[xa:xb, ya:yb], xy0)
+        rows = np.nonzero(np.any(Wxy != 0, axis=1))[0]  # the rows that depend on δy
+        self.blocks = self._blocks(Wxy, rows)
+        if self.blocks is None:  # one dense block: every dependent row on the whole δy
+            types, dst = [(Wxy[rows], np.arange(W.shape[1])[:, None])], rows
+        else:
+            types, dst = self.blocks
+        meta, o_w, o_c, o_d = [], 0, 0, 0
+        for W_t, cols in types:
+            meta.append((W_t.shape[0], W_t.shape[1], cols.shape[1], o_w, o_c, o_d))
+            o_w, o_c, o_d = o_w + W_t.size, o_c + cols.size, o_d + W_t.shape[0] * cols.shape[1]
+        self.meta = np.array(meta, dtype=np.int64)
+        self.W_flat = np.concatenate([np.ascontiguousarray(W_t).ravel() for W_t, _ in types])
+        self.cols_flat = np.concatenate([np.ascontiguousarray(c).ravel() for _, c in types]).astype(np.int64)
+        self.dst_flat = np.ascontiguousarray(dst, dtype=np.int64)
+        self.w0_flat = xy0[self.dst_flat].copy()
+        self.gathered = np.empty(max(W_t.shape[1] * c.shape[1] for W_t, c in types))
+        self.acc = np.empty(max(W_t.shape[0] * c.shape[1] for W_t, c in types))
         du = tr.cols["du"]
+        self.du_lo, self.du_hi = du.start, du.stop
         self.du = self.x[du].reshape(-1, 3)  # (N·R, 3) view: robot by robot, stage by stage
-        nf = tr.G_rows.shape[0]
-        self.thr = np.empty((self.du.shape[0], nf))
-        self.bthr = np.empty(self.thr.shape, bool)
         self.set_keep_out(tr, w0, W)
 
     def set_keep_out(self, tr, w0, W):
@@ -279,20 +283,20 @@ class _Prediction:
         self.tau2, self.tau2_key = None, None
 
     @staticmethod
-    def _blocks(Wxy, rows, xy0, max_types=4):
+    def _blocks(Wxy, rows, max_types=4):
         """When no row mixes the deviation's entries of different groups (free robots: each
         robot's in-plane and out-of-plane deviations drive only their own solution), and the
         groups' blocks of ``W`` come in at most ``max_types`` distinct values (identical robots:
         one in-plane and one out-of-plane block), the product as one small matrix product per
-        distinct block, all its groups' deviations as columns: ``(types, positions in xy, their
-        constants or None, output)`` with ``types = [(W_t, column indices, D_t, out_t)]``;
-        None when the deviation is coupled or the blocks differ."""
+        distinct block, all its groups' deviations as columns: ``(types, dst)`` with
+        ``types = [(W_t (rows, cols), column indices (cols, groups))]`` and ``dst`` the positions
+        in ``xy`` of each type's ``(rows, groups)`` products, row-major, type after type; None
+        when the deviation is coupled or the blocks differ."""
         from scipy.sparse.csgraph import connected_components
 
         Wr = Wxy[rows]
         nzm = Wr != 0
-        has = nzm.any(axis=1)
-        if not has.any():
+        if not rows.size:
             return None
         M = sp.csr_matrix(nzm.astype(float))
         nb, lab = connected_components(M.T @ M, directed=False)
@@ -301,7 +305,7 @@ class _Prediction:
         rowlab = lab[np.argmax(nzm, axis=1)]
         groups = []  # (rows, cols, W block) of each group of deviation entries
         for g in range(nb):
-            c, r = np.nonzero(lab == g)[0], np.nonzero(has & (rowlab == g))[0]
+            c, r = np.nonzero(lab == g)[0], np.nonzero(rowlab == g)[0]
             if r.size:
                 groups.append((r, c, Wr[np.ix_(r, c)]))
         kinds: list[list] = []  # [W, [groups]] of each distinct block
@@ -314,17 +318,9 @@ class _Prediction:
                 if len(kinds) == max_types:
                     return None
                 kinds.append([grp[2], [grp]])
-        out = np.empty(sum(W.shape[0] * len(g) for W, g in kinds))
-        types, dst, o = [], [], 0
-        for W, grps in kinds:
-            n = W.shape[0] * len(grps)
-            cols = np.stack([g[1] for g in grps], axis=1)  # (block columns, groups)
-            types.append((np.ascontiguousarray(W), cols, np.empty(cols.shape), out[o:o + n].reshape(W.shape[0], len(grps))))
-            dst.append(rows[np.stack([g[0] for g in grps], axis=1)].ravel())  # out_t's row-major order
-            o += n
-        dst = np.concatenate(dst)
-        w0d = xy0[dst].copy() if np.any(xy0[dst] != 0) else None
-        return types, dst, w0d, out
+        types = [(np.ascontiguousarray(W), np.stack([g[1] for g in grps], axis=1)) for W, grps in kinds]
+        dst = np.concatenate([rows[np.stack([g[0] for g in grps], axis=1)].ravel() for _, grps in kinds])
+        return types, dst
 
 class Tracker:
     """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
@@ -385,9 +381,13 @@ class Tracker:
         big = float(self._prob.constant("OSQP_INFTY"))
         for v in (self._l, self._u, self._hl_grid, self._hu_grid):
             np.clip(v, -big, big, out=v)
-        vec = getattr(getattr(self._prob, "_solver", None), "update_data_vec", None)
+        c = getattr(self._prob, "_solver", None)
+        vec = getattr(c, "update_data_vec", None)
         self._update_bounds = (lambda: vec(q=None, l=self._l, u=self._u)) if vec is not None else \
             (lambda: self._prob.update(l=self._l, u=self._u))
+        self._warm_start = getattr(c, "warm_start", None) or self._prob.warm_start  # (the public one forwards)
+        self._dy = np.empty(self.nxr)  # the step's deviation (the compiled step writes it)
+        self._n_ko = self._r_sb - self._r_ko
         self._ct = self._ct_iterating = int(self._prob.settings.check_termination)
         self._ct_predicted = int(s.predicted_check_termination)
         self._ws_mode = s.warm_start
@@ -507,8 +507,9 @@ class Tracker:
         self._ko_active = (self.t_grid < plan.duration_s - 1e-9) & (radius > 0)  # before arrival only
         self._ko_radius = radius
 
-    def _keep_out_lower_cached(self, k: int) -> np.ndarray:
-        """:meth:`keep_out_lower` from a per-plan-node table (the normal is the window start's)."""
+    def _ko_table(self, k: int) -> tuple[np.ndarray, int]:
+        """The keep-out lower bounds of the windows starting at the plan node of ``k`` (the
+        normal is the window start's), as one flat table, and the offset of ``k``'s window."""
         j = self.jk[k]
         if self._ko_cache[0] != j:
             k_first = int(np.searchsorted(self.jk, j))
@@ -518,7 +519,11 @@ class Tracker:
             lb[~self._ko_active[sl]] = -KEEP_OUT_OFF_M
             self._ko_cache = (j, k_first, lb.ravel())
         _, k_first, lb = self._ko_cache
-        o = (k - k_first) * self.nk
+        return lb, (k - k_first) * self.nk
+
+    def _keep_out_lower_cached(self, k: int) -> np.ndarray:
+        """:meth:`keep_out_lower` from the per-plan-node table."""
+        lb, o = self._ko_table(k)
         return lb[o:o + self.N * self.nk]
 
     def keep_out_lower(self, k: int) -> np.ndarray:
@@ -655,12 +660,10 @@ class Tracker:
         self._l_dyn, self._u_dyn = self._l[nx:r_in], self._u[nx:r_in]
         self._l_in, self._u_in = self._l[r_in:r_ko], self._u[r_in:r_ko]
         self._l_ko = self._l[r_ko:r_sb]
-        # the predictor's thrust check: the rows' bounds as (N·R, nf) views, and per window the
+        # the predictor's thrust check: the polytope's rows (transposed), and per window the
         # room max |δu| may use without reaching any row: min over its rows of
         # min(hu, −hl)/‖g‖₁ (1e-6 relative margin for the exact check's roundoff)
         self._G_rows_T = np.ascontiguousarray(Grow.T)
-        self._u_thr = self._u[r_in:r_ko].reshape(N * R, nf)
-        self._l_thr = self._l[r_in:r_ko].reshape(N * R, nf)
         g1 = np.tile(np.abs(Grow).sum(axis=1), R)
         room = (np.minimum(self._hu_grid, -self._hl_grid) / g1).min(axis=1)  # per grid point
         room_k = np.lib.stride_tricks.sliding_window_view(room, N).min(axis=1) * (1 - 1e-6)
@@ -770,7 +773,7 @@ class Tracker:
         violated by the prediction (``|a_i·x| <= ‖a_i W‖ ‖δy‖``, a 1e-6 relative margin for
         the exact check's roundoff); −1 when none is known. One table per plan node."""
         if self._ko_cache[0] != self.jk[k]:
-            self._keep_out_lower_cached(k)  # (set_step has loaded the window's plan node)
+            self._ko_table(k)  # (set_step has loaded the window's plan node)
         j, k_first, table = self._ko_cache
         if pp.tau2_key != (j, k_first):
             n = self.N * self.nk
@@ -788,39 +791,20 @@ class Tracker:
         """Warm start ``(x, y)``: the solution with no thrust or keep-out row active when it
         satisfies every thrust and keep-out row (then it is the QP's optimum, up to the defects),
         else None (the caller shifts the previous solution). Only for windows of one
-        linearisation (``self._uniform[k]``). The returned arrays are the predictor's buffers
-        (overwritten by the next call)."""
+        linearisation (``self._uniform[k]``), after :meth:`set_step`. The returned arrays are the
+        predictor's buffers (overwritten by the next call)."""
+        pp = self._prediction(k)
+        code = kernels.predict(dy, self._l, self._u, self._r_in, self._r_ko, self._ko_bound(pp, k), pp.Wko,
+                               pp.w0ko, pp.meta, pp.W_flat, pp.cols_flat, pp.dst_flat, pp.w0_flat,
+                               pp.gathered, pp.acc, pp.xy, pp.du_lo, pp.du_hi, self._G_rows_T, self._thrust_room[k])
+        return (pp.x, pp.y) if code == kernels.PREDICTED else None
+
+    def _prediction(self, k: int) -> "_Prediction":
+        """The predictor of the window of ``k`` (one linearisation), its keep-out table loaded."""
         pp = self._A_ineq
         if pp is None or pp.rep != self._lin_list[k]:
             pp = self._predictor_rows(self._lin_list[k])
-        # keep-out rows: provably inactive below the window's bound on ‖δy‖, else checked exactly
-        if not dy.dot(dy) <= self._ko_bound(pp, k):
-            ko = pp.Wko @ dy
-            ko += pp.w0ko
-            if (ko < self._l[self._r_ko:self._r_sb]).any():
-                return None
-        if pp.blocks is not None:  # x and y together, one product per distinct block
-            types, dst, w0d, out = pp.blocks
-            for W_t, cols, D_t, out_t in types:
-                np.take(dy, cols, out=D_t)
-                np.matmul(W_t, D_t, out=out_t)
-            pp.xy[dst] = out if w0d is None else out + w0d
-        else:
-            np.matmul(pp.Wx, dy, out=pp.xv)
-            if pp.w0x is not None:
-                pp.xv += pp.w0x
-        # thrust rows G δu_k (two-sided): the window's margin bounds max |δu| (‖g‖₁ max|δu|
-        # >= |g·δu|), else checked exactly
-        du = pp.du
-        if max(du.max(), -du.min()) > self._thrust_room[k]:
-            thr = np.matmul(du, self._G_rows_T, out=pp.thr)
-            if np.greater(thr, self._u_thr, out=pp.bthr).any() or np.less(thr, self._l_thr, out=pp.bthr).any():
-                return None
-        if pp.blocks is None:
-            np.matmul(pp.Wy, dy, out=pp.yv)
-            if pp.w0y is not None:
-                pp.yv += pp.w0y
-        return pp.x, pp.y
+        return pp
 
     # ---- running -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -842,11 +826,8 @@ class Tracker:
 
     def deviation(self, obs, k: int) -> np.ndarray:
         """``δy = y_obs − y_ref[k]`` (6R,) from an observation."""
-        n3 = 3 * self.robots
-        y = np.empty(2 * n3)
-        np.subtract(obs.robot_pos, obs.target_pos, out=y[:n3].reshape(-1, 3))
-        np.subtract(obs.robot_vel, obs.target_vel, out=y[n3:].reshape(-1, 3))
-        y -= self.y_ref[k]
+        y = np.empty(self.nxr)
+        kernels.deviation(obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], y)
         return y
 
     def solve(self, k: int, dy: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -854,11 +835,16 @@ class Tracker:
 
         Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
         self.set_step(k, dy)
-        ws = self.warm_point(k, dy, self._x_prev, self._y_prev)
-        predicted = False
+        predicted = self._ws_mode == "predict" and self._uniform_list[k] and self._predict(k, dy) is not None
+        return self._solve_loaded(k, dy, predicted)
+
+    def _solve_loaded(self, k: int, dy: np.ndarray, predicted: bool) -> tuple[np.ndarray, bool]:
+        """OSQP's warm start, solve and the accept checks for step ``k``, loaded with ``dy``
+        (``predicted``: the prediction in ``self._A_ineq`` passed its checks)."""
+        ws = self.warm_point(k, dy, self._x_prev, self._y_prev, predicted)
         if ws is not None:
             x, y, predicted = ws
-            self._prob.warm_start(x=x, y=y)
+            self._warm_start(x, y)
             if predicted:
                 self.predicted += 1
         ct = self._ct_predicted if predicted else self._ct_iterating
@@ -870,24 +856,25 @@ class Tracker:
         self._solve_s.append(time.perf_counter() - t0)
         return self._accept(k, dy, res)
 
-    def set_step(self, k: int, dy: np.ndarray) -> None:
-        """Load step ``k``'s data into the QP: bounds (initial state, defects, thrust, keep-out)
-        and, where the window changed, matrix values."""
-        self._l_init[:] = dy
-        self._u_init[:] = dy
-        nx = self.nxr
-        c = self._defect_flat[k * nx:(k + self.N) * nx]
-        self._l_dyn[:] = c
-        self._u_dyn[:] = c
+    def _load_window(self, k: int) -> None:
+        """What changes only across plan nodes or linearisations: the thrust bounds of the
+        window of ``k`` and, where the window changed, the matrix values."""
         key = self._thr_keys[k]
         if key < 0 or key != self._thr_loaded:  # the thrust bounds change only across plan nodes
             self._u_in[:] = self._hu_grid[k:k + self.N].ravel()
             self._l_in[:] = self._hl_grid[k:k + self.N].ravel()
             self._thr_loaded = key
-        self._l_ko[:] = self._keep_out_lower_cached(k)
         fast = self._fast_keys[k]
         if fast < 0 or fast != self._window_fast:
             self._fill_window(k)
+
+    def set_step(self, k: int, dy: np.ndarray) -> None:
+        """Load step ``k``'s data into the QP: bounds (initial state, defects, thrust, keep-out)
+        and, where the window changed, matrix values."""
+        self._load_window(k)
+        table, offset = self._ko_table(k)
+        kernels.load_bounds(dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
+                            self._r_sb - self._r_ko)
         self._update_bounds()
 
     def check_termination(self, predicted: bool) -> int:
@@ -896,15 +883,17 @@ class Tracker:
         ``osqp.check_termination`` (iterating: checking residuals costs)."""
         return self._ct_predicted if predicted else self._ct_iterating
 
-    def warm_point(self, k: int, dy: np.ndarray, x_prev, y_prev):
+    def warm_point(self, k: int, dy: np.ndarray, x_prev, y_prev, predicted: bool | None = None):
         """The warm start of step ``k`` (after :meth:`set_step`) under ``mpc.warm_start``:
         ``(x, y, predicted)``, or None to let OSQP start from its last iterate ("previous", or no
-        accepted previous solution to shift)."""
+        accepted previous solution to shift). ``predicted``: the outcome of :meth:`_predict` for
+        this step when already known (None: found here)."""
         ws = self._ws_mode
         if ws == "predict" and self._uniform_list[k]:
-            pred = self._predict(k, dy)
-            if pred is not None:
-                return pred[0], pred[1], True
+            if predicted is None:
+                predicted = self._predict(k, dy) is not None
+            if predicted:
+                return self._A_ineq.x, self._A_ineq.y, True
         if x_prev is not None and ws in ("shift", "predict"):
             return x_prev[self._xshift], y_prev[self._yshift], False
         if ws == "none":
@@ -922,10 +911,10 @@ class Tracker:
         self.status_counts[status] = self.status_counts.get(status, 0) + 1
         if ok:
             x = res.x
-            ok = _all_finite(x)
+            smax = kernels.finite_max(x, self._s_cols.start, self._s_cols.stop)
+            ok = smax == smax  # not NaN: every entry finite
         if ok:
             self._x_prev, self._y_prev = x, res.y
-            smax = float(x[self._s_cols].max(initial=0.0))
             if smax > self.slack_max_m:
                 self.slack_max_m = smax
             return x[self._du0].copy(), True
@@ -944,12 +933,30 @@ class Tracker:
         if k == self._last_k:
             return self._last_cmd.copy()
         t_start = time.perf_counter()
-        dy = self.deviation(obs, k)
-        if not _all_finite(dy):
+        # the deviation, the step's bounds and the predicted warm start in one compiled call
+        self._load_window(k)
+        table, offset = self._ko_table(k)
+        dy = self._dy
+        if self._ws_mode == "predict" and self._uniform_list[k]:
+            pp = self._prediction(k)
+            code = kernels.prepare_step(
+                obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy, self._l,
+                self._u, self._defect_flat, k, self.N, table, offset, self._r_ko, self._n_ko, True,
+                self._r_in, self._ko_bound(pp, k), pp.Wko, pp.w0ko, pp.meta, pp.W_flat, pp.cols_flat,
+                pp.dst_flat, pp.w0_flat, pp.gathered, pp.acc, pp.xy, pp.du_lo, pp.du_hi, self._G_rows_T,
+                self._thrust_room[k])
+        elif kernels.deviation(obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy):
+            kernels.load_bounds(dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
+                                self._n_ko)
+            code = kernels.NOT_PREDICTED
+        else:
+            code = kernels.NOT_FINITE
+        if code == kernels.NOT_FINITE:
             du = np.zeros(self.nu)
             self.fallbacks += 1
         else:
-            du, _ = self.solve(k, dy)
+            self._update_bounds()
+            du, _ = self._solve_loaded(k, dy, code == kernels.PREDICTED)
         cmd = self.u_ref[k] + du
         if cmd.dot(cmd) > self._fmax2:  # else no robot's norm can exceed max_thrust_n
             cmd = cmd.reshape(self.robots, 3)

@@ -1,0 +1,127 @@
+"""Numba kernels of the tracker's per-step work (issue 4): the deviation, the step's bounds and the
+predicted warm start with its checks, in one compiled call, so that the step around OSQP's own
+calls costs a few microseconds rather than the tens a chain of NumPy calls costs in Python.
+
+The layouts are :class:`~tetheropt.mpc.tracker.Tracker`'s (its module docstring): ``l, u`` are the
+QP's bounds, rows ``[0, nx)`` the initial state, ``[nx, r_in)`` the dynamics (defects),
+``[r_in, r_ko)`` the thrust rows (``nf`` per robot and stage), ``[r_ko, r_sb)`` the keep-out rows.
+Nothing here allocates.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+PREDICTED, NOT_FINITE, REFUSED_KEEP_OUT, REFUSED_THRUST, NOT_PREDICTED = 1, 0, 2, 3, 4
+
+
+@nb.njit(cache=True)
+def deviation(pos, vel, tpos, tvel, y_ref_k, dy) -> bool:
+    """``δy = [r_i − c, v_i − ċ] − y_ref[k]`` into ``dy`` (6R,); False when not finite."""
+    R = pos.shape[0]
+    n3 = 3 * R
+    finite = True
+    for i in range(R):
+        for a in range(3):
+            p = (pos[i, a] - tpos[a]) - y_ref_k[3 * i + a]
+            v = (vel[i, a] - tvel[a]) - y_ref_k[n3 + 3 * i + a]
+            dy[3 * i + a] = p
+            dy[n3 + 3 * i + a] = v
+            finite &= (p - p == 0.0) & (v - v == 0.0)  # False for NaN and ±inf
+    return finite
+
+
+@nb.njit(cache=True)
+def finite_max(x, lo, hi) -> float:
+    """``max(0, x[lo:hi])`` when every entry of ``x`` is finite, else NaN (an OSQP solution's
+    check: finite, and its largest keep-out slack)."""
+    for i in range(x.size):
+        v = x[i]
+        if not v - v == 0.0:  # NaN or ±inf
+            return np.nan
+    m = 0.0
+    for i in range(lo, hi):
+        m = max(m, x[i])
+    return m
+
+
+@nb.njit(cache=True)
+def load_bounds(dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko, n_ko) -> None:
+    """The step's varying bounds: initial state ``δy_0 = dy``, the defect window ``c_k..c_{k+N−1}``
+    (equality rows) and the keep-out lower bounds (``n_ko`` entries of the plan node's table
+    from ``ko_offset``). The thrust bounds change only across plan nodes (loaded by the caller)."""
+    nx = dy.size
+    for i in range(nx):
+        l[i] = dy[i]
+        u[i] = dy[i]
+    o = k * nx
+    for i in range(N * nx):
+        c = defect_flat[o + i]
+        l[nx + i] = c
+        u[nx + i] = c
+    for i in range(n_ko):
+        l[r_ko + i] = ko_table[ko_offset + i]
+
+
+@nb.njit(cache=True)
+def predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat, w0_flat,
+            gathered, acc, xy, du_lo, du_hi, G_T, thrust_room) -> int:
+    """The warm start with no thrust or keep-out row active, ``xy = xy0 + W δy`` (only the rows
+    that depend on ``δy``, one small product per distinct decoupled block: block ``t`` of
+    ``meta[t] = (rows, cols, groups, W offset, cols offset, dst offset)`` multiplies its
+    ``rows × cols`` matrix into each group's entries of ``δy``, gathered as columns; ``acc`` holds
+    the ``rows × groups`` products), when it satisfies every
+    keep-out row (skipped when ``‖δy‖² <= tau2``, a bound below which none can be violated) and
+    every thrust row ``lo <= G δu <= hi`` (skipped when ``max|δu| <= thrust_room``). Returns
+    PREDICTED, or REFUSED_KEEP_OUT / REFUSED_THRUST (``xy`` then partly written)."""
+    n = dy.size
+    s = 0.0
+    for i in range(n):
+        s += dy[i] * dy[i]
+    if not s <= tau2:  # keep-out rows A_ko (x0 + W δy) >= lower bound, exactly
+        for r in range(W_ko.shape[0]):
+            a = 0.0
+            for c in range(n):
+                a += W_ko[r, c] * dy[c]
+            if a + w0_ko[r] < l[r_ko + r]:
+                return REFUSED_KEEP_OUT
+    for t in range(meta.shape[0]):
+        rows, ncol, groups, wo, co, do = meta[t, 0], meta[t, 1], meta[t, 2], meta[t, 3], meta[t, 4], meta[t, 5]
+        D = gathered[:ncol * groups].reshape((ncol, groups))
+        for c in range(ncol):
+            for g in range(groups):
+                D[c, g] = dy[cols_flat[co + c * groups + g]]
+        out = acc[:rows * groups].reshape((rows, groups))
+        np.dot(W_flat[wo:wo + rows * ncol].reshape((rows, ncol)), D, out)  # BLAS, into out
+        for j in range(rows * groups):
+            xy[dst_flat[do + j]] = acc[j] + w0_flat[do + j]
+    big = 0.0
+    for i in range(du_lo, du_hi):
+        big = max(big, abs(xy[i]))
+    if big > thrust_room:  # thrust rows on each robot's δu at each stage, exactly
+        nf = G_T.shape[1]
+        for i in range((du_hi - du_lo) // 3):
+            d0, d1, d2 = xy[du_lo + 3 * i], xy[du_lo + 3 * i + 1], xy[du_lo + 3 * i + 2]
+            for f in range(nf):
+                v = d0 * G_T[0, f] + d1 * G_T[1, f] + d2 * G_T[2, f]
+                j = r_in + i * nf + f
+                if v > u[j] or v < l[j]:
+                    return REFUSED_THRUST
+    return PREDICTED
+
+
+@nb.njit(cache=True)
+def prepare_step(pos, vel, tpos, tvel, y_ref_k, dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko,
+                 n_ko, use_prediction, r_in, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat,
+                 w0_flat, gathered, acc, xy, du_lo, du_hi, G_T, thrust_room) -> int:
+    """One step's work before OSQP: :func:`deviation`, :func:`load_bounds` and, when
+    ``use_prediction``, :func:`predict`. Returns NOT_FINITE (nothing loaded), PREDICTED, a
+    REFUSED code, or NOT_PREDICTED (the prediction not asked for)."""
+    if not deviation(pos, vel, tpos, tvel, y_ref_k, dy):
+        return NOT_FINITE
+    load_bounds(dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko, n_ko)
+    if not use_prediction:
+        return NOT_PREDICTED
+    return predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat, w0_flat,
+                   gathered, acc, xy, du_lo, du_hi, G_T, thrust_room)
