@@ -48,6 +48,7 @@ Topology ``'none'``: no hub node; the robots arrive at ``c − standoff·d + ρ_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -64,7 +65,14 @@ from .transcription import CACHE, MultipleShooting, raise_failed
 
 _AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 _MODELS: dict = {}
-CORNER_TENSION_FACTOR = 2.0  # dynamic tether, rigid 'x': corners where each element carries this × arm_tension_n
+CORNER_TENSION_FACTOR = 2.0  # dynamic tether (force form), rigid 'x': corners where each element carries this × arm_tension_n
+TENSION_ROW_SCALE = 1.0  # compliance rows divided by this × (tension scale)/k
+TENSION_FLOOR = 0.5  # compliance form, rigid 'x' at the corners where each element carries arm_tension_n: rows T >= this × it
+
+
+def corner_factor(model) -> float:
+    """Tension (× arm_tension_n) at which the dynamic tether's rigid 'x' holds its corners."""
+    return 1.0 if model.compliant else CORNER_TENSION_FACTOR
 
 
 def arrival_time_nominal(problem) -> float:
@@ -108,12 +116,13 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
         sub = max(1, math.ceil(dt_max * rate / 0.2))
     t = problem.tether
     key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
-           settings.norm_eps_m, settings.radau_stages, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+           settings.norm_eps_m, settings.radau_stages, settings.tether_form, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
            problem.initial.yaw_deg, t.nodes)
     if key not in _MODELS:
         _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,
                                       smoothing_m=settings.smoothing_m, norm_eps_m=settings.norm_eps_m,
-                                      quasi_static=qs, radau_stages=settings.radau_stages)
+                                      quasi_static=qs, radau_stages=settings.radau_stages,
+                                      tether_form=settings.tether_form)
     return _MODELS[key]
 
 
@@ -132,6 +141,8 @@ class ApproachNLP:
         self.taut_vel = False  # the 'taut shape velocity' group exists
         self.taut_all = bool(taut_all)
         self.n_tension_rows = 0  # rows of the dynamic tether's 'arm tension' group
+        self.n_dyn_shape = 0  # compliance form, taut over the whole approach: 'taut shape' rows
+        self.n_pair_rows = 0  # ... and 'arm pair tension' rows
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", nu)
         s = ca.SX.sym("s", ns)
@@ -174,6 +185,31 @@ class ApproachNLP:
             rows.append(m.tension(x))
             groups.append(("arm tension", E))
             self.n_tension_rows = E
+            if taut_all and m.compliant:
+                # compliance form, taut over the whole approach: the 'x' keeps its shape (each robot
+                # on its corner ray from the robots' centroid, in the plane) but not its arms' lengths,
+                # and each pair of opposite arms carries the arm tension on average at the robots'
+                # elements (per-element T ≥ floor): the arms stretch by T/k and the hub trails as the
+                # physics says, instead of a rigid 'x' whose tension would grow with the hub's lag
+                off = m.robot_offsets_m
+                cen = ca.sum2(pos[:, :R]) / R
+                sh = []
+                for i in range(R):
+                    ci = off[i] / np.linalg.norm(off[i])
+                    ui = ci[0] * e1 + ci[1] * e2
+                    wi = ca.cross(d, ui)
+                    if i < R - 1:  # (Σ (r_i − c) = 0: the R-th in-plane row is dependent)
+                        sh.append(ca.dot(pos[:, i] - cen, d))
+                    sh.append(ca.dot(pos[:, i] - cen, wi))
+                rows.append(ca.vertcat(*sh))
+                groups.append(("taut shape", len(sh)))
+                self.n_dyn_shape = len(sh)
+                pairs = arm_pairs(off)
+                outer = [max(ie for ie, e in enumerate(m.elements) if e.arm == a_) for a_ in range(R)]
+                Tst = m.tension(x)
+                rows.append(ca.vertcat(*[0.5 * (Tst[outer[i]] + Tst[outer[j]]) for i, j in pairs]))
+                groups.append(("arm pair tension", len(pairs)))
+                self.n_pair_rows = len(pairs)
         elif m.arms:  # quasi-static: arm chord from the hub (centroid) to each robot
             # (a taut phase over the whole approach pins every chord at L on x_1 … x_{N−1} and the
             # arrival window holds x_N: the strain rows and the phase-opening velocity rows would be
@@ -215,24 +251,31 @@ class ApproachNLP:
             tgroups.append(("arrival position", 3))
         shape_eq, shape_rad = [], []
         off = m.robot_offsets_m
+        # compliance form: the robots' 'x' measured from their centroid (the hub trails behind their
+        # plane by m_hub a L/(4T) while the formation accelerates: physics, not a shape error; Σ(r_i − c)
+        # = 0 makes one normal row dependent); its tether nodes are not put on the chords (their sag
+        # is the same physics) and slaved nodes' velocities follow the robots' (their rows would be
+        # redundant)
+        rel = ca.sum2(pos[:, :R]) / R if m.compliant else hub
         for i in range(R):
             ci = off[i] / np.linalg.norm(off[i])
             ui = ci[0] * e1 + ci[1] * e2
             wi = ca.cross(d, ui)
-            r = pos[:, i] - hub
-            shape_eq += [ca.dot(r, d), ca.dot(r, wi)]
-            shape_rad.append(ca.dot(r, ui) / np.linalg.norm(off[i]))
+            r = pos[:, i] - rel
+            shape_eq += ([ca.dot(r, d)] if not (m.compliant and i == R - 1) else []) + [ca.dot(r, wi)]
+            shape_rad.append(ca.dot(pos[:, i] - hub, ui) / np.linalg.norm(off[i]))
         interior = []
-        for a in range(R if m.tethered else 0):
+        for a in range(R if m.tethered and not m.compliant else 0):
             for j in range(1, m.M + 1):
                 interior.append(pos[:, m.interior_node(a, j)] - (hub + (j / (m.M + 1)) * (pos[:, a] - hub)))
         tg += [ca.vertcat(*shape_eq), ca.vertcat(*shape_rad)] + interior
-        tgroups.append(("arrival shape", 2 * R + R + 3 * len(interior)))
-        tg.append(ca.vec(vel - ca.repmat(cv + vcap * d, 1, m.nodes)))
-        tgroups.append(("arrival velocity", 3 * m.nodes))
+        tgroups.append(("arrival shape", len(shape_eq) + R + 3 * len(interior)))
+        vn = R if m.slaved else m.nodes
+        tg.append(ca.vec(vel[:, :vn] - ca.repmat(cv + vcap * d, 1, vn)))
+        tgroups.append(("arrival velocity", 3 * vn))
         self.terminal_groups = tgroups
         self.terminal = ca.Function("terminal", [x, Pe], [ca.vertcat(*tg)])
-        self.n_shape_eq = 2 * R
+        self.n_shape_eq = len(shape_eq)
 
         # ---- objective ----
         dt = ca.SX.sym("dt")
@@ -253,6 +296,24 @@ class ApproachNLP:
                                    known_states=np.r_[model.slices["target_pos"].start:model.slices["target_quat"].stop]
                                    if known_target else None)
         self.known_target = bool(known_target)
+
+
+def arm_pairs(offsets) -> list[tuple[int, int]]:
+    """Opposite arms of the formation (corner rays ``u_i ≈ −u_j``): the robots' centroid ties each
+    pair's lengths, so a pair carries one free length."""
+    u = np.asarray(offsets, float)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    pairs, used = [], set()
+    for i in range(len(u)):
+        if i in used:
+            continue
+        j = int(np.argmin(u @ u[i]))
+        if j == i or j in used or u[i] @ u[j] > -1 + 1e-9:
+            raise ProblemError("tether.topology", "the dynamic tether's taut phase needs arms in opposite pairs"
+                                                  " (the 'x')")
+        pairs.append((i, j))
+        used |= {i, j}
+    return pairs
 
 
 def get_nlp(model, N, objective, settings, integrator, taut_all: bool = False,
@@ -320,7 +381,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
     x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
     if model.tethered:  # the reduced tether at rest in its smoothed law's equilibrium length
-        x0 = tether_at_tension(model, x0, CORNER_TENSION_FACTOR * a.arm_tension_n if n_taut == N else 0.0)
+        x0 = tether_at_tension(model, x0, corner_factor(model) * a.arm_tension_n if n_taut == N else 0.0)
 
     Lc = max(float(np.linalg.norm(a.start_position_m)), 10.0 * model.arm_length_m, 1.0)
     Vc = max(a.capture_speed_m_s, float(np.linalg.norm(a.start_velocity_m_s)), 1.0)
@@ -342,6 +403,14 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         wm = model.node_mass_kg / model.node_mass_kg.max()
         ds[3 * R:n3] = model.arm_length_m
         ds[n3 + 3 * R:2 * n3] = 1.0 / np.repeat(wm[R:], 3)
+    if model.compliant:  # tension states in units of the arm tension; their rows in metres of that tension's stretch
+        Ts = max(a.arm_tension_n, 1e-2)
+        xs[model.slices["tension"]] = Ts
+        ds[model.slices["tension"]] = Ts / np.array([e.stiffness_n_m for e in model.elements]) * TENSION_ROW_SCALE
+    if model.slaved:  # slaved tether nodes: force balances (N, in units of the tension) and velocity rows (m/s)
+        n3 = 3 * model.nodes
+        ds[3 * R:n3] = max(a.arm_tension_n, 1e-2)
+        ds[n3 + 3 * R:2 * n3] = 1.0
     Pe = np.concatenate([d, e1, e2, [a.standoff_m, a.capture_speed_m_s]])
     tension = np.zeros(N)
     tension[N - n_taut:] = a.arm_tension_n
@@ -367,11 +436,11 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         for k in range(1, N + 1):
             xk = np.array(model.step(xk, zero_u, pm, Thi / N)).ravel()  # (target rows: independent of the rest)
             lbx[k * nx + tsl] = ubx[k * nx + tsl] = xk[tsl] / xs[tsl]
-    if nlp.taut_all and N > 1:  # the 'x' rigid at its corners on x_1 … x_{N−1} (offset slots of robots 0..R−2)
+    if nlp.taut_all and N > 1 and not nlp.n_dyn_shape:  # the 'x' rigid at its corners on x_1 … x_{N−1} (offset slots of robots 0..R−2)
         stretch = 1.0
         if model.tethered:  # the chord at which every element carries the arm tension (tether_at_tension)
             xt = tether_at_tension(model, model.formation_state(np.zeros(3), np.zeros(3), d),
-                                   CORNER_TENSION_FACTOR * a.arm_tension_n)
+                                   corner_factor(model) * a.arm_tension_n)
             stretch = float(np.linalg.norm(xt[0:3])) / model.arm_length_m
         corners = stretch * (model.robot_offsets_m @ basis)[: R - 1].ravel() / xs[0:3 * (R - 1)]
         for k in range(1, N):
@@ -407,8 +476,17 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         E = nlp.n_tension_rows
         blk_l[:, col:col + E], blk_u[:, col:col + E] = -np.inf, np.inf
         if n_taut:
-            blk_l[N - n_taut:, col:col + E] = a.arm_tension_n
+            blk_l[N - n_taut:, col:col + E] = a.arm_tension_n * (TENSION_FLOOR if model.compliant and nlp.taut_all
+                                                                  else 1.0)
         col += E
+    if nlp.n_dyn_shape:  # x_1 … x_{N−1} in the 'x' shape (x_N: the arrival rows); pairs at the tension
+        ns_ = nlp.n_dyn_shape
+        blk_l[:, col:col + ns_], blk_u[:, col:col + ns_] = -np.inf, np.inf
+        blk_l[:N - 1, col:col + ns_] = blk_u[:N - 1, col:col + ns_] = 0.0
+        col += ns_
+        npr = nlp.n_pair_rows
+        blk_l[:, col:col + npr] = blk_u[:, col:col + npr] = a.arm_tension_n
+        col += npr
     if nlp.n_taut_rows:
         # taut phase, states x_{N−n_taut} … x_{N−1} (path row k holds x_{k+1}; x_N: the arrival
         # rows): the 'x' rigid and open, each robot at its corner of the rest shape from the
@@ -432,9 +510,11 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     rows_term = base + N * npath
     rad0 = rows_term + (3 if model.tethered else 0) + nlp.n_shape_eq
     lbg[rad0:rad0 + R] = 1.0 - a.taut_tolerance
-    ubg[rad0:rad0 + R] = 1.0
+    ubg[rad0:rad0 + R] = 1.0 + (model.breaking_strain if model.compliant else 0.0)  # (a taut exact-law arm is
+    # longer than L by T L/EA; the strain rows bound it)
 
     # initial guess
+    init_info = {}
     if warm_start is not None:
         if warm_start.w.shape != (ms.nw,) or warm_start.lam_g.shape != (ms.ng,):
             raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
@@ -442,12 +522,21 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
         w0[0:nx] = ms.encode(x0, xs)
     else:
-        geo = tension * (CORNER_TENSION_FACTOR if model.tethered and nlp.taut_all else 1.0)
-        w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, geo)
+        geo = tension * (corner_factor(model) if model.tethered and nlp.taut_all else 1.0)
+        if model.tethered and st.dynamic_init == "quasi-static":
+            t_init = time.perf_counter()
+            init = approach(problem, settings=dataclasses.replace(st, tether_model="quasi-static", integrator="auto"),
+                            raise_on_fail=False)
+            init_info = {"init_plan_s": time.perf_counter() - t_init, "init_plan_iterations": init.iterations,
+                         "init_plan_status": init.status}
+            w0 = _guess_from_plan(problem, model, nlp, init, x0, xs, d, N, geo)
+        else:
+            w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, geo)
         lam_g0 = lam_x0 = None
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
     plan = _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_taut)
+    plan.meta.update(init_info)
     if not res.success and raise_on_fail:
         T = Thi
         dv_need = float(np.linalg.norm(a.capture_speed_m_s * d + problem.target.velocity_m_s - vel0))
@@ -472,6 +561,10 @@ def tether_at_tension(model, x, tension_n: float) -> np.ndarray:
     ks = e.stiffness_n_m * model.smoothing_m
     y = max(float(tension_n), 1e-9 * ks) / ks
     delta = model.smoothing_m * (math.log(math.expm1(y)) if y < 30 else y)
+    if model.compliant:  # compliance form: a taut element obeys the exact law T = k δ; slack ones the smoothed one
+        if tension_n > 0:
+            delta = float(tension_n) / e.stiffness_n_m
+        x[model.slices["tension"]] = max(float(tension_n), 1e-9 * ks)
     scale = 1.0 + delta / e.rest_length_m
     pos = x[model.slices["node_pos"]].reshape(model.nodes, 3)
     hub = pos[model.hub].copy()
@@ -555,6 +648,126 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -
         st = np.stack([states_at(t[:-1] + cj * (T / N), tension)[0] for cj in c], axis=1)  # (N, stages-1, nx)
         parts.append(nlp.ms.encode(st, xs).ravel())
     parts.append([T])
+    return np.concatenate(parts)
+
+
+def tether_equilibrium(model, x, accel, iters: int = 30, hold_tension: float | None = None) -> np.ndarray:
+    """``x`` with the tether nodes (hub and interior) moved to their quasi-static force balance
+    while the whole formation accelerates at ``accel`` (m/s², the robots held where ``x`` has
+    them): each tether node's elements, at the exact taut law ``T = k δ``, supply ``m_i·accel``
+    (the hub trailing behind the robots' plane: the slaved, massless-limit nodes of a singular
+    perturbation). Newton on the ``3·(nodes − robots)`` balance equations from ``x``; the tension
+    states (compliance form) set to ``k δ``. At the straight, unaccelerated shape a stretch is
+    only second order in a node's sideways offset, so a guess there gives IPOPT a singular
+    tension linearisation; at the balance it does not."""
+    x = np.array(x, float)
+    R, nodes = model.robots, model.nodes
+    pos = x[model.slices["node_pos"]].reshape(nodes, 3).copy()
+    free = np.arange(R, nodes)
+    mass = model.node_mass_kg
+    acc = np.asarray(accel, float)
+    els = model.elements
+
+    def forces(P):
+        F = -mass[:, None] * acc[None, :]
+        Ten = np.zeros(len(els))
+        for ie, e in enumerate(els):
+            r = P[e.j] - P[e.i]
+            ell = np.linalg.norm(r)
+            Ten[ie] = e.stiffness_n_m * (ell - e.rest_length_m)
+            F[e.i] += Ten[ie] * r / ell
+            F[e.j] -= Ten[ie] * r / ell
+        return F, Ten
+
+    outer = [max(ie for ie, e in enumerate(els) if e.arm == a_) for a_ in range(R)]
+    for _ in range(iters):
+        F, Ten = forces(pos)
+        res = F[free].ravel()
+        if hold_tension is not None:  # the robots slide along their elements until those carry hold_tension
+            moved = 0.0
+            for a_ in range(R):
+                e = els[outer[a_]]
+                r = pos[e.j] - pos[e.i]
+                dl = (hold_tension - Ten[outer[a_]]) / e.stiffness_n_m
+                pos[e.j] += dl * r / np.linalg.norm(r)
+                moved = max(moved, abs(dl))
+            if moved > 1e-15:
+                F, Ten = forces(pos)
+                res = F[free].ravel()
+        elif np.abs(res).max() < 1e-13:
+            break
+        J = np.zeros((res.size, res.size))  # finite differences are too coarse at k ~ 1e4: analytic
+        idx = {n: i for i, n in enumerate(free)}
+        for ie, e in enumerate(els):
+            r = pos[e.j] - pos[e.i]
+            ell = np.linalg.norm(r)
+            u = r / ell
+            K = e.stiffness_n_m * np.outer(u, u) + (Ten[ie] / ell) * (np.eye(3) - np.outer(u, u))  # dF_i/dr
+            for a, sa in ((e.i, 1.0), (e.j, -1.0)):
+                if a not in idx:
+                    continue
+                for b, sb in ((e.j, 1.0), (e.i, -1.0)):  # F_a = sa T u, r = P_j − P_i
+                    if b in idx:
+                        J[3 * idx[a]:3 * idx[a] + 3, 3 * idx[b]:3 * idx[b] + 3] += sa * sb * K
+        step = np.linalg.solve(J, -res)
+        pos[free] += step.reshape(-1, 3)
+    F, Ten = forces(pos)
+    x[model.slices["node_pos"]] = pos.ravel()
+    if model.compliant:
+        x[model.slices["tension"]] = Ten
+    return x
+
+
+def _guess_from_plan(problem, model, nlp, init, x0, xs, d, N, tension) -> np.ndarray:
+    """Initial guess of the dynamic tether from a converged quasi-static plan ``init`` of the same
+    intervals: the formation's centroid path and the thrust from it, the tether in its rest shape
+    about the centroid (hub there, interior nodes on the straight chords) at the length where each
+    element carries the interval's ``tension`` (the quasi-static arm tension: its equilibrium), the
+    tension states at that tension, Radau stages on the cubic Hermite interpolant of the centroid's
+    position and velocity between the nodes. A start at a near-feasible, near-optimal point."""
+    R = model.robots
+    rob = init.x[:, 0:3 * R].reshape(N + 1, R, 3)
+    nq3 = init.x.shape[1] - 10
+    n3q = nq3 // 2
+    robv = init.x[:, n3q:n3q + 3 * R].reshape(N + 1, R, 3)
+    c, cv = rob.mean(axis=1), robv.mean(axis=1)
+    t = init.t
+    n = problem.orbit.mean_motion_rad_s
+    ten = np.concatenate([[tension[0] if N else 0.0], tension])
+
+    def state(pos, vel, tg, T):
+        xk = model.formation_state(pos, vel, d, tg[:3], tg[3:6], tg[6:])
+        return tether_at_tension(model, xk, T)
+
+    # the formation's acceleration on each interval (the thrust over the total mass: the tether is internal)
+    acc = init.thrust.sum(axis=1) / model.node_mass_kg.sum()
+    tg = _target_track(problem, t, n)
+    X = np.stack([state(c[k], cv[k], tg[k], ten[k]) for k in range(N + 1)])
+    for k in range(1, N + 1):
+        if ten[k] > 0:
+            X[k] = tether_equilibrium(model, X[k], acc[k - 1], hold_tension=ten[k] if nlp.n_pair_rows else None)
+    X[0] = x0
+    parts = [nlp.ms.encode(X, xs).ravel(), init.thrust.reshape(N, -1).ravel()]
+    if nlp.ns:
+        parts.append(np.linalg.norm(init.thrust, axis=2).ravel() + 1e-6)
+    if nlp.ms.nc:
+        from ..symbolic.model import RADAU_IIA
+        cc = RADAU_IIA[model.radau_stages][1][:-1]
+        h = np.diff(t)
+        st = np.zeros((N, len(cc), model.nx))
+        for j, sj in enumerate(cc):
+            h00, h10, h01, h11 = 2 * sj**3 - 3 * sj**2 + 1, sj**3 - 2 * sj**2 + sj, -2 * sj**3 + 3 * sj**2, sj**3 - sj**2
+            d00, d10, d01, d11 = 6 * sj**2 - 6 * sj, 3 * sj**2 - 4 * sj + 1, -6 * sj**2 + 6 * sj, 3 * sj**2 - 2 * sj
+            pj = h00 * c[:-1] + h10 * h[:, None] * cv[:-1] + h01 * c[1:] + h11 * h[:, None] * cv[1:]
+            vj = (d00 * c[:-1] + d01 * c[1:]) / h[:, None] + d10 * cv[:-1] + d11 * cv[1:]
+            tgj = _target_track(problem, t[:-1] + sj * h, n)
+            for k in range(N):
+                st[k, j] = state(pj[k], vj[k], tgj[k], tension[k])
+                if tension[k] > 0:
+                    st[k, j] = tether_equilibrium(model, st[k, j], acc[k],
+                                                  hold_tension=tension[k] if nlp.n_pair_rows else None)
+        parts.append(nlp.ms.encode(st, xs).ravel())
+    parts.append([t[-1]])
     return np.concatenate(parts)
 
 

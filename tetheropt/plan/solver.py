@@ -5,7 +5,8 @@ Sections::
     [transcription]   intervals (optional: overrides approach.intervals), tether_nodes_per_arm,
                       substeps ("auto" or int), tether_model ("quasi-static" | "dynamic"),
                       integrator ("auto" | "rk4" | "imex" | "radau"), radau_stages (1-3),
-                      smoothing_m, norm_eps_m, expand, map_mode
+                      smoothing_m, norm_eps_m, expand, map_mode, tether_form ("compliant" |
+                      "force"), dynamic_init ("quasi-static" | "cubic")
     [ipopt]           IPOPT options (names checked against a list of known options)
     [warm_start]      IPOPT options used instead of/in addition to [ipopt] for warm starts
 
@@ -31,6 +32,8 @@ _TRANSCRIPTION = {
     "norm_eps_m": (float, int),
     "expand": (bool, str),
     "map_mode": (str,),
+    "tether_form": (str,),
+    "dynamic_init": (str,),
 }
 
 # IPOPT options accepted in [ipopt] / [warm_start] (a deliberately explicit list: a misspelt
@@ -72,6 +75,8 @@ class SolverSettings:
     norm_eps_m: float = 1e-6
     expand: bool | str = "structured"
     map_mode: str = "serial"
+    tether_form: str = "slaved"
+    dynamic_init: str = "quasi-static"
     ipopt: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT))
     warm_start: dict = field(default_factory=lambda: dict(DEFAULT_WARM))
     source: str = "defaults"
@@ -130,6 +135,11 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
     if isinstance(tr.get("expand"), str) and tr["expand"] not in ("auto", "structured"):
         raise ProblemError("transcription.expand",
                            f"must be true, false, 'auto' or 'structured' (got {tr['expand']!r})")
+    if tr.get("tether_form", "slaved") not in ("compliant", "slaved", "force"):
+        raise ProblemError("transcription.tether_form",
+                           f"must be 'compliant', 'slaved' or 'force' (got {tr['tether_form']!r})")
+    if tr.get("dynamic_init", "quasi-static") not in ("quasi-static", "cubic"):
+        raise ProblemError("transcription.dynamic_init", f"must be 'quasi-static' or 'cubic' (got {tr['dynamic_init']!r})")
     if tr.get("map_mode", "serial") not in ("serial", "unroll", "thread", "openmp"):
         raise ProblemError("transcription.map_mode", f"must be serial, unroll, thread or openmp (got {tr['map_mode']!r})")
     if tr.get("intervals") is not None and not 2 <= tr["intervals"] <= 5000:

@@ -142,7 +142,7 @@ class FormationModel:
 
     def __init__(self, problem, tether_nodes_per_arm: int = 0, *, substeps: int = 1,
                  smoothing_m: float = 1e-3, norm_eps_m: float = 1e-6, quasi_static: bool = False,
-                 radau_stages: int = 2):
+                 radau_stages: int = 2, tether_form: str = "force"):
         if tether_nodes_per_arm < 0:
             raise ProblemError("transcription.tether_nodes_per_arm", f"must be >= 0 (got {tether_nodes_per_arm})")
         if substeps < 1:
@@ -162,6 +162,11 @@ class FormationModel:
         if radau_stages not in RADAU_IIA:
             raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {radau_stages})")
         self.radau_stages = int(radau_stages)
+        if tether_form not in ("force", "compliant", "slaved"):
+            raise ProblemError("transcription.tether_form",
+                               f"must be 'force', 'compliant' or 'slaved' (got {tether_form!r})")
+        self.compliant = self.tethered and tether_form in ("compliant", "slaved")
+        self.slaved = self.tethered and tether_form == "slaved"
         self.smoothing_m = float(smoothing_m)
         self.norm_eps_m = float(norm_eps_m)
         R = self.robots = problem.robots.count
@@ -198,7 +203,8 @@ class FormationModel:
             self.breaking_strain = t.strength / t.E_pa if self.arms else math.inf
         self.node_mass_kg = mass
         self.elements = tuple(elements)
-        self.nx = 6 * self.nodes + 10
+        self.n_tension = len(elements) if self.compliant else 0
+        self.nx = 6 * self.nodes + 10 + self.n_tension
         self.nu = 3 * R
         self.np = len(PARAM_NAMES)
         n3 = 3 * self.nodes
@@ -213,6 +219,8 @@ class FormationModel:
             "target_vel": slice(2 * n3 + 3, 2 * n3 + 6),
             "target_quat": slice(2 * n3 + 6, 2 * n3 + 10),
         }
+        if self.compliant:
+            self.slices["tension"] = slice(2 * n3 + 10, 2 * n3 + 10 + self.n_tension)
         self._build()
 
     # ---- layout helpers -------------------------------------------------------------------
@@ -224,7 +232,7 @@ class FormationModel:
     def key(self) -> tuple:
         """Everything the compiled Functions depend on (cache key)."""
         t = self.problem.tether
-        return (self.kind, self.quasi_static, self.robots, self.M, self.substeps, self.radau_stages, self.smoothing_m,
+        return (self.kind, self.quasi_static, self.compliant, self.slaved, self.robots, self.M, self.substeps, self.radau_stages, self.smoothing_m,
                 self.norm_eps_m,
                 float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
                 tuple(map(tuple, np.round(self.robot_offsets_m, 12))))
@@ -233,6 +241,7 @@ class FormationModel:
     def settings(self) -> dict:
         return {"topology": self.kind, "tether_model": "quasi-static" if self.quasi_static else
                 ("dynamic" if self.tethered else "none"), "robots": self.robots, "tether_nodes_per_arm": self.M,
+                "tether_form": "slaved" if self.slaved else ("compliant" if self.compliant else "force"),
                 "substeps": self.substeps, "smoothing_m": self.smoothing_m, "norm_eps_m": self.norm_eps_m,
                 "nodes": self.nodes, "states": self.nx, "elements": len(self.elements)}
 
@@ -243,7 +252,8 @@ class FormationModel:
         out = {}
         for name, sl in self.slices.items():
             v = x[..., sl]
-            out[name] = v.reshape(lead + (-1, 3)) if name not in ("target_pos", "target_vel", "target_quat") else v
+            out[name] = v.reshape(lead + (-1, 3)) if name not in ("target_pos", "target_vel", "target_quat",
+                                                                  "tension") else v
         return out
 
     def stiff_rate_rad_s(self) -> float:
@@ -297,7 +307,8 @@ class FormationModel:
                 for j in range(1, self.M + 1):
                     pos[self.interior_node(a, j)] = hub_pos + off[a] * j / (self.M + 1)
         vel = np.tile(np.asarray(hub_vel, float), (self.nodes, 1))
-        return np.concatenate([pos.ravel(), vel.ravel(), target_pos, target_vel, target_quat]).astype(float)
+        return np.concatenate([pos.ravel(), vel.ravel(), target_pos, target_vel, target_quat,
+                               np.zeros(self.n_tension)]).astype(float)
 
     # ---- symbolic construction ------------------------------------------------------------
     def _tether_terms(self, x):
@@ -307,14 +318,17 @@ class FormationModel:
         s = self.smoothing_m
         forces = [ca.SX.zeros(3, 1) for _ in range(self.nodes)]
         tensions, stretches = [], []
-        for e in self.elements:
+        for ie, e in enumerate(self.elements):
             r = pos[:, e.j] - pos[:, e.i]
             v = vel[:, e.j] - vel[:, e.i]
             ell = ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
             rhat = r / ell
             delta = ell - e.rest_length_m
             z = delta / s
-            T = e.stiffness_n_m * s * softplus(z) + sigmoid(z) * e.damping_n_s_m * ca.dot(v, rhat)
+            if self.compliant:  # the tension is a state (algebraic): its law is a collocation row
+                T = x[self.slices["tension"].start + ie]
+            else:
+                T = e.stiffness_n_m * s * softplus(z) + sigmoid(z) * e.damping_n_s_m * ca.dot(v, rhat)
             forces[e.i] = forces[e.i] + T * rhat
             forces[e.j] = forces[e.j] - T * rhat
             tensions.append(T)
@@ -322,6 +336,63 @@ class FormationModel:
         acc = ca.vertcat(*[forces[i] / self.node_mass_kg[i] for i in range(self.nodes)])
         return acc, ca.vertcat(*tensions) if tensions else ca.SX(0, 1), \
             ca.vertcat(*stretches) if stretches else ca.SX(0, 1)
+
+    def _compliance(self, x, taut):
+        """Compliance form of each element's law (metres of stretch), zero when the tension state
+        ``T`` obeys it: taut (``taut`` = 1, the taut phase, where ``T ≥ arm tension > 0`` is
+        required) the Kelvin-Voigt law of the simulator exactly, ``δ + (d/k) δ̇ − T/k`` (paper
+        eqs. 1-3, ``T = k δ + d δ̇``; no smoothing: a taut element is never slack); otherwise the
+        smoothed law of the force form, ``s·softplus(δ/s) + σ(δ/s) (d/k) δ̇ − T/k``. Linear in
+        ``T`` with slope ``1/k``: as ``k → ∞`` the row tends to a rigid-length constraint instead
+        of a force ``k δ`` whose derivatives grow with ``k`` (compliant constraints, XPBD)."""
+        n3 = 3 * self.nodes
+        pos = ca.reshape(x[0:n3], 3, self.nodes)
+        vel = ca.reshape(x[n3:2 * n3], 3, self.nodes)
+        s = self.smoothing_m
+        rows = []
+        for ie, e in enumerate(self.elements):
+            r = pos[:, e.j] - pos[:, e.i]
+            v = vel[:, e.j] - vel[:, e.i]
+            ell = ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+            delta = ell - e.rest_length_m
+            rate = ca.dot(v, r) / ell
+            T = x[self.slices["tension"].start + ie]
+            c = e.damping_n_s_m / e.stiffness_n_m
+            exact = delta + c * rate
+            smooth = s * softplus(delta / s) + sigmoid(delta / s) * c * rate
+            rows.append(taut * exact + (1 - taut) * smooth - T / e.stiffness_n_m)
+        return ca.vertcat(*rows)
+
+    def _slaved_stage(self, res, X, u, p):
+        """Stage residual with the tether nodes' rows replaced (``tether_form = "slaved"``): the
+        73 mg-4 mg tether nodes against 3 kg robots are a singular perturbation (axial modes
+        10³-10⁴ rad/s); on its slow manifold each node moves with the formation — velocity the
+        robots' centroid velocity — and its elements balance its inertia in the formation's
+        acceleration: ``Σ_e T_e r̂_e = m_i (ΣF/M + g(c) − g(r_i))`` (``ΣF`` the thrust, ``M`` the
+        total mass, ``g`` HCW; the tether forces are internal). Rows: the force balance (N) in
+        the position slots, ``v_i − v_c`` in the velocity slots; index-1 algebraic equations."""
+        R, n3 = self.robots, 3 * self.nodes
+        n = p[0]
+        pos = ca.reshape(X[0:n3], 3, self.nodes)
+        vel = ca.reshape(X[n3:2 * n3], 3, self.nodes)
+        c = ca.sum2(pos[:, :R]) / R
+        vc = ca.sum2(vel[:, :R]) / R
+        Ftot = ca.sum2(ca.reshape(u, 3, R))
+        a_f = Ftot / float(self.node_mass_kg.sum())
+        forces = [ca.SX.zeros(3, 1) for _ in range(self.nodes)]
+        for ie, e in enumerate(self.elements):
+            r = pos[:, e.j] - pos[:, e.i]
+            rhat = r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+            T = X[self.slices["tension"].start + ie]
+            forces[e.i] = forces[e.i] + T * rhat
+            forces[e.j] = forces[e.j] - T * rhat
+        bal, kin = [], []
+        for i in range(R, self.nodes):
+            d = c - pos[:, i]
+            dg = ca.vertcat(3 * n * n * d[0], 0, -n * n * d[2])  # g(c) − g(r_i) at equal velocities
+            bal.append(forces[i] - self.node_mass_kg[i] * (a_f + dg))
+            kin.append(vel[:, i] - vc)
+        return ca.vertcat(res[0:3 * R], *bal, res[n3:n3 + 3 * R], *kin, res[2 * n3:])
 
     def _build(self):
         nx, nu = self.nx, self.nu
@@ -366,7 +437,7 @@ class FormationModel:
         tv = x[2 * n3 + 3:2 * n3 + 6]
         q = x[2 * n3 + 6:2 * n3 + 10]
         dq = 0.5 * quat_mul(q, ca.vertcat(0, omega))
-        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), dq)
+        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), dq, ca.SX.zeros(self.n_tension))
         self.f_ext = ca.Function("f_ext", [x, u, p, a_t], [xdot_ext], ["x", "u", "p", "a_tether"], ["xdot"])
         self.f = ca.Function("f", [x, u, p], [self.f_ext(x, u, p, acc_t)], ["x", "u", "p"], ["xdot"])
 
@@ -399,6 +470,13 @@ class FormationModel:
         stages = [xc[j * nx:(j + 1) * nx] for j in range(s_c - 1)] + [xn]
         fs = [self.f(X, u, p) for X in stages]
         res = [stages[j] - x - dt * sum(float(A_r[j][l]) * fs[l] for l in range(s_c)) for j in range(s_c)]
+        if self.compliant:  # tension states: the element law at each stage (index-1 DAE, stiffly accurate)
+            nd = nx - self.n_tension
+            taut = ca.if_else(p[4] > 0, 1, 0)
+            self.compliance = ca.Function("compliance", [x, p], [self._compliance(x, taut)], ["x", "p"], ["residual"])
+            res = [ca.vertcat(res[j][0:nd], self._compliance(stages[j], taut)) for j in range(s_c)]
+            if self.slaved:  # tether nodes on the slow manifold: algebraic force balance, moving with the robots
+                res = [self._slaved_stage(res[j], stages[j], u, p) for j in range(s_c)]
         self.collocation = ca.Function("collocation", [x, xc, xn, u, p, dt], [ca.vertcat(*res)],
                                        ["x", "x_stages", "x_next", "u", "p", "dt"], ["residual"])
 
