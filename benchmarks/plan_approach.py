@@ -93,11 +93,14 @@ def ours(N, solver):
         else:  # a warm start from a failed solve measures nothing; record the perturbed problem's numbers only
             warm1 = warm2 = None
             approach(pp, {**solver, "ipopt": {**solver["ipopt"], "max_iter": 0}}, raise_on_fail=False)
-    nominal, perturbed = cap.calls[0][1], cap.calls[-1][1]
-    ms = cap.calls[0][0]
+    # the dynamic tether's first solve starts from a quasi-static plan (its own solve, included in
+    # build+first): the NLP compared is the one the perturbed re-solve uses
+    ms = cap.calls[-1][0]
+    nominal, perturbed = next(kw for m_, kw in cap.calls if m_ is ms), cap.calls[-1][1]
     row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
            "first_iter": plan.iterations, "status": plan.status, "variables": ms.nw, "constraints": ms.ng,
-           "objective": plan.objective}
+           "objective": plan.objective, "init_plan_s": plan.meta.get("init_plan_s", 0.0),
+           "init_plan_iter": plan.meta.get("init_plan_iterations", 0)}
     if warm2 is None:
         row.update(warm_s=float("nan"), warm_first_call_s=float("nan"), warm_iter=-1,
                    warm_status="not run (cold solve failed)", cached_build_first_s=float("nan"), cached_iter=-1)
@@ -172,7 +175,7 @@ def opti(N, solver, ref):
     _subject(o, nlp.terminal(X[:, N], p_extra), lbg[rt:], ubg[rt:])
     Fmax = float(nom["ubx"][ms.offsets["U"]])
     o.subject_to(o.bounded(-Fmax, ca.vec(U), Fmax))
-    if getattr(nlp, "taut_all", False):
+    if getattr(nlp, "taut_all", False) and not getattr(nlp, "n_dyn_shape", 0):
         # the rigid 'x' of the taut phase: ours fixes the robots' offsets from the centroid (formation
         # coordinates, lbx = ubx); written plainly, each robot 0..R-2 at its corner from the centroid
         R = model.robots
@@ -237,6 +240,7 @@ def main():
                     help="'qs' (quasi-static arms) and/or M values of the dynamic reduced tether")
     ap.add_argument("--dynamic-sizes", type=int, nargs="*", default=None,
                     help="sizes for the dynamic tether (default: --sizes)")
+    ap.add_argument("--dynamic-repeat", type=int, default=1, help="repeats of the dynamic-tether rows")
     ap.add_argument("--max-iter", type=int, default=1000)
     ap.add_argument("--dynamic-max-iter", type=int, default=150)
     ap.add_argument("--wall", type=float, default=300.0, help="IPOPT max_wall_time per solve (s)")
@@ -251,7 +255,7 @@ def main():
     out = Path(args.out)
     for N, m in cases:
         solver = solver_for(m, args.max_iter if m == "qs" else args.dynamic_max_iter, args.wall)
-        rep = args.repeat if m == "qs" else 1
+        rep = args.repeat if m == "qs" else args.dynamic_repeat
         ours_runs, opti_runs = [], []
         t_case = time.perf_counter()
         for _ in range(rep):

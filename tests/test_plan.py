@@ -304,3 +304,49 @@ def test_structured_derivatives_equal_casadi_autodiff(tether):
     H1 = ours["hess_lag"](plan.w, plan.P, 0.7, lam).full()
     np.testing.assert_allclose(H1, H0, rtol=0, atol=1e-12 * np.abs(H0).max())
     assert np.abs(H0).max() > 0 and ms.nc == (ms.nx if tether == "dynamic" else 0)
+
+
+@pytest.mark.parametrize("M", [0, 1])
+def test_dynamic_tether_plan_arrives_and_carries_the_quasi_static_arm_tension(M):
+    """Dynamic reduced tether (compliance form, slaved tether nodes, Radau IIA), taut over a short
+    approach (200 m in 120 s to 5 m/s, T = 0.1 N): the plan converges; the arrival meets its
+    constraints (hub at the arrival point, every robot at the capture velocity, the robots' 'x' in
+    the capture plane on its corner rays, each arm's chord within the taut window); and, the arms
+    taut and slowly varying, the tether's tension is the quasi-static plan's arm tension: every
+    element within the tether nodes' inertia (Σ m_node · max|a|, the most they can unbalance) of T,
+    and the plan's energy within 1e-4 of the quasi-static plan's (the arm mass sits on the hub
+    instead of the robots). M = 0: the hub trails behind the robots' plane by the quasi-static
+    balance of its inertia, 4 T z/ℓ = m_hub a (a the formation's acceleration along the approach),
+    to 1 %."""
+    T = 0.1
+    prob = load_problem({"robots": {"max_thrust_n": 2.0},
+                         "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 12,
+                                      "capture_speed_m_s": 5.0, "taut_phase_s": "all", "arm_tension_n": T}})
+    qs = approach(prob)
+    dy = approach(prob, {"transcription": {"tether_model": "dynamic", "tether_nodes_per_arm": M}})
+    assert dy.success and dy.settings["tether_form"] == "slaved"
+    s = dy.states()
+    R = 4
+    pos, vel = s["node_pos"], s["node_vel"]
+    hub = pos[:, R]
+    np.testing.assert_allclose(hub[-1], [0.0, -3.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(vel[-1, :R], np.tile([0.0, 5.0, 0.0], (R, 1)), atol=1e-6)
+    rel = pos[-1, :R] - pos[-1, :R].mean(axis=0)
+    np.testing.assert_allclose(rel[:, 1], 0.0, atol=1e-6)  # the robots' plane is the capture plane
+    rq = qs.states()["robot_pos"][-1]
+    rays = (rq - rq.mean(axis=0)) / np.linalg.norm(rq - rq.mean(axis=0), axis=1, keepdims=True)
+    np.testing.assert_allclose(np.cross(rel, rays), 0.0, atol=1e-6)  # on the quasi-static plan's corner rays
+    assert np.all(np.einsum("ij,ij->i", rel, rays) > 0)
+    chord = np.linalg.norm(pos[-1, :R] - hub[-1], axis=1)
+    L = prob.tether.arm_length_m
+    assert np.all(chord >= L * (1 - prob.approach.taut_tolerance) - 1e-6) and np.all(chord <= L * 1.01)
+    tension = dy.x[:, -R * (M + 1):]  # the tension states (compliance form), element by element
+    a = dy.thrust.sum(axis=1) / dy.node_mass_kg.sum()  # the formation's acceleration per interval (thrust only)
+    inertia = dy.node_mass_kg[R:].sum() * np.linalg.norm(a, axis=1).max()
+    assert inertia < 0.05 * T  # (the bound is a real test)
+    assert np.abs(tension[1:] - T).max() <= inertia
+    assert dy.objective == pytest.approx(qs.objective, rel=1e-4)
+    if M == 0:
+        lag = -((hub - pos[:, :R].mean(axis=1)) @ np.array([0.0, 1.0, 0.0]))[1:-1]
+        ell = np.linalg.norm(pos[1:-1, 0] - hub[1:-1], axis=1)
+        np.testing.assert_allclose(lag, dy.node_mass_kg[R] * a[:-1, 1] * ell / (4 * T), rtol=1e-2)

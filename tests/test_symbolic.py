@@ -182,3 +182,59 @@ def test_radau_step_of_the_reduced_tether_conserves_momentum_and_dissipates(M):
     for _ in range(4):  # the same four steps with explicit RK4
         rk = np.array(rk4(rk, u, p, 0.5)).ravel()
     assert not np.all(np.isfinite(rk)) or energy(rk) > 1e3 * e0
+
+
+def test_compliance_form_is_the_simulators_kelvin_voigt_law_and_the_smoothed_law_when_slack():
+    """Compliance form of the reduced tether (``tether_form = "compliant"``): each element's
+    tension is a state, and its collocation row is the material law in metres. Taut (p[4] > 0,
+    the taut phase) the row vanishes exactly at the simulator's Kelvin-Voigt tension
+    ``T = k δ + d δ̇`` (paper eqs. 1-3, as ``sim.kernels.kelvin_voigt_tension``; written out here:
+    importing the compiled simulator costs the fast suite ~20 s) for a stretched
+    element opening at a rate; slack (p[4] = 0) at the force form's smoothed tension; and the
+    forces on the nodes are those of the force form at the same tension."""
+    def kelvin_voigt_tension(k, d, length, rest, rate):  # the simulator's law (sim.kernels, same name)
+        t = k * (length - rest) + d * rate
+        return t if (length > rest) and t > 0.0 else 0.0
+
+    prob = load_problem({})
+    M = 1
+    force = FormationModel(prob, M)
+    comp = FormationModel(prob, M, tether_form="compliant")
+    assert comp.nx == force.nx + len(comp.elements)
+    xf = force.formation_state([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0, 1, 0])
+    pos = xf[force.slices["node_pos"]].reshape(force.nodes, 3)
+    vel = xf[force.slices["node_vel"]].reshape(force.nodes, 3)
+    hub = pos[force.hub].copy()
+    pos[:] = hub + (pos - hub) * (1 + 2e-5)  # every element stretched by 2e-5 of its length (~0.4 N)
+    vel[:] = 0.05 * (pos - hub)  # and opening (d δ̇ ~ 0.14 N)
+    xf[force.slices["node_pos"]] = pos.ravel()
+    xf[force.slices["node_vel"]] = vel.ravel()
+    k = np.array([e.stiffness_n_m for e in comp.elements])
+    d = np.array([e.damping_n_s_m for e in comp.elements])
+    sim = []
+    for e in comp.elements:
+        r = pos[e.j] - pos[e.i]
+        ell = np.linalg.norm(r)
+        sim.append(kelvin_voigt_tension(e.stiffness_n_m, e.damping_n_s_m, ell, e.rest_length_m,
+                                        float((vel[e.j] - vel[e.i]) @ r / ell)))
+    sim = np.array(sim)
+    assert np.all(sim > 1.2 * k * 2e-5 * comp.elements[0].rest_length_m)  # (the damping counts)
+    xc = np.concatenate([xf, sim])
+    taut = comp.params(0.0, arm_tension_n=0.1)
+    # (to the smoothed norm sqrt(|r|² + ε²): a length error ε²/2ℓ, i.e. k ε²/(2ℓT) relative in the tension)
+    eps_rel = k * comp.norm_eps_m ** 2 / (2 * comp.elements[0].rest_length_m) / sim
+    np.testing.assert_allclose(np.array(comp.compliance(xc, taut)).ravel() * k / sim, 0.0, atol=1.01 * eps_rel.max())
+    # slack law: the force form's smoothed tension makes the row vanish
+    xs = xf.copy()
+    pos2 = pos.copy()
+    pos2[:] = hub + (pos - hub) * (1 - 2e-4)  # 0.4 mm short per element: slack, in the softplus tail
+    xs[force.slices["node_pos"]] = pos2.ravel()
+    Tf = np.array(force.tension(xs)).ravel()
+    xcs = np.concatenate([xs, Tf])
+    np.testing.assert_allclose(np.array(comp.compliance(xcs, comp.params(0.0))).ravel() * k,
+                               0.0, atol=1e-9 * k.max() * comp.smoothing_m)
+    # same tension, same forces
+    af = np.array(force.f(xs, np.zeros(force.nu), force.params(0.0))).ravel()
+    ac = np.array(comp.f(xcs, np.zeros(comp.nu), comp.params(0.0))).ravel()
+    np.testing.assert_allclose(ac[:force.nx], af, rtol=1e-12, atol=1e-12 * np.abs(af).max())
+    assert np.all(ac[force.nx:] == 0)
