@@ -376,16 +376,20 @@ def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stif
     assert ok and tr.slack_max_m < 1e-9
 
 
-@pytest.mark.parametrize("blocks", [True, False])
-def test_predictor_step_product_and_checks_match_the_full_product(problem, plan, stiff, monkeypatch, blocks):
-    """The per-step predictor (only the rows that depend on δy; free robots: one small product
-    per distinct decoupled block; thrust rows checked on δu through the polytope, first by a bound
-    on max|δu|; keep-out rows skipped below a bound on ‖δy‖) gives the warm start and the accept
-    decision of the full product ``(x, y) = w0 + W δy`` checked on every thrust and keep-out row,
-    at deviations from inactive to binding; the dense path (blocks disabled) too."""
+@pytest.mark.parametrize("form", ["stages", "blocks", "dense"])
+def test_predictor_step_product_and_checks_match_the_full_product(problem, plan, stiff, monkeypatch, form):
+    """The per-step predictor (a stationary window: the LQR recursion stage by stage; else only
+    the rows that depend on δy; free robots: one small product per distinct decoupled block;
+    thrust rows checked on δu through the polytope, first by a bound on max|δu|; keep-out rows
+    skipped below a bound on ‖δy‖) gives the warm start and the accept decision of the full
+    product ``(x, y) = w0 + W δy`` checked on every thrust and keep-out row, at deviations from
+    inactive to binding, in each of its three forms."""
     from tetheropt.mpc import tracker as trk
 
-    if not blocks:
+    if form != "stages":  # the stationary window's LQR recursion off: the products over W's rows
+        monkeypatch.setattr(trk._Prediction, "_stage_form", staticmethod(
+            lambda tr, xy0, Wxy, rows: (np.zeros(5, dtype=np.int64), np.zeros(0), rows)))
+    if form == "dense":
         monkeypatch.setattr(trk._Prediction, "_blocks", staticmethod(lambda *a, **kw: None))
     tr = Tracker(problem, plan, stiff)
     nz, r_in, r_ko, r_sb = tr.nz, tr._r_in, tr._r_ko, tr._r_sb
@@ -406,7 +410,7 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
             pred = tr._predict(k, dy)
             assert (pred is not None) == ok_full, (k, scale)
             pp = tr._A_ineq
-            assert (pp.blocks is not None) == blocks
+            assert (pp.stages[0] == 1) == (form == "stages") and (pp.blocks is not None) == (form == "blocks")
             seen["ko_exact"] += not dy @ dy <= tr._ko_bound(pp, k)
             if pred is not None:
                 seen["accepted"] += 1

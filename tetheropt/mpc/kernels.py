@@ -65,13 +65,40 @@ def load_bounds(dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko, n_ko) ->
 
 
 @nb.njit(cache=True)
-def predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat, w0_flat,
-            gathered, acc, xy, du_lo, du_hi, G_T, thrust_room) -> int:
+def _stage_recursion(dy, ric_flat, stages, xy, du_lo, du_hi) -> None:
+    """The prediction of a stationary window (every stage one linearisation, the terminal cost
+    the DARE's fixed point: the unconstrained optimum is the LQR): ``δy_0 = δy``,
+    ``δy_{k+1} = A_cl δy_k``, ``δu_k = M_u δy_k``, the dynamics rows' duals ``ν_k = M_ν δy_k`` and
+    the initial rows' ``M_0 δy``, with the four matrices (``A_cl``, ``M_uᵀ``, ``M_νᵀ``, ``M_0``)
+    flat in ``ric_flat`` and ``stages = (1, N, δy_0's position, initial duals', dynamics
+    duals')`` in ``xy``: 2N small BLAS products instead of one over all the rows."""
+    nx = dy.size
+    N, y_lo, yi_lo, yd_lo = stages[1], stages[2], stages[3], stages[4]
+    nu = (du_hi - du_lo) // N
+    a, b, c = nx * nx, nx * nx + nx * nu, 2 * nx * nx + nx * nu
+    A_cl = ric_flat[0:a].reshape((nx, nx))
+    M_uT = ric_flat[a:b].reshape((nx, nu))
+    M_nuT = ric_flat[b:c].reshape((nx, nx))
+    M_0 = ric_flat[c:c + nx * nx].reshape((nx, nx))
+    Y = xy[y_lo:y_lo + (N + 1) * nx].reshape((N + 1, nx))
+    for i in range(nx):
+        Y[0, i] = dy[i]
+    for k in range(N):
+        np.dot(A_cl, Y[k], Y[k + 1])
+    np.dot(Y[:N], M_uT, xy[du_lo:du_hi].reshape((N, nu)))
+    np.dot(Y[:N], M_nuT, xy[yd_lo:yd_lo + N * nx].reshape((N, nx)))
+    np.dot(M_0, dy, xy[yi_lo:yi_lo + nx])
+
+
+@nb.njit(cache=True)
+def predict(dy, l, u, r_in, r_ko, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta, W_flat,
+            cols_flat, dst_flat, w0_flat, gathered, acc, xy, du_lo, du_hi) -> int:
     """The warm start with no thrust or keep-out row active, ``xy = xy0 + W δy`` (only the rows
     that depend on ``δy``, one small product per distinct decoupled block: block ``t`` of
     ``meta[t] = (rows, cols, groups, W offset, cols offset, dst offset)`` multiplies its
     ``rows × cols`` matrix into each group's entries of ``δy``, gathered as columns; ``acc`` holds
-    the ``rows × groups`` products), when it satisfies every
+    the ``rows × groups`` products; or, when ``stages[0] == 1``, by :func:`_stage_recursion`
+    and the blocks, if any, for the rest), when it satisfies every
     keep-out row (skipped when ``‖δy‖² <= tau2``, a bound below which none can be violated) and
     every thrust row ``lo <= G δu <= hi`` (skipped when ``max|δu| <= thrust_room``). Returns
     PREDICTED, or REFUSED_KEEP_OUT / REFUSED_THRUST (``xy`` then partly written)."""
@@ -86,6 +113,8 @@ def predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, ds
                 a += W_ko[r, c] * dy[c]
             if a + w0_ko[r] < l[r_ko + r]:
                 return REFUSED_KEEP_OUT
+    if stages[0] == 1:
+        _stage_recursion(dy, ric_flat, stages, xy, du_lo, du_hi)
     for t in range(meta.shape[0]):
         rows, ncol, groups, wo, co, do = meta[t, 0], meta[t, 1], meta[t, 2], meta[t, 3], meta[t, 4], meta[t, 5]
         D = gathered[:ncol * groups].reshape((ncol, groups))
@@ -113,8 +142,8 @@ def predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, ds
 
 @nb.njit(cache=True)
 def prepare_step(pos, vel, tpos, tvel, y_ref_k, dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko,
-                 n_ko, use_prediction, r_in, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat,
-                 w0_flat, gathered, acc, xy, du_lo, du_hi, G_T, thrust_room) -> int:
+                 n_ko, use_prediction, r_in, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta,
+                 W_flat, cols_flat, dst_flat, w0_flat, gathered, acc, xy, du_lo, du_hi) -> int:
     """One step's work before OSQP: :func:`deviation`, :func:`load_bounds` and, when
     ``use_prediction``, :func:`predict`. Returns NOT_FINITE (nothing loaded), PREDICTED, a
     REFUSED code, or NOT_PREDICTED (the prediction not asked for)."""
@@ -123,5 +152,5 @@ def prepare_step(pos, vel, tpos, tvel, y_ref_k, dy, l, u, defect_flat, k, N, ko_
     load_bounds(dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko, n_ko)
     if not use_prediction:
         return NOT_PREDICTED
-    return predict(dy, l, u, r_in, r_ko, tau2, W_ko, w0_ko, meta, W_flat, cols_flat, dst_flat, w0_flat,
-                   gathered, acc, xy, du_lo, du_hi, G_T, thrust_room)
+    return predict(dy, l, u, r_in, r_ko, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta, W_flat,
+                   cols_flat, dst_flat, w0_flat, gathered, acc, xy, du_lo, du_hi)

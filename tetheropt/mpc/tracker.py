@@ -251,26 +251,36 @@ class _Prediction:
         self.xy = xy0
         self.x, self.y = xy0[:nz], xy0[nz:]
         rows = np.nonzero(np.any(Wxy != 0, axis=1))[0]  # the rows that depend on δy
+        self.stages, self.ric_flat, rows = self._stage_form(tr, xy0, Wxy, rows)
         self.blocks = self._blocks(Wxy, rows)
-        if self.blocks is None:  # one dense block: every dependent row on the whole δy
-            types, dst = [(Wxy[rows], np.arange(W.shape[1])[:, None])], rows
-        else:
+        if self.blocks is not None:
             types, dst = self.blocks
+        elif rows.size:  # one dense block: every dependent row on the whole δy
+            types, dst = [(Wxy[rows], np.arange(W.shape[1])[:, None])], rows
+        else:  # the stage recursion covers every row
+            types, dst = [], rows
         meta, o_w, o_c, o_d = [], 0, 0, 0
         for W_t, cols in types:
             meta.append((W_t.shape[0], W_t.shape[1], cols.shape[1], o_w, o_c, o_d))
             o_w, o_c, o_d = o_w + W_t.size, o_c + cols.size, o_d + W_t.shape[0] * cols.shape[1]
-        self.meta = np.array(meta, dtype=np.int64)
-        self.W_flat = np.concatenate([np.ascontiguousarray(W_t).ravel() for W_t, _ in types])
-        self.cols_flat = np.concatenate([np.ascontiguousarray(c).ravel() for _, c in types]).astype(np.int64)
+        self.meta = np.array(meta, dtype=np.int64).reshape(-1, 6)
+        self.W_flat = np.concatenate([np.ascontiguousarray(W_t).ravel() for W_t, _ in types] + [np.zeros(0)])
+        self.cols_flat = np.concatenate([np.ascontiguousarray(c).ravel() for _, c in types]
+                                        + [np.zeros(0)]).astype(np.int64)
         self.dst_flat = np.ascontiguousarray(dst, dtype=np.int64)
         self.w0_flat = xy0[self.dst_flat].copy()
-        self.gathered = np.empty(max(W_t.shape[1] * c.shape[1] for W_t, c in types))
-        self.acc = np.empty(max(W_t.shape[0] * c.shape[1] for W_t, c in types))
+        self.gathered = np.empty(max([W_t.shape[1] * c.shape[1] for W_t, c in types], default=0))
+        self.acc = np.empty(max([W_t.shape[0] * c.shape[1] for W_t, c in types], default=0))
         du = tr.cols["du"]
         self.du_lo, self.du_hi = du.start, du.stop
         self.du = self.x[du].reshape(-1, 3)  # (N·R, 3) view: robot by robot, stage by stage
         self.set_keep_out(tr, w0, W)
+
+    @property
+    def kernel_args(self) -> tuple:
+        """The arrays of :func:`.kernels.predict` after its step's bounds, in its order."""
+        return (self.Wko, self.w0ko, self.stages, self.ric_flat, self.meta, self.W_flat, self.cols_flat,
+                self.dst_flat, self.w0_flat, self.gathered, self.acc, self.xy, self.du_lo, self.du_hi)
 
     def set_keep_out(self, tr, w0, W):
         """The keep-out rows' part (``A_ko`` holds the window's normals: redone when they change;
@@ -281,6 +291,40 @@ class _Prediction:
         self.w0ko = Ako @ w0[:nz]
         self.ko_norm = np.linalg.norm(self.Wko, axis=1)
         self.tau2, self.tau2_key = None, None
+
+    @staticmethod
+    def _stage_form(tr, xy0, Wxy, rows, rtol=1e-12):
+        """When the window is stationary (one linearisation, terminal cost at the DARE's fixed
+        point), the unconstrained optimum is the LQR: stage ``k``'s ``δy_k = A_clᵏ δy``,
+        ``δu_k = M_u δy_k`` and the dynamics duals ``ν_k = M_ν δy_k``, with ``A_cl, M_u, M_ν``
+        read off stage 0 and 1 of ``W`` and the recursion checked against every stage of ``W``
+        (to ``rtol`` of each part's largest entry; the KKT solution is refined to ~1e-14).
+        Returns ``(stages, matrices flat, the rows it does not cover)`` for
+        :func:`.kernels.predict`; ``stages[0] = 0`` when the recursion does not hold."""
+        N, nx, nu, nz = tr.N, tr.nxr, tr.nu, tr.nz
+        cy, cu, ri, rd = tr.cols["dy"], tr.cols["du"], tr.rows["init"], tr.rows["dyn"]
+        ry = np.arange(cy.start, cy.start + (N + 1) * nx)
+        rdu = np.arange(cu.start, cu.start + N * nu)
+        rI = nz + np.arange(ri.start, ri.stop)
+        rV = nz + np.arange(rd.start, rd.start + N * nx)
+        covered = np.r_[ry, rdu, rI, rV]
+        off = (np.zeros(5, dtype=np.int64), np.zeros(0))
+        if cu.stop - cu.start != N * nu or rd.stop - rd.start != N * nx or np.any(xy0[covered] != 0):
+            return (*off, rows)
+        Y, U = Wxy[ry].reshape(N + 1, nx, nx), Wxy[rdu].reshape(N, nu, nx)
+        V, M_0 = Wxy[rV].reshape(N, nx, nx), Wxy[rI]
+        A_cl, M_u, M_nu = Y[1], U[0], V[0]
+        P = np.eye(nx)
+        for k in range(N + 1):
+            if np.abs(Y[k] - P).max() > rtol * np.abs(Y).max():
+                return (*off, rows)
+            if k < N and (np.abs(U[k] - M_u @ P).max() > rtol * np.abs(U).max()
+                          or np.abs(V[k] - M_nu @ P).max() > rtol * np.abs(V).max()):
+                return (*off, rows)
+            P = A_cl @ P
+        stages = np.array([1, N, ry[0], rI[0], rV[0]], dtype=np.int64)
+        flat = np.concatenate([A_cl.ravel(), M_u.T.ravel(), M_nu.T.ravel(), M_0.ravel()])
+        return stages, flat, np.setdiff1d(rows, covered)
 
     @staticmethod
     def _blocks(Wxy, rows, max_types=4):
@@ -745,6 +789,8 @@ class Tracker:
         rhs[:nz, 0] = -self._q
         rhs[nz + np.arange(self.nxr), 1 + np.arange(self.nxr)] = 1.0  # init rows come first in E
         sol = lu.solve(rhs)
+        for _ in range(2):  # iterative refinement: the LU's error grows along the horizon (2e-12 at N = 30)
+            sol += lu.solve(rhs - K @ sol)
         # [x; y of the E rows] = sol[:, 0] + sol[:, 1:] δy  (the y of a pinned slack: −penalty)
         out = (np.ascontiguousarray(sol[:, 0]), np.ascontiguousarray(sol[:, 1:]))
         self._pred_cache[rep] = out
@@ -794,9 +840,8 @@ class Tracker:
         linearisation (``self._uniform[k]``), after :meth:`set_step`. The returned arrays are the
         predictor's buffers (overwritten by the next call)."""
         pp = self._prediction(k)
-        code = kernels.predict(dy, self._l, self._u, self._r_in, self._r_ko, self._ko_bound(pp, k), pp.Wko,
-                               pp.w0ko, pp.meta, pp.W_flat, pp.cols_flat, pp.dst_flat, pp.w0_flat,
-                               pp.gathered, pp.acc, pp.xy, pp.du_lo, pp.du_hi, self._G_rows_T, self._thrust_room[k])
+        code = kernels.predict(dy, self._l, self._u, self._r_in, self._r_ko, self._ko_bound(pp, k), self._G_rows_T,
+                               self._thrust_room[k], *pp.kernel_args)
         return (pp.x, pp.y) if code == kernels.PREDICTED else None
 
     def _prediction(self, k: int) -> "_Prediction":
@@ -942,9 +987,7 @@ class Tracker:
             code = kernels.prepare_step(
                 obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy, self._l,
                 self._u, self._defect_flat, k, self.N, table, offset, self._r_ko, self._n_ko, True,
-                self._r_in, self._ko_bound(pp, k), pp.Wko, pp.w0ko, pp.meta, pp.W_flat, pp.cols_flat,
-                pp.dst_flat, pp.w0_flat, pp.gathered, pp.acc, pp.xy, pp.du_lo, pp.du_hi, self._G_rows_T,
-                self._thrust_room[k])
+                self._r_in, self._ko_bound(pp, k), self._G_rows_T, self._thrust_room[k], *pp.kernel_args)
         elif kernels.deviation(obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy):
             kernels.load_bounds(dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
                                 self._n_ko)
