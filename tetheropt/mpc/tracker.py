@@ -440,6 +440,7 @@ class Tracker:
         self._T_end = plan.duration_s - 1e-9
         if s.warm_start == "predict" and self._uniform[0]:
             self._predictor(int(self._lin_grid[0]))  # the first window's, at build time
+        self._compile_step()
         self.build_s = time.perf_counter() - t_build
         self.reset()
 
@@ -968,6 +969,34 @@ class Tracker:
         du = -self.Kgain[self.jk[k]] @ dy
         return (du if np.all(np.isfinite(du)) else np.zeros(self.nu)), False
 
+    def _prepare(self, k: int, pos, vel, tpos, tvel) -> int:
+        """Step ``k``'s deviation (into ``self._dy``), bounds and, where the window allows, the
+        predicted warm start with its checks, in one compiled call: a :mod:`.kernels` code."""
+        self._load_window(k)
+        table, offset = self._ko_table(k)
+        if self._ws_mode == "predict" and self._uniform_list[k]:
+            pp = self._prediction(k)
+            return kernels.prepare_step(
+                pos, vel, tpos, tvel, self.y_ref[k], self._dy, self._l, self._u, self._defect_flat, k, self.N,
+                table, offset, self._r_ko, self._n_ko, True, self._r_in, self._ko_bound(pp, k), self._G_rows_T,
+                self._thrust_room[k], *pp.kernel_args)
+        if not kernels.deviation(pos, vel, tpos, tvel, self.y_ref[k], self._dy):
+            return kernels.NOT_FINITE
+        kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
+                            self._n_ko)
+        return kernels.NOT_PREDICTED
+
+    def _compile_step(self) -> None:
+        """Compile the step's kernels (or load them from numba's cache) at build time, not in the
+        first control step: step 0 prepared at the reference (its bounds are reloaded per step)."""
+        R, y = self.robots, self.y_ref[0]
+        obs = (y[:3 * R].reshape(R, 3).copy(), y[3 * R:].reshape(R, 3).copy(), np.zeros(3), np.zeros(3))
+        self._prepare(0, *obs)
+        if self._ws_mode == "predict":  # the path of windows that are not predicted
+            kernels.deviation(*obs, y, self._dy)
+            kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, 0, self.N, *self._ko_table(0),
+                                self._r_ko, self._n_ko)
+
     def __call__(self, t: float, obs) -> np.ndarray:
         tau = float(t) - self.t0
         if tau < -1e-9 or tau >= self._T_end:
@@ -978,22 +1007,8 @@ class Tracker:
         if k == self._last_k:
             return self._last_cmd.copy()
         t_start = time.perf_counter()
-        # the deviation, the step's bounds and the predicted warm start in one compiled call
-        self._load_window(k)
-        table, offset = self._ko_table(k)
         dy = self._dy
-        if self._ws_mode == "predict" and self._uniform_list[k]:
-            pp = self._prediction(k)
-            code = kernels.prepare_step(
-                obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy, self._l,
-                self._u, self._defect_flat, k, self.N, table, offset, self._r_ko, self._n_ko, True,
-                self._r_in, self._ko_bound(pp, k), self._G_rows_T, self._thrust_room[k], *pp.kernel_args)
-        elif kernels.deviation(obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel, self.y_ref[k], dy):
-            kernels.load_bounds(dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
-                                self._n_ko)
-            code = kernels.NOT_PREDICTED
-        else:
-            code = kernels.NOT_FINITE
+        code = self._prepare(k, obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel)
         if code == kernels.NOT_FINITE:
             du = np.zeros(self.nu)
             self.fallbacks += 1
