@@ -520,6 +520,11 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
             raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
                                              f" this problem {ms.nw})")
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
+        if st.warm_predictor:  # first-order parametric-sensitivity predictor (MultipleShooting.predict)
+            t_pred = time.perf_counter()
+            w0, lam_g0, lam_x0 = ms.predict(w0=w0, lam_g0=lam_g0, lam_x0=lam_x0, P=P, lbx=lbx, ubx=ubx,
+                                            lbg=lbg, ubg=ubg)
+            init_info = {"predictor_s": time.perf_counter() - t_pred}
         w0[0:nx] = ms.encode(x0, xs)
     else:
         geo = tension * (corner_factor(model) if model.tethered and nlp.taut_all else 1.0)
@@ -535,6 +540,14 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         lam_g0 = lam_x0 = None
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+    if warm_start is not None and st.warm_predictor and not res.success:  # the predictor misled IPOPT: plain warm start
+        t_pred = res.solve_s
+        w0 = warm_start.w.copy()
+        w0[0:nx] = ms.encode(x0, xs)
+        res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=warm_start.lam_g,
+                       lam_x0=warm_start.lam_x)
+        res.solve_s += t_pred
+        init_info["predictor_fallback"] = True
     plan = _make_plan(problem, model, nlp, res, xs, P, build_s, d, integrator, st, n_taut)
     plan.meta.update(init_info)
     if not res.success and raise_on_fail:

@@ -34,6 +34,7 @@ _TRANSCRIPTION = {
     "map_mode": (str,),
     "tether_form": (str,),
     "dynamic_init": (str,),
+    "warm_predictor": (bool,),
 }
 
 # IPOPT options accepted in [ipopt] / [warm_start] (a deliberately explicit list: a misspelt
@@ -58,9 +59,9 @@ _IPOPT = {
 
 DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 1000, "print_level": 0, "sb": "yes", "linear_solver": "mumps",
                  "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter"}
-DEFAULT_WARM = {"mu_init": 1e-6, "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
-                "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
-                "warm_start_mult_bound_push": 1e-9}
+DEFAULT_WARM = {"mu_init": 1e-9, "warm_start_bound_push": 1e-12, "warm_start_bound_frac": 1e-12,
+                "warm_start_slack_bound_push": 1e-12, "warm_start_slack_bound_frac": 1e-12,
+                "warm_start_mult_bound_push": 1e-12}
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,7 @@ class SolverSettings:
     map_mode: str = "serial"
     tether_form: str = "slaved"
     dynamic_init: str = "quasi-static"
+    warm_predictor: bool = True
     ipopt: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT))
     warm_start: dict = field(default_factory=lambda: dict(DEFAULT_WARM))
     source: str = "defaults"

@@ -411,6 +411,83 @@ class MultipleShooting:
             self.solver_build_s[key] = time.perf_counter() - t0
         return self._solvers[key]
 
+    def predict(self, *, w0, lam_g0, lam_x0, P, lbx, ubx, lbg, ubg, active_tol: float = 1e-6):
+        """First-order predictor of the solution of a perturbed problem from a solution of a nearby
+        one: one Newton step on the KKT conditions of the *new* problem (parameters ``P``, bounds)
+        at the old primal-dual point, with the old active set (equality rows, rows and bounds
+        whose multipliers are non-zero (relative 1e-6: IPOPT's inactive ones are ~mu/slack), put on
+        their bounds; fixed variables at their new values; inactive rows are left out and keep
+        their multipliers). To first order in the parameter change this is the
+        parametric sensitivity ``dz = −K⁻¹ ∂F/∂p Δp`` of the solution (Fiacco); on an NLP that is
+        a QP in its active part (the quasi-static approach: LTI steps, quadratic energy, the
+        capture speed entering linearly) it is the new solution. Returns ``(w, lam_g, lam_x)``.
+        The sparse KKT system is solved with SuperLU (scipy)."""
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        cold = self._solver(False)
+        w0 = np.asarray(w0, float)
+        lam_g0 = np.asarray(lam_g0, float)
+        lam_x0 = np.asarray(lam_x0, float)
+        lbx, ubx, lbg, ubg = (np.asarray(v, float) for v in (lbx, ubx, lbg, ubg))
+        fixed = lbx == ubx
+        scale = max(1.0, float(np.abs(lam_g0).max(initial=0.0)), float(np.abs(lam_x0).max(initial=0.0)))
+        bound_act = ~fixed & (np.abs(lam_x0) > active_tol * scale)
+        w = w0.copy()
+        w[fixed] = lbx[fixed]
+        w[bound_act] = np.where(lam_x0[bound_act] < 0, lbx[bound_act], ubx[bound_act])
+        jac = self._structured["jac_g"] if self._structured else cold.get_function("nlp_jac_g")
+        hes = self._structured["hess_lag"] if self._structured else cold.get_function("nlp_hess_l")
+        g, J = jac(w0, P)
+        g = np.asarray(g).ravel()
+        J = sp.csc_matrix(J.sparse())
+        Hu = hes(w0, P, 1.0, lam_g0)
+        Hu = sp.csc_matrix(Hu.sparse())
+        H = Hu + sp.triu(Hu, 1).T
+        gf = np.asarray(cold.get_function("nlp_grad_f")(w0, P)[1]).ravel()
+        eq = lbg == ubg
+        act = eq | (np.abs(lam_g0) > active_tol * scale)
+        upper = lam_g0 > 0  # (casadi: lam_g > 0 at an active upper bound, < 0 at a lower one)
+        free = np.nonzero(~fixed & ~bound_act)[0]
+        dfix = (w - w0)  # the moved fixed/active variables
+        Hff = H[free][:, free]
+        grad = gf[free] + (H @ dfix)[free]
+        g_lin0 = g + J @ dfix
+        for _ in range(6):  # primal-dual active-set corrections (a row leaving or joining the active set)
+            target = np.where(eq, lbg, np.where(upper, ubg, lbg))
+            rows = np.nonzero(act)[0]
+            Ja = J[rows, :]
+            Jf = Ja[:, free]
+            K = sp.bmat([[Hff, Jf.T], [Jf, None]], format="csc")
+            rhs = -np.concatenate([grad, g_lin0[rows] - target[rows]])
+            try:
+                sol = splu(K, permc_spec="COLAMD").solve(rhs)
+            except RuntimeError:  # singular (degenerate active set): no prediction
+                return w0, lam_g0, lam_x0
+            dw = np.zeros_like(w0)
+            dw[free] = sol[:len(free)]
+            lam = np.zeros(len(w0) * 0 + len(lbg))
+            lam[rows] = sol[len(free):]
+            gl = g_lin0 + J @ dw
+            wrong = act & ~eq & ((upper & (lam < 0)) | (~upper & (lam > 0)))  # a multiplier of the wrong sign
+            tol_g = 1e-9 * np.maximum(1.0, np.abs(gl))
+            viol_lo = ~act & (gl < lbg - tol_g)
+            viol_up = ~act & (gl > ubg + tol_g)
+            if not (wrong.any() or viol_lo.any() or viol_up.any()):
+                break
+            act = (act & ~wrong) | viol_lo | viol_up
+            upper = np.where(viol_up, True, np.where(viol_lo, False, upper))
+        else:
+            return w0, lam_g0, lam_x0
+        w[free] += sol[:len(free)]
+        lam_g = np.where(act, lam, np.where(np.abs(lam_g0) > active_tol * scale, 0.0, lam_g0))
+        # (inactive rows keep their tiny, barrier-consistent multipliers; rows that left the set: 0)
+        lam_x = lam_x0.copy()
+        # the bound multipliers of the fixed/active variables: stationarity there
+        res = gf + H @ (w - w0) + J.T @ lam_g
+        lam_x[fixed | bound_act] = -res[fixed | bound_act]
+        return w, lam_g, lam_x
+
     def group_rows(self, grp: Group) -> np.ndarray:
         if grp.start >= 0:
             return np.arange(grp.start, grp.stop)
