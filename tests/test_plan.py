@@ -350,3 +350,25 @@ def test_dynamic_tether_plan_arrives_and_carries_the_quasi_static_arm_tension(M)
         lag = -((hub - pos[:, :R].mean(axis=1)) @ np.array([0.0, 1.0, 0.0]))[1:-1]
         ell = np.linalg.norm(pos[1:-1, 0] - hub[1:-1], axis=1)
         np.testing.assert_allclose(lag, dy.node_mass_kg[R] * a[:-1, 1] * ell / (4 * T), rtol=1e-2)
+
+
+def test_sensitivity_predictor_is_the_perturbed_optimum_of_the_quasi_static_approach():
+    """The warm start's first-order predictor (``MultipleShooting.predict``: one Newton step on the
+    perturbed problem's KKT conditions at the nominal primal-dual point, nominal active set). The
+    quasi-static taut approach is, on its active set, an equality-constrained QP (LTI steps with the
+    pull held, ∫|F|² dt, the capture speed entering the arrival rows linearly), so its optimum is
+    affine in the capture speed and the prediction is the perturbed optimum: IPOPT accepts it at
+    iteration 0, it arrives at the new capture speed, and its energy is the cold re-solve's."""
+    spec = {"robots": {"max_thrust_n": 2.0},
+            "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30,
+                         "capture_speed_m_s": 5.0}}
+    prob = load_problem(spec)
+    plan = approach(prob)
+    prob2 = prob.with_overrides({"approach.capture_speed_m_s": 5.5, "target.angular_velocity_deg_s": [1, 0.5, 0.2]})
+    warm = approach(prob2, warm_start=plan)
+    cold = approach(prob2)
+    assert warm.iterations == 0 and warm.success and "predictor_s" in warm.meta
+    np.testing.assert_allclose(warm.states()["robot_vel"][-1], np.tile([0.0, 5.5, 0.0], (4, 1)), atol=1e-6)
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
+    plain = approach(prob2, {"transcription": {"warm_predictor": False}}, warm_start=plan)
+    assert plain.iterations >= 1 and plain.objective == pytest.approx(cold.objective, rel=1e-7)
