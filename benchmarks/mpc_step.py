@@ -11,14 +11,15 @@ Columns, all measured in the same run, per step, ms:
 
 - ``tracker``: the whole ``tracker(t, observation)`` call (deviation, vector updates, matrix
   updates when the window crosses a plan node, warm start, solve, extraction, checks);
-- ``bare``: the ``OSQP.solve()`` call inside it (the floor: the same QP, data and warm start);
-- ``own``: the tracker's own work per step, the whole call minus its solve (µs, median and p99
-  of the per-step differences): OSQP's ``update`` and ``warm_start`` calls, the prediction and
-  its checks, the deviation, the bookkeeping;
-- ``plain``: the same QP of every step solved by a second OSQP instance used plainly (set up
-  once with the same options, the step's bounds and matrix values copied in untimed, ``solve()``
-  warm-started by OSQP itself from its previous solution): what the step costs without the
-  tracker's predicted warm start; ``trk/plain`` is the tracker's whole step over it;
+- ``bare``: ``OSQP.solve()`` (OSQP's Python interface) on a twin of the step's QP, loaded
+  untimed with the same data, check_termination and warm start (the floor: the same solve, the
+  same iterations; checked);
+- ``own``: the tracker's own work per step, the whole call minus its own solve call (µs, median
+  and p99 of the per-step differences): the deviation, bounds, prediction and checks, OSQP's
+  vector update and warm start, the bookkeeping;
+- ``plain``: the same twin, but warm-started by OSQP itself from its previous solution: what a
+  step costs without the tracker's predicted warm start; ``trk/plain`` is the tracker's whole
+  step over it;
 - ``cvxpy``: the same MPC written with cvxpy Parameters (x0, defect window, thrust bounds,
   keep-out bounds; A, B, S, G and the keep-out normals constant: its steps lie in one plan
   interval and one linearisation, checked), solved by OSQP with the same OSQP options and the
@@ -69,20 +70,24 @@ def make_case(robots: int):
     return problem, approach(problem)
 
 
-class PlainOSQP:
-    """The tracker's QP of every step solved by a second OSQP instance used plainly: the same
-    P, q, A, l, u and [osqp] options, set up once, the step's bounds (and matrix values when the
-    window changed) copied in untimed, then ``solve()`` timed with OSQP's own warm start (its
-    previous solution, as left). The floor as a user of OSQP without the tracker's predictor
-    would see it (the issue's "for scale" numbers)."""
+class TwinOSQP:
+    """The tracker's QP of every step solved again by a second OSQP, through OSQP's Python
+    interface: set up once with the same P, q, A, l, u and options; the step's bounds, matrix
+    values, check_termination and (``same_warm_start``) the tracker's warm start copied in
+    untimed; then ``OSQP.solve()`` timed.
 
-    def __init__(self, tr):
+    ``same_warm_start=True`` is the floor ("bare"): the same QP from the same point, so the same
+    iterations as the tracker's own solve. ``False`` ("plain") lets OSQP warm-start itself from its
+    previous solution, as OSQP used without the tracker's predictor would."""
+
+    def __init__(self, tr, same_warm_start: bool):
         import osqp
 
-        self.tr = tr
+        self.tr, self.same = tr, same_warm_start
         self.prob = osqp.OSQP()
         self.prob.setup(tr._P.copy(), tr._q, tr._A.copy(), tr._l, tr._u, **tr.settings.osqp)
         self.updates = tr.matrix_updates
+        self.ct = int(self.prob.settings.check_termination)
         self.solve_s, self.iters, self.move_diff = [], [], []
 
     def step(self, du_tracker):
@@ -92,6 +97,12 @@ class PlainOSQP:
             kw.update(Px=tr._P.data, Ax=tr._A.data)
             self.updates = tr.matrix_updates
         self.prob.update(**kw)
+        if self.same:
+            if tr._ct != self.ct:
+                self.prob.update_settings(check_termination=tr._ct)
+                self.ct = tr._ct
+            if tr.last_warm_start is not None:
+                self.prob.warm_start(x=tr.last_warm_start[0], y=tr.last_warm_start[1])
         t0 = time.perf_counter()
         res = self.prob.solve(raise_error=False)
         self.solve_s.append(time.perf_counter() - t0)
@@ -100,9 +111,9 @@ class PlainOSQP:
             self.move_diff.append(float(np.abs(res.x[tr._du0] - du_tracker).max()))
 
 
-def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, plain=None):
+def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, twins=()):
     """Fly ``steps`` MPC steps on the tracker's own linear model with thruster and nav errors
-    (``plain``: a :class:`PlainOSQP` that solves each step's QP after the tracker)."""
+    (``twins``: :class:`TwinOSQP` that solve each step's QP after the tracker)."""
     from tetheropt.nav import DisturbedCase
 
     case = DisturbedCase(problem)
@@ -123,8 +134,8 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         cmd = tracker((k + i) * tracker.dt + tracker.t0, obs)
         if record_states:
             moves.append(cmd.ravel() - tracker.u_ref[k + i])
-        if plain is not None:
-            plain.step(cmd.ravel() - tracker.u_ref[k + i])
+        for twin in twins:
+            twin.step(cmd.ravel() - tracker.u_ref[k + i])
         f = case.thrusters(cmd).ravel()
         j = tracker.jk[k + i]
         # exact linear plant: deviation dynamics around the reference
@@ -331,13 +342,16 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
         gc.collect()
         gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
-        plain = PlainOSQP(tr)
-        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, plain=plain)
+        bare, plain = TwinOSQP(tr, True), TwinOSQP(tr, False)
+        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, twins=(bare, plain))
         st = tr.stats()
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(tr._step_s, 50),
-               "tracker_p99_ms": pct(tr._step_s, 99), "bare_median_ms": pct(tr._solve_s, 50),
-               "bare_p99_ms": pct(tr._solve_s, 99), "iterations_median": st["iterations_median"],
+               "tracker_p99_ms": pct(tr._step_s, 99), "bare_median_ms": pct(bare.solve_s, 50),
+               "bare_p99_ms": pct(bare.solve_s, 99), "own_solve_median_ms": pct(tr._solve_s, 50),
+               "bare_iterations_equal": bare.iters == tr._iters[-len(bare.iters):],
+               "bare_move_diff_max_n": float(max(bare.move_diff, default=float("nan"))),
+               "osqp_binding": type(tr._qp).__name__, "iterations_median": st["iterations_median"],
                "iterations_p99": float(np.percentile(tr._iters, 99)), "failures": st["failures"],
                "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
                "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}

@@ -355,9 +355,9 @@ def test_predicted_check_termination_is_validated_and_used(problem, plan, stiff)
     tr = Tracker(problem, plan, stiff.with_values(predicted_check_termination=1, osqp={"check_termination": 10}))
     assert tr.check_termination(True) == 1 and tr.check_termination(False) == 10
     du, ok = tr.solve(30, np.r_[np.full(12, 0.01), np.zeros(12)])  # predicted: one iteration
-    assert ok and tr.predicted == 1 and tr._iters[-1] == 1 and tr._prob.settings.check_termination == 1
+    assert ok and tr.predicted == 1 and tr._iters[-1] == 1 and tr._qp.check_termination == 1
     du, ok = tr.solve(31, np.r_[np.full(12, 1.0), np.zeros(12)])  # binding: iterates, checked every 10
-    assert ok and tr.predicted == 1 and tr._iters[-1] % 10 == 0 and tr._prob.settings.check_termination == 10
+    assert ok and tr.predicted == 1 and tr._iters[-1] % 10 == 0 and tr._qp.check_termination == 10
 
 
 def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stiff):
@@ -474,3 +474,27 @@ def test_set_step_loads_the_windows_bounds_and_matrix_in_any_order(problem, plan
         np.testing.assert_array_equal(tr._P.data, fresh._P.data)
         np.testing.assert_array_equal(tr._l, fresh._l)
         np.testing.assert_array_equal(tr._u, fresh._u)
+
+
+def test_osqp_c_binding_is_verified_and_solves_exactly_as_the_python_interface(problem, plan, stiff):
+    """The ctypes binding of OSQP's C API is verified against the installed library (settings
+    layout = the defaults OSQP's Python interface reports), so "auto" uses it; the tracker on it
+    and on osqp.OSQP, fed the same steps (predicted, iterating with binding thrust rows, across a
+    plan node with its matrix update), returns the same moves, iterations and statuses: the same
+    solver on the same data."""
+    from tetheropt.mpc import qp
+
+    assert not isinstance(qp.c_api(), str), qp.c_api()
+    c, py = Tracker(problem, plan, stiff), Tracker(problem, plan, stiff.with_values(osqp_binding="python"))
+    assert isinstance(c._qp, qp.CSolver) and isinstance(py._qp, qp.PySolver)
+    rng = np.random.default_rng(5)
+    for k in range(20, 60):
+        dy = np.r_[rng.standard_normal(12) * (0.01 if k % 3 else 1.0), 1e-3 * rng.standard_normal(12)]
+        (du_c, ok_c), (du_p, ok_p) = c.solve(k, dy), py.solve(k, dy)
+        assert ok_c and ok_p
+        np.testing.assert_array_equal(du_c, du_p)
+    assert c._iters == py._iters and max(c._iters) > 10 and c.predicted == py.predicted > 0
+    assert c.matrix_updates == py.matrix_updates > 0
+    assert c.stats()["status_counts"] == py.stats()["status_counts"] == {"solved": 40}
+    with pytest.raises(SettingsError, match=r"mpc\.osqp_binding: must be one of"):
+        load_settings({"mpc": {"osqp_binding": "cffi"}})

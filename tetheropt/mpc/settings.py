@@ -18,6 +18,8 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     predicted_check_termination = 1  # OSQP's check_termination for a solve warm-started from the
                               # prediction (an optimum: accepted after one iteration); the others
                               # use osqp.check_termination
+    osqp_binding = "auto"     # "c": OSQP's C API through ctypes (checked against the library: no
+                              # per-step copies); "python": osqp.OSQP; "auto": "c" where it checks
 
     [osqp]                    # passed to OSQP's setup(); names checked against OSQP itself
     eps_abs = 1e-4
@@ -36,7 +38,8 @@ from ..problem import read_toml
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
 FACET_FAMILIES = (6, 8, 14, 26)
-WARM_STARTS = ("predict", "shift", "previous", "none")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
+WARM_STARTS = ("predict", "shift", "previous", "none")
+OSQP_BINDINGS = ("auto", "c", "python")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 
 DEFAULT_OSQP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False, "warm_starting": True,
                 "adaptive_rho": True, "check_termination": 10, "verbose": False}
@@ -59,6 +62,7 @@ class MPCSettings:
     accept_inaccurate: bool = False
     warm_start: str = "predict"
     predicted_check_termination: int = 1
+    osqp_binding: str = "auto"
     osqp: dict = field(default_factory=lambda: dict(DEFAULT_OSQP))
     source: str = "defaults"
 
@@ -102,6 +106,14 @@ def _validated(s: MPCSettings) -> MPCSettings:
         bad("predicted_check_termination", f"must be an integer >= 1 (got {v!r})")
     if s.warm_start not in WARM_STARTS:
         bad("warm_start", f"must be one of {list(WARM_STARTS)} (got {s.warm_start!r})")
+    if s.osqp_binding not in OSQP_BINDINGS:
+        bad("osqp_binding", f"must be one of {list(OSQP_BINDINGS)} (got {s.osqp_binding!r})")
+    if s.osqp_binding == "c":
+        from .qp import c_api
+
+        why = c_api()
+        if isinstance(why, str):
+            bad("osqp_binding", f'"c" is not available here: {why} (use "auto" or "python")')
     _check_osqp(s.osqp)
     return s
 

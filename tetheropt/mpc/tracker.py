@@ -66,7 +66,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import TetheroptError
-from . import kernels
+from . import kernels, qp
 from .polytope import inner_polytope, paired_normals
 from .settings import DEFAULT_FILE, SettingsError, load_settings
 
@@ -380,8 +380,6 @@ class Tracker:
     """
 
     def __init__(self, problem, plan, settings=DEFAULT_FILE, *, t0: float = 0.0):
-        import osqp
-
         s = load_settings(settings)
         self.settings, self.problem, self.plan, self.t0 = s, problem, plan, float(t0)
         check_plan(plan, problem)
@@ -417,22 +415,18 @@ class Tracker:
         self._weights_and_lqr()
         self._keep_out(plan, problem)
         self._build_qp()
-        self._prob = osqp.OSQP()
-        self._prob.setup(self._P, self._q, self._A, self._l, self._u, **s.osqp)
-        # OSQP's public update() clips l and u to ±OSQP_INFTY into new arrays on every call (half
-        # of its cost at N = 10): the bounds are kept clipped here instead, so the per-step call
-        # goes straight to the solver's own vector update (the public one when it is missing)
-        big = float(self._prob.constant("OSQP_INFTY"))
+        # the bounds are kept within ±OSQP_INFTY (OSQP's Python update() clips into new arrays at
+        # every call), so that each step loads them as they are
+        big = qp.osqp_infinity()
         for v in (self._l, self._u, self._hl_grid, self._hu_grid):
             np.clip(v, -big, big, out=v)
-        c = getattr(self._prob, "_solver", None)
-        vec = getattr(c, "update_data_vec", None)
-        self._update_bounds = (lambda: vec(q=None, l=self._l, u=self._u)) if vec is not None else \
-            (lambda: self._prob.update(l=self._l, u=self._u))
-        self._warm_start = getattr(c, "warm_start", None) or self._prob.warm_start  # (the public one forwards)
+        self._qp = qp.make_solver(self._P, self._q, self._A, self._l, self._u, s.osqp, s.osqp_binding)
+        self._update_bounds = self._qp.bounds_updater(self._l, self._u)
+        self._warm_start = self._qp.warm_start
+        self._x_buf, self._y_buf = np.empty(self.nz), np.empty(self.m)  # the last accepted solution
         self._dy = np.empty(self.nxr)  # the step's deviation (the compiled step writes it)
         self._n_ko = self._r_sb - self._r_ko
-        self._ct = self._ct_iterating = int(self._prob.settings.check_termination)
+        self._ct = self._ct_iterating = self._qp.check_termination
         self._ct_predicted = int(s.predicted_check_termination)
         self._ws_mode = s.warm_start
         self._accept_status = (1, 2) if s.accept_inaccurate else (1,)  # OSQP's solved (, inaccurate)
@@ -765,7 +759,7 @@ class Tracker:
             self._P.data[self._p_var[ch]] = pv[ch]
             kw.update(Px=pv[ch], Px_idx=self._p_var[ch])
         if kw:
-            self._prob.update(**kw)
+            self._qp.update_matrices(**kw)
             self.matrix_updates += 1
             self._A_ineq = None
 
@@ -862,7 +856,9 @@ class Tracker:
         self.matrix_updates = 0
         self.predicted = 0  # solves warm-started from the predicted (no active row) solution
         self.slack_max_m = 0.0  # largest keep-out slack in an accepted solution (0: never intruded)
-        self.status_counts: dict[str, int] = {}
+        self._status_counts: dict[int, int] = {}  # by OSQP's status_val (−100: an injected failure)
+        self._status_names: dict[int, str] = {}
+        self.last_warm_start = None
         self._step_s: list[float] = []
         self._solve_s: list[float] = []
         self._iters: list[int] = []
@@ -895,12 +891,13 @@ class Tracker:
                 self.predicted += 1
         ct = self._ct_predicted if predicted else self._ct_iterating
         if ct != self._ct:
-            self._prob.update_settings(check_termination=ct)
+            self._qp.set_check_termination(ct)
             self._ct = ct
+        self.last_warm_start = ws  # (x, y, predicted) or None: what this solve started from
         t0 = time.perf_counter()
-        res = self._prob.solve(raise_error=False)
+        status, iters = self._qp.solve()
         self._solve_s.append(time.perf_counter() - t0)
-        return self._accept(k, dy, res)
+        return self._accept(k, dy, status, iters)
 
     def _load_window(self, k: int) -> None:
         """What changes only across plan nodes or linearisations: the thrust bounds of the
@@ -946,21 +943,24 @@ class Tracker:
             return np.zeros(self.nz), np.zeros(self.m), False
         return None
 
-    def _accept(self, k: int, dy: np.ndarray, res):
-        info = res.info
-        self._iters.append(int(info.iter))
-        ok = info.status_val in self._accept_status
-        status = info.status
+    def _accept(self, k: int, dy: np.ndarray, status: int, iters: int):
+        self._iters.append(iters)
+        ok = status in self._accept_status
         if self.fail_next > 0:
             self.fail_next -= 1
-            ok, status = False, "injected failure"
-        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+            ok, status = False, -100
+        n = self._status_counts.get(status)
+        if n is None:  # a status seen for the first time: OSQP's own name for it
+            self._status_names[status] = "injected failure" if status == -100 else self._qp.status
+        self._status_counts[status] = (n or 0) + 1
         if ok:
-            x = res.x
+            x = self._qp.x
             smax = kernels.finite_max(x, self._s_cols.start, self._s_cols.stop)
             ok = smax == smax  # not NaN: every entry finite
         if ok:
-            self._x_prev, self._y_prev = x, res.y
+            self._x_prev, self._y_prev = self._x_buf, self._y_buf
+            np.copyto(self._x_buf, x)
+            np.copyto(self._y_buf, self._qp.y)
             if smax > self.slack_max_m:
                 self.slack_max_m = smax
             return x[self._du0].copy(), True
@@ -1030,6 +1030,11 @@ class Tracker:
         return cmd.copy()
 
     # ---- reporting ---------------------------------------------------------------------------
+    @property
+    def status_counts(self) -> dict[str, int]:
+        """Solves by OSQP's status ("solved", "maximum iterations reached", …; "injected failure")."""
+        return {self._status_names[v]: n for v, n in self._status_counts.items()}
+
     def stats(self) -> dict:
         """Solve-time statistics (ms), OSQP iterations, status counts, fallbacks."""
         def q(v, p):
@@ -1044,7 +1049,7 @@ class Tracker:
                 "failures": int(self.fallbacks), "clipped": int(self.clipped),
                 "matrix_updates": int(self.matrix_updates), "predicted_warm_starts": int(self.predicted),
                 "keep_out_slack_max_m": float(self.slack_max_m),
-                "status_counts": dict(self.status_counts),
+                "status_counts": self.status_counts,
                 "build_s": float(self.build_s), "horizon": self.N, "rate_hz": self.settings.rate_hz,
                 "variables": int(self.nz), "constraints": int(self.m), "thrust_facets": int(self.G.shape[0]),
                 "thrust_rows_per_robot": int(self.G_rows.shape[0]),
