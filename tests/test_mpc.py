@@ -425,16 +425,20 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
     assert seen["accepted"] and seen["refused"] and seen["thrust_exact"] and seen["ko_exact"], seen
 
 
-def test_solution_check_finite_max():
+def test_solution_check_refuses_non_finite_entries_and_reports_the_largest_slack():
     """An OSQP solution is accepted only when every entry is finite (NaN and ±inf refused, also
-    next to entries whose squares would overflow); its largest keep-out slack is max(0, s)."""
-    from tetheropt.mpc.kernels import finite_max
+    next to entries whose squares would overflow); it is then copied whole, and its largest
+    keep-out slack is max(0, s)."""
+    from tetheropt.mpc.kernels import take_solution
 
-    assert finite_max(np.array([1.0, -2.0, 0.5]), 1, 3) == 0.5
-    assert finite_max(np.array([1.0, -2.0, -0.5]), 1, 3) == 0.0
-    assert finite_max(np.array([1e200, -1e200, 3.0]), 2, 3) == 3.0
+    xb, yb = np.empty(3), np.empty(2)
+    y = np.array([4.0, 5.0])
+    assert take_solution(np.array([1.0, -2.0, 0.5]), y, xb, yb, 1, 3) == 0.5
+    assert list(xb) == [1.0, -2.0, 0.5] and list(yb) == [4.0, 5.0]
+    assert take_solution(np.array([1.0, -2.0, -0.5]), y, xb, yb, 1, 3) == 0.0
+    assert take_solution(np.array([1e200, -1e200, 3.0]), y, xb, yb, 2, 3) == 3.0
     for bad in (np.nan, np.inf, -np.inf):
-        assert np.isnan(finite_max(np.array([1.0, bad, 0.0]), 2, 3))
+        assert np.isnan(take_solution(np.array([1.0, bad, 0.0]), y, xb, yb, 2, 3))
 
 
 def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, plan, stiff):

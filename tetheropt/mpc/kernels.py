@@ -33,15 +33,19 @@ def deviation(pos, vel, tpos, tvel, y_ref_k, dy) -> bool:
 
 
 @nb.njit(cache=True)
-def finite_max(x, lo, hi) -> float:
-    """``max(0, x[lo:hi])`` when every entry of ``x`` is finite, else NaN (an OSQP solution's
-    check: finite, and its largest keep-out slack)."""
+def take_solution(x, y, x_buf, y_buf, s_lo, s_hi) -> float:
+    """An OSQP solution's check and copy: ``x, y`` into ``x_buf, y_buf`` and ``max(0, x[s_lo:s_hi])``
+    (the largest keep-out slack) when every entry of ``x`` is finite, else NaN (the buffers are
+    then partly written)."""
     for i in range(x.size):
         v = x[i]
         if not v - v == 0.0:  # NaN or ±inf
             return np.nan
+        x_buf[i] = v
+    for i in range(y.size):
+        y_buf[i] = y[i]
     m = 0.0
-    for i in range(lo, hi):
+    for i in range(s_lo, s_hi):
         m = max(m, x[i])
     return m
 

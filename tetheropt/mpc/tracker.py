@@ -954,16 +954,14 @@ class Tracker:
             self._status_names[status] = "injected failure" if status == -100 else self._qp.status
         self._status_counts[status] = (n or 0) + 1
         if ok:
-            x = self._qp.x
-            smax = kernels.finite_max(x, self._s_cols.start, self._s_cols.stop)
+            smax = kernels.take_solution(self._qp.x, self._qp.y, self._x_buf, self._y_buf, self._s_cols.start,
+                                         self._s_cols.stop)
             ok = smax == smax  # not NaN: every entry finite
         if ok:
             self._x_prev, self._y_prev = self._x_buf, self._y_buf
-            np.copyto(self._x_buf, x)
-            np.copyto(self._y_buf, self._qp.y)
             if smax > self.slack_max_m:
                 self.slack_max_m = smax
-            return x[self._du0].copy(), True
+            return self._x_buf[self._du0].copy(), True
         self.fallbacks += 1
         self._x_prev = self._y_prev = None
         du = -self.Kgain[self.jk[k]] @ dy
@@ -992,6 +990,7 @@ class Tracker:
         R, y = self.robots, self.y_ref[0]
         obs = (y[:3 * R].reshape(R, 3).copy(), y[3 * R:].reshape(R, 3).copy(), np.zeros(3), np.zeros(3))
         self._prepare(0, *obs)
+        kernels.take_solution(np.zeros(self.nz), np.zeros(self.m), self._x_buf, self._y_buf, 0, 0)
         if self._ws_mode == "predict":  # the path of windows that are not predicted
             kernels.deviation(*obs, y, self._dy)
             kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, 0, self.N, *self._ko_table(0),
