@@ -13,6 +13,9 @@ with M interior nodes per arm (Radau IIA collocation in formation coordinates).
              (warm_start_init_point = yes, mu_init, warm_start_*_push/frac); timed on the second
              such call (the first builds the warm-start nlpsol: reported as warm_first_call_s);
              cached = build+first of a new problem of the same structure (what a study case pays).
+             The warm time includes our first-order predictor (transcription.warm_predictor: one
+             sparse KKT solve, MultipleShooting.predict) besides IPOPT; warm_wall_s is the whole
+             approach() call (bounds, guess, predictor, IPOPT, plan).
   opti       the SAME NLP written plainly with casadi.Opti: the same model step / collocation,
              path and terminal Functions, one subject_to per group and interval (no map, no
              expand, no scaling), the same bounds, the same per-interval arm tension, the same
@@ -89,7 +92,9 @@ def ours(N, solver):
         pp = p.with_overrides(PERTURB)
         if plan.success:
             warm1 = approach(pp, solver, warm_start=plan, raise_on_fail=False)
+            t0 = time.perf_counter()
             warm2 = approach(pp, solver, warm_start=plan, raise_on_fail=False)  # the warm nlpsol exists now
+            warm_wall = time.perf_counter() - t0
         else:  # a warm start from a failed solve measures nothing; record the perturbed problem's numbers only
             warm1 = warm2 = None
             approach(pp, {**solver, "ipopt": {**solver["ipopt"], "max_iter": 0}}, raise_on_fail=False)
@@ -108,7 +113,11 @@ def ours(N, solver):
     t0 = time.perf_counter()
     again = approach(p.with_overrides({"approach.capture_speed_m_s": 14.5}), solver, raise_on_fail=False)
     cached = time.perf_counter() - t0
-    row.update(warm_s=warm2.solve_s, warm_first_call_s=warm1.solve_s, warm_iter=warm2.iterations,
+    # warm = the IPOPT re-solve plus our first-order predictor (its KKT solve: part of our warm start)
+    pred = warm2.meta.get("predictor_s", 0.0)
+    row.update(warm_s=warm2.solve_s + pred, warm_predictor_s=pred, warm_ipopt_s=warm2.solve_s,
+               warm_wall_s=warm_wall, warm_first_call_s=warm1.solve_s + warm1.meta.get("predictor_s", 0.0),
+               warm_iter=warm2.iterations,
                warm_status=warm2.status, cached_build_first_s=cached, cached_iter=again.iterations,
                warm_objective=warm2.objective)
     return row, (ms, nominal, perturbed, plan)

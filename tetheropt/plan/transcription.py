@@ -67,6 +67,9 @@ class SolveResult:
     warm: bool
 
 
+PREDICT_ORDERING = "COLAMD"  # SuperLU column ordering of the predictor's KKT matrix (measured at N = 200: COLAMD 0.08 s, MMD_AT_PLUS_A 50 s, NATURAL 25 s)
+
+
 class MultipleShooting:
     """Direct multiple shooting over a :class:`~tetheropt.symbolic.FormationModel`.
 
@@ -438,11 +441,15 @@ class MultipleShooting:
         w[bound_act] = np.where(lam_x0[bound_act] < 0, lbx[bound_act], ubx[bound_act])
         jac = self._structured["jac_g"] if self._structured else cold.get_function("nlp_jac_g")
         hes = self._structured["hess_lag"] if self._structured else cold.get_function("nlp_hess_l")
+        def csc(M):  # casadi DM -> scipy CSC from its own column storage (DM.sparse() is slow)
+            spy = M.sparsity()
+            return sp.csc_matrix((np.asarray(M.nonzeros()), np.asarray(spy.row()), np.asarray(spy.colind())),
+                                 shape=M.shape)
+
         g, J = jac(w0, P)
         g = np.asarray(g).ravel()
-        J = sp.csc_matrix(J.sparse())
-        Hu = hes(w0, P, 1.0, lam_g0)
-        Hu = sp.csc_matrix(Hu.sparse())
+        J = csc(J)
+        Hu = csc(hes(w0, P, 1.0, lam_g0))
         H = Hu + sp.triu(Hu, 1).T
         gf = np.asarray(cold.get_function("nlp_grad_f")(w0, P)[1]).ravel()
         eq = lbg == ubg
@@ -453,7 +460,7 @@ class MultipleShooting:
         Hff = H[free][:, free]
         grad = gf[free] + (H @ dfix)[free]
         g_lin0 = g + J @ dfix
-        for _ in range(6):  # primal-dual active-set corrections (a row leaving or joining the active set)
+        for it in range(6):  # primal-dual active-set corrections (a row leaving or joining the active set)
             target = np.where(eq, lbg, np.where(upper, ubg, lbg))
             rows = np.nonzero(act)[0]
             Ja = J[rows, :]
@@ -461,7 +468,7 @@ class MultipleShooting:
             K = sp.bmat([[Hff, Jf.T], [Jf, None]], format="csc")
             rhs = -np.concatenate([grad, g_lin0[rows] - target[rows]])
             try:
-                sol = splu(K, permc_spec="COLAMD").solve(rhs)
+                sol = splu(K, permc_spec=PREDICT_ORDERING).solve(rhs)
             except RuntimeError:  # singular (degenerate active set): no prediction
                 return w0, lam_g0, lam_x0
             dw = np.zeros_like(w0)
@@ -474,6 +481,7 @@ class MultipleShooting:
             viol_lo = ~act & (gl < lbg - tol_g)
             viol_up = ~act & (gl > ubg + tol_g)
             if not (wrong.any() or viol_lo.any() or viol_up.any()):
+                self.predict_passes = it + 1
                 break
             act = (act & ~wrong) | viol_lo | viol_up
             upper = np.where(viol_up, True, np.where(viol_lo, False, upper))
