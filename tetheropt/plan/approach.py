@@ -34,14 +34,33 @@ from their centroid) and the 'x' is held by fixing the offsets of robots 0..R−
 rows; the strain rows (redundant then) and the phase-opening velocity rows (free then) are left
 out. A shorter phase keeps the rows.
 
-Dynamic reduced tether (``transcription.tether_model = "dynamic"``, experimental): Radau IIA
-collocation (``integrator = "radau"``), formation coordinates (tether nodes as offsets from the
-centroid: a mm stretch is then not the difference of two km-sized positions), rows of the tether
-nodes scaled as force balances, the start state and guess at the tension's length
-(``tether_at_tension``); in a whole-approach taut phase the robots' offsets are fixed at the
-corners where each element carries ``CORNER_TENSION_FACTOR · arm_tension_n`` and the
-"arm tension" rows require ``≥ arm_tension_n``. IPOPT does not converge on the shipped problems
-(README, "Planning the approach").
+Dynamic reduced tether (``transcription.tether_model = "dynamic"``): Radau IIA collocation
+(``integrator = "radau"``) in formation coordinates (tether nodes as offsets from the centroid: a
+mm stretch is then not the difference of two km-sized positions). ``tether_form``:
+
+- ``"slaved"`` (default): each element's tension is a state whose row is the material law in
+  compliance form (``FormationModel._compliance``: taut phase ``δ + (d/k) δ̇ − T/k = 0``, the
+  simulator's Kelvin-Voigt law with the real EA; slack intervals the smoothed law), and the tether
+  nodes (mg against 3 kg robots: a singular perturbation) sit on the slow manifold — force balance
+  of their elements against their inertia in the formation's acceleration, moving with the robots
+  (``FormationModel._slaved_stage``);
+- ``"compliant"``: tension states as above, the tether nodes with their own inertia (slower:
+  24-71 IPOPT iterations where "slaved" needs 6-10);
+- ``"force"``: ``T = k s·softplus(δ/s) + …`` in the dynamics (does not converge on the shipped
+  problems).
+
+Taut over the whole approach (compliance forms): the 'x' keeps its shape — each robot on its corner
+ray from the robots' centroid, in the plane ("taut shape", x_1 … x_{N−1}) — but not its arms'
+lengths; each pair of opposite arms carries ``arm_tension_n`` on average at the robots' elements
+("arm pair tension"), every element at least ``TENSION_FLOOR`` of it ("arm tension"); the arms then
+stretch by ``T/k`` and the hub trails behind the robots' plane by ``m_hub a L/(4T)`` (M = 0), as
+physics says. At arrival the robots' 'x' is measured from their centroid; tether nodes are not
+forced onto the chords and slaved nodes carry no velocity rows (both would contradict their own
+balance, or repeat it). Cold start (``dynamic_init = "quasi-static"``): the converged quasi-static
+plan of the same intervals (robots' path and thrust), the tether at its force balance in that
+plan's acceleration with the robots' elements at the arm tension (``tether_equilibrium``), Radau
+stages on the Hermite interpolant. The force form keeps the older rigid corners at
+``CORNER_TENSION_FACTOR · arm_tension_n``.
 
 Topology ``'none'``: no hub node; the robots arrive at ``c − standoff·d + ρ_i`` (same window).
 """
