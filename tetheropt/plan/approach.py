@@ -539,7 +539,10 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
             raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
                                              f" this problem {ms.nw})")
         w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
-        if st.warm_predictor:  # first-order parametric-sensitivity predictor (MultipleShooting.predict)
+        if st.warm_predictor and not model.tethered:  # first-order parametric-sensitivity predictor
+            # (MultipleShooting.predict). Not on the dynamic tether: there (stiff nonlinear stage rows)
+            # IPOPT took 142 iterations from the prediction against 2 from the plain warm start
+            # (N = 50, M = 0, measured)
             t_pred = time.perf_counter()
             w0, lam_g0, lam_x0 = ms.predict(w0=w0, lam_g0=lam_g0, lam_x0=lam_x0, P=P, lbx=lbx, ubx=ubx,
                                             lbg=lbg, ubg=ubg)
@@ -559,7 +562,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         lam_g0 = lam_x0 = None
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
-    if warm_start is not None and st.warm_predictor and not res.success:  # the predictor misled IPOPT: plain warm start
+    if warm_start is not None and "predictor_s" in init_info and not res.success:  # the predictor misled IPOPT: plain warm start
         t_pred = res.solve_s
         w0 = warm_start.w.copy()
         w0[0:nx] = ms.encode(x0, xs)
