@@ -12,12 +12,12 @@ Columns, all measured in the same run, per step, ms:
 - ``tracker``: the whole ``tracker(t, observation)`` call (deviation, vector updates, matrix
   updates when the window crosses a plan node, warm start, solve, extraction, checks);
 - ``bare``: ``OSQP.solve()`` (OSQP's Python interface) on a twin of the step's QP, loaded
-  untimed with the same data, check_termination and warm start (the floor: the same solve, the
-  same iterations; checked);
+  untimed with the same data, check_termination and warm start, replayed after the flight in a
+  pass of its own (the floor: the same solve, the same iterations; checked);
 - ``own``: the tracker's own work per step, the whole call minus its own solve call (µs, median
   and p99 of the per-step differences): the deviation, bounds, prediction and checks, OSQP's
   vector update and warm start, the bookkeeping;
-- ``plain``: the same twin, but warm-started by OSQP itself from its previous solution: what a
+- ``plain``: the same replay, but warm-started by OSQP itself from its previous solution: what a
   step costs without the tracker's predicted warm start; ``trk/plain`` is the tracker's whole
   step over it;
 - ``cvxpy``: the same MPC written with cvxpy Parameters (x0, defect window, thrust bounds,
@@ -70,50 +70,68 @@ def make_case(robots: int):
     return problem, approach(problem)
 
 
+class StepRecorder:
+    """What the tracker's OSQP was given at each step (bounds, matrix values when they changed,
+    check_termination, warm start), recorded untimed after each call, to replay to a twin."""
+
+    def __init__(self, tr):
+        self.tr, self.steps, self.updates = tr, [], tr.matrix_updates
+
+    def step(self, du_tracker):
+        tr = self.tr
+        mats = None
+        if tr.matrix_updates != self.updates:
+            mats, self.updates = (tr._P.data.copy(), tr._A.data.copy()), tr.matrix_updates
+        ws = tr.last_warm_start
+        self.steps.append((tr._l.copy(), tr._u.copy(), mats, tr._ct,
+                           None if ws is None else (ws[0].copy(), ws[1].copy()), du_tracker.copy()))
+
+
 class TwinOSQP:
-    """The tracker's QP of every step solved again by a second OSQP, through OSQP's Python
-    interface: set up once with the same P, q, A, l, u and options; the step's bounds, matrix
-    values, check_termination and (``same_warm_start``) the tracker's warm start copied in
-    untimed; then ``OSQP.solve()`` timed.
+    """The tracker's QPs of a recorded flight (:class:`StepRecorder`) solved again by a second
+    OSQP through OSQP's Python interface, in a pass of its own (the tracker's pass is not slowed
+    by the twin's memory traffic, nor the twin's by the tracker's): set up once with the same P,
+    q, A, l, u and options; each step's bounds, matrix values, check_termination and
+    (``same_warm_start``) warm start loaded untimed; then ``OSQP.solve()`` timed.
 
     ``same_warm_start=True`` is the floor ("bare"): the same QP from the same point, so the same
-    iterations as the tracker's own solve. ``False`` ("plain") lets OSQP warm-start itself from its
-    previous solution, as OSQP used without the tracker's predictor would."""
+    iterations as the tracker's own solve (checked). ``False`` ("plain") lets OSQP warm-start
+    itself from its previous solution, as OSQP used without the tracker's predictor would."""
 
-    def __init__(self, tr, same_warm_start: bool):
+    def __init__(self, tr, P0, A0, l0, u0, same_warm_start: bool):
         import osqp
 
         self.tr, self.same = tr, same_warm_start
         self.prob = osqp.OSQP()
-        self.prob.setup(tr._P.copy(), tr._q, tr._A.copy(), tr._l, tr._u, **tr.settings.osqp)
-        self.updates = tr.matrix_updates
+        self.prob.setup(P0, tr._q, A0, l0, u0, **tr.settings.osqp)
         self.ct = int(self.prob.settings.check_termination)
         self.solve_s, self.iters, self.move_diff = [], [], []
 
-    def step(self, du_tracker):
+    def replay(self, steps):
         tr = self.tr
-        kw = {"l": tr._l, "u": tr._u}
-        if tr.matrix_updates != self.updates:
-            kw.update(Px=tr._P.data, Ax=tr._A.data)
-            self.updates = tr.matrix_updates
-        self.prob.update(**kw)
-        if self.same:
-            if tr._ct != self.ct:
-                self.prob.update_settings(check_termination=tr._ct)
-                self.ct = tr._ct
-            if tr.last_warm_start is not None:
-                self.prob.warm_start(x=tr.last_warm_start[0], y=tr.last_warm_start[1])
-        t0 = time.perf_counter()
-        res = self.prob.solve(raise_error=False)
-        self.solve_s.append(time.perf_counter() - t0)
-        self.iters.append(int(res.info.iter))
-        if res.info.status_val == 1:
-            self.move_diff.append(float(np.abs(res.x[tr._du0] - du_tracker).max()))
+        for l, u, mats, ct, ws, du_tracker in steps:
+            kw = {"l": l, "u": u}
+            if mats is not None:
+                kw.update(Px=mats[0], Ax=mats[1])
+            self.prob.update(**kw)
+            if self.same:
+                if ct != self.ct:
+                    self.prob.update_settings(check_termination=ct)
+                    self.ct = ct
+                if ws is not None:
+                    self.prob.warm_start(x=ws[0], y=ws[1])
+            t0 = time.perf_counter()
+            res = self.prob.solve(raise_error=False)
+            self.solve_s.append(time.perf_counter() - t0)
+            self.iters.append(int(res.info.iter))
+            if res.info.status_val == 1:
+                self.move_diff.append(float(np.abs(res.x[tr._du0] - du_tracker).max()))
+        return self
 
 
-def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, twins=()):
+def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, recorder=None):
     """Fly ``steps`` MPC steps on the tracker's own linear model with thruster and nav errors
-    (``twins``: :class:`TwinOSQP` that solve each step's QP after the tracker)."""
+    (``recorder``: a :class:`StepRecorder` called after each step)."""
     from tetheropt.nav import DisturbedCase
 
     case = DisturbedCase(problem)
@@ -134,8 +152,8 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         cmd = tracker((k + i) * tracker.dt + tracker.t0, obs)
         if record_states:
             moves.append(cmd.ravel() - tracker.u_ref[k + i])
-        for twin in twins:
-            twin.step(cmd.ravel() - tracker.u_ref[k + i])
+        if recorder is not None:
+            recorder.step(cmd.ravel() - tracker.u_ref[k + i])
         f = case.thrusters(cmd).ravel()
         j = tracker.jk[k + i]
         # exact linear plant: deviation dynamics around the reference
@@ -342,8 +360,11 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
         gc.collect()
         gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
-        bare, plain = TwinOSQP(tr, True), TwinOSQP(tr, False)
-        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, twins=(bare, plain))
+        P0, A0, l0, u0 = tr._P.copy(), tr._A.copy(), tr._l.copy(), tr._u.copy()  # as the flight starts
+        rec = StepRecorder(tr)
+        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, recorder=rec)
+        bare = TwinOSQP(tr, P0, A0, l0, u0, True).replay(rec.steps)
+        plain = TwinOSQP(tr, P0, A0, l0, u0, False).replay(rec.steps)
         st = tr.stats()
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(tr._step_s, 50),
