@@ -59,6 +59,11 @@ _IPOPT = {
 
 DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 1000, "print_level": 0, "sb": "yes", "linear_solver": "mumps",
                  "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter"}
+# dynamic tether: its cold solve starts at the converged quasi-static plan (near-optimal), where
+# the adaptive barrier update re-centres far from it: measured at N = 200, M = 3, adaptive (mu_init
+# 0.1 or 1e-5) stalls at inf_pr 5e-2 (line-search steps 2^-11), monotone from 1e-5 converges in 7
+# iterations; [ipopt] keys given in the file win
+DYNAMIC_IPOPT = {"mu_strategy": "monotone", "mu_init": 1e-5}
 DEFAULT_WARM = {"mu_init": 1e-9, "warm_start_bound_push": 1e-12, "warm_start_bound_frac": 1e-12,
                 "warm_start_slack_bound_push": 1e-12, "warm_start_slack_bound_frac": 1e-12,
                 "warm_start_mult_bound_push": 1e-12}
@@ -154,6 +159,8 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
             if tr[k] <= 0:
                 raise ProblemError(f"transcription.{k}", f"must be > 0 (got {tr[k]})")
     ip = dict(DEFAULT_IPOPT)
+    if tr.get("tether_model") == "dynamic":
+        ip.update(DYNAMIC_IPOPT)
     ip.update(_check_ipopt("ipopt", data.get("ipopt", {})))
     ws = dict(DEFAULT_WARM)
     ws.update(_check_ipopt("warm_start", data.get("warm_start", {})))
