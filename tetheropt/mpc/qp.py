@@ -178,6 +178,10 @@ class CSolver:
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         self._ws(self._handle, x.ctypes.data, y.ctypes.data)
 
+    def warm_starter(self, x: np.ndarray, y: np.ndarray):
+        """A call that warm-starts from the current contents of the persistent arrays ``x, y``."""
+        return functools.partial(self._ws, self._handle, x.ctypes.data, y.ctypes.data)
+
     def update_matrices(self, Px=None, Px_idx=None, Ax=None, Ax_idx=None) -> None:
         """New values of entries of P (upper triangle) and A, by index into their data."""
         keep = []
@@ -231,6 +235,9 @@ class PySolver:
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         self._prob.warm_start(x=x, y=y)
+
+    def warm_starter(self, x: np.ndarray, y: np.ndarray):
+        return lambda: self._prob.warm_start(x=x, y=y)
 
     def update_matrices(self, Px=None, Px_idx=None, Ax=None, Ax_idx=None) -> None:
         kw = {k: v for k, v in (("Px", Px), ("Px_idx", Px_idx), ("Ax", Ax), ("Ax_idx", Ax_idx)) if v is not None}

@@ -804,6 +804,8 @@ class Tracker:
             pp = self._pp_cache.get(rep)
             if pp is None:
                 pp = self._pp_cache[rep] = _Prediction(self, rep, w0, W)
+                pp.warm_point = (pp.x, pp.y, True)
+                pp.load_warm_start = self._qp.warm_starter(pp.x, pp.y)  # its buffers, bound once
             else:
                 pp.set_keep_out(self, w0, W)
             self._A_ineq = pp
@@ -883,12 +885,15 @@ class Tracker:
     def _solve_loaded(self, k: int, dy: np.ndarray, predicted: bool) -> tuple[np.ndarray, bool]:
         """OSQP's warm start, solve and the accept checks for step ``k``, loaded with ``dy``
         (``predicted``: the prediction in ``self._A_ineq`` passed its checks)."""
-        ws = self.warm_point(k, dy, self._x_prev, self._y_prev, predicted)
-        if ws is not None:
-            x, y, predicted = ws
-            self._warm_start(x, y)
-            if predicted:
-                self.predicted += 1
+        if predicted:
+            pp = self._A_ineq
+            pp.load_warm_start()
+            ws = pp.warm_point
+            self.predicted += 1
+        else:
+            ws = self.warm_point(k, dy, self._x_prev, self._y_prev, False)
+            if ws is not None:
+                self._warm_start(ws[0], ws[1])
         ct = self._ct_predicted if predicted else self._ct_iterating
         if ct != self._ct:
             self._qp.set_check_termination(ct)
