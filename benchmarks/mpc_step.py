@@ -12,8 +12,10 @@ Columns, all measured in the same run, per step, ms:
 - ``tracker``: the whole ``tracker(t, observation)`` call (deviation, vector updates, matrix
   updates when the window crosses a plan node, warm start, solve, extraction, checks);
 - ``bare``: ``OSQP.solve()`` (OSQP's Python interface) on a twin of the step's QP, loaded
-  untimed with the same data, check_termination and warm start, replayed after the flight in a
-  pass of its own (the floor: the same solve, the same iterations; checked);
+  untimed with the same data, check_termination and warm start, replayed in passes of its own
+  after every 100 steps of the flight, so that both see the same machine (the floor: the same
+  solve, the same iterations; checked); the first step of each block, cold after the other
+  passes, is left out of every column;
 - ``own``: the tracker's own work per step, the whole call minus its own solve call (µs, median
   and p99 of the per-step differences): the deviation, bounds, prediction and checks, OSQP's
   vector update and warm start, the bookkeeping;
@@ -54,6 +56,7 @@ import numpy as np
 import scipy.sparse as sp
 
 ROOT = Path(__file__).resolve().parents[1]
+BLOCK = 100  # steps of the flight between the twins' replays
 DISTURBANCES = {"initial_position_sigma_m": 0.5, "initial_velocity_sigma_m_s": 0.01, "thrust_noise_sigma": 0.01,
                 "thrust_bias": 0.02, "thrust_misalignment_deg": 0.5, "nav_position_sigma_m": 0.05,
                 "nav_velocity_sigma_m_s": 0.005, "seed": 7}
@@ -129,9 +132,12 @@ class TwinOSQP:
         return self
 
 
-def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, recorder=None):
+def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool = False, recorder=None,
+                after_block=None, block: int = 50):
     """Fly ``steps`` MPC steps on the tracker's own linear model with thruster and nav errors
-    (``recorder``: a :class:`StepRecorder` called after each step)."""
+    (``recorder``: a :class:`StepRecorder` called after each step; ``after_block()`` after every
+    ``block`` steps, so that the twins replay in alternation with the flight, under the same
+    machine load)."""
     from tetheropt.nav import DisturbedCase
 
     case = DisturbedCase(problem)
@@ -161,6 +167,8 @@ def closed_loop(tracker, problem, steps: int, k_start: int, record_states: bool 
         true_dev.append(dy)
         dy = tracker.A[j] @ dy + tracker.B[j] @ (f - tracker.u_ref[k + i]) + tracker.defect[k + i]
         y = tracker.y_ref[k + i + 1] + dy
+        if after_block is not None and (i + 1) % block == 0:
+            after_block()
     return (seen, np.asarray(true_dev), moves) if record_states else np.asarray(true_dev)
 
 
@@ -362,14 +370,27 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
         P0, A0, l0, u0 = tr._P.copy(), tr._A.copy(), tr._l.copy(), tr._u.copy()  # as the flight starts
         rec = StepRecorder(tr)
-        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, recorder=rec)
-        bare = TwinOSQP(tr, P0, A0, l0, u0, True).replay(rec.steps)
-        plain = TwinOSQP(tr, P0, A0, l0, u0, False).replay(rec.steps)
+        bare, plain = TwinOSQP(tr, P0, A0, l0, u0, True), TwinOSQP(tr, P0, A0, l0, u0, False)
+        done = [0]
+
+        def replay():  # the block just flown, by both twins
+            bare.replay(rec.steps[done[0]:])
+            plain.replay(rec.steps[done[0]:])
+            done[0] = len(rec.steps)
+
+        seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, recorder=rec,
+                                       after_block=replay, block=BLOCK)
+        replay()
         st = tr.stats()
+        # the first step of each block follows the other passes (caches cold): left out of every
+        # column (1 in BLOCK steps, the tracker's and the twins' alike)
+        keep = np.arange(steps) % BLOCK != 0
+        step_s, solve_s = np.asarray(tr._step_s)[keep], np.asarray(tr._solve_s)[keep]
+        bare_s, plain_s = np.asarray(bare.solve_s)[keep], np.asarray(plain.solve_s)[keep & (np.arange(steps) >= 20)]
         row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
-               "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(tr._step_s, 50),
-               "tracker_p99_ms": pct(tr._step_s, 99), "bare_median_ms": pct(bare.solve_s, 50),
-               "bare_p99_ms": pct(bare.solve_s, 99), "own_solve_median_ms": pct(tr._solve_s, 50),
+               "block": BLOCK, "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(step_s, 50),
+               "tracker_p99_ms": pct(step_s, 99), "bare_median_ms": pct(bare_s, 50),
+               "bare_p99_ms": pct(bare_s, 99), "own_solve_median_ms": pct(solve_s, 50),
                "bare_iterations_equal": bare.iters == tr._iters[-len(bare.iters):],
                "bare_move_diff_max_n": float(max(bare.move_diff, default=float("nan"))),
                "osqp_binding": type(tr._qp).__name__, "iterations_median": st["iterations_median"],
@@ -377,13 +398,13 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
                "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
                "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}
         # the tracker's own work per step (the whole call minus its solve), step by step
-        row["overhead_median_ms"] = pct(np.subtract(tr._step_s, tr._solve_s), 50)
-        row["overhead_p99_ms"] = pct(np.subtract(tr._step_s, tr._solve_s), 99)
+        row["overhead_median_ms"] = pct(step_s - solve_s, 50)
+        row["overhead_p99_ms"] = pct(step_s - solve_s, 99)
         row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
         row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
         # OSQP used plainly on the same QPs (its own warm start); the first 20 solves warm it up
-        row["plain_median_ms"] = pct(plain.solve_s[20:], 50)
-        row["plain_p99_ms"] = pct(plain.solve_s[20:], 99)
+        row["plain_median_ms"] = pct(plain_s, 50)
+        row["plain_p99_ms"] = pct(plain_s, 99)
         row["plain_iterations_median"] = float(np.median(plain.iters[20:]))
         row["tracker_over_plain_median"] = row["tracker_median_ms"] / row["plain_median_ms"]
         row["tracker_over_plain_p99"] = row["tracker_p99_ms"] / row["plain_p99_ms"]

@@ -389,7 +389,7 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
     if form != "stages":  # the stationary window's LQR recursion off: the products over W's rows
         monkeypatch.setattr(trk._Prediction, "_stage_form", staticmethod(
             lambda tr, xy0, Wxy, rows: (np.zeros(5, dtype=np.int64), np.zeros(0), rows)))
-    if form == "dense":
+    if form != "blocks":  # (free robots: the blocks cost less than the recursion, and win)
         monkeypatch.setattr(trk._Prediction, "_blocks", staticmethod(lambda *a, **kw: None))
     tr = Tracker(problem, plan, stiff)
     nz, r_in, r_ko, r_sb = tr.nz, tr._r_in, tr._r_ko, tr._r_sb

@@ -251,8 +251,17 @@ class _Prediction:
         self.xy = xy0
         self.x, self.y = xy0[:nz], xy0[nz:]
         rows = np.nonzero(np.any(Wxy != 0, axis=1))[0]  # the rows that depend on δy
-        self.stages, self.ric_flat, rows = self._stage_form(tr, xy0, Wxy, rows)
-        self.blocks = self._blocks(Wxy, rows)
+        stages, ric_flat, rest = self._stage_form(tr, xy0, Wxy, rows)
+        blocks = self._blocks(Wxy, rows)
+        # the stage recursion multiplies dense matrices (N (2 nx² + nx nu) products) but reads
+        # no large W; decoupled blocks of W (free robots) need far fewer products: they are used
+        # when they cost less than half (8 free robots, N = 30: 7 against 15 µs)
+        N, nx, nu = tr.N, tr.nxr, tr.nu
+        if stages[0] and blocks is not None and \
+                N * (2 * nx * nx + nx * nu) > 2 * sum(W_t.size * c.shape[1] for W_t, c in blocks[0]):
+            stages, ric_flat, rest = np.zeros(5, dtype=np.int64), np.zeros(0), rows
+        self.stages, self.ric_flat, rows = stages, ric_flat, rest
+        self.blocks = blocks if rest is rows else self._blocks(Wxy, rest)
         if self.blocks is not None:
             types, dst = self.blocks
         elif rows.size:  # one dense block: every dependent row on the whole δy
