@@ -502,3 +502,27 @@ def test_osqp_c_binding_is_verified_and_solves_exactly_as_the_python_interface(p
     assert c.stats()["status_counts"] == py.stats()["status_counts"] == {"solved": 40}
     with pytest.raises(SettingsError, match=r"mpc\.osqp_binding: must be one of"):
         load_settings({"mpc": {"osqp_binding": "cffi"}})
+
+
+def test_initial_dispersion_of_a_tethered_formation_stretches_no_element():
+    """A robot cannot start beyond its arm: the dispersed start (0.5 m per axis per robot, the
+    contract's value, seeds with outward and sideways offsets) moves each arm as a whole, the hub
+    by the robots' mean offset, and leaves every element at most as long as it started (a sideways
+    0.5 m on a 2 m arm alone would stretch it 3 %, ~900 N), the tether-limited robots drawn in
+    along their line to the hub."""
+    from tetheropt.nav.disturbances import apply_initial_dispersion, initial_dispersion
+    from tetheropt.sim import Simulator
+
+    problem = load_problem("problems/approach_leo.toml")
+    for seed in range(6):
+        sim = Simulator(problem)
+        s, m = sim.state, sim.model
+        edges = np.asarray(m.edges)
+        length0 = np.linalg.norm(s.pos[edges[:, 1]] - s.pos[edges[:, 0]], axis=1)
+        hub0 = s.pos[0].copy()
+        dpos, dvel = initial_dispersion(len(m.robot_nodes), 0.5, 0.01, np.random.default_rng(seed))
+        applied = apply_initial_dispersion(sim, dpos, dvel)
+        length = np.linalg.norm(s.pos[edges[:, 1]] - s.pos[edges[:, 0]], axis=1)
+        assert np.all(length <= length0 * (1 + 1e-12)), (seed, (length / length0).max())
+        np.testing.assert_allclose(s.pos[0] - hub0, dpos.mean(axis=0), atol=1e-12)
+        assert applied["robot_dpos"].shape == dpos.shape

@@ -123,7 +123,9 @@ def apply_initial_dispersion(sim, dpos: np.ndarray, dvel: np.ndarray) -> dict:
     robots' mean offset, the arm's nodes the offset interpolated linearly (by rest length from the
     hub) between the hub's and the robot's, and the outward component of a robot's offset relative
     to the hub along its (straight, unstretched) arm is reflected inward (same size, so the arm
-    goes slightly slack instead of stretching by metres). Returns what was applied:
+    goes slightly slack instead of stretching by metres); where the sideways part still makes the
+    chord longer than the arm's start length, the robot is drawn in along its line to the hub to
+    that length (no element starts more stretched than planned). Returns what was applied:
     ``{"robot_dpos": (R,3), "robot_dvel": (R,3), "reflected": int}``.
     """
     m, s = sim.model, sim.state
@@ -142,12 +144,19 @@ def apply_initial_dispersion(sim, dpos: np.ndarray, dvel: np.ndarray) -> dict:
     mean_p, mean_v = dpos.mean(axis=0), dvel.mean(axis=0)
     for r, node in enumerate(rn):
         arm = s.pos[node] - s.pos[hub]
-        u = arm / max(np.linalg.norm(arm), 1e-12)
+        length = np.linalg.norm(arm)
+        u = arm / max(length, 1e-12)
         rel = dpos[r] - mean_p
         out = rel @ u
         if out > 0:
-            dpos[r] = mean_p + rel - 2 * out * u
+            rel = rel - 2 * out * u
             reflected += 1
+        # a sideways offset alone lengthens the chord (0.5 m on a 2 m arm: +3 %, ~900 N): the robot
+        # is kept within the arm's start length, on the line from the hub to where it was drawn
+        chord = np.linalg.norm(arm + rel)
+        if chord > length:
+            rel = (arm + rel) * (length / chord) - arm
+        dpos[r] = mean_p + rel
     # per node, its fraction along the chain from the hub to its robot
     frac, arm_of = _arm_fractions(edges, hub, rn, np.asarray(s.rest, float), s.pos.shape[0])
     for i in range(s.pos.shape[0]):
