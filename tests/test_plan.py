@@ -157,9 +157,15 @@ def test_formation_plan_arrives_in_shape_and_warm_start_resolves(tmp_path):
     assert np.all(np.linalg.norm(plan.thrust, axis=2) <= 2.0 * (1 + 1e-6))
     prob2 = prob.with_overrides({"target.angular_velocity_deg_s": [1, 0.5, 0.2], "approach.capture_speed_m_s": 5.5})
     warm = approach(prob2, warm_start=plan)
-    cold = approach(prob2)
+    cold = approach(prob2, {"transcription": {"cold_predictor": False}})  # the plain cold solve
     assert warm.success and warm.iterations < cold.iterations
     assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
+    # the cold solve from the predictor's step at the guess (the equality-constrained optimum with
+    # its active-set corrections: a QP on this problem) is that optimum, accepted at iteration 0
+    predicted = approach(prob2)
+    assert predicted.success and predicted.iterations == 0 < cold.iterations
+    assert "cold_predictor_s" in predicted.meta and not predicted.meta.get("predictor_fallback")
+    assert predicted.objective == pytest.approx(cold.objective, rel=1e-6)
     path = plan.save(tmp_path / "plan.h5")
     back = Plan.load(path)
     np.testing.assert_array_equal(back.thrust, plan.thrust)

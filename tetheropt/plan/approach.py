@@ -560,8 +560,23 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         else:
             w0 = _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, geo)
         lam_g0 = lam_x0 = None
+        if st.cold_predictor and not model.tethered and a.objective == "energy" and not free:
+            # the predictor's Newton step from the guess with no multipliers: the equality-constrained
+            # optimum (the LTI step and ∫|F|² make it a QP) with the violated rows made active; IPOPT
+            # then starts at a converged point's barrier level (0 iterations on the shipped problems,
+            # where the cold solve took 9-14, and 115 at N = 200 for 14.5 m/s)
+            t_pred = time.perf_counter()
+            w_guess = w0
+            w0, lam_g0, lam_x0 = ms.predict(w0=w0, lam_g0=np.zeros(ms.ng), lam_x0=np.zeros(ms.nw), P=P, lbx=lbx,
+                                            ubx=ubx, lbg=lbg, ubg=ubg)
+            init_info = {**init_info, "cold_predictor_s": time.perf_counter() - t_pred}
 
     res = ms.solve(P=P, w0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+    if "cold_predictor_s" in init_info and not res.success:  # IPOPT failed from it: the plain cold solve
+        t_pred = res.solve_s
+        res = ms.solve(P=P, w0=w_guess, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=None, lam_x0=None)
+        res.solve_s += t_pred
+        init_info["predictor_fallback"] = True
     if warm_start is not None and "predictor_s" in init_info and not res.success:  # the predictor misled IPOPT: plain warm start
         t_pred = res.solve_s
         w0 = warm_start.w.copy()

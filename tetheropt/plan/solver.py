@@ -35,6 +35,7 @@ _TRANSCRIPTION = {
     "tether_form": (str,),
     "dynamic_init": (str,),
     "warm_predictor": (bool,),
+    "cold_predictor": (bool,),
 }
 
 # IPOPT options accepted in [ipopt] / [warm_start] (a deliberately explicit list: a misspelt
@@ -84,6 +85,7 @@ class SolverSettings:
     tether_form: str = "slaved"
     dynamic_init: str = "quasi-static"
     warm_predictor: bool = True
+    cold_predictor: bool = True
     ipopt: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT))
     warm_start: dict = field(default_factory=lambda: dict(DEFAULT_WARM))
     source: str = "defaults"
