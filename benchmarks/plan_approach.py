@@ -64,8 +64,8 @@ class Capture:
     """Records the numbers MultipleShooting.solve is called with (to give Opti the same NLP)."""
 
     def __init__(self):
-        self.calls = []
-        self._orig = MultipleShooting.solve
+        self.calls, self.predicts = [], []
+        self._orig, self._orig_predict = MultipleShooting.solve, MultipleShooting.predict
 
     def __enter__(self):
         cap = self
@@ -74,11 +74,15 @@ class Capture:
             cap.calls.append((ms, {k: (None if v is None else np.array(v, float)) for k, v in kw.items()}))
             return cap._orig(ms, **kw)
 
-        MultipleShooting.solve = solve
+        def predict(ms, **kw):  # (a cold solve's predictor starts from the initial guess: Opti gets that guess)
+            cap.predicts.append((ms, {k: np.array(v, float) for k, v in kw.items()}))
+            return cap._orig_predict(ms, **kw)
+
+        MultipleShooting.solve, MultipleShooting.predict = solve, predict
         return self
 
     def __exit__(self, *exc):
-        MultipleShooting.solve = self._orig
+        MultipleShooting.solve, MultipleShooting.predict = self._orig, self._orig_predict
 
 
 def ours(N, solver):
@@ -102,10 +106,16 @@ def ours(N, solver):
     # build+first): the NLP compared is the one the perturbed re-solve uses
     ms = cap.calls[-1][0]
     nominal, perturbed = next(kw for m_, kw in cap.calls if m_ is ms), cap.calls[-1][1]
+    # a cold solve from the predictor (transcription.cold_predictor) starts from the predicted
+    # point; Opti gets the initial guess that the predictor started from, as a plain version would
+    guess = next((kw["w0"] for m_, kw in cap.predicts if m_ is ms and not np.any(kw["lam_g0"])), None)
+    if guess is not None:
+        nominal = {**nominal, "w0": guess}
     row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
            "first_iter": plan.iterations, "status": plan.status, "variables": ms.nw, "constraints": ms.ng,
            "objective": plan.objective, "init_plan_s": plan.meta.get("init_plan_s", 0.0),
-           "init_plan_iter": plan.meta.get("init_plan_iterations", 0)}
+           "init_plan_iter": plan.meta.get("init_plan_iterations", 0),
+           "cold_predictor_s": plan.meta.get("cold_predictor_s", 0.0)}
     if warm2 is None:
         row.update(warm_s=float("nan"), warm_first_call_s=float("nan"), warm_iter=-1,
                    warm_status="not run (cold solve failed)", cached_build_first_s=float("nan"), cached_iter=-1)
