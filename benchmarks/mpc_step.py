@@ -5,7 +5,10 @@ horizons 10, 30 and 60, and 8 free robots (48 states, 24 inputs) at horizon 30. 
 ``--steps`` MPC steps of the approach's middle in closed loop, with the problem file's kind of
 disturbances (initial dispersion 0.5 m / 0.01 m/s, thrust noise 1 %, bias 2 %, misalignment
 0.5°, nav noise 0.05 m / 0.005 m/s) on a plant that is the tracker's own linear model (the plan
-model is linear HCW: the exact discrete step), so that only the controller is timed.
+model is linear HCW: the exact discrete step), so that only the controller is timed. One more
+case, "saturating", releases the 4 robots 20 m / 0.2 m/s off (sigma) at horizon 30: the thrust
+rows bind for the first steps, the prediction is refused and OSQP iterates from the shifted
+previous solution.
 
 Columns, all measured in the same run, per step, ms:
 
@@ -57,6 +60,7 @@ import scipy.sparse as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = 100  # steps of the flight between the twins' replays
+SATURATING = {"disturbances.initial_position_sigma_m": 20.0, "disturbances.initial_velocity_sigma_m_s": 0.2}
 DISTURBANCES = {"initial_position_sigma_m": 0.5, "initial_velocity_sigma_m_s": 0.01, "thrust_noise_sigma": 0.01,
                 "thrust_bias": 0.02, "thrust_misalignment_deg": 0.5, "nav_position_sigma_m": 0.05,
                 "nav_velocity_sigma_m_s": 0.005, "seed": 7}
@@ -355,29 +359,37 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         if cvx:
             print("cvxpy not installed: skipping the cvxpy baseline (pip install -e .[bench])")
     rows = []
-    cases = [(4, h) for h in horizons] + [(8, 30)]
+    cases = [(4, h, "nominal") for h in horizons] + [(8, 30, "nominal"), (4, 30, "saturating")]
     plans = {}
-    for robots, N in cases:
+    for robots, N, scenario in cases:
         if robots not in plans:
             plans[robots] = make_case(robots)
         problem, plan = plans[robots]
+        if scenario == "saturating":  # released 20 m / 0.2 m/s off: the thrust rows bind, OSQP iterates
+            problem = problem.with_overrides(SATURATING)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             tr = Tracker(problem, plan, base.with_values(horizon=N))
         k_start = tr.K // 2 - steps // 2
-        closed_loop(tr, problem, 20, k_start)  # warm-up (first factorisation, caches)
-        gc.collect()
-        gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
-        P0, A0, l0, u0 = tr._P.copy(), tr._A.copy(), tr._l.copy(), tr._u.copy()  # as the flight starts
+        # the twins are set up with the tracker and replay its warm-up too: OSQP's adaptive rho
+        # carries from solve to solve, so the same history gives the same iterations
+        P0, A0, l0, u0 = tr._P.copy(), tr._A.copy(), tr._l.copy(), tr._u.copy()
         rec = StepRecorder(tr)
         bare, plain = TwinOSQP(tr, P0, A0, l0, u0, True), TwinOSQP(tr, P0, A0, l0, u0, False)
         done = [0]
 
-        def replay():  # the block just flown, by both twins
+        def replay():  # the steps flown since the last replay, by both twins
             bare.replay(rec.steps[done[0]:])
             plain.replay(rec.steps[done[0]:])
             done[0] = len(rec.steps)
 
+        closed_loop(tr, problem, 20, k_start, recorder=rec)  # warm-up (first factorisation, caches)
+        replay()
+        for twin in (bare, plain):
+            twin.solve_s, twin.iters, twin.move_diff = [], [], []
+        rec.steps, done[0] = [], 0
+        gc.collect()
+        gc.freeze()  # as a real-time control process would: no full collections of the set-up objects
         seen, _, du_seen = closed_loop(tr, problem, steps, k_start, record_states=True, recorder=rec,
                                        after_block=replay, block=BLOCK)
         replay()
@@ -387,7 +399,7 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         keep = np.arange(steps) % BLOCK != 0
         step_s, solve_s = np.asarray(tr._step_s)[keep], np.asarray(tr._solve_s)[keep]
         bare_s, plain_s = np.asarray(bare.solve_s)[keep], np.asarray(plain.solve_s)[keep & (np.arange(steps) >= 20)]
-        row = {"robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
+        row = {"scenario": scenario, "robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "block": BLOCK, "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(step_s, 50),
                "tracker_p99_ms": pct(step_s, 99), "bare_median_ms": pct(bare_s, 50),
                "bare_p99_ms": pct(bare_s, 99), "own_solve_median_ms": pct(solve_s, 50),
@@ -433,13 +445,13 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
 
 def print_row(r, header=False):
     if header:
-        print(f"{'robots':>6} {'states':>6} {'N':>4} {'tracker med/p99 ms':>19} {'bare med/p99 ms':>17}"
+        print(f"{'case':>10} {'robots':>6} {'states':>6} {'N':>4} {'tracker med/p99 ms':>19} {'bare med/p99 ms':>17}"
               f" {'ratio med/p99':>14} {'own us med/p99':>15} {'iters med/p99':>14} {'cvxpy med ms':>12}"
               f" {'cvxpy/trk':>9} {'cvx it':>6} {'plain med/p99 ms':>17} {'trk/plain':>10} {'pl it':>5}"
               f" {'fail':>4}")
     cv = f"{r['cvxpy_median_ms']:12.2f} {r['cvxpy_over_tracker']:9.1f} {r['cvxpy_iterations_median']:6.0f}" \
         if "cvxpy_median_ms" in r else f"{'skipped':>12} {'-':>9} {'-':>6}"
-    print(f"{r['robots']:>6} {r['states']:>6} {r['horizon']:>4} {r['tracker_median_ms']:9.3f}/{r['tracker_p99_ms']:<9.3f}"
+    print(f"{r['scenario']:>10} {r['robots']:>6} {r['states']:>6} {r['horizon']:>4} {r['tracker_median_ms']:9.3f}/{r['tracker_p99_ms']:<9.3f}"
           f" {r['bare_median_ms']:8.3f}/{r['bare_p99_ms']:<8.3f} {r['ratio_median']:6.2f}/{r['ratio_p99']:<7.2f}"
           f" {r['overhead_median_ms'] * 1e3:7.0f}/{r['overhead_p99_ms'] * 1e3:<7.0f}"
           f" {r['iterations_median']:6.0f}/{r['iterations_p99']:<7.0f} {cv}"
