@@ -427,18 +427,25 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
 
 def test_solution_check_refuses_non_finite_entries_and_reports_the_largest_slack():
     """An OSQP solution is accepted only when every entry is finite (NaN and ±inf refused, also
-    next to entries whose squares would overflow); it is then copied whole, and its largest
-    keep-out slack is max(0, s)."""
+    next to entries whose squares would overflow); it is then copied whole, its largest keep-out
+    slack is max(0, s), and the command is the plan's thrust plus the first move, with its largest
+    robot norm² (the clip check)."""
     from tetheropt.mpc.kernels import take_solution
 
-    xb, yb = np.empty(3), np.empty(2)
-    y = np.array([4.0, 5.0])
-    assert take_solution(np.array([1.0, -2.0, 0.5]), y, xb, yb, 1, 3) == 0.5
-    assert list(xb) == [1.0, -2.0, 0.5] and list(yb) == [4.0, 5.0]
-    assert take_solution(np.array([1.0, -2.0, -0.5]), y, xb, yb, 1, 3) == 0.0
-    assert take_solution(np.array([1e200, -1e200, 3.0]), y, xb, yb, 2, 3) == 3.0
+    xb, yb, cmd = np.empty(7), np.empty(2), np.empty(6)
+    y, u_ref = np.array([4.0, 5.0]), np.array([1.0, 0.0, 0.0, 0.0, 2.0, 0.0])
+    x = np.array([0.1, 0.2, 0.3, 0.0, -1.0, 0.0, 0.5])  # δu_0 at x[1:7], a slack at x[6]
+    smax, f2 = take_solution(x, y, xb, yb, 6, 7, 1, u_ref, cmd)
+    assert smax == 0.5 and list(xb) == list(x) and list(yb) == [4.0, 5.0]
+    np.testing.assert_array_equal(cmd, u_ref + x[1:7])
+    assert f2 == max(np.sum((u_ref + x[1:7]).reshape(2, 3) ** 2, axis=1))
+    x[6] = -0.5
+    assert take_solution(x, y, xb, yb, 6, 7, 1, u_ref, cmd)[0] == 0.0
+    x[0] = 1e200
+    assert take_solution(x, y, xb, yb, 6, 7, 1, u_ref, cmd)[0] == 0.0  # its square overflows; it is finite
     for bad in (np.nan, np.inf, -np.inf):
-        assert np.isnan(take_solution(np.array([1.0, bad, 0.0]), y, xb, yb, 2, 3))
+        x[0] = bad
+        assert all(np.isnan(take_solution(x, y, xb, yb, 6, 7, 1, u_ref, cmd)))
 
 
 def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, plan, stiff):

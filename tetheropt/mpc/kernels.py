@@ -33,21 +33,30 @@ def deviation(pos, vel, tpos, tvel, y_ref_k, dy) -> bool:
 
 
 @nb.njit(cache=True)
-def take_solution(x, y, x_buf, y_buf, s_lo, s_hi) -> float:
-    """An OSQP solution's check and copy: ``x, y`` into ``x_buf, y_buf`` and ``max(0, x[s_lo:s_hi])``
-    (the largest keep-out slack) when every entry of ``x`` is finite, else NaN (the buffers are
-    then partly written)."""
+def take_solution(x, y, x_buf, y_buf, s_lo, s_hi, du_lo, u_ref_k, cmd):
+    """An OSQP solution's check and copy: ``x, y`` into ``x_buf, y_buf``, the command
+    ``u_ref_k + δu_0`` (``δu_0`` at ``x[du_lo:]``) into ``cmd``; returns ``(largest keep-out slack
+    max(0, x[s_lo:s_hi]), largest robot thrust norm² of the command)`` when every entry of ``x``
+    is finite, else ``(NaN, NaN)`` (the buffers are then partly written)."""
     for i in range(x.size):
         v = x[i]
         if not v - v == 0.0:  # NaN or ±inf
-            return np.nan
+            return np.nan, np.nan
         x_buf[i] = v
     for i in range(y.size):
         y_buf[i] = y[i]
     m = 0.0
     for i in range(s_lo, s_hi):
         m = max(m, x[i])
-    return m
+    f2 = 0.0
+    for r in range(cmd.size // 3):
+        n2 = 0.0
+        for a in range(3):
+            c = u_ref_k[3 * r + a] + x[du_lo + 3 * r + a]
+            cmd[3 * r + a] = c
+            n2 += c * c
+        f2 = max(f2, n2)
+    return m, f2
 
 
 @nb.njit(cache=True)

@@ -433,6 +433,7 @@ class Tracker:
         self._update_bounds = self._qp.bounds_updater(self._l, self._u)
         self._warm_start = self._qp.warm_start
         self._x_buf, self._y_buf = np.empty(self.nz), np.empty(self.m)  # the last accepted solution
+        self._cmd, self._cmd_f2 = np.empty(self.nu), np.inf  # its command u_ref + δu_0, largest norm²
         self._dy = np.empty(self.nxr)  # the step's deviation (the compiled step writes it)
         self._n_ko = self._r_sb - self._r_ko
         self._ct = self._ct_iterating = self._qp.check_termination
@@ -889,11 +890,15 @@ class Tracker:
         Falls back to ``−K δy`` when OSQP does not report "solved" (counted)."""
         self.set_step(k, dy)
         predicted = self._ws_mode == "predict" and self._uniform_list[k] and self._predict(k, dy) is not None
-        return self._solve_loaded(k, dy, predicted)
+        if self._solve_loaded(k, dy, predicted):
+            return self._x_buf[self._du0].copy(), True
+        return self._fallback(k, dy), False
 
-    def _solve_loaded(self, k: int, dy: np.ndarray, predicted: bool) -> tuple[np.ndarray, bool]:
+    def _solve_loaded(self, k: int, dy: np.ndarray, predicted: bool) -> bool:
         """OSQP's warm start, solve and the accept checks for step ``k``, loaded with ``dy``
-        (``predicted``: the prediction in ``self._A_ineq`` passed its checks)."""
+        (``predicted``: the prediction in ``self._A_ineq`` passed its checks): True when the
+        solution is accepted (then in ``self._x_buf``, and the command ``u_ref + δu_0`` in
+        ``self._cmd``, its largest robot norm² in ``self._cmd_f2``)."""
         if predicted:
             pp = self._A_ineq
             pp.load_warm_start()
@@ -968,18 +973,23 @@ class Tracker:
             self._status_names[status] = "injected failure" if status == -100 else self._qp.status
         self._status_counts[status] = (n or 0) + 1
         if ok:
-            smax = kernels.take_solution(self._qp.x, self._qp.y, self._x_buf, self._y_buf, self._s_cols.start,
-                                         self._s_cols.stop)
+            smax, self._cmd_f2 = kernels.take_solution(self._qp.x, self._qp.y, self._x_buf, self._y_buf,
+                                                       self._s_cols.start, self._s_cols.stop, self._du0.start,
+                                                       self.u_ref[k], self._cmd)
             ok = smax == smax  # not NaN: every entry finite
         if ok:
             self._x_prev, self._y_prev = self._x_buf, self._y_buf
             if smax > self.slack_max_m:
                 self.slack_max_m = smax
-            return self._x_buf[self._du0].copy(), True
+            return True
         self.fallbacks += 1
         self._x_prev = self._y_prev = None
+        return False
+
+    def _fallback(self, k: int, dy: np.ndarray) -> np.ndarray:
+        """The move when OSQP's solution is refused: the LQR feedback ``−K δy`` (0 if not finite)."""
         du = -self.Kgain[self.jk[k]] @ dy
-        return (du if np.all(np.isfinite(du)) else np.zeros(self.nu)), False
+        return du if np.all(np.isfinite(du)) else np.zeros(self.nu)
 
     def _prepare(self, k: int, pos, vel, tpos, tvel) -> int:
         """Step ``k``'s deviation (into ``self._dy``), bounds and, where the window allows, the
@@ -1004,7 +1014,8 @@ class Tracker:
         R, y = self.robots, self.y_ref[0]
         obs = (y[:3 * R].reshape(R, 3).copy(), y[3 * R:].reshape(R, 3).copy(), np.zeros(3), np.zeros(3))
         self._prepare(0, *obs)
-        kernels.take_solution(np.zeros(self.nz), np.zeros(self.m), self._x_buf, self._y_buf, 0, 0)
+        kernels.take_solution(np.zeros(self.nz), np.zeros(self.m), self._x_buf, self._y_buf, 0, 0, self._du0.start,
+                              self.u_ref[0], np.empty(self.nu))
         if self._ws_mode == "predict":  # the path of windows that are not predicted
             kernels.deviation(*obs, y, self._dy)
             kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, 0, self.N, *self._ko_table(0),
@@ -1023,21 +1034,21 @@ class Tracker:
         dy = self._dy
         code = self._prepare(k, obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel)
         if code == kernels.NOT_FINITE:
-            du = np.zeros(self.nu)
             self.fallbacks += 1
+            cmd = self.u_ref[k].reshape(self.robots, 3).copy()
+            f2 = np.inf
         else:
             self._update_bounds()
-            du, _ = self._solve_loaded(k, dy, code == kernels.PREDICTED)
-        cmd = self.u_ref[k] + du
-        if cmd.dot(cmd) > self._fmax2:  # else no robot's norm can exceed max_thrust_n
-            cmd = cmd.reshape(self.robots, 3)
+            if self._solve_loaded(k, dy, code == kernels.PREDICTED):
+                cmd, f2 = self._cmd.reshape(self.robots, 3).copy(), self._cmd_f2
+            else:
+                cmd, f2 = (self.u_ref[k] + self._fallback(k, dy)).reshape(self.robots, 3), np.inf
+        if f2 > self._fmax2:  # else no robot's norm can exceed max_thrust_n
             norm = np.sqrt(np.einsum("ra,ra->r", cmd, cmd))
             over = norm > self.fmax
             if over.any():  # only the fallback or OSQP's tolerance can get here; counted
                 self.clipped += int(over.sum())
                 cmd[over] *= (self.fmax / norm[over])[:, None]
-        else:
-            cmd = cmd.reshape(self.robots, 3)
         self._last_k, self._last_cmd = k, cmd
         self._step_s.append(time.perf_counter() - t_start)
         return cmd.copy()
