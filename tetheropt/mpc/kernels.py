@@ -1,6 +1,7 @@
 """Numba kernels of the tracker's per-step work (issue 4): the deviation, the step's bounds and the
-predicted warm start with its checks, in one compiled call, so that the step around OSQP's own
-calls costs a few microseconds rather than the tens a chain of NumPy calls costs in Python.
+predicted warm start with its checks in one compiled call before OSQP, the solution's check and
+copy with the command in one after it, so that the step around OSQP's own calls costs a few
+microseconds rather than the tens a chain of NumPy calls costs in Python.
 
 The layouts are :class:`~tetheropt.mpc.tracker.Tracker`'s (its module docstring): ``l, u`` are the
 QP's bounds, rows ``[0, nx)`` the initial state, ``[nx, r_in)`` the dynamics (defects),
@@ -13,7 +14,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-PREDICTED, NOT_FINITE, REFUSED_KEEP_OUT, REFUSED_THRUST, NOT_PREDICTED = 1, 0, 2, 3, 4
+PREDICTED, NOT_FINITE, REFUSED_KEEP_OUT, REFUSED_THRUST, NOT_PREDICTED = 1, 0, 2, 3, 4  # (the last: Tracker)
 
 
 @nb.njit(cache=True)
@@ -167,15 +168,12 @@ def predict(dy, l, u, r_in, r_ko, tau2, G_T, thrust_room, W_ko, w0_ko, stages, r
 
 @nb.njit(cache=True)
 def prepare_step(pos, vel, tpos, tvel, y_ref_k, dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko,
-                 n_ko, use_prediction, r_in, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta,
+                 n_ko, r_in, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta,
                  W_flat, cols_flat, dst_flat, w0_flat, gathered, acc, xy, du_lo, du_hi) -> int:
-    """One step's work before OSQP: :func:`deviation`, :func:`load_bounds` and, when
-    ``use_prediction``, :func:`predict`. Returns NOT_FINITE (nothing loaded), PREDICTED, a
-    REFUSED code, or NOT_PREDICTED (the prediction not asked for)."""
+    """One predicted step's work before OSQP: :func:`deviation`, :func:`load_bounds` and
+    :func:`predict`. Returns NOT_FINITE (nothing loaded), PREDICTED or a REFUSED code."""
     if not deviation(pos, vel, tpos, tvel, y_ref_k, dy):
         return NOT_FINITE
     load_bounds(dy, l, u, defect_flat, k, N, ko_table, ko_offset, r_ko, n_ko)
-    if not use_prediction:
-        return NOT_PREDICTED
     return predict(dy, l, u, r_in, r_ko, tau2, G_T, thrust_room, W_ko, w0_ko, stages, ric_flat, meta, W_flat,
                    cols_flat, dst_flat, w0_flat, gathered, acc, xy, du_lo, du_hi)

@@ -50,8 +50,9 @@ when the horizon slides over a new plan node, the values of ``A`` (and the termi
 started from the prediction (``mpc.warm_start = "predict"``: the solution with no thrust or
 keep-out row active, an affine function of the deviation, used when it satisfies every row, as it
 is then the optimum) or else from the previous solution shifted by one stage. The per-step work
-around OSQP's calls (deviation, bounds, prediction and its checks) is one compiled call
-(:mod:`.kernels`). A status other than "solved" falls back
+around OSQP's calls (deviation, bounds, prediction and its checks; the solution's check and the
+command) is compiled (:mod:`.kernels`); OSQP is called through its C API where that binding
+checks out (:mod:`.qp`). A status other than "solved" falls back
 to ``u_ref − K δy`` (limited to the thrust ball), counted in :attr:`Tracker.fallbacks`; the
 tracker never returns NaN.
 """
@@ -283,6 +284,8 @@ class _Prediction:
         du = tr.cols["du"]
         self.du_lo, self.du_hi = du.start, du.stop
         self.du = self.x[du].reshape(-1, 3)  # (N·R, 3) view: robot by robot, stage by stage
+        self.warm_point = (self.x, self.y, True)
+        self.load_warm_start = tr._qp.warm_starter(self.x, self.y)  # OSQP's warm start from its buffers
         self.set_keep_out(tr, w0, W)
 
     @property
@@ -347,10 +350,10 @@ class _Prediction:
         when the deviation is coupled or the blocks differ."""
         from scipy.sparse.csgraph import connected_components
 
-        Wr = Wxy[rows]
-        nzm = Wr != 0
         if not rows.size:
             return None
+        Wr = Wxy[rows]
+        nzm = Wr != 0
         M = sp.csr_matrix(nzm.astype(float))
         nb, lab = connected_components(M.T @ M, directed=False)
         if nb < 2:
@@ -814,8 +817,6 @@ class Tracker:
             pp = self._pp_cache.get(rep)
             if pp is None:
                 pp = self._pp_cache[rep] = _Prediction(self, rep, w0, W)
-                pp.warm_point = (pp.x, pp.y, True)
-                pp.load_warm_start = self._qp.warm_starter(pp.x, pp.y)  # its buffers, bound once
             else:
                 pp.set_keep_out(self, w0, W)
             self._A_ineq = pp
@@ -936,7 +937,7 @@ class Tracker:
         self._load_window(k)
         table, offset = self._ko_table(k)
         kernels.load_bounds(dy, self._l, self._u, self._defect_flat, k, self.N, table, offset, self._r_ko,
-                            self._r_sb - self._r_ko)
+                            self._n_ko)
         self._update_bounds()
 
     def check_termination(self, predicted: bool) -> int:
@@ -1000,7 +1001,7 @@ class Tracker:
             pp = self._prediction(k)
             return kernels.prepare_step(
                 pos, vel, tpos, tvel, self.y_ref[k], self._dy, self._l, self._u, self._defect_flat, k, self.N,
-                table, offset, self._r_ko, self._n_ko, True, self._r_in, self._ko_bound(pp, k), self._G_rows_T,
+                table, offset, self._r_ko, self._n_ko, self._r_in, self._ko_bound(pp, k), self._G_rows_T,
                 self._thrust_room[k], *pp.kernel_args)
         if not kernels.deviation(pos, vel, tpos, tvel, self.y_ref[k], self._dy):
             return kernels.NOT_FINITE
