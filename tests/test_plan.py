@@ -5,6 +5,7 @@ import pytest
 from scipy.linalg import expm
 
 from tetheropt import PlanFailed, ProblemError, load_problem
+from tetheropt.errors import TetheroptError
 from tetheropt.orbit import hcw_matrices
 from tetheropt.plan import Plan, approach, load_solver, open_loop
 
@@ -170,6 +171,13 @@ def test_formation_plan_arrives_in_shape_and_warm_start_resolves(tmp_path):
     back = Plan.load(path)
     np.testing.assert_array_equal(back.thrust, plan.thrust)
     assert back.status == plan.status and back.settings == plan.settings
+    assert back.states()["target_omega"].shape == (31, 3)
+    import h5py
+
+    with h5py.File(path, "a") as h:  # a file of another state layout is refused, not misread
+        h.attrs["version"] = 1
+    with pytest.raises(TetheroptError, match="plan file version 1"):
+        Plan.load(path)
     ctl = open_loop(back)
     k = 7
     np.testing.assert_array_equal(ctl(0.5 * (plan.t[k] + plan.t[k + 1]), None), plan.thrust[k])
@@ -252,12 +260,12 @@ def test_thrust_fraction_leaves_headroom_and_is_validated():
 
 
 def test_target_spin_is_a_number_not_a_structure():
-    """The target's attitude is propagated exactly in the planner's step, so a study changing the
-    spin (here 0 -> 5 deg/s on 12 s intervals, which used to raise the RK4 substeps from 1 to 6) reuses the
-    compiled NLP: the second plan is a cache hit with no build, and its predicted attitude at
-    arrival is the exact rotation."""
+    """The target's attitude (a cube: isotropic) is propagated exactly in the planner's step, so a
+    study changing the spin (here 0 -> 5 deg/s on 12 s intervals; RK4 would need 6 substeps) reuses
+    the compiled NLP: the second plan is a cache hit with no build, and its predicted attitude at
+    arrival is the torque-free body's (``tetheropt.plan.target_attitude``, the closed form for a cube)."""
     from tetheropt.plan import CACHE
-    from tetheropt.symbolic import quat_propagate_np
+    from tetheropt.plan import target_attitude
 
     spec = {"robots": {"max_thrust_n": 2.0},
             "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 10,
@@ -269,18 +277,75 @@ def test_target_spin_is_a_number_not_a_structure():
     plan = approach(spun)
     assert len(CACHE._items) == 1 and next(iter(CACHE._items.values())).cached_hits == 1
     assert plan.build_s < 0.05
-    q = quat_propagate_np(spun.target.attitude_quat, spun.target.angular_velocity_rad_s, plan.duration_s)
+    q, w = target_attitude(spun, plan.duration_s)
     np.testing.assert_allclose(plan.states()["target_quat"][-1], q, atol=1e-12)
+    np.testing.assert_allclose(plan.states()["target_omega"][-1], w, atol=1e-15)
     # at a fixed final time the target's trajectory is computed ahead and fixed, its continuity rows
     # left out; it is the model's own discrete step (HCW to RK4 accuracy: ~1e-9 m here)
     ms = next(iter(CACHE._items.values())).ms
-    assert ms.defect_rows == ms.nx - 10
+    assert ms.defect_rows == ms.nx - 13
     from tetheropt.orbit import hcw_stm
     tp = plan.states()["target_pos"]
     r0 = np.r_[spun.target.position_m, spun.target.velocity_m_s]
     exact = np.array([hcw_stm(spun.orbit.mean_motion_rad_s, t) @ r0 for t in plan.t])[:, :3]
     np.testing.assert_allclose(tp, exact, atol=1e-6)
     assert np.abs(exact[-1] - exact[0]).max() > 1.0  # (the target does move)
+
+
+def _attitude_angle_deg(q1, q2):
+    """Rotation angle (degrees) between two attitudes (scalar-first unit quaternions), via atan2."""
+    w = q1[0] * q2[0] + np.dot(q1[1:], q2[1:])
+    v = q1[0] * np.asarray(q2[1:]) - q2[0] * np.asarray(q1[1:]) - np.cross(q1[1:], q2[1:])
+    return float(np.degrees(2 * np.arctan2(np.linalg.norm(v), abs(w))))
+
+
+@pytest.mark.parametrize("size, dt", [(1.15, 0.01), ((2.0, 1.0, 0.5), 0.002)])
+def test_planned_target_attitude_is_the_simulators_after_600_s(size, dt):
+    """The planner's target (the plan's states, ``target_attitude``, the "face" aim) is the
+    torque-free body the simulator integrates: a tumble of [1, 0.5, 0.2] deg/s (relative to LVLH,
+    body axes) in LEO, a 600 s approach planned and the target alone simulated for 600 s (one
+    robot 1 km away, no contact; dt large, the robot alone sets no stiff step): the attitudes agree
+    within 0.1° for the cube (isotropic) and a 2 × 1 × 0.5 m box (Euler's equations; the
+    simulator's first-order step contributes 0.004° at dt = 0.01 s and 0.015° at 0.002 s, its
+    error ∝ dt), and the plan arrives at the face that faces the start in the simulator's attitude
+    at arrival. Meanwhile the LVLH frame turns by n T = 38°: a rate held constant relative to it
+    ends far off."""
+    from tetheropt.plan import approach_direction, target_attitude
+    from tetheropt.sim import Simulator
+
+    spec = single_robot(direction="face")
+    spec["robots"]["grip"] = False
+    spec["target"] = {"size_m": list(size) if isinstance(size, tuple) else size,
+                      "angular_velocity_deg_s": [1.0, 0.5, 0.2]}
+    spec["initial"] = {"position_m": [0.0, -1000.0, 0.0], "velocity_m_s": [0.0, 0.0, 0.0]}
+    spec["aero"] = {"density_kg_m3": 0.0}
+    spec["sim"] = {"dt_s": dt, "duration_s": 600.0, "output_rate_hz": 1.0, "control_rate_hz": 1.0}
+    prob = load_problem(spec)
+    assert prob.orbit.altitude_km == 500.0
+    traj = Simulator(prob).run(progress=False)
+    assert traj.t[-1] == pytest.approx(600.0) and traj.contact_count.max() == 0
+    q_sim = traj.target_quat[-1]
+    plan = approach(prob)
+    assert plan.success and plan.duration_s == 600.0
+    q_plan = plan.states()["target_quat"][-1]
+    assert _attitude_angle_deg(q_plan, q_sim) < 0.1
+    assert _attitude_angle_deg(target_attitude(prob, 600.0)[0], q_sim) < 0.1
+    # the aim: minus the outward normal (LVLH, the simulator's attitude) of the face towards the start
+    w, x, y, z = q_sim
+    Rm = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                   [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                   [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    normals = prob.target.polyhedron.face_normals @ Rm.T
+    towards = np.asarray(prob.approach.start_position_m) / np.linalg.norm(prob.approach.start_position_m)
+    face = normals[np.argmax(normals @ towards)]
+    d = approach_direction(prob)
+    assert np.degrees(np.arccos(np.clip(-d @ face, -1, 1))) < 0.1
+    np.testing.assert_allclose(plan.meta["direction"], d)
+    # a rate held constant relative to the turning LVLH frame
+    w_rel = prob.target.angular_velocity_rad_s
+    a = np.linalg.norm(w_rel) * 300.0
+    held = np.r_[np.cos(a), np.sin(a) * w_rel / np.linalg.norm(w_rel)]
+    assert _attitude_angle_deg(held, q_sim) > 30.0
 
 
 @pytest.mark.parametrize("tether", ["quasi-static", "dynamic"])

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from tetheropt import load_problem
-from tetheropt.orbit import hcw_matrices
-from tetheropt.symbolic import FormationModel, quat_propagate_np
+from tetheropt.orbit import hcw_matrices, inertial_rate, relative_rate, torque_free_attitude
+from tetheropt.symbolic import P_TENSION, FormationModel, target_inertia
 
 
 def _free_problem(**over):
@@ -82,7 +82,7 @@ def test_reduced_tether_static_tension_is_k_times_stretch(M):
 
 
 def test_quasi_static_arm_tension_pulls_each_robot_towards_the_centroid():
-    """Quasi-static arms with the tension parameter p[4] = T: each robot's acceleration gains
+    """Quasi-static arms with the tension parameter p[1] = T: each robot's acceleration gains
     −T û_i / m_i (û_i from the robots' centroid to robot i); with all chords equal the pulls cancel
     (Σ m_i Δa_i = 0); T = 0 (the default params()) leaves the dynamics unchanged."""
     prob = load_problem({})
@@ -92,7 +92,7 @@ def test_quasi_static_arm_tension_pulls_each_robot_towards_the_centroid():
     u = np.zeros(m.nu)
     T = 0.3
     p0 = m.params()
-    assert p0[4] == 0.0
+    assert p0[P_TENSION] == 0.0
     f0 = np.array(m.f(x, u, p0)).ravel()
     f1 = np.array(m.f(x, u, m.params(arm_tension_n=T))).ravel()
     pos = x[m.slices["robot_pos"]].reshape(R, 3)
@@ -103,17 +103,67 @@ def test_quasi_static_arm_tension_pulls_each_robot_towards_the_centroid():
     np.testing.assert_array_equal(np.delete(f1 - f0, np.r_[m.slices["robot_vel"]]), 0.0)
 
 
+def _qmul(a, b):
+    """Hamilton product, scalar first (written out here, independent of the package)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _closed_form_isotropic(q0, w, n, t):
+    """A body of isotropic inertia keeps its inertial rate ``w`` (body axes); the LVLH frame turns
+    at ``n`` about ``z`` under it: ``q(t) = q_z(−n t) ⊗ q0 ⊗ exp(w t / 2)``."""
+    a = np.linalg.norm(w) * t
+    spin = np.r_[np.cos(a / 2), np.sin(a / 2) * np.asarray(w) / np.linalg.norm(w)]
+    turn = np.array([np.cos(n * t / 2), 0.0, 0.0, -np.sin(n * t / 2)])
+    return _qmul(turn, _qmul(q0, spin))
+
+
+def _kernel_equations_reference(q0, w_rel0, inertia, n, T):
+    """Independent reference: scipy's DOP853 on the simulator's equations as it writes them in the
+    LVLH frame (``sim.kernels.advance``: ``I ω̇ = −ω × I ω``, ``q̇ = ½ q ⊗ (0, ω − Rᵀ n ẑ)``, ``ω``
+    inertial in body axes, ``ω(0) = ω_rel(0) + Rᵀ n ẑ`` as ``sim.state.initial_state``)."""
+    from scipy.integrate import solve_ivp
+
+    def rz(q):  # Rᵀ ẑ, the last row of the rotation matrix
+        w, x, y, z = q
+        return np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+
+    Ji = np.linalg.inv(inertia)
+
+    def rhs(_t, y):
+        q, w = y[:4], y[4:]
+        return np.r_[0.5 * _qmul(q, np.r_[0.0, w - n * rz(q)]), -Ji @ np.cross(w, inertia @ w)]
+
+    q0 = np.asarray(q0, float) / np.linalg.norm(q0)
+    sol = solve_ivp(rhs, (0.0, T), np.r_[q0, np.asarray(w_rel0) + n * rz(q0)], method="DOP853",
+                    rtol=1e-12, atol=1e-14)
+    q = sol.y[:4, -1]
+    return q / np.linalg.norm(q), sol.y[4:, -1]
+
+
+def _angle_deg(q1, q2):
+    """Rotation angle (degrees) between two attitudes, accurate near zero (atan2, not arccos)."""
+    d = _qmul(np.r_[q1[0], -np.asarray(q1[1:])], q2)
+    return float(np.degrees(2 * np.arctan2(np.linalg.norm(d[1:]), abs(d[0]))))
+
+
 def test_lti_step_is_rk4_of_f_and_the_attitude_is_exact():
     """Without tether dynamics ``step`` is RK4 written as matrices (FormationModel._lti_rk4): with
-    the arms slack (p[4] = 0) it equals ``substeps`` classical RK4 steps of ``f`` for the robots
-    and the target's HCW motion to roundoff, and the target's attitude equals the exact rotation
-    q0 ⊗ exp(ω t / 2) (quat_propagate_np), also for a fast spin."""
+    the arms slack (p[1] = 0) it equals ``substeps`` classical RK4 steps of ``f`` for the robots
+    and the target's HCW motion to roundoff, and the attitude of the target (a cube: isotropic, its
+    inertial rate constant) is the closed form of the torque-free body in the turning LVLH frame,
+    q_z(−n t) ⊗ q0 ⊗ exp(ω t / 2), also for a fast spin."""
     prob = load_problem({"target": {"angular_velocity_deg_s": [20.0, -10.0, 5.0]}})
+    n = prob.orbit.mean_motion_rad_s
     for sub in (1, 3):
         m = FormationModel(prob, quasi_static=True, substeps=sub)
-        x = m.formation_state([30.0, -400.0, 7.0], [0.2, 4.0, -0.1], [0, 1, 0], [1.0, 2.0, 3.0], [0.01, 0.0, -0.02])
+        assert m.target_isotropic
         q0 = np.array([0.9, 0.1, 0.3, 0.2]) / np.linalg.norm([0.9, 0.1, 0.3, 0.2])
-        x[m.slices["target_quat"]] = q0
+        w = inertial_rate(q0, prob.target.angular_velocity_rad_s, n)
+        x = m.formation_state([30.0, -400.0, 7.0], [0.2, 4.0, -0.1], [0, 1, 0], [1.0, 2.0, 3.0], [0.01, 0.0, -0.02],
+                              q0, w)
         u = np.random.default_rng(1).normal(size=m.nu) * 0.3
         p = m.params()
         h = 6.0 / sub
@@ -127,8 +177,73 @@ def test_lti_step_is_rk4_of_f_and_the_attitude_is_exact():
         rest = np.ones(m.nx, bool)
         rest[q] = False
         np.testing.assert_allclose(got[rest], y[rest], rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(got[q], quat_propagate_np(q0, prob.target.angular_velocity_rad_s, 6.0), atol=1e-13)
+        np.testing.assert_array_equal(got[m.slices["target_omega"]], w)  # (isotropic: ω constant)
+        np.testing.assert_allclose(got[q], _closed_form_isotropic(q0, w, n, 6.0), atol=1e-13)
         assert np.abs(y[q] - got[q]).max() > 1e-8  # (RK4 of the attitude would not be exact)
+
+
+def test_torque_free_attitude_is_the_closed_form_for_an_isotropic_body_and_the_simulators_equations():
+    """``orbit.torque_free_attitude`` from the problem's convention (q0 body -> LVLH, the rate
+    relative to LVLH at t = 0): for an isotropic inertia the closed form q_z(−n t) ⊗ q0 ⊗
+    exp(ω t / 2) at every time of a 600 s LEO arc (any order of the times), the inertial rate
+    constant; for an anisotropic one (the 2 × 1 × 0.5 m box) the simulator's equations in the
+    LVLH frame, integrated independently (DOP853), after 600 s: its split (the body's motion in
+    inertial space, the frame's turn exactly) is the same motion. The LVLH frame's turn matters:
+    a rate held constant relative to LVLH ends tens of degrees off (n T = 38° of turn)."""
+    prob = load_problem({"target": {"angular_velocity_deg_s": [1.0, 0.5, 0.2]}})
+    n = prob.orbit.mean_motion_rad_s
+    q0 = np.array([0.8, -0.2, 0.5, 0.26]) / np.linalg.norm([0.8, -0.2, 0.5, 0.26])
+    w_rel = prob.target.angular_velocity_rad_s
+    w = inertial_rate(q0, w_rel, n)
+    np.testing.assert_allclose(relative_rate(q0, w, n), w_rel, atol=1e-18)
+    t = np.array([600.0, 0.0, 17.5, 300.0, 600.0])
+    qs, ws = torque_free_attitude(q0, w_rel, 7.3 * np.eye(3), n, t)
+    assert qs.shape == (5, 4) and ws.shape == (5, 3)
+    for k, tk in enumerate(t):
+        np.testing.assert_allclose(qs[k], _closed_form_isotropic(q0, w, n, tk), atol=1e-14)
+        np.testing.assert_allclose(ws[k], w, atol=0)
+    q_ref, w_ref = _kernel_equations_reference(q0, w_rel, np.eye(3), n, 600.0)
+    assert _angle_deg(qs[0], q_ref) < 1e-7
+    half = np.linalg.norm(w_rel) * 300.0  # the rate held constant relative to LVLH instead: 27° off here
+    held = _qmul(q0, np.r_[np.cos(half), np.sin(half) * w_rel / np.linalg.norm(w_rel)])
+    assert _angle_deg(held, qs[0]) > 20.0
+    # anisotropic: Euler's equations
+    box = load_problem({"target": {"size_m": [2.0, 1.0, 0.5]}})
+    J = target_inertia(box)
+    assert np.trace(J) == pytest.approx(3.0) and not np.allclose(J, np.eye(3))
+    qa, wa = torque_free_attitude(q0, w_rel, J, n, 600.0)
+    qa_ref, wa_ref = _kernel_equations_reference(q0, w_rel, box.target.polyhedron.inertia(box.target.mass_kg), n, 600.0)
+    assert _angle_deg(qa, qa_ref) < 1e-7
+    np.testing.assert_allclose(wa, wa_ref, rtol=0, atol=1e-12)
+    assert np.linalg.norm(wa - inertial_rate(q0, w_rel, n)) > 1e-3 * np.linalg.norm(w_rel)  # (ω does move)
+
+
+def test_anisotropic_target_rotation_in_the_step_follows_eulers_equations():
+    """An anisotropic target (a 2 × 1 × 0.5 m box): the model's attitude and inertial rate follow
+    Euler's equations — ``f`` is ``orbit.attitude_rates`` at the model's inertia, and the step's
+    RK4 substeps (``attitude_substeps``) with the frame's turn exact match the torque-free motion
+    over 100 steps of 6 s to 1e-5 degrees (RK4 of 1.5 s substeps: 1.1e-6° measured)."""
+    prob = load_problem({"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1},
+                         "target": {"size_m": [2.0, 1.0, 0.5], "angular_velocity_deg_s": [1.0, 0.5, 0.2]}})
+    n = prob.orbit.mean_motion_rad_s
+    m = FormationModel(prob, attitude_substeps=4)
+    assert not m.target_isotropic and m.attitude_substeps == 4
+    assert FormationModel(load_problem({}), attitude_substeps=4).attitude_substeps == 1  # (a cube needs none)
+    q0 = np.asarray(prob.target.attitude_quat, float)
+    w_rel = prob.target.angular_velocity_rad_s
+    x = m.formation_state([0.0, -500.0, 0.0], [0.0, 0.0, 0.0], [0, 1, 0], target_quat=q0,
+                          target_omega=inertial_rate(q0, w_rel, n))
+    xdot = np.array(m.f(x, np.zeros(m.nu), m.params())).ravel()
+    J = m.target_inertia
+    w0 = x[m.slices["target_omega"]]
+    np.testing.assert_allclose(xdot[m.slices["target_omega"]], -np.linalg.solve(J, np.cross(w0, J @ w0)), atol=1e-18)
+    np.testing.assert_allclose(xdot[m.slices["target_quat"]], 0.5 * _qmul(q0, np.r_[0.0, w_rel]), atol=1e-18)
+    step = m.step.mapaccum(100)
+    X = np.array(step(x, np.zeros((m.nu, 100)), np.tile(m.params(), (100, 1)).T, 6.0)).T
+    qt, wt = torque_free_attitude(q0, w_rel, J, n, 6.0 * np.arange(1, 101))
+    err = max(_angle_deg(a, b) for a, b in zip(X[:, m.slices["target_quat"]], qt))
+    assert err < 1e-5
+    np.testing.assert_allclose(X[:, m.slices["target_omega"]], wt, atol=1e-9)  # (5e-8 of |ω|)
 
 
 def _radau_step(m, x, u, p, dt):
@@ -161,7 +276,7 @@ def test_radau_step_of_the_reduced_tether_conserves_momentum_and_dissipates(M):
     x[m.slices["node_vel"]] = vel.ravel()
     mass = m.node_mass_kg[:, None]
     u = np.zeros(m.nu)
-    p = m.params(0.0, [0.0, 0.0, 0.0])
+    p = m.params(0.0)
 
     def energy(y):
         v = y[m.slices["node_vel"]].reshape(m.nodes, 3)
@@ -186,11 +301,11 @@ def test_radau_step_of_the_reduced_tether_conserves_momentum_and_dissipates(M):
 
 def test_compliance_form_is_the_simulators_kelvin_voigt_law_and_the_smoothed_law_when_slack():
     """Compliance form of the reduced tether (``tether_form = "compliant"``): each element's
-    tension is a state, and its collocation row is the material law in metres. Taut (p[4] > 0,
+    tension is a state, and its collocation row is the material law in metres. Taut (p[1] > 0,
     the taut phase) the row vanishes exactly at the simulator's Kelvin-Voigt tension
     ``T = k δ + d δ̇`` (paper eqs. 1-3, as ``sim.kernels.kelvin_voigt_tension``; written out here:
     importing the compiled simulator costs the fast suite ~20 s) for a stretched
-    element opening at a rate; slack (p[4] = 0) at the force form's smoothed tension; and the
+    element opening at a rate; slack (p[1] = 0) at the force form's smoothed tension; and the
     forces on the nodes are those of the force form at the same tension."""
     def kelvin_voigt_tension(k, d, length, rest, rate):  # the simulator's law (sim.kernels, same name)
         t = k * (length - rest) + d * rate

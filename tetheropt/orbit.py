@@ -80,3 +80,151 @@ def hcw_stm(n: float, t: float) -> np.ndarray:
         [-6 * n * (1 - c), 0, 0, -2 * s, 4 * c - 3, 0],
         [0, 0, -n * s, 0, 0, c],
     ])
+
+
+# ---- the target's attitude: a torque-free rigid body seen from the rotating LVLH frame ----------
+#
+# The conventions of the simulator's target state: ``q`` rotates body -> LVLH (unit, scalar first);
+# ``ω`` is the inertial angular velocity in body axes; the LVLH frame turns at ``n ẑ`` (orbit
+# normal), so the rate relative to LVLH is ``ω_rel = ω − Rᵀ n ẑ`` (``R`` the rotation of ``q``). A
+# problem's ``target.angular_velocity`` is ``ω_rel`` at t = 0, the state carries ``ω``.
+
+ISOTROPY_RTOL = 1e-9  # an inertia within this (relative) of a multiple of the identity is isotropic
+
+
+def is_isotropic(inertia, rtol: float = ISOTROPY_RTOL) -> bool:
+    """Whether ``inertia`` (3, 3) is a multiple of the identity (a cube, a sphere): then ``I ω ∥ ω``
+    for every ``ω``, and a torque-free body keeps its inertial rate in body axes."""
+    J = np.asarray(inertia, float)
+    s = float(np.trace(J)) / 3.0
+    return s > 0.0 and float(np.abs(J - s * np.eye(3)).max()) <= rtol * s
+
+
+def attitude_rates(q, w, inertia, inv_inertia, n):
+    """Rates ``(q̇ (4), ω̇ (3))`` of a torque-free rigid body in the LVLH frame, which turns at
+    ``n ẑ`` about the orbit normal: Euler's equations ``I ω̇ = −ω × I ω`` for the inertial angular
+    velocity ``ω`` in body axes, and the kinematics ``q̇ = ½ q ⊗ (0, ω_rel)`` of the attitude
+    ``q`` (body -> LVLH, scalar first) with ``ω_rel = ω − Rᵀ n ẑ`` (``R`` the rotation of ``q``).
+    The simulator's target obeys the same law (its contact torque aside); ``n = 0`` gives the
+    motion in inertial space. Written component by component, so that ``q, w, n`` may be floats,
+    numpy arrays (leading axis: the component) or CasADi symbols; ``inertia, inv_inertia`` are
+    (3, 3) numbers (body axes, any common scale). Returns two lists; for an isotropic inertia
+    ``ω̇`` is exactly zero."""
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    # Rᵀ ẑ: the last row of R (a unit quaternion)
+    z0, z1, z2 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    u0, u1, u2 = w[0] - n * z0, w[1] - n * z1, w[2] - n * z2
+    dq = [0.5 * (-qx * u0 - qy * u1 - qz * u2), 0.5 * (qw * u0 + qy * u2 - qz * u1),
+          0.5 * (qw * u1 - qx * u2 + qz * u0), 0.5 * (qw * u2 + qx * u1 - qy * u0)]
+    J = np.asarray(inertia, float)
+    if is_isotropic(J):
+        return dq, [0.0 * w[0], 0.0 * w[1], 0.0 * w[2]]
+    Ji = np.asarray(inv_inertia, float)
+    L = [_dot3(J[i], w) for i in range(3)]
+    g = [-(w[1] * L[2] - w[2] * L[1]), -(w[2] * L[0] - w[0] * L[2]), -(w[0] * L[1] - w[1] * L[0])]
+    dw = [_dot3(Ji[i], g) for i in range(3)]
+    return dq, dw
+
+
+def _dot3(row, v):
+    """``row · v`` with the zero entries of the numeric ``row`` left out (smaller symbolic graphs)."""
+    out = 0.0
+    for a in range(3):
+        if row[a] != 0.0:
+            out = out + float(row[a]) * v[a]
+    return out
+
+
+def _quat_mul(a, b) -> np.ndarray:
+    """Hamilton product of scalar-first quaternions ``(..., 4)``."""
+    aw, av = a[..., :1], a[..., 1:]
+    bw, bv = b[..., :1], b[..., 1:]
+    return np.concatenate([aw * bw - np.sum(av * bv, axis=-1, keepdims=True),
+                           aw * bv + bw * av + np.cross(av, bv)], axis=-1)
+
+
+def _lvlh_z(q) -> np.ndarray:
+    """``Rᵀ ẑ``, the orbit normal in body axes, of unit quaternions ``(..., 4)`` (body -> LVLH)."""
+    q = np.asarray(q, float)
+    qw, qx, qy, qz = (q[..., i] for i in range(4))
+    return np.stack([2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)], axis=-1)
+
+
+def relative_rate(q, omega, n: float) -> np.ndarray:
+    """Angular velocity relative to LVLH in body axes, ``ω − Rᵀ n ẑ`` (``q`` body -> LVLH, ``ω``
+    inertial, body axes; ``(..., 4)``, ``(..., 3)``)."""
+    return np.asarray(omega, float) - n * _lvlh_z(q)
+
+
+def inertial_rate(q, omega_rel, n: float) -> np.ndarray:
+    """Inertial angular velocity in body axes, ``ω_rel + Rᵀ n ẑ``: the inverse of :func:`relative_rate`."""
+    return np.asarray(omega_rel, float) + n * _lvlh_z(q)
+
+
+def lvlh_turn(n: float, t) -> np.ndarray:
+    """``q_z(−n t)`` ``(..., 4)``: how the LVLH frame's own turn through ``n t`` about ``ẑ`` rotates
+    every body at rest in inertial space, seen in LVLH (``q_LVLH(t) = q_z(−n t) ⊗ q_inertial(t)``,
+    the inertial frame the one aligned with LVLH at ``t = 0``)."""
+    a = -0.5 * n * np.asarray(t, float)
+    z = np.zeros_like(a)
+    return np.stack([np.cos(a), z, z, np.sin(a)], axis=-1)
+
+
+def torque_free_attitude(q0, omega_rel0, inertia, n: float, t, rtol: float = 1e-12):
+    """Attitude of a torque-free rigid body in the LVLH frame (:func:`attitude_rates`) at times
+    ``t`` (s, >= 0, scalar or array, any order) from ``q0`` (body -> LVLH) and the LVLH-relative
+    rate ``omega_rel0`` (rad/s, body axes; a problem's ``target.angular_velocity``) at ``t = 0``;
+    ``inertia`` (3, 3) in body axes, any scale. Returns ``(q, omega)``: ``(..., 4)`` unit
+    quaternions and ``(..., 3)`` the inertial angular velocity in body axes (the state of the
+    simulator and of the planner's model).
+
+    The body turns in inertial space as if there were no orbit, the LVLH frame turns under it:
+    ``q(t) = q_z(−n t) ⊗ q_i(t)`` (:func:`lvlh_turn`), ``q_i`` the attitude in the inertial frame
+    aligned with LVLH at ``t = 0``. While ``I ω ∥ ω`` (isotropic inertia, e.g. a cube, or a spin
+    about a principal axis) ``ω`` is constant and ``q_i(t) = q0 ⊗ exp(ω t / 2)`` in closed form;
+    otherwise scipy's DOP853 at ``rtol`` integrates Euler's equations and the kinematics of
+    ``q_i`` (:func:`attitude_rates` with ``n = 0``)."""
+    t_in = np.asarray(t, float)
+    ts = np.atleast_1d(t_in).ravel()
+    if np.any(ts < 0) or not np.all(np.isfinite(ts)):
+        raise ValueError("torque_free_attitude: times must be finite and >= 0")
+    q0 = np.asarray(q0, float)
+    q0 = q0 / np.linalg.norm(q0)
+    J = np.asarray(inertia, float)
+    if J.shape != (3, 3):
+        raise ValueError(f"torque_free_attitude: inertia must be (3, 3) (got {J.shape})")
+    w0 = inertial_rate(q0, omega_rel0, n)
+    Lw = J @ w0
+    w_norm = float(np.linalg.norm(w0))
+    if w_norm == 0.0 or is_isotropic(J) or np.linalg.norm(np.cross(w0, Lw)) <= 1e-12 * w_norm * np.linalg.norm(Lw):
+        ang = w_norm * ts
+        axis = w0 / w_norm if w_norm > 0.0 else np.zeros(3)
+        body = np.concatenate([np.cos(ang / 2)[:, None], np.sin(ang / 2)[:, None] * axis], axis=1)
+        q_i = _quat_mul(np.broadcast_to(q0, (len(ts), 4)), body)
+        w = np.tile(w0, (len(ts), 1))
+    else:
+        from scipy.integrate import solve_ivp
+
+        Ji = np.linalg.inv(J)
+
+        def rhs(_t, y):
+            dq, dw = attitude_rates(y[:4], y[4:], J, Ji, 0.0)
+            return np.array(dq + dw)
+
+        order = np.argsort(ts)
+        tu, inv = np.unique(ts[order], return_inverse=True)
+        y0 = np.r_[q0, w0]
+        if tu[-1] > 0:
+            sol = solve_ivp(rhs, (0.0, tu[-1]), y0, method="DOP853", t_eval=tu, rtol=rtol,
+                            atol=rtol * max(w_norm, 1e-3))
+            if not sol.success:
+                raise RuntimeError(f"torque_free_attitude: {sol.message}")
+            Y = sol.y.T
+        else:
+            Y = y0[None, :]
+        Y = Y[inv][np.argsort(order)]
+        q_i, w = Y[:, :4], Y[:, 4:]
+    q = _quat_mul(lvlh_turn(n, ts), q_i)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    shape = t_in.shape
+    return q.reshape(shape + (4,)), w.reshape(shape + (3,))

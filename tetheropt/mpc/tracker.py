@@ -67,6 +67,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import TetheroptError
+from ..orbit import relative_rate
 from . import kernels, qp
 from .polytope import inner_polytope, paired_normals
 from .settings import DEFAULT_FILE, SettingsError, load_settings
@@ -164,9 +165,11 @@ def check_plan(plan, problem) -> None:
     st = plan.states()
     cmp("target.position_m", st["target_pos"][0], problem.target.position_m)
     cmp("target.velocity_m_s", st["target_vel"][0], problem.target.velocity_m_s)
-    cmp("target.attitude_quat", st["target_quat"][0], problem.target.attitude_quat)
-    if len(plan.P) >= 4:
-        cmp("target.angular_velocity_deg_s", np.rad2deg(plan.P[1:4]), problem.target.angular_velocity_deg_s)
+    q0 = np.asarray(problem.target.attitude_quat, float)
+    cmp("target.attitude_quat", st["target_quat"][0], q0 / np.linalg.norm(q0))
+    # the plan's state holds the inertial rate, the problem the rate relative to LVLH
+    w_rel = relative_rate(st["target_quat"][0], st["target_omega"][0], problem.orbit.mean_motion_rad_s)
+    cmp("target.angular_velocity_deg_s", np.rad2deg(w_rel), problem.target.angular_velocity_deg_s)
     if plan.problem:  # the plan carries its problem: every key that shapes the plan must agree
         bad += _problem_differences(_with_defaults(plan.problem), problem.to_dict())
     if bad:
@@ -419,8 +422,10 @@ class Tracker:
         self.p = model.params()
         self.p_int = np.tile(self.p, (self.J + 1, 1))
         tension, n_taut = float(plan.meta.get("arm_tension_n", 0.0)), int(plan.meta.get("taut_intervals", 0))
-        if tension > 0.0 and n_taut > 0 and len(self.p) > 4:
-            self.p_int[self.J - n_taut:, 4] = tension
+        if tension > 0.0 and n_taut > 0:
+            from ..symbolic import P_TENSION
+
+            self.p_int[self.J - n_taut:, P_TENSION] = tension
         self.K = int(math.ceil(T / dt - 1e-9))  # first grid index at or after the plan's end
         self._reference(plan, model, dt, N)
         self._linearise(plan, model, dt)

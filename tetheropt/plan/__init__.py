@@ -1,6 +1,6 @@
 """Planning (issue 3): multiple-shooting transcription, the approach problem, Plan, verification."""
 
-from .approach import approach, approach_direction
+from .approach import approach, approach_direction, target_attitude
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
 from .transcription import CACHE, MultipleShooting
@@ -14,4 +14,4 @@ def verify(plan, problem, controller=None, **kwargs):
 
 
 __all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "SolverSettings", "approach", "approach_direction",
-           "load_solver", "open_loop", "verify"]
+           "load_solver", "open_loop", "target_attitude", "verify"]

@@ -19,7 +19,7 @@ direction (unit, LVLH), ``e1, e2`` the formation basis of the plane with normal 
   the target's velocity ``+ capture_speed·d`` ("arrival velocity").
 - taut phase (quasi-static arms; ``approach.taut_phase_s``, "all" by default, else rounded up to
   whole intervals): on the last ``n_taut`` intervals every arm carries ``approach.arm_tension_n``:
-  the model's tension parameter (``FormationModel`` ``p[4]``, set per interval through the
+  the model's tension parameter (``FormationModel`` ``p[1]``, set per interval through the
   transcription's ``stage_params``) pulls each robot with ``−T û_i`` towards the centroid, and the
   phase's states hold the 'x' rigid and open ("taut shape": robots 0..R−2 at their rest corners
   ``ρ_i`` from the centroid, so every chord is ``L``; "taut shape velocity": no relative motion
@@ -75,8 +75,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import PlanFailed, ProblemError
-from ..orbit import hcw_stm
-from ..symbolic import FormationModel, quat_propagate_np, quat_to_matrix_np
+from ..orbit import hcw_stm, inertial_rate, is_isotropic, torque_free_attitude
+from ..symbolic import FormationModel, quat_to_matrix_np, target_inertia
 from ..topology import formation_basis
 from .result import Plan
 from .solver import SolverSettings, load_solver
@@ -87,6 +87,7 @@ _MODELS: dict = {}
 CORNER_TENSION_FACTOR = 2.0  # dynamic tether (force form), rigid 'x': corners where each element carries this × arm_tension_n
 TENSION_ROW_SCALE = 1.0  # compliance rows divided by this × (tension scale)/k
 TENSION_FLOOR = 0.5  # compliance form, rigid 'x' at the corners where each element carries arm_tension_n: rows T >= this × it
+ATTITUDE_STEP_RAD = 0.05  # anisotropic target: RK4 substeps of its rotation turn it by at most this
 
 
 def corner_factor(model) -> float:
@@ -99,9 +100,19 @@ def arrival_time_nominal(problem) -> float:
     return float(d) if not isinstance(d, tuple) else float(d[1])
 
 
+def target_attitude(problem, t):
+    """The target's attitude (body -> LVLH, ``(..., 4)``) and inertial angular velocity (body
+    axes, ``(..., 3)``) at times ``t``: the torque-free rigid body the simulator integrates
+    (``orbit.torque_free_attitude``: Euler's equations, seen from the turning LVLH frame), from
+    ``target.attitude_quat`` and ``target.angular_velocity_deg_s`` (relative to LVLH) at t = 0."""
+    tg = problem.target
+    return torque_free_attitude(tg.attitude_quat, tg.angular_velocity_rad_s, target_inertia(problem),
+                                problem.orbit.mean_motion_rad_s, t)
+
+
 def approach_direction(problem) -> np.ndarray:
     """Unit approach direction (LVLH). ``"face"``: minus the outward normal of the target face that
-    faces the start point at the arrival time, with the attitude propagated at the known spin."""
+    faces the start point at the arrival time, the attitude predicted by :func:`target_attitude`."""
     a = problem.approach
     d = a.direction
     if isinstance(d, str) and d != "face":
@@ -110,8 +121,7 @@ def approach_direction(problem) -> np.ndarray:
         poly = problem.target.polyhedron
         if poly is None:
             raise ProblemError("approach.direction", "'face' needs a target shape (target.shape is 'none')")
-        q = quat_propagate_np(problem.target.attitude_quat, problem.target.angular_velocity_rad_s,
-                              arrival_time_nominal(problem))
+        q = target_attitude(problem, arrival_time_nominal(problem))[0]
         normals = np.asarray(poly.face_normals, float) @ quat_to_matrix_np(q).T  # LVLH
         towards_start = np.asarray(a.start_position_m, float)
         towards_start /= max(np.linalg.norm(towards_start), 1e-12)
@@ -127,21 +137,31 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
     qs = settings.tether_model == "quasi-static"
     if sub == "auto":
         # RK4 substeps: rate·dt <= 0.2. Without tether dynamics the step propagates the target's
-        # attitude exactly (FormationModel._lti_rk4): only the orbit rate counts, and the spin (a
-        # study parameter) leaves the structure alone; the dynamic tether's RK4 steps f, spin included
+        # attitude on its own (FormationModel._attitude_step): only the orbit rate counts, and the
+        # spin (a study parameter) leaves these alone; the dynamic tether's RK4 steps f, spin included
         rate = problem.orbit.mean_motion_rad_s
         if not qs and problem.tether.topology != "none":
             rate = max(rate, float(np.linalg.norm(problem.target.angular_velocity_rad_s)))
         sub = max(1, math.ceil(dt_max * rate / 0.2))
+    # the target's rotation: exact in one step for an isotropic body (a cube: the spin is a number);
+    # an anisotropic one takes RK4 substeps of at most ATTITUDE_STEP_RAD at its fastest rate
+    # (|ω| <= |I ω0| / I_min: the angular momentum is conserved)
+    J = target_inertia(problem)
+    att = 1
+    if not is_isotropic(J):
+        w0 = inertial_rate(problem.target.attitude_quat, problem.target.angular_velocity_rad_s,
+                           problem.orbit.mean_motion_rad_s)
+        w_max = float(np.linalg.norm(J @ w0)) / float(np.linalg.eigvalsh(J)[0])
+        att = max(1, math.ceil(w_max * dt_max / ATTITUDE_STEP_RAD))
     t = problem.tether
     key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
            settings.norm_eps_m, settings.radau_stages, settings.tether_form, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
-           problem.initial.yaw_deg, t.nodes)
+           problem.initial.yaw_deg, t.nodes, tuple(np.round(J, 12).ravel()), att)
     if key not in _MODELS:
         _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,
                                       smoothing_m=settings.smoothing_m, norm_eps_m=settings.norm_eps_m,
                                       quasi_static=qs, radau_stages=settings.radau_stages,
-                                      tether_form=settings.tether_form)
+                                      tether_form=settings.tether_form, attitude_substeps=att)
     return _MODELS[key]
 
 
@@ -309,10 +329,10 @@ class ApproachNLP:
                                    terminal=self.terminal, terminal_groups=tgroups, stage_cost=stage,
                                    time_weight=1.0 if objective == "time" else 0.0, defect=integrator,
                                    ipopt=settings.ipopt, warm=settings.warm_start, expand=settings.expand,
-                                   map_mode=settings.map_mode, stage_params=1,  # p[4]: arm tension
+                                   map_mode=settings.map_mode, stage_params=1,  # p[1]: arm tension
                                    coordinates=model.formation_coordinates() if model.tethered or taut_all
                                    else None,
-                                   known_states=np.r_[model.slices["target_pos"].start:model.slices["target_quat"].stop]
+                                   known_states=np.r_[model.slices["target_pos"].start:model.slices["target_omega"].stop]
                                    if known_target else None)
         self.known_target = bool(known_target)
 
@@ -353,16 +373,20 @@ def _state_names(model) -> list[str]:
     for kind in ("node_pos", "node_vel"):
         names += [f"{kind}[{i}].{c}" for i in range(model.nodes) for c in "xyz"]
     names += [f"target_pos.{c}" for c in "xyz"] + [f"target_vel.{c}" for c in "xyz"]
-    names += [f"target_quat.{c}" for c in "wxyz"]
+    names += [f"target_quat.{c}" for c in "wxyz"] + [f"target_omega.{c}" for c in "xyz"]
+    names += [f"tension[{e}]" for e in range(model.n_tension)]
     return names
 
 
 def _target_track(problem, t: np.ndarray, n: float) -> np.ndarray:
+    """The uncontrolled target at times ``t``: ``(len(t), 13)`` position, velocity (HCW at mean
+    motion ``n``), attitude and inertial rate (:func:`target_attitude`), the model's layout."""
     r0 = np.concatenate([problem.target.position_m, problem.target.velocity_m_s]).astype(float)
-    out = np.zeros((len(t), 10))
+    t = np.asarray(t, float)
+    out = np.zeros((len(t), 13))
     for k, tk in enumerate(t):
         out[k, :6] = hcw_stm(n, tk) @ r0
-        out[k, 6:] = quat_propagate_np(problem.target.attitude_quat, problem.target.angular_velocity_rad_s, tk)
+    out[:, 6:10], out[:, 10:13] = target_attitude(problem, t)
     return out
 
 
@@ -390,15 +414,15 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     ms = nlp.ms
     R = model.robots
     n_orb = problem.orbit.mean_motion_rad_s
-    pm = model.params(n_orb, problem.target.angular_velocity_rad_s)  # this problem's numbers, not the cached model's
+    pm = model.params(n_orb)  # this problem's numbers, not the cached model's
 
     d = approach_direction(problem)
     basis = formation_basis(d)
     e1, e2 = basis[0], basis[1]
-    target0 = np.concatenate([problem.target.position_m, problem.target.velocity_m_s, problem.target.attitude_quat])
+    target0 = _target_track(problem, np.zeros(1), n_orb)[0]  # (the attitude normalised, the inertial rate)
     hub0 = np.asarray(problem.target.position_m, float) + np.asarray(a.start_position_m, float)
     vel0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(a.start_velocity_m_s, float)
-    x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:])
+    x0 = model.formation_state(hub0, vel0, d, target0[:3], target0[3:6], target0[6:10], target0[10:])
     if model.tethered:  # the reduced tether at rest in its smoothed law's equilibrium length
         x0 = tether_at_tension(model, x0, corner_factor(model) * a.arm_tension_n if n_taut == N else 0.0)
 
@@ -449,7 +473,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
         ubx[o["S"]:o["S"] + N * ns] = Fmax
     lbx[o["T"]], ubx[o["T"]] = Tlo, Thi
     if nlp.known_target:  # the target's trajectory under the same discrete step, fixed (its rows are left out)
-        tsl = np.r_[model.slices["target_pos"].start:model.slices["target_quat"].stop]
+        tsl = np.r_[model.slices["target_pos"].start:model.slices["target_omega"].stop]
         xk = x0.copy()
         zero_u = np.zeros(nu)
         for k in range(1, N + 1):
@@ -666,7 +690,7 @@ def _initial_guess(problem, model, nlp, x0, xs, d, Tlo, Thi, N, Fmax, tension) -
         tg = _target_track(problem, tt, n)
         out = np.zeros((len(s), model.nx))
         for k in range(len(s)):
-            xk = model.formation_state(hub[k], hubv[k], d, tg[k, :3], tg[k, 3:6], tg[k, 6:])
+            xk = model.formation_state(hub[k], hubv[k], d, tg[k, :3], tg[k, 3:6], tg[k, 6:10], tg[k, 10:])
             if model.tethered and ten[k] > 0:  # taut: each element at its tension's length
                 xk = tether_at_tension(model, xk, ten[k])
             elif model.tethered:
@@ -777,8 +801,7 @@ def _guess_from_plan(problem, model, nlp, init, x0, xs, d, N, tension) -> np.nda
     position and velocity between the nodes. A start at a near-feasible, near-optimal point."""
     R = model.robots
     rob = init.x[:, 0:3 * R].reshape(N + 1, R, 3)
-    nq3 = init.x.shape[1] - 10
-    n3q = nq3 // 2
+    n3q = 3 * len(init.node_mass_kg)  # (the quasi-static plan's node slots)
     robv = init.x[:, n3q:n3q + 3 * R].reshape(N + 1, R, 3)
     c, cv = rob.mean(axis=1), robv.mean(axis=1)
     t = init.t
@@ -786,7 +809,7 @@ def _guess_from_plan(problem, model, nlp, init, x0, xs, d, N, tension) -> np.nda
     ten = np.concatenate([[tension[0] if N else 0.0], tension])
 
     def state(pos, vel, tg, T):
-        xk = model.formation_state(pos, vel, d, tg[:3], tg[3:6], tg[6:])
+        xk = model.formation_state(pos, vel, d, tg[:3], tg[3:6], tg[6:10], tg[10:])
         return tether_at_tension(model, xk, T)
 
     # the formation's acceleration on each interval (the thrust over the total mass: the tether is internal)

@@ -2,7 +2,7 @@
 
 HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH frame)::
 
-    /                       attributes: format = "tetheropt-plan", version = 1, kind ("approach"),
+    /                       attributes: format = "tetheropt-plan", version = 2, kind ("approach"),
                             objective_kind ("energy" | "fuel" | "time"), objective (float),
                             status (IPOPT return status), success (bool), iterations (int),
                             build_s, solve_s (float, wall seconds), warm (bool),
@@ -21,8 +21,9 @@ HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH
     /solver/P               (np,)                    NLP parameter vector of the solve
 
 State entries: node_pos (nodes×3) then node_vel (nodes×3), target_pos (3), target_vel (3),
-target_quat (4, body->LVLH, scalar first); model nodes are the robots, then the hub, then the
-interior tether nodes arm by arm (see ``tetheropt.symbolic.model``).
+target_quat (4, body->LVLH, scalar first), target_omega (3, rad/s, the target's inertial angular
+velocity in body axes), then the tension states of a compliant tether (N); model nodes are the
+robots, then the hub, then the interior tether nodes arm by arm (see ``tetheropt.symbolic.model``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TetheroptError
+
+FORMAT_VERSION = 2  # files of another version hold another state layout in /x
 
 
 @dataclass
@@ -82,7 +85,8 @@ class Plan:
         return (np.linalg.norm(self.thrust, axis=2) * dt[:, None]).sum(axis=0) / self.robot_mass_kg()
 
     def states(self) -> dict:
-        """Named views (``node_pos`` (N+1, nodes, 3), ``target_quat`` (N+1, 4), ...)."""
+        """Named views (``node_pos`` (N+1, nodes, 3), ``target_quat`` (N+1, 4), ``target_omega``
+        (N+1, 3), ...)."""
         nodes = len(self.node_mass_kg)
         n3 = 3 * nodes
         x = self.x
@@ -91,7 +95,7 @@ class Plan:
         vel = x[:, n3:2 * n3].reshape(len(x), nodes, 3)
         return {"node_pos": pos, "node_vel": vel, "robot_pos": pos[:, :R], "robot_vel": vel[:, :R],
                 "target_pos": x[:, 2 * n3:2 * n3 + 3], "target_vel": x[:, 2 * n3 + 3:2 * n3 + 6],
-                "target_quat": x[:, 2 * n3 + 6:2 * n3 + 10]}
+                "target_quat": x[:, 2 * n3 + 6:2 * n3 + 10], "target_omega": x[:, 2 * n3 + 10:2 * n3 + 13]}
 
     # ---- files ----------------------------------------------------------------------------
     def save(self, path) -> Path:
@@ -100,7 +104,7 @@ class Plan:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with h5py.File(path, "w") as h:
-            h.attrs.update({"format": "tetheropt-plan", "version": 1, "kind": self.kind,
+            h.attrs.update({"format": "tetheropt-plan", "version": FORMAT_VERSION, "kind": self.kind,
                             "objective_kind": self.objective_kind, "objective": float(self.objective),
                             "status": self.status, "success": bool(self.success),
                             "iterations": int(self.iterations), "build_s": float(self.build_s),
@@ -129,6 +133,9 @@ class Plan:
             if h.attrs.get("format") != "tetheropt-plan":
                 raise TetheroptError(f"{path}: not a tetheropt plan file")
             a = h.attrs
+            if int(a.get("version", 0)) != FORMAT_VERSION:
+                raise TetheroptError(f"{path}: plan file version {a.get('version')}, this tetheropt reads version"
+                                     f" {FORMAT_VERSION} (its state carries the target's angular velocity): plan again")
             return cls(t=h["t"][()], x=h["x"][()], thrust=h["thrust"][()],
                        settings=json.loads(a["settings_json"]), objective_kind=str(a["objective_kind"]),
                        objective=float(a["objective"]), status=str(a["status"]), success=bool(a["success"]),

@@ -25,7 +25,7 @@ Continuity (the "dynamics" group) is the defect of the model's discrete step ove
   accuracy. It is first order in the tether force, which a planned approach keeps small.
 
 Per-interval model parameters: the last ``stage_params`` entries of the model's ``p`` (e.g. the
-quasi-static arms' tension, ``FormationModel`` ``p[4]``) take their value on interval ``k`` from a
+quasi-static arms' tension, ``FormationModel`` ``p[1]``) take their value on interval ``k`` from a
 block ``Z (stage_params × N)`` at the end of ``P`` (numbers at solve time, like all of ``P``).
 
 Path constraints ``c(x_{k+1}, u_k, s_k, P)`` (groups named by the builder) are applied on each

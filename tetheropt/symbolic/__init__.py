@@ -1,5 +1,5 @@
 """CasADi model of formation + target relative motion (issue 3). See :mod:`.model`."""
 
-from .model import PARAM_NAMES, FormationModel, TetherElement, quat_propagate_np, quat_to_matrix_np
+from .model import P_TENSION, PARAM_NAMES, FormationModel, TetherElement, quat_to_matrix_np, target_inertia
 
-__all__ = ["PARAM_NAMES", "FormationModel", "TetherElement", "quat_propagate_np", "quat_to_matrix_np"]
+__all__ = ["P_TENSION", "PARAM_NAMES", "FormationModel", "TetherElement", "quat_to_matrix_np", "target_inertia"]

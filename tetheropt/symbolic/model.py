@@ -8,15 +8,16 @@ State ``x`` (all LVLH, SI), in this order::
     target_pos (3,)       m     target centre of mass
     target_vel (3,)       m/s
     target_quat (4,)      -     body -> LVLH, scalar first
+    target_omega (3,)     rad/s target's inertial angular velocity, body axes (the simulator's
+                                state; a problem's ``target.angular_velocity`` is the rate relative
+                                to LVLH, ``ω − Rᵀ n ẑ``, at t = 0: ``orbit.inertial_rate``)
 
 Input ``u``: thrust on each robot, (robots, 3) N, LVLH, flattened row by row.
 
 Parameters ``p`` (so that one compiled model serves many solves)::
 
     p[0]    n, mean motion of the reference orbit, rad/s (0 = free space)
-    p[1:4]  target angular velocity, rad/s, body axes (held constant: torque-free spin of a body
-            with isotropic inertia, e.g. the paper's cube)
-    p[4]    arm tension T, N (quasi-static model only; 0 = slack arms, the default): each robot
+    p[1]    arm tension T, N (quasi-static model only; 0 = slack arms, the default): each robot
             feels ``−T û_i``, ``û_i`` the smoothed unit vector from the robots' centroid (the hub of
             the symmetric formation) to robot ``i``. With every chord equal, ``Σ û_i ∝ Σ(r_i − c)
             = 0``: the internal forces cancel. The planner sets it per shooting interval (the
@@ -35,7 +36,10 @@ Physics:
   ``smoothing_m``. For ``δ ≫ s`` this is eq. 1 (error ``k s e^(−δ/s)``); for ``δ ≪ −s`` it is zero
   (the slack tether carries ``k s e^(−|δ|/s)``). At ``δ = 0`` the smoothed tether carries
   ``k s ln 2``.
-- Target: HCW point, attitude ``q̇ = ½ q ⊗ (0, ω)``.
+- Target: HCW point; attitude of a torque-free rigid body, as the simulator integrates it
+  (``orbit.attitude_rates``): Euler's equations ``I ω̇ = −ω × I ω`` for the inertial rate and
+  ``q̇ = ½ q ⊗ (0, ω − Rᵀ n ẑ)`` in the turning LVLH frame. ``I`` is the target's inertia scaled to
+  trace 3 (:func:`target_inertia`; the motion does not depend on its scale): a number of the model.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ProblemError
+from ..orbit import attitude_rates, is_isotropic
 
 # Radau IIA Butcher matrices (Hairer & Wanner II, Table 5.5/5.6): stages -> (A, c); order 2s - 1
 _S6 = math.sqrt(6.0)
@@ -58,7 +63,8 @@ RADAU_IIA = {
          [(16 - _S6) / 36, (16 + _S6) / 36, 1 / 9]], [(4 - _S6) / 10, (4 + _S6) / 10, 1.0]),
 }
 
-PARAM_NAMES = ("mean_motion_rad_s", "omega_x_rad_s", "omega_y_rad_s", "omega_z_rad_s", "arm_tension_n")
+PARAM_NAMES = ("mean_motion_rad_s", "arm_tension_n")
+P_TENSION = PARAM_NAMES.index("arm_tension_n")
 
 
 def softplus(z):
@@ -68,13 +74,6 @@ def softplus(z):
 
 def sigmoid(z):
     return 0.5 * (1 + ca.tanh(0.5 * z))
-
-
-def quat_mul(a, b):
-    """Hamilton product, scalar first."""
-    aw, av = a[0], a[1:4]
-    bw, bv = b[0], b[1:4]
-    return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
 
 
 def quat_to_matrix_np(q) -> np.ndarray:
@@ -87,17 +86,16 @@ def quat_to_matrix_np(q) -> np.ndarray:
     ])
 
 
-def quat_propagate_np(q0, omega_body, t: float) -> np.ndarray:
-    """Exact attitude after ``t`` s of constant body rate: ``q(t) = q0 ⊗ exp(ω t / 2)``."""
-    w = np.asarray(omega_body, float)
-    ang = np.linalg.norm(w) * t
-    if ang < 1e-15:
-        return np.asarray(q0, float).copy()
-    axis = w / np.linalg.norm(w)
-    dq = np.concatenate([[np.cos(ang / 2)], np.sin(ang / 2) * axis])
-    a = np.asarray(q0, float)
-    out = np.concatenate([[a[0] * dq[0] - a[1:] @ dq[1:]], a[0] * dq[1:] + dq[0] * a[1:] + np.cross(a[1:], dq[1:])])
-    return out / np.linalg.norm(out)
+def target_inertia(problem) -> np.ndarray:
+    """The target's inertia tensor (body axes, about its centre of mass, as the simulator's) scaled
+    to trace 3: all that its torque-free rotation depends on (Euler's equations are homogeneous in
+    ``I``). Exactly the identity for an isotropic body (a cube) and for no target (shape 'none')."""
+    poly = problem.target.polyhedron
+    if poly is None:
+        return np.eye(3)
+    inertia = poly.inertia(1.0)
+    J = 3.0 * inertia / np.trace(inertia)
+    return np.eye(3) if is_isotropic(J) else J
 
 
 @dataclass(frozen=True)
@@ -124,6 +122,9 @@ class FormationModel:
         Sharpness ``s`` of the softplus slack (m of stretch).
     norm_eps_m : float
         ``ε`` of the smoothed norm ``sqrt(|r|² + ε²)``.
+    attitude_substeps : int
+        RK4 substeps of the target's rotation per call of :attr:`step` without tether dynamics,
+        for an anisotropic inertia only (an isotropic body's rotation is exact in one step; 1).
 
     Functions (all ``casadi.Function``, SX inside)
     ----------------------------------------------
@@ -135,18 +136,20 @@ class FormationModel:
     ``quasi_static=True`` (planning over long intervals, see ``tetheropt.plan.approach``): no
     tether nodes or forces; each robot carries its arm's mass ``ρ A L``; the arms enter only as
     constraints (chord to the robots' centroid, i.e. the hub of a symmetric formation) and, when
-    the parameter ``p[4]`` (arm tension) is non-zero, through the pull ``−T û_i`` on each robot.
+    the parameter ``p[1]`` (arm tension) is non-zero, through the pull ``−T û_i`` on each robot.
 
     ``tension(x) -> (E,)`` N, ``stretch(x) -> (E,)`` m, ``tether_accel(x) -> (3·nodes,)`` m/s²
     """
 
     def __init__(self, problem, tether_nodes_per_arm: int = 0, *, substeps: int = 1,
                  smoothing_m: float = 1e-3, norm_eps_m: float = 1e-6, quasi_static: bool = False,
-                 radau_stages: int = 2, tether_form: str = "force"):
+                 radau_stages: int = 2, tether_form: str = "force", attitude_substeps: int = 1):
         if tether_nodes_per_arm < 0:
             raise ProblemError("transcription.tether_nodes_per_arm", f"must be >= 0 (got {tether_nodes_per_arm})")
         if substeps < 1:
             raise ProblemError("transcription.substeps", f"must be >= 1 (got {substeps})")
+        if attitude_substeps < 1:
+            raise ProblemError("transcription.attitude_substeps", f"must be >= 1 (got {attitude_substeps})")
         if smoothing_m <= 0:
             raise ProblemError("transcription.smoothing_m", f"must be > 0 (got {smoothing_m})")
         topo = problem.topology
@@ -159,6 +162,9 @@ class FormationModel:
         self.tethered = self.arms and not self.quasi_static  # the tether is in the dynamics
         self.M = int(tether_nodes_per_arm) if self.tethered else 0
         self.substeps = int(substeps)
+        self.target_inertia = target_inertia(problem)
+        self.target_isotropic = is_isotropic(self.target_inertia)
+        self.attitude_substeps = 1 if self.target_isotropic else int(attitude_substeps)
         if radau_stages not in RADAU_IIA:
             raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {radau_stages})")
         self.radau_stages = int(radau_stages)
@@ -204,7 +210,7 @@ class FormationModel:
         self.node_mass_kg = mass
         self.elements = tuple(elements)
         self.n_tension = len(elements) if self.compliant else 0
-        self.nx = 6 * self.nodes + 10 + self.n_tension
+        self.nx = 6 * self.nodes + 13 + self.n_tension
         self.nu = 3 * R
         self.np = len(PARAM_NAMES)
         n3 = 3 * self.nodes
@@ -218,9 +224,10 @@ class FormationModel:
             "target_pos": slice(2 * n3, 2 * n3 + 3),
             "target_vel": slice(2 * n3 + 3, 2 * n3 + 6),
             "target_quat": slice(2 * n3 + 6, 2 * n3 + 10),
+            "target_omega": slice(2 * n3 + 10, 2 * n3 + 13),
         }
         if self.compliant:
-            self.slices["tension"] = slice(2 * n3 + 10, 2 * n3 + 10 + self.n_tension)
+            self.slices["tension"] = slice(2 * n3 + 13, 2 * n3 + 13 + self.n_tension)
         self._build()
 
     # ---- layout helpers -------------------------------------------------------------------
@@ -235,14 +242,15 @@ class FormationModel:
         return (self.kind, self.quasi_static, self.compliant, self.slaved, self.robots, self.M, self.substeps, self.radau_stages, self.smoothing_m,
                 self.norm_eps_m,
                 float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
-                tuple(map(tuple, np.round(self.robot_offsets_m, 12))))
+                tuple(map(tuple, np.round(self.robot_offsets_m, 12))),
+                tuple(np.round(self.target_inertia, 12).ravel()), self.attitude_substeps)
 
     @property
     def settings(self) -> dict:
         return {"topology": self.kind, "tether_model": "quasi-static" if self.quasi_static else
                 ("dynamic" if self.tethered else "none"), "robots": self.robots, "tether_nodes_per_arm": self.M,
                 "tether_form": "slaved" if self.slaved else ("compliant" if self.compliant else "force"),
-                "substeps": self.substeps, "smoothing_m": self.smoothing_m, "norm_eps_m": self.norm_eps_m,
+                "substeps": self.substeps, "attitude_substeps": self.attitude_substeps, "smoothing_m": self.smoothing_m, "norm_eps_m": self.norm_eps_m,
                 "nodes": self.nodes, "states": self.nx, "elements": len(self.elements)}
 
     def unpack(self, x) -> dict:
@@ -253,7 +261,7 @@ class FormationModel:
         for name, sl in self.slices.items():
             v = x[..., sl]
             out[name] = v.reshape(lead + (-1, 3)) if name not in ("target_pos", "target_vel", "target_quat",
-                                                                  "tension") else v
+                                                                  "target_omega", "tension") else v
         return out
 
     def stiff_rate_rad_s(self) -> float:
@@ -291,9 +299,10 @@ class FormationModel:
         return C
 
     def formation_state(self, hub_pos, hub_vel, normal, target_pos=(0, 0, 0), target_vel=(0, 0, 0),
-                        target_quat=(1, 0, 0, 0)) -> np.ndarray:
+                        target_quat=(1, 0, 0, 0), target_omega=(0, 0, 0)) -> np.ndarray:
         """State of the formation in its rest shape (arms straight, unstretched) in the plane with
-        ``normal`` (``topology.formation_basis``), all nodes moving at ``hub_vel``."""
+        ``normal`` (``topology.formation_basis``), all nodes moving at ``hub_vel``; the target's
+        ``target_omega`` is its inertial angular velocity in body axes (``orbit.inertial_rate``)."""
         from ..topology import formation_basis
 
         basis = formation_basis(normal)
@@ -307,7 +316,7 @@ class FormationModel:
                 for j in range(1, self.M + 1):
                     pos[self.interior_node(a, j)] = hub_pos + off[a] * j / (self.M + 1)
         vel = np.tile(np.asarray(hub_vel, float), (self.nodes, 1))
-        return np.concatenate([pos.ravel(), vel.ravel(), target_pos, target_vel, target_quat,
+        return np.concatenate([pos.ravel(), vel.ravel(), target_pos, target_vel, target_quat, target_omega,
                                np.zeros(self.n_tension)]).astype(float)
 
     # ---- symbolic construction ------------------------------------------------------------
@@ -402,7 +411,6 @@ class FormationModel:
         dt = ca.SX.sym("dt")
         a_t = ca.SX.sym("a_tether", 3 * self.nodes)
         n = p[0]
-        omega = p[1:4]
         n3 = 3 * self.nodes
         R = self.robots
 
@@ -414,14 +422,14 @@ class FormationModel:
         self.tension = ca.Function("tension", [x], [tens], ["x"], ["T"])
         self.stretch = ca.Function("stretch", [x], [stretch], ["x"], ["delta"])
 
-        # quasi-static taut arms: each robot pulled towards the centroid by the tension p[4]
+        # quasi-static taut arms: each robot pulled towards the centroid by the tension p[1]
         pull = [ca.SX.zeros(3, 1) for _ in range(R)]
         if self.quasi_static:
             rob = ca.reshape(x[0:3 * R], 3, R)
             c = ca.sum2(rob) / R
             for i in range(R):
                 r = rob[:, i] - c
-                pull[i] = -p[4] * r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+                pull[i] = -p[P_TENSION] * r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
 
         # dynamics with a given tether acceleration a_t
         dpos, dvel = [], []
@@ -435,9 +443,10 @@ class FormationModel:
             dvel.append(acc)
         tr = x[2 * n3:2 * n3 + 3]
         tv = x[2 * n3 + 3:2 * n3 + 6]
-        q = x[2 * n3 + 6:2 * n3 + 10]
-        dq = 0.5 * quat_mul(q, ca.vertcat(0, omega))
-        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), dq, ca.SX.zeros(self.n_tension))
+        q = x[self.slices["target_quat"]]
+        w = x[self.slices["target_omega"]]
+        dq, dw = attitude_rates(q, w, self.target_inertia, np.linalg.inv(self.target_inertia), n)
+        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), *dq, *dw, ca.SX.zeros(self.n_tension))
         self.f_ext = ca.Function("f_ext", [x, u, p, a_t], [xdot_ext], ["x", "u", "p", "a_tether"], ["xdot"])
         self.f = ca.Function("f", [x, u, p], [self.f_ext(x, u, p, acc_t)], ["x", "u", "p"], ["xdot"])
 
@@ -472,7 +481,7 @@ class FormationModel:
         res = [stages[j] - x - dt * sum(float(A_r[j][l]) * fs[l] for l in range(s_c)) for j in range(s_c)]
         if self.compliant:  # tension states: the element law at each stage (index-1 DAE, stiffly accurate)
             nd = nx - self.n_tension
-            taut = ca.if_else(p[4] > 0, 1, 0)
+            taut = ca.if_else(p[P_TENSION] > 0, 1, 0)
             self.compliance = ca.Function("compliance", [x, p], [self._compliance(x, taut)], ["x", "p"], ["residual"])
             res = [ca.vertcat(res[j][0:nd], self._compliance(stages[j], taut)) for j in range(s_c)]
             if self.slaved:  # tether nodes on the slow manifold: algebraic force balance, moving with the robots
@@ -489,11 +498,8 @@ class FormationModel:
         start value, it is exact while the 'x' keeps its orientation, as in the taut phase), at a
         fraction of the expression size, so that the NLP's Jacobian and Hessian stay small (per
         interval: Jacobian 15.3 k -> 2.3 k, Hessian 38 k -> 2.6 k instructions). The target's
-        attitude ``q̇ = ½ q ⊗ (0, ω)`` is propagated exactly (its matrix exponential), so the spin
-        needs no substeps and does not change the discretisation (a study varying the spin keeps
-        one compiled NLP)."""
+        attitude: see :meth:`_attitude_step`."""
         n = p[0]
-        omega = p[1:4]
         m = self.substeps
         n3 = 3 * self.nodes
         R = self.robots
@@ -517,17 +523,6 @@ class FormationModel:
         S6 = sum(Pm[:m][1:], Pm[0])  # Σ_{j<m} Pʲ
         G6 = ca.mtimes(S6, Q6)[:, 3:6] * h  # response to a constant acceleration
         Pm6 = Pm[m]
-        wq = omega
-        Om = 0.5 * ca.vertcat(ca.horzcat(0, -wq[0], -wq[1], -wq[2]),
-                              ca.horzcat(wq[0], 0, wq[2], -wq[1]),
-                              ca.horzcat(wq[1], -wq[2], 0, wq[0]),
-                              ca.horzcat(wq[2], wq[1], -wq[0], 0))  # q ⊗ (0, ω) = 2 Om q
-        # the attitude exactly: (Om H)² = −φ² I with φ = |ω| H / 2, so exp(Om H) = cos φ I + (sin φ / φ) Om H
-        H = h * m
-        phi = ca.sqrt(ca.sumsqr(wq) + 1e-30) * H / 2  # (+1e-30: differentiable in ω at ω = 0)
-        small = phi < 1e-4
-        sinc = small * (1 - phi ** 2 / 6 + phi ** 4 / 120) + (1 - small) * ca.sin(phi) / ca.fmax(phi, 1e-12)
-        Pq = ca.cos(phi) * ca.SX.eye(4) + sinc * H * Om
         pos_next, vel_next = [], []
         for i in range(self.nodes):
             rv = ca.vertcat(x[3 * i:3 * i + 3], x[n3 + 3 * i:n3 + 3 * i + 3])
@@ -537,12 +532,54 @@ class FormationModel:
             pos_next.append(y[0:3])
             vel_next.append(y[3:6])
         tgt = ca.mtimes(Pm6, x[2 * n3:2 * n3 + 6])
-        q_next = ca.mtimes(Pq, x[2 * n3 + 6:2 * n3 + 10])
-        return ca.vertcat(*pos_next, *vel_next, tgt, q_next)
+        q_next, w_next = self._attitude_step(x[self.slices["target_quat"]], x[self.slices["target_omega"]], n, h * m)
+        return ca.vertcat(*pos_next, *vel_next, tgt, q_next, w_next)
 
-    def params(self, mean_motion_rad_s: float | None = None, omega_body_rad_s=None,
-               arm_tension_n: float = 0.0) -> np.ndarray:
-        """The parameter vector ``p`` (defaults from the problem; arms slack)."""
+    def _attitude_step(self, q, w, n, H):
+        """The target's torque-free attitude over ``H``: ``q⁺ = q_z(−nH) ⊗ q_b``, the LVLH frame's
+        turn exactly (it commutes with the body's motion, ``orbit.torque_free_attitude``), ``q_b``
+        the body's rotation in inertial space from ``q``. Isotropic inertia (``ω`` constant):
+        exactly ``q_b = q ⊗ exp(ω H / 2)`` (its matrix exponential), so the spin needs no substeps
+        and does not change the discretisation (a study varying the spin keeps one compiled NLP);
+        otherwise ``attitude_substeps`` RK4 steps of Euler's equations and the kinematics
+        (``orbit.attitude_rates`` with ``n = 0``), ``q_b`` normalised."""
+        if self.target_isotropic:
+            Om = 0.5 * ca.vertcat(ca.horzcat(0, -w[0], -w[1], -w[2]),
+                                  ca.horzcat(w[0], 0, w[2], -w[1]),
+                                  ca.horzcat(w[1], -w[2], 0, w[0]),
+                                  ca.horzcat(w[2], w[1], -w[0], 0))  # q ⊗ (0, ω) = 2 Om q
+            # (Om H)² = −φ² I with φ = |ω| H / 2, so exp(Om H) = cos φ I + (sin φ / φ) Om H
+            phi = ca.sqrt(ca.sumsqr(w) + 1e-30) * H / 2  # (+1e-30: differentiable in ω at ω = 0)
+            small = phi < 1e-4
+            sinc = small * (1 - phi ** 2 / 6 + phi ** 4 / 120) + (1 - small) * ca.sin(phi) / ca.fmax(phi, 1e-12)
+            q_b = ca.mtimes(ca.cos(phi) * ca.SX.eye(4) + sinc * H * Om, q)
+            w_next = w
+        else:
+            J = self.target_inertia
+            Ji = np.linalg.inv(J)
+
+            def rate(y):
+                dq, dw = attitude_rates(y[0:4], y[4:7], J, Ji, 0.0)
+                return ca.vertcat(*dq, *dw)
+
+            k = self.attitude_substeps
+            hh = H / k
+            y = ca.vertcat(q, w)
+            for _ in range(k):
+                k1 = rate(y)
+                k2 = rate(y + hh / 2 * k1)
+                k3 = rate(y + hh / 2 * k2)
+                k4 = rate(y + hh * k3)
+                y = y + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            q_b = y[0:4] / ca.norm_2(y[0:4])
+            w_next = y[4:7]
+        c, s = ca.cos(n * H / 2), ca.sin(n * H / 2)  # q_z(−nH) = (c, 0, 0, −s), applied from the left
+        q_next = ca.vertcat(c * q_b[0] + s * q_b[3], c * q_b[1] + s * q_b[2],
+                            c * q_b[2] - s * q_b[1], c * q_b[3] - s * q_b[0])
+        return q_next, w_next
+
+    def params(self, mean_motion_rad_s: float | None = None, arm_tension_n: float = 0.0) -> np.ndarray:
+        """The parameter vector ``p`` (:data:`PARAM_NAMES`; the orbit from the problem by default;
+        arms slack)."""
         n = self.problem.orbit.mean_motion_rad_s if mean_motion_rad_s is None else mean_motion_rad_s
-        w = self.problem.target.angular_velocity_rad_s if omega_body_rad_s is None else omega_body_rad_s
-        return np.concatenate([[n], np.asarray(w, float), [float(arm_tension_n)]])
+        return np.array([float(n), float(arm_tension_n)])
