@@ -42,6 +42,35 @@ def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys):
     assert err.count("\n") == 0 and needle in err, err
 
 
+@pytest.mark.parametrize("text, needle", [
+    ("[initial]\nvelocity_m_s = [nan, 15.0, 0.0]\n", "initial.velocity_m_s[0]: must be finite (got nan)"),
+    ("[target]\nangular_velocity_deg_s = [0.0, inf, 0.0]\n", "target.angular_velocity_deg_s[1]: must be finite (got inf)"),
+])
+def test_nan_or_inf_in_a_problem_file_is_refused_at_load_with_exit_2(tmp_path, text, needle, capsys):
+    """A problem file with a NaN or an infinity: one line naming the key, exit 2, nothing simulated."""
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    out = tmp_path / "run"
+    assert main(["simulate", str(f), "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("initial.velocity_m_s=[nan, 15, 0]", "initial.velocity_m_s[0]: must be finite (got nan)"),
+    ("tether.diameter_m=nan", "tether.diameter_m: must be finite (got nan)"),
+    ("robots.max_thrust_n=inf", "robots.max_thrust_n: must be finite (got inf)"),
+    ("target.mass_kg=-inf", "target.mass_kg: must be finite (got -inf)"),
+])
+def test_set_nan_or_inf_is_refused_with_exit_2(override, needle, capsys):
+    """--set values are TOML, so nan and inf parse as floats: refused like a file's, exit 2."""
+    assert parse_overrides([override])
+    assert main(["simulate", "paper_capture", "--quiet", "--set", override]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err, err
+
+
 def test_simulate_then_show(tmp_path, capsys):
     """simulate writes trajectory.h5, pictures and metrics; show reads them back with the same metrics."""
     out = tmp_path / "run"

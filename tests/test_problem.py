@@ -130,6 +130,28 @@ def test_non_positive_quantities(key, value):
     _assert_error(_error({section: {field: value}}), key, "must be > 0", repr(value))
 
 
+def test_nan_and_infinity_in_a_file_are_refused_at_load_naming_the_key(tmp_path):
+    """TOML's nan and inf parse as floats; anywhere in a problem (vectors, bounded and unbounded
+    numbers, unions, nested lists) they are refused at load with the key path and the value,
+    not accepted to show up later as a diverged run."""
+    f = tmp_path / "nan.toml"
+    f.write_text("[initial]\nvelocity_m_s = [nan, 15.0, 0.0]\n")
+    _assert_error(_error(f), "initial.velocity_m_s[0]", "must be finite", "nan")
+    f.write_text("[tether]\ndiameter_m = inf\n")  # (> 0, yet not a diameter)
+    _assert_error(_error(f), "tether.diameter_m", "must be finite", "inf")
+    f.write_text('[target]\nshape = "polyhedron"\nvertices_m = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, -inf]]\n')
+    _assert_error(_error(f), "target.vertices_m[3][2]", "must be finite", "-inf")
+    for key, value, path in [("initial.yaw_deg", float("-inf"), "initial.yaw_deg"),
+                             ("target.size_m", [1.0, float("nan"), 1.0], "target.size_m[1]"),
+                             ("target.size_m", float("inf"), "target.size_m"),
+                             ("approach.duration_s", [60.0, float("inf")], "approach.duration_s[1]"),
+                             ("approach.direction", [0.0, float("nan"), 1.0], "approach.direction[1]"),
+                             ("contact.stiffness", float("inf"), "contact.stiffness"),
+                             ("robots.count", float("nan"), "robots.count"),
+                             ("sim.energy_growth_limit", float("inf"), "sim.energy_growth_limit")]:
+        _assert_error(_error(PAPER, {key: value}), path, "must be finite")
+
+
 def test_negative_size_and_ratio():
     _assert_error(_error({"target": {"size_m": [1.0, -1.0, 1.0]}}), "target.size_m[1]", "> 0")
     _assert_error(_error({"tether": {"damping_ratio": -0.1}}), "tether.damping_ratio", ">= 0")

@@ -30,7 +30,11 @@ Vec3 = tuple[float, float, float]
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, ignored_types=(cached_property,))
+    # allow_inf_nan=False: a NaN or an infinity anywhere (TOML's nan, inf; --set key=nan) is refused
+    # at load, naming its key ("initial.velocity_m_s[0]: must be finite (got nan)"), not accepted to
+    # surface later as a diverged run
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False,
+                              ignored_types=(cached_property,))
 
     # equality and hash by the fields only: a cached_property (topology, geometry) lands in the
     # instance __dict__, which pydantic's own __eq__ would compare (arrays: ambiguous truth value)
@@ -359,6 +363,8 @@ def _fmt_error(err: dict) -> ProblemError:
     typ, ctx, got = err["type"], err.get("ctx", {}), err.get("input")
     if typ == "extra_forbidden":
         return ProblemError(path, "unknown key")
+    if typ == "finite_number":
+        return ProblemError(path, f"must be finite (got {got!r})")
     ops = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
     if typ in ops:
         bound = next(iter(ctx.values()))
