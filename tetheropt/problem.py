@@ -121,9 +121,12 @@ class Robots(_Section):
     grip: bool = True
     grip_max_speed_m_s: Pos = 3.0
     grip_strength_n: Pos = 200.0
-    grip_stiffness_n_m: Pos = 2.0e4
-    grip_damping_ratio: NonNeg = 1.0
+    grip_stiffness_n_m: Pos = 2.0e3
+    grip_damping_ratio: NonNeg = 0.7
     grip_retry_s: NonNeg = 0.2  # after letting go, a gripper may close again after this long
+    # "held": an attitude controller keeps the robot from turning (a contact's torque goes to its
+    # wheels); "free": a solid sphere that rolls under friction
+    attitude: Literal["held", "free"] = "held"
 
 
 class Target(_Section):

@@ -130,41 +130,9 @@ def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
 
 @njit(cache=True, inline='always')
 def contact_law(prm):
-    """The contact law's constants (n, χ, v_min, μs, μd, 1/v_s, p, k_t) as a tuple, for :func:`_contact`."""
+    """The contact law's constants (n, χ, v_min, μs, μd, 1/v_s, p, k_t) as a tuple: scalars and a
+    tuple only, so the inlined laws cost no reference counting."""
     return (prm[P_EXP], prm[P_CHI], prm[P_VMIN], prm[P_MU_S], prm[P_MU_D], 1.0 / prm[P_VS], prm[P_PEXP], prm[P_KT])
-
-
-@njit(cache=True, inline='always')
-def _contact(law, K, delta, nx, ny, nz, rvx, rvy, rvz, inv_impact, inv_m_eff, h):
-    """Normal (eqs. 4-8) + friction (eq. 9) force on the body touching the target.
-
-    (n) points from the target to the body, rv is the body's velocity relative to the target's
-    material point there. ``inv_impact`` is the episode's 1/δ̇⁻ (0: a new episode, which starts
-    now; the value to keep is returned last). ``law`` = (n, χ, v_min, μs, μd, 1/v_s, p, k_t), see
-    :func:`contact_law`: scalars and a tuple only, so the inlined law costs no reference counting.
-    The velocity-proportional parts (hysteresis damping, and friction in its steep tanh
-    region, slope μ f_N k_t) are stiff for light tether nodes: each is applied in its implicit-Euler
-    form c v / (1 + h c / m_eff), exact for the linear law and stable for any step; far from zero
-    speed it equals the explicit law. Returns the force, its normal magnitude and the damping
-    and friction powers."""
-    vn = rvx * nx + rvy * ny + rvz * nz
-    delta_rate = -vn
-    exponent, chi, v_min, mu_s, mu_d, inv_vs, p, k_t = law
-    if inv_impact == 0.0:
-        inv_impact = 1.0 / max(delta_rate, v_min)
-    h_inv_m = h * inv_m_eff
-    fn, elastic = _hertz(K, exponent, chi * inv_impact, delta, delta_rate, h_inv_m)
-    tx, ty, tz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
-    slip = math.sqrt(tx * tx + ty * ty + tz * tz)
-    ft = 0.0  # friction force per unit slip velocity (implicit in its linear region)
-    if slip > 0.0 and mu_s > 0.0:
-        f = _anderson(fn, slip, mu_s, mu_d, inv_vs, p, k_t)
-        ft = f / (slip + h_inv_m * f)
-    fx = fn * nx - ft * tx
-    fy = fn * ny - ft * ty
-    fz = fn * nz - ft * tz
-    # dissipated powers: damping (f_N − Kδ^n) δ̇ and friction f_t |v_t|
-    return fx, fy, fz, fn, (fn - elastic) * delta_rate, ft * slip * slip, inv_impact
 
 
 @njit(cache=True)
@@ -265,6 +233,267 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
     tload[5] += rx * fy - ry * fx
 
 
+# contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
+# array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
+(CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_SIZE) = range(19)
+EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
+FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
+
+
+@njit(cache=True, inline='always')
+def _normal_force(law, K, delta, delta_rate, inv_impact, inv_m_eff, h):
+    """Normal force of eqs. 4-8 at depth δ and rate δ̇ (see :func:`_hertz`); ``inv_impact`` is the
+    episode's 1/δ̇⁻ (0: the episode starts now). Returns (f_N, damping power (f_N − Kδ^n) δ̇, 1/δ̇⁻)."""
+    if inv_impact == 0.0:
+        inv_impact = 1.0 / max(delta_rate, law[2])
+    fn, elastic = _hertz(K, law[0], law[1] * inv_impact, delta, delta_rate, h * inv_m_eff)
+    return fn, (fn - elastic) * delta_rate, inv_impact
+
+
+@njit(cache=True, inline='always')
+def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho):
+    """Row c of the contact buffer: bodies, normal (target -> body), point, f_N, 1/m_eff, lever."""
+    cbuf[c, CB_I] = i
+    cbuf[c, CB_J] = j
+    cbuf[c, CB_S] = s
+    cbuf[c, CB_NX] = nx
+    cbuf[c, CB_NY] = ny
+    cbuf[c, CB_NZ] = nz
+    cbuf[c, CB_PX] = px
+    cbuf[c, CB_PY] = py
+    cbuf[c, CB_PZ] = pz
+    cbuf[c, CB_FN] = fn
+    cbuf[c, CB_IM] = im_eff
+    cbuf[c, CB_FX] = 0.0
+    cbuf[c, CB_FY] = 0.0
+    cbuf[c, CB_FZ] = 0.0
+    cbuf[c, CB_RHO] = rho
+
+
+@njit(cache=True, inline='always')
+def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia, n_mean, pos, h):
+    """Velocity of the body's material point at contact c after a step of h under the forces
+    gathered so far (h = 0: now). Nodes take the HCW terms; a robot's point turns with its spin."""
+    vx, vy, vz = 0.0, 0.0, 0.0
+    i = int(cbuf[c, CB_I])
+    j = int(cbuf[c, CB_J])
+    s = cbuf[c, CB_S]
+    for side in range(2):
+        k = i if side == 0 else j
+        w = 1.0 - s if side == 0 else s
+        if k < 0 or w == 0.0:
+            continue
+        im = inv_mass[k]
+        ox = 3.0 * n_mean * n_mean * pos[k, 0] + 2.0 * n_mean * vel[k, 1]
+        oy = -2.0 * n_mean * vel[k, 0]
+        oz = -n_mean * n_mean * pos[k, 2]
+        vx += w * (vel[k, 0] + h * (frc[k, 0] * im + ox))
+        vy += w * (vel[k, 1] + h * (frc[k, 1] * im + oy))
+        vz += w * (vel[k, 2] + h * (frc[k, 2] * im + oz))
+    rho = cbuf[c, CB_RHO]
+    if rho > 0.0:  # a robot: its surface point at −ρ n̂ moves with ω × (−ρ n̂)
+        ii = node_inv_inertia[i] * h
+        wx = node_omega[i, 0] + ii * node_tq[i, 0]
+        wy = node_omega[i, 1] + ii * node_tq[i, 1]
+        wz = node_omega[i, 2] + ii * node_tq[i, 2]
+        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
+        vx += wy * rz - wz * ry
+        vy += wz * rx - wx * rz
+        vz += wx * ry - wy * rx
+    return vx, vy, vz
+
+
+@njit(cache=True, inline='always')
+def _surface_velocity(cbuf, c, tpos, vt, wt):
+    """Velocity of the target's material point at contact c, for CoM velocity vt and ω_rel wt (LVLH)."""
+    rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
+    return (vt[0] + wt[1] * rz - wt[2] * ry, vt[1] + wt[2] * rx - wt[0] * rz, vt[2] + wt[0] * ry - wt[1] * rx)
+
+
+@njit(cache=True, inline='always')
+def _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos):
+    """Add friction force d at contact c: to its node(s) by (1 − s, s), the torque of its lever to a
+    robot, and −d to the target at the contact point (one line of action: momenta exact)."""
+    i = int(cbuf[c, CB_I])
+    j = int(cbuf[c, CB_J])
+    s = cbuf[c, CB_S]
+    frc[i, 0] += (1.0 - s) * dx
+    frc[i, 1] += (1.0 - s) * dy
+    frc[i, 2] += (1.0 - s) * dz
+    if j >= 0:
+        frc[j, 0] += s * dx
+        frc[j, 1] += s * dy
+        frc[j, 2] += s * dz
+    rho = cbuf[c, CB_RHO]
+    if rho > 0.0:
+        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
+        node_tq[i, 0] += ry * dz - rz * dy
+        node_tq[i, 1] += rz * dx - rx * dz
+        node_tq[i, 2] += rx * dy - ry * dx
+    _apply_to_target(tload, tpos, cbuf[c, CB_PX], cbuf[c, CB_PY], cbuf[c, CB_PZ], -dx, -dy, -dz)
+
+
+@njit(cache=True)
+def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
+                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt):
+    """Friction of eq. 9 with true stick, resolved at the velocity level within the step
+    (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
+    that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
+    |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
+    speed, along λ. Projected Gauss-Seidel sweeps couple contacts sharing a body (a node with its
+    segments, the target). Writes each contact's force into the buffer and the start-of-step
+    relative velocity u0 (for the audit). ``vt``, ``wt``: (3,) work arrays."""
+    mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
+    ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
+    ot1 = -2.0 * n_mean * tvel[0]
+    ot2 = -n_mean * n_mean * tpos[2]
+    for c in range(nc):  # the relative velocity at the start of the step
+        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                          n_mean, pos, 0.0)
+        sx, sy, sz = _surface_velocity(cbuf, c, tpos, tvel, wrel)
+        cbuf[c, CB_UX] = bx - sx
+        cbuf[c, CB_UY] = by - sy
+        cbuf[c, CB_UZ] = bz - sz
+    if mu_s <= 0.0:
+        return
+    for sweep in range(FRICTION_SWEEPS):
+        change = 0.0
+        for c in range(nc):
+            fn = cbuf[c, CB_FN]
+            if fn <= 0.0:
+                continue
+            # trial velocities of both sides under everything applied so far
+            for a in range(3):
+                vt[a] = tvel[a] + h * tload[a] * inv_mt
+                wt[a] = wrel[a] + h * (Iw[a, 0] * tload[3] + Iw[a, 1] * tload[4] + Iw[a, 2] * tload[5])
+            vt[0] += h * ot0
+            vt[1] += h * ot1
+            vt[2] += h * ot2
+            bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                              n_mean, pos, h)
+            sx, sy, sz = _surface_velocity(cbuf, c, tpos, vt, wt)
+            nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
+            ux, uy, uz = bx - sx, by - sy, bz - sz
+            un = ux * nx + uy * ny + uz * nz
+            ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
+            h_im = h * cbuf[c, CB_IM]
+            fx0, fy0, fz0 = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
+            lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
+            lm = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if lm > mu_s * fn:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
+                s_lo = h_im * (lm - mu_s * fn)
+                s_hi = h_im * lm
+                sl = h_im * (lm - mu_d * fn)
+                for _ in range(3):
+                    sl = min(max(h_im * (lm - _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t)), s_lo), s_hi)
+                scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
+                lx, ly, lz = lx * scale, ly * scale, lz * scale
+            dx, dy, dz = lx - fx0, ly - fy0, lz - fz0
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > 0.0:
+                _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos)
+                cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
+                change = max(change, d / (mu_s * fn))
+        if change < 1e-9:
+            break
+
+
+@njit(cache=True)
+def friction_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1,
+                   frc, node_tq):
+    """Σ −f·(u0 + u1)/2 over the step's contacts (W): the friction's dissipation with the
+    step-averaged slip, u1 from the velocities after the step (``tpos0``: target CoM at its start)."""
+    p_sum = 0.0
+    for c in range(nc):
+        fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
+        if fx == 0.0 and fy == 0.0 and fz == 0.0:
+            continue
+        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                          n_mean, pos, 0.0)
+        sx, sy, sz = _surface_velocity(cbuf, c, tpos0, tvel, wrel1)
+        p_sum -= 0.5 * (fx * (cbuf[c, CB_UX] + bx - sx) + fy * (cbuf[c, CB_UY] + by - sy)
+                        + fz * (cbuf[c, CB_UZ] + bz - sz))
+    return p_sum
+
+
+@njit(cache=True, inline='always')
+def _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel):
+    """Node i's depth rate δ̇ = −n·(v − v_surface) along its contact normal ``node_geo[i, 1:4]``."""
+    svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
+    return -(node_geo[i, 1] * (vel[i, 0] - svx) + node_geo[i, 2] * (vel[i, 1] - svy)
+             + node_geo[i, 3] * (vel[i, 2] - svz))
+
+
+@njit(cache=True, inline='always')
+def _press_node(node_geo, i, f, frc, tload, tpos, pos):
+    """Force f along node i's contact normal on the node, −f on the target at the node."""
+    fx, fy, fz = f * node_geo[i, 1], f * node_geo[i, 2], f * node_geo[i, 3]
+    frc[i, 0] += fx
+    frc[i, 1] += fy
+    frc[i, 2] += fz
+    _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
+
+
+@njit(cache=True, inline='always')
+def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel, wrel):
+    """Force of robot r's gripper mount on its node n: a spring-damper from the robot's centre to
+    its body-fixed anchor, tension-only along the anchor's normal (eq. 1's law: it cannot push),
+    full in the tangent plane. Returns (f (3), |e_t|², e_n, damping power)."""
+    ab0, ab1, ab2 = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
+    nb0, nb1, nb2 = grip_normal[r, 0], grip_normal[r, 1], grip_normal[r, 2]
+    ex = pos[n, 0] - (tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2)
+    ey = pos[n, 1] - (tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2)
+    ez = pos[n, 2] - (tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2)
+    nx = R[0, 0] * nb0 + R[0, 1] * nb1 + R[0, 2] * nb2
+    ny = R[1, 0] * nb0 + R[1, 1] * nb1 + R[1, 2] * nb2
+    nz = R[2, 0] * nb0 + R[2, 1] * nb1 + R[2, 2] * nb2
+    svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
+    wx, wy, wz = vel[n, 0] - svx, vel[n, 1] - svy, vel[n, 2] - svz
+    e_n = ex * nx + ey * ny + ez * nz
+    w_n = wx * nx + wy * ny + wz * nz
+    etx, ety, etz = ex - e_n * nx, ey - e_n * ny, ez - e_n * nz
+    wtx, wty, wtz = wx - w_n * nx, wy - w_n * ny, wz - w_n * nz
+    T = kelvin_voigt_tension(kg, cg, e_n, 0.0, w_n)
+    fx = -kg * etx - cg * wtx - T * nx
+    fy = -kg * ety - cg * wty - T * ny
+    fz = -kg * etz - cg * wtz - T * nz
+    p_d = cg * (wtx * wtx + wty * wty + wtz * wtz) + (T - kg * max(e_n, 0.0)) * w_n
+    return fx, fy, fz, etx * etx + ety * ety + etz * etz, e_n, p_d
+
+
+@njit(cache=True)
+def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h, warm):
+    """Maximum over s of a segment's own depth e(s) = δ(s) − (1 − s) δ_i − s δ_j (body frame ends
+    a, b; δ = rad − signed distance, concave along a segment on a convex body, so e is unimodal):
+    golden-section search. At the maximiser ∂e/∂s = 0, so −∂U/∂x needs no term in ∂s/∂x (Danskin)
+    and the contact force is conservative. Returns (s, e, dist, n_b)."""
+    g = 0.6180339887498949
+    lo, hi = 0.0, 1.0
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    d1 = point_query(a0 + x1 * (b0 - a0), a1 + x1 * (b1 - a1), a2 + x1 * (b2 - a2), verts, face_n, face_h, warm)[0]
+    d2 = point_query(a0 + x2 * (b0 - a0), a1 + x2 * (b1 - a1), a2 + x2 * (b2 - a2), verts, face_n, face_h, warm)[0]
+    e1 = rad - d1 - (1.0 - x1) * di - x1 * dj
+    e2 = rad - d2 - (1.0 - x2) * di - x2 * dj
+    for _ in range(EXTRA_DEPTH_ITERATIONS):
+        if e1 >= e2:
+            hi, x2, e2 = x2, x1, e1
+            x1 = hi - g * (hi - lo)
+            d1 = point_query(a0 + x1 * (b0 - a0), a1 + x1 * (b1 - a1), a2 + x1 * (b2 - a2), verts, face_n, face_h,
+                             warm)[0]
+            e1 = rad - d1 - (1.0 - x1) * di - x1 * dj
+        else:
+            lo, x1, e1 = x1, x2, e2
+            x2 = lo + g * (hi - lo)
+            d2 = point_query(a0 + x2 * (b0 - a0), a1 + x2 * (b1 - a1), a2 + x2 * (b2 - a2), verts, face_n, face_h,
+                             warm)[0]
+            e2 = rad - d2 - (1.0 - x2) * di - x2 * dj
+    sm = 0.5 * (lo + hi)
+    dist, nbx, nby, nbz, cx, cy, cz = point_query(a0 + sm * (b0 - a0), a1 + sm * (b1 - a1), a2 + sm * (b2 - a2),
+                                                 verts, face_n, face_h, warm)
+    return sm, rad - dist - (1.0 - sm) * di - sm * dj, dist, nbx, nby, nbz
+
+
 @njit(cache=True)
 def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
     """Aerodynamic forces (N, 3) into ``fdrag``: eq. 10 on every tether element, half to each end
@@ -333,12 +562,13 @@ FASTMATH = {"contract", "arcp", "nsz"}
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+            node_inv_inertia, node_omega,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-            grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+            grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win):
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -432,18 +662,23 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         audit[A_DISS_TETHER] += h * d_tether
         if apply and peak_t > peaks[K_TENSION]:
             peaks[K_TENSION] = peak_t
+        # --- thrust (before contact: friction resolves against every other force of the step) ---
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            frc[n, 0] += thrust[r, 0]
+            frc[n, 1] += thrust[r, 1]
+            frc[n, 2] += thrust[r, 2]
         # --- contact with the target, eqs. 4-9 ----------------------------------------------------
         # skipped while every node is farther than the target's bounding sphere + the largest node
         # radius + half the longest element (then no node, robot or segment can touch); the pass after
         # contact ends still runs once, to clear the contact memories
         reach = prm[P_T_RADIUS] + prm[P_RMAX] + 0.5 * lmax
         near = min_d2 <= reach * reach
+        nc = 0
         if prm[P_TARGET_ON] > 0.0 and (near or not apply or contact_flag[0] != 0):
             if apply:
                 contact_flag[0] = 1 if near else 0
-            ncontact = 0
             d_contact = 0.0
-            d_fric = 0.0
             w_switch = 0.0
             peak_pen = 0.0
             peak_fc = 0.0
@@ -455,44 +690,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 for a in range(3):
                     face_nw[f, a] = R[a, 0] * face_n[f, 0] + R[a, 1] * face_n[f, 1] + R[a, 2] * face_n[f, 2]
                 face_hw[f] = face_h[f] + face_nw[f, 0] * tpos[0] + face_nw[f, 1] * tpos[1] + face_nw[f, 2] * tpos[2]
-            # robots: grips (spring-damper to a body-fixed anchor) replace their contact while closed
-            if prm[P_GRIP_ON] > 0.0:
-                for r in range(robot_nodes.shape[0]):
-                    if grip_on[r] == 0:
-                        continue
-                    n = robot_nodes[r]
-                    ab0, ab1, ab2 = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
-                    ax = tpos[0] + R[0, 0] * ab0 + R[0, 1] * ab1 + R[0, 2] * ab2
-                    ay = tpos[1] + R[1, 0] * ab0 + R[1, 1] * ab1 + R[1, 2] * ab2
-                    az = tpos[2] + R[2, 0] * ab0 + R[2, 1] * ab1 + R[2, 2] * ab2
-                    # damper against the target's material point at the robot; the reaction acts there
-                    # too, so the pair is collinear (angular momentum exact) and the audit closes
-                    vax_, vay_, vaz_ = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
-                    kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
-                    ex, ey, ez = pos[n, 0] - ax, pos[n, 1] - ay, pos[n, 2] - az
-                    wx, wy, wz = vel[n, 0] - vax_, vel[n, 1] - vay_, vel[n, 2] - vaz_
-                    fx = -kg * ex - cg * wx
-                    fy = -kg * ey - cg * wy
-                    fz = -kg * ez - cg * wz
-                    if not apply:
-                        continue
-                    if math.sqrt(fx * fx + fy * fy + fz * fz) > prm[P_GRIP_STRENGTH]:
-                        grip_on[r] = 0
-                        # the spring's stored energy is lost when the gripper tears free
-                        audit[A_DISS_GRIP] += 0.5 * kg * (ex * ex + ey * ey + ez * ez)
-                        grip_free_at[r] = t + prm[P_GRIP_RETRY]
-                        _record_event(events, ecount, t, EV_RELEASE, r, math.sqrt(fx * fx + fy * fy + fz * fz))
-                        continue
-                    frc[n, 0] += fx
-                    frc[n, 1] += fy
-                    frc[n, 2] += fz
-                    audit[A_DISS_GRIP] += h * cg * (wx * wx + wy * wy + wz * wz)
-                    _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
-            # nodes (tether nodes and robot spheres)
+            # nodes (tether nodes and robot spheres): normal force now, friction after every force is in
             for i in range(N):
                 dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                 rad = node_radius[i] + prm[P_EDGE_R]  # the core inflated by the edge radius is the body
                 node_depth[i] = 0.0
+                node_geo[i, 0] = np.inf
                 d2 = dx * dx + dy * dy + dz * dz
                 node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
                 node_sep[i] = np.inf
@@ -517,6 +720,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                     ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
                     nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
+                node_geo[i, 0] = dist
+                node_geo[i, 1] = nx
+                node_geo[i, 2] = ny
+                node_geo[i, 3] = nz
                 delta = rad - dist
                 if delta <= 0.0:
                     node_mem[i] = 0.0
@@ -524,34 +731,38 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 node_depth[i] = delta
                 if not apply:
                     continue
-                is_robot = node_robot[i]
-                if is_robot >= 0 and grip_on[is_robot] != 0:
-                    continue  # a closed gripper holds the robot; its contact is the grip
-                # the node is a point mass: slip is measured against the target's material point at the
-                # node and the reaction acts there, on the force's line (momentum and energy exact)
-                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
+                # a tether node is a point mass: its contact acts at the node; a robot touches at its
+                # surface, ρ = its radius below its centre, where its spin moves the point too
+                r_id = node_robot[i]
+                rho = node_radius[i] if r_id >= 0 else 0.0
+                px, py, pz = pos[i, 0] - rho * nx, pos[i, 1] - rho * ny, pos[i, 2] - rho * nz
+                svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, px, py, pz)
                 rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
-                if (is_robot >= 0 and prm[P_GRIP_ON] > 0.0 and t >= grip_free_at[is_robot]
-                        and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
-                    grip_on[is_robot] = 1
-                    w_switch -= hertz_potential(node_K[i], prm[P_EXP], delta)
-                    for a in range(3):  # body-fixed anchor Rᵀ (x − x_t)
-                        grip_anchor[is_robot, a] = R[0, a] * dx + R[1, a] * dy + R[2, a] * dz
-                    _record_event(events, ecount, t, EV_GRIP, is_robot, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
-                    node_mem[i] = 0.0
-                    node_depth[i] = 0.0
-                    continue
                 if node_mem[i] == 0.0:  # a new episode: its potential appears at once
                     w_switch += hertz_potential(node_K[i], prm[P_EXP], delta)
-                fx, fy, fz, fn, p_damp, p_fric, node_mem[i] = _contact(law, node_K[i], delta, nx, ny, nz, rvx, rvy, rvz,
-                                                                       node_mem[i], inv_mass[i] + inv_mt, prm[P_DT])
+                im_n = inv_mass[i] + inv_mt
+                fn, p_damp, node_mem[i] = _normal_force(law, node_K[i], delta, -(rvx * nx + rvy * ny + rvz * nz),
+                                                        node_mem[i], im_n, h)
                 d_contact += p_damp
-                d_fric += p_fric
-                frc[i, 0] += fx
-                frc[i, 1] += fy
-                frc[i, 2] += fz
-                _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
-                ncontact += 1
+                frc[i, 0] += fn * nx
+                frc[i, 1] += fn * ny
+                frc[i, 2] += fn * nz
+                # a gripper closes in an episode whose impact speed δ̇⁻ = 1/node_mem is below
+                # grip_max_speed, once the robot's speed relative to the surface is too
+                if (r_id >= 0 and prm[P_GRIP_ON] > 0.0 and grip_on[r_id] == 0 and t >= grip_free_at[r_id]
+                        and node_mem[i] * prm[P_GRIP_VMAX] > 1.0
+                        and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
+                    # the gripper closes: its mount is anchored at the robot's centre, along this normal
+                    grip_on[r_id] = 1
+                    for a in range(3):  # body frame: Rᵀ (x − x_t), Rᵀ n
+                        grip_anchor[r_id, a] = R[0, a] * dx + R[1, a] * dy + R[2, a] * dz
+                        grip_normal[r_id, a] = R[0, a] * nx + R[1, a] * ny + R[2, a] * nz
+                    _record_event(events, ecount, t, EV_GRIP, r_id, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
+                _apply_to_target(tload, tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
+                if rho > 0.0:  # tangential inverse mass at a sphere's surface point: 1/m + ρ²/I
+                    im_n += rho * rho * node_inv_inertia[i]
+                _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho)
+                nc += 1
                 peak_pen = max(peak_pen, delta)
                 peak_fc = max(peak_fc, fn)
             # tether segments (capsules) touching the target between their end nodes
@@ -630,15 +841,32 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     delta = rad - dist
                     if delta < 0.0:
                         seg_clear[e] = -delta
-                    # an end point is a node contact; the segment acts only between its nodes
-                    if delta <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
+                    if delta <= 0.0:
                         seg_mem[e] = 0.0
                         continue
-                    seg_depth[e] = delta
+                    # counted once: the segment carries only the depth its end nodes do not,
+                    # e(s) = δ(s) − (1 − s) δ_i − s δ_j, the nodes' depths taken at the segment's radius
+                    # and clamped at 0. Unclamped, e ≥ 0 (δ is concave along a segment on a convex
+                    # body) and e = 0 lying on a face; its maximum is δ's unless an end is clamped or
+                    # δ bends (an edge), where it is searched for
+                    gi, gj = rad - node_geo[i, 0], rad - node_geo[j, 0]
+                    di, dj = max(gi, 0.0), max(gj, 0.0)
+                    interior = 1e-9 < s < 1.0 - 1e-9
+                    extra = delta - (1.0 - s) * di - s * dj
+                    refined = False
+                    if (di > 0.0 or dj > 0.0) and ((interior and extra > 0.0) or gi < 0.0 or gj < 0.0):
+                        s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts,
+                                                                          face_n, face_h, seg_warm[e])
+                        refined = True
+                    # an end point is a node contact; the segment acts only between its nodes
+                    if extra <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
+                        seg_mem[e] = 0.0
+                        continue
+                    seg_depth[e] = extra
                     if not apply:
                         continue
                     grad = 1.0
-                    if dist < 0.0:  # deepest point may sit on an edge: use the depth's true gradient
+                    if dist < 0.0 and not refined:  # deepest point may sit on an edge: the depth's true gradient
                         nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
                                                                       nbx, nby, nbz)
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
@@ -648,19 +876,24 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     qy = (1.0 - s) * pos[i, 1] + s * pos[j, 1]
                     qz = (1.0 - s) * pos[i, 2] + s * pos[j, 2]
                     svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, qx, qy, qz)
-                    pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0]
-                    pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1]
-                    pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2]
+                    pvx = (1.0 - s) * vel[i, 0] + s * vel[j, 0] - svx
+                    pvy = (1.0 - s) * vel[i, 1] + s * vel[j, 1] - svy
+                    pvz = (1.0 - s) * vel[i, 2] + s * vel[j, 2] - svz
+                    # ė = δ̇(s) − (1 − s) δ̇_i − s δ̇_j, each δ̇ = −n·(v − v_surface)
+                    rate = -grad * (pvx * nx + pvy * ny + pvz * nz)
+                    if di > 0.0:
+                        rate += (1.0 - s) * _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel)
+                    if dj > 0.0:
+                        rate += s * _normal_speed(node_geo, j, pos, vel, tpos, tvel, wrel)
                     inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
                     if seg_mem[e] == 0.0:  # a new episode: its potential appears at once
-                        w_switch += hertz_potential(seg_K[e], prm[P_EXP], delta)
+                        w_switch += hertz_potential(seg_K[e], prm[P_EXP], extra)
                     else:  # it goes on: undo the booking of its end above
                         w_switch += hertz_potential(seg_K[e], prm[P_EXP], prev_depth)
-                    fx, fy, fz, fn, p_damp, p_fric, seg_mem[e] = _contact(law, seg_K[e] * grad, delta, nx, ny, nz,
-                                                                          pvx - svx, pvy - svy, pvz - svz, seg_mem[e],
-                                                                          inv_m_eff, prm[P_DT])
+                    fn, p_damp, seg_mem[e] = _normal_force(law, seg_K[e], extra, rate, seg_mem[e], inv_m_eff, h)
                     d_contact += p_damp
-                    d_fric += p_fric
+                    # −∂U/∂x of U(e): g n at the segment's point, −n_i, −n_j at its (touching) end nodes
+                    fx, fy, fz = fn * grad * nx, fn * grad * ny, fn * grad * nz
                     frc[i, 0] += (1.0 - s) * fx
                     frc[i, 1] += (1.0 - s) * fy
                     frc[i, 2] += (1.0 - s) * fz
@@ -668,25 +901,61 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     frc[j, 1] += s * fy
                     frc[j, 2] += s * fz
                     _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
-                    ncontact += 1
-                    peak_pen = max(peak_pen, delta)
+                    if di > 0.0:
+                        _press_node(node_geo, i, -(1.0 - s) * fn, frc, tload, tpos, pos)
+                    if dj > 0.0:
+                        _press_node(node_geo, j, -s * fn, frc, tload, tpos, pos)
+                    _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0)
+                    nc += 1
+                    peak_pen = max(peak_pen, extra)
                     peak_fc = max(peak_fc, fn)
+            # grippers: the mount (robot centre to its body-fixed anchor) pulls the robot back along the
+            # anchor's normal (tension only: pushing is the contact's job) and holds it tangentially
+            if apply and prm[P_GRIP_ON] > 0.0:
+                kg, cg = prm[P_GRIP_K], prm[P_GRIP_C]
+                for r in range(robot_nodes.shape[0]):
+                    if grip_on[r] == 0:
+                        continue
+                    n = robot_nodes[r]
+                    fx, fy, fz, e_t2, e_n, p_d = _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel,
+                                                             tpos, tvel, wrel)
+                    f_mount = math.sqrt(fx * fx + fy * fy + fz * fz)
+                    if f_mount > prm[P_GRIP_STRENGTH]:
+                        grip_on[r] = 0
+                        # the mount's stored energy is lost when the gripper tears free
+                        audit[A_DISS_GRIP] += 0.5 * kg * (e_t2 + max(e_n, 0.0) ** 2)
+                        grip_free_at[r] = t + prm[P_GRIP_RETRY]
+                        _record_event(events, ecount, t, EV_RELEASE, r, f_mount)
+                        continue
+                    frc[n, 0] += fx
+                    frc[n, 1] += fy
+                    frc[n, 2] += fz
+                    audit[A_DISS_GRIP] += h * p_d
+                    _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
+            if nc > 0:
+                # LVLH inverse inertia R I⁻¹ Rᵀ of the target, for the friction's trial spin
+                for a in range(3):
+                    for b in range(3):
+                        acc = 0.0
+                        for k1 in range(3):
+                            for k2 in range(3):
+                                acc += R[a, k1] * inv_inertia[k1, k2] * R[b, k2]
+                        Iw[a, b] = acc
+                for c in range(nc):
+                    node_tq[int(cbuf[c, CB_I]), 0] = 0.0
+                    node_tq[int(cbuf[c, CB_I]), 1] = 0.0
+                    node_tq[int(cbuf[c, CB_I]), 2] = 0.0
+                friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
+                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w)
             audit[A_DISS_CONTACT] += h * d_contact
-            audit[A_DISS_FRICTION] += h * d_fric
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
-            if apply:
-                peaks[K_CONTACTS] = max(peaks[K_CONTACTS], ncontact)
+                peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
                 peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
                 peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
-        # --- thrust ------------------------------------------------------------------------------
-        for r in range(robot_nodes.shape[0]):
-            n = robot_nodes[r]
-            frc[n, 0] += thrust[r, 0]
-            frc[n, 1] += thrust[r, 1]
-            frc[n, 2] += thrust[r, 2]
         if not apply:
             break
+        tp0, tp1, tp2 = tpos[0], tpos[1], tpos[2]
         # --- target (first, so that node distances below refer to its new position): translation
         # under HCW, rotation by Euler's equations
         w_orbit = 0.0
@@ -752,6 +1021,26 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 min_d2 = d2
         w_orbit *= 0.5 * h
         audit[A_WORK_ORBIT] += w_orbit
+        # robots spin under their friction torques (solid spheres)
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            ii = h * node_inv_inertia[n]
+            for a in range(3):
+                node_omega[n, a] += ii * node_tq[n, a]
+        if nc > 0:  # friction's dissipation with the step-averaged slip (the new ω_rel, LVLH axes)
+            quat_to_matrix(tquat, R)
+            for a in range(3):
+                wb[a] = tomega[a] - n_mean * R[2, a]
+            for a in range(3):
+                wt_w[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
+            vt_w[0], vt_w[1], vt_w[2] = tp0, tp1, tp2
+            audit[A_DISS_FRICTION] += h * friction_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean,
+                                                         pos, vt_w, tvel, wt_w, frc, node_tq)
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            node_tq[n, 0] = 0.0
+            node_tq[n, 1] = 0.0
+            node_tq[n, 2] = 0.0
         t = t0 + (step + 1) * h
     if apply:
         w_d, w_t = held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h)
@@ -765,23 +1054,26 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
 
 @njit(cache=True)
 def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+                      node_inv_inertia, node_omega,
                       thrust, edges, EA, damping, rest, tension, seg_K,
                       tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-                      grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+                      grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
-                      face_hw, x_win, v_win, out):
+                      face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
-    rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1), grip springs ½k|x−a|².
+    rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a segment's at its own depth e), gripper mounts
+    ½k(|e_t|² + max(e_n, 0)²), robot spin ½Iω².
     Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
     :func:`advance`'s arrays in its order."""
     advance(0, t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
+            node_inv_inertia, node_omega,
             thrust, edges, EA, damping, rest, tension, seg_K,
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
-            grip_on, grip_anchor, grip_free_at, audit, peaks, events, ecount,
+            grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win)
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
@@ -797,28 +1089,25 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         L = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
         if L > rest[e]:
             elastic += 0.5 * EA[e] / rest[e] * (L - rest[e]) ** 2
+    for r in range(robot_nodes.shape[0]):  # robot spin, ½ I |ω|²
+        n = robot_nodes[r]
+        if node_inv_inertia[n] > 0.0:
+            ke += 0.5 * (node_omega[n, 0] ** 2 + node_omega[n, 1] ** 2 + node_omega[n, 2] ** 2) / node_inv_inertia[n]
     ne = prm[P_EXP]
     contact = 0.0
     for i in range(pos.shape[0]):
         if node_depth[i] > 0.0:
-            skip = False
-            for r in range(robot_nodes.shape[0]):
-                if robot_nodes[r] == i and grip_on[r] != 0:
-                    skip = True
-            if not skip:
-                contact += hertz_potential(node_K[i], ne, node_depth[i])
+            contact += hertz_potential(node_K[i], ne, node_depth[i])
     for e in range(edges.shape[0]):
         if seg_depth[e] > 0.0:
             contact += hertz_potential(seg_K[e], ne, seg_depth[e])
     grip = 0.0
+    wz = np.zeros(3)
     for r in range(robot_nodes.shape[0]):
         if grip_on[r] != 0:
-            n = robot_nodes[r]
-            s2 = 0.0
-            for a in range(3):
-                anc = tpos[a] + R[a, 0] * grip_anchor[r, 0] + R[a, 1] * grip_anchor[r, 1] + R[a, 2] * grip_anchor[r, 2]
-                s2 += (pos[n, a] - anc) ** 2
-            grip += 0.5 * prm[P_GRIP_K] * s2
+            _, _, _, e_t2, e_n, _ = _grip_mount(r, robot_nodes[r], 1.0, 0.0, grip_anchor, grip_normal, R, pos, vel,
+                                                tpos, tvel, wz)
+            grip += 0.5 * prm[P_GRIP_K] * (e_t2 + max(e_n, 0.0) ** 2)
     out[0] = ke
     out[1] = ke_t
     out[2] = elastic

@@ -35,6 +35,7 @@ class SimModel:
     node_K: np.ndarray  # (N,) N/m^n, Hertz stiffness K of eq. 4 for each node against the target
     robot_nodes: np.ndarray  # (R,) int, robot i is node robot_nodes[i]
     node_robot: np.ndarray  # (N,) int, the robot a node is, or -1 for tether nodes
+    node_inv_inertia: np.ndarray  # (N,) 1/(kg m²), free robot spheres' 1/I = 1/(⅖ m r²); 0: does not turn
     robot_mass: np.ndarray  # (R,) kg
     drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot spheres (0 for tether nodes)
     edges: np.ndarray  # (E, 2) int
@@ -168,6 +169,9 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     node_robot = np.full(N, -1, np.int64)
     node_robot[topo.robot_nodes] = np.arange(rob.count)
     node_K = np.full(N, K_tether)
+    node_inv_inertia = np.zeros(N)
+    if rob.attitude == "free":
+        node_inv_inertia[topo.robot_nodes] = 1.0 / (0.4 * rob.mass_kg * rob.radius_m**2)
     node_K[topo.robot_nodes] = K_robot
     seg_K = np.full(E, K_tether)
 
@@ -231,6 +235,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                            f" largest stable step {dt_max:.3g} s (use at most {0.9 * dt_max:.2g} s)")
     return SimModel(problem=problem, node_mass=node_mass, inv_mass=1.0 / node_mass, node_radius=node_radius,
                     node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64), node_robot=node_robot,
+                    node_inv_inertia=node_inv_inertia,
                     robot_mass=np.full(rob.count, rob.mass_kg), drag_area=drag_area,
                     edges=topo.edges.astype(np.int64), EA=EA, damping=damping, rest_length0=l0.copy(),
                     seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, shape_verts=shape_verts,

@@ -50,12 +50,13 @@ class Simulator:
         """Everything ``kernels.advance`` reads or writes after its time argument, in its order."""
         m, s, w = self.model, self.state, self.state.scratch
         return (m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
-                m.node_robot, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K, s.target_pos,
+                m.node_robot, m.node_inv_inertia, s.node_omega, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K, s.target_pos,
                 s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, m.verts, m.face_n, m.face_h,
                 s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on,
-                s.grip_anchor, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
+                s.grip_anchor, s.grip_normal, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
                 w["node_dist"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
-                w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"])
+                w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"], w["node_geo"], w["cbuf"],
+                w["node_tq"], w["Iw"], w["vt"], w["wt"])
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())
@@ -173,6 +174,7 @@ class _Recorder:
         self.series = {
             "t": z(n), "node_pos": z((n, N, 3)), "node_vel": z((n, N, 3)), "rest_length": z((n, E)),
             "tension": z((n, E)), "thrust": z((n, R, 3)), "grip": z((n, R), np.int8), "peak_tension": z(n),
+            "robot_omega": z((n, R, 3)),
             "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
             "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
@@ -189,6 +191,7 @@ class _Recorder:
         S["node_pos"][k], S["node_vel"][k] = s.pos, s.vel
         S["rest_length"][k], S["tension"][k], S["thrust"][k] = s.rest, s.tension, s.thrust
         S["grip"][k] = s.grip_on
+        S["robot_omega"][k] = s.node_omega[sim.model.robot_nodes]
         S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
         S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
         S["contact_force"][k], S["contact_torque"][k] = tload[:3], tload[3:]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..topology import formation_basis
-from .kernels import A_SIZE, K_SIZE, MAX_EVENTS, quat_to_matrix
+from .kernels import A_SIZE, CB_SIZE, K_SIZE, MAX_EVENTS, quat_to_matrix
 from .model import SimModel
 
 
@@ -27,12 +27,14 @@ class SimState:
     node_mem: np.ndarray  # (N,) s/m, 1/δ̇⁻ of each node's contact episode, δ̇⁻ its impact speed (0: none)
     node_depth: np.ndarray  # (N,) m, current penetration of each node
     node_warm: np.ndarray  # (N, 5) int, GJK warm-start simplex of each node
+    node_omega: np.ndarray  # (N, 3) rad/s, LVLH, spin of robot spheres (0 for tether nodes)
     seg_mem: np.ndarray  # (E,) s/m, as node_mem for tether segments
     seg_depth: np.ndarray  # (E,) m
     seg_warm: np.ndarray  # (E, 5) int
     seg_clear: np.ndarray  # (E,) m, lower bound of each segment's gap to the target (0: unknown)
     grip_on: np.ndarray  # (R,) int, 1 while robot r's gripper holds the target
-    grip_anchor: np.ndarray  # (R, 3) m, body-frame anchor of each closed grip
+    grip_anchor: np.ndarray  # (R, 3) m, body-frame anchor of each closed grip (the robot's centre at closing)
+    grip_normal: np.ndarray  # (R, 3) body-frame contact normal at closing: the mount's tension-only axis
     grip_free_at: np.ndarray  # (R,) s, earliest time a released gripper may close again
     thrust: np.ndarray  # (R, 3) N, LVLH, held between controller calls
     audit: np.ndarray  # (A_SIZE,) J, energy audit accumulators (kernels.A_*)
@@ -62,9 +64,10 @@ def initial_state(model: SimModel) -> SimState:
         t=0.0, pos=np.ascontiguousarray(pos), vel=vel, rest=model.rest_length0.copy(), tension=np.zeros(E),
         target_pos=np.asarray(p.target.position_m, float).copy(),
         target_vel=np.asarray(p.target.velocity_m_s, float).copy(), target_quat=q.copy(), target_omega=omega,
-        node_mem=np.zeros(N), node_depth=np.zeros(N), node_warm=np.zeros((N, 5), np.int64),
+        node_mem=np.zeros(N), node_depth=np.zeros(N), node_warm=np.zeros((N, 5), np.int64), node_omega=np.zeros((N, 3)),
         seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64), seg_clear=np.zeros(E),
-        grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
+        grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)),
+        grip_normal=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
         thrust=np.zeros((R_, 3)), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
@@ -73,7 +76,9 @@ def initial_state(model: SimModel) -> SimState:
                   "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
                   "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),
                   "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
-                  "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3))}
+                  "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3)), "node_geo": np.zeros((N, 4)),
+                  "cbuf": np.zeros((N + E, CB_SIZE)), "node_tq": np.zeros((N, 3)), "Iw": np.zeros((3, 3)),
+                  "vt": np.zeros(3), "wt": np.zeros(3)}
     return st
 
 

@@ -14,6 +14,7 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /tension               (T, E)      N            at the sample instant
     /thrust                (T, R, 3)   N            LVLH, held command
     /grip                  (T, R)      1 while robot r's gripper holds
+    /robot_omega           (T, R, 3)   rad/s        robots' spin, LVLH (0 unless robots.attitude = "free")
     /target/pos, /vel      (T, 3)      m, m/s       centre of mass, LVLH
     /target/quat           (T, 4)      body->LVLH, scalar first
     /target/omega          (T, 3)      rad/s        relative to LVLH, body axes
@@ -29,7 +30,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
                            contact_potential, grip_potential, dissipated_tether,
                            dissipated_contact, dissipated_friction, dissipated_grip,
                            work_thrust, work_drag, work_orbit, work_switching (energy that
-                           contact switching adds or removes: grip latch/release, node <-> segment)
+                           contact episodes bring in by starting or ending at a depth: reported,
+                           not part of the balance)
     /events                (K, 4)      [t s, kind (1 grip, 2 release), robot, value]
 """
 
@@ -90,6 +92,7 @@ class Trajectory:
     target_vertices: np.ndarray
     target_faces: list[np.ndarray]
     events: list[dict] = field(default_factory=list)
+    robot_omega: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     status: str = "completed"
     message: str = ""
     problem: dict = field(default_factory=dict)
@@ -112,10 +115,14 @@ class Trajectory:
         return (e["kinetic_nodes"] + e["kinetic_target"] + e["elastic"] + e["contact_potential"]
                 + e["grip_potential"])
 
-    def energy_residual(self) -> np.ndarray:
-        """(T,) J, what the audit does not explain: ΔE − (work in − dissipated)."""
+    def energy_residual(self, credit_switching: bool = False) -> np.ndarray:
+        """(T,) J, what the audit does not explain: ΔE − (work in − dissipated). With
+        ``credit_switching`` the energy of contact episodes that start or end at a depth (the
+        penalty model's onset error, ``work_switching``) is counted as work in."""
         e = self.energy
-        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"] + e.get("work_switching", 0.0)
+        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"]
+        if credit_switching:
+            work = work + e.get("work_switching", 0.0)
         diss = e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
         E = self.total_energy()
         return (E - E[0]) - (work - diss)
@@ -127,7 +134,8 @@ class Trajectory:
             v = getattr(self, name)
             if name == "energy":
                 v = {k: a[:n] for k, a in v.items()}
-            elif isinstance(v, np.ndarray) and name not in ("node_mass", "edges", "robot_nodes", "target_vertices"):
+            elif (isinstance(v, np.ndarray) and name not in ("node_mass", "edges", "robot_nodes", "target_vertices")
+                  and v.shape[0] > 0):
                 v = v[:n]
             kw[name] = v
         return Trajectory(**kw)
@@ -148,6 +156,7 @@ class Trajectory:
                 f.create_dataset(key, data=getattr(self, name), compression="gzip").attrs["units"] = units
             for name, units in (("node_mass", "kg"), ("edges", "1"), ("robot_nodes", "1")):
                 f.create_dataset(name, data=getattr(self, name)).attrs["units"] = units
+            f.create_dataset("robot_omega", data=self.robot_omega, compression="gzip").attrs["units"] = "rad/s"
             f.create_dataset("target/vertices", data=self.target_vertices).attrs["units"] = "m"
             fv = np.concatenate(self.target_faces) if self.target_faces else np.zeros(0, np.int64)
             start = np.cumsum([0] + [len(x) for x in self.target_faces])
@@ -177,6 +186,8 @@ class Trajectory:
             fv, start = f["target/face_vertices"][()], f["target/face_start"][()]
             kw["target_faces"] = [fv[start[i]:start[i + 1]] for i in range(len(start) - 1)]
             kw["energy"] = {k: f[f"energy/{k}"][()] for k in f["energy"]}
+            if "robot_omega" in f:
+                kw["robot_omega"] = f["robot_omega"][()]
             kw["events"] = [event(*row) for row in f["events"][()]]
             kw.update(status=str(f.attrs["status"]), message=str(f.attrs["message"]),
                       problem=json.loads(f.attrs["problem"]), dt_s=float(f.attrs["dt_s"]),
