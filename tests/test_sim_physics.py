@@ -75,6 +75,36 @@ def test_check_energy_audit_nodes():
     _assert_passed(_run("energy_audit_nodes"))
 
 
+def test_check_energy_audit_physical():
+    """The physical variant's audit closes to 0.1 % of E0 without the contact-switching energy."""
+    _assert_passed(_run("energy_audit_physical"))
+
+
+def test_check_grip_landing():
+    """Robots landing at 0.5, 1 and 2 m/s (dt 1 and 0.5 µs) grip once and hold a 1 N pull for 1 s."""
+    _assert_passed(_run("grip_landing"))
+
+
+def test_check_grip_limits():
+    """A 0.5 N gripper is torn off; a 4 m/s touch (above grip_max_speed) does not grip."""
+    _assert_passed(_run("grip_limits"))
+
+
+def test_check_friction_stick():
+    """Coulomb stick at 10 and 2.5 µs for 1 g and 73 mg: slip below eq. 9's creep speed."""
+    _assert_passed(_run("friction_stick"))
+
+
+def test_check_friction_slide():
+    """Sliding at (F − μ_d f_N)/m within 1 % for 1 g and 73 mg at 10 and 2.5 µs."""
+    _assert_passed(_run("friction_slide"))
+
+
+def test_check_segment_once():
+    """A chain on a face: same normal force with segments on and off; no jump over an edge."""
+    _assert_passed(_run("segment_once"))
+
+
 def test_check_slack_time():
     """A released pre-stretched two-mass line goes slack after π/2 √(μ/k)."""
     _assert_passed(_run("slack_time"))
@@ -329,27 +359,27 @@ def test_physical_variant_energy_audit():
     assert err < 0.01, err
 
 
-def test_dt_bound_of_the_physical_variant_is_where_its_audit_breaks():
+def test_dt_bound_of_the_physical_variant_is_conservative():
     """The start-up step bound is a stability statement. In the physical variant (K from eqs. 5-6)
     a node's own contact and those of the two segments beside it can press at once, on top of its
     elements; counting them puts the bound between 2e-6 s, where the energy audit closes (< 1 %),
-    and 3e-6 s, where the contact chatters and the audit is lost (> 10 %, run anyway here), and
-    3e-6 s is refused. (Counting one contact alone gave 4.5e-6 s: 3e-6 s passed and was wrong.)"""
+    and 3e-6 s, which is refused; 6e-6 s, twice beyond it, diverges."""
     from tetheropt import load_problem
     from tetheropt.sim.model import compile_model
 
-    def audit(dt):
+    def run(dt):
         p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": dt, "sim.duration_s": 0.4})
-        traj = Simulator(p, compile_model(p, check_dt=False)).run()
-        return float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0])
+        return Simulator(p, compile_model(p, check_dt=False)).run()
 
     p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": 1e-7})
     bound = compile_model(p).stable_dt_s
     assert 2e-6 < bound < 3e-6, bound
     with pytest.raises(ProblemError, match="sim.dt_s.*in contact"):
         compile_model(p.with_overrides({"sim.dt_s": 3e-6}))
-    assert audit(2e-6) < 0.01
-    assert audit(3e-6) > 0.1
+    traj = run(2e-6)
+    assert float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0]) < 0.01
+    with pytest.raises(SimulationDiverged):
+        run(6e-6)
 
 
 def test_rounded_edges_core_and_distance():

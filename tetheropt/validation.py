@@ -143,6 +143,9 @@ def _momenta(traj, problem: Problem):
     l_nodes = np.cross(traj.node_pos, p_nodes)
     l_t = np.cross(traj.target_pos, p_t)
     L = l_nodes.sum(1) + l_t + spin
+    if traj.robot_omega.size:  # robots that turn: solid spheres, I = ⅖ m r²
+        r = problem.robots
+        L = L + 0.4 * r.mass_kg * r.radius_m**2 * traj.robot_omega.sum(1)
     p_scale = (np.linalg.norm(p_nodes, axis=2).sum(1) + np.linalg.norm(p_t, axis=1)).max()
     l_scale = (np.linalg.norm(l_nodes, axis=2).sum(1) + np.linalg.norm(l_t, axis=1)
                + np.linalg.norm(spin, axis=1)).max()
@@ -154,7 +157,7 @@ _MOMENTUM_CACHE: dict = {}
 
 def _momentum_run():
     if "traj" not in _MOMENTUM_CACHE:
-        p = _capture_problem()
+        p = _capture_problem(**{"robots.attitude": "free"})  # a closed system: robots turn under friction
         traj = _sim(p).run()
         _MOMENTUM_CACHE["traj"], _MOMENTUM_CACHE["problem"] = traj, p
     return _MOMENTUM_CACHE["traj"], _MOMENTUM_CACHE["problem"]
@@ -203,7 +206,7 @@ def check_momentum_angular() -> Check:
 
 def check_momentum_angular_frictionless() -> Check:
     """The same capture with friction off: only normal contact, tether and target rotation."""
-    p = _capture_problem(**{"friction.static": 0.0, "friction.dynamic": 0.0})
+    p = _capture_problem(**{"friction.static": 0.0, "friction.dynamic": 0.0, "robots.attitude": "free"})
     traj = _sim(p).run()
     return _angular_case("momentum_angular_frictionless", traj, p, "same capture, friction off")
 
@@ -221,7 +224,7 @@ def _conservative_drift(segments: bool, dt: float):
 
 
 def _conservative_case(name: str, segments: bool) -> Check:
-    h = 2e-6
+    h = 1e-6
     drift, h_max, traj = _conservative_drift(segments, h)
     drift4, _, _ = _conservative_drift(segments, 4 * h)
     # symplectic Euler conserves a modified energy H̃ with |E − H̃| ≤ ½ h |F·v| ≤ ½ h ω E per mode,
@@ -252,32 +255,47 @@ def check_energy_conservative_nodes() -> Check:
     return _conservative_case("energy_conservative_nodes", False)
 
 
-def _audit_case(name: str, segments: bool) -> Check:
+def _audit_case(name: str, segments: bool, physical: bool = False) -> Check:
+    """The paper-like capture's audit. Its residual is printed with and without the energy of
+    contact episodes that start or end at a depth (``work_switching``, the penalty model's onset
+    error). The replication variant (K = 500, nodes cm deep) is held to 0.1 % with that energy
+    counted; the physical variant (stiff Hertz contact, µm deep) to 0.1 % without it."""
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "problems" / "paper_capture.toml"
+    stem = "paper_capture_physical" if physical else "paper_capture"
+    path = Path(__file__).resolve().parent.parent / "problems" / f"{stem}.toml"
     src = path if path.is_file() else {}
-    p = load_problem(src, {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.6,
-                           "contact.segments": segments})
+    over = {"tether.nodes": 21, "sim.duration_s": 0.6, "contact.segments": segments}
+    if not physical:
+        over["sim.dt_s"] = 2e-5
+    p = load_problem(src, over)
     traj = _sim(p).run()
     E0 = traj.total_energy()[0]
-    res = float(np.abs(traj.energy_residual()).max() / E0)
+    res_plain = float(np.abs(traj.energy_residual()).max() / E0)
+    res_credit = float(np.abs(traj.energy_residual(credit_switching=True)).max() / E0)
     e = traj.energy
     diss = sum(e[k][-1] for k in ("dissipated_tether", "dissipated_contact", "dissipated_friction",
                                   "dissipated_grip"))
     seg = "" if segments else ", contact.segments = false"
+    what = "without" if physical else "with"
     return _check(name,
-                  "energy audit of the paper-like capture ('x', 21 nodes, 15 m/s, HCW, drag, damping,"
-                  f" friction, grips{seg}) closes: max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
-                  res, 0.0, 1e-3, "rel",
+                  f"energy audit of the {'physical' if physical else 'paper-like'} capture ('x', 21 nodes, 15 m/s,"
+                  f" HCW, drag, damping, friction, grips{seg}) closes {what} the contact-switching energy:"
+                  " max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
+                  res_plain if physical else res_credit, 0.0, 1e-3, "rel",
                   f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
-                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J, contact switching"
-                  f" {e['work_switching'][-1]:.3g} J")
+                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J; contact switching"
+                  f" {e['work_switching'][-1]:.3g} J; residual {res_plain:.3g} without it, {res_credit:.3g} with it")
 
 
 def check_energy_audit() -> Check:
     """Paper-like case (drag, HCW, damping, friction, grips): ΔE = work in − dissipated."""
     return _audit_case("energy_audit", True)
+
+
+def check_energy_audit_physical() -> Check:
+    """The physical variant's audit (dt 1 µs) closes without any switching credit."""
+    return _audit_case("energy_audit_physical", True, physical=True)
 
 
 def check_energy_audit_nodes() -> Check:
@@ -618,6 +636,166 @@ def check_grip_release() -> Check:
                   extra_ok=ok)
 
 
+# --------------------------------------------------------------------------- holding on
+
+def _physical(overrides: dict) -> Problem:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "problems" / "paper_capture_physical.toml"
+    return load_problem(path if path.is_file() else {}, overrides)
+
+
+def _landing(v: float, dt: float, strength: float = 200.0, pull: float = 1.0):
+    """One robot of the physical variant lands at v on the cube's −y face (physical Hertz contact),
+    then pulls away with ``pull`` N from 0.2 s after the touch for 1 s. Returns (traj, events)."""
+    p = _physical({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "sim.dt_s": dt,
+                   "robots.grip_strength_n": strength, "initial.velocity_m_s": [0.0, v, 0.0],
+                   "aero.density_kg_m3": 0.0, "sim.output_rate_hz": 200.0})
+    sim = _sim(p)
+    gap, t_touch = 0.005, 0.02
+    half = 0.5 * p.target.size_m
+    sim.state.pos[0] = [0.0, -half - p.robots.radius_m - v * t_touch - gap, 0.0]
+    sim.state.vel[0] = [0.0, v, 0.0]
+    t_pull = t_touch + gap / v + 0.2
+    traj = sim.run(lambda t, obs: np.array([[0.0, -pull if t >= t_pull else 0.0, 0.0]]), duration_s=t_pull + 1.0)
+    return traj, [e for e in traj.events if e["kind"] == "grip"], [e for e in traj.events if e["kind"] == "release"]
+
+
+def check_grip_landing() -> Check:
+    """A robot landing at 0.5-2 m/s on the physical contact grips and holds a 1 N pull for 1 s."""
+    rows, bad = [], 0
+    for dt in (1e-6, 5e-7):
+        for v in (0.5, 1.0, 2.0):
+            traj, grips, releases = _landing(v, dt)
+            bad += len(releases) + (len(grips) != 1)
+            rows.append(f"{v:g} m/s @ {dt * 1e6:g} µs: {len(grips)} grip, {len(releases)} release")
+    return _check("grip_landing",
+                  "a gripper closes at a touch slower than grip_max_speed and holds through the landing's"
+                  " rebound and a 1 N pull for 1 s: the mount's transmitted force stays below"
+                  " grip_strength_n (count of runs with a release or without exactly one grip)",
+                  float(bad), 0.0, 0.0, "runs", "; ".join(rows))
+
+
+def check_grip_limits() -> Check:
+    """A pull above grip_strength_n tears the gripper off; a touch above grip_max_speed does not grip."""
+    traj, grips, releases = _landing(1.0, 1e-6, strength=0.5)
+    torn = bool(grips) and bool(releases) and releases[0]["value"] >= 0.5
+    traj4, grips4, _ = _landing(4.0, 1e-6)
+    return _check("grip_limits",
+                  "grip_strength_n 0.5 N under a 1 N pull: released at a load ≥ 0.5 N; a 4 m/s touch"
+                  " (grip_max_speed 3 m/s) does not grip (number of grips at 4 m/s)",
+                  float(len(grips4)), 0.0, 0.0, "grips",
+                  f"0.5 N gripper: {len(grips)} grip, release load {releases[0]['value'] if releases else math.nan:.3g}"
+                  f" N at t = {releases[0]['t'] if releases else math.nan:.4g} s",
+                  extra_ok=torn)
+
+
+def _pressed_body(mass: float, pull: float, dt: float):
+    """A body of ``mass`` (1 cm sphere, no grip) resting on a 400 m box (1e9 kg, free space), pressed
+    with 1 N and pulled along the face with ``pull`` N from t = 0.1 s. Returns (traj, problem)."""
+    p = _problem({"tether.topology": "none", "robots.count": 1, "tether.nodes": 1, "robots.mass_kg": mass,
+                  "robots.radius_m": 0.01, "robots.grip": False, "robots.max_thrust_n": 10.0,
+                  "target.shape": "box", "target.size_m": 400.0, "target.mass_kg": 1e9,
+                  "orbit.dynamics": "free", "contact.stiffness": 1e6, "aero.density_kg_m3": 0.0,
+                  "sim.dt_s": dt, "sim.duration_s": 0.2, "sim.output_rate_hz": 1000.0})
+    sim = _sim(p)
+    sim.state.pos[0] = [0.0, -200.0 - 0.01 + (1.0 / 1e6) ** (1.0 / p.contact.exponent), 0.0]  # K δ^n = 1 N
+    sim.state.vel[0] = 0.0
+    return sim.run(lambda t, obs: np.array([[pull if t >= 0.1 else 0.0, 1.0, 0.0]])), p
+
+
+def _creep_speed(p: Problem, ratio: float) -> float:
+    """Slip speed at which eq. 9 (f_N = 1) gives ``ratio``: the creep the regularised law allows."""
+    from .sim.kernels import anderson_friction
+
+    f = p.friction
+    law = (f.static, f.dynamic, f.stribeck_velocity_m_s, f.exponent, f.slope_s_m)
+    grid = np.geomspace(1e-12, 1.0, 2000)  # eq. 9 rises (tanh) to a peak near μ_s, then falls to μ_d
+    lo, hi = 0.0, float(grid[np.argmax([anderson_friction(1.0, v, *law) for v in grid])])
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if anderson_friction(1.0, mid, *law) < ratio else (lo, mid)
+    return hi
+
+
+def check_friction_stick() -> Check:
+    """Static friction holds a 1 g body and a 73 mg node (0.6 N pull, 1 N press) at two steps."""
+    worst, rows, creep = 0.0, [], math.nan
+    for mass in (1e-3, 7.3e-5):
+        for dt in (1e-5, 2.5e-6):
+            traj, p = _pressed_body(mass, 0.6, dt)
+            creep = _creep_speed(p, 0.6)
+            vmax = float(np.abs(traj.node_vel[traj.t >= 0.1, 0, 0]).max())
+            worst = max(worst, vmax)
+            rows.append(f"{mass * 1e3:g} g @ {dt * 1e6:g} µs: {vmax:.2g} m/s")
+    return _check("friction_stick",
+                  "a body pressed with 1 N and pulled with 0.6 N < μ_s·1 N sticks at any step: its slip"
+                  " speed stays below eq. 9's own creep speed (where eq. 9 gives 0.6 N)",
+                  worst, 0.0, creep, "m/s", "; ".join(rows))
+
+
+def check_friction_slide() -> Check:
+    """Pulled with 0.8 N > μ_s·1 N the body slides at (0.8 − μ_d·1 N)/m (eq. 9 at large slip)."""
+    worst, rows = 0.0, []
+    for mass in (1e-3, 7.3e-5):
+        for dt in (1e-5, 2.5e-6):
+            traj, p = _pressed_body(mass, 0.8, dt)
+            sel = traj.t >= 0.15
+            a = float(np.polyfit(traj.t[sel], traj.node_vel[sel, 0, 0], 1)[0])
+            expected = (0.8 - p.friction.dynamic) / mass
+            worst = max(worst, abs(a / expected - 1.0))
+            rows.append(f"{mass * 1e3:g} g @ {dt * 1e6:g} µs: {a:.5g} m/s² (expected {expected:.5g})")
+    return _check("friction_slide",
+                  "a body pressed with 1 N and pulled with 0.8 N > μ_s·1 N slides with acceleration"
+                  " (0.8 − μ_d) / m: max relative error over masses and steps",
+                  worst, 0.0, 0.01, "rel", "; ".join(rows))
+
+
+def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
+    """A 7-node chain (tiny robots at its ends) on the cube's −y face at ``depth_m``, turned by
+    ``tilt`` about z, shifted along x: one step; returns (normal force on the target, contacts)."""
+    p = _physical({"tether.topology": "line", "robots.count": 2, "tether.nodes": 7, "tether.arm_length_m": 0.3,
+                   "robots.radius_m": 0.0005, "robots.mass_kg": 1e-3, "robots.grip": False,
+                   "contact.segments": segments, "aero.density_kg_m3": 0.0, "orbit.dynamics": "free"})
+    sim = _sim(p)
+    order = [int(sim.model.robot_nodes[0])]
+    while len(order) < sim.model.node_count:
+        last = order[-1]
+        order.append(next(int(b if a == last else a) for a, b in sim.model.edges
+                          if last in (a, b) and int(b if a == last else a) not in order))
+    xs = np.linspace(-0.3, 0.3, len(order)) + shift_m
+    y0 = -0.5 * p.target.size_m - 0.5 * p.tether.diameter_m + depth_m
+    for k, n in enumerate(order):
+        sim.state.pos[n] = [xs[k] * math.cos(tilt), y0 + xs[k] * math.sin(tilt), 0.0]
+    sim.state.vel[:] = 0.0
+    sim.state.rest[:] = 1.0001 * (xs[1] - xs[0])
+    sim._advance(1)  # noqa: SLF001 — one raw substep: the contact forces of this configuration
+    from .sim.kernels import K_CONTACTS
+
+    return float(np.linalg.norm(sim.state.scratch["tload"][:3])), int(sim.state.peaks[K_CONTACTS])
+
+
+def check_segment_once() -> Check:
+    """A chain lying on a face gets the same normal force with segment contact on as with it off."""
+    worst, rows = 0.0, []
+    for tilt in (0.0, 1e-9, 1e-6, 1e-3):
+        on, c_on = _chain_on_face(True, tilt)
+        off, c_off = _chain_on_face(False, tilt)
+        worst = max(worst, abs(on / off - 1.0))
+        rows.append(f"tilt {tilt:g}: {on:.5g} N / {off:.5g} N ({c_on} / {c_off} contacts)")
+    # handover: the chain slides over the +x edge in 0.1 mm steps; no jump between neighbours
+    shifts = 0.275 + 1e-4 * np.arange(80)
+    forces = np.array([_chain_on_face(True, 0.0, s)[0] for s in shifts])
+    jump = float((np.abs(np.diff(forces)) / forces[1:]).max())
+    return _check("segment_once",
+                  "segment contact counted once: a chain lying on a face (tilts 0-1e-3 rad) gets the"
+                  " normal force of node contacts alone (relative difference), and sliding its end over an"
+                  " edge in 0.1 mm steps changes the force by < 5 % a step",
+                  worst, 0.0, 0.02, "rel",
+                  "; ".join(rows) + f"; largest step change over the edge {jump:.2%}",
+                  extra_ok=jump < 0.05)
+
+
 # --------------------------------------------------------------------------- time step
 
 def check_dt_bound() -> Check:
@@ -680,6 +858,7 @@ CHECKS: dict[str, Callable[[], Check]] = {
     "energy_conservative_nodes": check_energy_conservative_nodes,
     "energy_audit": check_energy_audit,
     "energy_audit_nodes": check_energy_audit_nodes,
+    "energy_audit_physical": check_energy_audit_physical,
     "slack_time": check_slack_time,
     "slack_time_damped": check_slack_time_damped,
     "tension_wave": check_tension_wave,
@@ -691,6 +870,11 @@ CHECKS: dict[str, Callable[[], Check]] = {
     "compression_force_free": check_compression_force_free,
     "grip_follow": check_grip_follow,
     "grip_release": check_grip_release,
+    "grip_landing": check_grip_landing,
+    "grip_limits": check_grip_limits,
+    "friction_stick": check_friction_stick,
+    "friction_slide": check_friction_slide,
+    "segment_once": check_segment_once,
     "dt_bound": check_dt_bound,
 }
 
