@@ -462,6 +462,14 @@ def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel,
     return fx, fy, fz, etx * etx + ety * ety + etz * etz, e_n, p_d
 
 
+@njit(cache=True, inline='always')
+def _jacobian_sq(gx, gy, gz, node_geo, i, touching):
+    """|g − n_i|² (node i touching) or |g|²: the squared length of ∂e/∂x_i / (1 − s)."""
+    if touching:
+        gx, gy, gz = gx - node_geo[i, 1], gy - node_geo[i, 2], gz - node_geo[i, 3]
+    return gx * gx + gy * gy + gz * gz
+
+
 @njit(cache=True)
 def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h, warm):
     """Maximum over s of a segment's own depth e(s) = δ(s) − (1 − s) δ_i − s δ_j (body frame ends
@@ -787,9 +795,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         seg_mem[e] = 0.0
                         seg_clear[e] = 0.0
                         continue
-                    # both ends inside: the segment lies inside the convex target and its node contacts
-                    # act; one end inside whose (unique) nearest face the segment leaves: the depth
-                    # along the segment peaks at that end, again a node contact
+                    # both ends inside the core: the segment lies inside the convex target and its node
+                    # contacts act; one end inside whose (unique) nearest face the segment leaves: the
+                    # depth along the segment peaks at that end, again a node contact
                     sa, sb = node_sep[i], node_sep[j]
                     if sa <= 0.0 and sb <= 0.0:
                         seg_mem[e] = 0.0
@@ -855,8 +863,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     extra = delta - (1.0 - s) * di - s * dj
                     refined = False
                     if (di > 0.0 or dj > 0.0) and ((interior and extra > 0.0) or gi < 0.0 or gj < 0.0):
-                        s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts,
-                                                                          face_n, face_h, seg_warm[e])
+                        s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj,
+                                                                          verts, face_n, face_h, seg_warm[e])
                         refined = True
                     # an end point is a node contact; the segment acts only between its nodes
                     if extra <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
@@ -866,7 +874,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     if not apply:
                         continue
                     grad = 1.0
-                    if dist < 0.0 and not refined:  # deepest point may sit on an edge: the depth's true gradient
+                    if dist < 0.0 and not refined:  # deepest point on an edge: the depth's true gradient
                         nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
                                                                       nbx, nby, nbz)
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
@@ -885,12 +893,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         rate += (1.0 - s) * _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel)
                     if dj > 0.0:
                         rate += s * _normal_speed(node_geo, j, pos, vel, tpos, tvel, wrel)
+                    # e's generalised inverse mass Σ |∂e/∂x_k|² / m_k (the implicit damping's) and the
+                    # friction's at the segment's point
                     inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
+                    ji = _jacobian_sq(grad * nx, grad * ny, grad * nz, node_geo, i, di > 0.0)
+                    jj = _jacobian_sq(grad * nx, grad * ny, grad * nz, node_geo, j, dj > 0.0)
+                    im_e = (1.0 - s) ** 2 * ji * inv_mass[i] + s * s * jj * inv_mass[j] + grad * grad * inv_mt
                     if seg_mem[e] == 0.0:  # a new episode: its potential appears at once
                         w_switch += hertz_potential(seg_K[e], prm[P_EXP], extra)
                     else:  # it goes on: undo the booking of its end above
                         w_switch += hertz_potential(seg_K[e], prm[P_EXP], prev_depth)
-                    fn, p_damp, seg_mem[e] = _normal_force(law, seg_K[e], extra, rate, seg_mem[e], inv_m_eff, h)
+                    fn, p_damp, seg_mem[e] = _normal_force(law, seg_K[e], extra, rate, seg_mem[e], im_e, h)
                     d_contact += p_damp
                     # −∂U/∂x of U(e): g n at the segment's point, −n_i, −n_j at its (touching) end nodes
                     fx, fy, fz = fn * grad * nx, fn * grad * ny, fn * grad * nz
