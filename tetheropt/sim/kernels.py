@@ -236,7 +236,9 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
- CB_UX, CB_UY, CB_UZ, CB_RHO, CB_SIZE) = range(19)
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SIZE) = range(24)
+# CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
+# CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
 
@@ -244,16 +246,22 @@ FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node wit
 @njit(cache=True, inline='always')
 def _normal_force(law, K, delta, delta_rate, inv_impact, inv_m_eff, h):
     """Normal force of eqs. 4-8 at depth δ and rate δ̇ (see :func:`_hertz`); ``inv_impact`` is the
-    episode's 1/δ̇⁻ (0: the episode starts now). Returns (f_N, damping power (f_N − Kδ^n) δ̇, 1/δ̇⁻)."""
+    episode's 1/δ̇⁻ (0: the episode starts now). Returns (f_N, its damping part f_N − Kδ^n, 1/δ̇⁻)."""
     if inv_impact == 0.0:
         inv_impact = 1.0 / max(delta_rate, law[2])
     fn, elastic = _hertz(K, law[0], law[1] * inv_impact, delta, delta_rate, h * inv_m_eff)
-    return fn, (fn - elastic) * delta_rate, inv_impact
+    return fn, fn - elastic, inv_impact
 
 
 @njit(cache=True, inline='always')
-def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho):
-    """Row c of the contact buffer: bodies, normal (target -> body), point, f_N, 1/m_eff, lever."""
+def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, fd, rate, grad, wi, wj):
+    """Row c of the contact buffer: bodies, normal (target -> body), point, f_N, 1/m_eff, lever,
+    damping force and depth rate, gradient length and which end nodes' depths are subtracted."""
+    cbuf[c, CB_FD] = fd
+    cbuf[c, CB_RATE] = rate
+    cbuf[c, CB_G] = grad
+    cbuf[c, CB_WI] = wi
+    cbuf[c, CB_WJ] = wj
     cbuf[c, CB_I] = i
     cbuf[c, CB_J] = j
     cbuf[c, CB_S] = s
@@ -400,21 +408,38 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
 
 
 @njit(cache=True)
-def friction_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1,
-                   frc, node_tq):
-    """Σ −f·(u0 + u1)/2 over the step's contacts (W): the friction's dissipation with the
-    step-averaged slip, u1 from the velocities after the step (``tpos0``: target CoM at its start)."""
-    p_sum = 0.0
+def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1,
+                  frc, node_tq, node_geo):
+    """The step's contact dissipation with step-averaged rates (W): damping Σ (f_N − Kδ^n)(ė0 + ė1)/2
+    and friction Σ −f·(u0 + u1)/2, the rates after the step from the new velocities at the step's
+    geometry (``tpos0``: target CoM at its start; ``wrel1``: the new ω_rel, LVLH). The audit thereby
+    books what the forces did in symplectic Euler, also where an implicit damper stops a node
+    within the step (its start-of-step rate would book twice that)."""
+    p_damp = 0.0
+    p_fric = 0.0
     for c in range(nc):
-        fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
-        if fx == 0.0 and fy == 0.0 and fz == 0.0:
-            continue
         bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                           n_mean, pos, 0.0)
         sx, sy, sz = _surface_velocity(cbuf, c, tpos0, tvel, wrel1)
-        p_sum -= 0.5 * (fx * (cbuf[c, CB_UX] + bx - sx) + fy * (cbuf[c, CB_UY] + by - sy)
-                        + fz * (cbuf[c, CB_UZ] + bz - sz))
-    return p_sum
+        ux, uy, uz = bx - sx, by - sy, bz - sz
+        fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
+        p_fric -= 0.5 * (fx * (cbuf[c, CB_UX] + ux) + fy * (cbuf[c, CB_UY] + uy) + fz * (cbuf[c, CB_UZ] + uz))
+        fd = cbuf[c, CB_FD]
+        if fd != 0.0:
+            rate = -cbuf[c, CB_G] * (ux * cbuf[c, CB_NX] + uy * cbuf[c, CB_NY] + uz * cbuf[c, CB_NZ])
+            s = cbuf[c, CB_S]
+            for side in range(2):
+                w = (1.0 - s) * cbuf[c, CB_WI] if side == 0 else s * cbuf[c, CB_WJ]
+                if w == 0.0:
+                    continue
+                k = int(cbuf[c, CB_I]) if side == 0 else int(cbuf[c, CB_J])
+                rx, ry, rz = pos[k, 0] - tpos0[0], pos[k, 1] - tpos0[1], pos[k, 2] - tpos0[2]
+                vx = vel[k, 0] - (tvel[0] + wrel1[1] * rz - wrel1[2] * ry)
+                vy = vel[k, 1] - (tvel[1] + wrel1[2] * rx - wrel1[0] * rz)
+                vz = vel[k, 2] - (tvel[2] + wrel1[0] * ry - wrel1[1] * rx)
+                rate += w * (node_geo[k, 1] * vx + node_geo[k, 2] * vy + node_geo[k, 3] * vz)  # − w δ̇_k
+            p_damp += 0.5 * fd * (cbuf[c, CB_RATE] + rate)
+    return p_damp, p_fric
 
 
 @njit(cache=True, inline='always')
@@ -686,7 +711,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         if prm[P_TARGET_ON] > 0.0 and (near or not apply or contact_flag[0] != 0):
             if apply:
                 contact_flag[0] = 1 if near else 0
-            d_contact = 0.0
             w_switch = 0.0
             peak_pen = 0.0
             peak_fc = 0.0
@@ -749,9 +773,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 if node_mem[i] == 0.0:  # a new episode: its potential appears at once
                     w_switch += hertz_potential(node_K[i], prm[P_EXP], delta)
                 im_n = inv_mass[i] + inv_mt
-                fn, p_damp, node_mem[i] = _normal_force(law, node_K[i], delta, -(rvx * nx + rvy * ny + rvz * nz),
-                                                        node_mem[i], im_n, h)
-                d_contact += p_damp
+                rate = -(rvx * nx + rvy * ny + rvz * nz)
+                fn, fd, node_mem[i] = _normal_force(law, node_K[i], delta, rate, node_mem[i], im_n, h)
                 frc[i, 0] += fn * nx
                 frc[i, 1] += fn * ny
                 frc[i, 2] += fn * nz
@@ -769,7 +792,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 _apply_to_target(tload, tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
                 if rho > 0.0:  # tangential inverse mass at a sphere's surface point: 1/m + ρ²/I
                     im_n += rho * rho * node_inv_inertia[i]
-                _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho)
+                _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho, fd, rate, 1.0, 0.0, 0.0)
                 nc += 1
                 peak_pen = max(peak_pen, delta)
                 peak_fc = max(peak_fc, fn)
@@ -890,9 +913,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     # ė = δ̇(s) − (1 − s) δ̇_i − s δ̇_j, each δ̇ = −n·(v − v_surface)
                     rate = -grad * (pvx * nx + pvy * ny + pvz * nz)
                     if di > 0.0:
-                        rate += (1.0 - s) * _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel)
+                        rate -= (1.0 - s) * _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel)
                     if dj > 0.0:
-                        rate += s * _normal_speed(node_geo, j, pos, vel, tpos, tvel, wrel)
+                        rate -= s * _normal_speed(node_geo, j, pos, vel, tpos, tvel, wrel)
                     # e's generalised inverse mass Σ |∂e/∂x_k|² / m_k (the implicit damping's) and the
                     # friction's at the segment's point
                     inv_m_eff = (1.0 - s) ** 2 * inv_mass[i] + s * s * inv_mass[j] + inv_mt
@@ -903,8 +926,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         w_switch += hertz_potential(seg_K[e], prm[P_EXP], extra)
                     else:  # it goes on: undo the booking of its end above
                         w_switch += hertz_potential(seg_K[e], prm[P_EXP], prev_depth)
-                    fn, p_damp, seg_mem[e] = _normal_force(law, seg_K[e], extra, rate, seg_mem[e], im_e, h)
-                    d_contact += p_damp
+                    fn, fd, seg_mem[e] = _normal_force(law, seg_K[e], extra, rate, seg_mem[e], im_e, h)
                     # −∂U/∂x of U(e): g n at the segment's point, −n_i, −n_j at its (touching) end nodes
                     fx, fy, fz = fn * grad * nx, fn * grad * ny, fn * grad * nz
                     frc[i, 0] += (1.0 - s) * fx
@@ -918,7 +940,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         _press_node(node_geo, i, -(1.0 - s) * fn, frc, tload, tpos, pos)
                     if dj > 0.0:
                         _press_node(node_geo, j, -s * fn, frc, tload, tpos, pos)
-                    _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0)
+                    _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0, fd, rate, grad,
+                                    1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0)
                     nc += 1
                     peak_pen = max(peak_pen, extra)
                     peak_fc = max(peak_fc, fn)
@@ -960,7 +983,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     node_tq[int(cbuf[c, CB_I]), 2] = 0.0
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
                                node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w)
-            audit[A_DISS_CONTACT] += h * d_contact
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
@@ -1047,8 +1069,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             for a in range(3):
                 wt_w[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
             vt_w[0], vt_w[1], vt_w[2] = tp0, tp1, tp2
-            audit[A_DISS_FRICTION] += h * friction_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean,
-                                                         pos, vt_w, tvel, wt_w, frc, node_tq)
+            p_damp, p_fric = contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, vt_w,
+                                           tvel, wt_w, frc, node_tq, node_geo)
+            audit[A_DISS_CONTACT] += h * p_damp
+            audit[A_DISS_FRICTION] += h * p_fric
         for r in range(robot_nodes.shape[0]):
             n = robot_nodes[r]
             node_tq[n, 0] = 0.0
