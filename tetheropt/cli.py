@@ -24,10 +24,10 @@ DEMO_SCENARIOS = (
     ("physical static", "paper_capture_physical.toml", {}),
     ("physical tumbling", "paper_capture_physical.toml", {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2]}),
 )
-SUMMARY_KEYS = ("captured", "capture_time_s", "enclosure", "max_enclosure", "robots_gripping", "grip_releases",
-                "relative_speed_m_s", "max_tension_n", "tension_margin", "max_penetration_m",
-                "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
-                "energy_balance_error", "realtime_factor")
+SUMMARY_KEYS = ("captured", "capture_time_s", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
+                "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin",
+                "max_penetration_m", "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
+                "energy_balance_error", "energy_balance_error_switching_credited", "realtime_factor")
 
 
 def parse_overrides(items: list[str] | None) -> dict:

@@ -292,6 +292,9 @@ def assess(traj: Trajectory) -> dict:
         "target_final_speed_m_s": float(np.linalg.norm(traj.target_vel[-1])),
         "target_final_spin_deg_s": float(spin),
         "energy_balance_error": float(np.abs(traj.energy_residual()).max() / e_scale),
+        "energy_balance_error_switching_credited": float(np.abs(traj.energy_residual(credit_switching=True)).max()
+                                                         / e_scale),
+        "energy_switching_j": float(traj.energy["work_switching"][-1]) if "work_switching" in traj.energy else 0.0,
         "energy_dissipated_j": float(sum(traj.energy[k][-1] for k in traj.energy if k.startswith("dissipated"))),
         "duration_s": float(t[-1]),
         "wall_time_s": float(traj.wall_time_s),
