@@ -47,32 +47,32 @@ _TOUCH2 = TOUCH_DIST_M * TOUCH_DIST_M
 # Small vector helpers on 3-tuples (kept in registers by LLVM).
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _triple(a, b, c):
     return _dot(a, _cross(b, c))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _comb2(l0, p0, l1, p1):
     return (l0 * p0[0] + l1 * p1[0], l0 * p0[1] + l1 * p1[1], l0 * p0[2] + l1 * p1[2])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _comb3(l0, p0, l1, p1, l2, p2):
     return (
         l0 * p0[0] + l1 * p1[0] + l2 * p2[0],
@@ -81,7 +81,7 @@ def _comb3(l0, p0, l1, p1, l2, p2):
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _proj2(p, k):
     """Coordinates of ``p`` in the plane orthogonal to axis ``k``, (i, j, k) cyclic."""
     if k == 0:
@@ -91,7 +91,7 @@ def _proj2(p, k):
     return p[0], p[1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _area2(a, b, c):
     return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
 
@@ -101,7 +101,7 @@ def _area2(a, b, c):
 # 3-simplex to the origin as barycentric weights; zero weight = vertex dropped from the simplex.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _s1d(p0, p1):
     """Closest point of segment p0-p1 to the origin: weights (l0, l1)."""
     t = _sub(p1, p0)
@@ -118,7 +118,7 @@ def _s1d(p0, p1):
     return 1.0 - u, u
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _s2d(p0, p1, p2):
     """Closest point of triangle p0 p1 p2 to the origin: weights (l0, l1, l2)."""
     e1 = _sub(p1, p0)
@@ -182,7 +182,7 @@ def _s2d(p0, p1, p2):
     return r0, r1, r2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _s3d(p0, p1, p2, p3):
     """Closest point of tetrahedron p0..p3 to the origin: (l0, l1, l2, l3, enclosed)."""
     e1 = _sub(p1, p0)
@@ -247,7 +247,7 @@ def _s3d(p0, p1, p2, p3):
 # GJK on the configuration-space obstacle  A - S  (A the polytope, S = {a} or segment a-b).
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _wpt(k, verts, a, b, seg):
     """Configuration-space point of support index ``k``: vertex ``k >> seg`` minus endpoint
     ``k & seg`` (seg = 0 for a point, 1 for a segment)."""
@@ -257,7 +257,7 @@ def _wpt(k, verts, a, b, seg):
     return (verts[iv, 0] - b[0], verts[iv, 1] - b[1], verts[iv, 2] - b[2])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _put(m, k, lam, q0, q1, q2, q3, m0, m1, m2, m3):
     """Store (k, lam) in slot m of the compacted simplex."""
     if m == 0:
@@ -275,7 +275,7 @@ def _put(m, k, lam, q0, q1, q2, q3, m0, m1, m2, m3):
     return q0, q1, q2, q3, m0, m1, m2, m3
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _reduce(n, k0, k1, k2, k3, verts, a, b, seg):
     """Closest point of the simplex to the origin; drop the vertices with zero weight.
 
@@ -335,7 +335,7 @@ def _reduce(n, k0, k1, k2, k3, verts, a, b, seg):
     return m, q0, q1, q2, q3, m0, m1, m2, m3, v, enclosed
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _gjk(a, b, seg, verts, warm):
     """GJK between the polytope and the point a (seg=0) or the segment a-b (seg=1).
 
@@ -439,7 +439,7 @@ def _gjk(a, b, seg, verts, warm):
 # Face-plane penetration (inside or touching).
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _point_planes(px, py, pz, face_n, face_h):
     """Point penetration: depth = min_f (h_f - n_f . p); c is the projection on that face."""
     best = np.inf
@@ -455,7 +455,7 @@ def _point_planes(px, py, pz, face_n, face_h):
     return -best, nx, ny, nz, px + best * nx, py + best * ny, pz + best * nz
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _envelope_at(s, a, d, face_n, face_h, tol):
     """One pass over the face lines g_f(s) = alpha_f - s beta_f at s.
 
@@ -504,7 +504,7 @@ def _envelope_at(s, a, d, face_n, face_h, tol):
     return gm, amax, bmax, amin, bmin, fb, gbest
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def _segment_planes(a, b, face_n, face_h):
     """Deepest point of segment a-b inside the face planes (exact 1-D LP).
 
@@ -562,7 +562,7 @@ def _segment_planes(a, b, face_n, face_h):
 # Public kernels.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def point_query(px, py, pz, verts, face_n, face_h, warm):
     """Signed distance from point p (m, body frame) to the polytope (paper §3.2, GJK).
 
@@ -579,7 +579,7 @@ def point_query(px, py, pz, verts, face_n, face_h, warm):
     return dist, nrm[0], nrm[1], nrm[2], c[0], c[1], c[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def segment_query(ax, ay, az, bx, by, bz, verts, face_n, face_h, warm):
     """Signed distance from segment a-b (m, body frame) to the polytope (paper §3.2, GJK).
 
@@ -625,13 +625,13 @@ def point_query_iterations(px, py, pz, verts, warm):
     return _gjk(p, p, 0, verts, warm)[5]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def segment_query_iterations(ax, ay, az, bx, by, bz, verts, warm):
     """Debug: number of GJK support evaluations :func:`segment_query` makes (updates warm)."""
     return _gjk((ax, ay, az), (bx, by, bz), 1, verts, warm)[5]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
 def max_face_violation(px, py, pz, face_n, face_h):
     """``max_f (n_f . p - h_f)``: the cheapest inside (<= 0) / outside test; not a distance."""
     m = -np.inf

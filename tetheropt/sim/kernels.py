@@ -19,6 +19,12 @@ from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP
                     P_DRAG_EVERY, P_EDGE_R, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 
+# fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
+# diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
+# error_model="numpy" a division by zero gives inf/NaN (no Python check per division): a run that
+# produced one ends as SimulationDiverged at the finite check, as any other blow-up
+FASTMATH = {"contract", "arcp", "nsz"}
+
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
  A_WORK_ORBIT, A_WORK_SWITCH, A_SIZE) = range(9)
@@ -34,7 +40,7 @@ EV_GRIP, EV_RELEASE = 1.0, 2.0
 MAX_EVENTS = 256
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def quat_to_matrix(q, R):
     """Rotation matrix (body -> LVLH) of the scalar-first unit quaternion q, written into R."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -135,7 +141,7 @@ def contact_law(prm):
     return (prm[P_EXP], prm[P_CHI], prm[P_VMIN], prm[P_MU_S], prm[P_MU_D], 1.0 / prm[P_VS], prm[P_PEXP], prm[P_KT])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz):
     """Outward gradient direction of a penetrating segment's depth δ = max_s min_f (h_f − n_f·p(s)).
 
@@ -200,7 +206,7 @@ def _leaves_face(face_nw, f, pos, i, j):
             + face_nw[f, 2] * (pos[j, 2] - pos[i, 2])) >= 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _record_event(events, ecount, t, kind, robot, value):
     """Append [t, kind, robot, value] to the event buffer (drained by the simulator each call)."""
     if ecount[0] < MAX_EVENTS:
@@ -236,11 +242,13 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
- CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SIZE) = range(24)
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_SIZE) = range(25)
 # CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
-# CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted
+# CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted,
+# CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep)
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
+FRICTION_TOLERANCE = 1e-6  # sweeps stop when no contact's friction changes by more than this × μs f_N
 
 
 @njit(cache=True, inline='always')
@@ -254,10 +262,15 @@ def _normal_force(law, K, delta, delta_rate, inv_impact, inv_m_eff, h):
 
 
 @njit(cache=True, inline='always')
-def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, fd, rate, grad, wi, wj):
+def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, fd, rate, grad, wi, wj, ux, uy, uz):
     """Row c of the contact buffer: bodies, normal (target -> body), point, f_N, 1/m_eff, lever,
-    damping force and depth rate, gradient length and which end nodes' depths are subtracted."""
+    damping force and depth rate, gradient length, which end nodes' depths are subtracted, and the
+    relative velocity u0 of the body's point at the step's start."""
+    cbuf[c, CB_UX] = ux
+    cbuf[c, CB_UY] = uy
+    cbuf[c, CB_UZ] = uz
     cbuf[c, CB_FD] = fd
+    cbuf[c, CB_SHARED] = 0.0 if j < 0 else 1.0
     cbuf[c, CB_RATE] = rate
     cbuf[c, CB_G] = grad
     cbuf[c, CB_WI] = wi
@@ -282,25 +295,27 @@ def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, f
 @njit(cache=True, inline='always')
 def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia, n_mean, pos, h):
     """Velocity of the body's material point at contact c after a step of h under the forces
-    gathered so far (h = 0: now). Nodes take the HCW terms; a robot's point turns with its spin."""
-    vx, vy, vz = 0.0, 0.0, 0.0
+    gathered so far and the HCW terms (h = 0: now): a node's, a segment's point (1 − s, s), or a
+    robot's surface point at −ρ n̂, which turns with its spin. Self-contained: numba inlines one
+    level of helpers, and a helper call that is not inlined costs a reference count per array."""
     i = int(cbuf[c, CB_I])
     j = int(cbuf[c, CB_J])
-    s = cbuf[c, CB_S]
-    for side in range(2):
-        k = i if side == 0 else j
-        w = 1.0 - s if side == 0 else s
-        if k < 0 or w == 0.0:
-            continue
-        im = inv_mass[k]
-        ox = 3.0 * n_mean * n_mean * pos[k, 0] + 2.0 * n_mean * vel[k, 1]
-        oy = -2.0 * n_mean * vel[k, 0]
-        oz = -n_mean * n_mean * pos[k, 2]
-        vx += w * (vel[k, 0] + h * (frc[k, 0] * im + ox))
-        vy += w * (vel[k, 1] + h * (frc[k, 1] * im + oy))
-        vz += w * (vel[k, 2] + h * (frc[k, 2] * im + oz))
+    im = inv_mass[i]
+    nn = n_mean * n_mean
+    vx = vel[i, 0] + h * (frc[i, 0] * im + 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1])
+    vy = vel[i, 1] + h * (frc[i, 1] * im - 2.0 * n_mean * vel[i, 0])
+    vz = vel[i, 2] + h * (frc[i, 2] * im - nn * pos[i, 2])
+    if j >= 0:
+        s = cbuf[c, CB_S]
+        im = inv_mass[j]
+        wx = vel[j, 0] + h * (frc[j, 0] * im + 3.0 * nn * pos[j, 0] + 2.0 * n_mean * vel[j, 1])
+        wy = vel[j, 1] + h * (frc[j, 1] * im - 2.0 * n_mean * vel[j, 0])
+        wz = vel[j, 2] + h * (frc[j, 2] * im - nn * pos[j, 2])
+        vx = (1.0 - s) * vx + s * wx
+        vy = (1.0 - s) * vy + s * wy
+        vz = (1.0 - s) * vz + s * wz
     rho = cbuf[c, CB_RHO]
-    if rho > 0.0:  # a robot: its surface point at −ρ n̂ moves with ω × (−ρ n̂)
+    if rho > 0.0:
         ii = node_inv_inertia[i] * h
         wx = node_omega[i, 0] + ii * node_tq[i, 0]
         wy = node_omega[i, 1] + ii * node_tq[i, 1]
@@ -339,45 +354,58 @@ def _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos):
         node_tq[i, 0] += ry * dz - rz * dy
         node_tq[i, 1] += rz * dx - rx * dz
         node_tq[i, 2] += rx * dy - ry * dx
-    _apply_to_target(tload, tpos, cbuf[c, CB_PX], cbuf[c, CB_PY], cbuf[c, CB_PZ], -dx, -dy, -dz)
+    rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
+    tload[0] -= dx  # −d at the contact point (written out: a nested helper would not be inlined)
+    tload[1] -= dy
+    tload[2] -= dz
+    tload[3] -= ry * dz - rz * dy
+    tload[4] -= rz * dx - rx * dz
+    tload[5] -= rx * dy - ry * dx
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
+def _mark_shared(cbuf, n_rows, node):
+    """Flag node ``node``'s own contact (rows [0, n_rows) sorted by node) as shared, if it has one."""
+    lo, hi = 0, n_rows
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cbuf[mid, CB_I] < node:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < n_rows and int(cbuf[lo, CB_I]) == node:
+        cbuf[lo, CB_SHARED] = 1.0
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
                    tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt):
     """Friction of eq. 9 with true stick, resolved at the velocity level within the step
     (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
     that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
     |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
-    speed, along λ. Projected Gauss-Seidel sweeps couple contacts sharing a body (a node with its
-    segments, the target). Writes each contact's force into the buffer and the start-of-step
-    relative velocity u0 (for the audit). ``vt``, ``wt``: (3,) work arrays."""
+    speed, along λ. Projected Gauss-Seidel sweeps couple contacts that share a node (a node and
+    its segments); the target's trial motion is that under every other force. Writes each
+    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays. Returns the sweeps made."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
     ot1 = -2.0 * n_mean * tvel[0]
     ot2 = -n_mean * n_mean * tpos[2]
-    for c in range(nc):  # the relative velocity at the start of the step
-        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
-                                          n_mean, pos, 0.0)
-        sx, sy, sz = _surface_velocity(cbuf, c, tpos, tvel, wrel)
-        cbuf[c, CB_UX] = bx - sx
-        cbuf[c, CB_UY] = by - sy
-        cbuf[c, CB_UZ] = bz - sz
-    if mu_s <= 0.0:
-        return
+    # the target's trial motion under every force but friction: its change by the friction
+    # reactions within the step (Σf h / M, 1e-6 m/s for the paper's 200 kg cube) is left to the
+    # next step, so that contacts couple only through the nodes they share
+    for a in range(3):
+        vt[a] = tvel[a] + h * tload[a] * inv_mt
+        wt[a] = wrel[a] + h * (Iw[a, 0] * tload[3] + Iw[a, 1] * tload[4] + Iw[a, 2] * tload[5])
+    vt[0] += h * ot0
+    vt[1] += h * ot1
+    vt[2] += h * ot2
     for sweep in range(FRICTION_SWEEPS):
         change = 0.0
         for c in range(nc):
             fn = cbuf[c, CB_FN]
-            if fn <= 0.0:
-                continue
-            # trial velocities of both sides under everything applied so far
-            for a in range(3):
-                vt[a] = tvel[a] + h * tload[a] * inv_mt
-                wt[a] = wrel[a] + h * (Iw[a, 0] * tload[3] + Iw[a, 1] * tload[4] + Iw[a, 2] * tload[5])
-            vt[0] += h * ot0
-            vt[1] += h * ot1
-            vt[2] += h * ot2
+            if fn <= 0.0 or (sweep > 0 and cbuf[c, CB_SHARED] == 0.0):
+                continue  # a contact alone on its node is solved in the first sweep
             bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                               n_mean, pos, h)
             sx, sy, sz = _surface_velocity(cbuf, c, tpos, vt, wt)
@@ -391,11 +419,14 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
             lm = math.sqrt(lx * lx + ly * ly + lz * lz)
             if lm > mu_s * fn:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
                 s_lo = h_im * (lm - mu_s * fn)
-                s_hi = h_im * lm
-                sl = h_im * (lm - mu_d * fn)
-                for _ in range(3):
-                    sl = min(max(h_im * (lm - _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t)), s_lo), s_hi)
-                scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
+                if k_t * s_lo >= 19.0 and _power(s_lo * inv_vs, p) > 40.0:
+                    scale = mu_d * fn / lm  # past Stribeck's region and tanh's: eq. 9 is μd f_N to 1e-16
+                else:
+                    s_hi = h_im * lm
+                    sl = h_im * (lm - mu_d * fn)
+                    for _ in range(3):
+                        sl = min(max(h_im * (lm - _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t)), s_lo), s_hi)
+                    scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
                 lx, ly, lz = lx * scale, ly * scale, lz * scale
             dx, dy, dz = lx - fx0, ly - fy0, lz - fz0
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -403,11 +434,12 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos)
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
                 change = max(change, d / (mu_s * fn))
-        if change < 1e-9:
-            break
+        if change < FRICTION_TOLERANCE:
+            return sweep + 1
+    return FRICTION_SWEEPS
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1,
                   frc, node_tq, node_geo):
     """The step's contact dissipation with step-averaged rates (W): damping Σ (f_N − Kδ^n)(ė0 + ė1)/2
@@ -495,7 +527,7 @@ def _jacobian_sq(gx, gy, gz, node_geo, i, touching):
     return gx * gx + gy * gy + gz * gz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h, warm):
     """Maximum over s of a segment's own depth e(s) = δ(s) − (1 − s) δ_i − s δ_j (body frame ends
     a, b; δ = rad − signed distance, concave along a segment on a convex body, so e is unimodal):
@@ -527,7 +559,7 @@ def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h
     return sm, rad - dist - (1.0 - sm) * di - sm * dj, dist, nbx, nby, nbz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
     """Aerodynamic forces (N, 3) into ``fdrag``: eq. 10 on every tether element, half to each end
     node, and sphere drag ½ρ c_d A |v| v on the robots; velocities relative to the air."""
@@ -563,7 +595,7 @@ def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
         fdrag[n, 2] -= c * vz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     """Work (J) of the forces held constant since the snapshot (x_win, v_win): drag and thrust.
 
@@ -586,14 +618,9 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     return w_drag, w_thrust
 
 
-# fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
-# diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
-# error_model="numpy" a division by zero gives inf/NaN (no Python check per division): a run that
-# produced one ends as SimulationDiverged at the finite check, as any other blow-up
-FASTMATH = {"contract", "arcp", "nsz"}
 
 
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             node_inv_inertia, node_omega,
             thrust, edges, EA, damping, rest, tension, seg_K,
@@ -601,7 +628,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w):
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -620,8 +647,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     E = edges.shape[0]
     t_mass = prm[P_T_MASS]
     target_on = prm[P_TARGET_ON] > 0.0
-    wrel = np.empty(3)  # allocated once per call, outside the substep loop
-    wb = np.empty(3)
     t = t0
     drag_on = prm[P_RHO] > 0.0
     drag_every = max(1, int(prm[P_DRAG_EVERY]))
@@ -790,12 +815,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         grip_normal[r_id, a] = R[0, a] * nx + R[1, a] * ny + R[2, a] * nz
                     _record_event(events, ecount, t, EV_GRIP, r_id, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
                 _apply_to_target(tload, tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
-                if rho > 0.0:  # tangential inverse mass at a sphere's surface point: 1/m + ρ²/I
+                if rho > 0.0:  # a sphere's surface point: 1/m + ρ²/I tangentially, and its spin ω × (−ρ n̂)
                     im_n += rho * rho * node_inv_inertia[i]
-                _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho, fd, rate, 1.0, 0.0, 0.0)
+                    rvx += rho * (node_omega[i, 2] * ny - node_omega[i, 1] * nz)
+                    rvy += rho * (node_omega[i, 0] * nz - node_omega[i, 2] * nx)
+                    rvz += rho * (node_omega[i, 1] * nx - node_omega[i, 0] * ny)
+                _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho, fd, rate, 1.0, 0.0, 0.0,
+                                rvx, rvy, rvz)
                 nc += 1
                 peak_pen = max(peak_pen, delta)
                 peak_fc = max(peak_fc, fn)
+            nc_nodes = nc  # node contacts are rows [0, nc_nodes), in node order
             # tether segments (capsules) touching the target between their end nodes
             if prm[P_SEGMENTS] > 0.0:
                 rad = prm[P_TETHER_R] + prm[P_EDGE_R]
@@ -886,9 +916,22 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     extra = delta - (1.0 - s) * di - s * dj
                     refined = False
                     if (di > 0.0 or dj > 0.0) and ((interior and extra > 0.0) or gi < 0.0 or gj < 0.0):
-                        s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj,
-                                                                          verts, face_n, face_h, seg_warm[e])
-                        refined = True
+                        # e is concave with e = 0 at a touching end: if it does not rise from there
+                        # (e' = −n·(x_j − x_i) − (δ_j − δ_i), n that node's normal) it is ≤ 0 everywhere,
+                        # the usual case of a segment on a face lifting off at one end: no search
+                        dxj = pos[j, 0] - pos[i, 0]
+                        dyj = pos[j, 1] - pos[i, 1]
+                        dzj = pos[j, 2] - pos[i, 2]
+                        flat = (di > 0.0 and -(node_geo[i, 1] * dxj + node_geo[i, 2] * dyj + node_geo[i, 3] * dzj)
+                                - (dj - di) <= 0.0)
+                        flat = flat or (dj > 0.0 and -(node_geo[j, 1] * dxj + node_geo[j, 2] * dyj
+                                                       + node_geo[j, 3] * dzj) - (dj - di) >= 0.0)
+                        if flat:
+                            extra = 0.0
+                        else:
+                            s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj,
+                                                                              verts, face_n, face_h, seg_warm[e])
+                            refined = True
                     # an end point is a node contact; the segment acts only between its nodes
                     if extra <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
                         seg_mem[e] = 0.0
@@ -941,7 +984,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     if dj > 0.0:
                         _press_node(node_geo, j, -s * fn, frc, tload, tpos, pos)
                     _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0, fd, rate, grad,
-                                    1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0)
+                                    1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0, pvx, pvy, pvz)
                     nc += 1
                     peak_pen = max(peak_pen, extra)
                     peak_fc = max(peak_fc, fn)
@@ -968,7 +1011,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     frc[n, 2] += fz
                     audit[A_DISS_GRIP] += h * p_d
                     _apply_to_target(tload, tpos, pos[n, 0], pos[n, 1], pos[n, 2], -fx, -fy, -fz)
-            if nc > 0:
+            for c in range(nc_nodes, nc):  # node contacts at a segment contact's ends share a node
+                for side in range(2):
+                    _mark_shared(cbuf, nc_nodes, int(cbuf[c, CB_I]) if side == 0 else int(cbuf[c, CB_J]))
+            if nc > 0 and prm[P_MU_S] > 0.0:
                 # LVLH inverse inertia R I⁻¹ Rᵀ of the target, for the friction's trial spin
                 for a in range(3):
                     for b in range(3):
@@ -977,10 +1023,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                             for k2 in range(3):
                                 acc += R[a, k1] * inv_inertia[k1, k2] * R[b, k2]
                         Iw[a, b] = acc
-                for c in range(nc):
-                    node_tq[int(cbuf[c, CB_I]), 0] = 0.0
-                    node_tq[int(cbuf[c, CB_I]), 1] = 0.0
-                    node_tq[int(cbuf[c, CB_I]), 2] = 0.0
+                # (robots' node_tq is zero here: cleared after every step)
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
                                node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w)
             if apply:
@@ -1097,7 +1140,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
-                      face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, out):
+                      face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a segment's at its own depth e), gripper mounts
     ½k(|e_t|² + max(e_n, 0)²), robot spin ½Iω².
@@ -1110,7 +1153,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w)
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -56,7 +56,7 @@ class Simulator:
                 s.grip_anchor, s.grip_normal, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
                 w["node_dist"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
                 w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"], w["node_geo"], w["cbuf"],
-                w["node_tq"], w["Iw"], w["vt"], w["wt"])
+                w["node_tq"], w["Iw"], w["vt"], w["wt"], w["wrel"], w["wb"])
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())

@@ -78,7 +78,7 @@ def initial_state(model: SimModel) -> SimState:
                   "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
                   "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3)), "node_geo": np.zeros((N, 4)),
                   "cbuf": np.zeros((N + E, CB_SIZE)), "node_tq": np.zeros((N, 3)), "Iw": np.zeros((3, 3)),
-                  "vt": np.zeros(3), "wt": np.zeros(3)}
+                  "vt": np.zeros(3), "wt": np.zeros(3), "wrel": np.zeros(3), "wb": np.zeros(3)}
     return st
 
 
