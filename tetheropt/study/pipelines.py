@@ -18,10 +18,13 @@ from __future__ import annotations
 import time
 
 SIMULATE_METRICS = (
-    "sim_status", "captured", "capture_time_s", "enclosure", "max_enclosure", "robots_gripping", "grip_events",
-    "grip_releases", "relative_speed_m_s", "max_tension_n", "breaking_load_n", "tension_margin",
-    "max_penetration_m", "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
-    "energy_balance_error", "energy_dissipated_j", "duration_s", "wall_time_s", "realtime_factor",
+    "sim_status", "captured", "capture_time_s", "held_share", "closure", "max_closure", "centre_enclosed",
+    "enclosure", "max_enclosure", "robots_docked", "robots_gripping", "grip_events", "grip_releases",
+    "relative_speed_m_s", "relative_kinetic_energy_j", "robot_relative_speed_m_s", "robot_reach_m",
+    "max_tension_n", "breaking_load_n", "tension_margin", "max_penetration_m", "peak_contact_force_n",
+    "target_final_speed_m_s", "target_final_spin_deg_s", "energy_balance_error",
+    "energy_balance_error_switching_credited", "energy_switching_j", "energy_dissipated_j", "duration_s",
+    "wall_time_s", "realtime_factor",
 )
 VERIFY_METRICS = (
     "crossed_capture_plane", "plan_arrival_time_s", "sim_crossing_time_s", "arrival_time_error_s",

@@ -98,6 +98,18 @@ def target_inertia(problem) -> np.ndarray:
     return np.eye(3) if is_isotropic(J) else J
 
 
+def _rk4(fun, x0, h, m):
+    """``m`` classical Runge-Kutta steps of ``h`` of ẋ = fun(x) from ``x0`` (numbers or CasADi)."""
+    xk = x0
+    for _ in range(m):
+        k1 = fun(xk)
+        k2 = fun(xk + h / 2 * k1)
+        k3 = fun(xk + h / 2 * k2)
+        k4 = fun(xk + h * k3)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return xk
+
+
 @dataclass(frozen=True)
 class TetherElement:
     i: int  # node index (inner end)
@@ -450,26 +462,16 @@ class FormationModel:
         self.f_ext = ca.Function("f_ext", [x, u, p, a_t], [xdot_ext], ["x", "u", "p", "a_tether"], ["xdot"])
         self.f = ca.Function("f", [x, u, p], [self.f_ext(x, u, p, acc_t)], ["x", "u", "p"], ["xdot"])
 
-        def rk4(fun, x0, h, m):
-            xk = x0
-            for _ in range(m):
-                k1 = fun(xk)
-                k2 = fun(xk + h / 2 * k1)
-                k3 = fun(xk + h / 2 * k2)
-                k4 = fun(xk + h * k3)
-                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            return xk
-
         h = dt / self.substeps
         if self.tethered:
-            x_next = rk4(lambda y: self.f(y, u, p), x, h, self.substeps)
+            x_next = _rk4(lambda y: self.f(y, u, p), x, h, self.substeps)
         else:
             x_next = self._lti_rk4(x, u, p, h, pull)
         self.step = ca.Function("step", [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
         xn = ca.SX.sym("x_next", nx)
         a_n = self.tether_accel(xn)
         self.step_imex = ca.Function(
-            "step_imex", [x, u, p, dt, xn], [rk4(lambda y: self.f_ext(y, u, p, a_n), x, h, self.substeps)],
+            "step_imex", [x, u, p, dt, xn], [_rk4(lambda y: self.f_ext(y, u, p, a_n), x, h, self.substeps)],
             ["x", "u", "p", "dt", "x_next"], ["x_next_pred"])
 
         # Radau IIA collocation (implicit, L-stable, stiffly accurate: the last stage is x_next)
@@ -564,13 +566,7 @@ class FormationModel:
 
             k = self.attitude_substeps
             hh = H / k
-            y = ca.vertcat(q, w)
-            for _ in range(k):
-                k1 = rate(y)
-                k2 = rate(y + hh / 2 * k1)
-                k3 = rate(y + hh / 2 * k2)
-                k4 = rate(y + hh * k3)
-                y = y + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            y = _rk4(rate, ca.vertcat(q, w), hh, k)
             q_b = y[0:4] / ca.norm_2(y[0:4])
             w_next = y[4:7]
         c, s = ca.cos(n * H / 2), ca.sin(n * H / 2)  # q_z(−nH) = (c, 0, 0, −s), applied from the left
