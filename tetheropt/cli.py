@@ -143,10 +143,10 @@ def cmd_show(args) -> int:
     return 0
 
 
-DEMO_READING = ("How to read it: 'captured' and the energy audit hold at every time step tried; penetration\n"
-                "converges as the step shrinks (paper K: 0.33 m at the shipped 5 µs, 0.28 m at 1.25 µs and below);\n"
-                "relative_speed_m_s, max_tension_n and target_final_spin_deg_s of these single runs do not\n"
-                "converge (up to 3× apart between 5 and 0.6 µs): see studies/dt_convergence.toml and the README.")
+DEMO_READING = ("How to read it: captured = held (centre enclosed, net closed, network moving with the target)\n"
+                "over the final 0.5 s; closure = share of escape directions the net blocks. Rebound speed, peak\n"
+                "tension and spin of the paper capture agree between steps as ensemble means over release\n"
+                "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and the README.")
 
 
 def cmd_demo(args) -> int:
