@@ -859,6 +859,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                             or (sb <= 0.0 and _leaves_face(face_nw, node_face[j], pos, j, i))):
                         seg_mem[e] = 0.0
                         continue
+                    # both ends touching the same face, each closest to a point of it (their normal is
+                    # the face's): the whole segment projects onto that convex face, its depth is linear
+                    # in s and e = 0, so no query is needed (a net lying on a face)
+                    fi = node_face[i]
+                    if (sa > 0.0 and sb > 0.0 and fi >= 0 and node_face[j] == fi
+                            and rad - node_geo[i, 0] > 0.0 and rad - node_geo[j, 0] > 0.0):
+                        ci = node_geo[i, 1] * face_nw[fi, 0] + node_geo[i, 2] * face_nw[fi, 1] + node_geo[i, 3] * face_nw[fi, 2]
+                        cj = node_geo[j, 1] * face_nw[fi, 0] + node_geo[j, 2] * face_nw[fi, 1] + node_geo[j, 3] * face_nw[fi, 2]
+                        if ci > 1.0 - 1e-12 and cj > 1.0 - 1e-12:
+                            seg_mem[e] = 0.0
+                            continue
                     if seg_clear[e] > 0.0:
                         if apply:
                             dvi = ((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2
