@@ -100,6 +100,11 @@ def test_check_friction_slide():
     _assert_passed(_run("friction_slide"))
 
 
+def test_check_rolling_sphere():
+    """A free sphere pulled at its centre rolls without slipping: a = F/(1.4 m), v + ω r = 0."""
+    _assert_passed(_run("rolling_sphere"))
+
+
 def test_check_segment_once():
     """A chain on a face: same normal force with segments on and off; no jump over an edge."""
     _assert_passed(_run("segment_once"))

@@ -690,10 +690,10 @@ def check_grip_limits() -> Check:
                   extra_ok=torn)
 
 
-def _pressed_body(mass: float, pull: float, dt: float):
+def _pressed_body(mass: float, pull: float, dt: float, attitude: str = "held"):
     """A body of ``mass`` (1 cm sphere, no grip) resting on a 400 m box (1e9 kg, free space), pressed
     with 1 N and pulled along the face with ``pull`` N from t = 0.1 s. Returns (traj, problem)."""
-    p = _problem({"tether.topology": "none", "robots.count": 1, "tether.nodes": 1, "robots.mass_kg": mass,
+    p = _problem({"robots.attitude": attitude, "tether.topology": "none", "robots.count": 1, "tether.nodes": 1, "robots.mass_kg": mass,
                   "robots.radius_m": 0.01, "robots.grip": False, "robots.max_thrust_n": 10.0,
                   "target.shape": "box", "target.size_m": 400.0, "target.mass_kg": 1e9,
                   "orbit.dynamics": "free", "contact.stiffness": 1e6, "aero.density_kg_m3": 0.0,
@@ -749,6 +749,28 @@ def check_friction_slide() -> Check:
                   "a body pressed with 1 N and pulled with 0.8 N > μ_s·1 N slides with acceleration"
                   " (0.8 − μ_d) / m: max relative error over masses and steps",
                   worst, 0.0, 0.01, "rel", "; ".join(rows))
+
+
+def check_rolling_sphere() -> Check:
+    """A free sphere pulled at its centre along a face rolls without slipping: a = F / (1.4 m)."""
+    worst, rows, slip_max = 0.0, [], 0.0
+    for dt in (1e-5, 2.5e-6):
+        traj, p = _pressed_body(1e-3, 0.6, dt, attitude="free")
+        sel = traj.t >= 0.15
+        a = float(np.polyfit(traj.t[sel], traj.node_vel[sel, 0, 0], 1)[0])
+        expected = 0.6 / (1.4 * 1e-3)  # I = ⅖ m r²: F = (m + I/r²) a
+        # the contact point, ρ above the centre towards the −y face, is at rest: v_x − ω_z ρ = 0
+        v = traj.node_vel[-1, 0, 0]
+        slip = abs(v - traj.robot_omega[-1, 0, 2] * p.robots.radius_m)
+        worst = max(worst, abs(a / expected - 1.0))
+        slip_max = max(slip_max, slip / abs(v))
+        rows.append(f"{dt * 1e6:g} µs: {a:.5g} m/s² (expected {expected:.5g}), contact-point slip {slip:.2g} m/s"
+                    f" at v = {v:.3g} m/s")
+    return _check("rolling_sphere",
+                  "a solid sphere (robots.attitude = free, I = ⅖ m r²) pulled at its centre with 0.6 N on a"
+                  " face, pressed with 1 N, rolls without slipping (friction 0.17 N < μs f_N): a = F / (1.4 m),"
+                  " contact point at rest (v + ω × r = 0 to 1e-6 of v)",
+                  worst, 0.0, 0.01, "rel", "; ".join(rows), extra_ok=slip_max < 1e-6)
 
 
 def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
@@ -874,6 +896,7 @@ CHECKS: dict[str, Callable[[], Check]] = {
     "grip_limits": check_grip_limits,
     "friction_stick": check_friction_stick,
     "friction_slide": check_friction_slide,
+    "rolling_sphere": check_rolling_sphere,
     "segment_once": check_segment_once,
     "dt_bound": check_dt_bound,
 }
