@@ -86,6 +86,14 @@ def _problem(overrides: dict) -> Problem:
     return load_problem(_BASE, overrides)
 
 
+def _shipped(stem: str, overrides: dict) -> Problem:
+    """The shipped problem ``problems/<stem>.toml`` with ``overrides`` (defaults where it is absent)."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "problems" / f"{stem}.toml"
+    return load_problem(path if path.is_file() else {}, overrides)
+
+
 def _sim(problem: Problem):
     from .sim.simulator import Simulator
 
@@ -260,15 +268,10 @@ def _audit_case(name: str, segments: bool, physical: bool = False) -> Check:
     contact episodes that start or end at a depth (``work_switching``, the penalty model's onset
     error). The replication variant (K = 500, nodes cm deep) is held to 0.1 % with that energy
     counted; the physical variant (stiff Hertz contact, µm deep) to 0.1 % without it."""
-    from pathlib import Path
-
-    stem = "paper_capture_physical" if physical else "paper_capture"
-    path = Path(__file__).resolve().parent.parent / "problems" / f"{stem}.toml"
-    src = path if path.is_file() else {}
     over = {"tether.nodes": 21, "sim.duration_s": 0.6, "contact.segments": segments}
     if not physical:
         over["sim.dt_s"] = 2e-5
-    p = load_problem(src, over)
+    p = _shipped("paper_capture_physical" if physical else "paper_capture", over)
     traj = _sim(p).run()
     E0 = traj.total_energy()[0]
     res_plain = float(np.abs(traj.energy_residual()).max() / E0)
@@ -638,19 +641,14 @@ def check_grip_release() -> Check:
 
 # --------------------------------------------------------------------------- holding on
 
-def _physical(overrides: dict) -> Problem:
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "problems" / "paper_capture_physical.toml"
-    return load_problem(path if path.is_file() else {}, overrides)
-
-
 def _landing(v: float, dt: float, strength: float = 200.0, pull: float = 1.0):
     """One robot of the physical variant lands at v on the cube's −y face (physical Hertz contact),
-    then pulls away with ``pull`` N from 0.2 s after the touch for 1 s. Returns (traj, events)."""
-    p = _physical({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "sim.dt_s": dt,
-                   "robots.grip_strength_n": strength, "initial.velocity_m_s": [0.0, v, 0.0],
-                   "aero.density_kg_m3": 0.0, "sim.output_rate_hz": 200.0})
+    then pulls away with ``pull`` N from 0.2 s after the touch for 1 s. Returns (traj, grip events,
+    release events)."""
+    p = _shipped("paper_capture_physical", {
+        "tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "sim.dt_s": dt,
+        "robots.grip_strength_n": strength, "initial.velocity_m_s": [0.0, v, 0.0],
+        "aero.density_kg_m3": 0.0, "sim.output_rate_hz": 200.0})
     sim = _sim(p)
     gap, t_touch = 0.005, 0.02
     half = 0.5 * p.target.size_m
@@ -693,7 +691,8 @@ def check_grip_limits() -> Check:
 def _pressed_body(mass: float, pull: float, dt: float, attitude: str = "held"):
     """A body of ``mass`` (1 cm sphere, no grip) resting on a 400 m box (1e9 kg, free space), pressed
     with 1 N and pulled along the face with ``pull`` N from t = 0.1 s. Returns (traj, problem)."""
-    p = _problem({"robots.attitude": attitude, "tether.topology": "none", "robots.count": 1, "tether.nodes": 1, "robots.mass_kg": mass,
+    p = _problem({"robots.attitude": attitude, "tether.topology": "none", "robots.count": 1, "tether.nodes": 1,
+                  "robots.mass_kg": mass,
                   "robots.radius_m": 0.01, "robots.grip": False, "robots.max_thrust_n": 10.0,
                   "target.shape": "box", "target.size_m": 400.0, "target.mass_kg": 1e9,
                   "orbit.dynamics": "free", "contact.stiffness": 1e6, "aero.density_kg_m3": 0.0,
@@ -776,9 +775,10 @@ def check_rolling_sphere() -> Check:
 def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
     """A 7-node chain (tiny robots at its ends) on the cube's −y face at ``depth_m``, turned by
     ``tilt`` about z, shifted along x: one step; returns (normal force on the target, contacts)."""
-    p = _physical({"tether.topology": "line", "robots.count": 2, "tether.nodes": 7, "tether.arm_length_m": 0.3,
-                   "robots.radius_m": 0.0005, "robots.mass_kg": 1e-3, "robots.grip": False,
-                   "contact.segments": segments, "aero.density_kg_m3": 0.0, "orbit.dynamics": "free"})
+    p = _shipped("paper_capture_physical", {
+        "tether.topology": "line", "robots.count": 2, "tether.nodes": 7, "tether.arm_length_m": 0.3,
+        "robots.radius_m": 0.0005, "robots.mass_kg": 1e-3, "robots.grip": False,
+        "contact.segments": segments, "aero.density_kg_m3": 0.0, "orbit.dynamics": "free"})
     sim = _sim(p)
     order = [int(sim.model.robot_nodes[0])]
     while len(order) < sim.model.node_count:

@@ -28,11 +28,10 @@ FASTMATH = {"contract", "arcp", "nsz"}
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
  A_WORK_ORBIT, A_WORK_SWITCH, A_SIZE) = range(9)
-# A_WORK_SWITCH: energy that contact switching adds (+) or removes (−) where the penalty model is
-# not continuous: a contact episode that starts already penetrating (a released gripper, a
-# segment taking over from its end node), one that ends penetrating (a gripper latching, a
-# segment handing over to its end node). Booked so that the audit stays a closed balance and the
-# size of these model discontinuities is visible.
+# A_WORK_SWITCH: the potential that contact episodes bring in (+) or take out (−) by starting or
+# ending at a depth, where the penalty model is not continuous (a node first found penetrating, a
+# segment whose ends sink into the core). Reported beside the balance, not part of it, so that
+# the size of these discontinuities stays visible.
 # running maxima since the last output
 (K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
 # event kinds
@@ -53,6 +52,17 @@ def quat_to_matrix(q, R):
     R[2, 0] = 2 * (x * z - w * y)
     R[2, 1] = 2 * (y * z + w * x)
     R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True, _nrt=False)
+def relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel):
+    """The target's rotation R (body -> LVLH) into ``R``, its angular velocity relative to LVLH
+    ω_rel = ω − Rᵀ n ẑ in body axes into ``wb`` and in LVLH axes into ``wrel``."""
+    quat_to_matrix(tquat, R)
+    for a in range(3):
+        wb[a] = tomega[a] - n_mean * R[2, a]
+    for a in range(3):
+        wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
 
 
 @njit(cache=True, inline='always')
@@ -386,7 +396,7 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
     speed, along λ. Projected Gauss-Seidel sweeps couple contacts that share a node (a node and
     its segments); the target's trial motion is that under every other force. Writes each
-    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays. Returns the sweeps made."""
+    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
     ot1 = -2.0 * n_mean * tvel[0]
@@ -435,13 +445,11 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
                 change = max(change, d / (mu_s * fn))
         if change < FRICTION_TOLERANCE:
-            return sweep + 1
-    return FRICTION_SWEEPS
+            break
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
-def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1,
-                  frc, node_tq, node_geo):
+def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, tpos0, tvel, wrel1, node_geo):
     """The step's contact dissipation with step-averaged rates (W): damping Σ (f_N − Kδ^n)(ė0 + ė1)/2
     and friction Σ −f·(u0 + u1)/2, the rates after the step from the new velocities at the step's
     geometry (``tpos0``: target CoM at its start; ``wrel1``: the new ω_rel, LVLH). The audit thereby
@@ -450,17 +458,18 @@ def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean,
     p_damp = 0.0
     p_fric = 0.0
     for c in range(nc):
-        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+        # h = 0: the velocities now (the force arrays are not read)
+        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, vel, node_omega, inv_mass, node_inv_inertia,
                                           n_mean, pos, 0.0)
         sx, sy, sz = _surface_velocity(cbuf, c, tpos0, tvel, wrel1)
         ux, uy, uz = bx - sx, by - sy, bz - sz
         fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
         p_fric -= 0.5 * (fx * (cbuf[c, CB_UX] + ux) + fy * (cbuf[c, CB_UY] + uy) + fz * (cbuf[c, CB_UZ] + uz))
         fd = cbuf[c, CB_FD]
-        if fd != 0.0:
+        if fd != 0.0:  # ė = g δ̇(s) − (1 − s) δ̇_i − s δ̇_j (a node contact: −n·u)
             rate = -cbuf[c, CB_G] * (ux * cbuf[c, CB_NX] + uy * cbuf[c, CB_NY] + uz * cbuf[c, CB_NZ])
             s = cbuf[c, CB_S]
-            for side in range(2):
+            for side in range(2):  # written out: a helper with a nested helper would not be inlined
                 w = (1.0 - s) * cbuf[c, CB_WI] if side == 0 else s * cbuf[c, CB_WJ]
                 if w == 0.0:
                     continue
@@ -527,6 +536,14 @@ def _jacobian_sq(gx, gy, gz, node_geo, i, touching):
     return gx * gx + gy * gy + gz * gz
 
 
+@njit(cache=True, inline='always')
+def _depth_along(a0, a1, a2, b0, b1, b2, s, verts, face_n, face_h, warm):
+    """Signed distance and outward normal (body frame) of the point (1 − s) a + s b (GJK)."""
+    d, nx, ny, nz, cx, cy, cz = point_query(a0 + s * (b0 - a0), a1 + s * (b1 - a1), a2 + s * (b2 - a2),
+                                            verts, face_n, face_h, warm)
+    return d, nx, ny, nz
+
+
 @njit(cache=True, _nrt=False)
 def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h, warm):
     """Maximum over s of a segment's own depth e(s) = δ(s) − (1 − s) δ_i − s δ_j (body frame ends
@@ -536,26 +553,21 @@ def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h
     g = 0.6180339887498949
     lo, hi = 0.0, 1.0
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    d1 = point_query(a0 + x1 * (b0 - a0), a1 + x1 * (b1 - a1), a2 + x1 * (b2 - a2), verts, face_n, face_h, warm)[0]
-    d2 = point_query(a0 + x2 * (b0 - a0), a1 + x2 * (b1 - a1), a2 + x2 * (b2 - a2), verts, face_n, face_h, warm)[0]
-    e1 = rad - d1 - (1.0 - x1) * di - x1 * dj
-    e2 = rad - d2 - (1.0 - x2) * di - x2 * dj
+    e1 = rad - _depth_along(a0, a1, a2, b0, b1, b2, x1, verts, face_n, face_h, warm)[0] - (1.0 - x1) * di - x1 * dj
+    e2 = rad - _depth_along(a0, a1, a2, b0, b1, b2, x2, verts, face_n, face_h, warm)[0] - (1.0 - x2) * di - x2 * dj
     for _ in range(EXTRA_DEPTH_ITERATIONS):
         if e1 >= e2:
             hi, x2, e2 = x2, x1, e1
             x1 = hi - g * (hi - lo)
-            d1 = point_query(a0 + x1 * (b0 - a0), a1 + x1 * (b1 - a1), a2 + x1 * (b2 - a2), verts, face_n, face_h,
-                             warm)[0]
-            e1 = rad - d1 - (1.0 - x1) * di - x1 * dj
+            e1 = (rad - _depth_along(a0, a1, a2, b0, b1, b2, x1, verts, face_n, face_h, warm)[0]
+                  - (1.0 - x1) * di - x1 * dj)
         else:
             lo, x1, e1 = x1, x2, e2
             x2 = lo + g * (hi - lo)
-            d2 = point_query(a0 + x2 * (b0 - a0), a1 + x2 * (b1 - a1), a2 + x2 * (b2 - a2), verts, face_n, face_h,
-                             warm)[0]
-            e2 = rad - d2 - (1.0 - x2) * di - x2 * dj
+            e2 = (rad - _depth_along(a0, a1, a2, b0, b1, b2, x2, verts, face_n, face_h, warm)[0]
+                  - (1.0 - x2) * di - x2 * dj)
     sm = 0.5 * (lo + hi)
-    dist, nbx, nby, nbz, cx, cy, cz = point_query(a0 + sm * (b0 - a0), a1 + sm * (b1 - a1), a2 + sm * (b2 - a2),
-                                                 verts, face_n, face_h, warm)
+    dist, nbx, nby, nbz = _depth_along(a0, a1, a2, b0, b1, b2, sm, verts, face_n, face_h, warm)
     return sm, rad - dist - (1.0 - sm) * di - sm * dj, dist, nbx, nby, nbz
 
 
@@ -618,8 +630,6 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     return w_drag, w_thrust
 
 
-
-
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             node_inv_inertia, node_omega,
@@ -673,13 +683,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 audit[A_WORK_THRUST] += w_t
             if drag_on:  # multi-rate: drag is smooth and tiny, held between updates
                 drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
-        quat_to_matrix(tquat, R)
-        # angular velocity relative to LVLH, body and LVLH axes: ω_rel = ω − Rᵀ n ẑ
-        wb[0] = tomega[0] - n_mean * R[2, 0]
-        wb[1] = tomega[1] - n_mean * R[2, 1]
-        wb[2] = tomega[2] - n_mean * R[2, 2]
-        for a in range(3):
-            wrel[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
+        relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
             frc[i, 0] = fdrag[i, 0]
@@ -865,8 +869,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     fi = node_face[i]
                     if (sa > 0.0 and sb > 0.0 and fi >= 0 and node_face[j] == fi
                             and rad - node_geo[i, 0] > 0.0 and rad - node_geo[j, 0] > 0.0):
-                        ci = node_geo[i, 1] * face_nw[fi, 0] + node_geo[i, 2] * face_nw[fi, 1] + node_geo[i, 3] * face_nw[fi, 2]
-                        cj = node_geo[j, 1] * face_nw[fi, 0] + node_geo[j, 2] * face_nw[fi, 1] + node_geo[j, 3] * face_nw[fi, 2]
+                        ci = (node_geo[i, 1] * face_nw[fi, 0] + node_geo[i, 2] * face_nw[fi, 1]
+                              + node_geo[i, 3] * face_nw[fi, 2])
+                        cj = (node_geo[j, 1] * face_nw[fi, 0] + node_geo[j, 2] * face_nw[fi, 1]
+                              + node_geo[j, 3] * face_nw[fi, 2])
                         if ci > 1.0 - 1e-12 and cj > 1.0 - 1e-12:
                             seg_mem[e] = 0.0
                             continue
@@ -1110,28 +1116,20 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 min_d2 = d2
         w_orbit *= 0.5 * h
         audit[A_WORK_ORBIT] += w_orbit
-        # robots spin under their friction torques (solid spheres)
+        # robots spin under their friction torques (solid spheres); the torques are cleared for the next step
         for r in range(robot_nodes.shape[0]):
             n = robot_nodes[r]
             ii = h * node_inv_inertia[n]
             for a in range(3):
                 node_omega[n, a] += ii * node_tq[n, a]
-        if nc > 0:  # friction's dissipation with the step-averaged slip (the new ω_rel, LVLH axes)
-            quat_to_matrix(tquat, R)
-            for a in range(3):
-                wb[a] = tomega[a] - n_mean * R[2, a]
-            for a in range(3):
-                wt_w[a] = R[a, 0] * wb[0] + R[a, 1] * wb[1] + R[a, 2] * wb[2]
+                node_tq[n, a] = 0.0
+        if nc > 0:  # contact dissipation with step-averaged rates (the new ω_rel, LVLH axes)
+            relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wt_w)
             vt_w[0], vt_w[1], vt_w[2] = tp0, tp1, tp2
             p_damp, p_fric = contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean, pos, vt_w,
-                                           tvel, wt_w, frc, node_tq, node_geo)
+                                           tvel, wt_w, node_geo)
             audit[A_DISS_CONTACT] += h * p_damp
             audit[A_DISS_FRICTION] += h * p_fric
-        for r in range(robot_nodes.shape[0]):
-            n = robot_nodes[r]
-            node_tq[n, 0] = 0.0
-            node_tq[n, 1] = 0.0
-            node_tq[n, 2] = 0.0
         t = t0 + (step + 1) * h
     if apply:
         w_d, w_t = held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h)
@@ -1153,9 +1151,8 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
-    rotation), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a segment's at its own depth e), gripper mounts
-    ½k(|e_t|² + max(e_n, 0)²), robot spin ½Iω².
-    Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
+    rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
+    segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
     :func:`advance`'s arrays in its order."""
     advance(0, t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             node_inv_inertia, node_omega,

@@ -50,13 +50,14 @@ class Simulator:
         """Everything ``kernels.advance`` reads or writes after its time argument, in its order."""
         m, s, w = self.model, self.state, self.state.scratch
         return (m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
-                m.node_robot, m.node_inv_inertia, s.node_omega, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, m.seg_K, s.target_pos,
-                s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, m.verts, m.face_n, m.face_h,
-                s.node_mem, s.node_depth, s.node_warm, s.seg_mem, s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on,
-                s.grip_anchor, s.grip_normal, s.grip_free_at, s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"],
-                w["node_dist"], w["fdrag"], w["node_sep"], w["node_face"], w["contact_flag"],
-                w["stiff"], w["face_nw"], w["face_hw"], w["x_win"], w["v_win"], w["node_geo"], w["cbuf"],
-                w["node_tq"], w["Iw"], w["vt"], w["wt"], w["wrel"], w["wb"])
+                m.node_robot, m.node_inv_inertia, s.node_omega, s.thrust, m.edges, m.EA, m.damping, s.rest,
+                s.tension, m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
+                m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem,
+                s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_normal, s.grip_free_at,
+                s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"], w["node_dist"], w["fdrag"],
+                w["node_sep"], w["node_face"], w["contact_flag"], w["stiff"], w["face_nw"], w["face_hw"],
+                w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
+                w["wrel"], w["wb"])
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())
