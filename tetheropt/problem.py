@@ -300,6 +300,25 @@ class Approach(_Section):
         return self
 
 
+class Reels(_Section):
+    """A reel in each robot at the end of its arm (paper §5: "the tethers may be rolled up").
+
+    The motor reels in or pays out at a commanded rate up to ``max_rate_m_s`` and cannot reel in
+    against more than ``max_tension_n`` (it stalls and holds); a slip clutch pays out whenever the
+    tension would exceed ``clutch_tension_n``, dissipating T·Δl. ``stored_length_m`` of spare
+    tether is on each reel; no arm is reeled shorter than ``min_length_m``; the motor's rate
+    changes by at most ``max_accel_m_s2``."""
+    enabled: bool = False
+    max_rate_m_s: Pos = 0.5
+    max_tension_n: Pos = 150.0
+    clutch_tension_n: Pos = 400.0
+    stored_length_m: NonNeg = 2.0
+    min_length_m: Pos = 0.3
+    # the motor changes its rate by at most this much per second (a reel is not a velocity source:
+    # a step in rate would snap the tether with the drum's inertia infinite)
+    max_accel_m_s2: Pos = 5.0
+
+
 class Disturbances(_Section):
     """Thruster, navigation and initial-state errors (issue 4)."""
     initial_position_sigma_m: NonNeg = 0.0
@@ -326,6 +345,7 @@ class Problem(_Section):
     aero: Aero = Aero()
     initial: Initial = Initial()
     sim: Sim = Sim()
+    reels: Reels = Reels()
     approach: Approach | None = None
     disturbances: Disturbances | None = None
 
@@ -334,7 +354,24 @@ class Problem(_Section):
         # build the topology and geometry once here so that bad combinations fail at load time
         _ = self.topology
         _ = self.target.polyhedron
+        r = self.reels
+        if r.enabled:
+            if self.tether.topology == "none":
+                raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")
+            if self.tether.topology == "line" and (self.tether.nodes or 0) < 3:
+                raise ValueError("reels.enabled: a 'line' needs at least 3 nodes so that each robot reels its own half")
+            if r.clutch_tension_n >= self.tether.breaking_load_n:
+                raise ValueError(f"reels.clutch_tension_n: must be below the tether's breaking load"
+                                 f" {self.tether.breaking_load_n:.4g} N (got {r.clutch_tension_n})")
+            arm = self.reel_arm_length_m
+            if r.min_length_m >= arm:
+                raise ValueError(f"reels.min_length_m: must be below the arm length {arm:.4g} m (got {r.min_length_m})")
         return self
+
+    @property
+    def reel_arm_length_m(self) -> float:
+        """The length each reel pays out from: the arm ('x', 'star'), half the line ('line')."""
+        return self.tether.arm_length_m * (0.5 if self.tether.topology == "line" else 1.0)
 
     @cached_property
     def topology(self):

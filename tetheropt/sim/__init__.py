@@ -1,9 +1,9 @@
 """High-fidelity simulator of tether, contact and target (paper §3), numba-compiled."""
 
 from .model import SimModel, compile_model
-from .simulator import Observation, Simulator, simulate
+from .simulator import Command, Observation, Simulator, restart, simulate
 from .state import SimState, initial_state
 from .trajectory import Trajectory
 
-__all__ = ["Observation", "SimModel", "SimState", "Simulator", "Trajectory", "compile_model", "initial_state",
+__all__ = ["Command", "Observation", "restart", "SimModel", "SimState", "Simulator", "Trajectory", "compile_model", "initial_state",
            "simulate"]

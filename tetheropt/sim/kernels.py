@@ -14,7 +14,8 @@ import numpy as np
 from numba import njit
 
 from .gjk import point_query, segment_query
-from .model import (P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
+from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_REEL_VMAX, P_REELS_ON, REEL_MERGE_RATIO,
+                    REEL_SPLIT_RATIO, P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
                     P_DRAG_EVERY, P_EDGE_R, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
@@ -27,7 +28,10 @@ FASTMATH = {"contract", "arcp", "nsz"}
 
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
- A_WORK_ORBIT, A_WORK_SWITCH, A_SIZE) = range(9)
+ A_WORK_ORBIT, A_WORK_SWITCH, A_WORK_REEL, A_DISS_CLUTCH, A_DISS_REEL, A_SIZE) = range(12)
+# A_WORK_REEL: work of the reel motors on the tether (reeling in under tension: +; braking a
+# pay-out: −); A_DISS_CLUTCH: heat of the slip clutches, ∫ T dl; A_DISS_REEL: kinetic and elastic
+# energy lost when a reel takes a node in (an inelastic catch of the node's relative motion)
 # A_WORK_SWITCH: the potential that contact episodes bring in (+) or take out (−) by starting or
 # ending at a depth, where the penalty model is not continuous (a node first found penetrating, a
 # segment whose ends sink into the core). Reported beside the balance, not part of it, so that
@@ -35,7 +39,7 @@ FASTMATH = {"contract", "arcp", "nsz"}
 # running maxima since the last output
 (K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
 # event kinds
-EV_GRIP, EV_RELEASE = 1.0, 2.0
+EV_GRIP, EV_RELEASE, EV_OPEN = 1.0, 2.0, 3.0  # closed; torn off (value: load); opened on command
 MAX_EVENTS = 256
 
 
@@ -630,6 +634,191 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     return w_drag, w_thrust
 
 
+@njit(cache=True, _nrt=False)
+def _element_energy(EA_e, rest_e, pos, a, b):
+    """Elastic energy ½ (EA/l) (L − l)² of an element of rest length l between nodes a and b."""
+    L = math.sqrt((pos[b, 0] - pos[a, 0]) ** 2 + (pos[b, 1] - pos[a, 1]) ** 2 + (pos[b, 2] - pos[a, 2]) ** 2)
+    return 0.5 * EA_e / rest_e * (L - rest_e) ** 2 if L > rest_e else 0.0
+
+
+@njit(cache=True, _nrt=False)
+def _composite_ke(vel, body_mass, n):
+    return 0.5 * body_mass[n] * (vel[n, 0] ** 2 + vel[n, 1] ** 2 + vel[n, 2] ** 2)
+
+
+@njit(cache=True, _nrt=False)
+def _book_reel_end(reel_book, r, EA, rest, pos, a, b, audit):
+    """Book the elastic part of a reel's work of this step once the step is done: the element's
+    elastic energy change E(L1, l1) − E(L0, l0) less the work its elastic force T* did on its
+    nodes, T* (L1 − L0) (``reel_book[r]`` = element, L0, l0, T*, slipping, the tension applied);
+    then clear it (the tension stays: what the robot senses at its reel)."""
+    e = int(reel_book[r, 0])
+    if e < 0:
+        return
+    L1 = math.sqrt((pos[b, 0] - pos[a, 0]) ** 2 + (pos[b, 1] - pos[a, 1]) ** 2 + (pos[b, 2] - pos[a, 2]) ** 2)
+    L0, l0, t_el = reel_book[r, 1], reel_book[r, 2], reel_book[r, 3]
+    l1 = rest[e]
+    e1 = 0.5 * EA[e] / l1 * (L1 - l1) ** 2 if L1 > l1 else 0.0
+    e0 = 0.5 * EA[e] / l0 * (L0 - l0) ** 2 if L0 > l0 else 0.0
+    w = e1 - e0 - t_el * (L1 - L0)
+    if reel_book[r, 4] > 0.0:
+        audit[A_DISS_CLUTCH] -= w
+    else:
+        audit[A_WORK_REEL] += w
+    reel_book[r, 0] = -1.0
+
+
+@njit(cache=True, _nrt=False)
+def _book_reel_start(reel_book, r, EA, l1, audit):
+    """A step whose reel element is merged or split: its elastic work E(L0, l1) − E(L0, l0) at the
+    geometry of the step's start (the element is not the same after the step)."""
+    e = int(reel_book[r, 0])
+    L0, l0 = reel_book[r, 1], reel_book[r, 2]
+    w = ((0.5 * EA[e] / l1 * (L0 - l1) ** 2 if L0 > l1 else 0.0)
+         - (0.5 * EA[e] / l0 * (L0 - l0) ** 2 if L0 > l0 else 0.0))
+    if reel_book[r, 4] > 0.0:
+        audit[A_DISS_CLUTCH] -= w
+    else:
+        audit[A_WORK_REEL] += w
+    reel_book[r, 0] = -1.0
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
+def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_mem, EA, damping, rest, stiff,
+              rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, reel_nominal,
+              audit, reel_book, reel_speed):
+    """One step of every reel: the element at robot r (``arm_edges[r, reel_k[r]]``, from its
+    innermost stowed node, which rides at the robot, to the first free one) changes its rest
+    length l at the rate the motor, its stall and the clutch allow; the audit books the work.
+
+    With T(l̇) = k (L − l − h l̇) + d (L̇ − l̇) the element's tension after the step at the rate l̇:
+    the motor runs at the commanded rate; reeling in, no faster than keeps T ≤ ``max_tension_n``
+    (stalled, it holds); the clutch slips (l̇ > 0) whenever T would exceed ``clutch_tension_n``,
+    so that T = clutch exactly. Pay-out stops when the reel is empty, reel-in at ``min_length_m``.
+    Then the element is kept within [REEL_MERGE_RATIO, REEL_SPLIT_RATIO] × its nominal length: the
+    next node is taken in (momentum conserved, the loss booked) or a stowed one let out on the
+    element's line at the robot's velocity (momentum and energy unchanged)."""
+    vmax, stall, clutch, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN]
+    accel = prm[P_REEL_ACCEL]
+    for r in range(arm_nodes.shape[0]):
+        M = arm_count[r]
+        if M <= 0:
+            continue
+        k = reel_k[r]
+        e = arm_edges[r, k]
+        rb = arm_nodes[r, 0]
+        a, b = arm_nodes[r, k], arm_nodes[r, k + 1]
+        rx, ry, rz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        Ldot = 0.0
+        if L > 0.0:
+            Ldot = ((vel[b, 0] - vel[a, 0]) * rx + (vel[b, 1] - vel[a, 1]) * ry + (vel[b, 2] - vel[a, 2]) * rz) / L
+        l = rest[e]
+        ke = EA[e] / l
+        d = damping[e]
+        u = reel_cmd[r]
+        u = vmax if u > vmax else (-vmax if u < -vmax else u)
+        du = h * accel
+        u_m = reel_speed[r]
+        u_m = min(u, u_m + du) if u >= u_m else max(u, u_m - du)  # the motor's rate slews to the command
+        ldot = -u_m
+        slip = False
+        if L > l:
+            base = ke * (L - l) + d * Ldot  # T at l̇ = 0
+            den = ke * h + d
+            if ldot < 0.0:  # reeling in: as fast as the stall tension allows, else hold
+                ldot = min(max(ldot, (base - stall) / den), 0.0)
+            reel_speed[r] = -ldot  # the motor turns with the drum until the clutch slips
+            l_clutch = (base - clutch) / den
+            if l_clutch > ldot:
+                ldot = l_clutch
+                slip = True
+        else:
+            reel_speed[r] = u_m
+        dl = h * ldot
+        if dl > 0.0:
+            dl = min(dl, reel_stored[r])
+        elif dl < 0.0:
+            dl = max(dl, min(0.0, min_len - arm_length[r]))
+        l1 = l + dl
+        k1 = EA[e] / l1
+        # work done on the tether: the damping force's through the reel, −T_d dl (the tether loop
+        # books d (L̇ − l̇)² as heat) now; the elastic part once the step is done (_book_reel_end)
+        w = 0.0
+        t_el = 0.0
+        if L > l1:
+            t_el = k1 * (L - l1)
+            w = -(kelvin_voigt_tension(k1, d, L, l1, Ldot - dl / h) - t_el) * dl
+        reel_book[r, 0], reel_book[r, 1], reel_book[r, 2], reel_book[r, 3] = e, L, l, t_el
+        reel_book[r, 4] = 1.0 if slip else 0.0
+        reel_book[r, 5] = t_el - w / dl if dl != 0.0 else (kelvin_voigt_tension(k1, d, L, l1, Ldot) if L > l1 else 0.0)
+        if slip:
+            audit[A_DISS_CLUTCH] -= w
+        else:
+            audit[A_WORK_REEL] += w
+        rest[e] = l1
+        stiff[e] = k1
+        rest_rate[e] = dl / h
+        reel_stored[r] -= dl
+        arm_length[r] += dl
+        l_nom = reel_nominal[r]
+        if l1 < REEL_MERGE_RATIO * l_nom and k + 1 < M:
+            # the reel takes in node n = P[k+1]: it joins the robot (momentum kept), the next element
+            # becomes the reel's with the two rest lengths
+            n, e2, c = arm_nodes[r, k + 1], arm_edges[r, k + 1], arm_nodes[r, k + 2]
+            before = (_composite_ke(vel, body_mass, rb) + _composite_ke(vel, body_mass, n)
+                      + _element_energy(EA[e], l1, pos, a, n) + _element_energy(EA[e2], rest[e2], pos, n, c))
+            m1 = body_mass[rb] + body_mass[n]
+            for ax in range(3):
+                v = (body_mass[rb] * vel[rb, ax] + body_mass[n] * vel[n, ax]) / m1
+                vel[rb, ax] = v
+                pos[n, ax] = pos[rb, ax]
+            body_mass[rb] = m1
+            inv_mass[rb] = 1.0 / m1
+            body_mass[n] = 0.0
+            inv_mass[n] = 0.0
+            node_host[n] = rb
+            node_mem[n] = 0.0
+            for q in range(1, k + 2):
+                s_ = arm_nodes[r, q]
+                for ax in range(3):
+                    vel[s_, ax] = vel[rb, ax]
+            rest[e2] += l1
+            stiff[e2] = EA[e2] / rest[e2]
+            rest[e] = np.inf
+            stiff[e] = 0.0
+            rest_rate[e] = 0.0
+            reel_k[r] = k + 1
+            after = _composite_ke(vel, body_mass, rb) + _element_energy(EA[e2], rest[e2], pos, rb, c)
+            audit[A_DISS_REEL] += before - after
+            _book_reel_start(reel_book, r, EA, l1, audit)
+        elif l1 > REEL_SPLIT_RATIO * l_nom and k >= 1:
+            # the reel lets out its innermost stowed node a = P[k] on the element's line, one nominal
+            # length from the free end: both parts keep the element's strain
+            e0_ = arm_edges[r, k - 1]
+            frac = (l1 - l_nom) / l1
+            before = _composite_ke(vel, body_mass, rb) + _element_energy(EA[e], l1, pos, rb, b)
+            for ax in range(3):
+                pos[a, ax] = pos[rb, ax] + frac * (pos[b, ax] - pos[rb, ax])
+                vel[a, ax] = vel[rb, ax]
+            m_a = node_mass[a]
+            body_mass[rb] -= m_a
+            inv_mass[rb] = 1.0 / body_mass[rb]
+            body_mass[a] = m_a
+            inv_mass[a] = 1.0 / m_a
+            node_host[a] = -1
+            rest[e] = l_nom
+            stiff[e] = EA[e] / l_nom
+            rest_rate[e] = 0.0
+            rest[e0_] = l1 - l_nom
+            stiff[e0_] = EA[e0_] / rest[e0_]
+            reel_k[r] = k - 1
+            after = (_composite_ke(vel, body_mass, rb) + _composite_ke(vel, body_mass, a)
+                     + _element_energy(EA[e], l_nom, pos, a, b) + _element_energy(EA[e0_], rest[e0_], pos, rb, a))
+            audit[A_DISS_REEL] += before - after
+            _book_reel_start(reel_book, r, EA, l1, audit)
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
             node_inv_inertia, node_omega,
@@ -638,7 +827,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb):
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
+            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -649,8 +839,13 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     memory, grips, events, audit, drag) and the contact depths written: the energy audit's
     evaluation at output instants. The forces are written inline in the substep loop, not called:
     a call with this many arrays costs ~180 reference-count operations per step (about 1 µs, as
-    much as the whole tether), which a single function never pays."""
+    much as the whole tether), which a single function never pays.
+
+    ``inv_mass`` and ``node_mass`` are the state's (a robot moves with what its reel holds; a
+    stowed node, ``node_host`` ≥ 0, rides at its robot: its forces go to the robot, it is not
+    integrated, and after the step it is put back at the robot); ``node_mass0`` the nodes' own."""
     apply = n_steps > 0
+    reels_on = prm[P_REELS_ON] > 0.0
     h = prm[P_DT] if apply else 0.0  # evaluation mode books nothing (audit increments are h × power)
     n_mean = prm[P_N]
     N = pos.shape[0]
@@ -683,6 +878,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 audit[A_WORK_THRUST] += w_t
             if drag_on:  # multi-rate: drag is smooth and tiny, held between updates
                 drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
+        if apply and reels_on:  # the reels move the rest length at the robots first
+            reel_step(h, prm, pos, vel, node_mass0, node_mass, inv_mass, node_host, node_mem, EA, damping, rest,
+                      stiff, rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd,
+                      reel_nominal, audit, reel_book, reel_speed)
         relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
@@ -707,7 +906,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             if L > l0:
                 inv_l = 1.0 / L
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
-                rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+                # the material's strain rate: a reel moving the rest length takes its part out
+                rate = ((vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+                        - rest_rate[e])
                 k = stiff[e]
                 T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
                 d_tether += (T - k * (L - l0)) * rate
@@ -730,6 +931,14 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc[n, 0] += thrust[r, 0]
             frc[n, 1] += thrust[r, 1]
             frc[n, 2] += thrust[r, 2]
+        if reels_on:  # the innermost stowed node carries the reel's element: its force acts on the robot
+            for r in range(robot_nodes.shape[0]):
+                kr = reel_k[r]
+                if kr > 0:
+                    sn, rb = arm_nodes[r, kr], arm_nodes[r, 0]
+                    for a in range(3):
+                        frc[rb, a] += frc[sn, a]
+                        frc[sn, a] = 0.0
         # --- contact with the target, eqs. 4-9 ----------------------------------------------------
         # skipped while every node is farther than the target's bounding sphere + the largest node
         # radius + half the longest element (then no node, robot or segment can touch); the pass after
@@ -760,7 +969,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 d2 = dx * dx + dy * dy + dz * dz
                 node_dist[i] = d2  # squared distance from the target's centre, for the segment broad phase
                 node_sep[i] = np.inf
-                if d2 > (bound + rad) ** 2:  # broad phase: bounding sphere
+                if d2 > (bound + rad) ** 2 or node_host[i] >= 0:  # broad phase: bounding sphere; stowed
                     node_mem[i] = 0.0
                     continue
                 # max face violation (face planes in LVLH): a lower bound of the distance; inside
@@ -809,7 +1018,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[i, 2] += fn * nz
                 # a gripper closes in an episode whose impact speed δ̇⁻ = 1/node_mem is below
                 # grip_max_speed, once the robot's speed relative to the surface is too
-                if (r_id >= 0 and prm[P_GRIP_ON] > 0.0 and grip_on[r_id] == 0 and t >= grip_free_at[r_id]
+                if (r_id >= 0 and prm[P_GRIP_ON] > 0.0 and grip_on[r_id] == 0 and grip_cmd[r_id] != 0
+                        and t >= grip_free_at[r_id]
                         and node_mem[i] * prm[P_GRIP_VMAX] > 1.0
                         and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
                     # the gripper closes: its mount is anchored at the robot's centre, along this normal
@@ -842,6 +1052,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
                 for e in range(E):
                     i, j = edges[e, 0], edges[e, 1]
+                    if node_host[i] >= 0 and node_host[j] >= 0:  # on a reel
+                        seg_mem[e] = 0.0
+                        seg_depth[e] = 0.0
+                        continue
                     prev_depth = seg_depth[e] if seg_mem[e] != 0.0 else 0.0
                     if apply and prev_depth > 0.0:
                         # book the episode as ended; re-booked below (+) if it goes on
@@ -1013,6 +1227,13 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     if grip_on[r] == 0:
                         continue
                     n = robot_nodes[r]
+                    if grip_cmd[r] == 0:  # commanded open: the mount lets go, its stored energy is lost
+                        _, _, _, e_t2, e_n, _ = _grip_mount(r, n, kg, 0.0, grip_anchor, grip_normal, R, pos, vel,
+                                                            tpos, tvel, wrel)
+                        grip_on[r] = 0
+                        audit[A_DISS_GRIP] += 0.5 * kg * (e_t2 + max(e_n, 0.0) ** 2)
+                        _record_event(events, ecount, t, EV_OPEN, r, 0.0)
+                        continue
                     fx, fy, fz, e_t2, e_n, p_d = _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel,
                                                              tpos, tvel, wrel)
                     f_mount = math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -1099,6 +1320,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         nn = n_mean * n_mean
         min_d2 = np.inf
         for i in range(N):
+            if node_host[i] >= 0:  # stowed: moves with its robot (below)
+                continue
             ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
             oy = -2.0 * n_mean * vel[i, 0]
             oz = -nn * pos[i, 2]
@@ -1116,6 +1339,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 min_d2 = d2
         w_orbit *= 0.5 * h
         audit[A_WORK_ORBIT] += w_orbit
+        if reels_on:
+            for r in range(robot_nodes.shape[0]):
+                rb = arm_nodes[r, 0]
+                for q in range(1, reel_k[r] + 1):
+                    sn = arm_nodes[r, q]
+                    for a in range(3):
+                        pos[sn, a] = pos[rb, a]
+                        vel[sn, a] = vel[rb, a]
+                kr = reel_k[r]
+                if apply:
+                    _book_reel_end(reel_book, r, EA, rest, pos, arm_nodes[r, kr], arm_nodes[r, kr + 1], audit)
         # robots spin under their friction torques (solid spheres); the torques are cleared for the next step
         for r in range(robot_nodes.shape[0]):
             n = robot_nodes[r]
@@ -1149,7 +1383,9 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
-                      face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, out):
+                      face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
+                      arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
+                      reel_nominal, node_mass0, reel_book, reel_speed, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1161,7 +1397,9 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
-            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb)
+            x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
+            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
+            reel_book, reel_speed)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -19,7 +19,13 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
 # indices into SimModel.prm (float64 scalars used by the kernels)
 (P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
- P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_EDGE_R, P_SIZE) = range(31)
+ P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_EDGE_R,
+ P_REELS_ON, P_REEL_VMAX, P_REEL_STALL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_ACCEL, P_SIZE) = range(37)
+
+# a reel keeps the element at the robot between these multiples of the arm's nominal element length:
+# below the first the next node is taken onto the reel (merge), above the second a stowed node is
+# let out (split). The band is wider than 2:1 so that a merge or split never triggers the other
+REEL_MERGE_RATIO, REEL_SPLIT_RATIO = 0.5, 2.0
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
@@ -41,7 +47,8 @@ class SimModel:
     edges: np.ndarray  # (E, 2) int
     EA: np.ndarray  # (E,) N, axial stiffness; k = EA / l0 (eq. 2)
     damping: np.ndarray  # (E,) N s/m, d = 2ξ√(m_e k) = 2ξ A √(ρ E) (eq. 3; independent of l0)
-    rest_length0: np.ndarray  # (E,) m, initial rest lengths (the state holds the current ones)
+    rest_length0: np.ndarray  # (E,) m, initial rest lengths (the state holds the current ones;
+    #   inf for an element stowed on a reel)
     seg_K: np.ndarray  # (E,) N/m^n, Hertz K of a tether segment (capsule) against the target
     verts: np.ndarray  # (V, 3) m, vertices of the target's contact core (the polytope shrunk by
     #   target.edge_radius_m; the contact surface is the core inflated by that radius), body frame,
@@ -51,6 +58,15 @@ class SimModel:
     shape_verts: np.ndarray  # (V, 3) m, the target polytope's own vertices (for pictures, metrics)
     inertia: np.ndarray  # (3, 3) kg m², target inertia about its centre of mass, body frame
     inv_inertia: np.ndarray  # (3, 3)
+    # arms and reels: arm_nodes[r] lists robot r's arm from the robot outward (entry 0 the robot,
+    # then the nodes stowed on its reel, then the free arm), entry arm_count[r] is the junction
+    # (the hub), −1 beyond; arm_edges[r, k] joins arm_nodes[r, k] and arm_nodes[r, k + 1]
+    arm_nodes: np.ndarray  # (R, M + 1) int
+    arm_edges: np.ndarray  # (R, M) int
+    arm_count: np.ndarray  # (R,) int
+    reel_k0: np.ndarray  # (R,) int, initial count of stowed nodes (entries 1..k of arm_nodes[r])
+    reel_nominal: np.ndarray  # (R,) m, the arm's nominal element length (split/merge reference)
+    node_origin: np.ndarray  # (N,) int, the topology node whose formation position a node starts at
     prm: np.ndarray  # (P_SIZE,) scalar constants, indexed by P_*
     breaking_load_n: float
     stable_dt_s: float  # largest stable explicit step (eigenvalue bound, see check_time_step)
@@ -122,19 +138,98 @@ def rounded_core(verts: np.ndarray, face_n: np.ndarray, face_h: np.ndarray, radi
     return np.ascontiguousarray(core), np.ascontiguousarray(h)
 
 
+def arm_chains(edges: np.ndarray, robot_nodes: np.ndarray, node_count: int, kind: str) -> list[list[int]]:
+    """Each robot's arm from the robot to its junction: [robot, ..., junction]. The junction is the
+    first node of degree ≠ 2 (the hub of an 'x' or a star), the middle node of a 'line'."""
+    nbr = [[] for _ in range(node_count)]
+    for i, j in edges:
+        nbr[int(i)].append(int(j))
+        nbr[int(j)].append(int(i))
+    stop = node_count // 2 if kind == "line" else -1
+    chains = []
+    for r in robot_nodes:
+        path, prev, cur = [int(r)], -1, int(r)
+        while True:
+            nxt = [x for x in nbr[cur] if x != prev]
+            if not nxt:
+                break
+            prev, cur = cur, nxt[0]
+            path.append(cur)
+            if cur == stop or len(nbr[cur]) != 2:
+                break
+        chains.append(path)
+    return chains
+
+
+def _with_reels(topo, stored_length_m: float):
+    """The topology with each arm's reel: ⌈stored / l_e⌉ + 1 extra nodes per robot, stowed (at the
+    robot, elements of rest length inf) between the robot and its arm. Returns (edges, rest,
+    node_count, node_origin, chains of node lists robot → junction, chain edge indices, stowed counts,
+    nominal element lengths)."""
+    edges = [tuple(map(int, e)) for e in topo.edges]
+    rest = list(map(float, topo.rest_length_m))
+    chains = arm_chains(topo.edges, topo.robot_nodes, topo.node_count, topo.kind) if len(edges) else []
+    index = {frozenset(e): k for k, e in enumerate(edges)}
+    n = topo.node_count
+    origin = list(range(n))
+    out_nodes, out_edges, stowed, nominal = [], [], [], []
+    for path in chains:
+        robot = path[0]
+        e_robot = index[frozenset((robot, path[1]))]
+        l_e = rest[e_robot]
+        cap = int(math.ceil(stored_length_m / l_e - 1e-9)) + 1 if stored_length_m > 0 else 0
+        new = list(range(n, n + cap))  # c_C ... c_1 from the robot outward
+        n += cap
+        origin += [robot] * cap
+        if cap:
+            i, j = edges[e_robot]
+            edges[e_robot] = (new[-1], j) if i == robot else (i, new[-1])  # the arm now ends on c_1
+        chain_e = []
+        prev = robot
+        for c in new:
+            edges.append((prev, c))
+            rest.append(math.inf)
+            chain_e.append(len(edges) - 1)
+            prev = c
+        chain_e.append(e_robot)
+        for a, b in zip(path[1:-1], path[2:]):
+            chain_e.append(index[frozenset((a, b))])
+        out_nodes.append([robot] + new + path[1:])
+        out_edges.append(chain_e)
+        stowed.append(cap)
+        nominal.append(l_e)
+    return (np.array(edges, np.int64).reshape(-1, 2), np.array(rest), n, np.array(origin, np.int64), out_nodes,
+            out_edges, stowed, nominal)
+
+
 def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     """Compile the static arrays of ``problem``; refuse an unstable ``sim.dt_s``."""
     topo = problem.topology
     tet, rob, tgt, con, fr = problem.tether, problem.robots, problem.target, problem.contact, problem.friction
-    N, E = topo.node_count, topo.edge_count
     A = tet.area_m2
-    l0 = topo.rest_length_m
-    elem_mass = tet.rho_kg_m3 * A * l0
+    reels = problem.reels
+    edges, l0, N, node_origin, chains, chain_edges, stowed, nominal = _with_reels(
+        topo, reels.stored_length_m if reels.enabled else 0.0)
+    E = edges.shape[0]
+    # lumped masses of the nominal discretisation: a stowed node carries one nominal element
     node_mass = np.zeros(N)
-    for (i, j), me in zip(topo.edges, elem_mass):
-        node_mass[i] += 0.5 * me
-        node_mass[j] += 0.5 * me
+    for (i, j), le in zip(topo.edges, topo.rest_length_m):
+        for x in (i, j):
+            node_mass[x] += 0.5 * tet.rho_kg_m3 * A * le
+    for path, cap, le in zip(chains, stowed, nominal):
+        node_mass[path[1:1 + cap]] = tet.rho_kg_m3 * A * le
     node_mass[topo.robot_nodes] += rob.mass_kg
+    R = topo.robot_nodes.size
+    M = max((len(p) for p in chains), default=1)
+    arm_nodes = np.full((R, M + 1), -1, np.int64)
+    arm_edges = np.full((R, max(M, 1)), -1, np.int64)
+    arm_count = np.zeros(R, np.int64)
+    for r, (path, ce) in enumerate(zip(chains, chain_edges)):
+        arm_nodes[r, :len(path)] = path
+        arm_edges[r, :len(ce)] = ce
+        arm_count[r] = len(path) - 1
+    if not chains:
+        arm_nodes[:, 0] = topo.robot_nodes
     EA = np.full(E, tet.E_pa * A)
     damping = np.full(E, 2.0 * tet.xi * A * math.sqrt(tet.rho_kg_m3 * tet.E_pa))
     tether_r = 0.5 * tet.diameter_m
@@ -205,6 +300,10 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_RMAX] = float(node_radius.max())
     prm[P_EDGE_R] = tgt.edge_radius_m if target_on else 0.0
     prm[P_DRAG_EVERY] = max(1, int(round(problem.aero.update_interval_s / problem.sim.dt_s)))
+    prm[P_REELS_ON] = 1.0 if (reels.enabled and chains) else 0.0
+    prm[P_REEL_VMAX], prm[P_REEL_STALL] = reels.max_rate_m_s, reels.max_tension_n
+    prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN] = reels.clutch_tension_n, reels.min_length_m
+    prm[P_REEL_ACCEL] = reels.max_accel_m_s2
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
     # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or
@@ -228,8 +327,16 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
             k_contact *= 1.0 + float(degree)
         k_grip = rob.grip_stiffness_n_m if rob.grip else 0.0
         k_contact = max(k_contact, k_grip * float(node_mass.min()) / rob.mass_kg)
-    k_e = EA / l0
-    dt_max, what = _stable_dt(node_mass, topo.edges, k_e, damping, k_contact)
+    # the bound is that of the deployed tether; a reel may shorten the element at its robot to
+    # REEL_MERGE_RATIO of its length, stiffening it by the inverse
+    k_e = tet.E_pa * A / topo.rest_length_m
+    if prm[P_REELS_ON] > 0.0:
+        at_robot = np.isin(topo.edges, topo.robot_nodes).any(axis=1)
+        k_e = np.where(at_robot, k_e / REEL_MERGE_RATIO, k_e)
+    topo_mass = node_mass[:topo.node_count]
+    dt_max, what = _stable_dt(topo_mass, topo.edges, k_e, damping[:topo.edge_count], k_contact)
+    if prm[P_REELS_ON] > 0.0:
+        what += ", the element at a reel at its shortest"
     if check_dt and problem.sim.dt_s > dt_max:
         raise ProblemError("sim.dt_s", f"{problem.sim.dt_s:.3g} s is unstable for the stiffest element, {what}:"
                            f" largest stable step {dt_max:.3g} s (use at most {0.9 * dt_max:.2g} s)")
@@ -237,8 +344,10 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                     node_K=node_K, robot_nodes=topo.robot_nodes.astype(np.int64), node_robot=node_robot,
                     node_inv_inertia=node_inv_inertia,
                     robot_mass=np.full(rob.count, rob.mass_kg), drag_area=drag_area,
-                    edges=topo.edges.astype(np.int64), EA=EA, damping=damping, rest_length0=l0.copy(),
+                    edges=edges, EA=EA, damping=damping, rest_length0=l0.copy(),
                     seg_K=seg_K, verts=verts, face_n=face_n, face_h=face_h, shape_verts=shape_verts,
                     inertia=inertia,
                     inv_inertia=np.linalg.inv(inertia), prm=prm, breaking_load_n=tet.breaking_load_n,
-                    stable_dt_s=dt_max)
+                    stable_dt_s=dt_max, arm_nodes=arm_nodes, arm_edges=arm_edges, arm_count=arm_count,
+                    reel_k0=np.array(stowed if chains else [0] * R, np.int64),
+                    reel_nominal=np.array(nominal if chains else [0.0] * R), node_origin=node_origin)

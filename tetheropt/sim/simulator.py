@@ -31,9 +31,27 @@ class Observation:
     target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
     target_omega: np.ndarray  # (3,) rad/s, relative to LVLH, body axes
     grip: np.ndarray  # (R,) 1 while robot r grips
+    # what each robot senses of its own arm and contact (zeros without reels)
+    arm_length: np.ndarray  # (R,) m, tether deployed from robot r's reel to the arm's far end (rest length)
+    reel_tension: np.ndarray  # (R,) N, tension of the element at robot r's reel
+    stored_length: np.ndarray  # (R,) m, spare tether left on robot r's reel
+    contact: np.ndarray  # (R,) 1 while robot r's shell touches the target
 
 
-Controller = Callable[[float, Observation], np.ndarray]
+@dataclass(frozen=True)
+class Command:
+    """What a controller commands each robot (a bare (R, 3) thrust array means thrust only).
+
+    ``thrust`` (R, 3) N in LVLH; ``reel_rate`` (R,) m/s, positive reels in (shortens the arm),
+    limited to ``reels.max_rate_m_s`` (None: hold); ``grip`` (R,) 1 = gripper armed (closes on a
+    slow touch and holds), 0 = open (lets go at once) (None: armed when ``robots.grip``)."""
+
+    thrust: np.ndarray
+    reel_rate: np.ndarray | None = None
+    grip: np.ndarray | None = None
+
+
+Controller = Callable[[float, Observation], "np.ndarray | Command"]
 
 
 class Simulator:
@@ -49,7 +67,7 @@ class Simulator:
     def _arrays(self) -> tuple:
         """Everything ``kernels.advance`` reads or writes after its time argument, in its order."""
         m, s, w = self.model, self.state, self.state.scratch
-        return (m.prm, s.pos, s.vel, m.inv_mass, m.node_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
+        return (m.prm, s.pos, s.vel, s.inv_mass, s.body_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
                 m.node_robot, m.node_inv_inertia, s.node_omega, s.thrust, m.edges, m.EA, m.damping, s.rest,
                 s.tension, m.seg_K, s.target_pos, s.target_vel, s.target_quat, s.target_omega, m.inertia,
                 m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem,
@@ -57,7 +75,9 @@ class Simulator:
                 s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"], w["node_dist"], w["fdrag"],
                 w["node_sep"], w["node_face"], w["contact_flag"], w["stiff"], w["face_nw"], w["face_hw"],
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
-                w["wrel"], w["wb"])
+                w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
+                s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
+                s.reel_speed)
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())
@@ -68,20 +88,47 @@ class Simulator:
         K.mechanical_energy(self.state.t, *self._arrays(), out)
         return out.copy()
 
+    def reel_tension(self) -> np.ndarray:
+        """(R,) N, the tension the element at each robot's reel applied in the last step."""
+        return self.state.scratch["reel_book"][:, 5].copy()
+
     def observe(self) -> Observation:
         s, rn = self.state, self.model.robot_nodes
         return Observation(t=s.t, robot_pos=s.pos[rn].copy(), robot_vel=s.vel[rn].copy(), node_pos=s.pos.copy(),
                            node_vel=s.vel.copy(), target_pos=s.target_pos.copy(), target_vel=s.target_vel.copy(),
                            target_quat=s.target_quat.copy(),
-                           target_omega=relative_omega_body(s, self.model.prm[K.P_N]), grip=s.grip_on.copy())
+                           target_omega=relative_omega_body(s, self.model.prm[K.P_N]), grip=s.grip_on.copy(),
+                           arm_length=s.arm_length.copy(), reel_tension=self.reel_tension(),
+                           stored_length=s.reel_stored.copy(), contact=(s.node_depth[rn] > 0.0).astype(np.int64))
 
     def _command(self, controller: Controller) -> None:
-        thrust = np.asarray(controller(self.state.t, self.observe()), dtype=float)
+        out = controller(self.state.t, self.observe())
         R = self.model.robot_nodes.size
+        t = self.state.t
+        reel_rate = grip = None
+        if isinstance(out, Command):
+            thrust, reel_rate, grip = out.thrust, out.reel_rate, out.grip
+        else:
+            thrust = out
+        thrust = np.asarray(thrust, dtype=float)
         if thrust.shape != (R, 3):
             raise TetheroptError(f"controller returned thrust of shape {thrust.shape}; expected ({R}, 3) N, LVLH")
         if not np.all(np.isfinite(thrust)):
-            raise TetheroptError(f"controller returned non-finite thrust at t = {self.state.t:.6g} s")
+            raise TetheroptError(f"controller returned non-finite thrust at t = {t:.6g} s")
+        if reel_rate is not None:
+            reel_rate = np.asarray(reel_rate, dtype=float)
+            if reel_rate.shape != (R,):
+                raise TetheroptError(f"controller returned reel_rate of shape {reel_rate.shape}; expected ({R},) m/s")
+            if not np.all(np.isfinite(reel_rate)):
+                raise TetheroptError(f"controller returned a non-finite reel_rate at t = {t:.6g} s")
+            if np.any(reel_rate != 0.0) and not self.problem.reels.enabled:
+                raise TetheroptError("controller commanded a reel rate but reels.enabled is false")
+            self.state.reel_cmd[:] = reel_rate  # the kernel limits it to reels.max_rate_m_s
+        if grip is not None:
+            grip = np.asarray(grip)
+            if grip.shape != (R,):
+                raise TetheroptError(f"controller returned grip of shape {grip.shape}; expected ({R},) 1 armed / 0 open")
+            self.state.grip_cmd[:] = (grip != 0).astype(np.int64)
         limit = self.problem.robots.max_thrust_n
         norm = np.linalg.norm(thrust, axis=1)
         over = norm > limit * (1 + 1e-9)
@@ -175,7 +222,9 @@ class _Recorder:
         self.series = {
             "t": z(n), "node_pos": z((n, N, 3)), "node_vel": z((n, N, 3)), "rest_length": z((n, E)),
             "tension": z((n, E)), "thrust": z((n, R, 3)), "grip": z((n, R), np.int8), "peak_tension": z(n),
-            "robot_omega": z((n, R, 3)),
+            "robot_omega": z((n, R, 3)), "arm_length": z((n, R)), "reel_tension": z((n, R)),
+            "stored_length": z((n, R)), "reel_k": z((n, R), np.int64), "grip_anchor": z((n, R, 3)),
+            "grip_normal": z((n, R, 3)), "contact": z((n, R), np.int8),
             "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
             "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
@@ -193,6 +242,10 @@ class _Recorder:
         S["rest_length"][k], S["tension"][k], S["thrust"][k] = s.rest, s.tension, s.thrust
         S["grip"][k] = s.grip_on
         S["robot_omega"][k] = s.node_omega[sim.model.robot_nodes]
+        S["arm_length"][k], S["reel_tension"][k], S["stored_length"][k] = (s.arm_length, sim.reel_tension(),
+                                                                            s.reel_stored)
+        S["reel_k"][k], S["grip_anchor"][k], S["grip_normal"][k] = s.reel_k, s.grip_anchor, s.grip_normal
+        S["contact"][k] = s.node_depth[sim.model.robot_nodes] > 0.0
         S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
         S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
         S["contact_force"][k], S["contact_torque"][k] = tload[:3], tload[3:]
@@ -208,9 +261,11 @@ class _Recorder:
         e["dissipated_tether"][k], e["dissipated_contact"][k] = a[K.A_DISS_TETHER], a[K.A_DISS_CONTACT]
         e["dissipated_friction"][k], e["dissipated_grip"][k] = a[K.A_DISS_FRICTION], a[K.A_DISS_GRIP]
         e["work_switching"][k] = a[K.A_WORK_SWITCH]
+        e["work_reel"][k], e["dissipated_clutch"][k], e["dissipated_reel"][k] = (a[K.A_WORK_REEL], a[K.A_DISS_CLUTCH],
+                                                                                 a[K.A_DISS_REEL])
         e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],
                                                                        a[K.A_WORK_ORBIT])
-        S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT]
+        S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT] + max(a[K.A_WORK_REEL], 0.0)
 
     def energy_total(self, k: int) -> float:
         e = self.energy
@@ -228,7 +283,8 @@ class _Recorder:
         return Trajectory(**S, energy={k: v[:n] for k, v in self.energy.items()}, node_mass=m.node_mass.copy(),
                           edges=m.edges.copy(), robot_nodes=m.robot_nodes.copy(), target_vertices=m.shape_verts.copy(),
                           target_faces=faces, events=list(self.events), problem=sim.problem.to_dict(),
-                          dt_s=sim.problem.sim.dt_s, wall_time_s=wall_s, breaking_load_n=m.breaking_load_n)
+                          dt_s=sim.problem.sim.dt_s, wall_time_s=wall_s, breaking_load_n=m.breaking_load_n,
+                          arm_nodes=m.arm_nodes.copy())
 
 
 def simulate(problem: Problem, controller: Controller | None = None, progress: bool | None = None) -> Trajectory:
@@ -238,3 +294,43 @@ def simulate(problem: Problem, controller: Controller | None = None, progress: b
     ``sim.control_rate_hz``; its command is held in between (and saturated at
     ``robots.max_thrust_n`` with a warning)."""
     return Simulator(problem).run(controller, progress=progress)
+
+
+def restart(problem: Problem, trajectory: Trajectory, t_s: float) -> Simulator:
+    """A simulator at the sample of ``trajectory`` nearest ``t_s``: nodes, rest lengths, target,
+    robot spin, grips, reels and the held thrust as recorded. Contacts open new episodes (their
+    impact speeds are not recorded), so the first step of a contact may differ from the run's."""
+    sim = Simulator(problem)
+    m, s, tr = sim.model, sim.state, trajectory
+    k = int(np.argmin(np.abs(tr.t - t_s)))
+    if abs(tr.t[k] - t_s) > 0.5 / problem.sim.output_rate_hz + 1e-12:
+        raise TetheroptError(f"restart: no sample near t = {t_s:.6g} s (the trajectory covers"
+                             f" {tr.t[0]:.6g}-{tr.t[-1]:.6g} s)")
+    if tr.node_pos.shape[1] != m.node_count or tr.edges.shape != m.edges.shape:
+        raise TetheroptError(f"restart: the trajectory has {tr.node_pos.shape[1]} nodes and {tr.edges.shape[0]}"
+                             f" elements, the problem {m.node_count} and {m.edge_count} (another tether or reels)")
+    s.t = float(tr.t[k])
+    s.pos[:], s.vel[:], s.rest[:] = tr.node_pos[k], tr.node_vel[k], tr.rest_length[k]
+    s.target_pos[:], s.target_vel[:], s.target_quat[:] = tr.target_pos[k], tr.target_vel[k], tr.target_quat[k]
+    R = np.zeros((3, 3))
+    K.quat_to_matrix(s.target_quat, R)
+    s.target_omega[:] = tr.target_omega[k] + m.prm[K.P_N] * R[2, :]  # recorded relative to LVLH
+    s.thrust[:] = tr.thrust[k]
+    s.grip_on[:] = tr.grip[k]
+    if tr.robot_omega.size:
+        s.node_omega[m.robot_nodes] = tr.robot_omega[k]
+    if tr.grip_anchor.size:
+        s.grip_anchor[:], s.grip_normal[:] = tr.grip_anchor[k], tr.grip_normal[k]
+    if tr.reel_k.size:
+        s.reel_k[:], s.reel_stored[:], s.arm_length[:] = tr.reel_k[k], tr.stored_length[k], tr.arm_length[k]
+    s.body_mass[:] = m.node_mass
+    s.node_host[:] = -1
+    for r in range(m.robot_nodes.size):
+        rb = m.arm_nodes[r, 0]
+        for n in m.arm_nodes[r, 1:1 + s.reel_k[r]]:
+            s.node_host[n] = rb
+            s.body_mass[rb] += s.body_mass[n]
+            s.body_mass[n] = 0.0
+    s.inv_mass[:] = np.divide(1.0, s.body_mass, out=np.zeros_like(s.body_mass), where=s.body_mass > 0)
+    s.scratch["stiff"][:] = m.EA / s.rest
+    return sim

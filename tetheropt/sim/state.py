@@ -37,6 +37,18 @@ class SimState:
     grip_normal: np.ndarray  # (R, 3) body-frame contact normal at closing: the mount's tension-only axis
     grip_free_at: np.ndarray  # (R,) s, earliest time a released gripper may close again
     thrust: np.ndarray  # (R, 3) N, LVLH, held between controller calls
+    # reels: a stowed node rides in its robot (node_host = the robot's node, −1 when free); the
+    # robot's body_mass then includes it, and the stowed node's own is 0 (inv_mass likewise)
+    body_mass: np.ndarray  # (N,) kg, mass each node moves with (robots: with what their reel holds)
+    inv_mass: np.ndarray  # (N,) 1/kg, 1/body_mass (0 for a stowed node)
+    node_host: np.ndarray  # (N,) int
+    rest_rate: np.ndarray  # (E,) m/s, rate of change of each rest length in the last step (reels)
+    reel_k: np.ndarray  # (R,) int, robot r's stowed nodes are model.arm_nodes[r, 1..reel_k[r]]
+    reel_stored: np.ndarray  # (R,) m, spare tether on each reel
+    arm_length: np.ndarray  # (R,) m, deployed rest length of each arm (reel to junction)
+    reel_cmd: np.ndarray  # (R,) m/s, commanded reel-in rate (negative pays out)
+    reel_speed: np.ndarray  # (R,) m/s, the motor's reel-in rate now (slews to reel_cmd)
+    grip_cmd: np.ndarray  # (R,) int, 1 gripper armed, 0 held open
     audit: np.ndarray  # (A_SIZE,) J, energy audit accumulators (kernels.A_*)
     peaks: np.ndarray  # (K_SIZE,) running maxima since the last output (kernels.K_*)
     events: np.ndarray  # (MAX_EVENTS, 4) [t, kind, robot, value], drained by the simulator
@@ -50,8 +62,9 @@ def initial_state(model: SimModel) -> SimState:
     topo = p.topology
     basis = formation_basis(p.initial.normal)  # rows e1, e2, e3 in LVLH
     hub = np.asarray(p.target.position_m, float) + np.asarray(p.initial.position_m, float)
-    pos = hub[None, :] + topo.positions_m @ basis
-    vel = np.tile(np.asarray(p.initial.velocity_m_s, float), (topo.node_count, 1))
+    pos = hub[None, :] + topo.positions_m[model.node_origin] @ basis  # stowed nodes start at their robot
+    N = model.node_count
+    vel = np.tile(np.asarray(p.initial.velocity_m_s, float), (N, 1))
     q = np.asarray(p.target.attitude_quat, float)
     q = q / np.linalg.norm(q)
     R = np.zeros((3, 3))
@@ -59,7 +72,20 @@ def initial_state(model: SimModel) -> SimState:
     n = p.orbit.mean_motion_rad_s
     # the file gives the tumble relative to LVLH; the state holds the inertial rate (+ Rᵀ n ẑ)
     omega = p.target.angular_velocity_rad_s + n * R[2, :]
-    N, E, R_ = topo.node_count, topo.edge_count, p.robots.count
+    E, R_ = model.edge_count, p.robots.count
+    body_mass = model.node_mass.copy()
+    host = np.full(N, -1, np.int64)
+    for r in range(R_):
+        rb = model.arm_nodes[r, 0]
+        for s_ in model.arm_nodes[r, 1:1 + model.reel_k0[r]]:
+            host[s_] = rb
+            body_mass[rb] += body_mass[s_]
+            body_mass[s_] = 0.0
+    inv_mass = np.divide(1.0, body_mass, out=np.zeros(N), where=body_mass > 0)
+    arm_length = np.zeros(R_)
+    for r in range(R_):
+        ce = model.arm_edges[r, model.reel_k0[r]:model.arm_count[r]]
+        arm_length[r] = model.rest_length0[ce].sum() if ce.size and model.arm_count[r] > 0 else 0.0
     st = SimState(
         t=0.0, pos=np.ascontiguousarray(pos), vel=vel, rest=model.rest_length0.copy(), tension=np.zeros(E),
         target_pos=np.asarray(p.target.position_m, float).copy(),
@@ -69,7 +95,9 @@ def initial_state(model: SimModel) -> SimState:
         seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64), seg_clear=np.zeros(E),
         grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)),
         grip_normal=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
-        thrust=np.zeros((R_, 3)), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
+        thrust=np.zeros((R_, 3)), body_mass=body_mass, inv_mass=inv_mass, node_host=host, rest_rate=np.zeros(E),
+        reel_k=model.reel_k0.copy(), reel_stored=np.full(R_, p.reels.stored_length_m if p.reels.enabled else 0.0),
+        arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
     st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
@@ -79,7 +107,8 @@ def initial_state(model: SimModel) -> SimState:
                   "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
                   "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3)), "node_geo": np.zeros((N, 4)),
                   "cbuf": np.zeros((N + E, CB_SIZE)), "node_tq": np.zeros((N, 3)), "Iw": np.zeros((3, 3)),
-                  "vt": np.zeros(3), "wt": np.zeros(3), "wrel": np.zeros(3), "wb": np.zeros(3)}
+                  "vt": np.zeros(3), "wt": np.zeros(3), "wrel": np.zeros(3), "wb": np.zeros(3),
+                  "reel_book": np.hstack([np.full((R_, 1), -1.0), np.zeros((R_, 5))])}
     return st
 
 

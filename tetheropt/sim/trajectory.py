@@ -29,10 +29,18 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
                            contact_potential, grip_potential, dissipated_tether,
                            dissipated_contact, dissipated_friction, dissipated_grip,
-                           work_thrust, work_drag, work_orbit, work_switching (energy that
-                           contact episodes bring in by starting or ending at a depth: reported,
-                           not part of the balance)
-    /events                (K, 4)      [t s, kind (1 grip, 2 release), robot, value]
+                           work_thrust, work_drag, work_orbit, work_reel (the reel motors'),
+                           dissipated_clutch (the slip clutches' ∫T dl), dissipated_reel (nodes
+                           caught by a reel), work_switching (energy that contact episodes bring
+                           in by starting or ending at a depth: reported, not part of the balance)
+    /reels/arm_length      (T, R)      m            deployed rest length of each arm
+    /reels/tension         (T, R)      N            tension at each robot's reel
+    /reels/stored_length   (T, R)      m            spare tether on each reel
+    /reels/stowed          (T, R)      int          nodes stowed on each reel (arm_nodes[r, 1..k])
+    /reels/arm_nodes       (R, M+1)    int          each arm from the robot to its junction, −1 padded
+    /grip_anchor, /grip_normal (T, R, 3) m, 1       body frame, of each closed grip
+    /robot_contact         (T, R)      1 while robot r's shell touches the target
+    /events                (K, 4)      [t s, kind (1 grip, 2 release, 3 opened), robot, value]
 """
 
 from __future__ import annotations
@@ -48,8 +56,9 @@ from ..errors import TetheroptError
 
 ENERGY_TERMS = ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential", "grip_potential",
                 "dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
-                "work_thrust", "work_drag", "work_orbit", "work_switching")
-EVENT_KINDS = {1: "grip", 2: "release"}
+                "work_thrust", "work_drag", "work_orbit", "work_switching", "work_reel", "dissipated_clutch",
+                "dissipated_reel")
+EVENT_KINDS = {1: "grip", 2: "release", 3: "open"}
 FORMAT = "tetheropt-trajectory"
 VERSION = 1
 
@@ -62,6 +71,11 @@ _TARGET = {"target_pos": ("target/pos", "m"), "target_vel": ("target/vel", "m/s"
 _CONTACT = {"contact_force": ("contact/force", "N"), "contact_torque": ("contact/torque", "N m"),
             "contact_count": ("contact/count", "1"), "peak_contact_force": ("contact/peak_force", "N"),
             "peak_penetration": ("contact/peak_penetration", "m")}
+
+_REELS = {"arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tension", "N"),
+          "stored_length": ("reels/stored_length", "m"), "reel_k": ("reels/stowed", "1"),
+          "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
+          "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1")}
 
 
 @dataclass
@@ -93,6 +107,14 @@ class Trajectory:
     target_faces: list[np.ndarray]
     events: list[dict] = field(default_factory=list)
     robot_omega: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    arm_length: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    reel_tension: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    stored_length: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    reel_k: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    grip_anchor: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    grip_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    contact: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
+    arm_nodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     status: str = "completed"
     message: str = ""
     problem: dict = field(default_factory=dict)
@@ -120,10 +142,12 @@ class Trajectory:
         ``credit_switching`` the energy of contact episodes that start or end at a depth (the
         penalty model's onset error, ``work_switching``) is counted as work in."""
         e = self.energy
-        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"]
+        z = np.zeros_like(e["work_thrust"])
+        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"] + e.get("work_reel", z)
         if credit_switching:
             work = work + e.get("work_switching", 0.0)
-        diss = e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
+        diss = (e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
+                + e.get("dissipated_clutch", z) + e.get("dissipated_reel", z))
         E = self.total_energy()
         return (E - E[0]) - (work - diss)
 
@@ -134,7 +158,8 @@ class Trajectory:
             v = getattr(self, name)
             if name == "energy":
                 v = {k: a[:n] for k, a in v.items()}
-            elif (isinstance(v, np.ndarray) and name not in ("node_mass", "edges", "robot_nodes", "target_vertices")
+            elif (isinstance(v, np.ndarray) and name not in ("node_mass", "edges", "robot_nodes", "target_vertices",
+                                                                   "arm_nodes")
                   and v.shape[0] > 0):
                 v = v[:n]
             kw[name] = v
@@ -157,6 +182,8 @@ class Trajectory:
             for name, units in (("node_mass", "kg"), ("edges", "1"), ("robot_nodes", "1")):
                 f.create_dataset(name, data=getattr(self, name)).attrs["units"] = units
             f.create_dataset("robot_omega", data=self.robot_omega, compression="gzip").attrs["units"] = "rad/s"
+            for name, (key, units) in _REELS.items():
+                f.create_dataset(key, data=getattr(self, name), compression="gzip").attrs["units"] = units
             f.create_dataset("target/vertices", data=self.target_vertices).attrs["units"] = "m"
             fv = np.concatenate(self.target_faces) if self.target_faces else np.zeros(0, np.int64)
             start = np.cumsum([0] + [len(x) for x in self.target_faces])
@@ -165,7 +192,7 @@ class Trajectory:
             for term, arr in self.energy.items():
                 f.create_dataset(f"energy/{term}", data=arr).attrs["units"] = "J"
             ev = np.array([[e["t"], e["code"], e["robot"], e["value"]] for e in self.events]).reshape(-1, 4)
-            f.create_dataset("events", data=ev).attrs["columns"] = "t_s,kind(1 grip,2 release),robot,value"
+            f.create_dataset("events", data=ev).attrs["columns"] = "t_s,kind(1 grip,2 release,3 open),robot,value"
         tmp.replace(path)
         return path
 
@@ -188,6 +215,7 @@ class Trajectory:
             kw["energy"] = {k: f[f"energy/{k}"][()] for k in f["energy"]}
             if "robot_omega" in f:
                 kw["robot_omega"] = f["robot_omega"][()]
+            kw.update({name: f[key][()] for name, (key, _) in _REELS.items() if key in f})
             kw["events"] = [event(*row) for row in f["events"][()]]
             kw.update(status=str(f.attrs["status"]), message=str(f.attrs["message"]),
                       problem=json.loads(f.attrs["problem"]), dt_s=float(f.attrs["dt_s"]),
