@@ -1,6 +1,7 @@
 """Planning (issue 3): multiple-shooting transcription, the approach problem, Plan, verification."""
 
 from .approach import approach, approach_direction, target_attitude
+from .reel_in import ReelInStart, reel_in
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
 from .transcription import CACHE, MultipleShooting
@@ -13,5 +14,5 @@ def verify(plan, problem, controller=None, **kwargs):
     return _verify(plan, problem, controller, **kwargs)
 
 
-__all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "SolverSettings", "approach", "approach_direction",
-           "load_solver", "open_loop", "target_attitude", "verify"]
+__all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "ReelInStart", "SolverSettings", "approach",
+           "approach_direction", "load_solver", "open_loop", "reel_in", "target_attitude", "verify"]

@@ -2,8 +2,9 @@
 
 HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH frame)::
 
-    /                       attributes: format = "tetheropt-plan", version = 2, kind ("approach"),
-                            objective_kind ("energy" | "fuel" | "time"), objective (float),
+    /                       attributes: format = "tetheropt-plan", version = 2, kind ("approach" |
+                            "reel-in"), objective_kind ("energy" | "fuel" | "time" | "peak_tension"),
+                            objective (float),
                             status (IPOPT return status), success (bool), iterations (int),
                             build_s, solve_s (float, wall seconds), warm (bool),
                             problem_name, settings_json (model + transcription settings, JSON),
@@ -20,10 +21,22 @@ HDF5 layout of ``plan.h5`` (open it with h5py, MATLAB or HDFView; SI units, LVLH
     /solver/lam_x           (nw,)                    bound multipliers
     /solver/P               (np,)                    NLP parameter vector of the solve
 
+Reel-in plans (kind "reel-in") add three datasets (optional: files without them load as plans
+without reels)::
+
+    /reel_rate              (N, robots)       m/s    mean reel rate on [t[k], t[k+1]), positive reels in
+    /tension                (N, robots)       N      planned arm tension on [t[k], t[k+1])
+    /arm_length             (N+1, robots)     m      deployed arm length (robot to anchor) at the nodes
+
 State entries: node_pos (nodes×3) then node_vel (nodes×3), target_pos (3), target_vel (3),
 target_quat (4, body->LVLH, scalar first), target_omega (3, rad/s, the target's inertial angular
 velocity in body axes), then the tension states of a compliant tether (N); model nodes are the
 robots, then the hub, then the interior tether nodes arm by arm (see ``tetheropt.symbolic.model``).
+A reel-in plan's state (``tetheropt.plan.reel_in.ReelInModel``): robot_pos (robots×3), robot_vel
+(robots×3), the same 13 target entries, then the docking points and the anchors in the target's
+body frame (robots×3 each, constant) and, for objective "peak_tension", the peak-tension bound
+(N); its meta_json holds the anchors, docking points and faces, the tension, thrust and rate bounds,
+the start time (``start_time_s``, the simulator's clock at t[0]) and the start's source.
 """
 
 from __future__ import annotations
@@ -37,6 +50,7 @@ import numpy as np
 from ..errors import TetheroptError
 
 FORMAT_VERSION = 2  # files of another version hold another state layout in /x
+OPTIONAL_DATASETS = ("reel_rate", "tension", "arm_length")  # reel-in plans only
 
 
 @dataclass
@@ -63,6 +77,9 @@ class Plan:
     lam_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     P: np.ndarray = field(default_factory=lambda: np.zeros(0))
     problem: dict = field(default_factory=dict)  # the resolved problem (Problem.to_dict()) it was solved for
+    reel_rate: np.ndarray | None = None  # (N, robots) m/s, reel-in plans: mean reel rate per interval (+ reels in)
+    tension: np.ndarray | None = None  # (N, robots) N, reel-in plans: arm tension per interval
+    arm_length: np.ndarray | None = None  # (N+1, robots) m, reel-in plans: arm length at the nodes
 
     @property
     def intervals(self) -> int:
@@ -120,6 +137,9 @@ class Plan:
             g = h.create_group("solver")
             for k in ("w", "lam_g", "lam_x", "P"):
                 g[k] = getattr(self, k)
+            for k in OPTIONAL_DATASETS:
+                if getattr(self, k) is not None:
+                    h[k] = getattr(self, k)
         return path
 
     @classmethod
@@ -145,31 +165,66 @@ class Plan:
                        state_names=[s.decode() if isinstance(s, bytes) else str(s) for s in h["state_names"][()]],
                        node_mass_kg=h["node_mass_kg"][()], w=h["solver/w"][()], lam_g=h["solver/lam_g"][()],
                        lam_x=h["solver/lam_x"][()], P=h["solver/P"][()],
-                       problem=json.loads(a["problem_json"]) if "problem_json" in a else {})
+                       problem=json.loads(a["problem_json"]) if "problem_json" in a else {},
+                       **{k: h[k][()] for k in OPTIONAL_DATASETS if k in h})
 
 
 class OpenLoop:
     """Controller playing a plan's thrust: zero-order hold on ``[t[k], t[k+1])``, zero after the end.
 
     ``controller(t, observation) -> (robots, 3)`` N, LVLH; ``t`` is time since the plan's start
-    (plus ``t0``).
+    (plus ``t0``). A reel-in plan (``plan.reel_rate`` present) returns a
+    :class:`tetheropt.sim.Command` instead: the thrust as above, the reel rate (m/s, + reels in)
+    interpolated linearly between the plan's node rates (``meta["reel_rate_nodes_m_s"]``, continuous
+    as the robot's radial speed is; the interval means ``plan.reel_rate`` when absent), grippers
+    armed. After the plan's end, and for a robot once its gripper holds (``observation.grip``,
+    ``hold_on_grip``), the reel holds (rate 0) and the thrust is zero.
     """
 
-    def __init__(self, plan: Plan, t0: float = 0.0):
+    def __init__(self, plan: Plan, t0: float = 0.0, hold_on_grip: bool = True):
         self.t = np.asarray(plan.t, float) + t0
         self.thrust = np.asarray(plan.thrust, float)
         self._zero = np.zeros(self.thrust.shape[1:])
         # simulator clocks are sums of steps: 0.49999999 s means the interval that starts at 0.5 s
         self._tol = 1e-9 * float(np.min(np.diff(self.t))) if len(self.t) > 1 else 0.0
+        self.reel = plan.reel_rate is not None
+        self.hold_on_grip = bool(hold_on_grip)
+        if self.reel:
+            nodes = plan.meta.get("reel_rate_nodes_m_s")
+            self.rate_nodes = np.asarray(nodes, float) if nodes is not None else None
+            self.rate = np.asarray(plan.reel_rate, float)
 
-    def __call__(self, t, observation=None) -> np.ndarray:
-        t = t + self._tol
+    def _thrust(self, t):
         if t < self.t[0] or t >= self.t[-1]:
             return self._zero.copy()
         k = int(np.searchsorted(self.t, t, side="right") - 1)
         return self.thrust[min(k, len(self.thrust) - 1)].copy()
 
+    def reel_rate(self, t) -> np.ndarray:
+        """(robots,) m/s at time ``t`` (0 outside the plan)."""
+        if t < self.t[0] or t >= self.t[-1]:
+            return np.zeros(self.thrust.shape[1])
+        if self.rate_nodes is not None:
+            return np.array([np.interp(t, self.t, self.rate_nodes[:, r]) for r in range(self.rate_nodes.shape[1])])
+        k = int(np.searchsorted(self.t, t, side="right") - 1)
+        return self.rate[min(k, len(self.rate) - 1)].copy()
 
-def open_loop(plan: Plan, t0: float = 0.0) -> OpenLoop:
-    """A controller ``(t, observation) -> thrust (robots, 3)`` that plays ``plan`` open loop."""
-    return OpenLoop(plan, t0)
+    def __call__(self, t, observation=None):
+        t = t + self._tol
+        F = self._thrust(t)
+        if not self.reel:
+            return F
+        from ..sim.simulator import Command
+
+        u = self.reel_rate(t)
+        if self.hold_on_grip and observation is not None and getattr(observation, "grip", None) is not None:
+            held = np.asarray(observation.grip).astype(bool)
+            F[held] = 0.0
+            u[held] = 0.0
+        return Command(thrust=F, reel_rate=u, grip=np.ones(len(u)))
+
+
+def open_loop(plan: Plan, t0: float = 0.0, **kwargs) -> OpenLoop:
+    """A controller ``(t, observation) -> thrust (robots, 3)`` (a Command for a reel-in plan) that
+    plays ``plan`` open loop."""
+    return OpenLoop(plan, t0, **kwargs)
