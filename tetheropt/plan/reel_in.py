@@ -14,7 +14,7 @@ Reduced model (LVLH frame, SI)
   nearest the robot (:meth:`ReelInStart.from_simulator`): the rest of the arm, wrapped around the
   target up to the hub, is assumed not to slide. ``e_r = (x_r − a_r)/|x_r − a_r|``.
 - Reel: ``l̇_r = −u_r`` (``u_r > 0`` reels in), ``|u_r| ≤ reels.max_rate_m_s``,
-  ``l_r ≥ reels.min_length_m``. The tension ``T_r`` is a control (the reel motor's torque over the
+  ``|u̇_r| ≤ reels.max_accel_m_s2``, ``l_r ≥ reels.min_length_m``. The tension ``T_r`` is a control (the reel motor's torque over the
   drum radius: the multiplier of the tether's constraint), ``T_min ≤ T_r ≤ T_max`` with
   ``T_max = min(reels.max_tension_n, robots.grip_strength_n, tether breaking load)/margin`` and
   ``T_min > 0`` small (the tether stays taut).
@@ -39,7 +39,9 @@ same rate on every interval.) The plan's ``reel_rate`` on interval ``k`` is the 
 Optimal control problem (``N`` intervals of ``Δt = t_f/N``, piecewise-constant ``F_r``, ``T_r``)
 ----------------------------------------------------------------------------------------------
 - path, on each interval's end state: ``|F_r|² ≤ F_max²`` ("thrust bound"),
-  ``|u_r| ≤ v_max`` ("reel rate"), ``ρ_r ≥ l_min`` ("arm length"), the robot above the plane of its
+  ``|u_r| ≤ v_max`` ("reel rate"), ``ρ_r ≥ l_min`` ("arm length"), the reel motor's slew limit
+  ``|u_r(x_{k+1}) − u_r(x_k)| ≤ reels.max_accel_m_s2 · Δt`` ("reel acceleration": a reel is no
+  velocity source, the simulator's motor changes its rate at most that fast), the robot above the plane of its
   docking face, ``n_f·Rᵀ(x_r − c) − h_f ≥ min(r_robot, its start height)`` ("above docking face");
   with ``objective = "peak_tension"`` also ``T_r ≤ τ`` ("peak tension").
 - arrival (``t = t_f``): each robot's centre at its docking point ``c + R(q) y_r``
@@ -490,6 +492,9 @@ class ReelInNLP:
         groups.append(("reel rate", R))
         rows.append(ca.vertcat(*[a[2] for a in arms1]))
         groups.append(("arm length", R))
+        arms0 = m.arms(m.parts(xk), b)
+        rows.append(ca.vertcat(*[(arms1[r][3] - arms0[r][3]) / dt for r in range(R)]))
+        groups.append(("reel acceleration", R))
         rows.append(ca.vertcat(*[ca.dot(nf[:, r], ca.mtimes(d1["Rm"].T, d1["pos"][:, r] - d1["target_pos"])) - hf[r]
                                  for r in range(R)]))
         groups.append(("above docking face", R))
@@ -502,7 +507,7 @@ class ReelInNLP:
         if objective == "time":
             lk = reg
         elif objective == "energy":
-            rho0 = ca.vertcat(*[a[2] for a in m.arms(m.parts(xk), b)])
+            rho0 = ca.vertcat(*[a[2] for a in arms0])
             rho1 = ca.vertcat(*[a[2] for a in arms1])
             lk = ca.sumsqr(Fs) * dt + ca.dot(Ts, rho0 - rho1) / float(v_max)  # (T/T_max)·Δl / v_max
         else:
@@ -951,6 +956,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     if F_max < 0:
         raise ProblemError("max_thrust_n", f"must be >= 0 (got {F_max})")
     v_max, l_min = problem.reels.max_rate_m_s, problem.reels.min_length_m
+    a_reel = float(getattr(problem.reels, "max_accel_m_s2", np.inf))
     rr = problem.robots.radius_m
     v_dock = float(dock_speed_fraction) * problem.robots.grip_max_speed_m_s
     n_orb = problem.orbit.mean_motion_rad_s
@@ -1044,6 +1050,8 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     c0 += R
     blo[c0:c0 + R], bhi[c0:c0 + R] = np.minimum(l_min, chord), np.inf
     c0 += R
+    blo[c0:c0 + R], bhi[c0:c0 + R] = -a_reel, a_reel
+    c0 += R
     Rm0 = quat_to_matrix_np(q0)
     h0 = np.einsum("ij,ij->i", nf, (start.robot_pos - start.target_pos) @ Rm0) - hf
     blo[c0:c0 + R], bhi[c0:c0 + R] = np.minimum(rr, h0) - 1e-3, np.inf
@@ -1095,7 +1103,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
         res.solve_s += t_w
         info["warm_fallback"] = True
     plan = _make_plan(problem, start, nlp, res, P, xs, gs, build_s, st, objective, faces, dict(
-        T_min=T_min, T_max=T_max, F_max=F_max, v_max=v_max, l_min=l_min, v_dock=v_dock, margin=margin,
+        T_min=T_min, T_max=T_max, F_max=F_max, v_max=v_max, a_reel=a_reel, l_min=l_min, v_dock=v_dock, margin=margin,
         target_fixed=target_fixed, free_dock=free_dock, t_est=t_est, duration=[Tlo, Thi]))
     plan.meta.update(info)
     if not res.success and raise_on_fail:
@@ -1137,7 +1145,8 @@ def _make_plan(problem, start, nlp, res, P, xs, gs, build_s, st, objective, face
         "docking_faces": [int(f) for f in faces], "docking_points_free": bool(bnd["free_dock"]),
         "docking_relative_speed_m_s": np.linalg.norm(rel_v, axis=1).tolist(),
         "min_tension_n": bnd["T_min"], "max_tension_n": bnd["T_max"], "tension_margin": bnd["margin"],
-        "max_thrust_n": bnd["F_max"], "max_reel_rate_m_s": bnd["v_max"], "min_length_m": bnd["l_min"],
+        "max_thrust_n": bnd["F_max"], "max_reel_rate_m_s": bnd["v_max"], "max_reel_accel_m_s2": bnd["a_reel"],
+        "min_length_m": bnd["l_min"],
         "dock_speed_limit_m_s": bnd["v_dock"], "target_fixed": bool(bnd["target_fixed"]),
         "start_arm_length_m": start.arm_length.tolist(), "start_slack_m": start.slack_m().tolist(),
         "reel_rate_nodes_m_s": node_rate.tolist(), "mean_motion_rad_s": model.n, "time_estimate_s": bnd["t_est"],

@@ -16,6 +16,24 @@ found between output samples by linear interpolation. At that instant:
 - ``arrival_time_error_s``: crossing time − the plan's arrival time,
 
 next to the plan's own values (``plan_*``), and the simulator's capture metrics (``assess``).
+
+Reel-in plans (``plan.kind == "reel-in"``, :func:`verify_reel_in`): the simulator is rebuilt at the
+state the plan started from (``start=``: a Simulator, a ``(Trajectory or trajectory.h5 path, t_s)``
+pair or a :class:`~tetheropt.plan.reel_in.ReelInStart` read from a simulator; else
+``plan.meta["start"]``, the trajectory file and time it was planned from) and flies the plan open
+loop (:class:`~tetheropt.plan.result.OpenLoop`: thrust and reel rate, grippers armed, a robot's reel
+held once it grips) for the plan's duration plus ``hold_s``, the controller called at
+``control_rate_hz`` (1 kHz: the plan's intervals, not a controller's period, set the timing). Per
+robot it reports:
+
+- ``docking_miss_m``: |robot centre − its docking point| (the plan's body-frame point carried by the
+  simulated target) at the plan's final time,
+- ``docking_speed_m_s``: the robot's speed relative to the target's surface point under it, at its
+  gripper's closing (the last sample before the grip event) or, without a grip, at the final time,
+- ``grip_time_s`` (NaN: none) and ``grips_closed`` (holding at the end of the run),
+- ``max_tension_n``: the largest element tension of its arm over the run's samples, next to the
+  plan's bound ``tension_bound_n`` (``T_max``) and the hard limits (reel stall and clutch, grip
+  strength, breaking load); ``peak_tension_n``: the simulator's running maximum over all elements.
 """
 
 from __future__ import annotations
@@ -35,8 +53,14 @@ def _interp(t, series, tc):
 
 
 def verify(plan: Plan, problem, controller=None, *, capture_window_s: float | None = None, progress: bool = False,
-           return_trajectory: bool = False):
-    """Simulate ``plan`` for ``problem`` and report the miss at the capture plane (module docstring)."""
+           return_trajectory: bool = False, **kwargs):
+    """Simulate ``plan`` for ``problem`` and report the miss at the capture plane (module docstring).
+    A reel-in plan goes to :func:`verify_reel_in` (``start=``, ``hold_s=``, ``control_rate_hz=``)."""
+    if plan.kind == "reel-in":
+        return verify_reel_in(plan, problem, controller, progress=progress, return_trajectory=return_trajectory,
+                              **kwargs)
+    if kwargs:
+        raise TetheroptError(f"verify: unknown arguments for an approach plan: {', '.join(sorted(kwargs))}")
     from ..metrics import assess
     from ..sim import simulate
 
@@ -106,4 +130,124 @@ def verify(plan: Plan, problem, controller=None, *, capture_window_s: float | No
     }
     for k, v in assess(traj).items():
         out.setdefault(k, v)
+    return (out, traj) if return_trajectory else out
+
+
+REEL_IN_CONTROL_RATE_HZ = 1000.0
+REEL_IN_HOLD_S = 1.0
+
+
+def reel_in_simulator(plan: Plan, problem, start=None, control_rate_hz: float = REEL_IN_CONTROL_RATE_HZ):
+    """A simulator at the state ``plan`` (a reel-in) starts from (see :func:`verify_reel_in`); a given
+    Simulator is copied, not advanced."""
+    import copy
+
+    from ..sim import Simulator, restart
+    from ..sim.trajectory import Trajectory
+
+    rate = max(float(control_rate_hz), problem.sim.control_rate_hz)
+    sim_problem = problem.with_overrides({"sim.control_rate_hz": rate}) if rate != problem.sim.control_rate_hz \
+        else problem
+    if start is not None and hasattr(start, "simulator") and start.simulator is not None:
+        start = start.simulator
+    if start is None:
+        src = plan.meta.get("start") or {}
+        if not src.get("trajectory"):
+            raise TetheroptError("verify: a reel-in plan is flown from the state it started from: pass start="
+                                 " (the Simulator, or (trajectory, t_s)); this plan does not name a trajectory file")
+        start = (src["trajectory"], src["t_s"])
+    if isinstance(start, tuple):
+        traj, t_s = start
+        if not hasattr(traj, "node_pos"):
+            traj = Trajectory.load(traj)
+        return restart(sim_problem, traj, float(t_s))
+    if hasattr(start, "state") and hasattr(start, "model"):
+        sim = Simulator(sim_problem, model=start.model)
+        sim.state = copy.deepcopy(start.state)
+        return sim
+    raise TetheroptError(f"verify: start must be a Simulator or a (trajectory, t_s) pair (got {type(start).__name__})")
+
+
+def _arm_edges(model, r: int) -> list[int]:
+    """Element indices of robot ``r``'s whole arm (reel to hub)."""
+    edge_of = {}
+    for ie, (i, j) in enumerate(np.asarray(model.edges, np.int64)):
+        edge_of[(int(i), int(j))] = edge_of[(int(j), int(i))] = ie
+    row = [int(n) for n in np.asarray(model.arm_nodes)[r] if n >= 0]
+    return [edge_of[(a, b)] for a, b in zip(row[:-1], row[1:]) if (a, b) in edge_of]
+
+
+def verify_reel_in(plan: Plan, problem, controller=None, *, start=None, hold_s: float = REEL_IN_HOLD_S,
+                   control_rate_hz: float = REEL_IN_CONTROL_RATE_HZ, progress: bool = False,
+                   return_trajectory: bool = False):
+    """Fly a reel-in ``plan`` in the simulator from its start and report the docking (module docstring)."""
+    from ..symbolic.model import quat_to_matrix_np
+
+    sim = reel_in_simulator(plan, problem, start, control_rate_hz)
+    t0 = float(sim.state.t)
+    t_plan0 = float(plan.meta.get("start_time_s", t0))
+    if abs(t0 - t_plan0) > 0.6 / problem.sim.output_rate_hz:
+        raise TetheroptError(f"verify: the start is at t = {t0:.6g} s, the plan was made at t = {t_plan0:.6g} s")
+    ctl = controller if controller is not None else open_loop(plan, t0=t0)
+    T = plan.duration_s
+    wall = time.perf_counter()
+    traj = sim.run(ctl, duration_s=T + float(hold_s), progress=progress)
+    wall = time.perf_counter() - wall
+    R = plan.robots
+    t = traj.t
+    t_end = t0 + T
+    y_body = np.asarray(plan.meta["docking_points_body_m"], float)
+    rpos, rvel = traj.robot_pos, traj.robot_vel
+    n = problem.orbit.mean_motion_rad_s
+
+    def surface_rel(k, r, y=None):
+        """Position of robot r relative to its docking point and its velocity relative to the body
+        point under it (or at ``y``, body frame), at sample k."""
+        Rm = quat_to_matrix_np(traj.target_quat[k])
+        w_rel = traj.target_omega[k]  # relative to LVLH, body axes
+        Om = Rm @ w_rel
+        p = rpos[k, r] - traj.target_pos[k]
+        dock = Rm @ (y_body[r] if y is None else y)
+        v_surf = traj.target_vel[k] + np.cross(Om, p)
+        return rpos[k, r] - (traj.target_pos[k] + dock), rvel[k, r] - v_surf
+
+    k1 = int(np.clip(np.searchsorted(t, t_end), 1, len(t) - 1))
+    a = (t_end - t[k1 - 1]) / max(t[k1] - t[k1 - 1], 1e-300)
+    grip_t = np.full(R, np.nan)
+    for ev in traj.events:
+        if ev.get("kind") == "grip" and np.isnan(grip_t[ev["robot"]]):
+            grip_t[ev["robot"]] = ev["t"]
+    miss, speed, speed_end = np.zeros(R), np.zeros(R), np.zeros(R)
+    for r in range(R):
+        d0, v0 = surface_rel(k1 - 1, r)
+        d1, v1 = surface_rel(k1, r)
+        miss[r] = float(np.linalg.norm((1 - a) * d0 + a * d1))
+        speed_end[r] = float(np.linalg.norm((1 - a) * v0 + a * v1))
+        if np.isfinite(grip_t[r]):
+            kg = max(int(np.searchsorted(t, grip_t[r])) - 1, 0)
+            speed[r] = float(np.linalg.norm(surface_rel(kg, r)[1]))
+        else:
+            speed[r] = speed_end[r]
+    max_t = np.zeros(R)
+    for r in range(R):
+        edges = _arm_edges(sim.model, r)
+        if edges and traj.tension.size:
+            max_t[r] = float(traj.tension[:, edges].max())
+    rl = problem.reels
+    out = {
+        "robots": R, "start_time_s": t0, "plan_duration_s": T, "hold_s": float(hold_s),
+        "docking_miss_m": miss.tolist(), "max_docking_miss_m": float(miss.max()),
+        "docking_speed_m_s": speed.tolist(), "docking_speed_at_end_m_s": speed_end.tolist(),
+        "grip_max_speed_m_s": problem.robots.grip_max_speed_m_s,
+        "grip_time_s": [None if np.isnan(v) else float(v) for v in grip_t],
+        "grips_closed": [bool(g) for g in traj.grip[-1]], "all_gripped": bool(np.all(traj.grip[-1])),
+        "max_tension_n": max_t.tolist(), "peak_tension_n": float(traj.peak_tension.max(initial=0.0)),
+        "tension_bound_n": float(plan.meta.get("max_tension_n", np.nan)),
+        "plan_peak_tension_n": float(np.max(plan.tension)) if plan.tension is not None else float("nan"),
+        "reel_max_tension_n": rl.max_tension_n, "clutch_tension_n": rl.clutch_tension_n,
+        "grip_strength_n": problem.robots.grip_strength_n, "breaking_load_n": float(traj.breaking_load_n),
+        "sim_arm_length_end_m": (traj.arm_length[k1].tolist() if traj.arm_length.size else None),
+        "sim_wall_s": wall, "sim_status": traj.status, "control_rate_hz": sim.problem.sim.control_rate_hz,
+    }
+    out["within_bounds"] = bool(max(max_t.max(initial=0.0), 0.0) <= out["tension_bound_n"] * (1 + 1e-9))
     return (out, traj) if return_trajectory else out
