@@ -223,7 +223,8 @@ class _Recorder:
             "t": z(n), "node_pos": z((n, N, 3)), "node_vel": z((n, N, 3)), "rest_length": z((n, E)),
             "tension": z((n, E)), "thrust": z((n, R, 3)), "grip": z((n, R), np.int8), "peak_tension": z(n),
             "robot_omega": z((n, R, 3)), "arm_length": z((n, R)), "reel_tension": z((n, R)),
-            "stored_length": z((n, R)), "reel_k": z((n, R), np.int64), "grip_anchor": z((n, R, 3)),
+            "stored_length": z((n, R)), "reel_k": z((n, R), np.int64), "reel_speed": z((n, R)),
+            "reel_command": z((n, R)), "grip_anchor": z((n, R, 3)),
             "grip_normal": z((n, R, 3)), "contact": z((n, R), np.int8),
             "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
@@ -245,6 +246,7 @@ class _Recorder:
         S["arm_length"][k], S["reel_tension"][k], S["stored_length"][k] = (s.arm_length, sim.reel_tension(),
                                                                             s.reel_stored)
         S["reel_k"][k], S["grip_anchor"][k], S["grip_normal"][k] = s.reel_k, s.grip_anchor, s.grip_normal
+        S["reel_speed"][k], S["reel_command"][k] = s.reel_speed, s.reel_cmd
         S["contact"][k] = s.node_depth[sim.model.robot_nodes] > 0.0
         S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
         S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
@@ -298,8 +300,9 @@ def simulate(problem: Problem, controller: Controller | None = None, progress: b
 
 def restart(problem: Problem, trajectory: Trajectory, t_s: float) -> Simulator:
     """A simulator at the sample of ``trajectory`` nearest ``t_s``: nodes, rest lengths, target,
-    robot spin, grips, reels and the held thrust as recorded. Contacts open new episodes (their
-    impact speeds are not recorded), so the first step of a contact may differ from the run's."""
+    robot spin, grips, reels (with their motors' rates and the held reel command) and the held
+    thrust as recorded. Contacts open new episodes (their impact speeds are not recorded), so the
+    first step of a contact may differ from the run's."""
     sim = Simulator(problem)
     m, s, tr = sim.model, sim.state, trajectory
     k = int(np.argmin(np.abs(tr.t - t_s)))
@@ -323,6 +326,9 @@ def restart(problem: Problem, trajectory: Trajectory, t_s: float) -> Simulator:
         s.grip_anchor[:], s.grip_normal[:] = tr.grip_anchor[k], tr.grip_normal[k]
     if tr.reel_k.size:
         s.reel_k[:], s.reel_stored[:], s.arm_length[:] = tr.reel_k[k], tr.stored_length[k], tr.arm_length[k]
+        s.scratch["reel_book"][:, 5] = tr.reel_tension[k]  # what the first observation senses
+    if tr.reel_speed.size:  # the motors keep turning at their rates (they slew to a new command)
+        s.reel_speed[:], s.reel_cmd[:] = tr.reel_speed[k], tr.reel_command[k]
     s.body_mass[:] = m.node_mass
     s.node_host[:] = -1
     for r in range(m.robot_nodes.size):

@@ -37,6 +37,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /reels/tension         (T, R)      N            tension at each robot's reel
     /reels/stored_length   (T, R)      m            spare tether on each reel
     /reels/stowed          (T, R)      int          nodes stowed on each reel (arm_nodes[r, 1..k])
+    /reels/speed           (T, R)      m/s          each reel motor's reel-in rate (slews to the command)
+    /reels/command         (T, R)      m/s          held reel-rate command (positive reels in)
     /reels/arm_nodes       (R, M+1)    int          each arm from the robot to its junction, −1 padded
     /grip_anchor, /grip_normal (T, R, 3) m, 1       body frame, of each closed grip
     /robot_contact         (T, R)      1 while robot r's shell touches the target
@@ -74,6 +76,7 @@ _CONTACT = {"contact_force": ("contact/force", "N"), "contact_torque": ("contact
 
 _REELS = {"arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tension", "N"),
           "stored_length": ("reels/stored_length", "m"), "reel_k": ("reels/stowed", "1"),
+          "reel_speed": ("reels/speed", "m/s"), "reel_command": ("reels/command", "m/s"),
           "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
           "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1")}
 
@@ -111,6 +114,8 @@ class Trajectory:
     reel_tension: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     stored_length: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     reel_k: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    reel_speed: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    reel_command: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     grip_anchor: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     grip_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     contact: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
