@@ -159,12 +159,27 @@ def test_open_cup_drifting_away_is_not_captured():
 
 
 def test_open_cup_co_moving_is_not_captured():
-    """The same open cup moving exactly with the target (relative energy 0) is still not held:
-    a net that covers one face does not hold the target however well it follows it."""
+    """The same open cup moving exactly with the target (relative energy 0), its robots not
+    gripping, is still not held: a net that covers one face does not hold the target however well
+    it follows it."""
     nodes, edges, robots = _cup()
-    m = M.assess(_rigid(nodes, edges, robots, v_target=(0.0, 0.2, 0.0)))
+    m = M.assess(_rigid(nodes, edges, robots, v_target=(0.0, 0.2, 0.0), grip=0))
     assert m["relative_kinetic_energy_j"] < 1e-12
     assert m["captured"] is False and m["closure"] < 0.8 and m["centre_enclosed"] is False
+    assert m["held_by"] == ""
+
+
+def test_open_cup_docked_by_every_robot_is_held_by_grips():
+    """The open cup co-moving with every robot's gripper closed: the network is fastened to the
+    target at each robot, so it is held ("grips") though the net does not close; with one robot
+    not gripping it is not."""
+    nodes, edges, robots = _cup()
+    traj = _rigid(nodes, edges, robots, v_target=(0.0, 0.2, 0.0), grip=1)
+    m = M.assess(traj)
+    assert m["captured"] is True and m["held_by"] == "grips" and m["closure"] < 0.8
+    traj.grip[:, 0] = 0
+    m = M.assess(traj)
+    assert m["captured"] is False and m["held_by"] == "" and m["robots_docked"] == len(robots) - 1
 
 
 def test_robots_whipping_opposite_ways_is_not_captured():
@@ -231,9 +246,10 @@ def test_closed_net_static_while_the_target_spins_is_not_captured():
 
 def test_edges_only_leave_the_side_faces_open():
     """A net whose tethers lie along the cube's edges only (robots at the back corners) encloses
-    every corner but leaves each side face open: the target could slide out through it."""
+    every corner but leaves each side face open: the target could slide out through it (its
+    robots not gripping: with every robot docked it would be held by the grips)."""
     nodes, edges, robots = _edge_wrap()
-    m = M.assess(_rigid(nodes, edges, robots))
+    m = M.assess(_rigid(nodes, edges, robots, grip=0))
     assert m["enclosure"] == 1.0 and m["centre_enclosed"] is True
     assert m["closure"] < 1.0 and m["captured"] is False
 

@@ -20,11 +20,13 @@ PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
 DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
-    ("paper static, grip off", "paper_capture.toml", {"robots.grip": False}),
-    ("physical static", "paper_capture_physical.toml", {}),
+    ("paper static, active", "paper_capture.toml", {"capture.mode": "active"}),
+    ("paper tumbling, active", "paper_capture_tumbling.toml", {"capture.mode": "active"}),
     ("physical tumbling", "paper_capture_physical.toml", {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2]}),
+    ("physical tumbling, active", "paper_capture_physical.toml",
+     {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "capture.mode": "active"}),
 )
-SUMMARY_KEYS = ("captured", "capture_time_s", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
+SUMMARY_KEYS = ("captured", "capture_time_s", "held_by", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
                 "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin",
                 "max_penetration_m", "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
                 "energy_balance_error", "energy_balance_error_switching_credited", "realtime_factor")
@@ -89,6 +91,10 @@ def _write_outputs(traj, metrics: dict, out: Path, title: str) -> None:
     times = [t for t in (0.0, 0.15, 0.25, 0.35, 0.5, 0.8, 1.5, end) if t <= end]
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title=title)
     plot_energy(traj, out / "energy.png")
+    if traj.arm_length.size and traj.problem.get("capture", {}).get("mode") == "active":
+        from .viz import plot_reels
+
+        plot_reels(traj, out / "reels.png")
 
 
 def _simulate_one(problem, out: Path | None, title: str, progress: bool = True):
@@ -143,8 +149,10 @@ def cmd_show(args) -> int:
     return 0
 
 
-DEMO_READING = ("How to read it: captured = held (centre enclosed, net closed, network moving with the target)\n"
-                "over the final 0.5 s; closure = share of escape directions the net blocks. Rebound speed, peak\n"
+DEMO_READING = ("How to read it: captured = held (centre enclosed and net closed, or every robot docked, and the\n"
+                "network moving with the target) over the final 0.5 s; held_by = which; closure = share of escape\n"
+                "directions the net blocks. 'active': the capture controller (clutches absorb the impact, reels\n"
+                "cinch, grippers dock; tetheropt.capture). Rebound speed, peak\n"
                 "tension and spin of the paper capture agree between steps as ensemble means over release\n"
                 "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and the README.")
 

@@ -307,8 +307,9 @@ class Reels(_Section):
     against more than ``max_tension_n`` (it stalls and holds); a slip clutch pays out whenever the
     tension would exceed ``clutch_tension_n``, dissipating T·Δl. ``stored_length_m`` of spare
     tether is on each reel; no arm is reeled shorter than ``min_length_m``; the motor's rate
-    changes by at most ``max_accel_m_s2``."""
-    enabled: bool = False
+    changes by at most ``max_accel_m_s2``. ``enabled = "auto"``: the reels are used when
+    ``capture.mode`` is "active" (a passive capture keeps them locked out of the model)."""
+    enabled: bool | Literal["auto"] = "auto"
     max_rate_m_s: Pos = 0.5
     max_tension_n: Pos = 150.0
     clutch_tension_n: Pos = 400.0
@@ -317,6 +318,29 @@ class Reels(_Section):
     # the motor changes its rate by at most this much per second (a reel is not a velocity source:
     # a step in rate would snap the tether with the drum's inertia infinite)
     max_accel_m_s2: Pos = 5.0
+
+
+class Capture(_Section):
+    """What the robots do once the net meets the target (``tetheropt.capture``).
+
+    "passive": nothing (the paper's bola: tether, contact and grippers only). "active": the
+    capture controller flies every run (see ``tetheropt.capture.CaptureController``)."""
+    mode: Literal["passive", "active"] = "passive"
+    contact_tension_n: Pos = 20.0  # a reel tension above this, or a touch, is the impact
+    pass_clutch_n: Pos = 40.0  # clutch setting while the robots fly on past the target
+    pass_time_s: NonNeg = 0.06  # how long after the impact
+    brake_clutch_n: Pos = 200.0  # clutch setting that then brakes them, absorbing the impact
+    settle_s: Pos = 0.06  # an arm that paid out nothing for this long has stopped its robot
+    cinch_rate_m_s: Pos = 0.5  # reel-in rate that then pulls the robot onto the surface
+    hold_clutch_n: Pos = 100.0  # clutch setting of a gripping robot: its grip never carries more
+    hold_tension_n: NonNeg = 20.0  # a gripping robot reels in while its arm carries less than this
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.pass_clutch_n > self.brake_clutch_n:
+            raise ValueError(f"capture.pass_clutch_n: must not exceed capture.brake_clutch_n = {self.brake_clutch_n}"
+                             f" (got {self.pass_clutch_n})")
+        return self
 
 
 class Disturbances(_Section):
@@ -346,6 +370,7 @@ class Problem(_Section):
     initial: Initial = Initial()
     sim: Sim = Sim()
     reels: Reels = Reels()
+    capture: Capture = Capture()
     approach: Approach | None = None
     disturbances: Disturbances | None = None
 
@@ -355,7 +380,16 @@ class Problem(_Section):
         _ = self.topology
         _ = self.target.polyhedron
         r = self.reels
-        if r.enabled:
+        if r.enabled is True and self.tether.topology == "none":
+            raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")
+        if self.capture.mode == "active" and self.tether.topology == "none":
+            raise ValueError("capture.mode: 'active' pulls the robots in with their reels; topology 'none' has no tether")
+        if r.enabled is False and self.capture.mode == "active":
+            raise ValueError("capture.mode: 'active' needs the reels (reels.enabled is false)")
+        if self.capture.mode == "active" and self.capture.hold_clutch_n >= self.robots.grip_strength_n:
+            raise ValueError(f"capture.hold_clutch_n: must be below robots.grip_strength_n = {self.robots.grip_strength_n}"
+                             f" so that an arm cannot tear its robot's grip off (got {self.capture.hold_clutch_n})")
+        if self.reels_on:
             if self.tether.topology == "none":
                 raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")
             if self.tether.topology == "line" and (self.tether.nodes or 0) < 3:
@@ -367,6 +401,12 @@ class Problem(_Section):
             if r.min_length_m >= arm:
                 raise ValueError(f"reels.min_length_m: must be below the arm length {arm:.4g} m (got {r.min_length_m})")
         return self
+
+    @property
+    def reels_on(self) -> bool:
+        """Whether the robots have reels in this run (``reels.enabled``, "auto": when active)."""
+        e = self.reels.enabled
+        return e is True or (e == "auto" and self.capture.mode == "active")
 
     @property
     def reel_arm_length_m(self) -> float:

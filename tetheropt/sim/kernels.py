@@ -686,19 +686,19 @@ def _book_reel_start(reel_book, r, EA, l1, audit):
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_mem, EA, damping, rest, stiff,
               rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, reel_nominal,
-              audit, reel_book, reel_speed):
+              audit, reel_book, reel_speed, reel_clutch):
     """One step of every reel: the element at robot r (``arm_edges[r, reel_k[r]]``, from its
     innermost stowed node, which rides at the robot, to the first free one) changes its rest
     length l at the rate the motor, its stall and the clutch allow; the audit books the work.
 
     With T(l̇) = k (L − l − h l̇) + d (L̇ − l̇) the element's tension after the step at the rate l̇:
     the motor runs at the commanded rate; reeling in, no faster than keeps T ≤ ``max_tension_n``
-    (stalled, it holds); the clutch slips (l̇ > 0) whenever T would exceed ``clutch_tension_n``,
-    so that T = clutch exactly. Pay-out stops when the reel is empty, reel-in at ``min_length_m``.
+    (stalled, it holds); the clutch slips (l̇ > 0) whenever T would exceed its setting
+    ``reel_clutch[r]`` (at most ``clutch_tension_n``), so that T = that setting exactly. Pay-out stops when the reel is empty, reel-in at ``min_length_m``.
     Then the element is kept within [REEL_MERGE_RATIO, REEL_SPLIT_RATIO] × its nominal length: the
     next node is taken in (momentum conserved, the loss booked) or a stowed one let out on the
     element's line at the robot's velocity (momentum and energy unchanged)."""
-    vmax, stall, clutch, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN]
+    vmax, stall, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_MINLEN]
     accel = prm[P_REEL_ACCEL]
     for r in range(arm_nodes.shape[0]):
         M = arm_count[r]
@@ -716,6 +716,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
         l = rest[e]
         ke = EA[e] / l
         d = damping[e]
+        clutch = min(reel_clutch[r], prm[P_REEL_CLUTCH])  # the commanded slip setting, at most the hardware's
         u = reel_cmd[r]
         u = vmax if u > vmax else (-vmax if u < -vmax else u)
         du = h * accel
@@ -828,7 +829,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
-            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed):
+            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -881,7 +882,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         if apply and reels_on:  # the reels move the rest length at the robots first
             reel_step(h, prm, pos, vel, node_mass0, node_mass, inv_mass, node_host, node_mem, EA, damping, rest,
                       stiff, rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd,
-                      reel_nominal, audit, reel_book, reel_speed)
+                      reel_nominal, audit, reel_book, reel_speed, reel_clutch)
         relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
@@ -1052,10 +1053,14 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
                 for e in range(E):
                     i, j = edges[e, 0], edges[e, 1]
-                    if node_host[i] >= 0 and node_host[j] >= 0:  # on a reel
-                        seg_mem[e] = 0.0
-                        seg_depth[e] = 0.0
-                        continue
+                    if node_host[i] >= 0 or node_host[j] >= 0:
+                        if node_host[i] >= 0 and node_host[j] >= 0:  # on a reel
+                            seg_mem[e] = 0.0
+                            seg_depth[e] = 0.0
+                            continue
+                        # the reel's element: its stowed end is the robot's centre, and acts on the robot
+                        i = node_host[i] if node_host[i] >= 0 else i
+                        j = node_host[j] if node_host[j] >= 0 else j
                     prev_depth = seg_depth[e] if seg_mem[e] != 0.0 else 0.0
                     if apply and prev_depth > 0.0:
                         # book the episode as ended; re-booked below (+) if it goes on
@@ -1385,7 +1390,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
-                      reel_nominal, node_mass0, reel_book, reel_speed, out):
+                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1399,7 +1404,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
-            reel_book, reel_speed)
+            reel_book, reel_speed, reel_clutch)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

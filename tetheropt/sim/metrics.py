@@ -1,6 +1,6 @@
 """Capture metrics of a trajectory (``tetheropt.assess``): a flat dict of numbers and flags.
 
-Definition (``docs/capture_metric.md``). At a sample the target is **held** when both hold:
+Definition (``docs/capture_metric.md``). At a sample the target is **held** when (1 or 1') and 2:
 
 1. *Enclosed and closed.* The target's centre of mass lies inside the convex hull of the
    network's nodes (robots included), and the net is closed around it: for each of
@@ -12,6 +12,8 @@ Definition (``docs/capture_metric.md``). At a sample the target is **held** when
    parallel to ``d`` (or sit a few centimetres into it under contact) from counting. A net that
    covers one side only, or whose tethers run only along the target's edges, leaves directions
    open. ``closure`` is the share of blocked directions; held needs all of them.
+1'. *Or docked.* Every robot's gripper holds the target and a tether joins the robots: the
+   network is fastened to the target at every robot (``held_by`` says which of 1, 1' held).
 2. *Moving with it.* The network's kinetic energy relative to the target's rigid motion,
    ``½ Σ m_i |v_i − (v_t + ω × (r_i − r_t))|²``, is below ``½ M CO_MOTION_M_S²`` (``M`` the
    network's mass): its mass-weighted RMS speed relative to the target's surface is below
@@ -225,10 +227,13 @@ def _series(traj: Trajectory) -> dict:
     else:
         reach = robot_speed = np.zeros(traj.t.size)
     closed = com_in & (closure >= 1.0)
+    # or docked: every robot's gripper holds the target, and the tether joins the robots
+    docked = (traj.grip.all(axis=1) if robots.size and traj.grip.size else np.zeros(traj.t.size, bool))
+    docked &= traj.edges.shape[0] > 0
     moving = (rms < CO_MOTION_M_S) & (reach <= reach_m(traj))
-    held = closed & moving & np.isfinite(rms)
+    held = (closed | docked) & moving & np.isfinite(rms)
     return {"share": share, "com_in": com_in, "closure": closure, "ke": ke, "rms": rms, "reach": reach,
-            "robot_speed": robot_speed, "held": held}
+            "robot_speed": robot_speed, "held": held, "closed": closed, "docked": docked}
 
 
 def held_series(traj: Trajectory, arm_length_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -261,7 +266,8 @@ def assess(traj: Trajectory) -> dict:
         capture_time = float(t[k])
     max_tension = float(traj.peak_tension.max(initial=0.0))
     E = traj.total_energy()
-    e_scale = max(abs(E[0]), np.abs(traj.energy["work_thrust"]).max(initial=0.0), 1e-12)
+    work_in = np.abs(traj.energy["work_thrust"]) + np.abs(traj.energy.get("work_reel", 0.0))
+    e_scale = max(abs(E[0]), np.max(work_in, initial=0.0), 1e-12)
     spin = np.rad2deg(np.linalg.norm(traj.target_omega[-1]))
     release = sum(1 for e in traj.events if e["kind"] == "release")
     grips = sum(1 for e in traj.events if e["kind"] == "grip")
@@ -271,6 +277,7 @@ def assess(traj: Trajectory) -> dict:
         "captured": captured,
         "capture_time_s": capture_time,
         "held_share": float(held[final].mean()),
+        "held_by": ("net" if s["closed"][-1] else "grips" if s["docked"][-1] else "") if held[-1] else "",
         "closure": float(s["closure"][-1]),
         "max_closure": float(s["closure"].max(initial=0.0)),
         "centre_enclosed": bool(s["com_in"][-1]),

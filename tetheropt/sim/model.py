@@ -209,7 +209,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     A = tet.area_m2
     reels = problem.reels
     edges, l0, N, node_origin, chains, chain_edges, stowed, nominal = _with_reels(
-        topo, reels.stored_length_m if reels.enabled else 0.0)
+        topo, reels.stored_length_m if problem.reels_on else 0.0)
     E = edges.shape[0]
     # lumped masses of the nominal discretisation: a stowed node carries one nominal element
     node_mass = np.zeros(N)
@@ -300,7 +300,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_RMAX] = float(node_radius.max())
     prm[P_EDGE_R] = tgt.edge_radius_m if target_on else 0.0
     prm[P_DRAG_EVERY] = max(1, int(round(problem.aero.update_interval_s / problem.sim.dt_s)))
-    prm[P_REELS_ON] = 1.0 if (reels.enabled and chains) else 0.0
+    prm[P_REELS_ON] = 1.0 if (problem.reels_on and chains) else 0.0
     prm[P_REEL_VMAX], prm[P_REEL_STALL] = reels.max_rate_m_s, reels.max_tension_n
     prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN] = reels.clutch_tension_n, reels.min_length_m
     prm[P_REEL_ACCEL] = reels.max_accel_m_s2

@@ -43,12 +43,15 @@ class Command:
     """What a controller commands each robot (a bare (R, 3) thrust array means thrust only).
 
     ``thrust`` (R, 3) N in LVLH; ``reel_rate`` (R,) m/s, positive reels in (shortens the arm),
-    limited to ``reels.max_rate_m_s`` (None: hold); ``grip`` (R,) 1 = gripper armed (closes on a
-    slow touch and holds), 0 = open (lets go at once) (None: armed when ``robots.grip``)."""
+    limited to ``reels.max_rate_m_s`` (None: as before); ``grip`` (R,) 1 = gripper armed (closes
+    on a slow touch and holds), 0 = open (lets go at once) (None: as before; armed at the start);
+    ``clutch`` (R,) N, the slip clutch's setting, at most ``reels.clutch_tension_n`` (None: as
+    before; that value at the start)."""
 
     thrust: np.ndarray
     reel_rate: np.ndarray | None = None
     grip: np.ndarray | None = None
+    clutch: np.ndarray | None = None
 
 
 Controller = Callable[[float, Observation], "np.ndarray | Command"]
@@ -77,7 +80,7 @@ class Simulator:
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
-                s.reel_speed)
+                s.reel_speed, s.reel_clutch)
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())
@@ -105,9 +108,9 @@ class Simulator:
         out = controller(self.state.t, self.observe())
         R = self.model.robot_nodes.size
         t = self.state.t
-        reel_rate = grip = None
+        reel_rate = grip = clutch = None
         if isinstance(out, Command):
-            thrust, reel_rate, grip = out.thrust, out.reel_rate, out.grip
+            thrust, reel_rate, grip, clutch = out.thrust, out.reel_rate, out.grip, out.clutch
         else:
             thrust = out
         thrust = np.asarray(thrust, dtype=float)
@@ -121,14 +124,19 @@ class Simulator:
                 raise TetheroptError(f"controller returned reel_rate of shape {reel_rate.shape}; expected ({R},) m/s")
             if not np.all(np.isfinite(reel_rate)):
                 raise TetheroptError(f"controller returned a non-finite reel_rate at t = {t:.6g} s")
-            if np.any(reel_rate != 0.0) and not self.problem.reels.enabled:
-                raise TetheroptError("controller commanded a reel rate but reels.enabled is false")
+            if np.any(reel_rate != 0.0) and not self.model.prm[K.P_REELS_ON]:
+                raise TetheroptError("controller commanded a reel rate but the robots have no reels (reels.enabled, capture.mode)")
             self.state.reel_cmd[:] = reel_rate  # the kernel limits it to reels.max_rate_m_s
         if grip is not None:
             grip = np.asarray(grip)
             if grip.shape != (R,):
                 raise TetheroptError(f"controller returned grip of shape {grip.shape}; expected ({R},) 1 armed / 0 open")
             self.state.grip_cmd[:] = (grip != 0).astype(np.int64)
+        if clutch is not None:
+            clutch = np.asarray(clutch, dtype=float)
+            if clutch.shape != (R,) or not np.all(clutch >= 0.0):
+                raise TetheroptError(f"controller returned clutch of shape {clutch.shape} (expected ({R},) N, ≥ 0)")
+            self.state.reel_clutch[:] = clutch  # the kernel caps it at reels.clutch_tension_n
         limit = self.problem.robots.max_thrust_n
         norm = np.linalg.norm(thrust, axis=1)
         over = norm > limit * (1 + 1e-9)
@@ -294,7 +302,13 @@ def simulate(problem: Problem, controller: Controller | None = None, progress: b
 
     ``controller(t, observation) -> thrust (robots, 3)`` N in LVLH is called at
     ``sim.control_rate_hz``; its command is held in between (and saturated at
-    ``robots.max_thrust_n`` with a warning)."""
+    ``robots.max_thrust_n`` with a warning). It may return a :class:`Command` instead. Without
+    a controller the problem's own flies: the capture controller when ``capture.mode`` is
+    "active" (``tetheropt.capture.controller_for``)."""
+    if controller is None:
+        from ..capture import controller_for
+
+        controller = controller_for(problem)
     return Simulator(problem).run(controller, progress=progress)
 
 

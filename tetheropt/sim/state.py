@@ -48,6 +48,7 @@ class SimState:
     arm_length: np.ndarray  # (R,) m, deployed rest length of each arm (reel to junction)
     reel_cmd: np.ndarray  # (R,) m/s, commanded reel-in rate (negative pays out)
     reel_speed: np.ndarray  # (R,) m/s, the motor's reel-in rate now (slews to reel_cmd)
+    reel_clutch: np.ndarray  # (R,) N, the slip clutch's setting (capped at reels.clutch_tension_n)
     grip_cmd: np.ndarray  # (R,) int, 1 gripper armed, 0 held open
     audit: np.ndarray  # (A_SIZE,) J, energy audit accumulators (kernels.A_*)
     peaks: np.ndarray  # (K_SIZE,) running maxima since the last output (kernels.K_*)
@@ -96,8 +97,8 @@ def initial_state(model: SimModel) -> SimState:
         grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)),
         grip_normal=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
         thrust=np.zeros((R_, 3)), body_mass=body_mass, inv_mass=inv_mass, node_host=host, rest_rate=np.zeros(E),
-        reel_k=model.reel_k0.copy(), reel_stored=np.full(R_, p.reels.stored_length_m if p.reels.enabled else 0.0),
-        arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
+        reel_k=model.reel_k0.copy(), reel_stored=np.full(R_, p.reels.stored_length_m if p.reels_on else 0.0),
+        arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), reel_clutch=np.full(R_, p.reels.clutch_tension_n), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
     st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),

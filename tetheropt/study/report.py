@@ -43,6 +43,16 @@ figcaption{font-size:.88em;color:#445} code{background:#f2f4f7;padding:0 3px} .m
 """
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate ``successes / n`` (n > 0): unlike the normal
+    approximation it stays inside [0, 1] and is honest at 0 or n successes."""
+    p = successes / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
 def _fmt(v) -> str:
     if v is None:
         return ""
@@ -285,8 +295,12 @@ def write_report(study_dir) -> tuple[Path, Path]:
     success = desc["metrics"]["success"]
     n_succ = sum(bool(r.get(success)) for r in table.rows if r["status"] == "ok")
     title = f"Study {desc['name']}" + (f" (scale {desc['scale']})" if desc.get("scale") else "")
+    rate = ""
+    if n_ok:
+        lo, hi = wilson_interval(n_succ, n_ok)
+        rate = f" = {n_succ / n_ok:.0%} (95 % Wilson interval {lo:.0%}-{hi:.0%})"
     summary = (f"{len(table)} cases ({desc['unique_cases']} distinct): {n_ok} ok, {n_failed} failed,"
-               f" {n_pending} not run; {success}: {n_succ} of {n_ok}; case wall time {wall:.1f} s in total")
+               f" {n_pending} not run; {success}: {n_succ} of {n_ok}{rate}; case wall time {wall:.1f} s in total")
     base = desc["base_problem"]
     setup = [("pipeline", desc["pipeline"]), ("base problem", f"{base.get('name', '')} — {base.get('description', '')}"),
              ("study file", desc["source"]), ("seed", str(desc["seed"]))]

@@ -67,8 +67,9 @@ def plot_energy(traj: Trajectory, path: str | Path) -> Path:
     e = traj.energy
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.plot(traj.t, traj.total_energy(), label="mechanical (kinetic + elastic + contact + grip)", color="k")
-    for k in ("dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip"):
-        if np.any(e[k]):
+    for k in ("dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
+              "dissipated_clutch", "dissipated_reel", "work_reel"):
+        if k in e and np.any(e[k]):
             a1.plot(traj.t, e[k], label=k.replace("_", " "))
     a1.plot(traj.t, traj.energy_residual(), label="audit residual", color="r", ls="--")
     a1.set_ylabel("J")
@@ -81,6 +82,26 @@ def plot_energy(traj: Trajectory, path: str | Path) -> Path:
     a2.set_ylabel("N")
     a2.set_xlabel("t (s)")
     a2.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_reels(traj: Trajectory, path: str | Path) -> Path:
+    """Each robot's arm length, reel tension and grip over time (runs with reels)."""
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for r in range(traj.arm_length.shape[1]):
+        a1.plot(traj.t, traj.arm_length[:, r], label=f"robot {r}")
+        a2.plot(traj.t, traj.reel_tension[:, r])
+        a3.plot(traj.t, traj.grip[:, r] + 0.03 * r)
+    a1.set_ylabel("arm length (m)")
+    a1.legend(fontsize=7)
+    a2.set_ylabel("reel tension (N)")
+    a3.set_ylabel("gripping")
+    a3.set_xlabel("t (s)")
+    a1.set_title("reels")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
