@@ -124,6 +124,9 @@ class Robots(_Section):
     grip_stiffness_n_m: Pos = 2.0e3
     grip_damping_ratio: NonNeg = 0.7
     grip_retry_s: NonNeg = 0.2  # after letting go, a gripper may close again after this long
+    # a robot that stays in contact slower than grip_max_speed_m_s this long grips too (it came to
+    # rest on the surface after a faster landing); a bounce passes through low speed far quicker
+    grip_settle_s: Pos = 0.05
     # "held": an attitude controller keeps the robot from turning (a contact's torque goes to its
     # wheels); "free": a solid sphere that rolls under friction
     attitude: Literal["held", "free"] = "held"

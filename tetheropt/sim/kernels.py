@@ -17,7 +17,7 @@ from .gjk import point_query, segment_query
 from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_REEL_VMAX, P_REELS_ON, REEL_MERGE_RATIO,
                     REEL_SPLIT_RATIO, P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
-                    P_DRAG_EVERY, P_EDGE_R, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
+                    P_DRAG_EVERY, P_EDGE_R, P_GRIP_SETTLE, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 
 # fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
@@ -829,7 +829,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
-            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch):
+            arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch,
+            grip_slow):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -1018,11 +1019,18 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[i, 1] += fn * ny
                 frc[i, 2] += fn * nz
                 # a gripper closes in an episode whose impact speed δ̇⁻ = 1/node_mem is below
-                # grip_max_speed, once the robot's speed relative to the surface is too
-                if (r_id >= 0 and prm[P_GRIP_ON] > 0.0 and grip_on[r_id] == 0 and grip_cmd[r_id] != 0
-                        and t >= grip_free_at[r_id]
-                        and node_mem[i] * prm[P_GRIP_VMAX] > 1.0
-                        and math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]):
+                # grip_max_speed, once the robot's speed relative to the surface is too; or once the
+                # robot has stayed in contact slower than that for grip_settle_s (it came to rest on
+                # the surface, sliding or rolling, after a faster landing)
+                slow_now = False
+                if r_id >= 0 and prm[P_GRIP_ON] > 0.0 and grip_on[r_id] == 0:
+                    slow_now = math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz) < prm[P_GRIP_VMAX]
+                    if slow_now:
+                        if t - grip_slow[r_id, 1] > 1.5 * h:  # a new stretch of slow contact
+                            grip_slow[r_id, 0] = t
+                        grip_slow[r_id, 1] = t
+                if (slow_now and grip_cmd[r_id] != 0 and t >= grip_free_at[r_id]
+                        and (node_mem[i] * prm[P_GRIP_VMAX] > 1.0 or t - grip_slow[r_id, 0] >= prm[P_GRIP_SETTLE])):
                     # the gripper closes: its mount is anchored at the robot's centre, along this normal
                     grip_on[r_id] = 1
                     for a in range(3):  # body frame: Rᵀ (x − x_t), Rᵀ n
@@ -1390,7 +1398,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
-                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, out):
+                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1404,7 +1412,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
-            reel_book, reel_speed, reel_clutch)
+            reel_book, reel_speed, reel_clutch, grip_slow)
     ke = 0.0
     for i in range(pos.shape[0]):
         ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)

@@ -20,7 +20,7 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
 (P_DT, P_N, P_EXP, P_CHI, P_VMIN, P_MU_S, P_MU_D, P_VS, P_PEXP, P_KT, P_RHO, P_CD, P_DIAM,
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
  P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_EDGE_R,
- P_REELS_ON, P_REEL_VMAX, P_REEL_STALL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_ACCEL, P_SIZE) = range(37)
+ P_REELS_ON, P_REEL_VMAX, P_REEL_STALL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_ACCEL, P_GRIP_SETTLE, P_SIZE) = range(38)
 
 # a reel keeps the element at the robot between these multiples of the arm's nominal element length:
 # below the first the next node is taken onto the reel (merge), above the second a stowed node is
@@ -296,6 +296,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_GRIP_K] = rob.grip_stiffness_n_m
     prm[P_GRIP_C] = 2.0 * rob.grip_damping_ratio * math.sqrt(rob.mass_kg * rob.grip_stiffness_n_m)
     prm[P_GRIP_RETRY] = rob.grip_retry_s
+    prm[P_GRIP_SETTLE] = rob.grip_settle_s
     prm[P_TETHER_R] = tether_r
     prm[P_RMAX] = float(node_radius.max())
     prm[P_EDGE_R] = tgt.edge_radius_m if target_on else 0.0

@@ -80,7 +80,7 @@ class Simulator:
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
-                s.reel_speed, s.reel_clutch)
+                s.reel_speed, s.reel_clutch, s.grip_slow)
 
     def _advance(self, n_steps: int) -> float:
         return K.advance(n_steps, self.state.t, *self._arrays())

@@ -36,6 +36,7 @@ class SimState:
     grip_anchor: np.ndarray  # (R, 3) m, body-frame anchor of each closed grip (the robot's centre at closing)
     grip_normal: np.ndarray  # (R, 3) body-frame contact normal at closing: the mount's tension-only axis
     grip_free_at: np.ndarray  # (R,) s, earliest time a released gripper may close again
+    grip_slow: np.ndarray  # (R, 2) s, start and last step of the robot's current slow contact
     thrust: np.ndarray  # (R, 3) N, LVLH, held between controller calls
     # reels: a stowed node rides in its robot (node_host = the robot's node, −1 when free); the
     # robot's body_mass then includes it, and the stowed node's own is 0 (inv_mass likewise)
@@ -95,7 +96,7 @@ def initial_state(model: SimModel) -> SimState:
         node_omega=np.zeros((N, 3)),
         seg_mem=np.zeros(E), seg_depth=np.zeros(E), seg_warm=np.zeros((E, 5), np.int64), seg_clear=np.zeros(E),
         grip_on=np.zeros(R_, np.int64), grip_anchor=np.zeros((R_, 3)),
-        grip_normal=np.zeros((R_, 3)), grip_free_at=np.zeros(R_),
+        grip_normal=np.zeros((R_, 3)), grip_free_at=np.zeros(R_), grip_slow=np.full((R_, 2), -np.inf),
         thrust=np.zeros((R_, 3)), body_mass=body_mass, inv_mass=inv_mass, node_host=host, rest_rate=np.zeros(E),
         reel_k=model.reel_k0.copy(), reel_stored=np.full(R_, p.reels.stored_length_m if p.reels_on else 0.0),
         arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), reel_clutch=np.full(R_, p.reels.clutch_tension_n), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),

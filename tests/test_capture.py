@@ -1,0 +1,105 @@
+"""The active capture controller (:mod:`tetheropt.capture`) and the capture it flies.
+
+The controller is tested on observations built by hand (what it commands in each phase, from what
+a robot senses), and in the simulator on the paper's capture (slow): the 15 m/s impact taken up
+by the clutches and the robots docked, the tension far below the breaking load.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tetheropt import load_problem
+from tetheropt.capture import CaptureController, controller_for
+from tetheropt.errors import ProblemError
+from tetheropt.sim import Command, Observation
+
+R = 4
+
+
+def _obs(t, tension=0.0, contact=0, grip=0, arm=2.0):
+    z = np.zeros((R, 3))
+    return Observation(t=t, robot_pos=z, robot_vel=z, node_pos=z, node_vel=z, target_pos=np.zeros(3),
+                       target_vel=np.zeros(3), target_quat=np.array([1.0, 0, 0, 0]), target_omega=np.zeros(3),
+                       grip=np.full(R, grip), arm_length=np.full(R, arm), reel_tension=np.full(R, tension),
+                       stored_length=np.full(R, 3.0), contact=np.full(R, contact))
+
+
+@pytest.fixture
+def active():
+    return load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+
+
+def test_flight_locks_the_reels_and_arms_the_grippers(active):
+    """Before any impact nothing moves: no thrust, no reeling, clutches at the hardware's setting."""
+    ctl = CaptureController(active)
+    cmd = ctl(0.0, _obs(0.0))
+    assert isinstance(cmd, Command) and cmd.thrust.shape == (R, 3) and not cmd.thrust.any()
+    assert not cmd.reel_rate.any() and cmd.grip.all()
+    assert np.all(cmd.clutch == active.reels.clutch_tension_n)
+
+
+def test_phases_follow_what_the_robots_sense(active):
+    """An impact (reel tension above contact_tension_n) drops the clutches to the pass setting;
+    after pass_time_s they brake; an arm that stopped paying out reels in; a gripping robot's
+    clutch slips below its grip strength so that its own arm cannot tear it off."""
+    c = active.capture
+    ctl = CaptureController(active)
+    ctl(0.0, _obs(0.0))
+    cmd = ctl(0.02, _obs(0.02, tension=c.contact_tension_n + 1.0, arm=2.1))
+    assert np.all(cmd.clutch == c.pass_clutch_n) and not cmd.reel_rate.any()
+    t = 0.02 + c.pass_time_s
+    cmd = ctl(t, _obs(t, tension=150.0, arm=2.5))  # still paying out: braking
+    assert np.all(cmd.clutch == c.brake_clutch_n) and not cmd.reel_rate.any()
+    t2 = t + c.settle_s + 0.01
+    cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.5))  # no pay-out for settle_s: cinch
+    assert np.all(cmd.reel_rate == c.cinch_rate_m_s)
+    cmd = ctl(t2 + 0.02, _obs(t2 + 0.02, tension=50.0, arm=2.49, grip=1))
+    assert np.all(cmd.clutch == c.hold_clutch_n) and c.hold_clutch_n < active.robots.grip_strength_n
+    assert not cmd.reel_rate.any()  # taut (50 N > hold_tension_n): hold
+    cmd = ctl(t2 + 0.04, _obs(t2 + 0.04, tension=5.0, arm=2.49, grip=1))
+    assert np.all(cmd.reel_rate == c.cinch_rate_m_s)  # slack: take it in
+
+
+def test_a_touch_is_an_impact_too(active):
+    ctl = CaptureController(active)
+    ctl(0.0, _obs(0.0))
+    cmd = ctl(0.02, _obs(0.02, contact=1))
+    assert np.all(cmd.clutch == active.capture.pass_clutch_n)
+
+
+def test_passive_problems_fly_no_controller():
+    p = load_problem("problems/paper_capture.toml")
+    assert p.capture.mode == "passive" and not p.reels_on and controller_for(p) is None
+
+
+@pytest.mark.parametrize("overrides, path", [
+    ({"capture.mode": "active", "reels.enabled": False}, "capture.mode"),
+    ({"capture.mode": "active", "tether.topology": "none", "tether.nodes": 4}, "capture.mode"),
+    ({"capture.mode": "active", "capture.hold_clutch_n": 250.0}, "capture.hold_clutch_n"),
+    ({"capture.pass_clutch_n": 300.0, "capture.brake_clutch_n": 200.0}, "capture.pass_clutch_n"),
+    ({"capture.mode": "hunting"}, "capture.mode"),
+])
+def test_bad_capture_settings_name_their_key(overrides, path):
+    with pytest.raises(ProblemError) as err:
+        load_problem("problems/paper_capture.toml", overrides)
+    assert err.value.path == path
+
+
+@pytest.mark.slow
+def test_paper_capture_active_is_captured_docked_and_below_the_breaking_load():
+    """The paper's 15 m/s capture of the static cube (121 nodes, K = 500) with the active
+    controller: held to the end by every robot's grip, co-moving, the peak tension below the
+    breaking load / 1.5, and the audit closing with the clutch heat booked."""
+    from tetheropt import assess, simulate
+
+    p = load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+    traj = simulate(p)
+    m = assess(traj)
+    assert m["captured"] and m["robots_docked"] == R and m["held_by"] in ("grips", "net")
+    assert m["max_tension_n"] < m["breaking_load_n"] / 1.5
+    assert traj.energy["dissipated_clutch"][-1] > 0.3 * traj.total_energy()[0]
+    assert m["energy_balance_error"] < 2e-3
