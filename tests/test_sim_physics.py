@@ -110,6 +110,36 @@ def test_check_segment_once():
     _assert_passed(_run("segment_once"))
 
 
+def test_check_reel_momentum_mass():
+    """A line reeled in at 0.5 m/s (nodes taken in) keeps Σ m v to round-off and its mass exactly."""
+    _assert_passed(_run("reel_momentum_mass"))
+
+
+def test_check_reel_audit():
+    """Reeling in against a 1 N pull: the audit closes to 1e-3 of the motor's work, O(h), no stall."""
+    _assert_passed(_run("reel_audit"))
+
+
+def test_check_reel_clutch():
+    """A slipping clutch caps the reel tension at clutch_tension_n; its heat is ∫T dl (to the strain)."""
+    _assert_passed(_run("reel_clutch"))
+
+
+def test_check_reel_stall():
+    """The arm holds against a pull above the stall and reels at the commanded rate below it."""
+    _assert_passed(_run("reel_stall"))
+
+
+def test_check_reel_split_merge_stable():
+    """Reel-in to min_length_m and pay-out of the whole store: exact end lengths, node counts, stable."""
+    _assert_passed(_run("reel_split_merge_stable"))
+
+
+def test_check_reel_restart():
+    """restart() from a sample of a reeling run repeats the run's next samples to round-off."""
+    _assert_passed(_run("reel_restart"))
+
+
 def test_check_slack_time():
     """A released pre-stretched two-mass line goes slack after π/2 √(μ/k)."""
     _assert_passed(_run("slack_time"))
