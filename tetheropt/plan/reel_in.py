@@ -129,7 +129,8 @@ class ReelInStart:
 
     Optional: ``anchor_node`` (R,) the simulator node of each anchor (−1: given by hand),
     ``wrapped_length`` (R,) rest length of the arm from the anchor to the hub, ``gripped`` (R,) robots
-    whose gripper already holds, ``source`` (how to rebuild the simulator: ``{"trajectory": path,
+    whose gripper already holds (they ride with the target and are not planned), ``reel_speed`` (R,)
+    m/s the reel motors' rates at ``t0`` (see :meth:`matched_to_reels`), ``source`` (how to rebuild the simulator: ``{"trajectory": path,
     "t_s": t}``), ``simulator`` (the :class:`~tetheropt.sim.Simulator` it was read from, not saved).
     """
 
@@ -145,6 +146,7 @@ class ReelInStart:
     anchor_node: np.ndarray | None = None
     wrapped_length: np.ndarray | None = None
     gripped: np.ndarray | None = None
+    reel_speed: np.ndarray | None = None
     source: dict = field(default_factory=dict)
     simulator: object = field(default=None, repr=False, compare=False)
 
@@ -171,6 +173,8 @@ class ReelInStart:
         self.gripped = np.zeros(R, bool) if self.gripped is None else np.asarray(self.gripped, bool).reshape(R)
         if self.wrapped_length is not None:
             self.wrapped_length = np.asarray(self.wrapped_length, float).reshape(R)
+        if self.reel_speed is not None:
+            self.reel_speed = _arr("reel_speed", self.reel_speed, ("R",), R)
         self.t0 = float(self.t0)
 
     @property
@@ -184,6 +188,60 @@ class ReelInStart:
     def slack_m(self) -> np.ndarray:
         """(R,) m, deployed length beyond the chord (> 0: the arm is slack; the model assumes taut)."""
         return self.arm_length - self.chord_m()
+
+    def subset(self, keep) -> "ReelInStart":
+        """The start of the robots ``keep`` (a mask or indices) only."""
+        keep = np.asarray(keep)
+        pick = (lambda a: None if a is None else np.asarray(a)[keep])
+        return ReelInStart(robot_pos=self.robot_pos[keep], robot_vel=self.robot_vel[keep],
+                           arm_length=self.arm_length[keep], anchor=self.anchor[keep], target_pos=self.target_pos,
+                           target_vel=self.target_vel, target_quat=self.target_quat, target_omega=self.target_omega,
+                           t0=self.t0, anchor_node=pick(self.anchor_node), wrapped_length=pick(self.wrapped_length),
+                           gripped=pick(self.gripped), reel_speed=pick(self.reel_speed), source=dict(self.source),
+                           simulator=self.simulator)
+
+    def radial_speed(self, n: float = 0.0) -> np.ndarray:
+        """(R,) m/s, each robot's speed away from its anchor (−ρ̇ is the reel rate of a taut arm)."""
+        Rm = quat_to_matrix_np(self.target_quat)
+        Om = Rm @ self.target_omega  # relative to LVLH, LVLH axes
+        rel = self.robot_pos - self.anchor
+        e = rel / np.linalg.norm(rel, axis=1, keepdims=True)
+        va = self.target_vel + np.cross(Om, self.anchor - self.target_pos)
+        return np.einsum("ij,ij->i", e, self.robot_vel - va)
+
+    def matched_to_reels(self, robot_mass: float, target_mass: float, inertia, slack_tol_m: float = 0.01):
+        """The start with each taut arm's robot moving along it at its reel motor's rate
+        (``reel_speed``), and the change in ``impulse_n_s`` (R,) (N s, + pulls the robot in).
+
+        A reel motor is slew-limited, so a plan must begin at the rate it turns at; the tether is
+        stiff (1 mm cord over 2 m: k ≈ 10⁴ N/m, with a 3 kg robot an axial mode of ~57 rad/s) and
+        brings the robot's speed along a taut arm to the reel's rate within a few hundredths of a
+        second. The start takes it there at once: an impulse J along the arm between the robot and
+        the anchor, ``J = m_eff (ρ̇ + u_reel)``, ``1/m_eff = 1/m + 1/M + |I^{-1/2} (b × e)|²`` (robot,
+        target translation, target rotation about the anchor's lever ``b``), which keeps the linear
+        and angular momentum. Only a pull: a robot that approaches its anchor faster than its reel
+        takes in is left alone (its arm goes slack), and so are arms slack by more than
+        ``slack_tol_m``."""
+        if self.reel_speed is None:
+            return self, np.zeros(self.robots)
+        Rm = quat_to_matrix_np(self.target_quat)
+        I_inv = np.linalg.inv(np.asarray(inertia, float))
+        out = dataclasses.replace(self, robot_vel=self.robot_vel.copy(), target_vel=self.target_vel.copy(),
+                                  target_omega=self.target_omega.copy(), source=dict(self.source))
+        J = np.zeros(self.robots)
+        for r in range(self.robots):
+            if self.slack_m()[r] > slack_tol_m or self.gripped[r]:
+                continue
+            rel = out.robot_pos[r] - out.anchor[r]
+            e = rel / np.linalg.norm(rel)
+            bxe = np.cross(Rm.T @ (out.anchor[r] - out.target_pos), Rm.T @ e)  # body axes
+            inv_m = 1.0 / robot_mass + 1.0 / target_mass + float(bxe @ I_inv @ bxe)
+            rho_dot = float(out.radial_speed()[r])
+            J[r] = min(0.0, -(rho_dot + self.reel_speed[r]) / inv_m)  # (< 0: towards the anchor; a tether only pulls)
+            out.robot_vel[r] += J[r] * e / robot_mass
+            out.target_vel -= J[r] * e / target_mass
+            out.target_omega -= I_inv @ bxe * J[r]  # (the rate relative to LVLH changes as the inertial one)
+        return out, -J
 
     def anchors_body(self) -> np.ndarray:
         """(R, 3) m, the anchors in the target's body frame (centred on its centre of mass)."""
@@ -259,7 +317,9 @@ class ReelInStart:
         return cls(robot_pos=obs.robot_pos, robot_vel=obs.robot_vel, arm_length=deployed, anchor=anchors,
                    target_pos=obs.target_pos, target_vel=obs.target_vel, target_quat=q / np.linalg.norm(q),
                    target_omega=obs.target_omega, t0=float(obs.t), anchor_node=nodes, wrapped_length=wrapped,
-                   gripped=np.asarray(obs.grip).astype(bool), simulator=sim)
+                   gripped=np.asarray(obs.grip).astype(bool), simulator=sim,
+                   reel_speed=(np.asarray(sim.state.reel_speed, float).copy() if hasattr(sim.state, "reel_speed")
+                               else None))
 
     @classmethod
     def from_trajectory(cls, problem, trajectory, t_s: float, contact_tol_m: float = CONTACT_TOL_M) -> "ReelInStart":
@@ -401,14 +461,6 @@ class ReelInModel:
              ca.horzcat(*[p for p, _ in dock]).T,
              ca.horzcat(*[d["vel"][:, r] - dock[r][1] for r in range(R)]).T],
             ["x", "b", "y"], ["length", "reel_rate", "anchor", "direction", "dock", "dock_rel_vel"])
-
-    def state_names(self) -> list[str]:
-        R = self.R
-        names = [f"robot_pos[{r}].{c}" for r in range(R) for c in "xyz"]
-        names += [f"robot_vel[{r}].{c}" for r in range(R) for c in "xyz"]
-        names += [f"target_pos.{c}" for c in "xyz"] + [f"target_vel.{c}" for c in "xyz"]
-        names += [f"target_quat.{c}" for c in "wxyz"] + [f"target_omega.{c}" for c in "xyz"]
-        return names
 
 
 @dataclass
@@ -945,9 +997,19 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     R = problem.robots.count
     if start.robots != R:
         raise ProblemError("start", f"has {start.robots} robots, the problem robots.count = {R}")
-    if np.any(start.gripped):
-        raise PlanFailed(f"robots {np.nonzero(start.gripped)[0].tolist()} already grip the target at"
-                         f" t = {start.t0:.4g} s: a reel-in starts before the grippers close")
+    if start.gripped.all():
+        raise PlanFailed(f"every robot already grips the target at t = {start.t0:.4g} s: nothing to reel in")
+    J_full = problem.target.polyhedron.inertia(problem.target.mass_kg)
+    full, impulse = start.matched_to_reels(problem.robots.mass_kg, problem.target.mass_kg, J_full)
+    active = ~start.gripped
+    start = full.subset(active) if not active.all() else full
+    R_full, R = R, int(active.sum())
+    if docking_points is not None:
+        docking_points = np.asarray(docking_points, float)
+        if docking_points.shape != (R_full, 3) or not np.all(np.isfinite(docking_points)):
+            raise ProblemError("docking_points", f"must be ({R_full}, 3) finite body-frame points (got shape"
+                                                 f" {docking_points.shape})")
+        docking_points = docking_points[active]
     N = int(intervals or st.intervals or 40)
     if N < 2:
         raise ProblemError("intervals", f"must be >= 2 (got {N})")
@@ -961,12 +1023,17 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     v_dock = float(dock_speed_fraction) * problem.robots.grip_max_speed_m_s
     n_orb = problem.orbit.mean_motion_rad_s
     fn_all, fh_all, verts, _, _ = target_body_frame(problem)
-    if docking_points is not None:
-        docking_points = np.asarray(docking_points, float)
-        if docking_points.shape != (R, 3) or not np.all(np.isfinite(docking_points)):
-            raise ProblemError("docking_points", f"must be ({R}, 3) finite body-frame points (got shape"
-                                                 f" {docking_points.shape})")
     chord = start.chord_m()
+    u0 = -start.radial_speed(n_orb)  # the reel rate a taut arm has at the start
+    fast = np.abs(u0) > 1.02 * v_max + 1e-3
+    if np.any(fast):
+        r = int(np.nonzero(fast)[0][0])
+        rob = int(np.nonzero(active)[0][r])
+        what = "approaches its anchor" if u0[r] > 0 else "moves away from its anchor"
+        raise PlanFailed(f"robot {rob} {what} at {abs(u0[r]):.3g} m/s at t = {start.t0:.4g} s, faster than its reel"
+                         f" (reels.max_rate_m_s = {v_max:g}): its arm "
+                         + ("is going slack" if u0[r] > 0 else "would slip its clutch")
+                         + "; the reel-in needs a taut arm moving with its reel (start later or earlier)")
     if np.any(chord < 1e-6):
         raise ProblemError("start", f"robot {int(np.argmin(chord))} sits on its anchor: no arm to reel")
     faces, nf, hf = choose_faces(problem, start, docking_points)
@@ -1102,7 +1169,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
         res = nlp.solve(P=P, w0=w_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         res.solve_s += t_w
         info["warm_fallback"] = True
-    plan = _make_plan(problem, start, nlp, res, P, xs, gs, build_s, st, objective, faces, dict(
+    plan = _make_plan(problem, full, active, impulse, nlp, res, P, xs, gs, build_s, st, objective, faces, dict(
         T_min=T_min, T_max=T_max, F_max=F_max, v_max=v_max, a_reel=a_reel, l_min=l_min, v_dock=v_dock, margin=margin,
         target_fixed=target_fixed, free_dock=free_dock, t_est=t_est, duration=[Tlo, Thi]))
     plan.meta.update(info)
@@ -1114,55 +1181,92 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     return plan
 
 
-def _make_plan(problem, start, nlp, res, P, xs, gs, build_s, st, objective, faces, bnd) -> Plan:
+def _make_plan(problem, full, active, impulse, nlp, res, P, xs, gs, build_s, st, objective, faces, bnd) -> Plan:
+    """The Plan of every robot: the planned ones from the solution, the gripping ones riding with
+    the target at their body points (no thrust, reel held)."""
     model = nlp.model
-    N, nx, nu, R = nlp.N, nlp.nx, nlp.nu, model.R
+    N, nx, nu, Ra = nlp.N, nlp.nx, nlp.nu, model.R
+    R = full.robots
+    idx = np.nonzero(active)[0]
     w = res.w
     o = nlp.offsets
     X = w[0:(N + 1) * nx].reshape(N + 1, nx) * xs
     U = w[o["U"]:o["U"] + N * nu].reshape(N, nu)
-    thrust = (U[:, :3 * R] * model.F_scale).reshape(N, R, 3)
-    if bnd["F_max"] == 0:
-        thrust[:] = 0.0
-    tension = U[:, 3 * R:] * model.T_scale
     G = w[o["G"]:o["G"] + nlp.ng_glob] * gs
-    docks = G[:3 * R].reshape(R, 3)
     T = float(w[o["T"]])
     t = np.linspace(0.0, T, N + 1)
-    b = start.anchors_body().ravel()
-    geo = [model.geometry(X[k], b, docks.ravel()) for k in range(N + 1)]
-    length = np.stack([np.array(g[0]).ravel() for g in geo])
-    node_rate = np.stack([np.array(g[1]).ravel() for g in geo])
+    b_all = full.anchors_body()
+    Rm0 = quat_to_matrix_np(full.target_quat)
+    docks = (full.robot_pos - full.target_pos) @ Rm0  # gripping robots: where they hold
+    docks[idx] = G[:3 * Ra].reshape(Ra, 3)
+    geo = [model.geometry(X[k], b_all[idx].ravel(), docks[idx].ravel()) for k in range(N + 1)]
+    sl = model.slices
+    tq, tw = X[:, sl["target_quat"]], X[:, sl["target_omega"]]
+    c, V = X[:, sl["target_pos"]], X[:, sl["target_vel"]]
+    pos, vel = np.zeros((N + 1, R, 3)), np.zeros((N + 1, R, 3))
+    pos[:, idx] = X[:, sl["robot_pos"]].reshape(N + 1, Ra, 3)
+    vel[:, idx] = X[:, sl["robot_vel"]].reshape(N + 1, Ra, 3)
+    length, node_rate = np.zeros((N + 1, R)), np.zeros((N + 1, R))
+    length[:, idx] = np.stack([np.array(g[0]).ravel() for g in geo])
+    node_rate[:, idx] = np.stack([np.array(g[1]).ravel() for g in geo])
+    for k in range(N + 1):
+        Rk = quat_to_matrix_np(tq[k])
+        Om = Rk @ tw[k] - np.array([0.0, 0.0, model.n])
+        for r in np.nonzero(~active)[0]:
+            ry = Rk @ docks[r]
+            pos[k, r], vel[k, r] = c[k] + ry, V[k] + np.cross(Om, ry)
+            length[k, r] = np.linalg.norm(docks[r] - b_all[r])
+    x = np.concatenate([pos.reshape(N + 1, -1), vel.reshape(N + 1, -1), X[:, 6 * Ra:]], axis=1)
+    thrust = np.zeros((N, R, 3))
+    tension = np.zeros((N, R))
+    if bnd["F_max"] > 0:
+        thrust[:, idx] = (U[:, :3 * Ra] * model.F_scale).reshape(N, Ra, 3)
+    tension[:, idx] = U[:, 3 * Ra:] * model.T_scale
     reel_rate = (length[:-1] - length[1:]) / (T / N)
-    rel_v = np.array(geo[-1][5])
+    rel_v = np.zeros((R, 3))
+    rel_v[idx] = np.array(geo[-1][5])
+    dock_lvlh = c[-1] + docks @ quat_to_matrix_np(tq[-1]).T
+    face_all = np.full(R, -1)
+    face_all[idx] = faces
     settings = {"model": "reel-in (point robots, straight inextensible arms, rigid target)", "intervals": N,
                 "integrator": f"radau{nlp.stages}", "radau_stages": nlp.stages, "states": nx, "controls": nu,
                 "variables": nlp.nw, "constraints": nlp.ng, "solver_file": st.source, "ipopt": dict(st.ipopt)}
     meta = {
-        "start_time_s": start.t0, "anchors_body_m": start.anchors_body().tolist(),
-        "anchors_lvlh_m": start.anchor.tolist(), "anchor_nodes": start.anchor_node.tolist(),
-        "docking_points_body_m": docks.tolist(), "docking_points_lvlh_m": np.array(geo[-1][4]).tolist(),
-        "docking_faces": [int(f) for f in faces], "docking_points_free": bool(bnd["free_dock"]),
+        "start_time_s": full.t0, "anchors_body_m": b_all.tolist(), "anchors_lvlh_m": full.anchor.tolist(),
+        "anchor_nodes": full.anchor_node.tolist(), "planned_robots": idx.tolist(),
+        "gripped_at_start": np.nonzero(~active)[0].tolist(),
+        "docking_points_body_m": docks.tolist(), "docking_points_lvlh_m": dock_lvlh.tolist(),
+        "docking_faces": face_all.tolist(), "docking_points_free": bool(bnd["free_dock"]),
         "docking_relative_speed_m_s": np.linalg.norm(rel_v, axis=1).tolist(),
         "min_tension_n": bnd["T_min"], "max_tension_n": bnd["T_max"], "tension_margin": bnd["margin"],
         "max_thrust_n": bnd["F_max"], "max_reel_rate_m_s": bnd["v_max"], "max_reel_accel_m_s2": bnd["a_reel"],
-        "min_length_m": bnd["l_min"],
-        "dock_speed_limit_m_s": bnd["v_dock"], "target_fixed": bool(bnd["target_fixed"]),
-        "start_arm_length_m": start.arm_length.tolist(), "start_slack_m": start.slack_m().tolist(),
+        "min_length_m": bnd["l_min"], "dock_speed_limit_m_s": bnd["v_dock"], "target_fixed": bool(bnd["target_fixed"]),
+        "start_arm_length_m": full.arm_length.tolist(), "start_slack_m": full.slack_m().tolist(),
+        "start_impulse_n_s": np.asarray(impulse, float).tolist(),
+        "start_reel_speed_m_s": None if full.reel_speed is None else full.reel_speed.tolist(),
         "reel_rate_nodes_m_s": node_rate.tolist(), "mean_motion_rad_s": model.n, "time_estimate_s": bnd["t_est"],
-        "duration_bounds_s": bnd["duration"], "start": dict(start.source), "peak_tension_n": float(tension.max()),
+        "duration_bounds_s": bnd["duration"], "start": dict(full.source), "peak_tension_n": float(tension.max()),
     }
     if nlp.peak:
-        meta["peak_tension_bound_n"] = float(G[3 * R])
-    if start.wrapped_length is not None:
-        meta["wrapped_length_m"] = start.wrapped_length.tolist()
-    return Plan(t=t, x=X, thrust=thrust, settings=settings, objective_kind=objective, objective=res.f,
+        meta["peak_tension_bound_n"] = float(G[3 * Ra])
+    if full.wrapped_length is not None:
+        meta["wrapped_length_m"] = full.wrapped_length.tolist()
+    return Plan(t=t, x=x, thrust=thrust, settings=settings, objective_kind=objective, objective=res.f,
                 status=res.status, success=res.success, iterations=res.iterations, build_s=build_s,
                 solve_s=res.solve_s, warm=res.warm, kind="reel-in", problem_name=problem.name, meta=meta,
-                state_names=model.state_names(), node_mass_kg=model.node_mass_kg.copy(), w=res.w,
+                state_names=state_names(R), node_mass_kg=np.full(R, problem.robots.mass_kg), w=res.w,
                 lam_g=res.lam_g, lam_x=res.lam_x, P=P, problem=problem.to_dict(), reel_rate=reel_rate,
                 tension=tension, arm_length=length)
 
 
+def state_names(R: int) -> list[str]:
+    """Names of a reel-in plan's state entries (``Plan.x``)."""
+    names = [f"robot_pos[{r}].{c}" for r in range(R) for c in "xyz"]
+    names += [f"robot_vel[{r}].{c}" for r in range(R) for c in "xyz"]
+    names += [f"target_pos.{c}" for c in "xyz"] + [f"target_vel.{c}" for c in "xyz"]
+    names += [f"target_quat.{c}" for c in "wxyz"] + [f"target_omega.{c}" for c in "xyz"]
+    return names
+
+
 __all__ = ["OBJECTIVES", "ReelInModel", "ReelInNLP", "ReelInStart", "as_start", "choose_faces", "dock_guess",
-           "estimate_time", "get_nlp", "reel_in", "target_body_frame", "tension_bounds"]
+           "estimate_time", "get_nlp", "reel_in", "state_names", "target_body_frame", "tension_bounds"]
