@@ -202,3 +202,53 @@ def test_open_loop_plays_the_reel_rate_continuously_and_holds_a_gripped_robot(mi
     assert after.reel_rate[0] == 0.0 and not after.thrust.any()
     dl = plan.arm_length[k, 0] - plan.arm_length[k + 1, 0]
     assert 0.5 * (nodes[k] + nodes[k + 1]) * (plan.t[k + 1] - plan.t[k]) == pytest.approx(dl, rel=1e-3)
+
+
+# ---- flown in the simulator -------------------------------------------------------------------
+# The shipped active capture (problems/paper_capture.toml, capture.mode = "active") at t = 2.365 s:
+# robots 2 and 3 grip since 1.44 s; robots 0 and 1 rebounded off the target at 1.35 s, reached the
+# end of their arms at 2.2 s and were arrested by them; at 2.365 s each of their arms is taut (slack
+# 2-3 mm), anchored 8 nodes from its hub on the cube's +x face, and the robot moves along it at its
+# reel's 0.5 m/s. (Earlier the reels jerk the robots; later they overtake their reels on slack arms.)
+REEL_IN_START_S = 2.365
+
+
+@pytest.fixture(scope="module")
+def flown():
+    from tetheropt.capture import controller_for
+    from tetheropt.plan import verify
+    from tetheropt.sim import Simulator
+
+    prob = load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+    sim = Simulator(prob)
+    sim.run(controller_for(prob), duration_s=REEL_IN_START_S)
+    plan = reel_in(prob, sim)
+    return prob, plan, verify(plan, prob, start=sim, hold_s=0.3)
+
+
+def test_flown_reel_in_docks_gently_within_the_tension_bounds(flown):
+    """Flown open loop from a wrapped capture, the planned robots' grippers close (the grip law: a touch
+    slower than robots.grip_max_speed_m_s), every arm's tension stays within the plan's bound T_max
+    (and so below the reel's stall, the grip strength and the breaking load), and the robots that
+    gripped before the plan keep holding."""
+    prob, plan, res = flown
+    assert plan.success and plan.meta["planned_robots"] == [0, 1] and plan.meta["gripped_at_start"] == [2, 3]
+    assert all(res["grips_closed"])
+    assert max(res["docking_speed_m_s"]) < prob.robots.grip_max_speed_m_s
+    assert max(res["max_tension_n"]) <= res["tension_bound_n"]
+    assert res["peak_tension_n"] <= res["tension_bound_n"]
+    assert max(res["docking_miss_m"][2:]) < 0.01  # (the gripping robots stay where they hold)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="measured: docking miss 0.26 m and 0.51 m (robots 0,"
+                   " 1; grips closed 1.7-1.8 s into the 2.36 s plan at 0.69 and 1.00 m/s). At the start each arm"
+                   " is taut and carries 35-39 N, stored in the wrapped net (its hub held by the gripping robots'"
+                   " arms, the wrapped part sliding): within 0.1 s it speeds the robots from 0.54 to ~0.95 m/s"
+                   " towards their anchors, past their reels (0.5 m/s), their arms go slack and they land where"
+                   " free flight takes them. The plan assumes inextensible arms to fixed anchors and is flown open"
+                   " loop; the shipped capture has no instant with an arm taut, lightly loaded and moving with its"
+                   " reel.")
+def test_flown_reel_in_docks_within_2_cm(flown):
+    """The planned docking point is reached within 2 cm."""
+    _, _, res = flown
+    assert max(res["docking_miss_m"][:2]) < 0.02

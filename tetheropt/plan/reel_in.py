@@ -56,6 +56,11 @@ Optimal control problem (``N`` intervals of ``Δt = t_f/N``, piecewise-constant 
   (``∫ Σ_r |F_r|²/F_max² dt + Σ_r ∫ T_r u_r dt / (T_max v_max)``: thrust effort and the reels' work,
   fixed final time), ``"peak_tension"`` (``τ``, fixed final time).
 
+A start whose robot moves along its arm a little faster than its reel (at most 25 % of the rate)
+has that robot's rate bound relaxed on the first nodes (the thrust takes the excess out; the arm
+slackens by millimetres); a faster one is refused. Robots that already grip ride with the target
+(not planned, reel held); a start whose arms all grip, or touch nothing, is refused.
+
 Docking face: among the faces through the anchor, the one the robot hangs over (largest
 ``n_f·(x_r − a_r)``); an anchor off the surface (the hub): the face the robot is most outside of.
 
@@ -101,7 +106,12 @@ REEL_IN_WARM = {"mu_init": 1e-3, "warm_start_bound_push": 1e-3, "warm_start_boun
                 "warm_start_slack_bound_push": 1e-3, "warm_start_slack_bound_frac": 1e-3,
                 "warm_start_mult_bound_push": 1e-3}
 DEFAULT_STAGES = 2  # Radau IIA stages per interval (order 3)
-EDGE_MARGIN_FRACTION = 0.5  # a free docking point's contact point stays this × robot radius inside its face
+EDGE_MARGIN_FRACTION = 0.5
+# a start whose robot moves along its arm faster than its reel (by at most this × reels.max_rate_m_s):
+# the rate bound is relaxed on the first nodes, shrinking linearly to the bound over twice the time
+# the thrust needs to take the excess out (the arm slackens by ~excess²/(2 F_max/m): 7 mm for 0.07 m/s
+# at 1 N on 3 kg); a larger excess is refused (the arm is going slack or slipping its clutch)
+RATE_EXCESS_FRACTION = 0.25  # a free docking point's contact point stays this × robot radius inside its face
 
 
 def _arr(name, value, shape, R=None):
@@ -1025,7 +1035,9 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     fn_all, fh_all, verts, _, _ = target_body_frame(problem)
     chord = start.chord_m()
     u0 = -start.radial_speed(n_orb)  # the reel rate a taut arm has at the start
-    fast = np.abs(u0) > 1.02 * v_max + 1e-3
+    excess = np.maximum(np.abs(u0) - v_max, 0.0)
+    a_thrust = F_max / problem.robots.mass_kg
+    fast = excess > (RATE_EXCESS_FRACTION * v_max if a_thrust > 0 else 1e-3)
     if np.any(fast):
         r = int(np.nonzero(fast)[0][0])
         rob = int(np.nonzero(active)[0][r])
@@ -1114,6 +1126,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     blo[c0:c0 + R], bhi[c0:c0 + R] = (-np.inf, np.inf) if F_max == 0 else (0.0, Fb ** 2)
     c0 += R
     blo[c0:c0 + R], bhi[c0:c0 + R] = -v_max, v_max
+    c_rate = c0
     c0 += R
     blo[c0:c0 + R], bhi[c0:c0 + R] = np.minimum(l_min, chord), np.inf
     c0 += R
@@ -1144,6 +1157,12 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
         tlo[c0 + r * Fc:c0 + (r + 1) * Fc], thi[c0 + r * Fc:c0 + (r + 1) * Fc] = -np.inf, hi
     lbg = np.concatenate([np.tile(blo, N), tlo])
     ubg = np.concatenate([np.tile(bhi, N), thi])
+    if np.any(excess > 0):  # a start a little faster than its reel: the thrust takes the excess out
+        k_e = int(np.ceil(N * 2.0 * float(excess.max()) / a_thrust / T_guess)) + 1
+        for k in range(min(k_e, N)):
+            relax = v_max + excess * (1.0 - (k + 1) / k_e)
+            lbg[k * nlp.nrow + c_rate:k * nlp.nrow + c_rate + R] = -relax
+            ubg[k * nlp.nrow + c_rate:k * nlp.nrow + c_rate + R] = relax
 
     info = {}
     if warm_start is not None:
