@@ -10,7 +10,8 @@ or "energy" (fixed, 1.5 × the minimum-time estimate); docking points chosen by 
              cold IPOPT solve; the transcription cache emptied); build = the NLP build alone;
              warm = re-solve from the nominal Plan (primal point, lam_g, lam_x) of the start
              perturbed (robot positions +1 cm along x, velocities +2 cm/s along y), with the
-             reel-in's warm-start IPOPT options (plan.reel_in.REEL_IN_WARM), timed on the second
+             reel-in's warm-start IPOPT options (plan.reel_in.REEL_IN_WARM; MUMPS ordering
+             plan.reel_in.REEL_IN_IPOPT), timed on the second
              such call (the first builds the warm nlpsol: warm_first_call_s); warm_wall_s = the
              whole reel_in() call.
   opti       the SAME NLP written plainly with casadi.Opti: unscaled variables X (nx, N+1), the Radau
@@ -42,7 +43,7 @@ import numpy as np
 from tetheropt import load_problem
 from tetheropt.plan import CACHE, ReelInStart, reel_in
 from tetheropt.plan.reel_in import REEL_IN_WARM, ReelInNLP
-from tetheropt.plan.solver import DEFAULT_WARM, load_solver
+from tetheropt.plan.solver import DEFAULT_WARM
 
 H = 0.575  # half the 1.15 m cube
 
@@ -135,7 +136,7 @@ def opti(N, objective, ref):
     P = nom["P"]
     xs, gs = P[7 * R:7 * R + nx], P[7 * R + nx:]
     off = nlp.offsets
-    st = load_solver(None)
+    ipopt = dict(plan.settings["ipopt"])  # (the options ours solved with)
     t0 = time.perf_counter()
     o = ca.Opti()
     X = o.variable(nx, N + 1)
@@ -182,7 +183,7 @@ def opti(N, objective, ref):
     if free_T:
         o.set_initial(T, w0[off["T"]])
     set_numbers(nom)
-    o.solver("ipopt", {"print_time": False, "error_on_fail": False}, dict(st.ipopt))
+    o.solver("ipopt", {"print_time": False, "error_on_fail": False}, dict(ipopt))
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
     sol = _solve(o)
@@ -194,7 +195,7 @@ def opti(N, objective, ref):
         row.update(objective=float("nan"), warm_s=float("nan"), warm_iter=-1, warm_status="not run (cold solve failed)")
         return row
     xopt, lam = sol.value_variables(), sol.value(o.lam_g)
-    opts = dict(st.ipopt)
+    opts = dict(ipopt)
     opts.update({**DEFAULT_WARM, **REEL_IN_WARM})
     opts["warm_start_init_point"] = "yes"
     o.solver("ipopt", {"print_time": False, "error_on_fail": False}, opts)

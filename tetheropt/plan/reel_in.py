@@ -105,6 +105,10 @@ TIME_REGULARIZATION = 1e-5  # "time": weight of ∫Σ(|F|²/F_max² + T²/T_max�
 REEL_IN_WARM = {"mu_init": 1e-3, "warm_start_bound_push": 1e-3, "warm_start_bound_frac": 1e-3,
                 "warm_start_slack_bound_push": 1e-3, "warm_start_slack_bound_frac": 1e-3,
                 "warm_start_mult_bound_push": 1e-3}
+# MUMPS's automatic ordering factors the reel-in's KKT matrix 3x slower than QAMD (measured, 4 robots,
+# N = 80: 6.9 s against 2.3 s of linear solves in 48 iterations; N = 40: equal for "time", 1.6x for
+# "energy"); used unless the solver file's [ipopt] sets mumps_pivot_order
+REEL_IN_IPOPT = {"mumps_pivot_order": 6}
 DEFAULT_STAGES = 2  # Radau IIA stages per interval (order 3)
 EDGE_MARGIN_FRACTION = 0.5
 # a start whose robot moves along its arm faster than its reel (by at most this × reels.max_rate_m_s):
@@ -1002,6 +1006,8 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     st = settings or load_solver(solver)
     if st.warm_start == DEFAULT_WARM:  # (no [warm_start] of the solver file's own: the reel-in's defaults)
         st = dataclasses.replace(st, warm_start={**DEFAULT_WARM, **REEL_IN_WARM})
+    if "mumps_pivot_order" not in st.ipopt:
+        st = dataclasses.replace(st, ipopt={**st.ipopt, **REEL_IN_IPOPT})
     predictor = bool(predictor)
     start = as_start(problem, start, contact_tol_m)
     R = problem.robots.count
