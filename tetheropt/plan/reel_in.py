@@ -1,8 +1,15 @@
 """The reel-in problem: after the net has wrapped the target, each robot reels its tether in to pull
 itself onto the target's surface, where its gripper closes (docking).
 
-Built on :class:`~tetheropt.plan.transcription.MultipleShooting` (RK4 defects, structured
-derivatives, scaled states), like the approach planner.
+Direct multiple shooting in the style of :class:`~tetheropt.plan.transcription.MultipleShooting`
+(scaled node states, piecewise-constant controls, one interval's SX derivatives mapped over the
+intervals and placed: :class:`ReelInNLP`), with a Radau IIA collocation defect per interval: the
+Hessian of an interval of two RK4 substeps costs ~70x the model's right-hand side (700 k against
+10 k SX instructions for 4 robots; 300 ms per IPOPT iteration), a 2-stage collocation interval 2x.
+Its own transcription because an interval's stage cost here needs both ends of the interval (the
+reels' work), the docking points and the peak-tension bound are global variables, and the anchors
+are parameters (``MultipleShooting``'s stage cost sees ``x_k`` only and its known states need an
+explicit defect).
 
 Reduced model (LVLH frame, SI)
 ------------------------------
@@ -49,8 +56,8 @@ Optimal control problem (``N`` intervals of ``Δt = t_f/N``, piecewise-constant 
   ``dock_speed_fraction · robots.grip_max_speed_m_s`` ("docking speed"). ``y_r`` is chosen by the
   optimiser on the docking face ``f_r``, ``y_r = p + r_robot n_f`` with ``p`` on the face polygon at
   least ``r_robot/2`` from its edges ("docking face", "docking face polygon"), or given
-  (``docking_points``, body frame). ``y_r`` (and ``τ``) are constant states (zero dynamics, free at
-  the first node); the anchors are constant states fixed at every node (IPOPT removes them).
+  (``docking_points``, body frame, fixed through ``lbx = ubx``). ``y_r`` (and ``τ``) are global
+  decision variables; the anchors and docking faces are parameters.
 - objectives: ``"time"`` (free final time, plus ``1e-5 ∫ Σ(|F|²/F_max² + T²/T_max²) dt`` so that
   the controls off the critical robot are unique), ``"energy"``
   (``∫ Σ_r |F_r|²/F_max² dt + Σ_r ∫ T_r u_r dt / (T_max v_max)``: thrust effort and the reels' work,

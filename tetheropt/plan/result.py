@@ -32,11 +32,12 @@ State entries: node_pos (nodes×3) then node_vel (nodes×3), target_pos (3), tar
 target_quat (4, body->LVLH, scalar first), target_omega (3, rad/s, the target's inertial angular
 velocity in body axes), then the tension states of a compliant tether (N); model nodes are the
 robots, then the hub, then the interior tether nodes arm by arm (see ``tetheropt.symbolic.model``).
-A reel-in plan's state (``tetheropt.plan.reel_in.ReelInModel``): robot_pos (robots×3), robot_vel
-(robots×3), the same 13 target entries, then the docking points and the anchors in the target's
-body frame (robots×3 each, constant) and, for objective "peak_tension", the peak-tension bound
-(N); its meta_json holds the anchors, docking points and faces, the tension, thrust and rate bounds,
-the start time (``start_time_s``, the simulator's clock at t[0]) and the start's source.
+A reel-in plan's state (``tetheropt.plan.reel_in.state_names``): robot_pos (robots×3), robot_vel
+(robots×3), then the same 13 target entries; robots that gripped before the plan ride with the
+target. Its meta_json holds the anchors, docking points and faces (body frame and LVLH), the
+planned and the already gripping robots, the tension, thrust, rate and slew bounds, the reel rates
+at the nodes (``reel_rate_nodes_m_s``), the start time (``start_time_s``, the simulator's clock at
+t[0]) and the start's source (``start``: trajectory file and time).
 """
 
 from __future__ import annotations
