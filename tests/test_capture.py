@@ -55,8 +55,8 @@ def test_phases_follow_what_the_robots_sense(active):
     cmd = ctl(t, _obs(t, tension=150.0, arm=2.5))  # still paying out: braking
     assert np.all(cmd.clutch == c.brake_clutch_n) and not cmd.reel_rate.any()
     t2 = t + c.settle_s + 0.01
-    cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.5))  # no pay-out for settle_s: cinch
-    assert np.all(cmd.reel_rate == c.cinch_rate_m_s)
+    cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.5))  # no pay-out for settle_s: cinch, below the grip strength
+    assert np.all(cmd.reel_rate == c.cinch_rate_m_s) and np.all(cmd.clutch == c.hold_clutch_n)
     cmd = ctl(t2 + 0.02, _obs(t2 + 0.02, tension=50.0, arm=2.49, grip=1))
     assert np.all(cmd.clutch == c.hold_clutch_n) and c.hold_clutch_n < active.robots.grip_strength_n
     assert not cmd.reel_rate.any()  # taut (50 N > hold_tension_n): hold

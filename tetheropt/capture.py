@@ -8,7 +8,8 @@ other controller.
 
 Phases (``[capture]`` keys):
 
-1. **Flight.** Reels locked (clutch at ``reels.clutch_tension_n``), grippers armed.
+1. **Flight.** Reels locked (clutch at ``reels.clutch_tension_n``), grippers armed; from the
+   impact on they are armed only as in 4 and 5.
 2. **Pass.** From the first impact any robot senses (a reel tension above
    ``contact_tension_n`` or a touch), for ``pass_time_s`` every clutch slips at
    ``pass_clutch_n``: the hub is stopped by the target's front, the robots fly on past its sides,
@@ -18,10 +19,13 @@ Phases (``[capture]`` keys):
    needs 1.7 m of tether at 200 N).
 4. **Cinch.** A robot whose arm paid out nothing for ``settle_s`` has stopped; its reel pulls it
    in at ``cinch_rate_m_s`` (at most ``reels.max_rate_m_s``, against at most
-   ``reels.max_tension_n``) onto the target, where its gripper closes on the slow touch.
-5. **Hold.** A gripping robot's clutch is set to ``hold_clutch_n``, below the gripper's
-   strength, so that no arm can tear it off; it reels in while its arm carries less than
-   ``hold_tension_n``, keeping the net taut.
+   ``reels.max_tension_n``) onto the target, where its gripper closes on the slow touch: the
+   gripper is armed only while the robot moves slower than ``dock_speed_m_s`` over the target's
+   surface (a faster catch would load the mount beyond its strength). Its
+   clutch is now set to ``hold_clutch_n``, below the gripper's strength, so that its own arm
+   cannot tear the grip off as it closes.
+5. **Hold.** A gripping robot keeps that clutch setting and reels in while its arm carries less
+   than ``hold_tension_n``, keeping the net taut.
 """
 
 from __future__ import annotations
@@ -73,12 +77,29 @@ class CaptureController:
             ph[gripping] = self.HOLD
             ph[(ph == self.HOLD) & ~gripping] = self.CINCH  # a grip lost: pull it back in
             clutch[ph == self.PASS] = c.pass_clutch_n
-            clutch[(ph == self.BRAKE) | (ph == self.CINCH)] = c.brake_clutch_n
-            clutch[ph == self.HOLD] = c.hold_clutch_n
+            clutch[ph == self.BRAKE] = c.brake_clutch_n
+            clutch[(ph == self.CINCH) | (ph == self.HOLD)] = c.hold_clutch_n
             rate[ph == self.CINCH] = c.cinch_rate_m_s
             slack = (ph == self.HOLD) & (obs.reel_tension < c.hold_tension_n)
             rate[slack] = c.cinch_rate_m_s
-        return Command(thrust=np.zeros((R, 3)), reel_rate=rate, grip=np.ones(R, np.int64), clutch=clutch)
+            # grippers armed while cinching only once the robot is slow over the surface: a faster
+            # catch would load the mount beyond its strength
+            slow = surface_speed(obs) < c.dock_speed_m_s
+            grip = np.where((ph == self.HOLD) | ((ph == self.CINCH) & slow), 1, 0)
+        else:
+            grip = np.ones(R, np.int64)
+        return Command(thrust=np.zeros((R, 3)), reel_rate=rate, grip=grip, clutch=clutch)
+
+
+def surface_speed(obs: Observation) -> np.ndarray:
+    """(R,) m/s, each robot's speed relative to the target's point it is at: v − (v_t + ω × r)."""
+    from .sim.kernels import quat_to_matrix
+
+    Rm = np.zeros((3, 3))
+    quat_to_matrix(np.asarray(obs.target_quat, float), Rm)
+    w = Rm @ obs.target_omega  # relative to LVLH, LVLH axes
+    r = obs.robot_pos - obs.target_pos
+    return np.linalg.norm(obs.robot_vel - obs.target_vel - np.cross(w, r), axis=1)
 
 
 def controller_for(problem: Problem):

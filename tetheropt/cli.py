@@ -88,7 +88,7 @@ def _write_outputs(traj, metrics: dict, out: Path, title: str) -> None:
     traj.save(out / "trajectory.h5")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
     end = traj.t[-1]
-    times = [t for t in (0.0, 0.15, 0.25, 0.35, 0.5, 0.8, 1.5, end) if t <= end]
+    times = [t for t in (0.0, 0.15, 0.25, 0.35, 0.5, 0.8, 1.5, 3.0, end) if t <= end]
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title=title)
     plot_energy(traj, out / "energy.png")
     if traj.arm_length.size and traj.problem.get("capture", {}).get("mode") == "active":

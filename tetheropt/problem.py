@@ -335,6 +335,7 @@ class Capture(_Section):
     brake_clutch_n: Pos = 200.0  # clutch setting that then brakes them, absorbing the impact
     settle_s: Pos = 0.06  # an arm that paid out nothing for this long has stopped its robot
     cinch_rate_m_s: Pos = 0.5  # reel-in rate that then pulls the robot onto the surface
+    dock_speed_m_s: Pos = 1.0  # grippers armed only below this speed over the surface
     hold_clutch_n: Pos = 100.0  # clutch setting of a gripping robot: its grip never carries more
     hold_tension_n: NonNeg = 20.0  # a gripping robot reels in while its arm carries less than this
 
