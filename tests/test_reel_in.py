@@ -205,23 +205,47 @@ def test_open_loop_plays_the_reel_rate_continuously_and_holds_a_gripped_robot(mi
 
 
 # ---- flown in the simulator -------------------------------------------------------------------
-# The shipped active capture (problems/paper_capture.toml, capture.mode = "active") at t = 2.365 s:
-# robots 2 and 3 grip since 1.44 s; robots 0 and 1 rebounded off the target at 1.35 s, reached the
-# end of their arms at 2.2 s and were arrested by them; at 2.365 s each of their arms is taut (slack
-# 2-3 mm), anchored 8 nodes from its hub on the cube's +x face, and the robot moves along it at its
-# reel's 0.5 m/s. (Earlier the reels jerk the robots; later they overtake their reels on slack arms.)
-REEL_IN_START_S = 2.365
+# The shipped active capture (problems/paper_capture.toml, capture.mode = "active"), stepped in 5 ms
+# from 1.5 s (after the impact and the clutch brake) to the first instant at which some robot is
+# still free and every free robot's arm touches the target, is taut (at most 1 cm slack), moves
+# along it with its reel (within 0.1 m/s), has at least twice reels.min_length_m to reel and moves
+# at most 1.5 m/s relative to the target: the reduced model's regime. (In the capture the robots
+# are arrested by their arms and rebound; at most instants an arm is slack or jerking its robot.)
+
+
+def _reel_in_start(prob, t_from=1.5, t_to=4.5, step=0.005):
+    from tetheropt.capture import controller_for
+    from tetheropt.sim import Simulator
+
+    sim = Simulator(prob)
+    ctl = controller_for(prob)
+    sim.run(ctl, duration_s=t_from)
+    while sim.state.t < t_to:
+        sim.run(ctl, duration_s=step)
+        try:
+            st = ReelInStart.from_simulator(sim)
+        except PlanFailed:
+            continue
+        free = ~st.gripped
+        if not free.any():
+            break
+        taut = np.abs(st.slack_m()[free]) <= 0.01
+        touching = st.anchor_node[free] >= 0
+        with_reel = np.abs(-st.radial_speed() - st.reel_speed)[free] <= 0.1
+        to_reel = st.chord_m()[free] >= 2 * prob.reels.min_length_m
+        slow = np.linalg.norm(st.robot_vel - st.target_vel, axis=1)[free] <= 1.5
+        if taut.all() and touching.all() and with_reel.all() and to_reel.all() and slow.all():
+            return sim, ctl
+    pytest.fail(f"the active capture has no reel-in start in [{t_from}, {t_to}] s (every free arm taut, touching,"
+                " moving with its reel)")
 
 
 @pytest.fixture(scope="module")
 def flown():
-    from tetheropt.capture import controller_for
     from tetheropt.plan import verify
-    from tetheropt.sim import Simulator
 
     prob = load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
-    sim = Simulator(prob)
-    sim.run(controller_for(prob), duration_s=REEL_IN_START_S)
+    sim, _ = _reel_in_start(prob)
     plan = reel_in(prob, sim)
     return prob, plan, verify(plan, prob, start=sim, hold_s=0.3)
 
@@ -232,12 +256,13 @@ def test_flown_reel_in_docks_gently_within_the_tension_bounds(flown):
     (and so below the reel's stall, the grip strength and the breaking load), and the robots that
     gripped before the plan keep holding."""
     prob, plan, res = flown
-    assert plan.success and plan.meta["planned_robots"] == [0, 1] and plan.meta["gripped_at_start"] == [2, 3]
+    assert plan.success and plan.meta["planned_robots"]
+    planned, held = plan.meta["planned_robots"], plan.meta["gripped_at_start"]
     assert all(res["grips_closed"])
-    assert max(res["docking_speed_m_s"]) < prob.robots.grip_max_speed_m_s
+    assert max(res["docking_speed_m_s"][r] for r in planned) < prob.robots.grip_max_speed_m_s
     assert max(res["max_tension_n"]) <= res["tension_bound_n"]
     assert res["peak_tension_n"] <= res["tension_bound_n"]
-    assert max(res["docking_miss_m"][2:]) < 0.01  # (the gripping robots stay where they hold)
+    assert all(res["docking_miss_m"][r] < 0.01 for r in held)  # (the gripping robots stay where they hold)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="measured: docking miss 0.26 m and 0.51 m (robots 0,"
@@ -250,5 +275,5 @@ def test_flown_reel_in_docks_gently_within_the_tension_bounds(flown):
                    " reel.")
 def test_flown_reel_in_docks_within_2_cm(flown):
     """The planned docking point is reached within 2 cm."""
-    _, _, res = flown
-    assert max(res["docking_miss_m"][:2]) < 0.02
+    _, plan, res = flown
+    assert max(res["docking_miss_m"][r] for r in plan.meta["planned_robots"]) < 0.02

@@ -95,7 +95,7 @@ from ..errors import PlanFailed, ProblemError
 from ..orbit import attitude_rates, hcw_matrices, hcw_stm, inertial_rate, torque_free_attitude
 from ..symbolic.model import RADAU_IIA, quat_to_matrix_np
 from .result import Plan
-from .solver import DEFAULT_WARM, SolverSettings, load_solver
+from .solver import DEFAULT_IPOPT, DEFAULT_WARM, SolverSettings, load_solver
 from .transcription import CACHE, MultipleShooting
 
 OBJECTIVES = ("time", "energy", "peak_tension")
@@ -106,16 +106,18 @@ CONTACT_TOL_M = 0.01  # an arm node this close to the target's surface (beyond t
 TIME_REGULARIZATION = 1e-5  # "time": weight of ∫Σ(|F|²/F_max² + T²/T_max²) dt (unique controls off the critical robot)
 # warm starts: a perturbed start moves the solution off the old active set; IPOPT's default warm
 # options for the approach (mu 1e-9, pushes 1e-12) then take more iterations than a cold solve
-# (measured, 4 robots, N = 40, robot velocities +2 cm/s: 91 against 40 cold, "time"); at mu 1e-3 and
-# pushes 1e-3 the warm solve takes 19 (14-22 for "energy"). The first-order predictor
-# (MultipleShooting.predict) costs 0.9-2.9 s here and saves nothing: off unless asked for.
-REEL_IN_WARM = {"mu_init": 1e-3, "warm_start_bound_push": 1e-3, "warm_start_bound_frac": 1e-3,
-                "warm_start_slack_bound_push": 1e-3, "warm_start_slack_bound_frac": 1e-3,
-                "warm_start_mult_bound_push": 1e-3}
+# (measured, 4 robots, N = 40, robot positions +1 cm and velocities +2 cm/s: 91 against 40 cold,
+# "time"); mu 1e-4 with pushes 1e-4 takes 24 ("time", cold 37) and 27 ("energy", cold 69; at 1e-3:
+# 66, at 1e-2: 44). The first-order predictor (MultipleShooting.predict) costs 0.9-2.9 s here and
+# saves nothing: off unless asked for.
+REEL_IN_WARM = {"mu_init": 1e-4, "warm_start_bound_push": 1e-4, "warm_start_bound_frac": 1e-4,
+                "warm_start_slack_bound_push": 1e-4, "warm_start_slack_bound_frac": 1e-4,
+                "warm_start_mult_bound_push": 1e-4}
 # MUMPS's automatic ordering factors the reel-in's KKT matrix 3x slower than QAMD (measured, 4 robots,
 # N = 80: 6.9 s against 2.3 s of linear solves in 48 iterations; N = 40: equal for "time", 1.6x for
 # "energy"); used unless the solver file's [ipopt] sets mumps_pivot_order
 REEL_IN_IPOPT = {"mumps_pivot_order": 6}
+REEL_IN_MAX_ITER = 300  # unless the solver file sets [ipopt] max_iter: converging solves take 20-90
 DEFAULT_STAGES = 2  # Radau IIA stages per interval (order 3)
 EDGE_MARGIN_FRACTION = 0.5
 # a start whose robot moves along its arm faster than its reel (by at most this × reels.max_rate_m_s):
@@ -1015,6 +1017,8 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
         st = dataclasses.replace(st, warm_start={**DEFAULT_WARM, **REEL_IN_WARM})
     if "mumps_pivot_order" not in st.ipopt:
         st = dataclasses.replace(st, ipopt={**st.ipopt, **REEL_IN_IPOPT})
+    if st.ipopt.get("max_iter") == DEFAULT_IPOPT["max_iter"]:  # (a converging reel-in takes 20-90 iterations)
+        st = dataclasses.replace(st, ipopt={**st.ipopt, "max_iter": REEL_IN_MAX_ITER})
     predictor = bool(predictor)
     start = as_start(problem, start, contact_tol_m)
     R = problem.robots.count
@@ -1059,8 +1063,11 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
                          f" (reels.max_rate_m_s = {v_max:g}): its arm "
                          + ("is going slack" if u0[r] > 0 else "would slip its clutch")
                          + "; the reel-in needs a taut arm moving with its reel (start later or earlier)")
-    if np.any(chord < 1e-6):
-        raise ProblemError("start", f"robot {int(np.argmin(chord))} sits on its anchor: no arm to reel")
+    short = chord < l_min
+    if np.any(short):
+        r = int(np.nonzero(short)[0][0])
+        raise PlanFailed(f"robot {int(np.nonzero(active)[0][r])} is {chord[r]:.3g} m from its anchor at t = {start.t0:.4g} s,"
+                         f" closer than reels.min_length_m = {l_min:g}: no arm to reel")
     faces, nf, hf = choose_faces(problem, start, docking_points)
     docks = docking_points if docking_points is not None else dock_guess(problem, start, faces, l_min)
 
