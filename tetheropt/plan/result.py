@@ -190,6 +190,8 @@ class OpenLoop:
         self._tol = 1e-9 * float(np.min(np.diff(self.t))) if len(self.t) > 1 else 0.0
         self.reel = plan.reel_rate is not None
         self.hold_on_grip = bool(hold_on_grip)
+        fmax = plan.meta.get("max_thrust_n") if self.reel else None
+        self._fmax = float(fmax) if fmax else None
         if self.reel:
             nodes = plan.meta.get("reel_rate_nodes_m_s")
             self.rate_nodes = np.asarray(nodes, float) if nodes is not None else None
@@ -199,7 +201,11 @@ class OpenLoop:
         if t < self.t[0] or t >= self.t[-1]:
             return self._zero.copy()
         k = int(np.searchsorted(self.t, t, side="right") - 1)
-        return self.thrust[min(k, len(self.thrust) - 1)].copy()
+        F = self.thrust[min(k, len(self.thrust) - 1)].copy()
+        if self._fmax is not None:  # (a plan on its thrust bound is on it to IPOPT's tolerance, 1e-8)
+            nf = np.linalg.norm(F, axis=-1, keepdims=True)
+            F *= np.minimum(1.0, self._fmax / np.maximum(nf, 1e-300))
+        return F
 
     def reel_rate(self, t) -> np.ndarray:
         """(robots,) m/s at time ``t`` (0 outside the plan)."""
