@@ -20,9 +20,10 @@ from tetheropt.sim import Command, Observation
 R = 4
 
 
-def _obs(t, tension=0.0, contact=0, grip=0, arm=2.0):
+def _obs(t, tension=0.0, contact=0, grip=0, arm=2.0, speed=0.0):
     z = np.zeros((R, 3))
-    return Observation(t=t, robot_pos=z, robot_vel=z, node_pos=z, node_vel=z, target_pos=np.zeros(3),
+    v = np.tile([0.0, speed, 0.0], (R, 1))
+    return Observation(t=t, robot_pos=z, robot_vel=v, node_pos=z, node_vel=z, target_pos=np.zeros(3),
                        target_vel=np.zeros(3), target_quat=np.array([1.0, 0, 0, 0]), target_omega=np.zeros(3),
                        grip=np.full(R, grip), arm_length=np.full(R, arm), reel_tension=np.full(R, tension),
                        stored_length=np.full(R, 3.0), contact=np.full(R, contact))
@@ -44,7 +45,8 @@ def test_flight_locks_the_reels_and_arms_the_grippers(active):
 
 def test_phases_follow_what_the_robots_sense(active):
     """An impact (reel tension above contact_tension_n) drops the clutches to the pass setting;
-    after pass_time_s they brake; an arm that stopped paying out reels in; a gripping robot's
+    after pass_time_s they brake (each set to stop its robot within a share of its stored tether,
+    capped at brake_clutch_n); an arm that stopped paying out reels in; a gripping robot's
     clutch slips below its grip strength so that its own arm cannot tear it off."""
     c = active.capture
     ctl = CaptureController(active)
@@ -52,15 +54,20 @@ def test_phases_follow_what_the_robots_sense(active):
     cmd = ctl(0.02, _obs(0.02, tension=c.contact_tension_n + 1.0, arm=2.1))
     assert np.all(cmd.clutch == c.pass_clutch_n) and not cmd.reel_rate.any()
     t = 0.02 + c.pass_time_s
-    cmd = ctl(t, _obs(t, tension=150.0, arm=2.5))  # still paying out: braking
-    assert np.all(cmd.clutch == c.brake_clutch_n) and not cmd.reel_rate.any()
-    t2 = t + c.settle_s + 0.01
-    cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.5))  # no pay-out for settle_s: cinch, below the grip strength
+    cmd = ctl(t, _obs(t, tension=150.0, arm=2.5, speed=12.0))  # still paying out: braking
+    # energy brake: ½ m v² taken out over brake_store_share of the 3 m stored, T = m v² / (2 η s)
+    expected = active.robots.mass_kg * 12.0**2 / (2 * c.brake_store_share * 3.0)
+    assert c.brake == "energy" and c.pass_clutch_n < expected < c.brake_clutch_n
+    assert np.allclose(cmd.clutch, expected) and not cmd.reel_rate.any()
+    cmd = ctl(t + 0.01, _obs(t + 0.01, tension=150.0, arm=2.6, speed=30.0))  # more than the store allows
+    assert np.all(cmd.clutch == c.brake_clutch_n)
+    t2 = t + 0.01 + c.settle_s + 0.01
+    cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.6))  # no pay-out for settle_s: cinch, below the grip strength
     assert np.all(cmd.reel_rate == c.cinch_rate_m_s) and np.all(cmd.clutch == c.hold_clutch_n)
-    cmd = ctl(t2 + 0.02, _obs(t2 + 0.02, tension=50.0, arm=2.49, grip=1))
+    cmd = ctl(t2 + 0.02, _obs(t2 + 0.02, tension=50.0, arm=2.59, grip=1))
     assert np.all(cmd.clutch == c.hold_clutch_n) and c.hold_clutch_n < active.robots.grip_strength_n
     assert not cmd.reel_rate.any()  # taut (50 N > hold_tension_n): hold
-    cmd = ctl(t2 + 0.04, _obs(t2 + 0.04, tension=5.0, arm=2.49, grip=1))
+    cmd = ctl(t2 + 0.04, _obs(t2 + 0.04, tension=5.0, arm=2.59, grip=1))
     assert np.all(cmd.reel_rate == c.cinch_rate_m_s)  # slack: take it in
 
 

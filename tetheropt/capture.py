@@ -14,9 +14,12 @@ Phases (``[capture]`` keys):
    ``contact_tension_n`` or a touch), for ``pass_time_s`` every clutch slips at
    ``pass_clutch_n``: the hub is stopped by the target's front, the robots fly on past its sides,
    paying out tether, so that the arms end up wrapped around the target with the robots behind it.
-3. **Brake.** Then the clutches slip at ``brake_clutch_n``: each robot's motion relative to the
-   target is absorbed as clutch heat T·Δl along its arm (½ m v² = T Δl: a 3 kg robot at 15 m/s
-   needs 1.7 m of tether at 200 N).
+3. **Brake.** Then the clutches brake the robots: each robot's motion relative to the target is
+   absorbed as clutch heat T·Δl along its arm (½ m v² = T Δl: a 3 kg robot at 15 m/s needs
+   1.7 m of tether at 200 N). ``brake = "energy"``: each robot sets its clutch, every control
+   step, to stop within ``brake_store_share`` of the tether left on its reel,
+   T = m v² / (2 η s) (v its speed over the target's surface, s its stored length), between
+   ``pass_clutch_n`` and ``brake_clutch_n``; ``brake = "fixed"``: ``brake_clutch_n``.
 4. **Cinch.** A robot whose arm paid out nothing for ``settle_s`` has stopped; its reel pulls it
    in at ``cinch_rate_m_s`` (at most ``reels.max_rate_m_s``, against at most
    ``reels.max_tension_n``) onto the target, where its gripper closes on the slow touch: the
@@ -77,14 +80,21 @@ class CaptureController:
             ph[gripping] = self.HOLD
             ph[(ph == self.HOLD) & ~gripping] = self.CINCH  # a grip lost: pull it back in
             clutch[ph == self.PASS] = c.pass_clutch_n
-            clutch[ph == self.BRAKE] = c.brake_clutch_n
+            speed = surface_speed(obs)
+            braking = ph == self.BRAKE
+            if c.brake == "energy":  # T = m v² / (2 η s): stop within a share η of the tether left
+                store = np.maximum(obs.stored_length, 1e-3)
+                need = self.problem.robots.mass_kg * speed**2 / (2.0 * c.brake_store_share * store)
+                clutch[braking] = np.clip(need, c.pass_clutch_n, c.brake_clutch_n)[braking]
+            else:
+                clutch[braking] = c.brake_clutch_n
             clutch[(ph == self.CINCH) | (ph == self.HOLD)] = c.hold_clutch_n
             rate[ph == self.CINCH] = c.cinch_rate_m_s
             slack = (ph == self.HOLD) & (obs.reel_tension < c.hold_tension_n)
             rate[slack] = c.cinch_rate_m_s
             # grippers armed while cinching only once the robot is slow over the surface: a faster
             # catch would load the mount beyond its strength
-            slow = surface_speed(obs) < c.dock_speed_m_s
+            slow = speed < c.dock_speed_m_s
             grip = np.where((ph == self.HOLD) | ((ph == self.CINCH) & slow), 1, 0)
         else:
             grip = np.ones(R, np.int64)
