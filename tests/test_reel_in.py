@@ -228,7 +228,8 @@ def _reel_in_start(prob, t_from=1.5, t_to=4.5, step=0.005):
             continue
         free = ~st.gripped
         if not free.any():
-            break
+            pytest.fail(f"every robot grips by t = {st.t0:.3f} s, before any reel-in start (every free arm taut,"
+                        " touching, moving with its reel, with arm to reel)")
         taut = np.abs(st.slack_m()[free]) <= 0.01
         touching = st.anchor_node[free] >= 0
         with_reel = np.abs(-st.radial_speed() - st.reel_speed)[free] <= 0.1
