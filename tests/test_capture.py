@@ -31,7 +31,8 @@ def _obs(t, tension=0.0, contact=0, grip=0, arm=2.0, speed=0.0):
 
 @pytest.fixture
 def active():
-    return load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+    return load_problem("problems/paper_capture.toml", {"capture.mode": "active", "capture.brake": "energy",
+                                                       "capture.brake_clutch_n": 300.0})
 
 
 def test_flight_locks_the_reels_and_arms_the_grippers(active):
@@ -61,6 +62,11 @@ def test_phases_follow_what_the_robots_sense(active):
     assert np.allclose(cmd.clutch, expected) and not cmd.reel_rate.any()
     cmd = ctl(t + 0.01, _obs(t + 0.01, tension=150.0, arm=2.6, speed=30.0))  # more than the store allows
     assert np.all(cmd.clutch == c.brake_clutch_n)
+    fixed = CaptureController(load_problem("problems/paper_capture.toml", {"capture.mode": "active"}))
+    fixed(0.0, _obs(0.0))
+    fixed(0.02, _obs(0.02, tension=c.contact_tension_n + 1.0, arm=2.1))
+    cmd = fixed(t, _obs(t, tension=150.0, arm=2.5, speed=12.0))
+    assert fixed.c.brake == "fixed" and np.all(cmd.clutch == fixed.c.brake_clutch_n)
     t2 = t + 0.01 + c.settle_s + 0.01
     cmd = ctl(t2, _obs(t2, tension=50.0, arm=2.6))  # no pay-out for settle_s: cinch, below the grip strength
     assert np.all(cmd.reel_rate == c.cinch_rate_m_s) and np.all(cmd.clutch == c.hold_clutch_n)

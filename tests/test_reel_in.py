@@ -205,7 +205,8 @@ def test_open_loop_plays_the_reel_rate_continuously_and_holds_a_gripped_robot(mi
 
 
 # ---- flown in the simulator -------------------------------------------------------------------
-# The shipped active capture (problems/paper_capture.toml, capture.mode = "active"), stepped in 5 ms
+# The shipped active capture (problems/paper_capture.toml, capture.mode = "active", its grippers kept
+# open, capture.dock_speed_m_s ≈ 0, so that the robots are left to the reel-in), stepped in 5 ms
 # from 1.5 s (after the impact and the clutch brake) to the first instant at which some robot is
 # still free and every free robot's arm touches the target, is taut (at most 1 cm slack), moves
 # along it with its reel (within 0.1 m/s), has at least twice reels.min_length_m to reel and moves
@@ -245,7 +246,7 @@ def _reel_in_start(prob, t_from=1.5, t_to=4.5, step=0.005):
 def flown():
     from tetheropt.plan import verify
 
-    prob = load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+    prob = load_problem("problems/paper_capture.toml", {"capture.mode": "active", "capture.dock_speed_m_s": 1e-9})
     sim, _ = _reel_in_start(prob)
     plan = reel_in(prob, sim)
     return prob, plan, verify(plan, prob, start=sim, hold_s=0.3)

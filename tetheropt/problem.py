@@ -332,9 +332,9 @@ class Capture(_Section):
     contact_tension_n: Pos = 20.0  # a reel tension above this, or a touch, is the impact
     pass_clutch_n: Pos = 40.0  # clutch setting while the robots fly on past the target
     pass_time_s: NonNeg = 0.06  # how long after the impact
-    brake_clutch_n: Pos = 300.0  # clutch setting that then brakes them, absorbing the impact (at most)
+    brake_clutch_n: Pos = 200.0  # clutch setting that then brakes them, absorbing the impact (at most)
     # "energy": each robot's clutch set to stop it within brake_store_share of its stored tether
-    brake: Literal["energy", "fixed"] = "energy"
+    brake: Literal["energy", "fixed"] = "fixed"
     brake_store_share: Annotated[float, Field(gt=0, le=1)] = 0.7
     settle_s: Pos = 0.06  # an arm that paid out nothing for this long has stopped its robot
     cinch_rate_m_s: Pos = 0.5  # reel-in rate that then pulls the robot onto the surface
