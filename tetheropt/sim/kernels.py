@@ -668,6 +668,46 @@ def _book_reel_end(reel_book, r, EA, rest, pos, a, b, audit):
     reel_book[r, 0] = -1.0
 
 
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
+def _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stiff, damping, rest, rest_rate, frc,
+                  tension, apply):
+    """Correct each reel element's Kelvin-Voigt force (eq. 1) from the stretch rate L̇ the tether
+    loop used to the material's strain rate L̇ − l̇ (a reel moving the rest length takes its part
+    out): the force difference on its nodes; returns the change of the damping power. (The step's
+    peak tension keeps the tether loop's value, within d |l̇| of this.)"""
+    dp = 0.0
+    for r in range(arm_nodes.shape[0]):
+        if arm_count[r] <= 0:
+            continue
+        e = arm_edges[r, reel_k[r]]
+        rr = rest_rate[e]
+        if rr == 0.0:
+            continue
+        i, j = edges[e, 0], edges[e, 1]
+        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        l0 = rest[e]
+        if not L > l0:
+            continue
+        ex, ey, ez = rx / L, ry / L, rz / L
+        rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+        k, d = stiff[e], damping[e]
+        t_plain = kelvin_voigt_tension(k, d, L, l0, rate)
+        t_mat = kelvin_voigt_tension(k, d, L, l0, rate - rr)
+        dT = t_mat - t_plain
+        frc[i, 0] += dT * ex
+        frc[i, 1] += dT * ey
+        frc[i, 2] += dT * ez
+        frc[j, 0] -= dT * ex
+        frc[j, 1] -= dT * ey
+        frc[j, 2] -= dT * ez
+        el = k * (L - l0)
+        dp += (t_mat - el) * (rate - rr) - (t_plain - el) * rate
+        if not apply:
+            tension[e] = t_mat
+    return dp
+
+
 @njit(cache=True, _nrt=False)
 def _book_reel_start(reel_book, r, EA, l1, audit):
     """A step whose reel element is merged or split: its elastic work E(L0, l1) − E(L0, l0) at the
@@ -908,9 +948,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             if L > l0:
                 inv_l = 1.0 / L
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
-                # the material's strain rate: a reel moving the rest length takes its part out
-                rate = ((vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
-                        - rest_rate[e])
+                rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
                 T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
                 d_tether += (T - k * (L - l0)) * rate
@@ -924,6 +962,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     peak_t = T
             if not apply:  # tensions are output, refreshed by the evaluation at each sample
                 tension[e] = T
+        if reels_on:  # the reel elements' damping acts on the material's strain rate L̇ − l̇
+            d_tether += _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stiff, damping,
+                                      rest, rest_rate, frc, tension, apply)
         audit[A_DISS_TETHER] += h * d_tether
         if apply and peak_t > peaks[K_TENSION]:
             peaks[K_TENSION] = peak_t
@@ -1333,8 +1374,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         nn = n_mean * n_mean
         min_d2 = np.inf
         for i in range(N):
-            if node_host[i] >= 0:  # stowed: moves with its robot (below)
-                continue
             ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
             oy = -2.0 * n_mean * vel[i, 0]
             oz = -nn * pos[i, 2]
@@ -1352,7 +1391,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 min_d2 = d2
         w_orbit *= 0.5 * h
         audit[A_WORK_ORBIT] += w_orbit
-        if reels_on:
+        if reels_on:  # stowed nodes (no mass, no force: they drifted above) are put back at their robot
             for r in range(robot_nodes.shape[0]):
                 rb = arm_nodes[r, 0]
                 for q in range(1, reel_k[r] + 1):
