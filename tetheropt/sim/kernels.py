@@ -634,11 +634,28 @@ def held_force_work(pos, vel, x_win, v_win, fdrag, thrust, robot_nodes, h):
     return w_drag, w_thrust
 
 
+@njit(cache=True, inline='always')
+def _strain_energy(EA_e, rest_e, L):
+    """Elastic energy ½ (EA/l) (L − l)² of an element of rest length l at length L (slack: 0)."""
+    return 0.5 * EA_e / rest_e * (L - rest_e) ** 2 if L > rest_e else 0.0
+
+
 @njit(cache=True, _nrt=False)
 def _element_energy(EA_e, rest_e, pos, a, b):
-    """Elastic energy ½ (EA/l) (L − l)² of an element of rest length l between nodes a and b."""
+    """:func:`_strain_energy` of an element between nodes a and b."""
     L = math.sqrt((pos[b, 0] - pos[a, 0]) ** 2 + (pos[b, 1] - pos[a, 1]) ** 2 + (pos[b, 2] - pos[a, 2]) ** 2)
-    return 0.5 * EA_e / rest_e * (L - rest_e) ** 2 if L > rest_e else 0.0
+    return _strain_energy(EA_e, rest_e, L)
+
+
+@njit(cache=True, _nrt=False)
+def _book_reel_work(reel_book, r, audit, w):
+    """Book work ``w`` done on the tether by reel r: clutch heat (−w) while it slips, else the
+    motor's; then clear the reel's record of the step."""
+    if reel_book[r, 4] > 0.0:
+        audit[A_DISS_CLUTCH] -= w
+    else:
+        audit[A_WORK_REEL] += w
+    reel_book[r, 0] = -1.0
 
 
 @njit(cache=True, _nrt=False)
@@ -657,15 +674,8 @@ def _book_reel_end(reel_book, r, EA, rest, pos, a, b, audit):
         return
     L1 = math.sqrt((pos[b, 0] - pos[a, 0]) ** 2 + (pos[b, 1] - pos[a, 1]) ** 2 + (pos[b, 2] - pos[a, 2]) ** 2)
     L0, l0, t_el = reel_book[r, 1], reel_book[r, 2], reel_book[r, 3]
-    l1 = rest[e]
-    e1 = 0.5 * EA[e] / l1 * (L1 - l1) ** 2 if L1 > l1 else 0.0
-    e0 = 0.5 * EA[e] / l0 * (L0 - l0) ** 2 if L0 > l0 else 0.0
-    w = e1 - e0 - t_el * (L1 - L0)
-    if reel_book[r, 4] > 0.0:
-        audit[A_DISS_CLUTCH] -= w
-    else:
-        audit[A_WORK_REEL] += w
-    reel_book[r, 0] = -1.0
+    w = _strain_energy(EA[e], rest[e], L1) - _strain_energy(EA[e], l0, L0) - t_el * (L1 - L0)
+    _book_reel_work(reel_book, r, audit, w)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
@@ -714,13 +724,7 @@ def _book_reel_start(reel_book, r, EA, l1, audit):
     geometry of the step's start (the element is not the same after the step)."""
     e = int(reel_book[r, 0])
     L0, l0 = reel_book[r, 1], reel_book[r, 2]
-    w = ((0.5 * EA[e] / l1 * (L0 - l1) ** 2 if L0 > l1 else 0.0)
-         - (0.5 * EA[e] / l0 * (L0 - l0) ** 2 if L0 > l0 else 0.0))
-    if reel_book[r, 4] > 0.0:
-        audit[A_DISS_CLUTCH] -= w
-    else:
-        audit[A_WORK_REEL] += w
-    reel_book[r, 0] = -1.0
+    _book_reel_work(reel_book, r, audit, _strain_energy(EA[e], l1, L0) - _strain_energy(EA[e], l0, L0))
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
