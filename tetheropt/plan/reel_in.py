@@ -96,7 +96,7 @@ from ..orbit import attitude_rates, hcw_matrices, hcw_stm, inertial_rate, torque
 from ..symbolic.model import RADAU_IIA, quat_to_matrix_np
 from .result import Plan
 from .solver import DEFAULT_IPOPT, DEFAULT_WARM, SolverSettings, load_solver
-from .transcription import CACHE, MultipleShooting
+from .transcription import CACHE, MultipleShooting, SolveResult
 
 OBJECTIVES = ("time", "energy", "peak_tension")
 DEFAULT_MARGIN = 1.5  # T_max = min(reel stall, grip strength, breaking load) / margin
@@ -486,18 +486,6 @@ class ReelInModel:
             ["x", "b", "y"], ["length", "reel_rate", "anchor", "direction", "dock", "dock_rel_vel"])
 
 
-@dataclass
-class _Solve:
-    w: np.ndarray
-    lam_g: np.ndarray
-    lam_x: np.ndarray
-    g: np.ndarray
-    f: float
-    status: str
-    success: bool
-    iterations: int
-    solve_s: float
-    warm: bool
 
 
 class ReelInNLP:
@@ -723,7 +711,7 @@ class ReelInNLP:
                                              "error_on_fail": False, "calc_lam_p": False, **extra})
         return self._solvers[warm]
 
-    def solve(self, *, P, w0, lbx, ubx, lbg, ubg, lam_g0=None, lam_x0=None) -> _Solve:
+    def solve(self, *, P, w0, lbx, ubx, lbg, ubg, lam_g0=None, lam_x0=None) -> SolveResult:
         warm = lam_g0 is not None and lam_x0 is not None
         solver = self._solver(warm)
         args = dict(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -733,7 +721,7 @@ class ReelInNLP:
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
         stt = solver.stats()
-        return _Solve(np.array(sol["x"]).ravel(), np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel(),
+        return SolveResult(np.array(sol["x"]).ravel(), np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel(),
                       np.array(sol["g"]).ravel(), float(sol["f"]), str(stt.get("return_status", "")),
                       bool(stt.get("success", False)), int(stt.get("iter_count", -1)), solve_s, warm)
 
@@ -744,7 +732,7 @@ class ReelInNLP:
         out = [(name, float(viol[self.row_group == i].max(initial=0.0))) for i, name in enumerate(self.group_names)]
         return sorted(out, key=lambda kv: -kv[1])
 
-    def raise_failed(self, res: _Solve, lbg, ubg, plan, hint: str = "") -> None:
+    def raise_failed(self, res: SolveResult, lbg, ubg, plan, hint: str = "") -> None:
         worst = [f"{name} (max violation {v:.3g})" for name, v in self.violations(res.g, lbg, ubg) if v > 1e-6][:3]
         msg = f"IPOPT: {res.status} after {res.iterations} iterations"
         msg += "; violated: " + ", ".join(worst) if worst else "; no constraint group violated"
