@@ -52,6 +52,35 @@ def atmosphere_density_kg_m3(altitude_m: float) -> float:
     return float(rho0 * np.exp(-(h_km - h0) / scale))
 
 
+def hcw_acceleration(r, v, n):
+    """HCW gravity-gradient and Coriolis acceleration ``[3n²x + 2nẏ, −2nẋ, −n²z]`` (module
+    docstring) of the position ``r`` and velocity ``v`` relative to the reference orbit. Written
+    component by component, so that ``r, v, n`` may be floats, numpy arrays (leading axis: the
+    component) or CasADi symbols; returns a list of three. The one definition of the law: the
+    matrices below, the symbolic model and the planners use it, the simulator's numba kernels are
+    tested against it."""
+    return [3 * n * n * r[0] + 2 * n * v[1], -2 * n * v[0], -n * n * r[2]]
+
+
+def quat_matrix_entries(q):
+    """The rotation matrix body -> LVLH of a scalar-first unit quaternion ``q`` as nested lists
+    ``[[R00, R01, R02], …]``, component by component, so that ``q`` may be floats, numpy arrays
+    (leading axis: the component; any trailing shape) or CasADi symbols. The one definition of the
+    attitude's matrix: :func:`quat_matrix` (numpy) and the symbolic models build on it, the
+    simulator's numba kernel is tested against it."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+def quat_matrix(q) -> np.ndarray:
+    """Rotation matrices body -> LVLH of scalar-first unit quaternions ``q (..., 4)``: ``(..., 3, 3)``."""
+    q = np.asarray(q, float)
+    e = quat_matrix_entries(np.moveaxis(q, -1, 0))
+    return np.moveaxis(np.array(e, float), (0, 1), (-2, -1))
+
+
 def hcw_matrices(n: float) -> tuple[np.ndarray, np.ndarray]:
     """Continuous HCW state-space ``(A (6,6), B (6,3))`` for state [r, v] and input f/m."""
     A = np.zeros((6, 6))
