@@ -5,7 +5,7 @@ verified by the ``reel_*`` cases of :mod:`tetheropt.validation` (tests/test_sim_
 import numpy as np
 import pytest
 
-from tetheropt import validation as V
+from tetheropt.validation.problems import base_problem
 from tetheropt.errors import ProblemError, TetheroptError
 from tetheropt.sim import Command, Simulator, Trajectory, restart
 
@@ -14,7 +14,7 @@ LINE = {"tether.topology": "line", "tether.nodes": 9, "tether.arm_length_m": 2.0
 
 
 def _problem(**extra):
-    return V._problem({**LINE, **extra})
+    return base_problem({**LINE, **extra})
 
 
 def _problem_error(**extra) -> ProblemError:

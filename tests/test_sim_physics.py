@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from tetheropt import validation as V
+from tetheropt.validation.problems import GRIP, base_problem, capture_problem
 from tetheropt.errors import ProblemError, SimulationDiverged, TetheroptError
 from tetheropt.sim import Simulator, Trajectory
 from tetheropt.sim import kernels as K
@@ -307,12 +308,12 @@ def test_segment_contact_force_is_gradient_of_its_depth():
 
 
 def _small_capture():
-    return V._capture_problem(**{"sim.duration_s": 0.3})
+    return capture_problem(**{"sim.duration_s": 0.3})
 
 
 def test_trajectory_hdf5_round_trip(tmp_path):
     """Trajectory.save then Trajectory.load gives equal arrays, energy terms, events and metadata."""
-    p = V._problem(dict(V._GRIP, **{"sim.duration_s": 0.2}))
+    p = base_problem(dict(GRIP, **{"sim.duration_s": 0.2}))
     sim = Simulator(p)
     w = p.target.angular_velocity_rad_s
     r = np.array([0.601, 0.0, 0.0])

@@ -15,8 +15,8 @@ import tomllib
 from pathlib import Path
 
 from .errors import ProblemError, SimulationDiverged, TetheroptError
+from .resources import resolve, shipped
 
-PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
 DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
