@@ -15,8 +15,8 @@ import tomllib
 from pathlib import Path
 
 from .errors import ProblemError, SimulationDiverged, TetheroptError
-from .resources import resolve, shipped
 
+PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
 DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
@@ -225,13 +225,9 @@ def _demo_approach(out: Path, quiet: bool) -> str:
 
 
 def cmd_validate(args) -> int:
-    from .validation import format_checks, run_checks
+    from .validation import validate
 
-    checks = run_checks(args.only or None)
-    print(format_checks(checks))
-    failed = [c for c in checks if not c.passed]
-    print(f"\n{len(checks) - len(failed)} passed, {len(failed)} failed")
-    return 1 if failed else 0
+    return validate(args.only)
 
 
 OPTIONAL_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.study.command")
