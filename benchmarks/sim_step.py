@@ -66,14 +66,14 @@ def time_pair(sim: Simulator, steps: int, blocks: int) -> tuple[list[float], lis
     frc = np.zeros_like(pos)
     args = (sim.problem.sim.dt_s, pos, vel, m.inv_mass, m.edges, m.EA / s.rest, m.damping, s.rest.copy(), frc)
     reference_kernel(2, *args)
-    sim._advance(2)
+    sim.advance(2)
     full, ref = [], []
     for _ in range(blocks):
         t0 = time.perf_counter()
         reference_kernel(steps, *args)
         ref.append((time.perf_counter() - t0) / steps)
         t0 = time.perf_counter()
-        sim._advance(steps)
+        sim.advance(steps)
         full.append((time.perf_counter() - t0) / steps)
     return full, ref
 
@@ -91,7 +91,7 @@ def flight_simulator(problem) -> Simulator:
 def wrapping_simulator(problem) -> Simulator:
     """A simulator advanced to the middle of the wrap (0.3 s: ~60-80 contacts active)."""
     sim = Simulator(problem)
-    sim._advance(int(round(0.3 / problem.sim.dt_s)))
+    sim.advance(int(round(0.3 / problem.sim.dt_s)))
     return sim
 
 

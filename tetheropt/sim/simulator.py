@@ -82,8 +82,16 @@ class Simulator:
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
                 s.reel_speed, s.reel_clutch, s.grip_slow)
 
-    def _advance(self, n_steps: int) -> float:
-        return K.advance(n_steps, self.state.t, *self._arrays())
+    def advance(self, steps: int) -> float:
+        """Integrate ``steps`` raw substeps of ``sim.dt_s`` from the current state: no controller
+        call, no output sample, no divergence check (what :meth:`run` adds around it). The
+        commands in ``state`` (thrust, reel rates, grips) hold throughout. Moves ``state.t`` and
+        returns it; if a position became non-finite, returns ``−(node + 1)`` of the first such node
+        and leaves ``state.t`` as it was (the state is then not usable)."""
+        t = K.advance(steps, self.state.t, *self._arrays())
+        if t >= 0:
+            self.state.t = t
+        return t
 
     def energy_terms(self) -> np.ndarray:
         """(5,) J: kinetic nodes, kinetic target, elastic, contact potential, grip potential."""
@@ -171,13 +179,12 @@ class Simulator:
                 nxt = min(total, (step // out_every + 1) * out_every)
                 if controller is not None:
                     nxt = min(nxt, (step // ctl_every + 1) * ctl_every)
-                t_new = self._advance(nxt - step)
+                t_new = self.advance(nxt - step)
                 if t_new < 0:
                     node = int(-t_new) - 1
                     error = f"non-finite position of node {node} at t ≈ {s.t + (nxt - step) * dt:.6g} s"
                     step = nxt
                     break
-                s.t = t_new
                 self._drain_events(rec)
                 if bar is not None:
                     bar.update((nxt - step) * dt)

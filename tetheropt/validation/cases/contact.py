@@ -81,7 +81,7 @@ def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: f
         sim.state.pos[n] = [xs[k] * math.cos(tilt), y0 + xs[k] * math.sin(tilt), 0.0]
     sim.state.vel[:] = 0.0
     sim.state.rest[:] = 1.0001 * (xs[1] - xs[0])
-    sim._advance(1)  # noqa: SLF001 — one raw substep: the contact forces of this configuration
+    sim.advance(1)  # one raw substep: the contact forces of this configuration
     from ...sim.kernels import K_CONTACTS
 
     return float(np.linalg.norm(sim.state.scratch["tload"][:3])), int(sim.state.peaks[K_CONTACTS])

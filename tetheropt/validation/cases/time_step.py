@@ -42,7 +42,7 @@ def check_dt_bound() -> Check:
         s = sim.state
         u = (s.pos[1] - s.pos[0]) / np.linalg.norm(s.pos[1] - s.pos[0])
         s.thrust[0], s.thrust[1] = -F * u, F * u
-        sim._advance(6000)  # noqa: SLF001 — raw substeps: an unstable run is the point here
+        sim.advance(6000)  # raw substeps, no divergence check: an unstable run is the point here
         settle[f] = float(abs(np.linalg.norm(s.pos[1] - s.pos[0]) - m.rest_length0[0] - F / k) / (F / k))
     stable = settle[0.98] < 1e-3 and settle[1.02] > 0.1
     return make_check("dt_bound",
