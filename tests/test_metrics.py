@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from tetheropt import metrics as public_metrics
+from tetheropt.orbit import quat_matrix
 from tetheropt.sim import metrics as M
 from tetheropt.sim.trajectory import ENERGY_TERMS, Trajectory
 
@@ -121,7 +122,7 @@ def _rigid(body_nodes, edges, robots, omega_rel_deg_s=(0.0, 0.0, 0.0), v_target=
     w = np.deg2rad(np.asarray(omega_rel_deg_s, float))
     q = _quat_mul(np.broadcast_to(np.asarray(q0, float) / np.linalg.norm(q0), (len(t), 4)),
                   _quat_exp(t[:, None] * w))  # q̇ = ½ q ⊗ (0, ω_rel)
-    Rm = M._quat_matrices(q)
+    Rm = quat_matrix(q)
     c = np.array([0.3, -0.2, 0.1]) + t[:, None] * np.asarray(v_target, float)
     pos = c[:, None, :] + np.einsum("tij,nj->tni", Rm, body_nodes)
     vel = np.gradient(pos, t, axis=0, edge_order=2)

@@ -150,7 +150,7 @@ def _angle_deg(q1, q2):
 
 
 def test_lti_step_is_rk4_of_f_and_the_attitude_is_exact():
-    """Without tether dynamics ``step`` is RK4 written as matrices (FormationModel._lti_rk4): with
+    """Without tether dynamics ``step`` is RK4 written as matrices: with
     the arms slack (p[1] = 0) it equals ``substeps`` classical RK4 steps of ``f`` for the robots
     and the target's HCW motion to roundoff, and the attitude of the target (a cube: isotropic, its
     inertial rate constant) is the closed form of the torque-free body in the turning LVLH frame,

@@ -40,6 +40,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from ..orbit import quat_matrix
 from .trajectory import Trajectory
 
 CLOSURE_DIRECTIONS = 96  # escape directions tested (a Fibonacci sphere in body axes)
@@ -48,14 +49,6 @@ CO_MOTION_M_S = 0.2  # mass-weighted RMS speed of the network relative to the ta
 TETHER_REACH = 1.5  # robot reach bound, arm lengths beyond the target's bounding radius
 HOLD_S = 0.5  # the target must be held over this final window
 _CHUNK = 64  # samples per block of the closure test (bounds its temporary arrays)
-
-
-def _quat_matrices(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def fibonacci_directions(count: int = CLOSURE_DIRECTIONS) -> np.ndarray:
@@ -95,7 +88,7 @@ def reach_m(traj: Trajectory) -> float:
 
 def _body_frame(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """(T,3,3) attitude matrices body -> LVLH and (T,N,3) node positions about the centre, body axes."""
-    R = _quat_matrices(np.asarray(traj.target_quat, float))
+    R = quat_matrix(traj.target_quat)
     P = np.einsum("tji,tnj->tni", R, traj.node_pos - traj.target_pos[:, None, :])
     return R, P
 
@@ -204,7 +197,7 @@ def relative_motion_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     The velocity of a point fixed to the target, seen in LVLH, is ``v_t + ω × (r − r_t)`` with
     ``ω = R(q) target_omega``: the trajectory records the target's rate relative to the LVLH frame
     (body axes), so the frame's own turn at the orbital rate is already taken out."""
-    R = _quat_matrices(np.asarray(traj.target_quat, float))
+    R = quat_matrix(traj.target_quat)
     w = np.einsum("tij,tj->ti", R, traj.target_omega)  # relative to LVLH, LVLH axes
     r = traj.node_pos - traj.target_pos[:, None, :]
     v = traj.node_vel - traj.target_vel[:, None, :] - np.cross(w[:, None, :], r)

@@ -1,4 +1,4 @@
-"""CasADi model of formation + target relative motion (issue 3). See :mod:`.model`."""
+"""CasADi model of formation + target relative motion, for the planner. See :mod:`.model`."""
 
 from .model import P_TENSION, PARAM_NAMES, FormationModel, TetherElement, quat_to_matrix_np, target_inertia
 

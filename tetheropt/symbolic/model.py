@@ -1,4 +1,4 @@
-"""CasADi model of the formation and the target's relative motion (issue 3, DESIGN.md "Planning").
+"""CasADi model of the formation and the target's relative motion, for the planner.
 
 State ``x`` (all LVLH, SI), in this order::
 
@@ -25,7 +25,8 @@ Parameters ``p`` (so that one compiled model serves many solves)::
 
 Physics:
 
-- HCW relative motion for every node and the target (``orbit.hcw_matrices``):
+- HCW relative motion for every node and the target (``orbit.hcw_acceleration``, the one
+  definition of the law):
   ``ẍ = 3n²x + 2nẏ + fx/m,  ÿ = −2nẋ + fy/m,  z̈ = −n²z + fz/m``.
 - Reduced tether: each arm (hub to robot) is cut into ``M + 1`` equal Kelvin-Voigt elements of
   rest length ``l0 = L/(M+1)`` (paper eqs. 1-3): ``k = EA/l0`` (eq. 2), ``d = 2ξ√(m_e k)`` with
@@ -51,7 +52,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ProblemError
-from ..orbit import attitude_rates, is_isotropic
+from ..orbit import attitude_rates, hcw_acceleration, is_isotropic, quat_matrix
 
 # Radau IIA Butcher matrices (Hairer & Wanner II, Table 5.5/5.6): stages -> (A, c); order 2s - 1
 _S6 = math.sqrt(6.0)
@@ -77,13 +78,10 @@ def sigmoid(z):
 
 
 def quat_to_matrix_np(q) -> np.ndarray:
-    """Rotation matrix body -> LVLH of a scalar-first unit quaternion."""
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix (3, 3) body -> LVLH of a scalar-first quaternion ``q`` (4,), normalised
+    first: :func:`tetheropt.orbit.quat_matrix` of ``q / |q|``."""
+    q = np.asarray(q, float)
+    return quat_matrix(q / np.linalg.norm(q))
 
 
 def target_inertia(problem) -> np.ndarray:
@@ -410,7 +408,7 @@ class FormationModel:
         bal, kin = [], []
         for i in range(R, self.nodes):
             d = c - pos[:, i]
-            dg = ca.vertcat(3 * n * n * d[0], 0, -n * n * d[2])  # g(c) − g(r_i) at equal velocities
+            dg = ca.vertcat(*hcw_acceleration(d, (0, 0, 0), n))  # g(c) − g(r_i) at equal velocities
             bal.append(forces[i] - self.node_mass_kg[i] * (a_f + dg))
             kin.append(vel[:, i] - vc)
         return ca.vertcat(res[0:3 * R], *bal, res[n3:n3 + 3 * R], *kin, res[2 * n3:])
@@ -427,7 +425,7 @@ class FormationModel:
         R = self.robots
 
         def hcw_acc(r, v):
-            return ca.vertcat(3 * n * n * r[0] + 2 * n * v[1], -2 * n * v[0], -n * n * r[2])
+            return ca.vertcat(*hcw_acceleration(r, v, n))
 
         acc_t, tens, stretch = self._tether_terms(x)
         self.tether_accel = ca.Function("tether_accel", [x], [acc_t], ["x"], ["a"])
@@ -512,12 +510,9 @@ class FormationModel:
                 out.append(ca.mtimes(out[-1], Z))
             return out
 
-        A6 = ca.SX.zeros(6, 6)
-        A6[0:3, 3:6] = ca.SX.eye(3)
-        A6[3, 0] = 3 * n * n
-        A6[3, 4] = 2 * n
-        A6[4, 3] = -2 * n
-        A6[5, 2] = -n * n
+        rv = ca.SX.sym("rv", 6)  # HCW is linear in [r, v]: its matrix is the Jacobian of the law
+        A6 = ca.vertcat(ca.horzcat(ca.SX.zeros(3, 3), ca.SX.eye(3)),
+                        ca.jacobian(ca.vertcat(*hcw_acceleration(rv[0:3], rv[3:6], n)), rv))
         Z = powers(h * A6, 4)
         P6 = Z[0] + Z[1] + Z[2] / 2 + Z[3] / 6 + Z[4] / 24
         Q6 = Z[0] + Z[1] / 2 + Z[2] / 6 + Z[3] / 24
