@@ -16,12 +16,14 @@ import sys
 import time
 from pathlib import Path
 
+import distributed  # noqa: F401  (the [test] extra: the Dask executor is tested, never skipped)
 import numpy as np
+import psutil
 import pytest
 
 from tetheropt.cli import main
+from tetheropt.resources import shipped
 from tetheropt.study import StudyError, StudyTable, load_study, run
-from tetheropt.study.spec import STUDIES_DIR
 
 TINY = {"tether.nodes": 21, "sim.duration_s": 0.3, "sim.dt_s": 2e-5}
 
@@ -67,7 +69,6 @@ def test_kill9_mid_run_then_resume_gives_every_case_once_and_the_same_table(tmp_
     workers then exit by themselves), loses no finished case; the rerun runs only the missing cases
     (finished records byte-identical), each case has exactly one record, and the table equals an
     uninterrupted run's (timings aside)."""
-    psutil = pytest.importorskip("psutil")
     path = write_toml(tmp_path / "kill.toml", KILL_STUDY)
     study = load_study(path)
     n = len(study.unique_cases())
@@ -133,7 +134,6 @@ def test_failing_case_is_recorded_and_the_rest_complete(tmp_path):
 def test_dask_localcluster_gives_the_same_table_as_local_processes(tmp_path):
     """The same study on a real distributed.LocalCluster (2 workers) and on the local process
     pool gives the same table; the Dask run also kept the same trajectories."""
-    pytest.importorskip("distributed")
     spec = tiny_study()
     local = run(spec, executor="processes", workers=2, out=tmp_path / "local", progress=False, report=False)
     dask = run(spec, executor="dask:local", workers=2, out=tmp_path / "dask", progress=False, report=False)
@@ -213,7 +213,6 @@ def test_bad_study_fails_before_any_case_runs(tmp_path, change, needle):
 def test_unreachable_dask_address_fails_before_any_case_runs(tmp_path, capsys):
     """An address with no scheduler is one line (exit 2 on the command line) within the connect
     timeout, and no case has run."""
-    pytest.importorskip("distributed")
     path = write_toml(tmp_path / "s.toml", 'name = "s"\nproblem = "paper_capture"\n[grid]\n"tether.nodes" = [21]\n')
     t0 = time.monotonic()
     assert main(["study", str(path), "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path / "out")]) == 2
@@ -223,22 +222,17 @@ def test_unreachable_dask_address_fails_before_any_case_runs(tmp_path, capsys):
     assert not (tmp_path / "out" / "cases").exists()
 
 
-def test_plan_track_without_tracker_fails_clearly_or_loads():
-    """'plan+track' needs tetheropt.mpc.Tracker: without it the study fails to load with that reason."""
-    try:
-        from tetheropt.mpc import Tracker  # noqa: F401
-    except ImportError:
-        with pytest.raises(StudyError, match=r"pipeline: 'plan\+track' needs the MPC tracker"):
-            load_study(STUDIES_DIR / "mpc_robustness.toml")
-    else:
-        assert load_study(STUDIES_DIR / "mpc_robustness.toml").pipeline == "plan+track"
+def test_plan_track_study_loads():
+    """The shipped 'plan+track' study loads, with its solver found by name."""
+    study = load_study("mpc_robustness")
+    assert study.pipeline == "plan+track" and study.solver is not None
 
 
 @pytest.mark.parametrize("name", ["paper_replication", "capture_envelope", "tether_trade", "robot_count"])
 def test_shipped_studies_load_at_both_scales(name):
     """Every shipped study validates, default and `--scale full`; the default is the smaller."""
-    small = load_study(STUDIES_DIR / f"{name}.toml")
-    full = load_study(STUDIES_DIR / f"{name}.toml", scale="full")
+    small = load_study(shipped("studies", name))
+    full = load_study(shipped("studies", name), scale="full")
     assert 1 <= len(small.cases) <= len(full.cases)
 
 
@@ -261,7 +255,6 @@ def test_plan_simulate_pipeline_reports_plan_miss_and_capture_metrics(tmp_path):
 def test_plan_track_pipeline_flies_the_tracker_under_drawn_disturbances(tmp_path):
     """'plan+track' flies the plan with tetheropt.mpc's tracker in the loop and the drawn
     [disturbances] applied (different draws: different flights); rows carry the MPC's metrics."""
-    pytest.importorskip("tetheropt.mpc")
     spec = {"name": "track", "problem": "approach_leo", "pipeline": "plan+track", "solver": "ipopt_fast",
             "set": {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.05, "robots.max_thrust_n": 200.0,
                     "approach.start_position_m": [0.0, -10.0, 0.0], "approach.duration_s": 1.0,

@@ -15,8 +15,8 @@ import tomllib
 from pathlib import Path
 
 from .errors import ProblemError, SimulationDiverged, TetheroptError
+from .resources import resolve, shipped
 
-PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
 DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
@@ -48,13 +48,7 @@ def parse_overrides(items: list[str] | None) -> dict:
 
 def resolve_problem_path(name: str) -> Path:
     """A path as given, or a shipped problem by file name (``paper_capture`` or ``paper_capture.toml``)."""
-    from .problem import find_file
-
-    found = find_file(name, PROBLEMS_DIR)
-    if found is not None:
-        return found
-    raise ProblemError("", f"problem file not found: {name} (shipped: "
-                           f"{', '.join(sorted(x.stem for x in PROBLEMS_DIR.glob('*.toml')))})")
+    return resolve("problems", name)
 
 
 def _fmt(v) -> str:
@@ -163,7 +157,7 @@ def cmd_demo(args) -> int:
     out = Path(args.out)
     columns, notes = {}, []
     for title, fname, overrides in DEMO_SCENARIOS:
-        problem = load_problem(PROBLEMS_DIR / fname, overrides)
+        problem = load_problem(shipped("problems", fname), overrides)
         sub = out / title.replace(",", "").replace(" ", "_")
         print(f"== {title}: {problem.description or problem.name}", flush=True)
         try:
@@ -199,7 +193,7 @@ def _demo_approach(out: Path, quiet: bool) -> str:
     from .mpc import fly
     from .plan import approach
 
-    problem = load_problem(PROBLEMS_DIR / "approach_leo.toml", DEMO_APPROACH)
+    problem = load_problem(shipped("problems", "approach_leo"), DEMO_APPROACH)
     print("\n== planned approach: approach_leo.toml shortened to 600 m / 90 s, flown with its [disturbances]"
           " under the MPC tracker and open loop, then the passive capture", flush=True)
     plan = approach(problem)

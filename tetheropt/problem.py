@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from . import materials as _materials
 from .errors import ProblemError
 from .orbit import atmosphere_density_kg_m3, mean_motion_rad_s, orbital_speed_m_s
+from .resources import resolve
 
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
@@ -505,15 +506,6 @@ def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
     return out
 
 
-def find_file(name: str, folder: Path, base_dir: Path | None = None) -> Path | None:
-    """``name`` as a path (relative to ``base_dir`` first, when given, then to the working folder),
-    else a file of ``folder`` by name, with or without ``.toml``; None when there is none."""
-    p = Path(name)
-    cands = [base_dir / p] if base_dir is not None and not p.is_absolute() else []
-    cands += [p, folder / name, folder / f"{name}.toml"]
-    return next((c for c in cands if c.is_file()), None)
-
-
 def read_toml(path: str | Path, what: str = "file", error: type[ProblemError] = ProblemError) -> dict:
     """Parse a TOML file; a missing or malformed file raises ``error`` naming it (one line)."""
     path = Path(path)
@@ -526,11 +518,12 @@ def read_toml(path: str | Path, what: str = "file", error: type[ProblemError] = 
 
 
 def load_problem(source: str | Path | Mapping, overrides: Mapping[str, Any] | None = None) -> Problem:
-    """Load, override and validate a problem (TOML path or mapping) -> frozen :class:`Problem`.
+    """Load, override and validate a problem (a TOML path, a shipped name such as ``"paper_capture"``,
+    or a mapping) -> frozen :class:`Problem`.
 
     Raises :class:`ProblemError` naming the key path and the reason.
     """
-    data = dict(source) if isinstance(source, Mapping) else read_toml(source, "problem file")
+    data = dict(source) if isinstance(source, Mapping) else read_toml(resolve("problems", source), "problem file")
     data = apply_overrides(data, overrides)
     unknown = _unknown_key_error(data, Problem)
     if unknown is not None:

@@ -136,13 +136,9 @@ def _check_osqp(options: Mapping[str, Any]) -> None:
 
 
 def _resolve(path: str | Path) -> Path:
-    p = Path(path)
-    if p.is_file():
-        return p
-    repo = Path(__file__).resolve().parents[2] / p  # the repository's own solvers/ when run from elsewhere
-    if not p.is_absolute() and repo.is_file():
-        return repo
-    raise SettingsError("", f"MPC settings file not found: {path}")
+    from ..resources import resolve  # a file given by the user, else a shipped name (solvers/osqp_mpc.toml)
+
+    return resolve("solvers", path, error=SettingsError, what="MPC settings file")
 
 
 def load_settings(source: str | Path | Mapping | MPCSettings | None = DEFAULT_FILE) -> MPCSettings:

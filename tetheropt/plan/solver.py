@@ -119,7 +119,9 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
         data = source
     else:
         name = str(source)
-        data = read_toml(source, "solver file")
+        from ..resources import resolve  # a file given by the user, else a shipped name (ipopt_fast)
+
+        data = read_toml(resolve("solvers", source), "solver file")
     for sec in data:
         if sec not in ("transcription", "ipopt", "warm_start"):
             raise ProblemError(sec, "unknown section (allowed: transcription, ipopt, warm_start)")

@@ -78,12 +78,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ProblemError
-from ..problem import Problem, _fmt_error, _unknown_key_error, find_file, load_problem, read_toml
+from ..problem import Problem, _fmt_error, _unknown_key_error, load_problem, read_toml
+from ..resources import resolve
 
-ROOT = Path(__file__).resolve().parent.parent.parent
-PROBLEMS_DIR = ROOT / "problems"
-SOLVERS_DIR = ROOT / "solvers"
-STUDIES_DIR = ROOT / "studies"
 PIPELINES = ("simulate", "plan+simulate", "plan+track")
 
 
@@ -313,28 +310,21 @@ def _problem_key_check(key: str) -> ProblemError | None:
 # --- resolution ----------------------------------------------------------------------------------
 def resolve_problem_path(name: str, base_dir: Path | None = None) -> Path:
     """A study's ``problem``: a path (relative to the study file, then to the working folder) or a shipped name."""
-    found = find_file(name, PROBLEMS_DIR, base_dir)
-    if found is not None:
-        return found
-    shipped = ", ".join(sorted(x.stem for x in PROBLEMS_DIR.glob("*.toml")))
-    raise StudyError("problem", f"problem file not found: {name} (shipped: {shipped})")
+    return resolve("problems", name, base_dir, error=StudyError, key="problem")
 
 
 def resolve_solver(name: str | None, base_dir: Path | None = None) -> dict | None:
     if name is None:
         return None
-    c = find_file(name, SOLVERS_DIR, base_dir)
-    if c is not None:
-        data = read_toml(c, "solver file", StudyError)
-        from ..plan.solver import load_solver
+    c = resolve("solvers", name, base_dir, error=StudyError, key="solver")
+    data = read_toml(c, "solver file", StudyError)
+    from ..plan.solver import load_solver
 
-        try:
-            load_solver(data)
-        except ProblemError as exc:
-            raise StudyError(f"solver ({c.name}): {exc.path}", exc.reason) from None
-        return data
-    shipped = ", ".join(sorted(x.stem for x in SOLVERS_DIR.glob("*.toml")))
-    raise StudyError("solver", f"solver file not found: {name} (shipped: {shipped})")
+    try:
+        load_solver(data)
+    except ProblemError as exc:
+        raise StudyError(f"solver ({c.name}): {exc.path}", exc.reason) from None
+    return data
 
 
 @dataclass(frozen=True)
@@ -414,13 +404,7 @@ class Study:
 def _read(source) -> tuple[dict, str, Path | None]:
     if isinstance(source, Mapping):
         return dict(source), "<mapping>", None
-    path = Path(source)
-    if not path.is_file():
-        cands = [STUDIES_DIR / str(source), STUDIES_DIR / f"{source}.toml"]
-        path = next((c for c in cands if c.is_file()), None)
-        if path is None:
-            shipped = ", ".join(sorted(x.stem for x in STUDIES_DIR.glob("*.toml")))
-            raise StudyError("", f"study file not found: {source} (shipped: {shipped})")
+    path = resolve("studies", source, error=StudyError)
     return read_toml(path, "study file", StudyError), str(path), path.parent
 
 

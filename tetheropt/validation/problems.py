@@ -27,11 +27,8 @@ def base_problem(overrides: dict) -> Problem:
 
 
 def shipped_problem(stem: str, overrides: dict) -> Problem:
-    """The shipped problem ``problems/<stem>.toml`` with ``overrides`` (defaults where it is absent)."""
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "problems" / f"{stem}.toml"
-    return load_problem(path if path.is_file() else {}, overrides)
+    """The shipped problem ``problems/<stem>.toml`` with ``overrides`` (found by name, :mod:`tetheropt.resources`)."""
+    return load_problem(stem, overrides)
 
 
 def simulator(problem: Problem):
