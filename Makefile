@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 OUT     ?= out/demo
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-all bench validate clean
+.PHONY: demo test test-slow test-all bench validate docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -35,5 +35,14 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/gjk_query.py
 	test ! -f benchmarks/plan_approach.py || $(BIN)/python benchmarks/plan_approach.py
 
+# the documentation site (mkdocs.yml, docs/) with its API reference, into site/; warnings are errors
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build site *.egg-info
