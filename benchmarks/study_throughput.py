@@ -13,9 +13,9 @@ Cases: the paper's capture with 61 tether nodes at dt 10 µs for ``--duration`` 
 - overhead per case (1 worker): steady-state span / N − loop_s / N, i.e. what the runner adds
   between the cases: dispatch, pickling, the record write; the one-time start-up is listed apart.
 - machine ceiling: the same cases split over 2 bare processes (plain loops, started together after
-  warming, no runner): how much 2 cores of this machine give at all.
+  warming, no runner): how much 2 cores of the machine give at all.
 
-Targets (issue 5): 2 workers ≥ 1.8 × 1 worker; overhead < 5 % of the case time. The machine's load
+Targets: 2 workers ≥ 1.8 × 1 worker; overhead < 5 % of the case time. The machine's load
 is measured (os.getloadavg) before and after: on a shared machine other processes take cores.
 
     python benchmarks/study_throughput.py [--cases 16] [--duration 1.0] [--json benchmarks/results/study_throughput.json]

@@ -51,7 +51,7 @@ def stiff():
 
 @pytest.fixture(scope="module")
 def flights(problem, plan, stiff):
-    """Closed and open loop on the same disturbed case (seed 7, the issue's contract values)."""
+    """Closed and open loop on the same disturbed case (seed 7, approach_leo.toml's disturbances)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         closed = fly(plan, problem, "mpc", settings=stiff)

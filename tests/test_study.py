@@ -1,4 +1,4 @@
-"""Trade studies (issue 5): resumable after kill -9, failures recorded, Dask = local, seeded draws,
+"""Trade studies: resumable after kill -9, failures recorded, Dask = local, seeded draws,
 bad input refused before any case runs, report renders in headless Chromium.
 
 Cases are tiny on purpose: the paper's capture with 21 tether nodes for a few tenths of a second.

@@ -1,6 +1,6 @@
 """Reference orbit, LVLH frame and Hill-Clohessy-Wiltshire relative motion.
 
-Frame (DESIGN.md): LVLH of a circular orbit through the target's initial centre of mass;
+Frame: LVLH of a circular orbit through the target's initial centre of mass;
 x radial (away from Earth), y along-track, z orbit normal. HCW:
 ``ẍ = 3n²x + 2nẏ + fx/m,  ÿ = −2nẋ + fy/m,  z̈ = −n²z + fz/m``.
 """

@@ -1,4 +1,4 @@
-"""Problem files: schema, loading, dotted overrides, validation (DESIGN.md "Problem").
+"""Problem files: schema, loading, dotted overrides, validation.
 
 ``load_problem(source, overrides)`` reads a TOML file (or a mapping of the same shape), applies
 dotted-key overrides, validates everything once and returns a frozen :class:`Problem`. Keys that
@@ -239,7 +239,7 @@ Direction = Union[Literal["+x", "-x", "+y", "-y", "+z", "-z", "face"], Vec3]
 
 
 class Approach(_Section):
-    """Approach planning (issue 3): from a deployment point to the capture plane."""
+    """Approach planning: from a deployment point to the capture plane."""
     start_position_m: Vec3 = (0.0, -1000.0, 0.0)
     start_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
     duration_s: Pos | tuple[Pos, Pos] = 600.0
@@ -352,7 +352,7 @@ class Capture(_Section):
 
 
 class Disturbances(_Section):
-    """Thruster, navigation and initial-state errors (issue 4)."""
+    """Thruster, navigation and initial-state errors (tracking, tetheropt.nav)."""
     initial_position_sigma_m: NonNeg = 0.0
     initial_velocity_sigma_m_s: NonNeg = 0.0
     thrust_noise_sigma: NonNeg = 0.0

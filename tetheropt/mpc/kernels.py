@@ -1,4 +1,4 @@
-"""Numba kernels of the tracker's per-step work (issue 4): the deviation, the step's bounds and the
+"""Numba kernels of the tracker's per-step work: the deviation, the step's bounds and the
 predicted warm start with its checks in one compiled call before OSQP, the solution's check and
 copy with the command in one after it, so that the step around OSQP's own calls costs a few
 microseconds rather than the tens a chain of NumPy calls costs in Python.

@@ -1,4 +1,4 @@
-"""Sensing and actuation errors between a controller and the simulator (issue 4).
+"""Sensing and actuation errors between a controller and the simulator.
 
 Composition, not simulator changes: the simulator stays the judge of physics; what a controller
 sees and what its thrusters deliver are wrapped around it::

@@ -1,4 +1,4 @@
-"""Trade studies (issue 5): many cases of a problem, in parallel, resumable, with a report.
+"""Trade studies: many cases of a problem, in parallel, resumable, with a report.
 
     from tetheropt import study
     s = study.load_study("studies/capture_envelope.toml")        # validated; every case resolved
