@@ -148,7 +148,7 @@ DEMO_READING = ("How to read it: captured = held (centre enclosed and net closed
                 "directions the net blocks. 'active': the capture controller (clutches absorb the impact, reels\n"
                 "cinch, grippers dock; tetheropt.capture). Rebound speed, peak\n"
                 "tension and spin of the paper capture agree between steps as ensemble means over release\n"
-                "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and the README.")
+                "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and docs/replication.md.")
 
 
 def cmd_demo(args) -> int:
@@ -251,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate one problem file",
                        description="Simulate PROBLEM in the high-fidelity simulator and print its capture metrics."
-                                   " Writes trajectory.h5 (layout in the README), snapshots.png, energy.png and"
+                                   " Writes trajectory.h5 (layout in docs/files.md), snapshots.png, energy.png and"
                                    " metrics.json into --out.",
                        epilog="example: tetheropt simulate paper_capture --set sim.duration_s=1.0 --out out/short")
     p.add_argument("problem", help="problem file (a path, or the name of a file in problems/)")

@@ -19,7 +19,7 @@ same disturbed case for closed and open loop).
 
 Prints the miss at the capture plane (position, velocity, formation shape, arrival time), the
 capture metrics, Δv per robot against the plan's and the MPC's solve-time statistics; writes
-into --out: trajectory.h5 (simulator layout, README), track.json (all numbers),
+into --out: trajectory.h5 (simulator layout, docs/files.md), track.json (all numbers),
 tracking_error.png and thrust.png.
 """
 

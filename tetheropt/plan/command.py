@@ -22,7 +22,7 @@ tension, so the real tether's hub is pulled into the robots' plane. Objective: a
 ("energy", "fuel" or "time").
 
 Prints status, objective, Δv per robot, IPOPT iterations and times; writes into --out:
-  plan.h5         the plan (layout: tetheropt.plan.result module docstring / README)
+  plan.h5         the plan (layout: tetheropt.plan.result module docstring, docs/files.md)
   trajectory.png  hub and robot paths in LVLH
   thrust.png      thrust norm and components per robot
 With --verify, flies the plan in the high-fidelity simulator (full tether, from the approach start
