@@ -1,4 +1,4 @@
-"""Per-step time of the MPC tracker against the bare OSQP solve and a cvxpy version (issue 4).
+"""Per-step time of the MPC tracker against the bare OSQP solve and a cvxpy version.
 
 Cases: the 4-robot LEO approach (problems/approach_leo.toml: 24 tracked states, 12 inputs) at
 horizons 10, 30 and 60, and 8 free robots (48 states, 24 inputs) at horizon 30. Each case flies
@@ -88,9 +88,9 @@ class StepRecorder:
         tr = self.tr
         mats = None
         if tr.matrix_updates != self.updates:
-            mats, self.updates = (tr._P.data.copy(), tr._A.data.copy()), tr.matrix_updates
+            mats, self.updates = (tr.qp.P.data.copy(), tr.qp.A.data.copy()), tr.matrix_updates
         ws = tr.last_warm_start
-        self.steps.append((tr._l.copy(), tr._u.copy(), mats, tr._ct,
+        self.steps.append((tr.qp.l.copy(), tr.qp.u.copy(), mats, tr.solver.check_termination,
                            None if ws is None else (ws[0].copy(), ws[1].copy()), du_tracker.copy()))
 
 
@@ -110,7 +110,7 @@ class TwinOSQP:
 
         self.tr, self.same = tr, same_warm_start
         self.prob = osqp.OSQP()
-        self.prob.setup(P0, tr._q, A0, l0, u0, **tr.settings.osqp)
+        self.prob.setup(P0, tr.qp.q, A0, l0, u0, **tr.settings.osqp)
         self.ct = int(self.prob.settings.check_termination)
         self.solve_s, self.iters, self.move_diff = [], [], []
 
@@ -132,7 +132,7 @@ class TwinOSQP:
             self.solve_s.append(time.perf_counter() - t0)
             self.iters.append(int(res.info.iter))
             if res.info.status_val == 1:
-                self.move_diff.append(float(np.abs(res.x[tr._du0] - du_tracker).max()))
+                self.move_diff.append(float(np.abs(res.x[tr.qp.du0] - du_tracker).max()))
         return self
 
 
@@ -192,8 +192,8 @@ class CvxpyMPC:
         tr, N = tracker, tracker.N
         self.tr, self.cp = tr, cp
         ko_nodes = set(int(tr.jk[k]) for k in range(k_first, k_last))
-        if len(ko_nodes) != 1 or not all(tr._uniform[k_first:k_last]) or \
-                len(set(tr._lin_grid[k_first:k_last + N + 1])) != 1:
+        if len(ko_nodes) != 1 or not all(tr.qp.uniform[k_first:k_last]) or \
+                len(set(tr.qp.lin_grid[k_first:k_last + N + 1])) != 1:
             raise ValueError("the cvxpy baseline needs steps of one plan node and one linearisation")
         j = tr.jk[k_first]
         A, B, S = tr.A[j], tr.B[j], tr.S[j]
@@ -260,16 +260,16 @@ class CvxpyMPC:
         inv = np.empty(n, dtype=np.int64)
         inv[col] = np.arange(tr.nz)
         # the same cost: P and q
-        Pt = sp.csc_matrix(tr._P)
+        Pt = sp.csc_matrix(tr.qp.P)
         Pfull_t = Pt + Pt.T - sp.diags(Pt.diagonal())
         Pfull_c = sp.csc_matrix(data["P"])[col][:, col]
         Pfull_c = Pfull_c + sp.triu(Pfull_c, 1).T if sp.tril(Pfull_c, -1).nnz == 0 else Pfull_c  # upper only
         if abs(Pfull_t - Pfull_c).max() > 1e-9 * abs(Pfull_t).max():
             raise AssertionError("cvxpy's P is not the tracker's")
-        if np.abs(np.asarray(data["q"])[col] - tr._q).max() > 1e-12:
+        if np.abs(np.asarray(data["q"])[col] - tr.qp.q).max() > 1e-12:
             raise AssertionError("cvxpy's q is not the tracker's")
         # rows: match each cvxpy row to a tracker row by its entries (sign: which side)
-        At = sp.csr_matrix(tr._A)
+        At = sp.csr_matrix(tr.qp.A)
         keys = {}
         for r in range(At.shape[0]):
             a, b = At.indptr[r], At.indptr[r + 1]
@@ -373,7 +373,7 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         k_start = tr.K // 2 - steps // 2
         # the twins are set up with the tracker and replay its warm-up too: OSQP's adaptive rho
         # carries from solve to solve, so the same history gives the same iterations
-        P0, A0, l0, u0 = tr._P.copy(), tr._A.copy(), tr._l.copy(), tr._u.copy()
+        P0, A0, l0, u0 = tr.qp.P.copy(), tr.qp.A.copy(), tr.qp.l.copy(), tr.qp.u.copy()
         rec = StepRecorder(tr)
         bare, plain = TwinOSQP(tr, P0, A0, l0, u0, True), TwinOSQP(tr, P0, A0, l0, u0, False)
         done = [0]
@@ -397,16 +397,16 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
         # the first step of each block follows the other passes (caches cold): left out of every
         # column (1 in BLOCK steps, the tracker's and the twins' alike)
         keep = np.arange(steps) % BLOCK != 0
-        step_s, solve_s = np.asarray(tr._step_s)[keep], np.asarray(tr._solve_s)[keep]
+        step_s, solve_s = np.asarray(tr.step_times_s)[keep], np.asarray(tr.solve_times_s)[keep]
         bare_s, plain_s = np.asarray(bare.solve_s)[keep], np.asarray(plain.solve_s)[keep & (np.arange(steps) >= 20)]
         row = {"scenario": scenario, "robots": robots, "states": tr.nxr, "inputs": tr.nu, "horizon": N, "steps": steps,
                "block": BLOCK, "variables": tr.nz, "constraints": tr.m, "tracker_median_ms": pct(step_s, 50),
                "tracker_p99_ms": pct(step_s, 99), "bare_median_ms": pct(bare_s, 50),
                "bare_p99_ms": pct(bare_s, 99), "own_solve_median_ms": pct(solve_s, 50),
-               "bare_iterations_equal": bare.iters == tr._iters[-len(bare.iters):],
+               "bare_iterations_equal": bare.iters == tr.iterations[-len(bare.iters):],
                "bare_move_diff_max_n": float(max(bare.move_diff, default=float("nan"))),
-               "osqp_binding": type(tr._qp).__name__, "iterations_median": st["iterations_median"],
-               "iterations_p99": float(np.percentile(tr._iters, 99)), "failures": st["failures"],
+               "osqp_binding": type(tr.solver).__name__, "iterations_median": st["iterations_median"],
+               "iterations_p99": float(np.percentile(tr.iterations, 99)), "failures": st["failures"],
                "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
                "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}
         # the tracker's own work per step (the whole call minus its solve), step by step

@@ -86,6 +86,41 @@ def test_first_move_is_the_lqr_gain_when_constraints_are_inactive(problem, plan,
     assert tr.stats()["keep_out_slack_max_m"] < 1e-9
 
 
+TIMING_KEYS = ("sim_wall_s", "wall_time_s", "realtime_factor")
+
+
+def test_verify_and_fly_are_views_of_one_flight(plan):
+    """verify and fly (open loop, no disturbances) fly the plan through one function, fly_plan:
+    the same metrics (the wall-clock ones aside); fly_plan's prepare hook changes the simulator's
+    state before the run, and no one replaces tetheropt.sim.simulate meanwhile."""
+    import tetheropt.sim
+    from tetheropt.plan import open_loop, verify
+    from tetheropt.plan.verification import fly_plan
+
+    nominal = short_problem()
+    simulate = tetheropt.sim.simulate
+    thrust = open_loop(plan)
+
+    def controller(t, obs):
+        assert tetheropt.sim.simulate is simulate
+        return thrust(t, obs)
+
+    m = verify(plan, nominal)
+    f = fly(plan, nominal, controller, disturbed=False)
+    assert f.metrics["mode"] == "custom"
+    for key, value in m.items():
+        if key not in TIMING_KEYS:
+            np.testing.assert_equal(f.metrics[key], value, err_msg=key)
+
+    def shift(sim):  # every robot starts 1 m further along x
+        sim.state.pos[np.asarray(sim.model.robot_nodes)] += [1.0, 0.0, 0.0]
+
+    moved, traj = fly_plan(plan, nominal, prepare=shift)
+    start = traj.node_pos[0][np.asarray(traj.robot_nodes)] - f.trajectory.node_pos[0][np.asarray(traj.robot_nodes)]
+    np.testing.assert_allclose(start, np.tile([1.0, 0.0, 0.0], (plan.robots, 1)), atol=1e-12)
+    assert moved["miss_position_m"] > m["miss_position_m"] + 0.5
+
+
 def test_tracking_error_below_a_millimetre_without_disturbances(plan, stiff):
     """No disturbances, the simulator as plant (free robots, symplectic Euler at 1e-4 s, thrust held
     at 50 Hz): every robot stays within 1e-3 m of the reference along the whole approach."""
@@ -269,25 +304,25 @@ def test_tracker_qp_holds_two_sided_thrust_rows(problem, plan, stiff):
     rows = tr.rows["thrust"]
     assert rows.stop - rows.start == tr.N * tr.robots * 7
     cap = (1 - stiff.thrust_margin) * tr.h_unit * tr.fmax
-    np.testing.assert_allclose(tr._u[rows] + tr._l[rows], -2 * np.einsum(
+    np.testing.assert_allclose(tr.qp.u[rows] + tr.qp.l[rows], -2 * np.einsum(
         "fa,kra->krf", tr.G_rows, tr.u_ref[:tr.N].reshape(tr.N, tr.robots, 3)).ravel(), atol=1e-12)
-    np.testing.assert_allclose(tr._u[rows] - tr._l[rows], 2 * cap)
+    np.testing.assert_allclose(tr.qp.u[rows] - tr.qp.l[rows], 2 * cap)
 
 
 def test_merged_linearisations_differ_only_by_roundoff(problem, plan, stiff):
     """Plan intervals whose linearisations agree to SAME_ATOL of the largest entry share one set
     of matrices; the shared set is within that of every interval's own Jacobians."""
-    from tetheropt.mpc import tracker as trk
+    from tetheropt.mpc import linearise
 
     tr = Tracker(problem, plan, stiff)
     merged = tr.A.copy(), tr.B.copy()
     assert len(set(tr.lin_index.tolist())) < tr.J + 1  # the straight approach: few distinct ones
-    saved = trk.SAME_ATOL
-    trk.SAME_ATOL = -1.0  # nothing merged: every interval's own Jacobians
+    saved = linearise.SAME_ATOL
+    linearise.SAME_ATOL = -1.0  # nothing merged: every interval's own Jacobians
     try:
         own = Tracker(problem, plan, stiff)
     finally:
-        trk.SAME_ATOL = saved
+        linearise.SAME_ATOL = saved
     assert len(set(own.lin_index.tolist())) == tr.J + 1
     for M, O in zip(merged, (own.A, own.B)):
         assert np.abs(M - O).max() <= saved * np.abs(O).max()
@@ -313,7 +348,7 @@ def test_predicted_warm_start_is_the_optimum_and_gives_the_shifted_moves(problem
     for k in (30, 60, 90):
         dy = np.r_[0.01 * rng.standard_normal(12), 1e-3 * rng.standard_normal(12)]
         du, ok = pred.solve(k, dy)
-        assert ok and pred._iters[-1] == 1
+        assert ok and pred.iterations[-1] == 1
         du_ref, ok_ref = ref.solve(k, dy)
         assert ok_ref
         np.testing.assert_allclose(du, du_ref, atol=1e-8 * np.abs(du_ref).max())
@@ -322,7 +357,7 @@ def test_predicted_warm_start_is_the_optimum_and_gives_the_shifted_moves(problem
     # is refused and OSQP iterates from the shifted solution
     sat = Tracker(problem, plan, stiff.with_values(warm_start="predict"))
     du, ok = sat.solve(100, np.r_[np.full(12, 1.0), np.zeros(12)])
-    assert ok and sat.predicted == 0 and sat._iters[-1] > 1
+    assert ok and sat.predicted == 0 and sat.iterations[-1] > 1
     assert np.linalg.norm((sat.u_ref[100] + du).reshape(4, 3), axis=1).max() > 0.99 * sat.h_unit * sat.fmax
     # a decaying deviation, binding at first: 'predict' is at least as close to the tight solve
     # as 'shift' (measured: 7e-5 N against 8e-3 N), to OSQP's tolerance
@@ -355,15 +390,15 @@ def test_predicted_check_termination_is_validated_and_used(problem, plan, stiff)
     tr = Tracker(problem, plan, stiff.with_values(predicted_check_termination=1, osqp={"check_termination": 10}))
     assert tr.check_termination(True) == 1 and tr.check_termination(False) == 10
     du, ok = tr.solve(30, np.r_[np.full(12, 0.01), np.zeros(12)])  # predicted: one iteration
-    assert ok and tr.predicted == 1 and tr._iters[-1] == 1 and tr._qp.check_termination == 1
+    assert ok and tr.predicted == 1 and tr.iterations[-1] == 1 and tr.solver.check_termination == 1
     du, ok = tr.solve(31, np.r_[np.full(12, 1.0), np.zeros(12)])  # binding: iterates, checked every 10
-    assert ok and tr.predicted == 1 and tr._iters[-1] % 10 == 0 and tr._qp.check_termination == 10
+    assert ok and tr.predicted == 1 and tr.iterations[-1] % 10 == 0 and tr.solver.check_termination == 10
 
 
 def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stiff):
     """Past the plan's end the keep-out rows get −KEEP_OUT_OFF_M (finite, so OSQP's constraint
     types do not change as the horizon slides past arrival), which no deviation reaches."""
-    from tetheropt.mpc.tracker import KEEP_OUT_OFF_M
+    from tetheropt.mpc.qp_assembly import KEEP_OUT_OFF_M
 
     tr = Tracker(problem, plan, stiff)
     k = tr.K - 5
@@ -371,7 +406,7 @@ def test_keep_out_rows_past_arrival_stay_finite_and_inactive(problem, plan, stif
     assert np.all(np.isfinite(lb))
     past = tr.t_grid[k + 1:k + tr.N + 1] >= plan.duration_s - 1e-9
     assert past.sum() >= tr.N - 5 and np.all(lb[past] == -KEEP_OUT_OFF_M)
-    np.testing.assert_array_equal(tr._keep_out_lower_cached(k), lb.ravel())
+    np.testing.assert_array_equal(tr.keep_out.window_lower(k), lb.ravel())
     du, ok = tr.solve(k, np.r_[np.full(12, 0.05), np.zeros(12)])
     assert ok and tr.slack_max_m < 1e-9
 
@@ -384,42 +419,43 @@ def test_predictor_step_product_and_checks_match_the_full_product(problem, plan,
     skipped below a bound on ‖δy‖) gives the warm start and the accept decision of the full
     product ``(x, y) = w0 + W δy`` checked on every thrust and keep-out row, at deviations from
     inactive to binding, in each of its three forms."""
-    from tetheropt.mpc import tracker as trk
+    from tetheropt.mpc import predictor
 
     if form != "stages":  # the stationary window's LQR recursion off: the products over W's rows
-        monkeypatch.setattr(trk._Prediction, "_stage_form", staticmethod(
-            lambda tr, xy0, Wxy, rows: (np.zeros(5, dtype=np.int64), np.zeros(0), rows)))
+        monkeypatch.setattr(predictor, "stage_form",
+                            lambda qp, xy0, Wxy, rows: (np.zeros(5, dtype=np.int64), np.zeros(0), rows))
     if form != "blocks":  # (free robots: the blocks cost less than the recursion, and win)
-        monkeypatch.setattr(trk._Prediction, "_blocks", staticmethod(lambda *a, **kw: None))
+        monkeypatch.setattr(predictor, "decoupled_blocks", lambda *a, **kw: None)
     tr = Tracker(problem, plan, stiff)
-    nz, r_in, r_ko, r_sb = tr.nz, tr._r_in, tr._r_ko, tr._r_sb
+    q, pr = tr.qp, tr.predictor
+    nz, r_in, r_ko, r_sb = tr.nz, q.r_in, q.r_ko, q.r_sb
     rng = np.random.default_rng(11)
     seen = {"accepted": 0, "refused": 0, "thrust_exact": 0, "ko_exact": 0}
     for k in (10, 30, 60, 95):
         for scale in (1e-3, 0.05, 0.3, 1.0, 3.0, 1e3):
             dy = scale * np.r_[rng.standard_normal(12), 0.1 * rng.standard_normal(12)]
             tr.set_step(k, dy)
-            w0, W = tr._predictor(int(tr._lin_grid[k]))
+            w0, W = pr.kkt(int(q.lin_grid[k]))
             w = w0 + W @ dy
             x_full = w[:nz]
             y_full = np.zeros(tr.m)
             y_full[:r_in] = w[nz:nz + r_in]
             y_full[r_sb:] = w[nz + r_in:]
-            ax = tr._A.tocsr()[r_in:r_sb] @ x_full
-            ok_full = not ((ax > tr._u[r_in:r_sb]).any() or (ax < tr._l[r_in:r_sb]).any())
-            pred = tr._predict(k, dy)
+            ax = q.A.tocsr()[r_in:r_sb] @ x_full
+            ok_full = not ((ax > q.u[r_in:r_sb]).any() or (ax < q.l[r_in:r_sb]).any())
+            pred = pr.predict(k, dy)
             assert (pred is not None) == ok_full, (k, scale)
-            pp = tr._A_ineq
+            pp = pr.current
             assert (pp.stages[0] == 1) == (form == "stages") and (pp.blocks is not None) == (form == "blocks")
-            seen["ko_exact"] += not dy @ dy <= tr._ko_bound(pp, k)
+            seen["ko_exact"] += not dy @ dy <= pr.ko_bound(pp, k)
             if pred is not None:
                 seen["accepted"] += 1
-                seen["thrust_exact"] += max(pp.du.max(), -pp.du.min()) > tr._thrust_room[k]
+                seen["thrust_exact"] += max(pp.du.max(), -pp.du.min()) > q.thrust_room[k]
                 np.testing.assert_allclose(pred[0], x_full, rtol=0, atol=1e-12 * np.abs(x_full).max())
                 np.testing.assert_allclose(pred[1], y_full, rtol=0, atol=1e-12 * np.abs(y_full).max())
                 # the bounds that skipped a check were right: every row holds
-                if dy @ dy <= tr._ko_bound(pp, k):
-                    assert np.all(ax[r_ko - r_in:] >= tr._l[r_ko:r_sb])
+                if dy @ dy <= pr.ko_bound(pp, k):
+                    assert np.all(ax[r_ko - r_in:] >= q.l[r_ko:r_sb])
             else:
                 seen["refused"] += 1
     assert seen["accepted"] and seen["refused"] and seen["thrust_exact"] and seen["ko_exact"], seen
@@ -471,20 +507,21 @@ def test_set_step_loads_the_windows_bounds_and_matrix_in_any_order(problem, plan
     short = stiff.with_values(horizon=10)  # windows inside one plan interval (25 steps) and across
     tr = Tracker(problem, plan, short)
     dy = np.r_[np.full(12, 0.01), np.zeros(12)]
-    r_in, r_ko, N = tr._r_in, tr._r_ko, tr.N
+    q = tr.qp
+    r_in, r_ko, N = q.r_in, q.r_ko, tr.N
     ks = (0, 1, 5, 15, 16, 14, 24, 25, 26, 3, 60, 59, 130, 131)
-    assert {tr._thr_keys[k] >= 0 for k in ks} == {True, False} and min(tr._fast_keys[k] for k in ks) >= 0
+    assert {q.thr_keys[k] >= 0 for k in ks} == {True, False} and min(q.fast_keys[k] for k in ks) >= 0
     for k in ks:
         tr.set_step(k, dy)
-        np.testing.assert_array_equal(tr._u[r_in:r_ko], tr.h_int[tr.jk[k:k + N]].ravel())
-        np.testing.assert_array_equal(tr._l[r_in:r_ko], tr.hl_int[tr.jk[k:k + N]].ravel())
-        np.testing.assert_array_equal(tr._l[tr._r_ko:tr._r_sb], tr.keep_out_lower(k))
+        np.testing.assert_array_equal(q.u[r_in:r_ko], tr.h_int[tr.jk[k:k + N]].ravel())
+        np.testing.assert_array_equal(q.l[r_in:r_ko], tr.hl_int[tr.jk[k:k + N]].ravel())
+        np.testing.assert_array_equal(q.l[q.r_ko:q.r_sb], tr.keep_out_lower(k))
         fresh = Tracker(problem, plan, short)
         fresh.set_step(k, dy)
-        np.testing.assert_array_equal(tr._A.data, fresh._A.data)
-        np.testing.assert_array_equal(tr._P.data, fresh._P.data)
-        np.testing.assert_array_equal(tr._l, fresh._l)
-        np.testing.assert_array_equal(tr._u, fresh._u)
+        np.testing.assert_array_equal(q.A.data, fresh.qp.A.data)
+        np.testing.assert_array_equal(q.P.data, fresh.qp.P.data)
+        np.testing.assert_array_equal(q.l, fresh.qp.l)
+        np.testing.assert_array_equal(q.u, fresh.qp.u)
 
 
 def test_osqp_c_binding_is_verified_and_solves_exactly_as_the_python_interface(problem, plan, stiff):
@@ -497,14 +534,14 @@ def test_osqp_c_binding_is_verified_and_solves_exactly_as_the_python_interface(p
 
     assert not isinstance(qp.c_api(), str), qp.c_api()
     c, py = Tracker(problem, plan, stiff), Tracker(problem, plan, stiff.with_values(osqp_binding="python"))
-    assert isinstance(c._qp, qp.CSolver) and isinstance(py._qp, qp.PySolver)
+    assert isinstance(c.solver, qp.CSolver) and isinstance(py.solver, qp.PySolver)
     rng = np.random.default_rng(5)
     for k in range(20, 60):
         dy = np.r_[rng.standard_normal(12) * (0.01 if k % 3 else 1.0), 1e-3 * rng.standard_normal(12)]
         (du_c, ok_c), (du_p, ok_p) = c.solve(k, dy), py.solve(k, dy)
         assert ok_c and ok_p
         np.testing.assert_array_equal(du_c, du_p)
-    assert c._iters == py._iters and max(c._iters) > 10 and c.predicted == py.predicted > 0
+    assert c.iterations == py.iterations and max(c.iterations) > 10 and c.predicted == py.predicted > 0
     assert c.matrix_updates == py.matrix_updates > 0
     assert c.stats()["status_counts"] == py.stats()["status_counts"] == {"solved": 40}
     with pytest.raises(SettingsError, match=r"mpc\.osqp_binding: must be one of"):

@@ -1,45 +1,25 @@
-"""MPC in the loop: fly a plan in the simulator with the problem's disturbances (issue 4).
+"""Disturbed flights: fly a plan in the simulator under the problem's disturbances.
 
 :func:`fly` builds the disturbed case of ``problem.disturbances`` (:class:`tetheropt.nav.DisturbedCase`:
 initial dispersion, thruster errors, navigation errors, one seed), wraps the controller in it and
-hands it to :func:`tetheropt.plan.verify`, which builds the simulation (approach start, capture
-window), flies it and computes the miss at the capture plane and the capture metrics — so closed
-and open loop are measured by the same code. The initial dispersion has to be applied to the
-simulator's state before the run, which ``verify`` offers no hook for: for the duration of the
-call, ``tetheropt.sim.simulate`` is replaced (under a lock) by one that applies it.
+flies it through :func:`tetheropt.plan.verification.fly_plan` (approach start, capture window,
+the case's initial dispersion applied to the simulator's state by its ``prepare`` hook), which
+computes the miss at the capture plane and the capture metrics: closed and open loop are flown
+and measured by the same code as :func:`tetheropt.plan.verify`.
 """
 
 from __future__ import annotations
 
-import threading
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import TetheroptError
-
-_LOCK = threading.Lock()
-
-
-@contextmanager
-def _simulate_prepared(prepare):
-    import tetheropt.sim as simpkg
-    from ..sim import Simulator
-
-    original = simpkg.simulate
-
-    def simulate(problem, controller=None, progress=None):
-        sim = Simulator(problem)
-        prepare(sim)
-        return sim.run(controller, progress=progress)
-
-    with _LOCK:
-        simpkg.simulate = simulate
-        try:
-            yield
-        finally:
-            simpkg.simulate = original
+from ..nav import DisturbedCase
+from ..plan import open_loop
+from ..plan.verification import fly_plan
+from .plan_check import check_plan
+from .tracker import Tracker
 
 
 @dataclass
@@ -83,10 +63,6 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
     :func:`tetheropt.plan.verify` plus ``mode``, ``delta_v_m_s`` (per robot, delivered),
     ``plan_delta_v_m_s``, ``actuator_saturations``, ``max_command_n``, tracking-error summary and,
     under the tracker, its solve-time statistics (``mpc_*``)."""
-    from ..nav import DisturbedCase
-    from ..plan import open_loop, verify
-    from .tracker import Tracker, check_plan
-
     check_plan(plan, problem)
     if controller == "mpc":
         mode = "closed-loop"
@@ -103,9 +79,8 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
     case = DisturbedCase(problem) if disturbed else DisturbedCase(problem.with_overrides({"disturbances": {}}))
     wrapped = case.wrap(ctl)
-    with _simulate_prepared(case.prepare):
-        metrics, traj = verify(plan, problem, wrapped, capture_window_s=capture_window_s, progress=progress,
-                               return_trajectory=True)
+    metrics, traj = fly_plan(plan, problem, wrapped, prepare=case.prepare, capture_window_s=capture_window_s,
+                             progress=progress)
     times = np.array([c[0] for c in wrapped.commands])
     cmds = np.array([c[1] for c in wrapped.commands]).reshape(len(times), plan.robots, 3)
     dlv = np.array([c[1] for c in wrapped.delivered]).reshape(len(times), plan.robots, 3)
@@ -124,7 +99,7 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
         "initial_dispersion_reflected": int(case.applied.get("reflected", 0)),
     })
-    ref = tracker if tracker is not None else None
+    ref = tracker
     if ref is None:  # a reference for the tracking error of open-loop flights
         try:
             ref = Tracker(problem, plan, settings) if settings is not None else Tracker(problem, plan)

@@ -1,13 +1,18 @@
-"""Fly a plan in the high-fidelity simulator and measure the miss at the capture plane (issue 3).
+"""Fly a plan in the high-fidelity simulator and measure the flight: :func:`fly_plan`, the one
+flight path of every controller (the plan's thrust open loop, a tracker, any ``controller(t,
+observation)``), and its views :func:`verify` (the measurement only) and
+:func:`tetheropt.mpc.fly` (under the problem's disturbances).
 
 The simulator is the judge: it flies the full tether (``tether.nodes`` lumped masses, contact,
-drag) from the approach start, under the plan's thrust played open loop (or a given controller),
-through the capture window ``sim.duration_s`` after the plan's arrival time.
+drag) from the plan's start, under the controller; a ``prepare(sim)`` hook may change the
+simulator's state before the run (the initial dispersion of a disturbed flight).
 
-Capture plane: the plane with normal ``d`` (the approach direction) at ``standoff`` in front of the
-target's centre; it moves with the target. The formation crosses it when the hub (node 0 of the
-full tether; the robots' centroid for topology 'none') reaches ``(hub − target)·d = −standoff``,
-found between output samples by linear interpolation. At that instant:
+Approach plans fly from the approach start through the capture window ``sim.duration_s`` after
+the plan's arrival time. Capture plane: the plane with normal ``d`` (the approach direction) at
+``standoff`` in front of the target's centre; it moves with the target. The formation crosses it
+when the hub (node 0 of the full tether; the robots' centroid for topology 'none') reaches
+``(hub − target)·d = −standoff``, found between output samples by linear interpolation. At that
+instant:
 
 - ``miss_position_m``: |hub − target| offset from the plan's (lateral, in the plane),
 - ``miss_velocity_m_s``: |formation velocity − the plan's|, formation velocity = robots' mean,
@@ -38,12 +43,20 @@ robot it reports:
 
 from __future__ import annotations
 
+import copy
 import time
+from typing import Callable
 
 import numpy as np
 
 from ..errors import TetheroptError
+from ..metrics import assess
+from ..orbit import quat_matrix
+from ..sim import Simulator, restart
+from ..sim.trajectory import Trajectory
 from .result import Plan, open_loop
+
+Prepare = Callable[[Simulator], object]  # called with the simulator at the plan's start, before the run
 
 
 def _interp(t, series, tc):
@@ -52,35 +65,62 @@ def _interp(t, series, tc):
     return (1 - a) * series[k - 1] + a * series[k]
 
 
+def fly_plan(plan: Plan, problem, controller=None, *, prepare: Prepare | None = None, progress: bool = False,
+             **options) -> tuple[dict, Trajectory]:
+    """Fly ``plan`` in the simulator under ``controller`` and measure the flight (module
+    docstring): ``(metrics, trajectory)``. ``controller``: None (the plan's thrust, open loop),
+    or any ``controller(t, observation)``; ``prepare(sim)``: called with the simulator at the
+    plan's start before it runs. ``options``: ``capture_window_s`` for an approach plan
+    (default ``sim.duration_s``); ``start``, ``hold_s``, ``control_rate_hz`` for a reel-in plan."""
+    if plan.kind == "reel-in":
+        return _fly_reel_in(plan, problem, controller, prepare=prepare, progress=progress, **options)
+    return _fly_approach(plan, problem, controller, prepare=prepare, progress=progress, **options)
+
+
 def verify(plan: Plan, problem, controller=None, *, capture_window_s: float | None = None, progress: bool = False,
            return_trajectory: bool = False, **kwargs):
-    """Simulate ``plan`` for ``problem`` and report the miss at the capture plane (module docstring).
-    A reel-in plan goes to :func:`verify_reel_in` (``start=``, ``hold_s=``, ``control_rate_hz=``)."""
-    if plan.kind == "reel-in":
-        return verify_reel_in(plan, problem, controller, progress=progress, return_trajectory=return_trajectory,
-                              **kwargs)
-    if kwargs:
-        raise TetheroptError(f"verify: unknown arguments for an approach plan: {', '.join(sorted(kwargs))}")
-    from ..metrics import assess
-    from ..sim import simulate
+    """Simulate ``plan`` for ``problem`` and report the miss at the capture plane (module docstring):
+    :func:`fly_plan`'s metrics (and trajectory with ``return_trajectory``). A reel-in plan is flown
+    as :func:`verify_reel_in` (``start=``, ``hold_s=``, ``control_rate_hz=``)."""
+    if plan.kind != "reel-in":
+        kwargs["capture_window_s"] = capture_window_s
+    out, traj = fly_plan(plan, problem, controller, progress=progress, **kwargs)
+    return (out, traj) if return_trajectory else out
 
+
+def approach_problem(plan: Plan, problem, capture_window_s: float | None = None):
+    """The problem the simulator flies an approach ``plan`` in: the formation at the approach
+    start, moving at the plan's start velocity, facing the approach direction, for the plan's
+    duration plus the capture window (default ``sim.duration_s``)."""
     if problem.approach is None:
         raise TetheroptError("verify: the problem has no [approach] section")
     meta = plan.meta
     d = np.asarray(meta["direction"], float)
-    standoff = float(meta["standoff_m"])
-    T = plan.duration_s
     window = problem.sim.duration_s if capture_window_s is None else float(capture_window_s)
     v0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(meta["start_velocity_m_s"], float)
-    sim_problem = problem.with_overrides({
+    return problem.with_overrides({
         "initial.position_m": list(meta["start_position_m"]),
         "initial.velocity_m_s": v0.tolist(),
         "initial.normal": d.tolist(),
-        "sim.duration_s": T + window,
+        "sim.duration_s": plan.duration_s + window,
     })
+
+
+def _fly_approach(plan: Plan, problem, controller=None, *, prepare: Prepare | None = None, progress: bool = False,
+                  capture_window_s: float | None = None, **kwargs) -> tuple[dict, Trajectory]:
+    if kwargs:
+        raise TetheroptError(f"verify: unknown arguments for an approach plan: {', '.join(sorted(kwargs))}")
+    sim_problem = approach_problem(plan, problem, capture_window_s)
+    meta = plan.meta
+    d = np.asarray(meta["direction"], float)
+    standoff = float(meta["standoff_m"])
+    T = plan.duration_s
     ctl = controller if controller is not None else open_loop(plan)
     t0 = time.perf_counter()
-    traj = simulate(sim_problem, ctl, progress=progress)
+    sim = Simulator(sim_problem)
+    if prepare is not None:
+        prepare(sim)
+    traj = sim.run(ctl, progress=progress)
     wall = time.perf_counter() - t0
 
     R = plan.robots
@@ -130,7 +170,7 @@ def verify(plan: Plan, problem, controller=None, *, capture_window_s: float | No
     }
     for k, v in assess(traj).items():
         out.setdefault(k, v)
-    return (out, traj) if return_trajectory else out
+    return out, traj
 
 
 REEL_IN_CONTROL_RATE_HZ = 1000.0
@@ -140,11 +180,6 @@ REEL_IN_HOLD_S = 1.0
 def reel_in_simulator(plan: Plan, problem, start=None, control_rate_hz: float = REEL_IN_CONTROL_RATE_HZ):
     """A simulator at the state ``plan`` (a reel-in) starts from (see :func:`verify_reel_in`); a given
     Simulator is copied, not advanced."""
-    import copy
-
-    from ..sim import Simulator, restart
-    from ..sim.trajectory import Trajectory
-
     rate = max(float(control_rate_hz), problem.sim.control_rate_hz)
     sim_problem = problem.with_overrides({"sim.control_rate_hz": rate}) if rate != problem.sim.control_rate_hz \
         else problem
@@ -180,10 +215,19 @@ def _arm_edges(model, r: int) -> list[int]:
 def verify_reel_in(plan: Plan, problem, controller=None, *, start=None, hold_s: float = REEL_IN_HOLD_S,
                    control_rate_hz: float = REEL_IN_CONTROL_RATE_HZ, progress: bool = False,
                    return_trajectory: bool = False):
-    """Fly a reel-in ``plan`` in the simulator from its start and report the docking (module docstring)."""
-    from ..symbolic.model import quat_to_matrix_np
+    """Fly a reel-in ``plan`` in the simulator from its start and report the docking (module docstring):
+    :func:`fly_plan`'s metrics (and trajectory with ``return_trajectory``)."""
+    out, traj = _fly_reel_in(plan, problem, controller, start=start, hold_s=hold_s, control_rate_hz=control_rate_hz,
+                             progress=progress)
+    return (out, traj) if return_trajectory else out
 
+
+def _fly_reel_in(plan: Plan, problem, controller=None, *, prepare: Prepare | None = None, start=None,
+                 hold_s: float = REEL_IN_HOLD_S, control_rate_hz: float = REEL_IN_CONTROL_RATE_HZ,
+                 progress: bool = False) -> tuple[dict, Trajectory]:
     sim = reel_in_simulator(plan, problem, start, control_rate_hz)
+    if prepare is not None:
+        prepare(sim)
     t0 = float(sim.state.t)
     t_plan0 = float(plan.meta.get("start_time_s", t0))
     if abs(t0 - t_plan0) > 0.6 / problem.sim.output_rate_hz:
@@ -203,7 +247,8 @@ def verify_reel_in(plan: Plan, problem, controller=None, *, start=None, hold_s: 
     def surface_rel(k, r, y=None):
         """Position of robot r relative to its docking point and its velocity relative to the body
         point under it (or at ``y``, body frame), at sample k."""
-        Rm = quat_to_matrix_np(traj.target_quat[k])
+        q = traj.target_quat[k]
+        Rm = quat_matrix(q / np.linalg.norm(q))
         w_rel = traj.target_omega[k]  # relative to LVLH, body axes
         Om = Rm @ w_rel
         p = rpos[k, r] - traj.target_pos[k]
@@ -250,4 +295,4 @@ def verify_reel_in(plan: Plan, problem, controller=None, *, start=None, hold_s: 
         "sim_wall_s": wall, "sim_status": traj.status, "control_rate_hz": sim.problem.sim.control_rate_hz,
     }
     out["within_bounds"] = bool(max(max_t.max(initial=0.0), 0.0) <= out["tension_bound_n"] * (1 + 1e-9))
-    return (out, traj) if return_trajectory else out
+    return out, traj
