@@ -1,9 +1,10 @@
-"""Planning (issue 3): multiple-shooting transcription, the approach problem, Plan, verification."""
+"""Planning: multiple-shooting transcription, the approach and reel-in problems, Plan, verification."""
 
-from .approach import approach, approach_direction, target_attitude
+from .approach import approach
 from .reel_in import ReelInStart, reel_in
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
+from .target import approach_direction, target_attitude
 from .transcription import CACHE, MultipleShooting
 
 
@@ -14,5 +15,13 @@ def verify(plan, problem, controller=None, **kwargs):
     return _verify(plan, problem, controller, **kwargs)
 
 
+def fly_plan(plan, problem, controller=None, **kwargs):
+    """Fly ``plan`` in the high-fidelity simulator under ``controller`` -> ``(metrics, trajectory)``;
+    see :func:`tetheropt.plan.verification.fly_plan`."""
+    from .verification import fly_plan as _fly_plan
+
+    return _fly_plan(plan, problem, controller, **kwargs)
+
+
 __all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "ReelInStart", "SolverSettings", "approach",
-           "approach_direction", "load_solver", "open_loop", "reel_in", "target_attitude", "verify"]
+           "approach_direction", "fly_plan", "load_solver", "open_loop", "reel_in", "target_attitude", "verify"]
