@@ -9,52 +9,99 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter, MultipleLocator  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
-from ..sim.metrics import _quat_matrices  # noqa: E402
 from ..sim.trajectory import Trajectory  # noqa: E402
+from . import scene as S  # noqa: E402
+from .video import TENSION_CMAP  # noqa: E402
+
+MAX_PANELS = 6
 
 
-def _draw(ax, traj: Trajectory, k: int, span: float) -> None:
-    R = _quat_matrices(traj.target_quat[k:k + 1])[0]
-    c = traj.target_pos[k]
-    if traj.target_vertices.size and traj.target_faces:
-        v = c + traj.target_vertices @ R.T
-        polys = [v[f] for f in traj.target_faces]
-        ax.add_collection3d(Poly3DCollection(polys, facecolor="#9db4c8", edgecolor="#35506b", alpha=0.45, lw=0.6))
-    p = traj.node_pos[k]
-    for i, j in traj.edges:
-        ax.plot(*np.stack([p[i], p[j]]).T, color="#b3541e", lw=0.9)
-    rp = p[traj.robot_nodes]
-    gripping = traj.grip[k].astype(bool)
-    ax.scatter(*rp[~gripping].T, color="#1b5e20", s=22, depthshade=False)
-    if gripping.any():
-        ax.scatter(*rp[gripping].T, color="#c2185b", s=30, marker="s", depthshade=False)
-    ax.set_xlim(c[0] - span, c[0] + span)
-    ax.set_ylim(c[1] - span, c[1] + span)
-    ax.set_zlim(c[2] - span, c[2] + span)
+def _panel(ax, traj: Trajectory, k: int, norm: Normalize) -> None:
+    """One 3-D view at sample ``k``: centred on the target, the whole net in view, equal aspect."""
+    sc = S.scene(traj, k)
+    L = S.half_width(traj, k, margin=1.12)
+    if sc.vertices.size and traj.target_faces:
+        ax.add_collection3d(Poly3DCollection([sc.vertices[f] for f in traj.target_faces], facecolor=S.TARGET_FACE,
+                                             edgecolor=S.TARGET_EDGE, alpha=0.45, lw=0.7), autolim=False)
+    e = np.asarray(traj.edges, int)
+    if e.size:
+        lines = Line3DCollection(np.stack([sc.nodes[e[:, 0]], sc.nodes[e[:, 1]]], axis=1), cmap=TENSION_CMAP,
+                                 norm=norm, lw=1.3)
+        lines.set_array(sc.tension)
+        ax.add_collection3d(lines, autolim=False)
+    for mask, marker, color, size in ((~sc.gripping, "o", S.ROBOT_FREE, 26), (sc.gripping, "s", S.ROBOT_GRIP, 34)):
+        if mask.any():
+            ax.scatter(*sc.robots[mask].T, color=color, marker=marker, s=size, depthshade=False)
+    for set_lim in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
+        set_lim(-L, L)
     ax.set_box_aspect((1, 1, 1))
-    ax.set_title(f"t = {traj.t[k]:.2f} s", fontsize=9)
-    ax.set_xlabel("x radial (m)", fontsize=7)
-    ax.set_ylabel("y along-track (m)", fontsize=7)
-    ax.set_zlabel("z (m)", fontsize=7)
-    ax.tick_params(labelsize=6)
-    ax.view_init(elev=20, azim=-60)
+    step = _tick_step(L)
+    for axis, label in zip((ax.xaxis, ax.yaxis, ax.zaxis), ("x (m)", "y (m)", "z (m)")):
+        axis.set_major_locator(MultipleLocator(step))
+        axis.set_major_formatter(FormatStrFormatter("%g"))
+        axis.set_label_text(label, fontsize=8)
+        axis.labelpad = -2
+    ax.tick_params(labelsize=7, pad=-2)
+    ax.view_init(elev=20, azim=-55)
+    n_grip = int(sc.gripping.sum())
+    grips = f", {n_grip} gripping" if n_grip else ""
+    ax.set_title(f"t = {sc.t:.2f} s{grips}", fontsize=10, pad=0)
 
 
-def plot_snapshots(traj: Trajectory, path: str | Path, times_s=None, title: str | None = None) -> Path:
-    """Write a grid of 3-D views at ``times_s`` (default: 8 instants over the run) to ``path``."""
+def _tick_step(half: float) -> float:
+    """A round tick step that gives two or three ticks each side of the centre."""
+    raw = half / 2.0
+    mag = 10 ** np.floor(np.log10(raw))
+    for m in (1, 2, 2.5, 5, 10):
+        if m * mag >= raw:
+            return float(m * mag)
+    return float(10 * mag)
+
+
+def snapshot_indices(traj: Trajectory, times_s=None, max_panels: int = MAX_PANELS) -> list[int]:
+    """The samples drawn: the nearest to each of ``times_s`` (default: evenly over the run), at most
+    ``max_panels`` of them (spread evenly over the given times, first and last kept)."""
     if times_s is None:
-        times_s = np.linspace(traj.t[0], traj.t[-1], 8)
-    idx = [int(np.argmin(np.abs(traj.t - t))) for t in times_s]
-    span = 2.2 * max(1.0, float(np.linalg.norm(traj.target_vertices, axis=1).max(initial=1.0)))
-    cols = 4
-    rows = int(np.ceil(len(idx) / cols))
-    fig = plt.figure(figsize=(3.2 * cols, 3.2 * rows))
-    for n, k in enumerate(idx):
-        _draw(fig.add_subplot(rows, cols, n + 1, projection="3d"), traj, k, span)
-    fig.suptitle(title or traj.problem.get("name", ""), fontsize=11)
-    fig.tight_layout()
+        times_s = np.linspace(traj.t[0], traj.t[-1], max_panels)
+    times = np.asarray(sorted(times_s), float)
+    if len(times) > max_panels:
+        times = times[S.sample_indices(len(times), max_panels)]
+    idx = [int(np.argmin(np.abs(traj.t - t))) for t in times]
+    return list(dict.fromkeys(idx))
+
+
+def plot_snapshots(traj: Trajectory, path: str | Path, times_s=None, title: str | None = None,
+                   max_panels: int = MAX_PANELS) -> Path:
+    """Write 3-D views of ``traj`` at ``times_s`` (default: evenly over the run; at most
+    ``max_panels``, 2 or 3 per row) to ``path``. Each view is centred on the target at that
+    instant (LVLH axes, metres from its centre of mass) and sized to hold the whole net; the tether
+    is coloured by tension, robots are green circles (free) or magenta squares (gripping)."""
+    idx = snapshot_indices(traj, times_s, max_panels)
+    norm = Normalize(0.0, S.tension_range(traj, idx))
+    n = len(idx)
+    cols = n if n <= 3 else (2 if n == 4 else 3)
+    rows = int(np.ceil(n / cols))
+    fig = plt.figure(figsize=(4.6 * cols + 1.0, 4.5 * rows + 0.7))
+    gs = fig.add_gridspec(rows, cols, left=0.0, right=0.9, bottom=0.02, top=1 - 0.75 / (4.5 * rows + 0.7),
+                          wspace=0.02, hspace=0.08)
+    for m, k in enumerate(idx):
+        _panel(fig.add_subplot(gs[m // cols, m % cols], projection="3d"), traj, k, norm)
+    cax = fig.add_axes((0.915, 0.3, 0.014, 0.4))
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=TENSION_CMAP), cax=cax).set_label("tether tension (N)")
+    handles = [Line2D([], [], marker="o", ls="", color=S.ROBOT_FREE, label="robot, free"),
+               Line2D([], [], marker="s", ls="", color=S.ROBOT_GRIP, label="robot, gripping"),
+               Patch(facecolor=S.TARGET_FACE, edgecolor=S.TARGET_EDGE, label="target")]
+    fig.legend(handles=handles, loc="upper right", fontsize=8, frameon=False, ncols=3)
+    height = 4.5 * rows + 0.7
+    fig.text(0.02, 1 - 0.12 / height, title or traj.problem.get("name", ""), fontsize=12, va="top")
+    fig.text(0.02, 1 - 0.42 / height, "each view: LVLH axes (x radial, y along-track, z cross-track) in metres"
+             " from the target's centre, sized to hold the whole net", fontsize=8, color="#555555", va="top")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
