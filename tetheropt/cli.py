@@ -82,7 +82,7 @@ def _write_outputs(traj, metrics: dict, out: Path, title: str) -> None:
     traj.save(out / "trajectory.h5")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
     end = traj.t[-1]
-    times = [t for t in (0.0, 0.15, 0.25, 0.35, 0.5, 0.8, 1.5, 3.0, end) if t <= end]
+    times = [t for t in (0.0, 0.2, 0.35, 0.6, 1.5, 3.0) if t < end] + [end]
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title=title)
     plot_energy(traj, out / "energy.png")
     if traj.arm_length.size and traj.problem.get("capture", {}).get("mode") == "active":
@@ -120,6 +120,20 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {text})")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0 or math.isinf(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0 (got {text})")
+    return value
+
+
 def cmd_show(args) -> int:
     from .sim.metrics import assess
     from .sim.trajectory import Trajectory
@@ -140,6 +154,17 @@ def cmd_show(args) -> int:
         plot_snapshots(traj, out / "snapshots.png", title=name)
         plot_energy(traj, out / "energy.png")
         print(f"\nwrote {out}/snapshots.png, energy.png")
+    if args.html:
+        from .viz import write_html
+
+        page = write_html(traj, args.html, frames=args.frames, title=name)
+        print(f"wrote {page} ({page.stat().st_size / 1e6:.1f} MB; open it in a browser, works offline)")
+    if args.video:
+        from .viz import write_video
+
+        film = write_video(traj, args.video, frames=args.frames, fps=args.fps, title=name)
+        n = len(traj.t) if args.frames >= len(traj.t) else args.frames
+        print(f"wrote {film} ({n} frames at {args.fps:g} fps, {n / args.fps:.1f} s)")
     return 0
 
 
@@ -260,11 +285,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("show", help="print the metrics of a saved trajectory (and redraw it)",
-                       description="Load a trajectory.h5, print its capture metrics and events; --plot DIR redraws"
-                                   " its snapshots and energy audit.")
-    p.add_argument("trajectory", help="a trajectory.h5 written by simulate or demo")
+    p = sub.add_parser("show", help="print the metrics of a saved trajectory; draw it as a 3-D page or a video",
+                       description="Load a trajectory.h5, print its capture metrics and events; draw it.\n\n"
+                                   "--html FILE  an interactive 3-D page, one self-contained file (plotly.js\n"
+                                   "             embedded: it opens offline): play, pause, a time slider; drag\n"
+                                   "             to turn the view, scroll to zoom.\n"
+                                   "--video FILE the same scene as an H.264 video (ffmpeg of imageio-ffmpeg).\n"
+                                   "--plot DIR   the snapshots and the energy audit as PNG files.\n\n"
+                                   "The view follows the target: origin at its centre of mass, LVLH axes\n"
+                                   "(x radial, y along-track, z cross-track) fixed so that the whole net stays\n"
+                                   "in view. The target is its polyhedron in its attitude, the tether is\n"
+                                   "coloured by element tension, robots are green circles when free and\n"
+                                   "magenta squares while their gripper holds. --html and --video show\n"
+                                   "--frames samples spread evenly over the run, first and last included.",
+                       epilog="examples:\n"
+                              "  tetheropt show out/paper-capture/trajectory.h5\n"
+                              "  tetheropt show out/paper-capture/trajectory.h5 --html view.html\n"
+                              "  tetheropt show out/paper-capture/trajectory.h5 --video capture.mp4 --frames 300"
+                              " --fps 30",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("trajectory", help="a trajectory.h5 written by simulate, demo or a study (kept/*.h5)")
     p.add_argument("--plot", metavar="DIR", help="write snapshots.png and energy.png into DIR")
+    p.add_argument("--html", metavar="FILE", help="write the interactive 3-D page (e.g. view.html)")
+    p.add_argument("--video", metavar="FILE", help="write an animation (e.g. capture.mp4)")
+    p.add_argument("--frames", type=_positive_int, default=200, metavar="N",
+                   help="samples shown by --html and --video (default: 200)")
+    p.add_argument("--fps", type=_positive_float, default=20.0, metavar="FPS",
+                   help="video frames per second (default: 20, so 200 frames play in 10 s)")
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("validate", help="verification cases: measured value next to the physical law's",
