@@ -159,7 +159,7 @@ def opti(N, solver, ref):
     ms, nom, per, plan = ref
     model, st = ms.model, AP.load_solver(solver)
     nx, nu, np_m, nz = model.nx, model.nu, model.np, ms.stage_params
-    nlp = next(v for v in CACHE._items.values() if getattr(v, "ms", None) is ms)
+    nlp = next(v for v in CACHE.values() if getattr(v, "ms", None) is ms)
     P = nom["P"]
     xs = P[np_m:np_m + nx]
     o_e = np_m + 2 * nx
@@ -178,7 +178,7 @@ def opti(N, solver, ref):
     dt = T / N
     lbg, ubg = nom["lbg"], nom["ubg"]
     nrow = ms.defect_rows
-    base, npath = ms._path_block
+    base, npath = ms.path_block
     o.subject_to(X[:, 0] == x_init)
     J = 0
     for k in range(N):

@@ -272,17 +272,18 @@ def test_target_spin_is_a_number_not_a_structure():
                          "capture_speed_m_s": 5.0}}
     CACHE.clear()
     approach(load_problem(spec))
+    built = dict(CACHE.values()[0].ms.solver_build_s)  # the IPOPT instances the first plan built
     spun = load_problem(spec, {"target.angular_velocity_deg_s": [5.0, 0.0, 2.0], "target.position_m": [20.0, -5.0, 3.0],
                                "target.velocity_m_s": [0.01, 0.03, -0.02]})
     plan = approach(spun)
-    assert len(CACHE._items) == 1 and next(iter(CACHE._items.values())).cached_hits == 1
-    assert plan.build_s < 0.05
+    assert len(CACHE) == 1 and CACHE.values()[0].cached_hits == 1
+    assert CACHE.values()[0].ms.solver_build_s == built  # (the second plan built none)
     q, w = target_attitude(spun, plan.duration_s)
     np.testing.assert_allclose(plan.states()["target_quat"][-1], q, atol=1e-12)
     np.testing.assert_allclose(plan.states()["target_omega"][-1], w, atol=1e-15)
     # at a fixed final time the target's trajectory is computed ahead and fixed, its continuity rows
     # left out; it is the model's own discrete step (HCW to RK4 accuracy: ~1e-9 m here)
-    ms = next(iter(CACHE._items.values())).ms
+    ms = CACHE.values()[0].ms
     assert ms.defect_rows == ms.nx - 13
     from tetheropt.orbit import hcw_stm
     tp = plan.states()["target_pos"]
@@ -364,9 +365,9 @@ def test_structured_derivatives_equal_casadi_autodiff(tether):
               "ipopt": {"max_iter": 2}}
     CACHE.clear()
     plan = approach(load_problem(spec), solver, raise_on_fail=False)
-    ms = next(iter(CACHE._items.values())).ms
+    ms = CACHE.values()[0].ms
     ours = ms.structured_derivatives()
-    ref = ms._solver(False, False)
+    ref = ms.nlpsol(False, False)
     lam = np.random.default_rng(3).normal(size=ms.ng)
     J0 = ref.get_function("nlp_jac_g")(plan.w, plan.P)[1].full()
     J1 = ours["jac_g"](plan.w, plan.P)[1].full()

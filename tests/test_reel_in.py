@@ -1,6 +1,8 @@
 """tetheropt.plan.reel_in: the reel-in optimizer against closed-form optimal-control answers, its input
 checks, its plan file and its open-loop playback (and, flown in the simulator, the docking)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from tetheropt.plan import Plan, ReelInStart, open_loop, reel_in
 # leaving it at asin(r/l_f) from the face so that the robot's centre lands at height r on the face
 # with the arm at l_f (the docking point given); the target held (target_fixed) or free
 H = 0.575  # half the shipped 1.15 m cube
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
 
 def one_robot(mass=3.0, v_max=0.5, t_max=1.0, f_max=0.05, l_min=0.3, **extra):
@@ -122,7 +125,7 @@ def test_a_start_whose_arms_touch_nothing_is_refused_naming_why():
     target's surface: nothing to pull against."""
     from tetheropt.sim import Simulator
 
-    prob = load_problem("problems/paper_capture.toml", {"reels.enabled": True})
+    prob = load_problem(PROBLEMS / "paper_capture.toml", {"reels.enabled": True})
     with pytest.raises(PlanFailed, match=r"no arm touches the target at t = 0 s: nothing to reel against"):
         reel_in(prob, Simulator(prob))
 

@@ -492,7 +492,7 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     # bounds on g
     lbg = np.zeros(ms.ng)
     ubg = np.zeros(ms.ng)
-    base, npath = ms._path_block
+    base, npath = ms.path_block
     blk_l = np.zeros((N, npath))
     blk_u = np.zeros((N, npath))
     col = 0

@@ -92,8 +92,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import PlanFailed, ProblemError
-from ..orbit import attitude_rates, hcw_matrices, hcw_stm, inertial_rate, torque_free_attitude
-from ..symbolic.model import RADAU_IIA, quat_to_matrix_np
+from ..orbit import (attitude_rates, hcw_matrices, hcw_stm, inertial_rate, quat_matrix, quat_matrix_entries,
+                     torque_free_attitude)
+from ..symbolic.model import RADAU_IIA
 from .result import Plan
 from .solver import DEFAULT_IPOPT, DEFAULT_WARM, SolverSettings, load_solver
 from .transcription import CACHE, MultipleShooting, SolveResult
@@ -106,14 +107,14 @@ CONTACT_TOL_M = 0.01  # an arm node this close to the target's surface (beyond t
 TIME_REGULARIZATION = 1e-5  # "time": weight of ∫Σ(|F|²/F_max² + T²/T_max²) dt (unique controls off the critical robot)
 # warm starts: a perturbed start moves the solution off the old active set; IPOPT's default warm
 # options for the approach (mu 1e-9, pushes 1e-12) then take more iterations than a cold solve
-# (measured, 4 robots, N = 40, robot positions +1 cm and velocities +2 cm/s: 91 against 40 cold,
+# (4 robots, N = 40, robot positions +1 cm and velocities +2 cm/s: 91 against 40 cold,
 # "time"); mu 1e-4 with pushes 1e-4 takes 24 ("time", cold 37) and 27 ("energy", cold 69; at 1e-3:
-# 66, at 1e-2: 44). The first-order predictor (MultipleShooting.predict) costs 0.9-2.9 s here and
+# 66, at 1e-2: 44). The first-order predictor (MultipleShooting.predict) costs 0.9-2.9 s on that problem and
 # saves nothing: off unless asked for.
 REEL_IN_WARM = {"mu_init": 1e-4, "warm_start_bound_push": 1e-4, "warm_start_bound_frac": 1e-4,
                 "warm_start_slack_bound_push": 1e-4, "warm_start_slack_bound_frac": 1e-4,
                 "warm_start_mult_bound_push": 1e-4}
-# MUMPS's automatic ordering factors the reel-in's KKT matrix 3x slower than QAMD (measured, 4 robots,
+# MUMPS's automatic ordering factors the reel-in's KKT matrix 3x slower than QAMD (4 robots,
 # N = 80: 6.9 s against 2.3 s of linear solves in 48 iterations; N = 40: equal for "time", 1.6x for
 # "energy"); used unless the solver file's [ipopt] sets mumps_pivot_order
 REEL_IN_IPOPT = {"mumps_pivot_order": 6}
@@ -225,7 +226,7 @@ class ReelInStart:
 
     def radial_speed(self, n: float = 0.0) -> np.ndarray:
         """(R,) m/s, each robot's speed away from its anchor (−ρ̇ is the reel rate of a taut arm)."""
-        Rm = quat_to_matrix_np(self.target_quat)
+        Rm = _rotation(self.target_quat)
         Om = Rm @ self.target_omega  # relative to LVLH, LVLH axes
         rel = self.robot_pos - self.anchor
         e = rel / np.linalg.norm(rel, axis=1, keepdims=True)
@@ -247,7 +248,7 @@ class ReelInStart:
         ``slack_tol_m``."""
         if self.reel_speed is None:
             return self, np.zeros(self.robots)
-        Rm = quat_to_matrix_np(self.target_quat)
+        Rm = _rotation(self.target_quat)
         I_inv = np.linalg.inv(np.asarray(inertia, float))
         out = dataclasses.replace(self, robot_vel=self.robot_vel.copy(), target_vel=self.target_vel.copy(),
                                   target_omega=self.target_omega.copy(), source=dict(self.source))
@@ -268,7 +269,7 @@ class ReelInStart:
 
     def anchors_body(self) -> np.ndarray:
         """(R, 3) m, the anchors in the target's body frame (centred on its centre of mass)."""
-        Rm = quat_to_matrix_np(self.target_quat)
+        Rm = _rotation(self.target_quat)
         return (self.anchor - self.target_pos) @ Rm
 
     # ---- from the simulator -----------------------------------------------------------------
@@ -291,7 +292,7 @@ class ReelInStart:
         R = arm_nodes.shape[0]
         reel_k = np.asarray(getattr(sim.state, "reel_k", np.zeros(R, np.int64)), np.int64).reshape(R)
         q = np.asarray(obs.target_quat, float)
-        Rm = quat_to_matrix_np(q)
+        Rm = _rotation(q)
         com = np.asarray(poly.centroid, float)
         body = (np.asarray(obs.node_pos, float) - obs.target_pos) @ Rm  # (nodes, 3), centred on the CoM
         dist, normal = poly.signed_distance(body + com)
@@ -373,13 +374,10 @@ def as_start(problem, start, contact_tol_m: float = CONTACT_TOL_M) -> ReelInStar
                                 f" (got {type(start).__name__})")
 
 # ---- the reduced model ------------------------------------------------------------------------
-def _quat_matrix_sx(q):
-    """Rotation matrix body -> LVLH of a unit quaternion (scalar first), CasADi."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+def _rotation(q) -> np.ndarray:
+    """Rotation matrix body -> LVLH of the quaternion ``q`` (scalar first) after normalising it."""
+    q = np.asarray(q, float)
+    return quat_matrix(q / np.linalg.norm(q))
 
 
 class ReelInModel:
@@ -423,7 +421,7 @@ class ReelInModel:
         d = {k: x[s] for k, s in self.slices.items()}
         d["pos"] = ca.reshape(d["robot_pos"], 3, R)
         d["vel"] = ca.reshape(d["robot_vel"], 3, R)
-        d["Rm"] = _quat_matrix_sx(d["target_quat"])
+        d["Rm"] = ca.vertcat(*[ca.horzcat(*row) for row in quat_matrix_entries(d["target_quat"])])
         # the target's angular velocity relative to LVLH, in LVLH axes: R ω − n ẑ
         d["Omega"] = ca.mtimes(d["Rm"], d["target_omega"]) - ca.vertcat(0, 0, self.n)
         return d
@@ -629,9 +627,9 @@ class ReelInNLP:
         J = ca.sum2(lm) + (w[nw - 1] if objective == "time" else 0)
         self._nlp = {"x": w, "p": P, "f": J, "g": g}
         self._zsel = Zsel
-        self._structured = self._structured_derivatives(settings.map_mode)  # (MultipleShooting.predict reads it)
+        self.derivatives = self._structured_derivatives(settings.map_mode)  # (MultipleShooting.predict reads it)
         self._solvers: dict = {}
-        self._solver(False)
+        self.nlpsol(False)
         self.build_s = time.perf_counter() - t_build
 
     def _structured_derivatives(self, map_mode) -> dict:
@@ -697,14 +695,16 @@ class ReelInNLP:
                            ["triu_hess_gamma_x_x"])
         return {"jac_g": jac, "hess_lag": hess}
 
-    def _solver(self, warm: bool) -> ca.Function:
+    def nlpsol(self, warm: bool) -> ca.Function:
+        """The cold (``warm=False``) or warm-start nlpsol of this NLP (the warm one reuses the cold one's
+        derivative Functions)."""
         if warm not in self._solvers:
             opts = dict(self.ipopt_options)
-            extra = dict(self._structured)
+            extra = dict(self.derivatives)
             if warm:
                 opts.update(self.warm_options)
                 opts["warm_start_init_point"] = "yes"
-                cold = self._solver(False)
+                cold = self.nlpsol(False)
                 extra["grad_f"] = cold.get_function("nlp_grad_f")
             self._solvers[warm] = ca.nlpsol("reel_in_warm" if warm else "reel_in", "ipopt", self._nlp,
                                             {"ipopt": opts, "print_time": False, "expand": False,
@@ -713,7 +713,7 @@ class ReelInNLP:
 
     def solve(self, *, P, w0, lbx, ubx, lbg, ubg, lam_g0=None, lam_x0=None) -> SolveResult:
         warm = lam_g0 is not None and lam_x0 is not None
-        solver = self._solver(warm)
+        solver = self.nlpsol(warm)
         args = dict(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm:
             args.update(lam_g0=lam_g0, lam_x0=lam_x0)
@@ -783,7 +783,7 @@ def choose_faces(problem, start: ReelInStart, docking_points=None, face_tol_m: f
     """Per robot, its docking face (index), the face's normal and offset (body frame)."""
     fn, fh, _, _, _ = target_body_frame(problem)
     b = start.anchors_body()
-    Rm = quat_to_matrix_np(start.target_quat)
+    Rm = _rotation(start.target_quat)
     xb = (start.robot_pos - start.target_pos) @ Rm
     out = np.zeros(start.robots, int)
     for r in range(start.robots):
@@ -807,7 +807,7 @@ def dock_guess(problem, start: ReelInStart, faces, l_min: float) -> np.ndarray:
     rr = problem.robots.radius_m
     margin = EDGE_MARGIN_FRACTION * rr
     b = start.anchors_body()
-    Rm = quat_to_matrix_np(start.target_quat)
+    Rm = _rotation(start.target_quat)
     xb = (start.robot_pos - start.target_pos) @ Rm
     out = np.zeros((start.robots, 3))
     for r in range(start.robots):
@@ -875,7 +875,7 @@ def estimate_time(problem, start: ReelInStart, docks, T_max: float, F_max: float
     plus, with thrust, the time to swing the arm's direction to the docking point's at ``F_max/m``."""
     m, v = problem.robots.mass_kg, problem.reels.max_rate_m_s
     b = start.anchors_body()
-    Rm = quat_to_matrix_np(start.target_quat)
+    Rm = _rotation(start.target_quat)
     xb = (start.robot_pos - start.target_pos) @ Rm
     t = 0.0
     for r in range(start.robots):
@@ -912,7 +912,7 @@ def _initial_guess(nlp: ReelInNLP, problem, start, x0, xs, gs, docks, T, T_min, 
     m, n = model.m, model.n
     sl = model.slices
     b = start.anchors_body()
-    Rm0 = quat_to_matrix_np(start.target_quat)
+    Rm0 = _rotation(start.target_quat)
     xb0 = (start.robot_pos - start.target_pos) @ Rm0
     a_g = 0.7 * T_max / m
     paths = []
@@ -935,7 +935,7 @@ def _initial_guess(nlp: ReelInNLP, problem, start, x0, xs, gs, docks, T, T_min, 
         out = np.zeros((len(times), nx))
         h = 1e-5 * T
         for k, tk in enumerate(times):
-            Rk = quat_to_matrix_np(q[k])
+            Rk = _rotation(q[k])
             Om = Rk @ w[k] - np.array([0.0, 0.0, n])
             for r in range(R):
                 pb = body_pt(r, tk)
@@ -1140,7 +1140,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
     c0 += R
     blo[c0:c0 + R], bhi[c0:c0 + R] = -a_reel, a_reel
     c0 += R
-    Rm0 = quat_to_matrix_np(q0)
+    Rm0 = _rotation(q0)
     h0 = np.einsum("ij,ij->i", nf, (start.robot_pos - start.target_pos) @ Rm0) - hf
     blo[c0:c0 + R], bhi[c0:c0 + R] = np.minimum(rr, h0) - 1e-3, np.inf
     c0 += R
@@ -1223,7 +1223,7 @@ def _make_plan(problem, full, active, impulse, nlp, res, P, xs, gs, build_s, st,
     T = float(w[o["T"]])
     t = np.linspace(0.0, T, N + 1)
     b_all = full.anchors_body()
-    Rm0 = quat_to_matrix_np(full.target_quat)
+    Rm0 = _rotation(full.target_quat)
     docks = (full.robot_pos - full.target_pos) @ Rm0  # gripping robots: where they hold
     docks[idx] = G[:3 * Ra].reshape(Ra, 3)
     geo = [model.geometry(X[k], b_all[idx].ravel(), docks[idx].ravel()) for k in range(N + 1)]
@@ -1237,7 +1237,7 @@ def _make_plan(problem, full, active, impulse, nlp, res, P, xs, gs, build_s, st,
     length[:, idx] = np.stack([np.array(g[0]).ravel() for g in geo])
     node_rate[:, idx] = np.stack([np.array(g[1]).ravel() for g in geo])
     for k in range(N + 1):
-        Rk = quat_to_matrix_np(tq[k])
+        Rk = _rotation(tq[k])
         Om = Rk @ tw[k] - np.array([0.0, 0.0, model.n])
         for r in np.nonzero(~active)[0]:
             ry = Rk @ docks[r]
@@ -1252,7 +1252,7 @@ def _make_plan(problem, full, active, impulse, nlp, res, P, xs, gs, build_s, st,
     reel_rate = (length[:-1] - length[1:]) / (T / N)
     rel_v = np.zeros((R, 3))
     rel_v[idx] = np.array(geo[-1][5])
-    dock_lvlh = c[-1] + docks @ quat_to_matrix_np(tq[-1]).T
+    dock_lvlh = c[-1] + docks @ _rotation(tq[-1]).T
     face_all = np.full(R, -1)
     face_all[idx] = faces
     settings = {"model": "reel-in (point robots, straight inextensible arms, rigid target)", "intervals": N,

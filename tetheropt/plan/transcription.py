@@ -1,4 +1,4 @@
-"""One reusable direct multiple-shooting transcription (issue 3, DESIGN.md "Planning").
+"""One reusable direct multiple-shooting transcription.
 
 Decision vector ``w = [X̃ (N+1)·nx, U N·nu, S N·ns, C N·nc, T]``: scaled states (the first fixed to
 the start state through ``lbx = ubx``) at the shooting nodes (``x = X̃ ∘ xscale``, or
@@ -67,7 +67,7 @@ class SolveResult:
     warm: bool
 
 
-PREDICT_ORDERING = "COLAMD"  # SuperLU column ordering of the predictor's KKT matrix (measured at N = 200: COLAMD 0.08 s, MMD_AT_PLUS_A 50 s, NATURAL 25 s)
+PREDICT_ORDERING = "COLAMD"  # SuperLU column ordering of the predictor's KKT matrix (its factorisation at N = 200: COLAMD 0.08 s, MMD_AT_PLUS_A 50 s, NATURAL 25 s)
 
 
 class MultipleShooting:
@@ -93,6 +93,13 @@ class MultipleShooting:
         derivatives) or "auto" (MX for the first solve of the structure, SX from the second on)
     coordinates : optional ``(nx, nx)`` matrix ``C``: the decision variables are ``x̃`` with
         ``x = C (x̃ ∘ xscale)`` (e.g. ``FormationModel.formation_coordinates``)
+
+    Attributes a builder reads to set its bounds: ``offsets`` (where ``X, U, S, C, T`` start in
+    ``w``), ``path_block = (first row, rows per interval)`` of the path constraints in ``g``
+    (interval ``k``'s rows start at ``first + k · rows``; the terminal rows follow the last
+    interval's), ``defect_rows`` (continuity rows per interval), ``groups``, ``nw``, ``ng``, ``nc``;
+    ``derivatives``: the structured ``jac_g``/``hess_lag`` Functions (``expand = "structured"``) or
+    ``None``.
     """
 
     def __init__(self, model, N: int, *, np_extra: int, ns: int, path, path_groups, terminal, terminal_groups,
@@ -202,10 +209,10 @@ class MultipleShooting:
             for name, size in path_groups:
                 groups.append(Group(name, -(row + off), size))  # marker: strided group, decoded below
                 off += size
-            self._path_block = (row, npath)
+            self.path_block = (row, npath)
             row += N * npath
         else:
-            self._path_block = (row, 0)
+            self.path_block = (row, 0)
         if terminal is not None and terminal.size1_out(0) > 0:
             gt = terminal(X[:, N], Pe)
             g_parts.append(gt)
@@ -227,8 +234,8 @@ class MultipleShooting:
         self._solvers: dict[tuple, ca.Function] = {}
         self.solver_build_s: dict[tuple, float] = {}  # wall s of each nlpsol's construction
         self.n_solves = 0
-        self._structured = None
-        self._solver(False)
+        self.derivatives = None
+        self.nlpsol(False)
         self.build_s = time.perf_counter() - t0
 
     def encode(self, x, xs) -> np.ndarray:
@@ -295,7 +302,7 @@ class MultipleShooting:
         else:
             dres = ((xk1 - model.step(xk, uk, pk, dt)) / ds_)[self._keep]
         rows = [dres]
-        npath = self._path_block[1]
+        npath = self.path_block[1]
         if parts["path"] is not None:
             rows.append(parts["path"](xk1, uk, sk, pe))
         lam = ca.SX.sym("lam", self.defect_rows + npath)
@@ -385,7 +392,7 @@ class MultipleShooting:
             return False
         return bool(self.expand)
 
-    def _solver(self, warm: bool, expanded: bool | None = None) -> ca.Function:
+    def nlpsol(self, warm: bool, expanded: bool | None = None) -> ca.Function:
         """The cold (``warm=False``) or warm-start nlpsol, on the expanded (SX) or MX NLP. Cold and
         warm are the same NLP with other IPOPT options: the warm one reuses the cold one's
         derivative Functions (gradient, constraint Jacobian, Hessian of the Lagrangian) instead of
@@ -397,13 +404,13 @@ class MultipleShooting:
             opts = dict(self.ipopt_options)
             extra = {}
             if self.expand == "structured":
-                if self._structured is None:
-                    self._structured = self.structured_derivatives()
-                extra = dict(self._structured)
+                if self.derivatives is None:
+                    self.derivatives = self.structured_derivatives()
+                extra = dict(self.derivatives)
             if warm:
                 opts.update(self.warm_options)
                 opts["warm_start_init_point"] = "yes"
-                cold = self._solver(False, expanded)
+                cold = self.nlpsol(False, expanded)
                 extra = {"grad_f": cold.get_function("nlp_grad_f"), "jac_g": cold.get_function("nlp_jac_g")}
                 if opts.get("hessian_approximation", "exact") == "exact":
                     extra["hess_lag"] = cold.get_function("nlp_hess_l")
@@ -424,11 +431,13 @@ class MultipleShooting:
         parametric sensitivity ``dz = −K⁻¹ ∂F/∂p Δp`` of the solution (Fiacco); on an NLP that is
         a QP in its active part (the quasi-static approach: LTI steps, quadratic energy, the
         capture speed entering linearly) it is the new solution. Returns ``(w, lam_g, lam_x)``.
-        The sparse KKT system is solved with SuperLU (scipy)."""
+        The sparse KKT system is solved with SuperLU (scipy). It reads ``self.nlpsol(False)`` and
+        ``self.derivatives`` only, so that another transcription with those (the reel-in's
+        :class:`~tetheropt.plan.reel_in.ReelInNLP`) calls it as ``MultipleShooting.predict(nlp, …)``."""
         import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
-        cold = self._solver(False)
+        cold = self.nlpsol(False)
         w0 = np.asarray(w0, float)
         lam_g0 = np.asarray(lam_g0, float)
         lam_x0 = np.asarray(lam_x0, float)
@@ -439,8 +448,8 @@ class MultipleShooting:
         w = w0.copy()
         w[fixed] = lbx[fixed]
         w[bound_act] = np.where(lam_x0[bound_act] < 0, lbx[bound_act], ubx[bound_act])
-        jac = self._structured["jac_g"] if self._structured else cold.get_function("nlp_jac_g")
-        hes = self._structured["hess_lag"] if self._structured else cold.get_function("nlp_hess_l")
+        jac = self.derivatives["jac_g"] if self.derivatives else cold.get_function("nlp_jac_g")
+        hes = self.derivatives["hess_lag"] if self.derivatives else cold.get_function("nlp_hess_l")
         def csc(M):  # casadi DM -> scipy CSC from its own column storage (DM.sparse() is slow)
             spy = M.sparsity()
             return sp.csc_matrix((np.asarray(M.nonzeros()), np.asarray(spy.row()), np.asarray(spy.colind())),
@@ -499,7 +508,7 @@ class MultipleShooting:
     def group_rows(self, grp: Group) -> np.ndarray:
         if grp.start >= 0:
             return np.arange(grp.start, grp.stop)
-        base, npath = self._path_block
+        base, npath = self.path_block
         off = -grp.start - base
         return (base + np.arange(self.N)[:, None] * npath + off + np.arange(grp.stop)[None, :]).ravel()
 
@@ -512,7 +521,7 @@ class MultipleShooting:
 
     def solve(self, *, P, w0, lbx, ubx, lbg, ubg, lam_g0=None, lam_x0=None) -> SolveResult:
         warm = lam_g0 is not None and lam_x0 is not None
-        solver = self._solver(warm)
+        solver = self.nlpsol(warm)
         args = dict(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm:
             args.update(lam_g0=lam_g0, lam_x0=lam_x0)
@@ -532,6 +541,13 @@ class TranscriptionCache:
 
     def __init__(self):
         self._items: dict = {}
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def values(self) -> list:
+        """The built transcriptions (each with ``cached_hits``: the gets that found it built)."""
+        return list(self._items.values())
 
     def get(self, key, build):
         if key not in self._items:
