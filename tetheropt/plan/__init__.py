@@ -1,9 +1,10 @@
 """Planning: multiple-shooting transcription, the approach and reel-in problems, Plan, verification."""
 
-from .approach import approach, approach_direction, target_attitude
+from .approach import approach
 from .reel_in import ReelInStart, reel_in
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
+from .target import approach_direction, target_attitude
 from .transcription import CACHE, MultipleShooting
 
 
