@@ -55,14 +55,15 @@ def register(subparsers) -> None:
 def cmd_study(args) -> int:
     from ..cli import parse_overrides
     from .runner import run
-    from .spec import _short, load_study
+    from .cases import format_value
+    from .spec import load_study
 
     study = load_study(args.study, scale=args.scale, overrides=parse_overrides(args.set))
     if args.check:
         print(f"{study.name}: {len(study.cases)} cases ({len(study.unique_cases())} distinct),"
               f" pipeline {study.pipeline}; varied: {', '.join(study.parameters) or 'nothing'}")
         for c in study.cases[:50]:
-            print(f"  case {c.index:4d}  {c.key}  " + ", ".join(f"{k} = {_short(v)}" for k, v in c.params.items()))
+            print(f"  case {c.index:4d}  {c.key}  " + ", ".join(f"{k} = {format_value(v)}" for k, v in c.params.items()))
         if len(study.cases) > 50:
             print(f"  ... {len(study.cases) - 50} more")
         return 0
