@@ -318,12 +318,15 @@ boundary = 0
 
 
 def test_report_is_self_contained_with_table_heatmaps_curves_and_kept_snapshots(reported_study):
-    """report.html embeds every image (data: URIs, no external reference, no script); it and
-    report.md hold what was varied, heat maps, curves, the kept cases and all 8 rows."""
+    """report.html embeds every image (data: URIs, no external reference, no script) and links the
+    kept cases' 3-D pages beside it; it and report.md hold what was varied, heat maps, curves, the
+    kept cases and all 8 rows."""
     out = reported_study
     page = (out / "report.html").read_text()
     refs = re.findall(r"""(?:src|href)\s*=\s*['"]([^'"]*)['"]""", page)
-    assert refs and all(r.startswith("data:") for r in refs), [r for r in refs if not r.startswith("data:")]
+    views = [r for r in refs if r.startswith("kept/") and r.endswith(".html")]
+    assert len(views) == 2 and all((out / r).is_file() for r in views), views  # the kept cases' 3-D pages
+    assert refs and all(r.startswith("data:") for r in refs if r not in views), refs
     assert "<script" not in page.lower() and "http://" not in page and "https://" not in page
     assert page.count("<img") >= 2 + 4 + 2  # heat maps, curves, kept snapshots
     for text in ("What was varied", "approach speed (m/s)", "uniform", "Capture envelope", "Kept cases",

@@ -6,10 +6,11 @@ the first two grid parameters (``metrics.heatmap``: success rate, capture time, 
 penetration; each cell the mean over draws, repeats and any further grid parameter);
 metric-versus-parameter curves (``metrics.plot``) with the Monte-Carlo spread (10-90 %
 band over draws and repeats; drawn parameters as scatter plus binned median); snapshots of the
-kept cases; the table; the failed cases with their errors.
+kept cases with links to their interactive 3-D views; the table; the failed cases with their errors.
 
 The HTML embeds its plots as base64 PNG and has no script and no external reference (it opens
-offline); ``report.md`` shows the same PNGs from ``figures/``.
+offline); its only links are to the kept cases' 3-D pages beside it (``kept/<key>.html``).
+``report.md`` shows the same PNGs from ``figures/``.
 """
 
 from __future__ import annotations
@@ -354,8 +355,11 @@ def write_report(study_dir) -> tuple[Path, Path]:
             cap = f"case {idx} ({'; '.join(reasons)}): " + ", ".join(
                 f"{k} = {_fmt(r.get(k))}" for k in list(desc["parameters"]) + desc["metrics"]["table"] if k in r)
             b64 = base64.b64encode(png.read_bytes()).decode()
+            view = (f"; <a href='kept/{h(png.stem)}.html'>interactive 3-D view</a>"
+                    if png.with_suffix(".html").exists() else "")
             parts.append(f"<figure><img alt='case {idx}' src='data:image/png;base64,{b64}'>"
-                         f"<figcaption>{h(cap)}; trajectory: <code>kept/{h(png.stem)}.h5</code></figcaption></figure>")
+                         f"<figcaption>{h(cap)}; trajectory: <code>kept/{h(png.stem)}.h5</code>{view}"
+                         f"</figcaption></figure>")
     parts.append(f"<h2>Table</h2><p class='muted'>All columns (every metric): <code>results.csv</code>,"
                  f" <code>results.h5</code>.</p><div class='scroll'><table><tr>")
     parts.extend(f"<th class='{'l' if c == 'status' else ''}'>{h(c)}</th>" for c in cols)
@@ -393,8 +397,9 @@ def write_report(study_dir) -> tuple[Path, Path]:
     if kept_items:
         md += ["", "## Kept cases", ""]
         for idx, reasons, png in kept_items:
+            view = f"; [interactive 3-D view](kept/{png.stem}.html)" if png.with_suffix(".html").exists() else ""
             md += [f"![case {idx}](kept/{png.name})", "", f"*case {idx} ({'; '.join(reasons)}); trajectory"
-                                                          f" `kept/{png.stem}.h5`*", ""]
+                                                          f" `kept/{png.stem}.h5`{view}*", ""]
     md += ["", "## Table", "", "All columns: `results.csv`, `results.h5`.", "",
            "| " + " | ".join(_md(c) for c in cols) + " |", "|" + " --- |" * len(cols)]
     md += ["| " + " | ".join(_md(_fmt(r.get(c))) for c in cols) + " |" for r in table.rows[:MAX_TABLE_ROWS]]

@@ -9,7 +9,9 @@ Study folder (``out``)::
                           pipeline, tetheropt_version, problem (resolved), host, pid, finished_at,
                           started_unix_s, finished_unix_s
     kept/<key>.h5         trajectories of the kept cases (best, worst, boundary, named), with
-    kept/<key>.png        their snapshots
+    kept/<key>.png        their snapshots and
+    kept/<key>.html       their interactive 3-D views (:func:`tetheropt.viz.write_html`; the pages
+                          share kept/plotly.min.js)
     results.csv, results.h5   the table (layout in :mod:`tetheropt.study.table`)
     report.html, report.md    the report (:mod:`tetheropt.study.report`)
 
@@ -347,7 +349,8 @@ def _restart_pool(ex: cf.ProcessPoolExecutor) -> cf.ProcessPoolExecutor:
 def keep_trajectories(study: Study, table: StudyTable, out: Path, ex: cf.Executor | None = None) -> dict:
     """Re-run the kept cases (:func:`tetheropt.study.keep.select`) keeping their trajectories.
 
-    Writes ``kept/<key>.h5`` and ``kept/<key>.png`` (snapshots) and ``kept.json`` (case -> reasons).
+    Writes ``kept/<key>.h5``, ``kept/<key>.png`` (snapshots), ``kept/<key>.html`` (3-D view) and
+    ``kept.json`` (case -> reasons).
     Cases are deterministic, so the trajectory is the one the table's row came from.
     """
     from .keep import select
@@ -371,18 +374,20 @@ def keep_trajectories(study: Study, table: StudyTable, out: Path, ex: cf.Executo
             tmp = kdir / f".{rec['key']}.h5.tmp"
             traj.save(tmp)
             os.replace(tmp, kdir / f"{rec['key']}.h5")
-    from ..viz import plot_snapshots
+    from ..viz import plot_snapshots, write_html
     from ..sim.trajectory import Trajectory
 
     for idx, reasons in kept.items():
         c = by_case[idx]
-        h5, png = kdir / f"{c.key}.h5", kdir / f"{c.key}.png"
+        h5, png, page = kdir / f"{c.key}.h5", kdir / f"{c.key}.png", kdir / f"{c.key}.html"
+        shown = ", ".join(f"{study.label(k)} = {_fmt(v)}" for k, v in c.params.items())
         if h5.exists() and not png.exists():
             traj = Trajectory.load(h5)
-            shown = ", ".join(f"{study.label(k)} = {_fmt(v)}" for k, v in c.params.items())
             tmp = kdir / f".{c.key}.tmp.png"
             plot_snapshots(traj, tmp, title=f"case {idx} ({'; '.join(reasons)}): {shown}"[:150])
             os.replace(tmp, png)
+        if h5.exists() and not page.exists():
+            write_html(Trajectory.load(h5), page, title=f"case {idx}: {shown}"[:150], plotlyjs="directory")
     atomic_write_bytes(out / "kept.json", json.dumps({str(k): v for k, v in kept.items()}, indent=1).encode())
     return kept
 
