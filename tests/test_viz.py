@@ -263,3 +263,18 @@ def test_page_draws_the_scene_in_headless_chromium(page, tmp_path):
     assert near(S.ROBOT_FREE) > 30, "no free robot drawn"
     assert near(S.TARGET_EDGE, 30) > 100, "no target edges drawn"
     assert near(S.TENSION_COLORS[-1][1], 50) > 20, "no element drawn in the colour of the largest tension"
+
+
+def test_a_single_sample_without_tether_elements_is_drawn(traj, tmp_path):
+    """A run stopped after its first sample, with no tether elements: one frame, nothing fails."""
+    import dataclasses
+
+    bare = dataclasses.replace(traj, edges=np.zeros((0, 2), int), tension=np.zeros((T, 0)),
+                               rest_length=np.zeros((T, 0))).truncated(1)
+    html = write_html(bare, tmp_path / "view.html").read_text()
+    assert len(_frames(html)) == 1
+    import imageio_ffmpeg
+
+    video = write_video(bare, tmp_path / "one.mp4", size=(320, 240))
+    assert imageio_ffmpeg.count_frames_and_secs(str(video))[0] == 1
+    assert plot_snapshots(bare, tmp_path / "one.png").exists()

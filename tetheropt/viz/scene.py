@@ -75,7 +75,7 @@ def face_outline(vertices: np.ndarray, faces) -> np.ndarray:
 
 def segments(nodes: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(3E, 3) polyline of the tether: both ends of each element, then a NaN row."""
-    e = np.asarray(edges, int)
+    e = np.asarray(edges, int).reshape(-1, 2)
     out = np.full((len(e), 3, 3), np.nan)
     out[:, 0] = nodes[e[:, 0]]
     out[:, 1] = nodes[e[:, 1]]
@@ -106,6 +106,12 @@ def scene(traj: Trajectory, k: int) -> Scene:
     verts = target_vertices(traj, k) if traj.target_vertices.size else np.zeros((0, 3))
     return Scene(t=float(traj.t[k]), vertices=verts, nodes=nodes, tension=np.asarray(traj.tension[k], float),
                  robots=nodes[traj.robot_nodes], gripping=grip_state(traj, k))
+
+
+def largest_tension(tension: np.ndarray) -> float:
+    """The largest element tension of one sample, N (0 below a millinewton: a slack net)."""
+    top = float(np.max(tension, initial=0.0))
+    return top if top >= 1e-3 else 0.0
 
 
 def tension_range(traj: Trajectory, idx) -> float:

@@ -29,7 +29,7 @@ def _panel(ax, traj: Trajectory, k: int, norm: Normalize) -> None:
     if sc.vertices.size and traj.target_faces:
         ax.add_collection3d(Poly3DCollection([sc.vertices[f] for f in traj.target_faces], facecolor=S.TARGET_FACE,
                                              edgecolor=S.TARGET_EDGE, alpha=0.45, lw=0.7), autolim=False)
-    e = np.asarray(traj.edges, int)
+    e = np.asarray(traj.edges, int).reshape(-1, 2)
     if e.size:
         lines = Line3DCollection(np.stack([sc.nodes[e[:, 0]], sc.nodes[e[:, 1]]], axis=1), cmap=TENSION_CMAP,
                                  norm=norm, lw=1.3)

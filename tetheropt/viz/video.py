@@ -72,7 +72,7 @@ def write_video(traj: Trajectory, path, frames: int | None = DEFAULT_FRAMES, fps
                                          quality=7, macro_block_size=16, ffmpeg_log_level="error")
     writer.send(None)
     try:
-        edges = np.asarray(traj.edges, int)
+        edges = np.asarray(traj.edges, int).reshape(-1, 2)
         for n, k in enumerate(idx):
             sc = S.scene(traj, int(k))
             body.set_verts([sc.vertices[f] for f in traj.target_faces])
@@ -81,7 +81,7 @@ def write_video(traj: Trajectory, path, frames: int | None = DEFAULT_FRAMES, fps
             fr, gr = sc.robots[~sc.gripping], sc.robots[sc.gripping]
             free.set_data_3d(fr[:, 0], fr[:, 1], fr[:, 2])
             grip.set_data_3d(gr[:, 0], gr[:, 1], gr[:, 2])
-            top = float(sc.tension.max(initial=0.0))
+            top = S.largest_tension(sc.tension)
             caption.set_text(f"t = {sc.t:.2f} s   {int(sc.gripping.sum())} of {len(sc.gripping)} robots gripping"
                              f"   largest tension {top:.3g} N")
             fig.canvas.draw()

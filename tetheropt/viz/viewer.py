@@ -48,7 +48,7 @@ def _frame_data(traj: Trajectory, k: int, decimals: int, go) -> list:
 
 def _caption(traj: Trajectory, k: int) -> str:
     n_grip = int(S.grip_state(traj, k).sum())
-    top = float(traj.tension[k].max(initial=0.0)) if traj.tension.size else 0.0
+    top = S.largest_tension(traj.tension[k])
     return (f"t = {traj.t[k]:.2f} s · {n_grip} of {len(traj.robot_nodes)} robots gripping"
             f" · largest tension {top:.3g} N")
 
@@ -108,7 +108,7 @@ def figure(traj: Trajectory, frames: int | None = DEFAULT_FRAMES, decimals: int 
         scene=dict(xaxis=dict(axis, title=dict(text=S.AXIS_TITLES[0])),
                    yaxis=dict(axis, title=dict(text=S.AXIS_TITLES[1])),
                    zaxis=dict(axis, title=dict(text=S.AXIS_TITLES[2])),
-                   aspectmode="cube", camera=dict(eye=dict(x=1.5, y=-1.5, z=0.9), up=dict(x=0, y=0, z=1))),
+                   aspectmode="cube", camera=dict(eye=dict(x=1.3, y=-1.3, z=0.8), up=dict(x=0, y=0, z=1))),
         updatemenus=[dict(type="buttons", direction="left", x=0.02, y=0.0, xanchor="left", yanchor="top",
                           pad=dict(t=8, r=8), showactive=False, buttons=[play, pause])],
         sliders=[dict(active=0, x=0.2, y=0.0, len=0.78, xanchor="left", yanchor="top", pad=dict(t=8),
