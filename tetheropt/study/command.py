@@ -63,7 +63,8 @@ def cmd_study(args) -> int:
         print(f"{study.name}: {len(study.cases)} cases ({len(study.unique_cases())} distinct),"
               f" pipeline {study.pipeline}; varied: {', '.join(study.parameters) or 'nothing'}")
         for c in study.cases[:50]:
-            print(f"  case {c.index:4d}  {c.key}  " + ", ".join(f"{k} = {format_value(v)}" for k, v in c.params.items()))
+            shown = ", ".join(f"{k} = {format_value(v)}" for k, v in c.params.items())
+            print(f"  case {c.index:4d}  {c.key}  {shown}")
         if len(study.cases) > 50:
             print(f"  ... {len(study.cases) - 50} more")
         return 0

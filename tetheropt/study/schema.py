@@ -248,14 +248,16 @@ def _schema_error(exc: ValidationError, prefix: str = "") -> StudyError:
 
 
 def check_metrics(spec: StudyFile) -> None:
+    """Every metric the study tabulates, plots, keeps or counts as success is one its pipeline gives."""
     from .pipelines import known_metrics
 
     known = known_metrics(spec.pipeline)
     if known is None:
         return
     m = spec.metrics
+    rank_by = [spec.keep.rank_by] if spec.keep.rank_by else []
     for sec, names in (("metrics.table", m.table), ("metrics.plot", m.plot), ("metrics.heatmap", m.heatmap),
-                       ("metrics.success", [m.success]), ("keep.rank_by", [spec.keep.rank_by] if spec.keep.rank_by else [])):
+                       ("metrics.success", [m.success]), ("keep.rank_by", rank_by)):
         for n in names:
             if n not in known:
                 raise StudyError(sec, f"unknown metric {n!r} for pipeline '{spec.pipeline}'"

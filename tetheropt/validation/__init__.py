@@ -6,6 +6,11 @@ prediction), within a tolerance derived from the integrator's known error where 
 ``run_checks()`` runs them; ``format_checks()`` prints the table the CLI shows. The tests assert
 ``passed`` on the same :class:`Check` objects, so the numbers a user sees are the tested ones.
 
+Layout: :mod:`.check` (the :class:`Check` record), :mod:`.problems` (the problems the cases run,
+shared with the tests), :mod:`.cases` (one module a law: ``momentum``, ``energy``, ``tether``,
+``hcw``, ``contact``, ``friction``, ``grip``, ``reels``, ``time_step``; :data:`CHECKS` in table
+order) and :mod:`.runner` (:func:`run_checks`, :func:`format_checks`, :func:`validate`).
+
 Cases (name: law — reference):
 
 - ``momentum_linear``, ``momentum_angular``: Σ m v and Σ r × m v + R I ω of nodes + target are
@@ -43,6 +48,6 @@ Cases (name: law — reference):
 
 from .check import Check
 from .cases import CHECKS
-from .runner import KNOWN_FAILURES, format_checks, run_checks, validate
+from .runner import format_checks, run_checks, validate
 
-__all__ = ["Check", "CHECKS", "KNOWN_FAILURES", "run_checks", "format_checks", "validate"]
+__all__ = ["Check", "CHECKS", "run_checks", "format_checks", "validate"]

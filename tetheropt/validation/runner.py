@@ -9,11 +9,7 @@ from ..errors import TetheroptError
 from .cases import CHECKS, clear_caches
 from .check import Check
 
-__all__ = ["KNOWN_FAILURES", "run_checks", "format_checks", "validate"]
-
-# Checks that fail because of a simulator defect found by this suite (tests mark them
-# xfail(strict=True) with these reasons; the table flags them). Remove an entry when fixed.
-KNOWN_FAILURES: dict[str, str] = {}
+__all__ = ["run_checks", "format_checks", "validate"]
 
 
 def run_checks(names: Iterable[str] | None = None) -> list[Check]:
@@ -45,12 +41,8 @@ def _num(x: float) -> str:
 def format_checks(checks: list[Check], notes: bool = True) -> str:
     """A plain-text table: name, measured, expected, tolerance, unit, pass/fail, then each law."""
     head = ("check", "measured", "expected", "± tolerance", "unit", "result")
-    def verdict(c):
-        if c.passed:
-            return "pass" if c.name not in KNOWN_FAILURES else "pass (known defect fixed?)"
-        return "FAIL (known defect)" if c.name in KNOWN_FAILURES else "FAIL"
-
-    rows = [(c.name, _num(c.measured), _num(c.expected), _num(c.tolerance), c.unit, verdict(c)) for c in checks]
+    rows = [(c.name, _num(c.measured), _num(c.expected), _num(c.tolerance), c.unit, "pass" if c.passed else "FAIL")
+            for c in checks]
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
     line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
     out = [line, "  ".join("-" * w for w in widths)]
@@ -64,8 +56,6 @@ def format_checks(checks: list[Check], notes: bool = True) -> str:
         out.append(f"{c.name}: {c.law}")
         if notes and c.note:
             out.append(f"    {c.note}")
-        if not c.passed and c.name in KNOWN_FAILURES:
-            out.append(f"    known defect: {KNOWN_FAILURES[c.name]}")
     return "\n".join(out)
 
 

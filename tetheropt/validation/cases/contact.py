@@ -13,11 +13,11 @@ from ..problems import base_problem, shipped_problem, simulator
 
 def _bounce(law: str, e: float, v: float = 2.0):
     p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.radius_m": 0.1,
-                  "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
-                  "friction.static": 0.0, "friction.dynamic": 0.0,
-                  "contact.stiffness": 1e6, "contact.restitution": e, "contact.damping_model": law,
-                  "initial.velocity_m_s": [0.0, v, 0.0],  # sizes the contact time-step check
-                  "sim.dt_s": 1e-5, "sim.duration_s": 0.06, "sim.output_rate_hz": 1000.0})
+                      "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
+                      "friction.static": 0.0, "friction.dynamic": 0.0,
+                      "contact.stiffness": 1e6, "contact.restitution": e, "contact.damping_model": law,
+                      "initial.velocity_m_s": [0.0, v, 0.0],  # sizes the contact time-step check
+                      "sim.dt_s": 1e-5, "sim.duration_s": 0.06, "sim.output_rate_hz": 1000.0})
     sim = simulator(p)
     sim.state.pos[0] = [0.0, -0.5 - 0.1 - 0.005, 0.0]
     sim.state.vel[0] = [0.0, v, 0.0]
@@ -42,12 +42,12 @@ def _restitution_case(law: str, e: float = 0.3, others: tuple = (0.5, 0.8)) -> C
     ok = all(abs(m - q) <= 0.01 * q for _, m, q, _ in rows)
     name = "restitution_" + law.replace("-", "_")
     return make_check(name,
-                  f"rebound/impact speed of a sphere on a fixed face ({law}, requested e = {e}) equals the"
-                  f" law's own restitution restitution_of(χ = {chi:.4g}, n = {n:g}), within 1 %",
-                  measured, predicted, 0.01 * predicted, "1",
-                  "; ".join(f"e = {ei}: measured {m:.4f}, law predicts {q:.4f} (misses e by {(q - ei) / ei:+.1%})"
-                            for ei, m, q, _ in rows),
-                  extra_ok=ok)
+                      f"rebound/impact speed of a sphere on a fixed face ({law}, requested e = {e}) equals the"
+                      f" law's own restitution restitution_of(χ = {chi:.4g}, n = {n:g}), within 1 %",
+                      measured, predicted, 0.01 * predicted, "1",
+                      "; ".join(f"e = {ei}: measured {m:.4f}, law predicts {q:.4f} (misses e by {(q - ei) / ei:+.1%})"
+                                for ei, m, q, _ in rows),
+                      extra_ok=ok)
 
 
 def check_restitution_calibrated() -> Check:
@@ -100,9 +100,9 @@ def check_segment_once() -> Check:
     forces = np.array([_chain_on_face(True, 0.0, s)[0] for s in shifts])
     jump = float((np.abs(np.diff(forces)) / forces[1:]).max())
     return make_check("segment_once",
-                  "segment contact counted once: a chain lying on a face (tilts 0-1e-3 rad) gets the"
-                  " normal force of node contacts alone (relative difference), and sliding its end over an"
-                  " edge in 0.1 mm steps changes the force by < 5 % a step",
-                  worst, 0.0, 0.02, "rel",
-                  "; ".join(rows) + f"; largest step change over the edge {jump:.2%}",
-                  extra_ok=jump < 0.05)
+                      "segment contact counted once: a chain lying on a face (tilts 0-1e-3 rad) gets the"
+                      " normal force of node contacts alone (relative difference), and sliding its end over an"
+                      " edge in 0.1 mm steps changes the force by < 5 % a step",
+                      worst, 0.0, 0.02, "rel",
+                      "; ".join(rows) + f"; largest step change over the edge {jump:.2%}",
+                      extra_ok=jump < 0.05)

@@ -12,8 +12,8 @@ from ..problems import capture_problem, shipped_problem, simulator
 
 def _conservative_drift(segments: bool, dt: float):
     p = capture_problem(**{"tether.damping_ratio": 0.0, "friction.static": 0.0, "friction.dynamic": 0.0,
-                            "contact.restitution": 1.0, "contact.damping_model": "lankarani-nikravesh",
-                            "contact.segments": segments, "sim.dt_s": dt, "sim.duration_s": 0.6})
+                           "contact.restitution": 1.0, "contact.damping_model": "lankarani-nikravesh",
+                           "contact.segments": segments, "sim.dt_s": dt, "sim.duration_s": 0.6})
     sim = simulator(p)
     traj = sim.run()
     E = traj.total_energy()
@@ -32,14 +32,14 @@ def _conservative_case(name: str, segments: bool) -> Check:
     converges = drift < 1e-9 or ratio >= 2.0
     seg = "node and segment (capsule) contacts" if segments else "node contacts only (contact.segments = false)"
     return make_check(name,
-                  "mechanical energy conserved with damping off (tether ξ=0, e=1 → χ=0, μ=0, no grip;"
-                  f" {seg}): max|E−E0|/E0 ≤ h ω_max, the O(h) energy error bound of symplectic Euler,"
-                  " and the error is O(h) (4× the step, ≈ 4× the error)",
-                  drift, 0.0, bound, "rel",
-                  f"h = {h:.3g} s, ω_max = {2 / h_max:.4g} rad/s; drift at 4h / drift at h = {ratio:.3g}"
-                  f" (O(h): ≈ 4, required ≥ 2); {contact_note(traj)};"
-                  f" peak contact potential {traj.energy['contact_potential'].max():.3g} J",
-                  extra_ok=converges)
+                      "mechanical energy conserved with damping off (tether ξ=0, e=1 → χ=0, μ=0, no grip;"
+                      f" {seg}): max|E−E0|/E0 ≤ h ω_max, the O(h) energy error bound of symplectic Euler,"
+                      " and the error is O(h) (4× the step, ≈ 4× the error)",
+                      drift, 0.0, bound, "rel",
+                      f"h = {h:.3g} s, ω_max = {2 / h_max:.4g} rad/s; drift at 4h / drift at h = {ratio:.3g}"
+                      f" (O(h): ≈ 4, required ≥ 2); {contact_note(traj)};"
+                      f" peak contact potential {traj.energy['contact_potential'].max():.3g} J",
+                      extra_ok=converges)
 
 
 def check_energy_conservative() -> Check:
@@ -71,13 +71,14 @@ def _audit_case(name: str, segments: bool, physical: bool = False) -> Check:
     seg = "" if segments else ", contact.segments = false"
     what = "without" if physical else "with"
     return make_check(name,
-                  f"energy audit of the {'physical' if physical else 'paper-like'} capture ('x', 21 nodes, 15 m/s,"
-                  f" HCW, drag, damping, friction, grips{seg}) closes {what} the contact-switching energy:"
-                  " max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
-                  res_plain if physical else res_credit, 0.0, 1e-3, "rel",
-                  f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
-                  f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J; contact switching"
-                  f" {e['work_switching'][-1]:.3g} J; residual {res_plain:.3g} without it, {res_credit:.3g} with it")
+                      f"energy audit of the {'physical' if physical else 'paper-like'} capture ('x', 21 nodes, 15 m/s,"
+                      f" HCW, drag, damping, friction, grips{seg}) closes {what} the contact-switching energy:"
+                      " max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
+                      res_plain if physical else res_credit, 0.0, 1e-3, "rel",
+                      f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
+                      f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J; contact switching"
+                      f" {e['work_switching'][-1]:.3g} J; residual {res_plain:.3g} without it,"
+                      f" {res_credit:.3g} with it")
 
 
 def check_energy_audit() -> Check:

@@ -46,12 +46,12 @@ def check_grip_follow() -> Check:
     measured = float(dist.max()) if dist.size else math.nan
     turned = math.degrees(w * (traj.t[-1] - (grips[0]["t"] if grips else 0.0)))
     return make_check("grip_follow",
-                  "a robot touching slower than grip_max_speed grips (event 'grip') and then stays at its"
-                  " body-fixed anchor while the target tumbles: max |x − anchor| ≤ v/ω_g + mω²r/k_g",
-                  measured, 0.0, bound, "m",
-                  f"{len(grips)} grip event(s) (touch speed {grips[0]['value'] if grips else math.nan:.3g} m/s),"
-                  f" {len(releases)} release(s); target turned {turned:.0f}° while gripped",
-                  extra_ok=(len(grips) == 1 and not releases))
+                      "a robot touching slower than grip_max_speed grips (event 'grip') and then stays at its"
+                      " body-fixed anchor while the target tumbles: max |x − anchor| ≤ v/ω_g + mω²r/k_g",
+                      measured, 0.0, bound, "m",
+                      f"{len(grips)} grip event(s) (touch speed {grips[0]['value'] if grips else math.nan:.3g} m/s),"
+                      f" {len(releases)} release(s); target turned {turned:.0f}° while gripped",
+                      extra_ok=(len(grips) == 1 and not releases))
 
 
 def check_grip_release() -> Check:
@@ -73,13 +73,12 @@ def check_grip_release() -> Check:
     # release within the first few steps of the pull: load between S and S plus one step's growth
     ok = bool(grips) and not early and bool(releases) and load >= S
     return make_check("grip_release",
-                  "a gripper holds a 0.8×strength pull and lets go under a 1.2×strength pull at a load"
-                  " ≥ grip_strength_n (event 'release' value)",
-                  load, S, 0.2 * S, "N",
-                  f"{len(grips)} grip(s), releases at t = {[round(e['t'], 4) for e in releases]} s"
-                  f" (pull above strength from {t_pull} s), {len(early)} release(s) below strength",
-                  extra_ok=ok)
-
+                      "a gripper holds a 0.8×strength pull and lets go under a 1.2×strength pull at a load"
+                      " ≥ grip_strength_n (event 'release' value)",
+                      load, S, 0.2 * S, "N",
+                      f"{len(grips)} grip(s), releases at t = {[round(e['t'], 4) for e in releases]} s"
+                      f" (pull above strength from {t_pull} s), {len(early)} release(s) below strength",
+                      extra_ok=ok)
 
 
 def _landing(v: float, dt: float, strength: float = 200.0, pull: float = 1.0):
@@ -109,10 +108,10 @@ def check_grip_landing() -> Check:
             bad += len(releases) + (len(grips) != 1)
             rows.append(f"{v:g} m/s @ {dt * 1e6:g} µs: {len(grips)} grip, {len(releases)} release")
     return make_check("grip_landing",
-                  "a gripper closes at a touch slower than grip_max_speed and holds through the landing's"
-                  " rebound and a 1 N pull for 1 s: the mount's transmitted force stays below"
-                  " grip_strength_n (count of runs with a release or without exactly one grip)",
-                  float(bad), 0.0, 0.0, "runs", "; ".join(rows))
+                      "a gripper closes at a touch slower than grip_max_speed and holds through the landing's"
+                      " rebound and a 1 N pull for 1 s: the mount's transmitted force stays below"
+                      " grip_strength_n (count of runs with a release or without exactly one grip)",
+                      float(bad), 0.0, 0.0, "runs", "; ".join(rows))
 
 
 def check_grip_limits() -> Check:
@@ -121,9 +120,10 @@ def check_grip_limits() -> Check:
     torn = bool(grips) and bool(releases) and releases[0]["value"] >= 0.5
     traj4, grips4, _ = _landing(4.0, 1e-6)
     return make_check("grip_limits",
-                  "grip_strength_n 0.5 N under a 1 N pull: released at a load ≥ 0.5 N; a 4 m/s touch"
-                  " (grip_max_speed 3 m/s) does not grip (number of grips at 4 m/s)",
-                  float(len(grips4)), 0.0, 0.0, "grips",
-                  f"0.5 N gripper: {len(grips)} grip, release load {releases[0]['value'] if releases else math.nan:.3g}"
-                  f" N at t = {releases[0]['t'] if releases else math.nan:.4g} s",
-                  extra_ok=torn)
+                      "grip_strength_n 0.5 N under a 1 N pull: released at a load ≥ 0.5 N; a 4 m/s touch"
+                      " (grip_max_speed 3 m/s) does not grip (number of grips at 4 m/s)",
+                      float(len(grips4)), 0.0, 0.0, "grips",
+                      f"0.5 N gripper: {len(grips)} grip, release load"
+                      f" {releases[0]['value'] if releases else math.nan:.3g}"
+                      f" N at t = {releases[0]['t'] if releases else math.nan:.4g} s",
+                      extra_ok=torn)

@@ -25,7 +25,7 @@ def check_hcw_drift() -> Check:
     """A lone robot in free drift for one orbit against the closed-form HCW state transition."""
     dt, periods = 1.0, 1.0
     p = base_problem({"orbit.dynamics": "hcw", "tether.topology": "none", "tether.nodes": 1, "robots.count": 1,
-                  "sim.dt_s": dt, "sim.output_rate_hz": 0.01, "sim.control_rate_hz": 0.01})
+                      "sim.dt_s": dt, "sim.output_rate_hz": 0.01, "sim.control_rate_hz": 0.01})
     n = p.orbit.mean_motion_rad_s
     T = round(periods * 2 * math.pi / n / dt) * dt
     x0 = np.array([10.0, -50.0, 5.0, 0.01, -0.02, 0.005])
@@ -40,8 +40,8 @@ def check_hcw_drift() -> Check:
     predicted = float(np.linalg.norm(se[:3] - ref[:3]))  # the O(h) error of the scheme itself
     tol = 1.5 * predicted + 1e-6
     return make_check("hcw_drift",
-                  "free drift of a lone robot under HCW matches the closed-form Clohessy-Wiltshire"
-                  " state-transition matrix after one orbit: |r_sim − Φ(T) x0|",
-                  err, 0.0, tol, "m",
-                  f"T = {T:.0f} s, h = {dt:g} s (n h = {n * dt:.2e}); O(h) error of semi-implicit Euler"
-                  f" predicted from its one-step map: {predicted:.3g} m (tolerance 1.5×); |r0| = 51 m")
+                      "free drift of a lone robot under HCW matches the closed-form Clohessy-Wiltshire"
+                      " state-transition matrix after one orbit: |r_sim − Φ(T) x0|",
+                      err, 0.0, tol, "m",
+                      f"T = {T:.0f} s, h = {dt:g} s (n h = {n * dt:.2e}); O(h) error of semi-implicit Euler"
+                      f" predicted from its one-step map: {predicted:.3g} m (tolerance 1.5×); |r0| = 51 m")

@@ -56,9 +56,9 @@ def check_momentum_linear() -> Check:
     P, _, scale, _ = _momenta(traj, p)
     drift = float(np.linalg.norm(P - P[0], axis=1).max() / scale)
     return make_check("momentum_linear",
-                  "linear momentum Σm v of nodes + target conserved (free space, no drag/thrust; contact,"
-                  " friction, tether damping on): max |P(t) − P(0)| / max Σ|m v|",
-                  drift, 0.0, 1e-9, "rel", contact_note(traj))
+                      "linear momentum Σm v of nodes + target conserved (free space, no drag/thrust; contact,"
+                      " friction, tether damping on): max |P(t) − P(0)| / max Σ|m v|",
+                      drift, 0.0, 1e-9, "rel", contact_note(traj))
 
 
 def _angular_case(name: str, traj, p: Problem, what: str) -> Check:
@@ -72,11 +72,11 @@ def _angular_case(name: str, traj, p: Problem, what: str) -> Check:
     h, T = p.sim.dt_s, float(traj.t[-1])
     tol = h * T * w * w * spin / scale  # explicit Euler on Euler's equations: O(h) error h T ω² |Iω|
     return make_check(name,
-                  "angular momentum Σ r×m v + R I ω of nodes + target about the LVLH origin conserved"
-                  f" ({what}): max |L(t) − L(0)| / max Σ|L_i|",
-                  drift, 0.0, tol, "rel",
-                  f"{contact_note(traj)}; tolerance h T ω² |Iω| / scale (explicit rotation step),"
-                  f" h = {h:g} s, ω_max = {w:.3g} rad/s")
+                      "angular momentum Σ r×m v + R I ω of nodes + target about the LVLH origin conserved"
+                      f" ({what}): max |L(t) − L(0)| / max Σ|L_i|",
+                      drift, 0.0, tol, "rel",
+                      f"{contact_note(traj)}; tolerance h T ω² |Iω| / scale (explicit rotation step),"
+                      f" h = {h:g} s, ω_max = {w:.3g} rad/s")
 
 
 def check_momentum_angular() -> Check:

@@ -83,17 +83,17 @@ def check_reel_momentum_mass() -> Check:
     l_rel = float(np.linalg.norm(L - L[0], axis=1).max() / np.linalg.norm(l_i, axis=2).sum(1).max())
     com_pred = merges * float(m.node_mass[m.arm_nodes[0, 1]]) * 0.5 * float(m.reel_nominal[0]) / M
     return make_check("reel_momentum_mass",
-                  "a drifting line swung by one robot and reeled in by the other at 0.5 m/s (free space, no"
-                  " thrust; nodes taken onto the reel): Σ m v (stowed nodes at their robot's velocity) conserved"
-                  " to round-off, max |P(t) − P(0)| / max Σ|m v|; mass exact: Σ body masses = Σ node masses,"
-                  " each robot's = its own + its stowed nodes' (to N ε)",
-                  drift, 0.0, 1e-9, "rel",
-                  f"{merges} nodes taken in (stowed {traj.reel_k[0, 0]} → {traj.reel_k[-1, 0]}), |ΔP| max"
-                  f" {np.linalg.norm(P - P[0], axis=1).max():.2g} kg m/s of {scale:.3g}; mass error {mass_err:.2g}"
-                  f" (tolerance {mass_tol:.2g}); not conserved by the lumped catch (a node moved onto its robot):"
-                  f" centre of mass off its straight line by {com:.2g} m (estimate merges × m_n ½ l_nom / M ="
-                  f" {com_pred:.2g} m), angular momentum about the origin {l_rel:.2g} of max Σ|r × m v|",
-                  extra_ok=mass_err <= mass_tol and merges > 0)
+                      "a drifting line swung by one robot and reeled in by the other at 0.5 m/s (free space, no"
+                      " thrust; nodes taken onto the reel): Σ m v (stowed nodes at their robot's velocity) conserved"
+                      " to round-off, max |P(t) − P(0)| / max Σ|m v|; mass exact: Σ body masses = Σ node masses,"
+                      " each robot's = its own + its stowed nodes' (to N ε)",
+                      drift, 0.0, 1e-9, "rel",
+                      f"{merges} nodes taken in (stowed {traj.reel_k[0, 0]} → {traj.reel_k[-1, 0]}), |ΔP| max"
+                      f" {np.linalg.norm(P - P[0], axis=1).max():.2g} kg m/s of {scale:.3g}; mass error {mass_err:.2g}"
+                      f" (tolerance {mass_tol:.2g}); not conserved by the lumped catch (a node moved onto its robot):"
+                      f" centre of mass off its straight line by {com:.2g} m (estimate merges × m_n ½ l_nom / M ="
+                      f" {com_pred:.2g} m), angular momentum about the origin {l_rel:.2g} of max Σ|r × m v|",
+                      extra_ok=mass_err <= mass_tol and merges > 0)
 
 
 def _reel_audit_run(dt: float):
@@ -115,17 +115,17 @@ def check_reel_audit() -> Check:
     t_max = float(traj.reel_tension.max())
     stall = p.reels.max_tension_n
     return make_check("reel_audit",
-                  "energy audit of a reel-in against tension (the robots thrust apart with 1 N, robot 0 reels in"
-                  " 1 m at 0.5 m/s, nodes taken in): max|ΔE − (W_thrust + W_reel − D)| / W_reel ≤ 1e-3, the"
-                  " reel never stalling; the residual is the integrator's O(h) error (2× the step, ≈ 2× the"
-                  " residual, ≥ 1.5× required)",
-                  res / w, 0.0, 1e-3, "rel",
-                  f"h = {h:g} s; motor work {w:.4g} J, thrust work {e['work_thrust'][-1]:.4g} J, dissipated: tether"
-                  f" {e['dissipated_tether'][-1]:.3g} J, reel catch {e['dissipated_reel'][-1]:.3g} J, clutch"
-                  f" {e['dissipated_clutch'][-1]:.3g} J; residual {res:.3g} J at h, {res2:.3g} J at 2h (ratio"
-                  f" {ratio:.3g}); peak reel tension {t_max:.3g} N (stall {stall:g} N); stowed"
-                  f" {traj.reel_k[0, 0]} → {traj.reel_k[-1, 0]}",
-                  extra_ok=w > 0.0 and t_max < stall and ratio >= 1.5)
+                      "energy audit of a reel-in against tension (the robots thrust apart with 1 N, robot 0 reels in"
+                      " 1 m at 0.5 m/s, nodes taken in): max|ΔE − (W_thrust + W_reel − D)| / W_reel ≤ 1e-3, the"
+                      " reel never stalling; the residual is the integrator's O(h) error (2× the step, ≈ 2× the"
+                      " residual, ≥ 1.5× required)",
+                      res / w, 0.0, 1e-3, "rel",
+                      f"h = {h:g} s; motor work {w:.4g} J, thrust work {e['work_thrust'][-1]:.4g} J, dissipated: tether"
+                      f" {e['dissipated_tether'][-1]:.3g} J, reel catch {e['dissipated_reel'][-1]:.3g} J, clutch"
+                      f" {e['dissipated_clutch'][-1]:.3g} J; residual {res:.3g} J at h, {res2:.3g} J at 2h (ratio"
+                      f" {ratio:.3g}); peak reel tension {t_max:.3g} N (stall {stall:g} N); stowed"
+                      f" {traj.reel_k[0, 0]} → {traj.reel_k[-1, 0]}",
+                      extra_ok=w > 0.0 and t_max < stall and ratio >= 1.5)
 
 
 def check_reel_clutch() -> Check:
@@ -149,17 +149,17 @@ def check_reel_clutch() -> Check:
     t_max = float(T.max())
     splits = int((traj.reel_k[0] - traj.reel_k[-1]).sum())
     return make_check("reel_clutch",
-                  "two robots flying apart at ±3 m/s on a line whose reels hold (clutch 50 N): the tension at each"
-                  " reel never exceeds clutch_tension_n, and the clutches' heat is ∫T dl over the length paid out"
-                  " (relative difference; tolerance the strain at the clutch tension, T/EA: the heat of tether"
-                  " paid out at strain ε lies between T dl and T (1 + ε) dl)",
-                  heat / t_dl - 1.0, 0.0, eps, "rel",
-                  f"peak reel tension {t_max:.10g} N; clutch heat {heat:.5g} J, ∫T dl {t_dl:.5g} J (T/(2EA) ="
-                  f" {0.5 * eps:.3g}: the model books T (1 + ε/2) dl, the strain energy of the length let out);"
-                  f" paid out {payout[0]:.4g} m and {payout[1]:.4g} m, {splits} nodes let out; kinetic energy at"
-                  f" start {ke0:.4g} J, audit residual {res:.3g} J",
-                  extra_ok=t_max <= clutch * (1.0 + 1e-9) and bool(np.all(payout > 0.0)) and splits > 0
-                  and res <= 1e-3 * heat)
+                      "two robots flying apart at ±3 m/s on a line whose reels hold (clutch 50 N): the tension at each"
+                      " reel never exceeds clutch_tension_n, and the clutches' heat is ∫T dl over the length paid out"
+                      " (relative difference; tolerance the strain at the clutch tension, T/EA: the heat of tether"
+                      " paid out at strain ε lies between T dl and T (1 + ε) dl)",
+                      heat / t_dl - 1.0, 0.0, eps, "rel",
+                      f"peak reel tension {t_max:.10g} N; clutch heat {heat:.5g} J, ∫T dl {t_dl:.5g} J (T/(2EA) ="
+                      f" {0.5 * eps:.3g}: the model books T (1 + ε/2) dl, the strain energy of the length let out);"
+                      f" paid out {payout[0]:.4g} m and {payout[1]:.4g} m, {splits} nodes let out; kinetic energy at"
+                      f" start {ke0:.4g} J, audit residual {res:.3g} J",
+                      extra_ok=t_max <= clutch * (1.0 + 1e-9) and bool(np.all(payout > 0.0)) and splits > 0
+                      and res <= 1e-3 * heat)
 
 
 def check_reel_stall() -> Check:
@@ -187,18 +187,19 @@ def check_reel_stall() -> Check:
     sel = t >= T_s - 0.3
     rate = float(-np.polyfit(t[sel], A[sel], 1)[0])
     return make_check("reel_stall",
-                  "a reel commanded to reel in at 0.5 m/s against a 30 N pull, stall 20 N: the arm does not"
-                  " shorten while the tension at the reel exceeds the stall and starts within one output"
-                  " interval of it falling to the stall (the pull ramps to 2 N); it never pulls more than the"
-                  " stall (to the step's l̇ h / l); once the pull is 2 N it reels in at the commanded rate"
-                  " (arm length rate over the last 0.3 s; exact to round-off)",
-                  rate, _REEL_RATE, 1e-9, "m/s",
-                  f"arm held at {A[0]:.4g} m for {t[i_move - 1]:.4g} s, reel tension {T[1]:.4g} →"
-                  f" {T[i_below - 1]:.5g} N"
-                  f" (pull {pull(t[i_move - 1]):.4g} N when it started); peak reel tension while reeling in"
-                  f" {t_reel:.7g} N (bound {t_tol:.7g} N); last 0.3 s: tension {T[sel].min():.3g}-{T[sel].max():.3g}"
-                  f" N, arm {A[-1]:.4g} m, rate − command {rate - _REEL_RATE:.2g} m/s",
-                  extra_ok=held and prompt and t_reel <= t_tol)
+                      "a reel commanded to reel in at 0.5 m/s against a 30 N pull, stall 20 N: the arm does not"
+                      " shorten while the tension at the reel exceeds the stall and starts within one output"
+                      " interval of it falling to the stall (the pull ramps to 2 N); it never pulls more than the"
+                      " stall (to the step's l̇ h / l); once the pull is 2 N it reels in at the commanded rate"
+                      " (arm length rate over the last 0.3 s; exact to round-off)",
+                      rate, _REEL_RATE, 1e-9, "m/s",
+                      f"arm held at {A[0]:.4g} m for {t[i_move - 1]:.4g} s, reel tension {T[1]:.4g} →"
+                      f" {T[i_below - 1]:.5g} N"
+                      f" (pull {pull(t[i_move - 1]):.4g} N when it started); peak reel tension while reeling in"
+                      f" {t_reel:.7g} N (bound {t_tol:.7g} N); last 0.3 s: tension"
+                      f" {T[sel].min():.3g}-{T[sel].max():.3g}"
+                      f" N, arm {A[-1]:.4g} m, rate − command {rate - _REEL_RATE:.2g} m/s",
+                      extra_ok=held and prompt and t_reel <= t_tol)
 
 
 def _reel_through(rate: float, duration_s: float, accel: float):
@@ -247,13 +248,13 @@ def check_reel_split_merge_stable() -> Check:
                     f" node {c['v_rel']:.3g} m/s relative to the reeling robot, smallest loss step"
                     f" {c['loss_steps']:.2g} J")
     return make_check("reel_split_merge_stable",
-                  "reel-in from 2 m to reels.min_length_m 0.3 m and pay-out of the whole 2 m stored (0.25 m"
-                  " elements, ±1 N holding the line taut, sim.dt_s = 5 µs as in the shipped problems): the arm"
-                  " ends at 0.3 m and at 2 + 2 m exactly (its length and the sum of its rest lengths, to n ε L);"
-                  " nodes stowed/let out = length reeled / nominal element; the element at the reel stays within"
-                  " 0.5-2 × nominal; stable: audit ≤ 1e-3 of the motor's work, energy never above what was put in,"
-                  " losses never negative, no tether node faster than 2 × the reel rate relative to the robot",
-                  err, 0.0, tol, "m", "; ".join(rows), extra_ok=ok)
+                      "reel-in from 2 m to reels.min_length_m 0.3 m and pay-out of the whole 2 m stored (0.25 m"
+                      " elements, ±1 N holding the line taut, sim.dt_s = 5 µs as in the shipped problems): the arm"
+                      " ends at 0.3 m and at 2 + 2 m exactly (its length and the sum of its rest lengths, to n ε L);"
+                      " nodes stowed/let out = length reeled / nominal element; the element at the reel stays within"
+                      " 0.5-2 × nominal; stable: audit ≤ 1e-3 of the motor's work, energy never above what was put in,"
+                      " losses never negative, no tether node faster than 2 × the reel rate relative to the robot",
+                      err, 0.0, tol, "m", "; ".join(rows), extra_ok=ok)
 
 
 def check_reel_restart() -> Check:
@@ -281,12 +282,13 @@ def check_reel_restart() -> Check:
     changes = int(np.abs(np.diff(traj.reel_k[k:], axis=0)).sum())
     tol = _roundoff(cont, p.tether.arm_length_m)
     return make_check("reel_restart",
-                  "restart(problem, trajectory, t) from a sample of a reeling run (mid-slew, nodes taken in and"
-                  " let out, no contact): positions, velocities, rest lengths, stowed counts, arm and stored lengths"
-                  " equal the sample's, and its run repeats the original's next samples: max |Δx| over 0.45 s"
-                  " (to round-off, n ε L)",
-                  dx, 0.0, tol, "m",
-                  f"restart at t = {traj.t[k]:.4g} s, motor rates {motor[0]:.3g}, {motor[1]:.3g} m/s;"
-                  f" state equal: {same}; arm length difference {dl:.2g} m, stowed count difference {dk};"
-                  f" {changes} nodes taken in or let out after the restart; {n} samples compared",
-                  extra_ok=same and dk == 0 and changes > 0 and n == len(traj.t) - k)
+                      "restart(problem, trajectory, t) from a sample of a reeling run (mid-slew, nodes taken in and"
+                      " let out, no contact): positions, velocities, rest lengths, stowed counts, arm and"
+                      " stored lengths"
+                      " equal the sample's, and its run repeats the original's next samples: max |Δx| over 0.45 s"
+                      " (to round-off, n ε L)",
+                      dx, 0.0, tol, "m",
+                      f"restart at t = {traj.t[k]:.4g} s, motor rates {motor[0]:.3g}, {motor[1]:.3g} m/s;"
+                      f" state equal: {same}; arm length difference {dl:.2g} m, stowed count difference {dk};"
+                      f" {changes} nodes taken in or let out after the restart; {n} samples compared",
+                      extra_ok=same and dk == 0 and changes > 0 and n == len(traj.t) - k)

@@ -13,8 +13,8 @@ from ..problems import base_problem, simulator
 
 def _two_mass(stretch: float, xi: float, dt: float = 5e-6):
     p = base_problem({"tether.topology": "line", "tether.nodes": 2, "robots.count": 2, "tether.arm_length_m": 1.0,
-                  "tether.damping_ratio": xi, "initial.normal": [0.0, 0.0, 1.0],
-                  "sim.dt_s": dt, "sim.duration_s": 0.02, "sim.output_rate_hz": 1.0 / dt})
+                      "tether.damping_ratio": xi, "initial.normal": [0.0, 0.0, 1.0],
+                      "sim.dt_s": dt, "sim.duration_s": 0.02, "sim.output_rate_hz": 1.0 / dt})
     sim = simulator(p)
     m = sim.model
     l0 = m.rest_length0[0]
@@ -42,10 +42,10 @@ def check_slack_time() -> Check:
     expected = 0.5 * math.pi / w
     tol = h + expected * (w * h) ** 2 / 24.0  # half-step stagger of symplectic Euler + its frequency error
     return make_check("slack_time",
-                  "released pre-stretched 2-mass line (ξ=0) goes slack after a quarter period π/2 √(μ/k),"
-                  " μ = m1 m2/(m1+m2)",
-                  t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
-                  f"k = {k:.5g} N/m, μ = {mu:.5g} kg; tolerance h + (T/4)(ωh)²/24, h = {h:.3g} s")
+                      "released pre-stretched 2-mass line (ξ=0) goes slack after a quarter period π/2 √(μ/k),"
+                      " μ = m1 m2/(m1+m2)",
+                      t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
+                      f"k = {k:.5g} N/m, μ = {mu:.5g} kg; tolerance h + (T/4)(ωh)²/24, h = {h:.3g} s")
 
 
 def check_slack_time_damped() -> Check:
@@ -69,20 +69,19 @@ def check_slack_time_damped() -> Check:
     expected = brentq(tension, 1e-9, 0.5 * math.pi / wd)
     tol = h + expected * (w * h) ** 2 / 24.0
     return make_check("slack_time_damped",
-                  "damped 2-mass line: Kelvin-Voigt tension k s + d ṡ first reaches 0 where the damped"
-                  " oscillator's solution says (before s = 0)",
-                  t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
-                  f"mode damping ratio ζ = {z:.3f}; undamped quarter period {0.5e3 * math.pi / w:.5g} ms")
-
+                      "damped 2-mass line: Kelvin-Voigt tension k s + d ṡ first reaches 0 where the damped"
+                      " oscillator's solution says (before s = 0)",
+                      t_slack * 1e3, expected * 1e3, tol * 1e3, "ms",
+                      f"mode damping ratio ζ = {z:.3f}; undamped quarter period {0.5e3 * math.pi / w:.5g} ms")
 
 
 def check_tension_wave() -> Check:
     """A velocity step at one end of a 101-node line: the tension front travels at √(E/ρ)."""
     nodes, length, v = 101, 10.0, 1.0
     dt = 2e-6
-    p = base_problem({"tether.topology": "line", "tether.nodes": nodes, "robots.count": 2, "tether.arm_length_m": length,
-                  "tether.damping_ratio": 0.0, "sim.dt_s": dt, "sim.duration_s": 2.4e-3,
-                  "sim.output_rate_hz": 1.0 / dt})
+    p = base_problem({"tether.topology": "line", "tether.nodes": nodes, "robots.count": 2,
+                      "tether.arm_length_m": length, "tether.damping_ratio": 0.0, "sim.dt_s": dt,
+                      "sim.duration_s": 2.4e-3, "sim.output_rate_hz": 1.0 / dt})
     sim = simulator(p)
     u = sim.state.pos[0] - sim.state.pos[-1]
     sim.state.vel[0] = v * u / np.linalg.norm(u)  # the end robot pulls away from the line
@@ -101,19 +100,19 @@ def check_tension_wave() -> Check:
     # the half level of ∫_X^∞ Ai lies at X = −0.4096: the front's half point lags x/c by 0.41 widths
     airy_pred = expected + 0.4096029560737012 * airy
     return make_check("tension_wave",
-                  "tension front of a velocity step reaches an element at distance x after x/√(E/ρ)"
-                  " (lumped chain: l0√(k/m) = √(E/ρ)); arrival = half the impedance tension ρAc·v",
-                  t_half * 1e3, expected * 1e3, tol * 1e3, "ms",
-                  f"x = {x:.3g} m, c = {c:.5g} m/s, measured front speed {x / t_half:.5g} m/s;"
-                  f" plateau ρAcv = {plateau:.3g} N, peak {traj.tension[:, j].max():.3g} N;"
-                  f" tolerance (j/8)^(1/3) l0/c + 2h; Airy-front prediction of the half point"
-                  f" {airy_pred * 1e3:.5g} ms (measured − that = {(t_half - airy_pred) * 1e6:+.2f} µs)")
+                      "tension front of a velocity step reaches an element at distance x after x/√(E/ρ)"
+                      " (lumped chain: l0√(k/m) = √(E/ρ)); arrival = half the impedance tension ρAc·v",
+                      t_half * 1e3, expected * 1e3, tol * 1e3, "ms",
+                      f"x = {x:.3g} m, c = {c:.5g} m/s, measured front speed {x / t_half:.5g} m/s;"
+                      f" plateau ρAcv = {plateau:.3g} N, peak {traj.tension[:, j].max():.3g} N;"
+                      f" tolerance (j/8)^(1/3) l0/c + 2h; Airy-front prediction of the half point"
+                      f" {airy_pred * 1e3:.5g} ms (measured − that = {(t_half - airy_pred) * 1e6:+.2f} µs)")
 
 
 def check_compression_force_free() -> Check:
     """A line shorter than its rest length carries exactly zero tension; its nodes fly straight."""
     p = base_problem({"tether.topology": "line", "tether.nodes": 6, "robots.count": 2, "tether.arm_length_m": 1.0,
-                  "sim.dt_s": 1e-5, "sim.duration_s": 0.1})
+                      "sim.dt_s": 1e-5, "sim.duration_s": 0.1})
     sim = simulator(p)
     s = sim.state
     c = s.pos.mean(axis=0)
@@ -129,8 +128,8 @@ def check_compression_force_free() -> Check:
     L = np.linalg.norm(np.diff(traj.node_pos, axis=1), axis=2)
     slack = bool((L < traj.rest_length).all())
     return make_check("compression_force_free",
-                  "a rope cannot push: elements shorter than l0 carry tension exactly 0 and the nodes move"
-                  " ballistically (max |x − (x0 + v0 t)|)",
-                  dev, 0.0, 1e-12, "m",
-                  f"max tension {t_max:g} N, max |v − v0| {vel_dev:g} m/s, all elements slack: {slack}",
-                  extra_ok=(t_max == 0.0 and vel_dev == 0.0 and slack))
+                      "a rope cannot push: elements shorter than l0 carry tension exactly 0 and the nodes move"
+                      " ballistically (max |x − (x0 + v0 t)|)",
+                      dev, 0.0, 1e-12, "m",
+                      f"max tension {t_max:g} N, max |v − v0| {vel_dev:g} m/s, all elements slack: {slack}",
+                      extra_ok=(t_max == 0.0 and vel_dev == 0.0 and slack))

@@ -46,9 +46,9 @@ def check_dt_bound() -> Check:
         settle[f] = float(abs(np.linalg.norm(s.pos[1] - s.pos[0]) - m.rest_length0[0] - F / k) / (F / k))
     stable = settle[0.98] < 1e-3 and settle[1.02] > 0.1
     return make_check("dt_bound",
-                  "stable-step bound of a 2-mass line equals 2(√(1+ζ²) − ζ)/ω, ω = √(2k/m); a larger"
-                  " sim.dt_s is refused (ProblemError naming sim.dt_s and the bound)",
-                  bound * 1e6, expected * 1e6, 1e-9 * expected * 1e6, "µs",
-                  f"ζ = {z:.4f}, ω = {w:.5g} rad/s; refused at 1.01×: {refused}; |s − F/k|/(F/k) after 6000"
-                  f" steps: {settle[0.98]:.2g} at 0.98×, {settle[1.02]:.2g} at 1.02× the bound",
-                  extra_ok=refused and stable)
+                      "stable-step bound of a 2-mass line equals 2(√(1+ζ²) − ζ)/ω, ω = √(2k/m); a larger"
+                      " sim.dt_s is refused (ProblemError naming sim.dt_s and the bound)",
+                      bound * 1e6, expected * 1e6, 1e-9 * expected * 1e6, "µs",
+                      f"ζ = {z:.4f}, ω = {w:.5g} rad/s; refused at 1.01×: {refused}; |s − F/k|/(F/k) after 6000"
+                      f" steps: {settle[0.98]:.2g} at 0.98×, {settle[1.02]:.2g} at 1.02× the bound",
+                      extra_ok=refused and stable)
