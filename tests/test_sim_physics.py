@@ -2,9 +2,7 @@
 ``tetheropt validate`` prints), direct tests of the force laws, trajectory files and divergence.
 
 Each ``test_check_*`` asserts ``passed`` on the very :class:`~tetheropt.validation.Check` the CLI
-shows. Checks that fail because of a simulator defect found by this suite are listed in
-``validation.KNOWN_FAILURES`` and run as ``xfail(strict=True)``: they turn into errors as soon as
-the defect is fixed, so the entry (and the mark) must then be removed.
+shows; none is expected to fail.
 """
 
 import math
@@ -24,13 +22,6 @@ def _run(name):
     assert check.name == name
     assert math.isfinite(check.measured), check
     return check
-
-
-def _known(name):
-    """xfail(strict) for a check failing because of a known simulator defect."""
-    if name in V.KNOWN_FAILURES:
-        return pytest.mark.xfail(strict=True, reason=V.KNOWN_FAILURES[name])
-    return []
 
 
 def _assert_passed(check):
