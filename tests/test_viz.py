@@ -170,7 +170,7 @@ def test_tether_segments_and_colours_are_the_elements_and_their_tensions(page, t
         assert np.isnan(seg[:, 2]).all()  # a gap between elements
         colour = _decode(frame["data"][2]["line"]["color"]).reshape(len(edges), 3)
         assert np.abs(colour - traj.tension[k][:, None]).max() <= 0.005 + 1e-9
-        free, held = _xyz(frame["data"][3]), _xyz(frame["data"][4])
+        free, held = (x[~np.isnan(x).any(axis=1)] for x in (_xyz(frame["data"][3]), _xyz(frame["data"][4])))
         gripping = traj.grip[k].astype(bool)
         assert len(held) == gripping.sum() and len(free) == (~gripping).sum()
         assert np.abs(held - rel[ROBOTS[gripping]]).max(initial=0) < 1e-3

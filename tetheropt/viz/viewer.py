@@ -7,7 +7,8 @@ coloured by its tension, the robots as markers: green circles when free, magenta
 their gripper holds.
 
 Traces (in this order, each frame updates all of them): target faces (Mesh3d), target edges,
-tether, free robots, gripping robots.
+tether, free robots, gripping robots (a single NaN point when there is none, which keeps the
+legend entry).
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def _frame_data(traj: Trajectory, k: int, decimals: int, go) -> list:
     outline = S.face_outline(sc.vertices, traj.target_faces)
     seg = S.segments(sc.nodes, traj.edges)
     color = np.repeat(np.round(sc.tension, 2), 3).tolist()
-    free, grip = sc.robots[~sc.gripping], sc.robots[sc.gripping]
+    hidden = np.full((1, 3), np.nan)  # an empty trace would drop its legend entry
+    free, grip = (sc.robots[m] if m.any() else hidden for m in (~sc.gripping, sc.gripping))
     return [
         go.Mesh3d(x=_f32(sc.vertices[:, 0], decimals), y=_f32(sc.vertices[:, 1], decimals),
                   z=_f32(sc.vertices[:, 2], decimals)),
@@ -79,8 +81,6 @@ def figure(traj: Trajectory, frames: int | None = DEFAULT_FRAMES, decimals: int 
                             colorbar=dict(title=dict(text="tether<br>tension (N)"), len=0.6, thickness=14, x=1.0)))
     free.update(mode="markers", name=TRACE_NAMES[3], hoverinfo="skip",
                 marker=dict(size=7, color=S.ROBOT_FREE, symbol="circle"))
-    if grip.x.size == 0:  # a hidden point keeps the legend entry when no robot grips at the start
-        grip.update(x=[np.nan], y=[np.nan], z=[np.nan])
     grip.update(mode="markers", name=TRACE_NAMES[4], hoverinfo="skip",
                 marker=dict(size=8, color=S.ROBOT_GRIP, symbol="square"))
 
@@ -108,7 +108,7 @@ def figure(traj: Trajectory, frames: int | None = DEFAULT_FRAMES, decimals: int 
         scene=dict(xaxis=dict(axis, title=dict(text=S.AXIS_TITLES[0])),
                    yaxis=dict(axis, title=dict(text=S.AXIS_TITLES[1])),
                    zaxis=dict(axis, title=dict(text=S.AXIS_TITLES[2])),
-                   aspectmode="cube", camera=dict(eye=dict(x=1.3, y=-1.3, z=0.8), up=dict(x=0, y=0, z=1))),
+                   aspectmode="cube", camera=dict(eye=dict(x=1.5, y=-1.5, z=0.9), up=dict(x=0, y=0, z=1))),
         updatemenus=[dict(type="buttons", direction="left", x=0.02, y=0.0, xanchor="left", yanchor="top",
                           pad=dict(t=8, r=8), showactive=False, buttons=[play, pause])],
         sliders=[dict(active=0, x=0.2, y=0.0, len=0.78, xanchor="left", yanchor="top", pad=dict(t=8),
