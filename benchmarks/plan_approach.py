@@ -1,4 +1,4 @@
-"""Approach planner benchmark (issue 3): build, first solve and warm re-solve vs a plain casadi.Opti.
+"""Approach planner benchmark: build, first solve and warm re-solve vs a plain casadi.Opti.
 
 Problem: problems/approach_leo.toml (4 robots 'x', 1 km in 600 s to 15 m/s, taut arms) with N
 intervals and the planner's tether model: quasi-static arms ("qs"), or the dynamic reduced tether
@@ -32,26 +32,23 @@ Writes benchmarks/results/plan_approach.json.
 from __future__ import annotations
 
 import argparse
-import importlib
-import json
 import os
-import statistics
 import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from timing import ROOT, interleaved, problem_file, record_calls, subject, write_results
 
 from tetheropt import load_problem
-from tetheropt.plan import CACHE, approach
+from tetheropt.plan import CACHE, approach, load_solver
+from tetheropt.plan.approach_nlp import clear_models
 from tetheropt.plan.transcription import MultipleShooting
 
-AP = importlib.import_module("tetheropt.plan.approach")  # the module (the package exports the function)
 PERTURB = {"approach.capture_speed_m_s": 15.75, "target.angular_velocity_deg_s": [1, 0.5, 0.2]}
 
 
 def problem(N):
-    return load_problem("problems/approach_leo.toml", {"approach.intervals": N})
+    return load_problem(problem_file("approach_leo"), {"approach.intervals": N})
 
 
 def solver_for(model: str, max_iter: int, wall: float):
@@ -60,36 +57,12 @@ def solver_for(model: str, max_iter: int, wall: float):
     return {"transcription": tr, "ipopt": {"max_iter": max_iter, "max_wall_time": wall}}
 
 
-class Capture:
-    """Records the numbers MultipleShooting.solve is called with (to give Opti the same NLP)."""
-
-    def __init__(self):
-        self.calls, self.predicts = [], []
-        self._orig, self._orig_predict = MultipleShooting.solve, MultipleShooting.predict
-
-    def __enter__(self):
-        cap = self
-
-        def solve(ms, **kw):
-            cap.calls.append((ms, {k: (None if v is None else np.array(v, float)) for k, v in kw.items()}))
-            return cap._orig(ms, **kw)
-
-        def predict(ms, **kw):  # (a cold solve's predictor starts from the initial guess: Opti gets that guess)
-            cap.predicts.append((ms, {k: np.array(v, float) for k, v in kw.items()}))
-            return cap._orig_predict(ms, **kw)
-
-        MultipleShooting.solve, MultipleShooting.predict = solve, predict
-        return self
-
-    def __exit__(self, *exc):
-        MultipleShooting.solve, MultipleShooting.predict = self._orig, self._orig_predict
-
-
 def ours(N, solver):
     CACHE.clear()
-    AP._MODELS.clear()
+    clear_models()
     p = problem(N)
-    with Capture() as cap:
+    # the numbers MultipleShooting.solve and .predict are called with (to give Opti the same NLP)
+    with record_calls(MultipleShooting, "solve", "predict") as cap:
         t0 = time.perf_counter()
         plan = approach(p, solver, raise_on_fail=False)
         build_first = time.perf_counter() - t0
@@ -104,11 +77,12 @@ def ours(N, solver):
             approach(pp, {**solver, "ipopt": {**solver["ipopt"], "max_iter": 0}}, raise_on_fail=False)
     # the dynamic tether's first solve starts from a quasi-static plan (its own solve, included in
     # build+first): the NLP compared is the one the perturbed re-solve uses
-    ms = cap.calls[-1][0]
-    nominal, perturbed = next(kw for m_, kw in cap.calls if m_ is ms), cap.calls[-1][1]
+    calls = cap["solve"]
+    ms = calls[-1][0]
+    nominal, perturbed = next(kw for m_, kw in calls if m_ is ms), calls[-1][1]
     # a cold solve from the predictor (transcription.cold_predictor) starts from the predicted
     # point; Opti gets the initial guess that the predictor started from, as a plain version would
-    guess = next((kw["w0"] for m_, kw in cap.predicts if m_ is ms and not np.any(kw["lam_g0"])), None)
+    guess = next((kw["w0"] for m_, kw in cap["predict"] if m_ is ms and not np.any(kw["lam_g0"])), None)
     if guess is not None:
         nominal = {**nominal, "w0": guess}
     row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
@@ -133,31 +107,10 @@ def ours(N, solver):
     return row, (ms, nominal, perturbed, plan)
 
 
-def _subject(o, g, lb, ub):
-    """Plain constraints lb <= g <= ub, row kinds split as one writes them by hand."""
-    lb, ub = np.asarray(lb, float), np.asarray(ub, float)
-    eq = np.where(lb == ub)[0]
-    lo = np.where((lb != ub) & np.isfinite(lb) & ~np.isfinite(ub))[0]
-    up = np.where((lb != ub) & ~np.isfinite(lb) & np.isfinite(ub))[0]
-    both = np.where((lb != ub) & np.isfinite(lb) & np.isfinite(ub))[0]
-    for idx, kind in ((eq, "eq"), (lo, "lo"), (up, "up"), (both, "both")):
-        if len(idx) == 0:
-            continue
-        gi = g[idx.tolist()]
-        if kind == "eq":
-            o.subject_to(gi == lb[idx])
-        elif kind == "lo":
-            o.subject_to(gi >= lb[idx])
-        elif kind == "up":
-            o.subject_to(gi <= ub[idx])
-        else:
-            o.subject_to(o.bounded(lb[idx], gi, ub[idx]))
-
-
 def opti(N, solver, ref):
     """The same NLP in casadi.Opti, plainly; ``ref`` = (ms, nominal solve args, perturbed args, plan)."""
     ms, nom, per, plan = ref
-    model, st = ms.model, AP.load_solver(solver)
+    model, st = ms.model, load_solver(solver)
     nx, nu, np_m, nz = model.nx, model.nu, model.np, ms.stage_params
     nlp = next(v for v in CACHE.values() if getattr(v, "ms", None) is ms)
     P = nom["P"]
@@ -177,7 +130,6 @@ def opti(N, solver, ref):
     T = float(nom["lbx"][ms.offsets["T"]])
     dt = T / N
     lbg, ubg = nom["lbg"], nom["ubg"]
-    nrow = ms.defect_rows
     base, npath = ms.path_block
     o.subject_to(X[:, 0] == x_init)
     J = 0
@@ -188,10 +140,10 @@ def opti(N, solver, ref):
         else:
             o.subject_to(X[:, k + 1] == model.step(X[:, k], U[:, k], pk, dt))
         g = nlp.path(X[:, k + 1], U[:, k], ca.MX(0, 1), p_extra)
-        _subject(o, g, lbg[base + k * npath:base + (k + 1) * npath], ubg[base + k * npath:base + (k + 1) * npath])
+        subject(o, g, lbg[base + k * npath:base + (k + 1) * npath], ubg[base + k * npath:base + (k + 1) * npath])
         J = J + ca.sumsqr(U[:, k]) * dt
     rt = base + N * npath
-    _subject(o, nlp.terminal(X[:, N], p_extra), lbg[rt:], ubg[rt:])
+    subject(o, nlp.terminal(X[:, N], p_extra), lbg[rt:], ubg[rt:])
     Fmax = float(nom["ubx"][ms.offsets["U"]])
     o.subject_to(o.bounded(-Fmax, ca.vec(U), Fmax))
     if getattr(nlp, "taut_all", False) and not getattr(nlp, "n_dyn_shape", 0):
@@ -263,7 +215,7 @@ def main():
     ap.add_argument("--max-iter", type=int, default=1000)
     ap.add_argument("--dynamic-max-iter", type=int, default=150)
     ap.add_argument("--wall", type=float, default=300.0, help="IPOPT max_wall_time per solve (s)")
-    ap.add_argument("--out", default="benchmarks/results/plan_approach.json")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "plan_approach.json"))
     args = ap.parse_args()
     cases = []
     for m in args.models:
@@ -271,28 +223,13 @@ def main():
             cases.append((N, m))
     load0 = os.getloadavg()
     rows = []
-    out = Path(args.out)
+    out = args.out
     for N, m in cases:
         solver = solver_for(m, args.max_iter if m == "qs" else args.dynamic_max_iter, args.wall)
         rep = args.repeat if m == "qs" else args.dynamic_repeat
-        ours_runs, opti_runs = [], []
-        t_case = time.perf_counter()
-        for _ in range(rep):
-            r, ref = ours(N, solver)
-            ours_runs.append(r)
-            opti_runs.append(opti(N, solver, ref))
-
-        def med(runs):
-            out = {}
-            for k in runs[0]:
-                vals = [r.get(k) for r in runs]
-                out[k] = statistics.median(vals) if all(isinstance(v, (int, float)) for v in vals) else vals[0]
-            return out
-
-        o, b = med(ours_runs), med(opti_runs)
+        o, b, wall = interleaved(rep, lambda: ours(N, solver), lambda ref: opti(N, solver, ref))
         row = {"N": N, "tether_model": "quasi-static" if m == "qs" else "dynamic", "M": None if m == "qs" else int(m),
-               "repeat": rep, "ours": o, "opti": b, "case_wall_s": time.perf_counter() - t_case,
-               "load_after": os.getloadavg()}
+               "repeat": rep, "ours": o, "opti": b, "case_wall_s": wall, "load_after": os.getloadavg()}
         row["ratio_build_first"] = o["build_first_s"] / b["build_first_s"]
         row["ratio_cached_build_first"] = o["cached_build_first_s"] / b["build_first_s"]
         row["ratio_warm"] = o["warm_s"] / b["warm_s"]
@@ -304,9 +241,7 @@ def main():
               f" warm {b['warm_s']:.3f} ({b['warm_iter']} it, {b['warm_status']}) | ratios build+first"
               f" {row['ratio_build_first']:.2f} cached {row['ratio_cached_build_first']:.2f} warm {row['ratio_warm']:.2f}"
               f" | {row['case_wall_s']:.0f} s, load {row['load_after'][0]:.2f}", flush=True)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"rows": rows, "repeat": args.repeat, "load_before": load0,
-                                   "cpu_count": os.cpu_count()}, indent=2, default=str))
+        out = write_results(args.out, rows, args.repeat, load0)
     print(f"wrote {out}")
 
 

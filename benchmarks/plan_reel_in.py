@@ -30,15 +30,12 @@ Writes benchmarks/results/plan_reel_in.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import statistics
 import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from timing import ROOT, interleaved, problem_file, record_calls, subject, write_results
 
 from tetheropt import load_problem
 from tetheropt.plan import CACHE, ReelInStart, reel_in
@@ -49,7 +46,7 @@ H = 0.575  # half the 1.15 m cube
 
 
 def problem():
-    return load_problem("problems/paper_capture.toml", {"capture.mode": "active"})
+    return load_problem(problem_file("paper_capture"), {"capture.mode": "active"})
 
 
 def wrapped_start(dx: float = 0.0, dv: float = 0.0) -> ReelInStart:
@@ -64,31 +61,11 @@ def wrapped_start(dx: float = 0.0, dv: float = 0.0) -> ReelInStart:
     return ReelInStart(robot_pos=pos, robot_vel=vel, arm_length=[1.15] * 4, anchor=anc, target_vel=[0, 0.05, 0])
 
 
-class Capture:
-    """Records the numbers ReelInNLP.solve is called with (to give Opti the same NLP)."""
-
-    def __init__(self):
-        self.calls = []
-        self._orig = ReelInNLP.solve
-
-    def __enter__(self):
-        cap = self
-
-        def solve(nlp, **kw):
-            cap.calls.append((nlp, {k: (None if v is None else np.array(v, float)) for k, v in kw.items()}))
-            return cap._orig(nlp, **kw)
-
-        ReelInNLP.solve = solve
-        return self
-
-    def __exit__(self, *exc):
-        ReelInNLP.solve = self._orig
-
-
 def ours(N, objective):
     CACHE.clear()
     p = problem()
-    with Capture() as cap:
+    # the numbers ReelInNLP.solve is called with (to give Opti the same NLP)
+    with record_calls(ReelInNLP, "solve") as cap:
         t0 = time.perf_counter()
         plan = reel_in(p, wrapped_start(), objective=objective, intervals=N, raise_on_fail=False)
         build_first = time.perf_counter() - t0
@@ -97,35 +74,15 @@ def ours(N, objective):
         t0 = time.perf_counter()
         warm2 = reel_in(p, pert, objective=objective, intervals=N, warm_start=plan, raise_on_fail=False)
         warm_wall = time.perf_counter() - t0
-    nlp = cap.calls[0][0]
+    calls = cap["solve"]
+    nlp = calls[0][0]
     row = {"build_s": plan.build_s, "first_solve_s": plan.solve_s, "build_first_s": build_first,
            "first_iter": plan.iterations, "status": plan.status, "variables": nlp.nw, "constraints": nlp.ng,
            "objective": plan.objective, "duration_s": plan.duration_s,
            "warm_s": warm2.solve_s, "warm_first_call_s": warm1.solve_s, "warm_wall_s": warm_wall,
            "warm_iter": warm2.iterations, "warm_status": warm2.status, "warm_objective": warm2.objective,
            "warm_fallback": bool(warm2.meta.get("warm_fallback", False))}
-    return row, (nlp, cap.calls[0][1], cap.calls[-1][1], plan)
-
-
-def _subject(o, g, lb, ub):
-    """Plain constraints lb <= g <= ub, row kinds split as one writes them by hand."""
-    lb, ub = np.asarray(lb, float), np.asarray(ub, float)
-    eq = np.where(lb == ub)[0]
-    lo = np.where((lb != ub) & np.isfinite(lb) & ~np.isfinite(ub))[0]
-    up = np.where((lb != ub) & ~np.isfinite(lb) & np.isfinite(ub))[0]
-    both = np.where((lb != ub) & np.isfinite(lb) & np.isfinite(ub))[0]
-    for idx, kind in ((eq, "eq"), (lo, "lo"), (up, "up"), (both, "both")):
-        if len(idx) == 0:
-            continue
-        gi = g[idx.tolist()]
-        if kind == "eq":
-            o.subject_to(gi == lb[idx])
-        elif kind == "lo":
-            o.subject_to(gi >= lb[idx])
-        elif kind == "up":
-            o.subject_to(gi <= ub[idx])
-        else:
-            o.subject_to(o.bounded(lb[idx], gi, ub[idx]))
+    return row, (nlp, calls[0][1], calls[-1][1], plan)
 
 
 def opti(N, objective, ref):
@@ -156,11 +113,11 @@ def opti(N, objective, ref):
         cs = [C[j * nx:(j + 1) * nx, k] / xsd for j in range(s - 1)] if nc else []
         z = ca.vertcat(X[:, k] / xsd, *cs, U[:, k], X[:, k + 1] / xsd, G / gsd, T)
         gk, lk = nlp.interval(z, Pp)
-        _subject(o, gk, lbg[k * nrow:(k + 1) * nrow], ubg[k * nrow:(k + 1) * nrow])
+        subject(o, gk, lbg[k * nrow:(k + 1) * nrow], ubg[k * nrow:(k + 1) * nrow])
         J = J + lk
     if free_T:
         J = J + T
-    _subject(o, nlp.terminal(ca.vertcat(X[:, N] / xsd, G / gsd), Pp), lbg[N * nrow:], ubg[N * nrow:])
+    subject(o, nlp.terminal(ca.vertcat(X[:, N] / xsd, G / gsd), Pp), lbg[N * nrow:], ubg[N * nrow:])
     lbU = nom["lbx"][off["U"]:off["U"] + nu]
     ubU = nom["ubx"][off["U"]:off["U"] + nu]
     for k in range(N):
@@ -226,31 +183,16 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", type=int, nargs="*", default=[40, 80])
     ap.add_argument("--objectives", nargs="*", default=["time", "energy"])
-    ap.add_argument("--out", default="benchmarks/results/plan_reel_in.json")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "plan_reel_in.json"))
     args = ap.parse_args()
     load0 = os.getloadavg()
     rows = []
-    out = Path(args.out)
+    out = args.out
     for objective in args.objectives:
         for N in args.sizes:
-            ours_runs, opti_runs = [], []
-            t_case = time.perf_counter()
-            for _ in range(args.repeat):
-                r, ref = ours(N, objective)
-                ours_runs.append(r)
-                opti_runs.append(opti(N, objective, ref))
-
-            def med(runs):
-                res = {}
-                for k in runs[0]:
-                    vals = [r.get(k) for r in runs]
-                    ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
-                    res[k] = statistics.median(vals) if ok else vals[0]
-                return res
-
-            o, b = med(ours_runs), med(opti_runs)
+            o, b, wall = interleaved(args.repeat, lambda: ours(N, objective), lambda ref: opti(N, objective, ref))
             row = {"N": N, "objective": objective, "repeat": args.repeat, "ours": o, "opti": b,
-                   "case_wall_s": time.perf_counter() - t_case, "load_after": os.getloadavg()}
+                   "case_wall_s": wall, "load_after": os.getloadavg()}
             row["ratio_build_first"] = o["build_first_s"] / b["build_first_s"]
             row["ratio_warm"] = o["warm_s"] / b["warm_s"]
             rows.append(row)
@@ -262,11 +204,7 @@ def main():
                   f" | ratios build+first {row['ratio_build_first']:.2f} warm {row['ratio_warm']:.2f}"
                   f" | objective ours {o['objective']:.6g} opti {b['objective']:.6g}"
                   f" | {row['case_wall_s']:.0f} s, load {row['load_after'][0]:.2f}", flush=True)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps({"rows": rows, "repeat": args.repeat, "load_before": load0,
-                                       "cpu_count": os.cpu_count(), "machine": platform.platform(),
-                                       "processor": platform.processor(), "casadi": ca.__version__,
-                                       "date": time.strftime("%Y-%m-%d %H:%M")}, indent=2, default=str))
+            out = write_results(args.out, rows, args.repeat, load0)
     print(f"wrote {out}")
 
 
