@@ -430,7 +430,8 @@ def test_sensitivity_predictor_is_the_perturbed_optimum_of_the_quasi_static_appr
     quasi-static taut approach is, on its active set, an equality-constrained QP (LTI steps with the
     pull held, ∫|F|² dt, the capture speed entering the arrival rows linearly), so its optimum is
     affine in the capture speed and the prediction is the perturbed optimum: IPOPT accepts it at
-    iteration 0, it arrives at the new capture speed, and its energy is the cold re-solve's."""
+    iteration 0, it arrives at the new capture speed, and its energy is that of a plain IPOPT solve
+    from the initial guess (no predictor of either kind)."""
     spec = {"robots": {"max_thrust_n": 2.0},
             "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30,
                          "capture_speed_m_s": 5.0}}
@@ -438,7 +439,8 @@ def test_sensitivity_predictor_is_the_perturbed_optimum_of_the_quasi_static_appr
     plan = approach(prob)
     prob2 = prob.with_overrides({"approach.capture_speed_m_s": 5.5, "target.angular_velocity_deg_s": [1, 0.5, 0.2]})
     warm = approach(prob2, warm_start=plan)
-    cold = approach(prob2)
+    cold = approach(prob2, {"transcription": {"cold_predictor": False}})
+    assert cold.success and cold.iterations > 0 and "cold_predictor_s" not in cold.meta
     assert warm.iterations == 0 and warm.success and "predictor_s" in warm.meta
     np.testing.assert_allclose(warm.states()["robot_vel"][-1], np.tile([0.0, 5.5, 0.0], (4, 1)), atol=1e-6)
     assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
