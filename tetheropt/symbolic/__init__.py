@@ -1,5 +1,5 @@
 """CasADi model of formation + target relative motion, for the planner. See :mod:`.model`."""
 
-from .model import P_TENSION, PARAM_NAMES, FormationModel, TetherElement, quat_to_matrix_np, target_inertia
+from .model import P_TENSION, PARAM_NAMES, FormationModel, TetherElement, target_inertia
 
-__all__ = ["P_TENSION", "PARAM_NAMES", "FormationModel", "TetherElement", "quat_to_matrix_np", "target_inertia"]
+__all__ = ["P_TENSION", "PARAM_NAMES", "FormationModel", "TetherElement", "target_inertia"]

@@ -52,7 +52,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ProblemError
-from ..orbit import attitude_rates, hcw_acceleration, is_isotropic, quat_matrix
+from ..orbit import attitude_rates, hcw_acceleration, is_isotropic
 
 # Radau IIA Butcher matrices (Hairer & Wanner II, Table 5.5/5.6): stages -> (A, c); order 2s - 1
 _S6 = math.sqrt(6.0)
@@ -75,13 +75,6 @@ def softplus(z):
 
 def sigmoid(z):
     return 0.5 * (1 + ca.tanh(0.5 * z))
-
-
-def quat_to_matrix_np(q) -> np.ndarray:
-    """Rotation matrix (3, 3) body -> LVLH of a scalar-first quaternion ``q`` (4,), normalised
-    first: :func:`tetheropt.orbit.quat_matrix` of ``q / |q|``."""
-    q = np.asarray(q, float)
-    return quat_matrix(q / np.linalg.norm(q))
 
 
 def target_inertia(problem) -> np.ndarray:
