@@ -39,11 +39,11 @@ Dynamic reduced tether (``transcription.tether_model = "dynamic"``): Radau IIA c
 mm stretch is then not the difference of two km-sized positions). ``tether_form``:
 
 - ``"slaved"`` (default): each element's tension is a state whose row is the material law in
-  compliance form (``FormationModel._compliance``: taut phase ``δ + (d/k) δ̇ − T/k = 0``, the
+  compliance form (the model's compliance rows: taut phase ``δ + (d/k) δ̇ − T/k = 0``, the
   simulator's Kelvin-Voigt law with the real EA; slack intervals the smoothed law), and the tether
   nodes (mg against 3 kg robots: a singular perturbation) sit on the slow manifold — force balance
   of their elements against their inertia in the formation's acceleration, moving with the robots
-  (``FormationModel._slaved_stage``);
+  (the model's slaved stage);
 - ``"compliant"``: tension states as above, the tether nodes with their own inertia (slower:
   24-71 IPOPT iterations where "slaved" needs 6-10);
 - ``"force"``: ``T = k s·softplus(δ/s) + …`` in the dynamics (does not converge on the shipped

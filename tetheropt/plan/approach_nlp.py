@@ -48,7 +48,7 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
     qs = settings.tether_model == "quasi-static"
     if sub == "auto":
         # RK4 substeps: rate·dt <= 0.2. Without tether dynamics the step propagates the target's
-        # attitude on its own (FormationModel._attitude_step): only the orbit rate counts, and the
+        # attitude on its own (the model's attitude step): only the orbit rate counts, and the
         # spin (a study parameter) leaves these alone; the dynamic tether's RK4 steps f, spin included
         rate = problem.orbit.mean_motion_rad_s
         if not qs and problem.tether.topology != "none":
