@@ -171,6 +171,22 @@ def test_same_seed_gives_the_same_disturbed_case(problem):
         assert np.isclose(np.degrees(np.arccos((np.trace(Rm) - 1) / 2)), 0.5)
 
 
+def _lqr_fallback(tr, plan, k, dy):
+    """The fallback move computed apart from the tracker: the plan's thrust at t_k as the plan plays
+    it (:class:`~tetheropt.plan.OpenLoop`'s zero-order hold) minus the infinite-horizon LQR gain of
+    the interval's linearisation, K = (R + BᵀSB)⁻¹BᵀSA with S from scipy's DARE solver, times δy."""
+    import scipy.linalg
+
+    from tetheropt.plan import OpenLoop
+
+    t = k * tr.dt
+    j = int(np.searchsorted(plan.t, t + 1e-9 * tr.dt, side="right")) - 1  # the plan interval holding t
+    A, B = tr.A[j], tr.B[j]
+    S = scipy.linalg.solve_discrete_are(A, B, tr.Q, tr.R)
+    K = np.linalg.solve(tr.R + B.T @ S @ B, B.T @ S @ A)
+    return OpenLoop(plan)(t, None) - (K @ dy).reshape(-1, 3)
+
+
 def test_injected_qp_failure_falls_back_and_is_counted(problem, plan, stiff):
     """A QP that does not return "solved" (injected; and OSQP stopped after 1 iteration) gives the
     plan's feed-forward + LQR feedback, finite, counted as a failure."""
@@ -180,8 +196,7 @@ def test_injected_qp_failure_falls_back_and_is_counted(problem, plan, stiff):
     for i in range(3):
         cmd = tr((k + i) * tr.dt, _obs(tr, k + i, dy))
         assert np.all(np.isfinite(cmd))
-        expect = (tr.u_ref[k + i] - tr.Kgain[tr.jk[k + i]] @ dy).reshape(4, 3)
-        np.testing.assert_allclose(cmd, expect, rtol=1e-12)
+        np.testing.assert_allclose(cmd, _lqr_fallback(tr, plan, k + i, dy), rtol=1e-7, atol=1e-9 * tr.fmax)
     assert tr.fallbacks == 3 and tr.stats()["status_counts"]["injected failure"] == 3
     # cold: the predicted warm start would be this QP's optimum, accepted after one iteration
     one = Tracker(problem, plan, stiff.with_values(warm_start="none", osqp={"max_iter": 1, "check_termination": 1}))
@@ -491,10 +506,11 @@ def test_fallback_commands_beyond_max_thrust_are_clipped_and_counted(problem, pl
     k, dy = 40, np.r_[np.full(12, 50.0), np.zeros(12)]
     tr.fail_next = 1
     cmd = tr(k * tr.dt, _obs(tr, k, dy))
-    raw = (tr.u_ref[k] - tr.Kgain[tr.jk[k]] @ dy).reshape(4, 3)
+    raw = _lqr_fallback(tr, plan, k, dy)
     n = np.linalg.norm(raw, axis=1)
     assert n.min() > tr.fmax and tr.clipped == 4
-    np.testing.assert_allclose(cmd, raw * (tr.fmax / n)[:, None], rtol=1e-12)
+    np.testing.assert_allclose(cmd, raw * (tr.fmax / n)[:, None], rtol=1e-7)
+    np.testing.assert_allclose(np.linalg.norm(cmd, axis=1), problem.robots.max_thrust_n, rtol=1e-12)
     assert np.linalg.norm(cmd, axis=1).max() <= tr.fmax * (1 + 1e-12)
     cmd = tr((k + 1) * tr.dt, _obs(tr, k + 1, np.r_[np.full(12, 1e-3), np.zeros(12)]))
     assert tr.clipped == 4 and np.linalg.norm(cmd, axis=1).max() < tr.fmax
