@@ -206,18 +206,35 @@ def test_injected_qp_failure_falls_back_and_is_counted(problem, plan, stiff):
 
 
 def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
-    """Unknown keys (in [mpc], in [osqp], unknown sections) and a horizon longer than the plan fail
-    with the key path in the message."""
+    """Unknown keys (in [mpc], in [osqp], unknown sections), bad values and a horizon longer than
+    the plan fail with the key path and the reason, in the format of problem files."""
     f = tmp_path / "mpc.toml"
     f.write_text("[mpc]\nhorizn = 30\n")
-    with pytest.raises(SettingsError, match=r"mpc\.horizn: unknown key"):
+    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate, horizon,"):
         load_settings(f)
-    with pytest.raises(SettingsError, match=r"osqp\.eps_abss: unknown OSQP setting"):
+    f.write_text("[mpc]\nhorizon = 0\n")
+    with pytest.raises(SettingsError, match=r"^mpc\.horizon: must be >= 1 \(got 0\)$"):
+        load_settings(f)
+    with pytest.raises(SettingsError, match=r"^osqp\.eps_abss: unknown OSQP setting$"):
         load_settings({"osqp": {"eps_abss": 1e-3}})
-    with pytest.raises(SettingsError, match=r"solver: unknown section"):
+    with pytest.raises(SettingsError, match=r"^osqp\.max_iter: rejected by OSQP"):
+        load_settings({"osqp": {"max_iter": -1}})
+    with pytest.raises(SettingsError, match=r"^solver: unknown key \(allowed here: mpc, osqp\)$"):
         load_settings({"solver": {}})
-    with pytest.raises(SettingsError, match=r"mpc\.thrust_facets"):
+    with pytest.raises(SettingsError, match=r"^mpc\.source: unknown key"):
+        load_settings({"mpc": {"source": "x"}})
+    with pytest.raises(SettingsError, match=r"^mpc\.thrust_facets: must be one of \[6, 8, 14, 26\] or an integer >= 12"):
         load_settings({"mpc": {"thrust_facets": 5}})
+    with pytest.raises(SettingsError, match=r"^mpc\.thrust_margin: must be < 0\.5 \(got 0\.6\)$"):
+        load_settings({"mpc": {"thrust_margin": 0.6}})
+    with pytest.raises(SettingsError, match=r"^mpc\.rate_hz: input should be a valid number \(got '50'\)$"):
+        load_settings({"mpc": {"rate_hz": "50"}})
+    with pytest.raises(SettingsError, match=r"^mpc\.horizon: input should be a valid integer \(got True\)$"):
+        load_settings({"mpc": {"horizon": True}})
+    with pytest.raises(SettingsError, match=r"^mpc\.velocity_weight: must be finite \(got nan\)$"):
+        load_settings({"mpc": {"velocity_weight": float("nan")}})
+    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key"):
+        load_settings(None).with_values(horizn=3)
     with pytest.raises(SettingsError, match=r"mpc\.horizon: 600 stages .* longer than the plan \(10 s\)"):
         Tracker(problem, plan, {"mpc": {"horizon": 600}})
     with pytest.raises(SettingsError, match=r"mpc\.rate_hz"):
@@ -393,14 +410,14 @@ def test_predicted_warm_start_is_the_optimum_and_gives_the_shifted_moves(problem
 def test_warm_start_key_is_validated():
     """mpc.warm_start takes 'predict', 'shift', 'previous' or 'none'; anything else names the key."""
     assert load_settings({"mpc": {"warm_start": "predict"}}).warm_start == "predict"
-    with pytest.raises(SettingsError, match=r"mpc\.warm_start: must be one of \['predict', 'shift'"):
+    with pytest.raises(SettingsError, match=r"mpc\.warm_start: must be one of 'predict', 'shift', 'previous' or 'none'"):
         load_settings({"mpc": {"warm_start": "guess"}})
 
 
 def test_predicted_check_termination_is_validated_and_used(problem, plan, stiff):
     """mpc.predicted_check_termination (integer >= 1) is OSQP's check_termination for solves from
     the prediction; solves that iterate use osqp.check_termination."""
-    with pytest.raises(SettingsError, match=r"mpc\.predicted_check_termination: must be an integer >= 1"):
+    with pytest.raises(SettingsError, match=r"mpc\.predicted_check_termination: must be >= 1 \(got 0\)"):
         load_settings({"mpc": {"predicted_check_termination": 0}})
     tr = Tracker(problem, plan, stiff.with_values(predicted_check_termination=1, osqp={"check_termination": 10}))
     assert tr.check_termination(True) == 1 and tr.check_termination(False) == 10

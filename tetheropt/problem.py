@@ -441,52 +441,75 @@ class Problem(_Section):
         return load_problem(self.to_dict(), overrides)
 
 
-def _fmt_error(err: dict) -> ProblemError:
-    path = ""
+def format_validation_error(err: dict | ValidationError, error: type[ProblemError] = ProblemError,
+                            prefix: str = "") -> ProblemError:
+    """One pydantic validation error as ``error(key path, reason)``, the format of every input file
+    (problems, studies, solver and MPC settings): ``tether.diameter_m: must be > 0 (got -0.001)``.
+    ``err``: one entry of ``ValidationError.errors()``, or the ValidationError (its deepest entry);
+    ``prefix``: the key path of the validated mapping in its file (``"mpc."``)."""
+    if isinstance(err, ValidationError):
+        err = max(err.errors(), key=lambda e: len(e["loc"]))
+    path = prefix[:-1] if prefix.endswith(".") else prefix
     for part in err["loc"]:
         if isinstance(part, int):
             path += f"[{part}]"
         elif part.isidentifier():
             path += ("." if path else "") + part
     typ, ctx, got = err["type"], err.get("ctx", {}), err.get("input")
-    if typ == "extra_forbidden":
-        return ProblemError(path, "unknown key")
+    if typ in ("extra_forbidden", "unexpected_keyword_argument"):
+        return error(path, "unknown key")
     if typ == "finite_number":
-        return ProblemError(path, f"must be finite (got {got!r})")
+        return error(path, f"must be finite (got {got!r})")
     ops = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
     if typ in ops:
         bound = next(iter(ctx.values()))
-        return ProblemError(path, f"must be {ops[typ]} {bound} (got {got!r})")
+        return error(path, f"must be {ops[typ]} {bound} (got {got!r})")
     if typ == "literal_error":
-        return ProblemError(path, f"must be one of {ctx.get('expected')} (got {got!r})")
+        return error(path, f"must be one of {ctx.get('expected')} (got {got!r})")
     if typ == "value_error":
         cause = ctx.get("error")
-        if isinstance(cause, ProblemError):
+        if isinstance(cause, error):
             return cause
+        if isinstance(cause, ProblemError):
+            return error(cause.path, cause.reason)
         msg = str(cause if cause is not None else err["msg"])
         head, sep, rest = msg.partition(": ")
         if sep and "." in head and " " not in head:  # the message names its own key path
-            return ProblemError(head, rest)
-        return ProblemError(path, msg)
-    return ProblemError(path, f"{err['msg'].lower()} (got {got!r})")
+            return error(head, rest)
+        return error(path, msg)
+    return error(path, f"{err['msg'].lower()} (got {got!r})")
 
 
-def _known_keys(model: type[BaseModel]) -> list[str]:
-    return sorted(model.model_fields)
+def _model_fields(model) -> dict:
+    """The fields of a pydantic model or pydantic dataclass."""
+    return getattr(model, "model_fields", None) or getattr(model, "__pydantic_fields__", {})
 
 
-def _unknown_key_error(data: Mapping, model: type[BaseModel], prefix: str = "") -> ProblemError | None:
+def _known_keys(model) -> list[str]:
+    return sorted(_model_fields(model))
+
+
+def unknown_key_error(data: Mapping, model, prefix: str = "",
+                      error: type[ProblemError] = ProblemError) -> ProblemError | None:
+    """The first key of ``data`` (recursively, into sections that are models themselves) that
+    ``model`` (a pydantic model or dataclass) does not have, as ``error("prefix.key", "unknown key
+    (allowed here: …)")``; None when every key is known."""
+    fields = _model_fields(model)
     for key, value in data.items():
         path = f"{prefix}{key}"
-        if key not in model.model_fields:
-            return ProblemError(path, f"unknown key (allowed here: {', '.join(_known_keys(model))})")
-        ann = model.model_fields[key].annotation
+        if key not in fields:
+            return error(path, f"unknown key (allowed here: {', '.join(_known_keys(model))})")
+        ann = fields[key].annotation
         sub = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)), None)
         if sub is not None and isinstance(value, Mapping):
-            e = _unknown_key_error(value, sub, path + ".")
+            e = unknown_key_error(value, sub, path + ".", error)
             if e is not None:
                 return e
     return None
+
+
+_fmt_error = format_validation_error  # the names the study schema still imports
+_unknown_key_error = unknown_key_error
 
 
 def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
@@ -525,11 +548,10 @@ def load_problem(source: str | Path | Mapping, overrides: Mapping[str, Any] | No
     """
     data = dict(source) if isinstance(source, Mapping) else read_toml(resolve("problems", source), "problem file")
     data = apply_overrides(data, overrides)
-    unknown = _unknown_key_error(data, Problem)
+    unknown = unknown_key_error(data, Problem)
     if unknown is not None:
         raise unknown
     try:
         return Problem.model_validate(data)
     except ValidationError as exc:
-        errors = exc.errors()
-        raise _fmt_error(max(errors, key=lambda e: len(e["loc"]))) from None
+        raise format_validation_error(exc) from None

@@ -28,43 +28,77 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, fields, replace
+import dataclasses
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic.dataclasses import dataclass
 
 from ..errors import ProblemError
-from ..problem import read_toml
+from ..problem import format_validation_error, read_toml, unknown_key_error
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
-FACET_FAMILIES = (6, 8, 14, 26)
+FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 WARM_STARTS = ("predict", "shift", "previous", "none")
-OSQP_BINDINGS = ("auto", "c", "python")  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
+OSQP_BINDINGS = ("auto", "c", "python")
 
 DEFAULT_OSQP = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False, "warm_starting": True,
                 "adaptive_rho": True, "check_termination": 10, "verbose": False}
+
+# the settings are checked as problem files are: unknown keys and a bad value name the key path
+# and the reason ("mpc.horizon: must be >= 1 (got 0)"); numbers are numbers (not booleans), finite
+_CONFIG = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
 class SettingsError(ProblemError):
     """A bad MPC settings file or value: names the key path."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=_CONFIG)
 class MPCSettings:
-    horizon: int = 30
-    rate_hz: float = 50.0
-    position_weight: float = 1.0
-    velocity_weight: float = 10.0
-    thrust_weight: float = 10.0
+    """The ``[mpc]`` keys (module docstring), the ``[osqp]`` options (``osqp``, OSQP's defaults of
+    :data:`DEFAULT_OSQP` under the file's) and the file they came from (``source``). Validated on
+    construction (also by ``dataclasses.replace`` and :meth:`with_values`)."""
+
+    horizon: int = Field(30, ge=1)
+    rate_hz: float = Field(50.0, gt=0)
+    position_weight: float = Field(1.0, gt=0)
+    velocity_weight: float = Field(10.0, gt=0)
+    thrust_weight: float = Field(10.0, gt=0)
     thrust_facets: int = 14
-    thrust_margin: float = 1e-3
-    keep_out_penalty: float = 1e2
+    thrust_margin: float = Field(1e-3, ge=0, lt=0.5)
+    keep_out_penalty: float = Field(1e2, gt=0)
     accept_inaccurate: bool = False
-    warm_start: str = "predict"
-    predicted_check_termination: int = 1
-    osqp_binding: str = "auto"
-    osqp: dict = field(default_factory=lambda: dict(DEFAULT_OSQP))
+    warm_start: Literal["predict", "shift", "previous", "none"] = "predict"
+    predicted_check_termination: int = Field(1, ge=1)
+    osqp_binding: Literal["auto", "c", "python"] = "auto"
+    osqp: dict[str, Any] = Field(default_factory=lambda: dict(DEFAULT_OSQP))
     source: str = "defaults"
+
+    @field_validator("thrust_facets")
+    @classmethod
+    def _facets(cls, v: int) -> int:
+        if v not in FACET_FAMILIES and v < 12:
+            raise ValueError(f"must be one of {list(FACET_FAMILIES)} or an integer >= 12 (got {v!r})")
+        return v
+
+    @field_validator("osqp_binding")
+    @classmethod
+    def _binding(cls, v: str) -> str:
+        if v == "c":
+            from .qp import c_api
+
+            why = c_api()
+            if isinstance(why, str):
+                raise ValueError(f'"c" is not available here: {why} (use "auto" or "python")')
+        return v
+
+    @field_validator("osqp")
+    @classmethod
+    def _osqp(cls, v: dict) -> dict:
+        _check_osqp(v)
+        return v
 
     @property
     def dt_s(self) -> float:
@@ -74,48 +108,36 @@ class MPCSettings:
         """A copy with ``mpc`` keys changed (``osqp={...}`` merges into the OSQP options), validated."""
         osqp = dict(self.osqp)
         osqp.update(kw.pop("osqp", {}) or {})
-        return _validated(replace(self, osqp=osqp, **kw))
+        return _validated({**self.to_dict()["mpc"], **kw}, osqp, self.source)
 
     def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("osqp", "source")}
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("osqp", "source")}
         return {"mpc": d, "osqp": dict(self.osqp), "source": self.source}
 
 
-_MPC_KEYS = [f.name for f in fields(MPCSettings) if f.name not in ("osqp", "source")]
+MPC_KEYS = sorted(f.name for f in dataclasses.fields(MPCSettings) if f.name not in ("osqp", "source"))
 
 
-def _validated(s: MPCSettings) -> MPCSettings:
-    def bad(key, why):
-        raise SettingsError(f"mpc.{key}", why)
+class SettingsFile(BaseModel):
+    """The layout of an MPC settings file: the ``[mpc]`` and ``[osqp]`` sections."""
 
-    if not isinstance(s.horizon, int) or isinstance(s.horizon, bool) or s.horizon < 1:
-        bad("horizon", f"must be an integer >= 1 (got {s.horizon!r})")
-    for key in ("rate_hz", "position_weight", "velocity_weight", "thrust_weight", "keep_out_penalty"):
-        v = getattr(s, key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            bad(key, f"must be a number > 0 (got {v!r})")
-    if not isinstance(s.thrust_facets, int) or isinstance(s.thrust_facets, bool) or \
-            (s.thrust_facets not in FACET_FAMILIES and s.thrust_facets < 12):
-        bad("thrust_facets", f"must be one of {list(FACET_FAMILIES)} or an integer >= 12 (got {s.thrust_facets!r})")
-    if not isinstance(s.thrust_margin, (int, float)) or not 0 <= s.thrust_margin < 0.5:
-        bad("thrust_margin", f"must be in [0, 0.5) (got {s.thrust_margin!r})")
-    if not isinstance(s.accept_inaccurate, bool):
-        bad("accept_inaccurate", f"must be true or false (got {s.accept_inaccurate!r})")
-    v = s.predicted_check_termination
-    if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-        bad("predicted_check_termination", f"must be an integer >= 1 (got {v!r})")
-    if s.warm_start not in WARM_STARTS:
-        bad("warm_start", f"must be one of {list(WARM_STARTS)} (got {s.warm_start!r})")
-    if s.osqp_binding not in OSQP_BINDINGS:
-        bad("osqp_binding", f"must be one of {list(OSQP_BINDINGS)} (got {s.osqp_binding!r})")
-    if s.osqp_binding == "c":
-        from .qp import c_api
+    model_config = ConfigDict(extra="forbid")
+    mpc: dict[str, Any] = {}  # the keys of MPCSettings
+    osqp: dict[str, Any] = {}  # OSQP's own options, judged by OSQP
 
-        why = c_api()
-        if isinstance(why, str):
-            bad("osqp_binding", f'"c" is not available here: {why} (use "auto" or "python")')
-    _check_osqp(s.osqp)
-    return s
+
+def _validated(mpc: Mapping[str, Any], osqp: dict, source: str) -> MPCSettings:
+    """:class:`MPCSettings` from the ``[mpc]`` keys, the OSQP options and the source, or the first
+    error as :class:`SettingsError` (``mpc.<key>`` for the ``[mpc]`` keys)."""
+    for key in mpc:
+        if key not in MPC_KEYS:
+            raise SettingsError(f"mpc.{key}", f"unknown key (allowed here: {', '.join(MPC_KEYS)})")
+    try:
+        return MPCSettings(**mpc, osqp=osqp, source=source)
+    except ValidationError as exc:
+        err = max(exc.errors(), key=lambda e: len(e["loc"]))
+        prefix = "" if err["loc"] and err["loc"][0] in ("osqp", "source") else "mpc."
+        raise format_validation_error(err, SettingsError, prefix) from None
 
 
 def _check_osqp(options: Mapping[str, Any]) -> None:
@@ -132,7 +154,10 @@ def _check_osqp(options: Mapping[str, Any]) -> None:
         except (ValueError, TypeError) as exc:
             if "Unrecognized" in str(exc):
                 raise SettingsError(f"osqp.{key}", "unknown OSQP setting") from None
-            raise SettingsError(f"osqp.{key}", f"rejected by OSQP: {exc} (got {value!r})") from None
+            why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SettingsError(f"osqp.{key}", f"rejected by OSQP: {why} (got {value!r})") from None
+        except osqp.OSQPException as exc:  # OSQP's own settings check (it prints the reason)
+            raise SettingsError(f"osqp.{key}", f"rejected by OSQP's settings check, error {exc} (got {value!r})") from None
 
 
 def _resolve(path: str | Path) -> Path:
@@ -142,24 +167,23 @@ def _resolve(path: str | Path) -> Path:
 
 
 def load_settings(source: str | Path | Mapping | MPCSettings | None = DEFAULT_FILE) -> MPCSettings:
-    """Read and validate MPC settings (a TOML path, a mapping of the same shape, or settings)."""
+    """Read and validate MPC settings (a TOML path or shipped name, a mapping of the same shape,
+    or settings). Raises :class:`SettingsError` naming the key path and the reason."""
     if isinstance(source, MPCSettings):
-        return _validated(source)
+        return source
     if source is None:
-        return _validated(MPCSettings())
+        return MPCSettings()
     if isinstance(source, Mapping):
         data, name = dict(source), "mapping"
     else:
         path = _resolve(source)
         data = read_toml(path, "settings file", SettingsError)
         name = str(path)
-    for key in data:
-        if key not in ("mpc", "osqp"):
-            raise SettingsError(key, "unknown section (allowed: mpc, osqp)")
-    mpc = dict(data.get("mpc", {}))
-    for key in mpc:
-        if key not in _MPC_KEYS:
-            raise SettingsError(f"mpc.{key}", f"unknown key (allowed here: {', '.join(sorted(_MPC_KEYS))})")
-    osqp = dict(DEFAULT_OSQP)
-    osqp.update(data.get("osqp", {}))
-    return _validated(MPCSettings(**mpc, osqp=osqp, source=name))
+    unknown = unknown_key_error(data, SettingsFile, error=SettingsError)
+    if unknown is not None:
+        raise unknown
+    try:
+        file = SettingsFile.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc, SettingsError) from None
+    return _validated(file.mpc, {**DEFAULT_OSQP, **file.osqp}, name)

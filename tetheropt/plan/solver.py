@@ -10,33 +10,22 @@ Sections::
     [ipopt]           IPOPT options (names checked against a list of known options)
     [warm_start]      IPOPT options used instead of/in addition to [ipopt] for warm starts
 
-Unknown sections and keys are errors naming the key (``ProblemError``).
+Checked as problem files are (pydantic, the same messages): unknown sections and keys and bad
+values are a ``ProblemError`` naming the key path and the reason
+(``transcription.radau_stages: must be one of 1, 2 or 3 (got 4)``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
 from pathlib import Path
+from typing import Any, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, field_validator
+from pydantic.dataclasses import dataclass
 
 from ..errors import ProblemError
-from ..problem import read_toml
-
-_TRANSCRIPTION = {
-    "intervals": (int, type(None)),
-    "tether_nodes_per_arm": (int,),
-    "substeps": (int, str),
-    "integrator": (str,),
-    "radau_stages": (int,),
-    "tether_model": (str,),
-    "smoothing_m": (float, int),
-    "norm_eps_m": (float, int),
-    "expand": (bool, str),
-    "map_mode": (str,),
-    "tether_form": (str,),
-    "dynamic_init": (str,),
-    "warm_predictor": (bool,),
-    "cold_predictor": (bool,),
-}
+from ..problem import format_validation_error, read_toml, unknown_key_error
 
 # IPOPT options accepted in [ipopt] / [warm_start] (a deliberately explicit list: a misspelt
 # option must fail here, not be ignored)
@@ -70,46 +59,89 @@ DEFAULT_WARM = {"mu_init": 1e-9, "warm_start_bound_push": 1e-12, "warm_start_bou
                 "warm_start_mult_bound_push": 1e-12}
 
 
-@dataclass(frozen=True)
+# IPOPT's options as a schema: every option optional, of its type (an integer is accepted where a
+# number is); an unknown option is an unknown key
+IpoptOptions = create_model("IpoptOptions", __config__=ConfigDict(extra="forbid", strict=True),
+                            **{k: (Optional[t], None) for k, t in _IPOPT.items()})
+
+
+@dataclass(frozen=True, config=ConfigDict(extra="forbid", strict=True, allow_inf_nan=False))
 class SolverSettings:
-    intervals: int | None = None
-    tether_nodes_per_arm: int = 0
-    substeps: int | str = "auto"
-    integrator: str = "auto"
-    radau_stages: int = 2
-    tether_model: str = "quasi-static"
-    smoothing_m: float = 1e-3
-    norm_eps_m: float = 1e-6
-    expand: bool | str = "structured"
-    map_mode: str = "serial"
-    tether_form: str = "slaved"
-    dynamic_init: str = "quasi-static"
+    """The ``[transcription]`` keys (module docstring), the IPOPT options of cold (``ipopt``) and
+    warm (``warm_start``) solves and the file they came from (``source``). Validated on
+    construction (also by ``dataclasses.replace``)."""
+
+    intervals: Optional[int] = Field(None, ge=2, le=5000)
+    tether_nodes_per_arm: int = Field(0, ge=0)
+    substeps: Any = "auto"  # "auto" or an integer >= 1
+    integrator: Literal["auto", "rk4", "imex", "radau"] = "auto"
+    radau_stages: Literal[1, 2, 3] = 2
+    tether_model: Literal["quasi-static", "dynamic"] = "quasi-static"
+    smoothing_m: float = Field(1e-3, gt=0)
+    norm_eps_m: float = Field(1e-6, gt=0)
+    expand: Any = "structured"  # true, false, "auto" or "structured"
+    map_mode: Literal["serial", "unroll", "thread", "openmp"] = "serial"
+    tether_form: Literal["compliant", "slaved", "force"] = "slaved"
+    dynamic_init: Literal["quasi-static", "cubic"] = "quasi-static"
     warm_predictor: bool = True
     cold_predictor: bool = True
-    ipopt: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT))
-    warm_start: dict = field(default_factory=lambda: dict(DEFAULT_WARM))
+    ipopt: dict[str, Any] = Field(default_factory=lambda: dict(DEFAULT_IPOPT))
+    warm_start: dict[str, Any] = Field(default_factory=lambda: dict(DEFAULT_WARM))
     source: str = "defaults"
+
+    @field_validator("substeps")
+    @classmethod
+    def _substeps(cls, v):
+        if (isinstance(v, str) and v == "auto") or (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            return v
+        raise ValueError(f"must be 'auto' or an integer >= 1 (got {v!r})")
+
+    @field_validator("radau_stages", mode="before")
+    @classmethod
+    def _stages(cls, v):
+        if isinstance(v, bool):  # (True == 1: refused by name)
+            raise ValueError(f"must be one of 1, 2 or 3 (got {v!r})")
+        return v
+
+    @field_validator("expand")
+    @classmethod
+    def _expand(cls, v):
+        if isinstance(v, bool) or (isinstance(v, str) and v in ("auto", "structured")):
+            return v
+        raise ValueError(f"must be true, false, 'auto' or 'structured' (got {v!r})")
 
     def ipopt_key(self) -> tuple:
         return (tuple(sorted(self.ipopt.items())), tuple(sorted(self.warm_start.items())))
 
 
-def _check_ipopt(section: str, data: dict) -> dict:
-    out = {}
-    for k, v in data.items():
-        if k not in _IPOPT:
-            raise ProblemError(f"{section}.{k}", "unknown IPOPT option (known here: " + ", ".join(sorted(_IPOPT)) + ")")
-        typ = _IPOPT[k]
-        if typ is float and isinstance(v, int) and not isinstance(v, bool):
-            v = float(v)
-        if not isinstance(v, typ) or isinstance(v, bool):
-            raise ProblemError(f"{section}.{k}", f"must be {typ.__name__} (got {v!r})")
-        out[k] = v
-    return out
+TRANSCRIPTION_KEYS = sorted(f.name for f in dataclasses.fields(SolverSettings)
+                            if f.name not in ("ipopt", "warm_start", "source"))
+
+
+class SolverFile(BaseModel):
+    """The layout of a solver file: its sections."""
+
+    model_config = ConfigDict(extra="forbid")
+    transcription: dict[str, Any] = {}  # the keys of SolverSettings
+    ipopt: dict[str, Any] = {}  # IpoptOptions
+    warm_start: dict[str, Any] = {}  # IpoptOptions
+
+
+def _ipopt_options(section: str, data: dict) -> dict:
+    """IPOPT options of ``[section]``, validated (:data:`IpoptOptions`), in the file's order."""
+    unknown = unknown_key_error(data, IpoptOptions, f"{section}.")
+    if unknown is not None:
+        raise unknown
+    try:
+        opts = IpoptOptions.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc, prefix=f"{section}.") from None
+    return {k: getattr(opts, k) for k in data}
 
 
 def load_solver(source: str | Path | dict | None) -> SolverSettings:
-    """Read a solver file (or a mapping of the same shape; ``None``: defaults)."""
+    """Read a solver file (a path or a shipped name; or a mapping of the same shape; ``None``:
+    defaults). Raises :class:`~tetheropt.errors.ProblemError` naming the key path and the reason."""
     if source is None:
         return SolverSettings()
     if isinstance(source, SolverSettings):
@@ -122,50 +154,24 @@ def load_solver(source: str | Path | dict | None) -> SolverSettings:
         from ..resources import resolve  # a file given by the user, else a shipped name (ipopt_fast)
 
         data = read_toml(resolve("solvers", source), "solver file")
-    for sec in data:
-        if sec not in ("transcription", "ipopt", "warm_start"):
-            raise ProblemError(sec, "unknown section (allowed: transcription, ipopt, warm_start)")
-    tr = {}
-    for k, v in data.get("transcription", {}).items():
-        if k not in _TRANSCRIPTION:
-            raise ProblemError(f"transcription.{k}", "unknown key (allowed here: " + ", ".join(sorted(_TRANSCRIPTION)) + ")")
-        if not isinstance(v, _TRANSCRIPTION[k]) or (isinstance(v, bool) and bool not in _TRANSCRIPTION[k]):
-            raise ProblemError(f"transcription.{k}", f"wrong type (got {v!r})")
-        tr[k] = v
-    if isinstance(tr.get("substeps"), str) and tr["substeps"] != "auto":
-        raise ProblemError("transcription.substeps", f"must be 'auto' or an integer >= 1 (got {tr['substeps']!r})")
-    if isinstance(tr.get("substeps"), int) and tr["substeps"] < 1:
-        raise ProblemError("transcription.substeps", f"must be >= 1 (got {tr['substeps']})")
-    if tr.get("integrator", "auto") not in ("auto", "rk4", "imex", "radau"):
-        raise ProblemError("transcription.integrator",
-                           f"must be one of 'auto', 'rk4', 'imex', 'radau' (got {tr['integrator']!r})")
-    if tr.get("radau_stages", 2) not in (1, 2, 3):
-        raise ProblemError("transcription.radau_stages", f"must be 1, 2 or 3 (got {tr['radau_stages']})")
-    if tr.get("tether_model", "quasi-static") not in ("quasi-static", "dynamic"):
-        raise ProblemError("transcription.tether_model", f"must be 'quasi-static' or 'dynamic' (got {tr['tether_model']!r})")
-    if isinstance(tr.get("expand"), str) and tr["expand"] not in ("auto", "structured"):
-        raise ProblemError("transcription.expand",
-                           f"must be true, false, 'auto' or 'structured' (got {tr['expand']!r})")
-    if tr.get("tether_form", "slaved") not in ("compliant", "slaved", "force"):
-        raise ProblemError("transcription.tether_form",
-                           f"must be 'compliant', 'slaved' or 'force' (got {tr['tether_form']!r})")
-    if tr.get("dynamic_init", "quasi-static") not in ("quasi-static", "cubic"):
-        raise ProblemError("transcription.dynamic_init", f"must be 'quasi-static' or 'cubic' (got {tr['dynamic_init']!r})")
-    if tr.get("map_mode", "serial") not in ("serial", "unroll", "thread", "openmp"):
-        raise ProblemError("transcription.map_mode", f"must be serial, unroll, thread or openmp (got {tr['map_mode']!r})")
-    if tr.get("intervals") is not None and not 2 <= tr["intervals"] <= 5000:
-        raise ProblemError("transcription.intervals", f"must be in [2, 5000] (got {tr['intervals']})")
-    if tr.get("tether_nodes_per_arm", 0) < 0:
-        raise ProblemError("transcription.tether_nodes_per_arm", f"must be >= 0 (got {tr['tether_nodes_per_arm']})")
-    for k in ("smoothing_m", "norm_eps_m"):
-        if k in tr:
-            tr[k] = float(tr[k])
-            if tr[k] <= 0:
-                raise ProblemError(f"transcription.{k}", f"must be > 0 (got {tr[k]})")
+    unknown = unknown_key_error(data, SolverFile)
+    if unknown is not None:
+        raise unknown
+    try:
+        file = SolverFile.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc) from None
+    tr = file.transcription
+    for key in tr:
+        if key not in TRANSCRIPTION_KEYS:
+            raise ProblemError(f"transcription.{key}", f"unknown key (allowed here: {', '.join(TRANSCRIPTION_KEYS)})")
     ip = dict(DEFAULT_IPOPT)
     if tr.get("tether_model") == "dynamic":
         ip.update(DYNAMIC_IPOPT)
-    ip.update(_check_ipopt("ipopt", data.get("ipopt", {})))
+    ip.update(_ipopt_options("ipopt", file.ipopt))
     ws = dict(DEFAULT_WARM)
-    ws.update(_check_ipopt("warm_start", data.get("warm_start", {})))
-    return SolverSettings(**tr, ipopt=ip, warm_start=ws, source=name)
+    ws.update(_ipopt_options("warm_start", file.warm_start))
+    try:
+        return SolverSettings(**tr, ipopt=ip, warm_start=ws, source=name)
+    except ValidationError as exc:
+        raise format_validation_error(exc, prefix="transcription.") from None
