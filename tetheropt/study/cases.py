@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ProblemError
-from ..problem import Problem, _unknown_key_error, load_problem
+from ..problem import Problem, load_problem, unknown_key_error
 from .schema import StudyError, StudyFile
 
 __all__ = ["Case", "Study", "case_key", "set_key", "axis_keys", "problem_key_check", "unset_key", "make_cases",
@@ -64,7 +64,7 @@ def problem_key_check(key: str) -> ProblemError | None:
     for p in parts[:-1]:
         node = node.setdefault(p, {})
     node[parts[-1]] = 0
-    return _unknown_key_error(nested, Problem)
+    return unknown_key_error(nested, Problem)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ProblemError
-from ..problem import _fmt_error, _unknown_key_error
+from ..problem import format_validation_error, unknown_key_error
 
 __all__ = ["PIPELINES", "StudyError", "Uniform", "LogUniform", "Normal", "Distribution", "Range", "GridValues",
            "Metrics", "Keep", "Scale", "StudyFile", "flatten_sections", "validate_schema", "check_metrics"]
@@ -196,12 +196,12 @@ def flatten_sections(raw: Mapping) -> dict:
 
 
 def validate_schema(raw: dict) -> StudyFile:
-    unknown = _unknown_key_error({k: v for k, v in raw.items() if k != "scale"}, StudyFile)
+    unknown = unknown_key_error({k: v for k, v in raw.items() if k != "scale"}, StudyFile)
     if unknown is not None:
         raise StudyError(unknown.path, unknown.reason)
     for name, sc in (raw.get("scale") or {}).items():
         if isinstance(sc, Mapping):
-            e = _unknown_key_error(sc, Scale, f"scale.{name}.")
+            e = unknown_key_error(sc, Scale, f"scale.{name}.")
             if e is not None:
                 raise StudyError(e.path, e.reason)
     grids = [("grid", raw.get("grid"))] + [(f"scale.{n}.grid", sc.get("grid")) for n, sc in
@@ -243,7 +243,7 @@ def _schema_error(exc: ValidationError, prefix: str = "") -> StudyError:
                                           f" (got {err.get('ctx', {}).get('tag')!r})")
     if err["type"] == "union_tag_not_found":
         return StudyError(path, "needs dist = 'uniform' | 'log-uniform' | 'normal'")
-    e = _fmt_error({**err, "loc": ()})
+    e = format_validation_error({**err, "loc": ()})
     return StudyError(path, e.reason)
 
 
