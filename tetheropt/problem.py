@@ -508,10 +508,6 @@ def unknown_key_error(data: Mapping, model, prefix: str = "",
     return None
 
 
-_fmt_error = format_validation_error  # the names the study schema still imports
-_unknown_key_error = unknown_key_error
-
-
 def apply_overrides(data: dict, overrides: Mapping[str, Any] | None) -> dict:
     """Return a copy of ``data`` with dotted keys set (``{"target.mass_kg": 300}``)."""
     out = copy.deepcopy(dict(data))
