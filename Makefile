@@ -8,7 +8,7 @@ PYTEST_ARGS ?=
 
 .PHONY: demo test test-slow test-all bench validate docs clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test]'

@@ -34,7 +34,11 @@ def _kind(kind: str) -> str:
 
 def shipped_dir(kind: str) -> Path:
     """The folder of the shipped files of ``kind`` (``"problems"``, ``"solvers"`` or ``"studies"``)."""
-    return Path(str(files(f"tetheropt.{_kind(kind)}")))
+    try:
+        return Path(str(files(f"tetheropt.{_kind(kind)}")))
+    except ModuleNotFoundError:  # an editable install made before these folders were packages
+        raise ProblemError("", f"tetheropt.{kind} is not installed: reinstall tetheropt "
+                               "(pip install -e . in the source tree)") from None
 
 
 def shipped_names(kind: str) -> list[str]:
