@@ -22,6 +22,9 @@ markdown_extensions:
 extra_javascript:
   - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 
+hooks:
+  - mkdocs_hooks.py
+
 plugins:
   - search
   - mkdocstrings:
