@@ -1,4 +1,4 @@
-"""The ``tetheropt`` command line: demo, simulate, show, validate (and plan, track, study as they land).
+"""The ``tetheropt`` command line: demo, simulate, show, validate, plan, track, study and report.
 
 Every subcommand has ``--help``. Errors of tetheropt (bad input, diverged runs, failed plans)
 are printed in one line and exit with code 2; ``--debug`` shows the traceback instead.
@@ -249,7 +249,7 @@ def cmd_validate(args) -> int:
     return validate(args.only)
 
 
-OPTIONAL_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.study.command")
+PACKAGE_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.study.command")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -321,14 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="*", metavar="NAME", help="run only these checks")
     p.set_defaults(func=cmd_validate)
 
-    for mod in OPTIONAL_COMMANDS:
-        try:
-            module = importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith("tetheropt"):
-                continue
-            raise
-        module.register(sub)
+    for mod in PACKAGE_COMMANDS:
+        importlib.import_module(mod).register(sub)
     return parser
 
 

@@ -49,10 +49,8 @@ def known_metrics(pipeline: str) -> set[str] | None:
     if pipeline == "plan+simulate":
         return set(SIMULATE_METRICS) | set(VERIFY_METRICS)
     if pipeline == "plan+track":
-        try:
-            from .. import mpc
-        except ImportError:
-            return None
+        from .. import mpc
+
         extra = getattr(mpc, "METRICS", None)
         return None if extra is None else set(SIMULATE_METRICS) | set(VERIFY_METRICS) | set(extra)
     raise ValueError(pipeline)

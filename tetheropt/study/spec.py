@@ -110,15 +110,6 @@ def _read(source) -> tuple[dict, str, Path | None]:
     return read_toml(path, "study file", StudyError), str(path), path.parent
 
 
-def _pipeline_available(pipeline: str) -> None:
-    if pipeline == "plan+track":
-        try:
-            from ..mpc import Tracker  # noqa: F401
-        except ImportError as exc:
-            raise StudyError("pipeline", f"'plan+track' needs the MPC tracker (tetheropt.mpc.Tracker),"
-                                         f" which is not available here ({exc})") from None
-
-
 def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | None = None) -> Study:
     """Load and validate a study (TOML path, shipped name or mapping) and resolve every case.
 
@@ -142,8 +133,6 @@ def load_study(source, scale: str | None = None, overrides: Mapping[str, Any] | 
         draws_n = sc.draws if sc.draws is not None else draws_n
         repeats = sc.repeats if sc.repeats is not None else repeats
     eff_set.update(overrides or {})
-
-    _pipeline_available(spec.pipeline)
 
     # keys: known problem keys, no key both in the grid and drawn
     for sec, keys in (("unset", spec.unset), ("set", eff_set), ("grid", grid_spec), ("distributions", dists)):
