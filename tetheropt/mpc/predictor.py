@@ -237,9 +237,9 @@ class Predictor:
         """Squared bound on ‖δy‖ below which no keep-out row of the window of ``k`` can be
         violated by the prediction (``|a_i·x| <= ‖a_i W‖ ‖δy‖``, a 1e-6 relative margin for
         the exact check's roundoff); −1 when none is known. One table per plan node."""
-        j, k_first, table = self.keep_out.node_table(k)
+        ko = self.keep_out
+        j, k_first, table = ko.node_table(k)
         if pp.tau2_key != (j, k_first):
-            ko = self.keep_out
             n = ko.N * ko.nk
             win = np.lib.stride_tricks.sliding_window_view(table, n)[::ko.nk]  # (windows, N·nk)
             s = pp.w0ko - win  # rows' room above their lower bound at dy = 0

@@ -63,8 +63,10 @@ class KeepOut:
 
     def table(self, k: int) -> tuple[np.ndarray, int]:
         """The flat table of :meth:`node_table` and the offset of ``k``'s window in it."""
-        _, k_first, lb = self.node_table(k)
-        return lb, (k - k_first) * self.nk
+        c = self._cache
+        if c[0] != self.jk[k]:
+            c = self.node_table(k)
+        return c[2], (k - c[1]) * self.nk
 
     def window_lower(self, k: int) -> np.ndarray:
         """:meth:`lower` read from the per-plan-node table."""
