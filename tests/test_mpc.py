@@ -29,7 +29,7 @@ SHORT = {"tether.topology": "none", "tether.nodes": 4, "approach.start_position_
 
 
 def short_problem(**extra):
-    return load_problem("problems/approach_leo.toml", {**SHORT, **extra})
+    return load_problem("approach_leo", {**SHORT, **extra})
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def plan(problem):
 @pytest.fixture(scope="module")
 def stiff():
     """Settings for the 10 s approach."""
-    return load_settings("solvers/osqp_mpc.toml").with_values(position_weight=100.0, velocity_weight=10.0,
+    return load_settings("osqp_mpc").with_values(position_weight=100.0, velocity_weight=10.0,
                                                               thrust_weight=1.0)
 
 
@@ -248,7 +248,7 @@ def test_plan_from_another_problem_is_refused_naming_the_mismatch(plan, tmp_path
     with pytest.raises(PlanMismatch, match=r"robots\.max_thrust_n"):
         Tracker(short_problem(**{"robots.max_thrust_n": 10.0}), plan)
     with pytest.raises(PlanMismatch, match=r"approach-leo.*orbit \(mean motion"):
-        Tracker(load_problem("problems/approach_geo.toml", SHORT), plan)
+        Tracker(load_problem("approach_geo", SHORT), plan)
     # keys the plan's own meta does not cover are caught through the problem the plan stores,
     # also after a round trip through plan.h5
     with pytest.raises(PlanMismatch, match=r"target\.size_m: plan 1\.15 vs problem 2\.0"):
@@ -279,7 +279,7 @@ def test_track_cli_writes_trajectory_and_plots(tmp_path, problem, plan, capsys):
 
     plan_file = plan.save(tmp_path / "plan.h5")
     sets = [f"--set={k}={json.dumps(v)}" for k, v in SHORT.items()]
-    rc = main(["track", "problems/approach_leo.toml", "--plan", str(plan_file), "--out", str(tmp_path / "o"),
+    rc = main(["track", "approach_leo", "--plan", str(plan_file), "--out", str(tmp_path / "o"),
                "--quiet", "--no-disturbances", *sets])
     out = capsys.readouterr().out
     assert rc == 0
@@ -295,7 +295,7 @@ def test_reference_carries_the_plans_arm_tension():
     """A tethered plan with taut arms (approach.arm_tension_n): the tracker's reference, integrated
     from each plan node with the plan's own model and tension, meets the next node (defects at the
     RK4 level); integrating it with the arms slack instead would drift outward by ½ (T/m) Δt²."""
-    p = load_problem("problems/approach_leo.toml", {"approach.start_position_m": [0, -100, 0],
+    p = load_problem("approach_leo", {"approach.start_position_m": [0, -100, 0],
                                                     "approach.duration_s": 20.0, "approach.intervals": 20,
                                                     "approach.arm_tension_n": 0.5, "robots.max_thrust_n": 5.0})
     pl = approach(p)
@@ -590,7 +590,7 @@ def test_initial_dispersion_of_a_tethered_formation_stretches_no_element():
     from tetheropt.nav.disturbances import apply_initial_dispersion, initial_dispersion
     from tetheropt.sim import Simulator
 
-    problem = load_problem("problems/approach_leo.toml")
+    problem = load_problem("approach_leo")
     for seed in range(6):
         sim = Simulator(problem)
         s, m = sim.state, sim.model
