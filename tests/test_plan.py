@@ -446,3 +446,11 @@ def test_sensitivity_predictor_is_the_perturbed_optimum_of_the_quasi_static_appr
     assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
     plain = approach(prob2, {"transcription": {"warm_predictor": False}}, warm_start=plan)
     assert plain.iterations >= 1 and plain.objective == pytest.approx(cold.objective, rel=1e-7)
+
+
+def test_warm_start_of_another_structure_is_refused_naming_the_key():
+    """A plan of 40 intervals cannot warm-start a problem of 30: the error names ``warm_start`` and
+    both sizes, and nothing is solved from the wrong vector."""
+    plan = approach(load_problem(single_robot()))
+    with pytest.raises(ProblemError, match=r"^warm_start: plan has another structure \(\d+ variables, this problem \d+\)"):
+        approach(load_problem(single_robot(intervals=30)), warm_start=plan)

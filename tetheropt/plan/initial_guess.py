@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ProblemError
 from ..orbit import hcw_acceleration
 from ..symbolic.model import RADAU_IIA
 from ..topology import formation_basis
 from .target import target_track
+from .transcription import warm_start_point
 
 CORNER_TENSION_FACTOR = 2.0  # dynamic tether (force form), rigid 'x': corners where each element carries this × arm_tension_n
 
@@ -263,10 +263,7 @@ def starting_point(problem, st, model, nlp, num, d, warm_start=None, quasi_stati
     bounds = dict(lbx=num.lbx, ubx=num.ubx, lbg=num.lbg, ubg=num.ubg)
     info = {}
     if warm_start is not None:
-        if warm_start.w.shape != (ms.nw,) or warm_start.lam_g.shape != (ms.ng,):
-            raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
-                                             f" this problem {ms.nw})")
-        w0, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
+        w0, lam_g0, lam_x0 = warm_start_point(warm_start, ms.nw, ms.ng)
         if st.warm_predictor and not model.tethered:  # first-order parametric-sensitivity predictor
             # (MultipleShooting.predict). Not on the dynamic tether: there (stiff nonlinear stage rows)
             # IPOPT took 142 iterations from the prediction against 2 from the plain warm start

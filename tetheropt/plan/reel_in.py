@@ -97,7 +97,7 @@ from ..orbit import (attitude_rates, hcw_matrices, hcw_stm, inertial_rate, quat_
 from ..symbolic.model import RADAU_IIA
 from .result import Plan
 from .solver import DEFAULT_IPOPT, DEFAULT_WARM, SolverSettings, load_solver
-from .transcription import CACHE, MultipleShooting, SolveResult
+from .transcription import CACHE, MultipleShooting, SolveResult, warm_start_point
 
 OBJECTIVES = ("time", "energy", "peak_tension")
 DEFAULT_MARGIN = 1.5  # T_max = min(reel stall, grip strength, breaking load) / margin
@@ -1174,10 +1174,7 @@ def reel_in(problem, start, solver=None, *, docking_points=None, objective: str 
 
     info = {}
     if warm_start is not None:
-        if warm_start.w.shape != (nlp.nw,) or warm_start.lam_g.shape != (nlp.ng,):
-            raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
-                                             f" this problem {nlp.nw})")
-        w_init, lam_g0, lam_x0 = warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
+        w_init, lam_g0, lam_x0 = warm_start_point(warm_start, nlp.nw, nlp.ng)
         w_init[0:nx] = x0 / xs
         if predictor:  # first-order parametric sensitivity (one sparse KKT solve, MultipleShooting.predict)
             t_pred = time.perf_counter()

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..errors import PlanFailed
+from ..errors import PlanFailed, ProblemError
 
 
 @dataclass
@@ -575,3 +575,12 @@ def raise_failed(ms: MultipleShooting, res: SolveResult, lbg, ubg, plan, hint: s
 
 
 __all__ = ["CACHE", "Group", "MultipleShooting", "SolveResult", "TranscriptionCache", "raise_failed"]
+
+
+def warm_start_point(warm_start, nw: int, ng: int):
+    """The warm start's ``(w (copy), lam_g, lam_x)`` for an NLP of ``nw`` variables and ``ng``
+    constraint rows; a plan of another structure is refused (key ``warm_start``)."""
+    if warm_start.w.shape != (nw,) or warm_start.lam_g.shape != (ng,):
+        raise ProblemError("warm_start", f"plan has another structure ({warm_start.w.shape[0]} variables,"
+                                         f" this problem {nw})")
+    return warm_start.w.copy(), warm_start.lam_g, warm_start.lam_x
