@@ -156,7 +156,7 @@ def contact_law(prm):
 
 
 @njit(cache=True, _nrt=False)
-def _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz):
+def segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz):
     """Outward gradient direction of a penetrating segment's depth δ = max_s min_f (h_f − n_f·p(s)).
 
     Where two faces tie at the deepest point (an edge of the target), the LP dual weights them:
@@ -1230,7 +1230,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         continue
                     grad = 1.0
                     if dist < 0.0 and not refined:  # deepest point on an edge: the depth's true gradient
-                        nbx, nby, nbz, grad = _segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
+                        nbx, nby, nbz, grad = segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
                                                                       nbx, nby, nbz)
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                     ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
