@@ -3,6 +3,11 @@
 Values are nominal datasheet figures; a problem file can override any of them. The tether's
 ``damping_ratio`` is ξ of eq. 3. ``poisson_ratio`` and ``youngs_modulus_pa`` also feed the Hertz
 stiffness of eqs. 5-6 when ``contact.stiffness = "hertz"``.
+
+Eq. 3's ξ is a property of the paper's mesh, not of the fibre alone: d = 2ξ√(m_e k) = 2ξA√(ρE)
+for every element, so the viscosity η = d l_e / A it stands for grows with the element length.
+:data:`PAPER_ELEMENT_LENGTH_M` is the element that ξ = 0.3 was stated on; the material damping
+form (``tether.damping_model = "material"``) takes η = 2ξ l_p √(ρE) from it.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ MATERIALS: dict[str, Material] = {
     "cfrp": Material("cfrp", 70e9, 1600.0, 0.3),
     "steel": Material("steel", 200e9, 7850.0, 0.29),
 }
+
+# Paper §4: 2 m arms of 30 elements each (121 nodes on the X net): the element on which eq. 3's ξ is given
+PAPER_ELEMENT_LENGTH_M = 2.0 / 30.0
 
 TETHER_MATERIALS = ("technora", "dyneema", "kevlar", "custom")
 BODY_MATERIALS = ("aluminium", "cfrp", "steel")

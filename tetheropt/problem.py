@@ -85,6 +85,11 @@ class Tether(_Section):
     topology: Literal["x", "star", "line", "none"] = "x"
     nodes: Annotated[int, Field(ge=1)] | None = 121
     arm_length_m: Pos = 2.0
+    # element damping: "paper" eq. 3, d = 2ξ√(m_e k) (fixed per element: the viscosity grows with
+    # the element length); "material" the Kelvin-Voigt viscosity η, d = ηA/l (the same at any mesh),
+    # η = viscosity_pa_s or, unset, eq. 3's at the paper's element (see element_damping_n_s_m)
+    damping_model: Literal["paper", "material"] = "paper"
+    viscosity_pa_s: NonNeg | None = None
 
     @model_validator(mode="after")
     def _custom_needs_values(self):
@@ -92,6 +97,8 @@ class Tether(_Section):
             for key in ("youngs_modulus_pa", "density_kg_m3", "damping_ratio", "strength_pa", "poisson_ratio"):
                 if getattr(self, key) is None:
                     raise ValueError(f"tether.{key}: required with material 'custom'")
+        if self.viscosity_pa_s is not None and self.damping_model != "material":
+            raise ValueError("tether.viscosity_pa_s: only with damping_model 'material' (eq. 3 has no viscosity)")
         return self
 
     def _value(self, key: str) -> float:
@@ -111,6 +118,36 @@ class Tether(_Section):
     @property
     def breaking_load_n(self) -> float:
         return self.strength * self.area_m2
+
+    @property
+    def viscosity(self) -> float:
+        """η (Pa s) of the material form: ``viscosity_pa_s``, else eq. 3's at the paper's element
+        length l_p = 2 m / 30 (§4: 30 elements an arm): η = 2ξ l_p √(ρE), so that both forms give
+        the same d on the paper's mesh."""
+        if self.viscosity_pa_s is not None:
+            return float(self.viscosity_pa_s)
+        return 2.0 * self.xi * _materials.PAPER_ELEMENT_LENGTH_M * math.sqrt(self.rho_kg_m3 * self.E_pa)
+
+    @property
+    def retardation_s(self) -> float:
+        """τ = η/E (s) of the material form, d = τ k for every element; 0 under eq. 3."""
+        return self.viscosity / self.E_pa if self.damping_model == "material" else 0.0
+
+    @property
+    def damping_law(self) -> tuple:
+        """What the element damping depends on (cache keys of the models that use it)."""
+        return (self.damping_model, self.xi, self.viscosity if self.damping_model == "material" else None)
+
+    def element_damping_n_s_m(self, length_m):
+        """Damping coefficient d (N s/m) of an element of rest length ``length_m`` (an array: each;
+        inf: a stowed element) in the Kelvin-Voigt tension T = k (L − l) + d L̇ of eq. 1, k = EA/l.
+        "paper": eq. 3, d = 2ξ√(m_e k) with m_e = ρAl, i.e. 2ξA√(ρE) whatever l. "material":
+        σ = Eε + ηε̇ over the element, d = ηA/l = (η/E) k (the kernels' d = τ k of
+        :attr:`retardation_s` for an element whose rest length a reel changes)."""
+        A = self.area_m2
+        if self.damping_model == "paper":
+            return np.full(np.shape(length_m), 2.0 * self.xi * A * math.sqrt(self.rho_kg_m3 * self.E_pa))[()]
+        return self.viscosity * A / np.asarray(length_m, float)
 
 
 class Robots(_Section):

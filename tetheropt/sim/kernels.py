@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .model import P_KV_TAU
 from .gjk import point_query, segment_query
 from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_REEL_VMAX, P_REELS_ON, REEL_MERGE_RATIO,
                     REEL_SPLIT_RATIO, P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
@@ -86,6 +87,14 @@ def kelvin_voigt_tension(k, d, length, rest, stretch_rate):
     """Tension magnitude of eq. 1 (Kelvin-Voigt, slack in compression; a rope cannot push)."""
     t = k * (length - rest) + d * stretch_rate
     return t if (length > rest) & (t > 0.0) else 0.0
+
+
+@njit(cache=True, inline='always')
+def element_damping(d, tau, k):
+    """d of eq. 1 for an element of stiffness k = EA/l: the model's fixed d (eq. 3) when tau = 0,
+    else the material form's d = ηA/l = τ k at the element's current rest length (τ = η/E,
+    ``Tether.element_damping_n_s_m``)."""
+    return tau * k if tau > 0.0 else d
 
 
 @njit(cache=True, inline='always')
@@ -680,7 +689,7 @@ def _book_reel_end(reel_book, r, EA, rest, pos, a, b, audit):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stiff, damping, rest, rest_rate, frc,
-                  tension, apply):
+                  tension, apply, tau):
     """Correct each reel element's Kelvin-Voigt force (eq. 1) from the stretch rate L̇ the tether
     loop used to the material's strain rate L̇ − l̇ (a reel moving the rest length takes its part
     out): the force difference on its nodes; returns the change of the damping power. (The step's
@@ -701,7 +710,8 @@ def _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stif
             continue
         ex, ey, ez = rx / L, ry / L, rz / L
         rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
-        k, d = stiff[e], damping[e]
+        k = stiff[e]
+        d = element_damping(damping[e], tau, k)
         t_plain = kelvin_voigt_tension(k, d, L, l0, rate)
         t_mat = kelvin_voigt_tension(k, d, L, l0, rate - rr)
         dT = t_mat - t_plain
@@ -744,6 +754,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
     element's line at the robot's velocity (momentum and energy unchanged)."""
     vmax, stall, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_MINLEN]
     accel = prm[P_REEL_ACCEL]
+    tau = prm[P_KV_TAU]
     for r in range(arm_nodes.shape[0]):
         M = arm_count[r]
         if M <= 0:
@@ -759,7 +770,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
             Ldot = ((vel[b, 0] - vel[a, 0]) * rx + (vel[b, 1] - vel[a, 1]) * ry + (vel[b, 2] - vel[a, 2]) * rz) / L
         l = rest[e]
         ke = EA[e] / l
-        d = damping[e]
+        d = element_damping(damping[e], tau, ke)
         clutch = min(reel_clutch[r], prm[P_REEL_CLUTCH])  # the commanded slip setting, at most the hardware's
         u = reel_cmd[r]
         u = vmax if u > vmax else (-vmax if u < -vmax else u)
@@ -787,16 +798,17 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
             dl = max(dl, min(0.0, min_len - arm_length[r]))
         l1 = l + dl
         k1 = EA[e] / l1
+        d1 = element_damping(damping[e], tau, k1)  # the tether loop's d after the step
         # work done on the tether: the damping force's through the reel, −T_d dl (the tether loop
         # books d (L̇ − l̇)² as heat) now; the elastic part once the step is done (_book_reel_end)
         w = 0.0
         t_el = 0.0
         if L > l1:
             t_el = k1 * (L - l1)
-            w = -(kelvin_voigt_tension(k1, d, L, l1, Ldot - dl / h) - t_el) * dl
+            w = -(kelvin_voigt_tension(k1, d1, L, l1, Ldot - dl / h) - t_el) * dl
         reel_book[r, 0], reel_book[r, 1], reel_book[r, 2], reel_book[r, 3] = e, L, l, t_el
         reel_book[r, 4] = 1.0 if slip else 0.0
-        reel_book[r, 5] = t_el - w / dl if dl != 0.0 else (kelvin_voigt_tension(k1, d, L, l1, Ldot) if L > l1 else 0.0)
+        reel_book[r, 5] = t_el - w / dl if dl != 0.0 else (kelvin_voigt_tension(k1, d1, L, l1, Ldot) if L > l1 else 0.0)
         if slip:
             audit[A_DISS_CLUTCH] -= w
         else:
@@ -901,6 +913,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     t = t0
     drag_on = prm[P_RHO] > 0.0
     drag_every = max(1, int(prm[P_DRAG_EVERY]))
+    tau = prm[P_KV_TAU]  # material damping: d = τ k (element_damping)
     if not drag_on:
         for i in range(N):
             fdrag[i, 0] = 0.0
@@ -954,7 +967,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
                 rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
-                T = kelvin_voigt_tension(k, damping[e], L, l0, rate)
+                T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
                 d_tether += (T - k * (L - l0)) * rate
                 frc[i, 0] += T * ex
                 frc[i, 1] += T * ey
@@ -968,7 +981,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 tension[e] = T
         if reels_on:  # the reel elements' damping acts on the material's strain rate L̇ − l̇
             d_tether += _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stiff, damping,
-                                      rest, rest_rate, frc, tension, apply)
+                                      rest, rest_rate, frc, tension, apply, tau)
         audit[A_DISS_TETHER] += h * d_tether
         if apply and peak_t > peaks[K_TENSION]:
             peaks[K_TENSION] = peak_t

@@ -29,6 +29,11 @@ REEL_MERGE_RATIO, REEL_SPLIT_RATIO = 0.5, 2.0
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
+# the tether's retardation time τ = η/E (s) of the material damping form (d = τ k of each element at
+# its current rest length); 0 under eq. 3 (d fixed per element, SimModel.damping)
+P_KV_TAU = P_SIZE
+P_SIZE += 1
+
 
 @dataclass
 class SimModel:
@@ -46,7 +51,8 @@ class SimModel:
     drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot spheres (0 for tether nodes)
     edges: np.ndarray  # (E, 2) int
     EA: np.ndarray  # (E,) N, axial stiffness; k = EA / l0 (eq. 2)
-    damping: np.ndarray  # (E,) N s/m, d = 2ξ√(m_e k) = 2ξ A √(ρ E) (eq. 3; independent of l0)
+    damping: np.ndarray  # (E,) N s/m at rest_length0, Tether.element_damping_n_s_m: eq. 3's
+    #   d = 2ξ√(m_e k) = 2ξ A √(ρ E) (independent of l0), or the material form's ηA/l0
     rest_length0: np.ndarray  # (E,) m, initial rest lengths (the state holds the current ones;
     #   inf for an element stowed on a reel)
     seg_K: np.ndarray  # (E,) N/m^n, Hertz K of a tether segment (capsule) against the target
@@ -231,7 +237,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     if not chains:
         arm_nodes[:, 0] = topo.robot_nodes
     EA = np.full(E, tet.E_pa * A)
-    damping = np.full(E, 2.0 * tet.xi * A * math.sqrt(tet.rho_kg_m3 * tet.E_pa))
+    damping = tet.element_damping_n_s_m(l0)
     tether_r = 0.5 * tet.diameter_m
     node_radius = np.full(N, tether_r)
     node_radius[topo.robot_nodes] = rob.radius_m
@@ -305,6 +311,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_REEL_VMAX], prm[P_REEL_STALL] = reels.max_rate_m_s, reels.max_tension_n
     prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN] = reels.clutch_tension_n, reels.min_length_m
     prm[P_REEL_ACCEL] = reels.max_accel_m_s2
+    prm[P_KV_TAU] = tet.retardation_s
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
     # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or
@@ -335,7 +342,8 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         at_robot = np.isin(topo.edges, topo.robot_nodes).any(axis=1)
         k_e = np.where(at_robot, k_e / REEL_MERGE_RATIO, k_e)
     topo_mass = node_mass[:topo.node_count]
-    dt_max, what = _stable_dt(topo_mass, topo.edges, k_e, damping[:topo.edge_count], k_contact)
+    d_e = damping[:topo.edge_count] if tet.damping_model == "paper" else tet.retardation_s * k_e
+    dt_max, what = _stable_dt(topo_mass, topo.edges, k_e, d_e, k_contact)
     if prm[P_REELS_ON] > 0.0:
         what += ", the element at a reel at its shortest"
     if check_dt and problem.sim.dt_s > dt_max:
