@@ -66,7 +66,7 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
         att = max(1, math.ceil(w_max * dt_max / ATTITUDE_STEP_RAD))
     t = problem.tether
     key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
-           settings.norm_eps_m, settings.radau_stages, settings.tether_form, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+           settings.norm_eps_m, settings.radau_stages, settings.tether_form, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.damping_law, t.diameter_m, t.arm_length_m,
            problem.initial.yaw_deg, t.nodes, tuple(np.round(J, 12).ravel()), att)
     if key not in _MODELS:
         _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,

@@ -107,7 +107,7 @@ class TetherElement:
     j: int  # node index (outer end)
     rest_length_m: float
     stiffness_n_m: float  # k = EA/l0, eq. 2
-    damping_n_s_m: float  # d = 2ξ√(m_e k), eq. 3
+    damping_n_s_m: float  # d of eq. 1: Tether.element_damping_n_s_m (eq. 3 or the material form)
     arm: int
 
 
@@ -198,7 +198,7 @@ class FormationModel:
             EA = t.E_pa * t.area_m2
             k = EA / l0
             m_e = t.rho_kg_m3 * t.area_m2 * l0
-            d = 2.0 * t.xi * math.sqrt(m_e * k)
+            d = float(t.element_damping_n_s_m(l0))
             for a in range(R):
                 chain = [self.hub] + [self.interior_node(a, j) for j in range(1, self.M + 1)] + [a]
                 for i, j in zip(chain[:-1], chain[1:]):
@@ -244,7 +244,7 @@ class FormationModel:
         t = self.problem.tether
         return (self.kind, self.quasi_static, self.compliant, self.slaved, self.robots, self.M, self.substeps, self.radau_stages, self.smoothing_m,
                 self.norm_eps_m,
-                float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
+                float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.damping_law, t.diameter_m, t.arm_length_m,
                 tuple(map(tuple, np.round(self.robot_offsets_m, 12))),
                 tuple(np.round(self.target_inertia, 12).ravel()), self.attitude_substeps)
 
