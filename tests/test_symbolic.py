@@ -10,7 +10,8 @@ from tetheropt.symbolic import P_TENSION, FormationModel, target_inertia
 
 
 def _free_problem(**over):
-    base = {"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1}, "orbit": {"altitude_km": 500.0}}
+    base = {"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1}, "orbit": {"altitude_km": 500.0},
+            "aero": {"density_kg_m3": 0.0}}  # (no air: drag has its own tests, tests/test_drag.py)
     base.update(over)
     return load_problem(base)
 
@@ -50,7 +51,7 @@ def test_step_matches_matrix_exponential():
 def test_reduced_tether_static_tension_is_k_times_stretch(M):
     """Paper eqs. 1-2 (Kelvin-Voigt, k = EA/l0), as in the simulator: a reduced element stretched by δ
     (≫ the smoothing) at rest carries T = k δ; the robot feels −T r̂; slack elements carry ~0."""
-    prob = load_problem({})
+    prob = load_problem({"aero": {"density_kg_m3": 0.0}})  # (no air: the tether law alone)
     m = FormationModel(prob, M)
     t = prob.tether
     l0 = t.arm_length_m / (M + 1)
@@ -155,7 +156,7 @@ def test_lti_step_is_rk4_of_f_and_the_attitude_is_exact():
     and the target's HCW motion to roundoff, and the attitude of the target (a cube: isotropic, its
     inertial rate constant) is the closed form of the torque-free body in the turning LVLH frame,
     q_z(−n t) ⊗ q0 ⊗ exp(ω t / 2), also for a fast spin."""
-    prob = load_problem({"target": {"angular_velocity_deg_s": [20.0, -10.0, 5.0]}})
+    prob = load_problem({"target": {"angular_velocity_deg_s": [20.0, -10.0, 5.0]}, "aero": {"density_kg_m3": 0.0}})  # (no air: the held drag is not RK4 of f)
     n = prob.orbit.mean_motion_rad_s
     for sub in (1, 3):
         m = FormationModel(prob, quasi_static=True, substeps=sub)
@@ -264,7 +265,7 @@ def test_radau_step_of_the_reduced_tether_conserves_momentum_and_dissipates(M):
     times the hub's axial period — and the mechanical energy (kinetic + k δ²/2 of the
     elements) does not grow: the L-stable step damps the stiff modes instead of exploding, as
     explicit RK4 does at this step."""
-    prob = load_problem({"orbit": {"dynamics": "free"}})
+    prob = load_problem({"orbit": {"dynamics": "free"}, "aero": {"density_kg_m3": 0.0}})  # (no air: internal forces only)
     m = FormationModel(prob, M, smoothing_m=1e-6)
     x = m.formation_state([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0, 1, 0])
     pos = x[m.slices["node_pos"]].reshape(m.nodes, 3)

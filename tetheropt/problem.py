@@ -131,6 +131,10 @@ class Robots(_Section):
     # "held": an attitude controller keeps the robot from turning (a contact's torque goes to its
     # wheels); "free": a solid sphere that rolls under friction
     attitude: Literal["held", "free"] = "held"
+    # the shell's drag (tetheropt.aero): c_d (unset: aero.drag_coefficient) and area (unset: the
+    # sphere's cross-section π r²)
+    drag_coefficient: NonNeg | None = None
+    drag_area_m2: NonNeg | None = None
 
 
 class Target(_Section):
@@ -146,6 +150,11 @@ class Target(_Section):
     edge_radius_m: NonNeg = 0.0
     position_m: Vec3 = (0.0, 0.0, 0.0)
     velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
+    # drag at the centre of mass, no aerodynamic torque (tetheropt.aero): c_d (unset:
+    # aero.drag_coefficient) and area (unset: the mean projected area of the convex shape over all
+    # orientations, its surface area / 4 by Cauchy's formula; 1.98 m² for the 1.15 m cube)
+    drag_coefficient: NonNeg | None = None
+    drag_area_m2: NonNeg | None = None
 
     @model_validator(mode="after")
     def _shape_keys(self):
@@ -202,6 +211,9 @@ class Aero(_Section):
     density_kg_m3: NonNeg | Literal["auto"] = "auto"
     # multi-rate: drag is re-evaluated every this long and held in between (0 = every step)
     update_interval_s: NonNeg = 1e-4
+    # the tether's law (tetheropt.aero): "cross-flow" −¼ρc_d dL |w⊥| w⊥ per half element, or
+    # "paper" (eq. 10) −¼ρc_d dL |w| w⊥
+    tether_drag_law: Literal["cross-flow", "paper"] = "cross-flow"
 
 
 class Initial(_Section):
@@ -432,6 +444,27 @@ class Problem(_Section):
     def air_density_kg_m3(self) -> float:
         d = self.aero.density_kg_m3
         return atmosphere_density_kg_m3(self.orbit.altitude_m) if d == "auto" else float(d)
+
+    @property
+    def robot_drag_cd_area_m2(self) -> float:
+        """c_d A of a robot's shell, m² (``robots.drag_*``, module ``tetheropt.aero``)."""
+        r = self.robots
+        cd = self.aero.drag_coefficient if r.drag_coefficient is None else r.drag_coefficient
+        return float(cd * (math.pi * r.radius_m**2 if r.drag_area_m2 is None else r.drag_area_m2))
+
+    @property
+    def target_drag_cd_area_m2(self) -> float:
+        """c_d A of the target, m² (``target.drag_*``; 0 without a target)."""
+        t = self.target
+        poly = t.polyhedron
+        if poly is None:
+            return 0.0
+        cd = self.aero.drag_coefficient if t.drag_coefficient is None else t.drag_coefficient
+        if t.drag_area_m2 is not None:
+            return float(cd * t.drag_area_m2)
+        from scipy.spatial import ConvexHull
+
+        return float(cd * ConvexHull(np.asarray(poly.vertices, float)).area / 4.0)
 
     def to_dict(self) -> dict:
         """The problem as plain data (what ``load_problem`` accepts), unit-named keys as in files."""

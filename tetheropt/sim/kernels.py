@@ -19,6 +19,7 @@ from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
                     P_DRAG_EVERY, P_EDGE_R, P_GRIP_SETTLE, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
+from .model import P_DRAG_LAW, P_T_DRAG
 
 # fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
 # diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
@@ -146,6 +147,24 @@ def cross_flow_drag(coef, vx, vy, vz, ex, ey, ez):
     px, py, pz = vx - vp * ex, vy - vp * ey, vz - vp * ez
     s = math.sqrt(px * px + py * py + pz * pz)
     return -coef * s * px, -coef * s * py, -coef * s * pz
+
+
+@njit(cache=True)
+def paper_tether_drag(coef, vx, vy, vz, ex, ey, ez):
+    """Eq. 10 (Aslanov & Ledkov) as the paper writes it, speed × normal velocity: −coef |v| v⊥ on
+    half an element (``aero.tether_drag_law = "paper"``; arguments as :func:`cross_flow_drag`)."""
+    vp = vx * ex + vy * ey + vz * ez
+    px, py, pz = vx - vp * ex, vy - vp * ey, vz - vp * ez
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    return -coef * s * px, -coef * s * py, -coef * s * pz
+
+
+@njit(cache=True)
+def body_drag(c, vx, vy, vz):
+    """Drag −c |v| v of a body (robot shell, target) at its centre, ``c = ρ · ½ c_d A``, v its
+    velocity relative to the air (``aero.body_drag_acceleration`` × the mass)."""
+    s = c * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return -s * vx, -s * vy, -s * vz
 
 
 @njit(cache=True, inline='always')
@@ -578,8 +597,10 @@ def _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj, verts, face_n, face_h
 @njit(cache=True, _nrt=False)
 def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
     """Aerodynamic forces (N, 3) into ``fdrag``: eq. 10 on every tether element, half to each end
-    node, and sphere drag ½ρ c_d A |v| v on the robots; velocities relative to the air."""
+    node (cross-flow or the paper's form, ``prm[P_DRAG_LAW]``), and body drag ½ρ c_d A |v| v on
+    the robots' shells; velocities relative to the air (``tetheropt.aero``)."""
     rho = prm[P_RHO]
+    paper = prm[P_DRAG_LAW] == 1.0
     vax, vay, vaz = prm[P_VAIR_X], prm[P_VAIR_Y], prm[P_VAIR_Z]
     drag_k = 0.25 * rho * prm[P_CD] * prm[P_DIAM]
     for i in range(pos.shape[0]):
@@ -594,21 +615,20 @@ def drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag):
             continue
         ex, ey, ez = rx / L, ry / L, rz / L
         coef = drag_k * L
-        fx, fy, fz = cross_flow_drag(coef, vel[i, 0] - vax, vel[i, 1] - vay, vel[i, 2] - vaz, ex, ey, ez)
-        fdrag[i, 0] += fx
-        fdrag[i, 1] += fy
-        fdrag[i, 2] += fz
-        fx, fy, fz = cross_flow_drag(coef, vel[j, 0] - vax, vel[j, 1] - vay, vel[j, 2] - vaz, ex, ey, ez)
-        fdrag[j, 0] += fx
-        fdrag[j, 1] += fy
-        fdrag[j, 2] += fz
+        for k in (i, j):
+            if paper:
+                fx, fy, fz = paper_tether_drag(coef, vel[k, 0] - vax, vel[k, 1] - vay, vel[k, 2] - vaz, ex, ey, ez)
+            else:
+                fx, fy, fz = cross_flow_drag(coef, vel[k, 0] - vax, vel[k, 1] - vay, vel[k, 2] - vaz, ex, ey, ez)
+            fdrag[k, 0] += fx
+            fdrag[k, 1] += fy
+            fdrag[k, 2] += fz
     for r in range(robot_nodes.shape[0]):
         n = robot_nodes[r]
-        vx, vy, vz = vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz
-        c = rho * drag_area[n] * math.sqrt(vx * vx + vy * vy + vz * vz)
-        fdrag[n, 0] -= c * vx
-        fdrag[n, 1] -= c * vy
-        fdrag[n, 2] -= c * vz
+        fx, fy, fz = body_drag(rho * drag_area[n], vel[n, 0] - vax, vel[n, 1] - vay, vel[n, 2] - vaz)
+        fdrag[n, 0] += fx
+        fdrag[n, 1] += fy
+        fdrag[n, 2] += fz
 
 
 @njit(cache=True, _nrt=False)
@@ -1338,10 +1358,15 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             oy = -2.0 * n_mean * tvel[0]
             oz = -n_mean * n_mean * tpos[2]
             v0x, v0y, v0z = tvel[0], tvel[1], tvel[2]
-            tvel[0] += h * (tload[0] / t_mass + ox)
-            tvel[1] += h * (tload[1] / t_mass + oy)
-            tvel[2] += h * (tload[2] / t_mass + oz)
+            dfx = dfy = dfz = 0.0  # the target's drag at its centre, every step (one body: cheap)
+            if drag_on and prm[P_T_DRAG] > 0.0:
+                dfx, dfy, dfz = body_drag(prm[P_RHO] * prm[P_T_DRAG], v0x - prm[P_VAIR_X], v0y - prm[P_VAIR_Y],
+                                          v0z - prm[P_VAIR_Z])
+            tvel[0] += h * ((tload[0] + dfx) / t_mass + ox)
+            tvel[1] += h * ((tload[1] + dfy) / t_mass + oy)
+            tvel[2] += h * ((tload[2] + dfz) / t_mass + oz)
             w_orbit += 0.5 * h * t_mass * (ox * (tvel[0] + v0x) + oy * (tvel[1] + v0y) + oz * (tvel[2] + v0z))
+            audit[A_WORK_DRAG] += 0.5 * h * (dfx * (tvel[0] + v0x) + dfy * (tvel[1] + v0y) + dfz * (tvel[2] + v0z))
             tpos[0] += h * tvel[0]
             tpos[1] += h * tvel[1]
             tpos[2] += h * tvel[2]

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..aero import air_velocity_lvlh
 from ..errors import ProblemError
 from ..materials import MATERIALS
 from ..problem import Problem
@@ -21,6 +22,11 @@ from .contact_laws import hertz_stiffness, hysteresis_factor
  P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_SEGMENTS, P_GRIP_ON,
  P_GRIP_VMAX, P_GRIP_STRENGTH, P_GRIP_K, P_GRIP_C, P_GRIP_RETRY, P_TETHER_R, P_DRAG_EVERY, P_RMAX, P_EDGE_R,
  P_REELS_ON, P_REEL_VMAX, P_REEL_STALL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_ACCEL, P_GRIP_SETTLE, P_SIZE) = range(38)
+
+# aerodynamics (tetheropt.aero): the target's ½ c_d A (m²), the tether's law (TETHER_DRAG_LAW_CODES)
+P_T_DRAG, P_DRAG_LAW = P_SIZE, P_SIZE + 1
+P_SIZE += 2
+TETHER_DRAG_LAW_CODES = {"cross-flow": 0, "paper": 1}
 
 # a reel keeps the element at the robot between these multiples of the arm's nominal element length:
 # below the first the next node is taken onto the reel (merge), above the second a stowed node is
@@ -43,7 +49,7 @@ class SimModel:
     node_robot: np.ndarray  # (N,) int, the robot a node is, or -1 for tether nodes
     node_inv_inertia: np.ndarray  # (N,) 1/(kg m²), free robot spheres' 1/I = 1/(⅖ m r²); 0: does not turn
     robot_mass: np.ndarray  # (R,) kg
-    drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot spheres (0 for tether nodes)
+    drag_area: np.ndarray  # (N,) m^2, ½ c_d A of robot shells (robots.drag_*; 0 for tether nodes)
     edges: np.ndarray  # (E, 2) int
     EA: np.ndarray  # (E,) N, axial stiffness; k = EA / l0 (eq. 2)
     damping: np.ndarray  # (E,) N s/m, d = 2ξ√(m_e k) = 2ξ A √(ρ E) (eq. 3; independent of l0)
@@ -272,9 +278,9 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
 
     n_mean = problem.orbit.mean_motion_rad_s
     rho = problem.air_density_kg_m3
-    v_air = np.array([0.0, -problem.orbit.orbital_speed_m_s, 0.0]) if rho > 0 else np.zeros(3)
+    v_air = np.array(air_velocity_lvlh(problem.orbit.orbital_speed_m_s)) if rho > 0 else np.zeros(3)
     drag_area = np.zeros(N)
-    drag_area[topo.robot_nodes] = 0.5 * problem.aero.drag_coefficient * math.pi * rob.radius_m**2
+    drag_area[topo.robot_nodes] = 0.5 * problem.robot_drag_cd_area_m2
 
     prm = np.zeros(P_SIZE)
     prm[P_DT] = problem.sim.dt_s
@@ -286,6 +292,8 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_VS], prm[P_PEXP], prm[P_KT] = fr.stribeck_velocity_m_s, fr.exponent, fr.slope_s_m
     prm[P_RHO], prm[P_CD], prm[P_DIAM] = rho, problem.aero.drag_coefficient, tet.diameter_m
     prm[P_VAIR_X:P_VAIR_Z + 1] = v_air
+    prm[P_T_DRAG] = 0.5 * problem.target_drag_cd_area_m2 if target_on else 0.0
+    prm[P_DRAG_LAW] = TETHER_DRAG_LAW_CODES[problem.aero.tether_drag_law]
     prm[P_T_MASS] = tgt.mass_kg
     prm[P_T_RADIUS] = t_radius
     prm[P_TARGET_ON] = 1.0 if target_on else 0.0

@@ -37,6 +37,12 @@ Physics:
   ``smoothing_m``. For ``δ ≫ s`` this is eq. 1 (error ``k s e^(−δ/s)``); for ``δ ≪ −s`` it is zero
   (the slack tether carries ``k s e^(−|δ|/s)``). At ``δ = 0`` the smoothed tether carries
   ``k s ln 2``.
+- Drag (``tetheropt.aero``, the simulator's laws; none where the air density is zero): every
+  body ``−½ρ c_d A |w| w`` at its centre (robots ``robots.drag_*``, the target ``target.drag_*``),
+  so the relative motion feels the differential drag; the tether ``aero.tether_drag_law`` on each
+  element, half to each end node (quasi-static arms: the chord from the robots' centroid, half at
+  the robot's velocity, half at the centroid's, all on the robot). Without tether (the LTI step)
+  the drag is held over a step at its start value, as the pull.
 - Target: HCW point; attitude of a torque-free rigid body, as the simulator integrates it
   (``orbit.attitude_rates``): Euler's equations ``I ω̇ = −ω × I ω`` for the inertial rate and
   ``q̇ = ½ q ⊗ (0, ω − Rᵀ n ẑ)`` in the turning LVLH frame. ``I`` is the target's inertia scaled to
@@ -51,6 +57,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..aero import air_velocity_lvlh, body_drag_acceleration, tether_drag_force
 from ..errors import ProblemError
 from ..orbit import attitude_rates, hcw_acceleration, is_isotropic
 
@@ -212,6 +219,12 @@ class FormationModel:
             self.breaking_strain = t.strength / t.E_pa if self.arms else math.inf
         self.node_mass_kg = mass
         self.elements = tuple(elements)
+        rho = problem.air_density_kg_m3
+        self.drag = {"air_m_s": air_velocity_lvlh(problem.orbit.orbital_speed_m_s),
+                     "robot": 0.5 * rho * problem.robot_drag_cd_area_m2,  # N/(m/s)², per robot
+                     "target": 0.5 * rho * problem.target_drag_cd_area_m2 / problem.target.mass_kg,  # 1/m
+                     "tether": 0.25 * rho * problem.aero.drag_coefficient * t.diameter_m if self.arms else 0.0,
+                     "law": problem.aero.tether_drag_law} if rho > 0 else None
         self.n_tension = len(elements) if self.compliant else 0
         self.nx = 6 * self.nodes + 13 + self.n_tension
         self.nu = 3 * R
@@ -246,7 +259,8 @@ class FormationModel:
                 self.norm_eps_m,
                 float(self.problem.robots.mass_kg), t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
                 tuple(map(tuple, np.round(self.robot_offsets_m, 12))),
-                tuple(np.round(self.target_inertia, 12).ravel()), self.attitude_substeps)
+                tuple(np.round(self.target_inertia, 12).ravel()), self.attitude_substeps,
+                tuple(sorted(self.drag.items())) if self.drag else None)
 
     @property
     def settings(self) -> dict:
@@ -349,6 +363,36 @@ class FormationModel:
         return acc, ca.vertcat(*tensions) if tensions else ca.SX(0, 1), \
             ca.vertcat(*stretches) if stretches else ca.SX(0, 1)
 
+    def _drag_terms(self, x):
+        """Drag (module docstring): the force on each node (list of (3, 1)) and the target's
+        acceleration (3, 1); None without air."""
+        D = self.drag
+        if D is None:
+            return None
+        n3, R = 3 * self.nodes, self.robots
+        pos = ca.reshape(x[0:n3], 3, self.nodes)
+        vel = ca.reshape(x[n3:2 * n3], 3, self.nodes)
+        va, law = D["air_m_s"], D["law"]
+        forces = [ca.SX.zeros(3, 1) for _ in range(self.nodes)]
+        for i in range(R):
+            forces[i] = forces[i] + ca.vertcat(*body_drag_acceleration(vel[:, i], va, D["robot"]))
+        if self.tethered:
+            for e in self.elements:
+                r = pos[:, e.j] - pos[:, e.i]
+                ell = ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+                for k in (e.i, e.j):
+                    forces[k] = forces[k] + ca.vertcat(*tether_drag_force(D["tether"] * ell, vel[:, k], va, r / ell, law))
+        elif self.arms:  # quasi-static arms: the chord from the centroid, its drag on the robot
+            c, vc = ca.sum2(pos[:, :R]) / R, ca.sum2(vel[:, :R]) / R
+            coef = D["tether"] * self.arm_length_m
+            for i in range(R):
+                r = pos[:, i] - c
+                e = r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
+                forces[i] = forces[i] + ca.vertcat(*tether_drag_force(coef, vel[:, i], va, e, law)) \
+                    + ca.vertcat(*tether_drag_force(coef, vc, va, e, law))
+        a_target = ca.vertcat(*body_drag_acceleration(x[2 * n3 + 3:2 * n3 + 6], va, D["target"]))
+        return forces, a_target
+
     def _compliance(self, x, taut):
         """Compliance form of each element's law (metres of stretch), zero when the tension state
         ``T`` obeys it: taut (``taut`` = 1, the taut phase, where ``T ≥ arm tension > 0`` is
@@ -434,6 +478,13 @@ class FormationModel:
                 r = rob[:, i] - c
                 pull[i] = -p[P_TENSION] * r / ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
 
+        drag = self._drag_terms(x)
+        f_drag = drag[0] if drag else [0.0] * self.nodes
+        a_drag_t = drag[1] if drag else 0.0
+        a_drag = ca.vertcat(*[f_drag[i] / self.node_mass_kg[i] for i in range(self.nodes)], a_drag_t) if drag \
+            else ca.SX.zeros(n3 + 3)
+        self.drag_accel = ca.Function("drag_accel", [x], [a_drag], ["x"], ["a"])  # nodes, then the target
+
         # dynamics with a given tether acceleration a_t
         dpos, dvel = [], []
         for i in range(self.nodes):
@@ -442,6 +493,8 @@ class FormationModel:
             acc = hcw_acc(r, v) + a_t[3 * i:3 * i + 3]
             if i < R:
                 acc = acc + (u[3 * i:3 * i + 3] + pull[i]) / self.node_mass_kg[i]
+            if drag:
+                acc = acc + f_drag[i] / self.node_mass_kg[i]
             dpos.append(v)
             dvel.append(acc)
         tr = x[2 * n3:2 * n3 + 3]
@@ -449,7 +502,7 @@ class FormationModel:
         q = x[self.slices["target_quat"]]
         w = x[self.slices["target_omega"]]
         dq, dw = attitude_rates(q, w, self.target_inertia, np.linalg.inv(self.target_inertia), n)
-        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv), *dq, *dw, ca.SX.zeros(self.n_tension))
+        xdot_ext = ca.vertcat(*dpos, *dvel, tv, hcw_acc(tr, tv) + a_drag_t, *dq, *dw, ca.SX.zeros(self.n_tension))
         self.f_ext = ca.Function("f_ext", [x, u, p, a_t], [xdot_ext], ["x", "u", "p", "a_tether"], ["xdot"])
         self.f = ca.Function("f", [x, u, p], [self.f_ext(x, u, p, acc_t)], ["x", "u", "p"], ["xdot"])
 
@@ -457,7 +510,7 @@ class FormationModel:
         if self.tethered:
             x_next = _rk4(lambda y: self.f(y, u, p), x, h, self.substeps)
         else:
-            x_next = self._lti_rk4(x, u, p, h, pull)
+            x_next = self._lti_rk4(x, u, p, h, pull, drag)
         self.step = ca.Function("step", [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
         xn = ca.SX.sym("x_next", nx)
         a_n = self.tether_accel(xn)
@@ -482,7 +535,7 @@ class FormationModel:
         self.collocation = ca.Function("collocation", [x, xc, xn, u, p, dt], [ca.vertcat(*res)],
                                        ["x", "x_stages", "x_next", "u", "p", "dt"], ["residual"])
 
-    def _lti_rk4(self, x, u, p, h, pull):
+    def _lti_rk4(self, x, u, p, h, pull, drag=None):
         """RK4 of the model without tether forces, written as its matrices: for ``ẋ = A x + b``
         (HCW per node; ``b`` the thrust and the arm pull, held over the step at their values at
         ``x``) ``substeps`` RK4 steps of ``h`` give exactly ``x⁺ = Pᵐ x + (Σ_{j<m} Pʲ) h Q b`` with
@@ -518,10 +571,13 @@ class FormationModel:
             rv = ca.vertcat(x[3 * i:3 * i + 3], x[n3 + 3 * i:n3 + 3 * i + 3])
             y = ca.mtimes(Pm6, rv)
             if i < R:
-                y = y + ca.mtimes(G6, (u[3 * i:3 * i + 3] + pull[i]) / self.node_mass_kg[i])
+                f = u[3 * i:3 * i + 3] + pull[i] + (drag[0][i] if drag else 0.0)
+                y = y + ca.mtimes(G6, f / self.node_mass_kg[i])
             pos_next.append(y[0:3])
             vel_next.append(y[3:6])
         tgt = ca.mtimes(Pm6, x[2 * n3:2 * n3 + 6])
+        if drag:
+            tgt = tgt + ca.mtimes(G6, drag[1])
         q_next, w_next = self._attitude_step(x[self.slices["target_quat"]], x[self.slices["target_omega"]], n, h * m)
         return ca.vertcat(*pos_next, *vel_next, tgt, q_next, w_next)
 
