@@ -236,3 +236,17 @@ def test_tracker_linearisation_includes_the_drag():
     np.testing.assert_allclose(dA[n3:, :], dt * J_v, rtol=1e-3, atol=1e-3 * np.abs(dt * J_v).max())
     assert np.abs(J_v).max() > 0
     np.testing.assert_allclose(drift[1::3], diff_y, rtol=1e-3)
+
+
+def test_planner_model_cache_tells_the_air_apart():
+    """The approach planner's compiled model is cached by everything it depends on, the drag too:
+    problems differing only in the air or the target's drag get their own model."""
+    from tetheropt.plan.approach_nlp import model_for
+    from tetheropt.plan.solver import load_solver
+
+    s = load_solver("ipopt")
+    a = load_problem("approach_leo")
+    models = [model_for(q, s, 6.0) for q in (a, a.with_overrides({"aero.density_kg_m3": 0.0}),
+                                             a.with_overrides({"target.mass_kg": 400.0}))]
+    assert models[0].drag is not None and models[1].drag is None
+    assert models[2].drag["target"] == pytest.approx(0.5 * models[0].drag["target"], rel=1e-12)

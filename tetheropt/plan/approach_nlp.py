@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..orbit import inertial_rate, is_isotropic
-from ..symbolic import FormationModel, target_inertia
+from ..symbolic import FormationModel, drag_constants, target_inertia
 from ..topology import formation_basis
 from .initial_guess import corner_factor, tether_at_tension
 from .solver import SolverSettings
@@ -67,13 +67,19 @@ def model_for(problem, settings: SolverSettings, dt_max: float) -> FormationMode
     t = problem.tether
     key = (problem.tether.topology, qs, problem.robots.count, settings.tether_nodes_per_arm, sub, settings.smoothing_m,
            settings.norm_eps_m, settings.radau_stages, settings.tether_form, problem.robots.mass_kg, t.E_pa, t.rho_kg_m3, t.xi, t.diameter_m, t.arm_length_m,
-           problem.initial.yaw_deg, t.nodes, tuple(np.round(J, 12).ravel()), att)
+           problem.initial.yaw_deg, t.nodes, tuple(np.round(J, 12).ravel()), att, _drag_key(problem))
     if key not in _MODELS:
         _MODELS[key] = FormationModel(problem, settings.tether_nodes_per_arm, substeps=sub,
                                       smoothing_m=settings.smoothing_m, norm_eps_m=settings.norm_eps_m,
                                       quasi_static=qs, radau_stages=settings.radau_stages,
                                       tether_form=settings.tether_form, attitude_substeps=att)
     return _MODELS[key]
+
+
+def _drag_key(problem):
+    """The model's drag constants as a cache key (``symbolic.drag_constants``)."""
+    d = drag_constants(problem)
+    return tuple(sorted(d.items())) if d else None
 
 
 def taut_intervals(problem, N: int, model) -> int:

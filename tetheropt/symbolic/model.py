@@ -96,6 +96,20 @@ def target_inertia(problem) -> np.ndarray:
     return np.eye(3) if is_isotropic(J) else J
 
 
+def drag_constants(problem) -> dict | None:
+    """The model's drag constants (module docstring; None without air): the air's LVLH velocity,
+    ``½ρ c_d A`` of a robot (N/(m/s)²), ``½ρ c_d A / m`` of the target (1/m), ``¼ρ c_d d`` of the
+    tether (N/(m/s)² per m) and its law. Part of every cache key of a compiled model."""
+    rho = problem.air_density_kg_m3
+    if rho <= 0:
+        return None
+    return {"air_m_s": air_velocity_lvlh(problem.orbit.orbital_speed_m_s),
+            "robot": 0.5 * rho * problem.robot_drag_cd_area_m2,
+            "target": 0.5 * rho * problem.target_drag_cd_area_m2 / problem.target.mass_kg,
+            "tether": 0.25 * rho * problem.aero.drag_coefficient * problem.tether.diameter_m,
+            "law": problem.aero.tether_drag_law}
+
+
 def _rk4(fun, x0, h, m):
     """``m`` classical Runge-Kutta steps of ``h`` of ẋ = fun(x) from ``x0`` (numbers or CasADi)."""
     xk = x0
@@ -219,12 +233,7 @@ class FormationModel:
             self.breaking_strain = t.strength / t.E_pa if self.arms else math.inf
         self.node_mass_kg = mass
         self.elements = tuple(elements)
-        rho = problem.air_density_kg_m3
-        self.drag = {"air_m_s": air_velocity_lvlh(problem.orbit.orbital_speed_m_s),
-                     "robot": 0.5 * rho * problem.robot_drag_cd_area_m2,  # N/(m/s)², per robot
-                     "target": 0.5 * rho * problem.target_drag_cd_area_m2 / problem.target.mass_kg,  # 1/m
-                     "tether": 0.25 * rho * problem.aero.drag_coefficient * t.diameter_m if self.arms else 0.0,
-                     "law": problem.aero.tether_drag_law} if rho > 0 else None
+        self.drag = drag_constants(problem)
         self.n_tension = len(elements) if self.compliant else 0
         self.nx = 6 * self.nodes + 13 + self.n_tension
         self.nu = 3 * R
