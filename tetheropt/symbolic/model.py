@@ -546,12 +546,14 @@ class FormationModel:
 
     def _lti_rk4(self, x, u, p, h, pull, drag=None):
         """RK4 of the model without tether forces, written as its matrices: for ``ẋ = A x + b``
-        (HCW per node; ``b`` the thrust and the arm pull, held over the step at their values at
-        ``x``) ``substeps`` RK4 steps of ``h`` give exactly ``x⁺ = Pᵐ x + (Σ_{j<m} Pʲ) h Q b`` with
-        ``P = I + Z + Z²/2 + Z³/6 + Z⁴/24``, ``Q = I + Z/2 + Z²/6 + Z³/24``, ``Z = hA``: the same
-        numbers as stepping RK4 on ``f`` (the pull is the only state-dependent force: held at its
-        start value, it is exact while the 'x' keeps its orientation, as in the taut phase), at a
-        fraction of the expression size, so that the NLP's Jacobian and Hessian stay small (per
+        (HCW per node; ``b`` the thrust, the arm pull and the drag, held over the step at their
+        values at ``x``) ``substeps`` RK4 steps of ``h`` give exactly ``x⁺ = Pᵐ x + (Σ_{j<m} Pʲ) h Q
+        b`` with ``P = I + Z + Z²/2 + Z³/6 + Z⁴/24``, ``Q = I + Z/2 + Z²/6 + Z³/24``, ``Z = hA``:
+        the same numbers as stepping RK4 on ``f`` without air (the pull is the only other
+        state-dependent force: held at its start value, it is exact while the 'x' keeps its
+        orientation, as in the taut phase; the held drag departs from RK4 of ``f`` by 4e-8 m over a
+        6 s step of a formation deformed by 0.3 N of thrust, measured at 500 km), at a fraction of
+        the expression size, so that the NLP's Jacobian and Hessian stay small (per
         interval: Jacobian 15.3 k -> 2.3 k, Hessian 38 k -> 2.6 k instructions). The target's
         attitude: see :meth:`_attitude_step`."""
         n = p[0]
