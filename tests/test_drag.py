@@ -250,3 +250,27 @@ def test_planner_model_cache_tells_the_air_apart():
                                              a.with_overrides({"target.mass_kg": 400.0}))]
     assert models[0].drag is not None and models[1].drag is None
     assert models[2].drag["target"] == pytest.approx(0.5 * models[0].drag["target"], rel=1e-12)
+
+
+def test_planned_target_drifts_under_its_drag_and_the_plan_arrives_relative_to_it():
+    """The approach planner's target (its model's discrete step) is the forced HCW solution with the
+    target's drag (``plan.target.target_track``): at 500 km the 1.15 m cube at rest drifts 3.2 mm
+    back in 120 s (a = ½ρv² c_d A/m along −y under HCW); the plan arrives at the standoff and capture speed
+    relative to it."""
+    from tetheropt.plan import approach
+    from tetheropt.plan.target import target_track
+
+    p = load_problem({"robots": {"max_thrust_n": 2.0},
+                      "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30,
+                                   "capture_speed_m_s": 5.0}})
+    plan = approach(p)
+    s = plan.states()
+    track = target_track(p, plan.t, p.orbit.mean_motion_rad_s)
+    np.testing.assert_allclose(s["target_pos"], track[:, :3], atol=1e-8)
+    np.testing.assert_allclose(s["target_vel"], track[:, 3:6], atol=1e-10)
+    a, n, t = -Q * p.target_drag_cd_area_m2 / p.target.mass_kg, p.orbit.mean_motion_rad_s, 120.0
+    # HCW under a constant along-track a: y = a (4 (1 − cos nt)/n² − 3t²/2) ≈ ½ a t² (1 − n²t²/3)
+    assert s["target_pos"][-1, 1] == pytest.approx(a * (4 * (1 - math.cos(n * t)) / n**2 - 1.5 * t * t), rel=1e-5)
+    hub = s["robot_pos"][-1].mean(axis=0) - s["target_pos"][-1]
+    np.testing.assert_allclose(hub, [0.0, -3.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(s["robot_vel"][-1] - s["target_vel"][-1], np.tile([0.0, 5.0, 0.0], (4, 1)), atol=1e-6)

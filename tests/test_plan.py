@@ -16,7 +16,7 @@ def single_robot(**approach_keys):
          "capture_speed_m_s": 2.0, "keep_out_radius_m": 0.0, "taut_tolerance": 0.0, "objective": "energy"}
     a.update(approach_keys)
     return {"tether": {"topology": "none", "nodes": 1}, "robots": {"count": 1, "max_thrust_n": 50.0},
-            "approach": a}
+            "aero": {"density_kg_m3": 0.0}, "approach": a}  # (no air: the closed forms are of HCW alone)
 
 
 def _robot_states(plan):
@@ -149,12 +149,12 @@ def test_formation_plan_arrives_in_shape_and_warm_start_resolves(tmp_path):
     prob = load_problem(spec)
     plan = approach(prob)
     s = plan.states()
-    hub = np.array([0, -3.0, 0])
+    hub = s["target_pos"][-1] + np.array([0, -3.0, 0])  # (the target drifts under its drag)
     rel = s["robot_pos"][-1] - hub
     assert np.allclose(rel[:, 1], 0, atol=1e-6)  # in the capture plane (normal +y)
     chord = np.linalg.norm(rel, axis=1)
     assert np.all(chord <= 2.0 + 1e-6) and np.all(chord >= 2.0 * 0.98 - 1e-6)
-    np.testing.assert_allclose(s["robot_vel"][-1], np.tile([0, 5.0, 0], (4, 1)), atol=1e-6)
+    np.testing.assert_allclose(s["robot_vel"][-1] - s["target_vel"][-1], np.tile([0, 5.0, 0], (4, 1)), atol=1e-6)
     assert np.all(np.linalg.norm(plan.thrust, axis=2) <= 2.0 * (1 + 1e-6))
     prob2 = prob.with_overrides({"target.angular_velocity_deg_s": [1, 0.5, 0.2], "approach.capture_speed_m_s": 5.5})
     warm = approach(prob2, warm_start=plan)
@@ -267,7 +267,7 @@ def test_target_spin_is_a_number_not_a_structure():
     from tetheropt.plan import CACHE
     from tetheropt.plan import target_attitude
 
-    spec = {"robots": {"max_thrust_n": 2.0},
+    spec = {"robots": {"max_thrust_n": 2.0}, "aero": {"density_kg_m3": 0.0},  # (no air: compared with hcw_stm)
             "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 10,
                          "capture_speed_m_s": 5.0}}
     CACHE.clear()
@@ -401,8 +401,8 @@ def test_dynamic_tether_plan_arrives_and_carries_the_quasi_static_arm_tension(M)
     R = 4
     pos, vel = s["node_pos"], s["node_vel"]
     hub = pos[:, R]
-    np.testing.assert_allclose(hub[-1], [0.0, -3.0, 0.0], atol=1e-6)
-    np.testing.assert_allclose(vel[-1, :R], np.tile([0.0, 5.0, 0.0], (R, 1)), atol=1e-6)
+    np.testing.assert_allclose(hub[-1] - s["target_pos"][-1], [0.0, -3.0, 0.0], atol=1e-6)  # (the target drifts under its drag)
+    np.testing.assert_allclose(vel[-1, :R] - s["target_vel"][-1], np.tile([0.0, 5.0, 0.0], (R, 1)), atol=1e-6)
     rel = pos[-1, :R] - pos[-1, :R].mean(axis=0)
     np.testing.assert_allclose(rel[:, 1], 0.0, atol=1e-6)  # the robots' plane is the capture plane
     rq = qs.states()["robot_pos"][-1]
@@ -432,7 +432,7 @@ def test_sensitivity_predictor_is_the_perturbed_optimum_of_the_quasi_static_appr
     affine in the capture speed and the prediction is the perturbed optimum: IPOPT accepts it at
     iteration 0, it arrives at the new capture speed, and its energy is that of a plain IPOPT solve
     from the initial guess (no predictor of either kind)."""
-    spec = {"robots": {"max_thrust_n": 2.0},
+    spec = {"robots": {"max_thrust_n": 2.0}, "aero": {"density_kg_m3": 0.0},  # (no air: the drag is not affine)
             "approach": {"start_position_m": [0.0, -200.0, 0.0], "duration_s": 120.0, "intervals": 30,
                          "capture_speed_m_s": 5.0}}
     prob = load_problem(spec)

@@ -1,6 +1,7 @@
 """The uncontrolled target as the approach planner predicts it, and the direction of the approach.
 
-The target's centre drifts under HCW (``orbit.hcw_stm``) and its attitude is the torque-free rigid
+The target's centre drifts under HCW (``orbit.hcw_stm``) and its drag (``tetheropt.aero``, held at
+its value at t = 0: the target's speed relative to the air changes by parts in 1e5) and its attitude is the torque-free rigid
 body the simulator integrates (``orbit.torque_free_attitude``), both from the problem's ``target``
 section at t = 0. The approach direction is a fixed LVLH axis or vector, or ``"face"``: towards the
 target face that faces the start point at the arrival time.
@@ -11,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProblemError
-from ..orbit import hcw_stm, quat_matrix, torque_free_attitude
-from ..symbolic import target_inertia
+from ..aero import body_drag_acceleration
+from ..orbit import hcw_matrices, hcw_stm, quat_matrix, torque_free_attitude
+from ..symbolic import drag_constants, target_inertia
 
 AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
@@ -35,12 +37,25 @@ def target_attitude(problem, t):
 
 def target_track(problem, t: np.ndarray, n: float) -> np.ndarray:
     """The uncontrolled target at times ``t``: ``(len(t), 13)`` position, velocity (HCW at mean
-    motion ``n``), attitude and inertial rate (:func:`target_attitude`), the model's layout."""
+    motion ``n``, and the drag held at its initial value: the exact solution of the forced linear
+    system, ``expm`` of its augmented matrix), attitude and inertial rate (:func:`target_attitude`),
+    the model's layout."""
     r0 = np.concatenate([problem.target.position_m, problem.target.velocity_m_s]).astype(float)
     t = np.asarray(t, float)
     out = np.zeros((len(t), 13))
-    for k, tk in enumerate(t):
-        out[k, :6] = hcw_stm(n, tk) @ r0
+    drag = drag_constants(problem)
+    a = np.array(body_drag_acceleration(r0[3:], drag["air_m_s"], drag["target"])) if drag else np.zeros(3)
+    if np.any(a != 0.0):
+        from scipy.linalg import expm
+
+        A, B = hcw_matrices(n)
+        M = np.zeros((7, 7))
+        M[:6, :6], M[:6, 6] = A, B @ a
+        for k, tk in enumerate(t):
+            out[k, :6] = (expm(M * tk) @ np.r_[r0, 1.0])[:6]
+    else:
+        for k, tk in enumerate(t):
+            out[k, :6] = hcw_stm(n, tk) @ r0
     out[:, 6:10], out[:, 10:13] = target_attitude(problem, t)
     return out
 
