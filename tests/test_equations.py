@@ -120,11 +120,11 @@ def test_kernels_free_drift_follows_the_closed_form():
 
 @pytest.mark.parametrize("quasi_static", [False, True])
 def test_symbolic_model_hcw_is_hcw_acceleration(quasi_static):
-    """The formation model's f (no thrust, no tether force) gives every node and the target the
+    """The formation model's f (no thrust, no tether force, no air) gives every node and the target the
     acceleration ``orbit.hcw_acceleration`` evaluates in numpy, to round-off."""
     from tetheropt.symbolic import FormationModel
 
-    prob = load_problem({}, {"orbit.dynamics": "hcw"})
+    prob = load_problem({}, {"orbit.dynamics": "hcw", "aero.density_kg_m3": 0.0})  # (no air, as the kernels' tests)
     m = FormationModel(prob, quasi_static=quasi_static)
     rng = np.random.default_rng(5)
     x = m.formation_state([10.0, -300.0, 5.0], [0.1, 0.2, -0.3], [0, 1, 0], target_pos=[1.0, 2.0, -3.0],
