@@ -27,7 +27,8 @@ def _pair(**over):
     """One robot 10 m behind the 1.15 m, 200 kg cube on V-bar at 500 km, both at rest in LVLH, no
     tether (the robot is put at (0, −10, 0), where at rest it feels no HCW acceleration, so the
     bodies differ only in their drag)."""
-    o = {"orbit.altitude_km": ALT_M / 1e3, "tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.grip": False,
+    o = {"orbit.altitude_km": ALT_M / 1e3, "tether.topology": "none", "tether.nodes": 1, "robots.count": 1,
+         "robots.grip": False,
          "initial.position_m": [0.0, -10.0, 0.0], "initial.velocity_m_s": [0.0, 0.0, 0.0],
          "sim.dt_s": 1e-4, "sim.duration_s": 1.0, "aero.update_interval_s": 1e-4}
     o.update(over)

@@ -12,7 +12,7 @@ import pytest
 
 import tetheropt
 
-SUBPACKAGES = ["capture", "geometry", "materials", "metrics", "mpc", "nav", "orbit", "plan", "problem", "resources",
+SUBPACKAGES = ["aero", "capture", "geometry", "materials", "metrics", "mpc", "nav", "orbit", "plan", "problem", "resources",
                "sim", "study", "symbolic", "topology", "validation", "viz"]
 CLASSES = {"Problem": "tetheropt.problem", "Plan": "tetheropt.plan.result", "Trajectory": "tetheropt.sim.trajectory"}
 ERRORS = ["TetheroptError", "ProblemError", "GeometryError", "SimulationDiverged", "PlanFailed", "StudyError",

@@ -19,7 +19,7 @@ from .errors import GeometryError, PlanFailed, ProblemError, SimulationDiverged,
 __version__ = "0.1.0"
 
 # Subpackages and modules, imported on first attribute access (PEP 562).
-_SUBMODULES = ("capture", "cli", "errors", "geometry", "materials", "metrics", "mpc", "nav", "orbit", "plan",
+_SUBMODULES = ("aero", "capture", "cli", "errors", "geometry", "materials", "metrics", "mpc", "nav", "orbit", "plan",
               "problem", "resources", "sim", "study", "symbolic", "topology", "validation", "viz")
 
 # Public names of the top level defined in a submodule: name -> module.
@@ -34,7 +34,8 @@ _LAZY = {
 }
 
 if _TYPE_CHECKING:  # what the lazy names are, for type checkers and editors
-    from . import capture, cli, geometry, materials, metrics, mpc, nav, orbit, plan, problem, resources  # noqa: F401
+    from . import aero, capture, cli, geometry, materials, metrics, mpc, nav, orbit, plan  # noqa: F401
+    from . import problem, resources  # noqa: F401
     from . import sim, study, symbolic, topology, validation, viz  # noqa: F401
     from .mpc import PlanMismatch, SettingsError
     from .plan import Plan

@@ -1,9 +1,9 @@
 """The uncontrolled target as the approach planner predicts it, and the direction of the approach.
 
 The target's centre drifts under HCW (``orbit.hcw_stm``) and its drag (``tetheropt.aero``, held at
-its value at t = 0: the target's speed relative to the air changes by parts in 1e5) and its attitude is the torque-free rigid
-body the simulator integrates (``orbit.torque_free_attitude``), both from the problem's ``target``
-section at t = 0. The approach direction is a fixed LVLH axis or vector, or ``"face"``: towards the
+its value at t = 0: the target's speed relative to the air changes by parts in 1e5); its attitude
+is the torque-free rigid body the simulator integrates (``orbit.torque_free_attitude``); all from
+the problem's ``target`` section at t = 0. The approach direction is a fixed LVLH axis or vector, or ``"face"``: towards the
 target face that faces the start point at the arrival time.
 """
 

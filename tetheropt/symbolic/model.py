@@ -390,7 +390,8 @@ class FormationModel:
                 r = pos[:, e.j] - pos[:, e.i]
                 ell = ca.sqrt(ca.sumsqr(r) + self.norm_eps_m ** 2)
                 for k in (e.i, e.j):
-                    forces[k] = forces[k] + ca.vertcat(*tether_drag_force(D["tether"] * ell, vel[:, k], va, r / ell, law))
+                    f = tether_drag_force(D["tether"] * ell, vel[:, k], va, r / ell, law)
+                    forces[k] = forces[k] + ca.vertcat(*f)
         elif self.arms:  # quasi-static arms: the chord from the centroid, its drag on the robot
             c, vc = ca.sum2(pos[:, :R]) / R, ca.sum2(vel[:, :R]) / R
             coef = D["tether"] * self.arm_length_m
