@@ -225,6 +225,10 @@ class Sim(_Section):
     control_rate_hz: Pos = 50.0
     seed: Annotated[int, Field(ge=0)] = 0
     energy_growth_limit: Pos = 10.0  # runaway: total energy above this × (initial + work in) diverges
+    # "fast": far from the target the tether is integrated by an L-stable implicit step of
+    # milliseconds (tetheropt.sim.free_flight), handed over to the explicit dt_s step before any
+    # contact is possible; "full": the explicit step throughout
+    free_flight: Literal["fast", "full"] = "fast"
 
     @model_validator(mode="after")
     def _rates(self):

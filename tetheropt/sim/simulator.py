@@ -12,6 +12,7 @@ import numpy as np
 from ..errors import SimulationDiverged, TetheroptError
 from ..problem import Problem
 from . import kernels as K
+from .free_flight import FreeFlight
 from .model import SimModel, compile_model
 from .state import SimState, initial_state, relative_omega_body
 from .trajectory import ENERGY_TERMS, Trajectory, event
@@ -65,6 +66,8 @@ class Simulator:
         self.model = model if model is not None else compile_model(problem)
         self.state: SimState = initial_state(self.model)
         self.thrust_saturations = 0
+        # sim.free_flight = "fast": far from the target, macro-steps of the free-flight integrator
+        self.free_flight = FreeFlight(self.model, self.state) if problem.sim.free_flight == "fast" else None
 
     # --- one call into numba --------------------------------------------------------------
     def _arrays(self) -> tuple:
@@ -168,6 +171,7 @@ class Simulator:
         rec = _Recorder(m, n_out)
         wall0 = time.perf_counter()
         base_audit = s.audit.copy()
+        rec.base_ff = float(s.audit_ff[0])
         rec.sample(0, self, base_audit)
         e_ref = max(abs(rec.energy_total(0)), 1e-12)
         bar = _progress_bar(progress, total * dt, p.name)
@@ -179,7 +183,12 @@ class Simulator:
                 nxt = min(total, (step // out_every + 1) * out_every)
                 if controller is not None:
                     nxt = min(nxt, (step // ctl_every + 1) * ctl_every)
-                t_new = self.advance(nxt - step)
+                t_new = None
+                if self.free_flight is not None:
+                    self.free_flight.state = s  # (a caller may have replaced the state)
+                    t_new = self.free_flight.advance(nxt - step)
+                if t_new is None:
+                    t_new = self.advance(nxt - step)
                 if t_new < 0:
                     node = int(-t_new) - 1
                     error = f"non-finite position of node {node} at t ≈ {s.t + (nxt - step) * dt:.6g} s"
@@ -247,6 +256,7 @@ class _Recorder:
         }
         self.energy = {k: z(n) for k in ENERGY_TERMS}
         self.events: list[dict] = []
+        self.base_ff = 0.0  # the free-flight audit at the run's start
 
     def sample(self, k: int, sim: Simulator, base_audit: np.ndarray) -> None:
         s, S = sim.state, self.series
@@ -278,6 +288,7 @@ class _Recorder:
         e["dissipated_tether"][k], e["dissipated_contact"][k] = a[K.A_DISS_TETHER], a[K.A_DISS_CONTACT]
         e["dissipated_friction"][k], e["dissipated_grip"][k] = a[K.A_DISS_FRICTION], a[K.A_DISS_GRIP]
         e["work_switching"][k] = a[K.A_WORK_SWITCH]
+        e["dissipated_free_flight"][k] = s.audit_ff[0] - self.base_ff
         e["work_reel"][k], e["dissipated_clutch"][k], e["dissipated_reel"][k] = (a[K.A_WORK_REEL], a[K.A_DISS_CLUTCH],
                                                                                  a[K.A_DISS_REEL])
         e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],

@@ -56,6 +56,7 @@ class SimState:
     events: np.ndarray  # (MAX_EVENTS, 4) [t, kind, robot, value], drained by the simulator
     ecount: np.ndarray  # (1,) int, events pending
     scratch: dict = field(default_factory=dict)  # work arrays of the kernels (no allocation per step)
+    audit_ff: np.ndarray = field(default_factory=lambda: np.zeros(1))  # J, the free-flight method's dissipation
 
 
 def initial_state(model: SimModel) -> SimState:

@@ -1,0 +1,146 @@
+"""The free-flight integrator (``sim.free_flight = "fast"``, tetheropt.sim.free_flight): each test
+states the law or criterion it checks. The reference is always the explicit step
+(``sim.free_flight = "full"``) flying the same problem under the same controller."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tetheropt
+from tetheropt.errors import ProblemError
+from tetheropt.sim import Simulator
+from tetheropt.sim import free_flight as FF
+
+DATA = Path(__file__).parent / "data"
+
+
+def _flight(mode, duration=2.0, schedule=None, **extra):
+    """A contact-free flight of a 21-node 'x' 50 m from the target: each robot thrusts outward
+    (holding the arms taut) and along the approach, the thrust modulated at 3 rad/s so that the
+    tension swings (its arms come close to slack). ``schedule(t) -> bool`` forces the integrator
+    in charge (True: free flight), instead of the clearance bound."""
+    p = tetheropt.load_problem("approach_leo", {
+        "tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": duration, "initial.position_m": [0, -50, 0],
+        "initial.velocity_m_s": [0, 1.0, 0], "sim.free_flight": mode, **extra})
+    sim = Simulator(p)
+    if schedule is not None:
+        ff = sim.free_flight
+        plain = ff.free
+        ff.free = lambda steps: schedule(ff.state.t) and plain(steps)
+    rn = sim.model.robot_nodes
+    d = sim.state.pos[rn] - sim.state.pos[0]
+    push = 0.2 * d / np.linalg.norm(d, axis=1)[:, None] + np.array([0.0, 0.1, 0.05])
+    return sim.run(lambda t, obs: push * (1.0 + 0.2 * np.sin(3.0 * t))), sim
+
+
+def test_full_is_the_explicit_step_bit_for_bit():
+    """``"full"`` flies the explicit step everywhere: a capture (flight, contact, wrap) reproduces
+    the recorded reference (tests/data/make_full_reference.py) bit for bit."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_full_reference", DATA / "make_full_reference.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    tr = mod.reference_run({"sim.free_flight": "full"})
+    ref = np.load(DATA / "full_reference.npz")
+    for key in ("t", "node_pos", "node_vel", "tension", "target_pos", "target_quat"):
+        assert np.array_equal(getattr(tr, key), ref[key]), key
+    for k, v in tr.energy.items():
+        if f"energy_{k}" in ref:
+            assert np.array_equal(v, ref[f"energy_{k}"]), k
+    assert not np.any(tr.energy["dissipated_free_flight"])
+
+
+def test_tree_solve_is_the_dense_solve():
+    """The block elimination of S = M + c Lap(D) + c² Lap(K) on the tether tree solves S x = b as
+    a dense solve does (to rounding)."""
+    p = tetheropt.load_problem("approach_leo", {"tether.nodes": 21, "sim.dt_s": 2e-5})
+    sim = Simulator(p)
+    m, w, ff = sim.model, sim.free_flight.work, sim.free_flight
+    rng = np.random.default_rng(3)
+    N, E = m.node_count, m.edge_count
+    for e in range(E):  # random symmetric positive element blocks
+        for k in range(2):
+            a = rng.normal(size=(3, 3))
+            w["blk"][e, k] = a @ a.T * (1e4 if k == 0 else 1.0)
+    c = 0.5 * FF.GAMMA * 1e-3
+    FF._factor(c, m.node_mass, m.edges, w["blk"], ff.order, ff.parent, ff.pedge, w["diag"], w["dinv"], w["off"],
+               w["tmp"])
+    S = np.zeros((3 * N, 3 * N))
+    S[np.arange(3 * N), np.arange(3 * N)] = np.repeat(m.node_mass, 3)
+    for e, (i, j) in enumerate(m.edges):
+        B = c * w["blk"][e, 1] + c * c * w["blk"][e, 0]
+        for a, b_, s in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            S[3 * a:3 * a + 3, 3 * b_:3 * b_ + 3] += s * B
+    b = rng.normal(size=(N, 3))
+    x = np.zeros((N, 3))
+    FF._solve(b.copy(), ff.order, ff.parent, ff.pedge, w["dinv"], w["off"], x)
+    assert np.allclose(x.ravel(), np.linalg.solve(S, b.ravel()), rtol=1e-9, atol=1e-15)
+
+
+def test_switching_back_and_forth_follows_the_explicit_step():
+    """Hand-overs every 0.25 s on a contact-free flight: the state is continuous across them
+    (robots within 1 mm and 0.1 mm/s of the explicit step's, all the way), the tension at each
+    hand-over within 1 % of the explicit step's at the same time, and the audit closes through the
+    switches (its residual below 1e-6 of the energy scale); the free-flight term, the method's loss
+    with the tether damping's quadrature error, is not a source (above −1e-6 of that scale)."""
+    full, _ = _flight("full")
+    fast, sim = _flight("fast", schedule=lambda t: int(t / 0.25) % 2 == 0)
+    ff = sim.free_flight
+    assert len(ff.switches) >= 6 and ff.macro_steps > 100
+    rn = full.robot_nodes
+    assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3
+    assert np.abs(fast.node_vel[:, rn] - full.node_vel[:, rn]).max() < 1e-4
+    for ts in ff.switches:
+        k = int(np.argmin(np.abs(fast.t - ts)))
+        assert abs(fast.t[k] - ts) < 1e-9
+        t_full = full.tension[k].max()
+        assert abs(fast.tension[k].max() - t_full) < 0.01 * t_full, (ts, fast.tension[k].max(), t_full)
+    scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
+    assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
+    assert fast.energy["dissipated_free_flight"].min() > -1e-6 * scale
+
+
+def test_hand_over_before_contact():
+    """The paper's capture in "fast": the explicit step takes over before any node, robot or
+    segment can touch (the first contact sample comes after the last hand-over, with the net at
+    least the bound's gap away at the hand-over), and the capture then matches the explicit
+    step's: peak penetration and contact force within 2 %."""
+    over = {"tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 0.5, "initial.position_m": [0, -6, 0]}
+    full = tetheropt.simulate(tetheropt.load_problem("paper_capture", {**over, "sim.free_flight": "full"}))
+    sim = Simulator(tetheropt.load_problem("paper_capture", {**over, "sim.free_flight": "fast"}))
+    fast = sim.run()
+    ff = sim.free_flight
+    assert ff.macro_steps > 10 and ff.switches
+    first_contact = fast.t[np.argmax(fast.contact_count > 0)]
+    assert fast.contact_count.max() > 0 and ff.switches[-1] < first_contact
+    for key in ("peak_penetration", "peak_contact_force"):
+        a, b = getattr(full, key).max(), getattr(fast, key).max()
+        assert abs(a - b) < 0.02 * a, (key, a, b)
+
+
+def test_free_flight_key_is_validated():
+    """``sim.free_flight`` is "fast" by default and refuses anything but "fast" / "full", naming
+    its key path."""
+    assert tetheropt.load_problem("approach_leo").sim.free_flight == "fast"
+    with pytest.raises(ProblemError) as info:
+        tetheropt.load_problem("approach_leo", {"sim.free_flight": "implicit"})
+    assert "sim.free_flight" in str(info.value)
+
+
+@pytest.mark.slow
+def test_second_order_in_the_step():
+    """TR-BDF2 is second order: halving the free-flight step divides the robots' distance to the
+    explicit step's trajectory by about 4 (≥ 3)."""
+    full, _ = _flight("full", duration=1.0)
+    errs = []
+    saved = FF.MAX_STEP_S
+    try:
+        for h in (2e-3, 1e-3):
+            FF.MAX_STEP_S = h
+            fast, _ = _flight("fast", duration=1.0)
+            errs.append(np.abs(fast.node_pos[:, full.robot_nodes] - full.node_pos[:, full.robot_nodes]).max())
+    finally:
+        FF.MAX_STEP_S = saved
+    assert errs[0] / errs[1] > 3.0, errs

@@ -1,0 +1,519 @@
+"""Free flight: the tether far from the target, integrated at steps its axial stiffness does not bound.
+
+While no node, robot or segment can reach the target within the next macro-step (the output or
+control interval), :class:`FreeFlight` advances the whole state by a linearly implicit
+two-stage Rosenbrock method, ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, γ = 1 + 1/√2):
+
+    (I − γ h J) k₁ = f(yₙ)
+    (I − γ h J) k₂ = f(yₙ + h k₁) − 2 k₁
+    yₙ₊₁ = yₙ + h (3/2 k₁ + 1/2 k₂)
+
+of y = (x, v) of every node. It is L-stable (the axial modes, periods of microseconds, are damped
+to the slow motion in one step instead of resolved) and second order for any matrix J (a
+W-method), so J holds only what makes the tether stiff: the Kelvin-Voigt elements' tangent
+stiffness k êêᵀ + (T/L)(I − êêᵀ) and damping d êêᵀ. Thrust, drag and the HCW terms enter f only,
+from the same kernels the explicit step calls (:func:`kernels.kelvin_voigt_tension`,
+:func:`kernels.drag_forces`). Eliminating k_x leaves one solve per stage with
+S = M + γh Lap(d êêᵀ) + γ²h² Lap(K_e): the tether graph is a tree ('x', 'star', 'line'), so S is
+factored by block elimination from the leaves (3 × 3 blocks, O(N)) once per step and used for
+both stages. The target (no load in free flight) follows HCW and Euler's equations by Heun's
+method (ROS2 with J = 0).
+
+Energy: the method loses the energy of the modes it damps. Per macro-step it books, with the
+physical terms evaluated as the explicit step does (thrust and held drag: F·Δx; HCW: −ΔU of its
+conservative part, the Coriolis terms do no work; tether damping: the trapezoid of its power), the
+rest of the balance as ``dissipated_free_flight``, so that the audit closes across the switches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import kernels as K
+from .model import P_N, P_RHO, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_RMAX, P_EDGE_R, P_REELS_ON
+
+GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coefficient c = γh/2
+NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity changes by more
+NEWTON_MAX = 8
+MAX_STEP_S = 5e-4  # s, the largest free-flight step (measured choice: docs/free_flight.md)
+SPEED_MARGIN = 2.0  # the hand-over bound: gap > SPEED_MARGIN × (largest closing speed) × the macro-step
+GAP_MARGIN_M = 0.05  # ... + this
+
+
+@njit(cache=True, inline='always')
+def _inv3_sym(a, out):
+    """Inverse of the symmetric 3 × 3 block ``a`` into ``out``."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    inv = 1.0 / det
+    out[0, 0] = c00 * inv
+    out[0, 1] = (a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]) * inv
+    out[0, 2] = (a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]) * inv
+    out[1, 0] = c01 * inv
+    out[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) * inv
+    out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) * inv
+    out[2, 0] = c02 * inv
+    out[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) * inv
+    out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * inv
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean, acc, blk,
+                  want_jacobian):
+    """Accelerations (N, 3) into ``acc``: tether (eq. 1, the explicit step's law), thrust, the held
+    drag and HCW. With ``want_jacobian`` the element blocks K_e (tangent stiffness, ``blk[e, 0]``)
+    and d êêᵀ (``blk[e, 1]``). Returns (the tether's damping power, the largest tension)."""
+    N = pos.shape[0]
+    for i in range(N):
+        acc[i, 0] = fdrag[i, 0]
+        acc[i, 1] = fdrag[i, 1]
+        acc[i, 2] = fdrag[i, 2]
+    p_damp = 0.0
+    t_max = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        T = 0.0
+        l0 = rest[e]
+        inv_l = 1.0 / L if L > 0.0 else 0.0
+        ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
+        rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
+        if L > l0:
+            k = stiff[e]
+            T = K.kelvin_voigt_tension(k, damping[e], L, l0, rate)
+            p_damp += (T - k * (L - l0)) * rate
+            acc[i, 0] += T * ex
+            acc[i, 1] += T * ey
+            acc[i, 2] += T * ez
+            acc[j, 0] -= T * ex
+            acc[j, 1] -= T * ey
+            acc[j, 2] -= T * ez
+            if T > t_max:
+                t_max = T
+        if want_jacobian:
+            kk, g, dd = 0.0, 0.0, 0.0  # the tangent at this iterate: a slack element has none
+            if T > 0.0:
+                kk, g, dd = stiff[e], T / L, damping[e]
+            u = (ex, ey, ez)
+            for a in range(3):
+                for b in range(3):
+                    uu = u[a] * u[b]
+                    blk[e, 0, a, b] = kk * uu + g * ((1.0 if a == b else 0.0) - uu)
+                    blk[e, 1, a, b] = dd * uu
+    for r in range(robot_nodes.shape[0]):
+        n = robot_nodes[r]
+        acc[n, 0] += thrust[r, 0]
+        acc[n, 1] += thrust[r, 1]
+        acc[n, 2] += thrust[r, 2]
+    nn = n_mean * n_mean
+    for i in range(N):
+        im = inv_mass[i]
+        ax = acc[i, 0] * im + 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
+        ay = acc[i, 1] * im - 2.0 * n_mean * vel[i, 0]
+        az = acc[i, 2] * im - nn * pos[i, 2]
+        acc[i, 0], acc[i, 1], acc[i, 2] = ax, ay, az
+    return p_damp, t_max
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp):
+    """S = M + c Lap(D_e) + c² Lap(K_e) by block elimination along ``order`` (every node after its
+    children): ``dinv`` the inverted pivots, ``off[e]`` the off-diagonal block of element e."""
+    c1, c2 = c, c * c
+    N = node_mass.shape[0]
+    for i in range(N):
+        for a in range(3):
+            for b in range(3):
+                diag[i, a, b] = node_mass[i] if a == b else 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        for a in range(3):
+            for b in range(3):
+                w = c1 * blk[e, 1, a, b] + c2 * blk[e, 0, a, b]
+                diag[i, a, b] += w
+                diag[j, a, b] += w
+                off[e, a, b] = -w
+    for q in range(N):
+        i = order[q]
+        _inv3_sym(diag[i], dinv[i])
+        p = parent[i]
+        if p < 0:
+            continue
+        e = pedge[i]
+        # diag[p] -= C dinv[i] C (C = off[e], symmetric)
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += dinv[i, a, c] * off[e, c, b]
+                tmp[a, b] = acc
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += off[e, a, c] * tmp[c, b]
+                diag[p, a, b] -= acc
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def _solve(b, order, parent, pedge, dinv, off, x):
+    """x = S⁻¹ b with the factors of :func:`_factor` (``b`` is overwritten)."""
+    N = b.shape[0]
+    for q in range(N):  # forward: b_p −= C dinv_i b_i
+        i = order[q]
+        p = parent[i]
+        if p < 0:
+            continue
+        e = pedge[i]
+        y0 = dinv[i, 0, 0] * b[i, 0] + dinv[i, 0, 1] * b[i, 1] + dinv[i, 0, 2] * b[i, 2]
+        y1 = dinv[i, 1, 0] * b[i, 0] + dinv[i, 1, 1] * b[i, 1] + dinv[i, 1, 2] * b[i, 2]
+        y2 = dinv[i, 2, 0] * b[i, 0] + dinv[i, 2, 1] * b[i, 1] + dinv[i, 2, 2] * b[i, 2]
+        for a in range(3):
+            b[p, a] -= off[e, a, 0] * y0 + off[e, a, 1] * y1 + off[e, a, 2] * y2
+    for q in range(N - 1, -1, -1):  # backward: x_i = dinv_i (b_i − C x_p)
+        i = order[q]
+        p = parent[i]
+        r0, r1, r2 = b[i, 0], b[i, 1], b[i, 2]
+        if p >= 0:
+            e = pedge[i]
+            r0 -= off[e, 0, 0] * x[p, 0] + off[e, 0, 1] * x[p, 1] + off[e, 0, 2] * x[p, 2]
+            r1 -= off[e, 1, 0] * x[p, 0] + off[e, 1, 1] * x[p, 1] + off[e, 1, 2] * x[p, 2]
+            r2 -= off[e, 2, 0] * x[p, 0] + off[e, 2, 1] * x[p, 1] + off[e, 2, 2] * x[p, 2]
+        for a in range(3):
+            x[i, a] = dinv[i, a, 0] * r0 + dinv[i, a, 1] * r1 + dinv[i, a, 2] * r2
+
+
+@njit(cache=True, _nrt=False)
+def _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, out):
+    """d/dt of the free target (13,): HCW translation, Euler's equations, q̇ = ½ q ⊗ (0, ω_rel)."""
+    out[0], out[1], out[2] = tvel[0], tvel[1], tvel[2]
+    out[3] = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
+    out[4] = -2.0 * n_mean * tvel[0]
+    out[5] = -n_mean * n_mean * tpos[2]
+    K.quat_to_matrix(tquat, R)
+    L0 = inertia[0, 0] * tomega[0] + inertia[0, 1] * tomega[1] + inertia[0, 2] * tomega[2]
+    L1 = inertia[1, 0] * tomega[0] + inertia[1, 1] * tomega[1] + inertia[1, 2] * tomega[2]
+    L2 = inertia[2, 0] * tomega[0] + inertia[2, 1] * tomega[1] + inertia[2, 2] * tomega[2]
+    g0 = -(tomega[1] * L2 - tomega[2] * L1)
+    g1 = -(tomega[2] * L0 - tomega[0] * L2)
+    g2 = -(tomega[0] * L1 - tomega[1] * L0)
+    for a in range(3):
+        out[6 + a] = inv_inertia[a, 0] * g0 + inv_inertia[a, 1] * g1 + inv_inertia[a, 2] * g2
+    u0 = tomega[0] - n_mean * R[2, 0]
+    u1 = tomega[1] - n_mean * R[2, 1]
+    u2 = tomega[2] - n_mean * R[2, 2]
+    qw, qx, qy, qz = tquat[0], tquat[1], tquat[2], tquat[3]
+    out[9] = 0.5 * (-qx * u0 - qy * u1 - qz * u2)
+    out[10] = 0.5 * (qw * u0 + qy * u2 - qz * u1)
+    out[11] = 0.5 * (qw * u1 - qx * u2 + qz * u0)
+    out[12] = 0.5 * (qw * u2 + qx * u1 - qy * u0)
+
+
+@njit(cache=True, _nrt=False)
+def _target_heun(h, tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, tw):
+    """One Heun step of the free target (``tw`` (5, 13) work rows)."""
+    y0, k1, k2, y1 = tw[0], tw[1], tw[2], tw[3]
+    for a in range(3):
+        y0[a], y0[3 + a], y0[6 + a] = tpos[a], tvel[a], tomega[a]
+    for a in range(4):
+        y0[9 + a] = tquat[a]
+    _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, k1)
+    for a in range(13):
+        y1[a] = y0[a] + h * k1[a]
+    _target_rate(y1[0:3], y1[3:6], y1[9:13], y1[6:9], inertia, inv_inertia, n_mean, R, k2)
+    for a in range(3):
+        tpos[a] = y0[a] + 0.5 * h * (k1[a] + k2[a])
+        tvel[a] = y0[3 + a] + 0.5 * h * (k1[3 + a] + k2[3 + a])
+        tomega[a] = y0[6 + a] + 0.5 * h * (k1[6 + a] + k2[6 + a])
+    qn = 0.0
+    for a in range(4):
+        tquat[a] = y0[9 + a] + 0.5 * h * (k1[9 + a] + k2[9 + a])
+        qn += tquat[a] * tquat[a]
+    qn = math.sqrt(qn)
+    for a in range(4):
+        tquat[a] /= qn
+
+
+@njit(cache=True, _nrt=False)
+def _energy(pos, vel, node_mass, edges, EA, rest, n_mean, target_on, t_mass, tpos, tvel, tomega, inertia):
+    """(mechanical energy as kernels.mechanical_energy counts it, contact-free: kinetic + elastic;
+    the HCW potential U = −½ m n² (3x² − z²) of every body, the conservative part of the orbital
+    terms, whose work is −ΔU: the Coriolis terms do none)."""
+    e = 0.0
+    u = 0.0
+    nn = n_mean * n_mean
+    for i in range(pos.shape[0]):
+        e += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        u -= 0.5 * node_mass[i] * nn * (3.0 * pos[i, 0] ** 2 - pos[i, 2] ** 2)
+    for k in range(edges.shape[0]):
+        e += K._element_energy(EA[k], rest[k], pos, edges[k, 0], edges[k, 1])
+    if target_on:
+        e += 0.5 * t_mass * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
+        u -= 0.5 * t_mass * nn * (3.0 * tpos[0] ** 2 - tpos[2] ** 2)
+        for a in range(3):
+            for b in range(3):
+                e += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    return e, u
+
+
+@njit(cache=True, _nrt=False)
+def clearance(pos, vel, tpos, tvel, edges, node_radius, prm):
+    """(smallest gap of any node, robot or segment to the target's bounding sphere, largest closing
+    speed): every point of a segment lies within half its length of an end node."""
+    lmax = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        L = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
+        lmax = max(lmax, L)
+    reach = prm[P_T_RADIUS] + prm[P_RMAX] + prm[P_EDGE_R] + 0.5 * lmax
+    gap = np.inf
+    vmax = 0.0
+    for i in range(pos.shape[0]):
+        d = math.sqrt((pos[i, 0] - tpos[0]) ** 2 + (pos[i, 1] - tpos[1]) ** 2 + (pos[i, 2] - tpos[2]) ** 2)
+        gap = min(gap, d - reach)
+        v = math.sqrt((vel[i, 0] - tvel[0]) ** 2 + (vel[i, 1] - tvel[1]) ** 2 + (vel[i, 2] - tvel[2]) ** 2)
+        vmax = max(vmax, v)
+    return gap, vmax
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust, robot_nodes, fdrag,
+                    n_mean, acc, blk, order, parent, pedge, diag, dinv, off, tmp, rhs, dv):
+    """Solve y = b + c f(y) for y = (x, v) (Newton on v with x = b_x + c v, the tangent refreshed at
+    every iterate; ``vel`` holds the first guess): the result in ``pos``, ``vel``; returns (the
+    tether's damping power there, its largest tension, the iterations taken)."""
+    N = pos.shape[0]
+    it = 0
+    while True:
+        for i in range(N):
+            for a in range(3):
+                pos[i, a] = bx[i, a] + c * vel[i, a]
+        p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean,
+                              acc, blk, True)
+        if it == NEWTON_MAX:
+            return p, tm, -1
+        for i in range(N):
+            for a in range(3):
+                rhs[i, a] = node_mass[i] * (bv[i, a] + c * acc[i, a] - vel[i, a])
+        _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp)
+        _solve(rhs, order, parent, pedge, dinv, off, dv)
+        big = 0.0
+        for i in range(N):
+            for a in range(3):
+                vel[i, a] += dv[i, a]
+                big = max(big, abs(dv[i, a]))
+        it += 1
+        if big < NEWTON_TOL:
+            for i in range(N):
+                for a in range(3):
+                    pos[i, a] = bx[i, a] + c * vel[i, a]
+            p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
+                                  n_mean, acc, blk, False)
+            return p, tm, it
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, drag_area, robot_nodes, thrust, edges,
+                   EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia, inv_inertia, audit, ff_audit,
+                   peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp, x0, v0, a1, xg, vg, bx, bv,
+                   rhs, dv, R, tw, stats, backup):
+    """``n_sub`` TR-BDF2 steps of ``h`` (module docstring), the audit booked over the call. Returns
+    1; 0 when a stage's Newton iterations did not converge (the state is then restored from the
+    call's start: the caller takes the explicit step); or −(node + 1) of the first node whose
+    position became non-finite. ``stats`` [steps, Newton iterations, declined calls] accumulate."""
+    n_mean = prm[P_N]
+    target_on = prm[P_TARGET_ON] > 0.0
+    t_mass = prm[P_T_MASS]
+    N = pos.shape[0]
+    g = GAMMA
+    c = 0.5 * g * h  # = (1 − γ)/(2 − γ) h: both stages solve y = b + c f(y)
+    w0 = 1.0 / (g * (2.0 - g))
+    w1 = (1.0 - g) ** 2 / (g * (2.0 - g))
+    for e in range(edges.shape[0]):
+        stiff[e] = EA[e] / rest[e]
+    e0, u0 = _energy(pos, vel, node_mass, edges, EA, rest, n_mean, target_on, t_mass, tpos, tvel, tomega, inertia)
+    for i in range(N):
+        for a in range(3):
+            backup[i, a] = pos[i, a]
+            backup[N + i, a] = vel[i, a]
+            backup[2 * N + i, a] = fdrag[i, a]
+    for a in range(3):
+        backup[3 * N, a] = tpos[a]
+        backup[3 * N + 1, a] = tvel[a]
+        backup[3 * N + 2, a] = tomega[a]
+    for a in range(3):
+        backup[3 * N + 3, a] = tquat[a + 1]
+    q0 = tquat[0]
+    w_thrust = 0.0
+    w_drag = 0.0
+    d_tether = 0.0
+    t_peak = 0.0
+    for _ in range(n_sub):
+        if prm[P_RHO] > 0.0:  # drag held over the step, as over the explicit step's drag windows
+            K.drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
+        p0, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean,
+                               a1, blk, False)
+        t_peak = max(t_peak, tm)
+        for i in range(N):  # trapezoid over γh: y_g = y + c (f(y) + f(y_g))
+            for a in range(3):
+                x0[i, a] = pos[i, a]
+                v0[i, a] = vel[i, a]
+                bx[i, a] = pos[i, a] + c * vel[i, a]
+                bv[i, a] = vel[i, a] + c * a1[i, a]
+        pg, tm, it1 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
+                                      robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
+                                      rhs, dv)
+        t_peak = max(t_peak, tm)
+        for i in range(N):  # BDF2 over the rest: y₁ = w₀ y_g − w₁ y + c f(y₁)
+            for a in range(3):
+                xg[i, a] = pos[i, a]
+                vg[i, a] = vel[i, a]
+                bx[i, a] = w0 * pos[i, a] - w1 * x0[i, a]
+                bv[i, a] = w0 * vel[i, a] - w1 * v0[i, a]
+        p1, tm, it2 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
+                                      robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
+                                      rhs, dv)
+        t_peak = max(t_peak, tm)
+        if it1 < 0 or it2 < 0:  # not converged: decline the whole call
+            for i in range(N):
+                for a in range(3):
+                    pos[i, a] = backup[i, a]
+                    vel[i, a] = backup[N + i, a]
+                    fdrag[i, a] = backup[2 * N + i, a]
+            for a in range(3):
+                tpos[a] = backup[3 * N, a]
+                tvel[a] = backup[3 * N + 1, a]
+                tomega[a] = backup[3 * N + 2, a]
+                tquat[a + 1] = backup[3 * N + 3, a]
+            tquat[0] = q0
+            stats[2] += 1
+            return 0.0
+        stats[0] += 1
+        stats[1] += it1 + it2
+        for i in range(N):
+            for a in range(3):
+                w_drag += fdrag[i, a] * (pos[i, a] - x0[i, a])
+        for r in range(robot_nodes.shape[0]):
+            n = robot_nodes[r]
+            for a in range(3):
+                w_thrust += thrust[r, a] * (pos[n, a] - x0[n, a])
+        d_tether += 0.5 * g * h * (p0 + pg) + 0.5 * (1.0 - g) * h * (pg + p1)
+        if target_on:
+            _target_heun(h, tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, tw)
+    e1, u1 = _energy(pos, vel, node_mass, edges, EA, rest, n_mean, target_on, t_mass, tpos, tvel, tomega, inertia)
+    audit[K.A_WORK_THRUST] += w_thrust
+    audit[K.A_WORK_DRAG] += w_drag
+    audit[K.A_WORK_ORBIT] -= u1 - u0
+    audit[K.A_DISS_TETHER] += d_tether
+    # what the balance of the call leaves: the method's own dissipation (and its quadrature error)
+    ff_audit[0] += (w_thrust + w_drag - (u1 - u0) - d_tether) - (e1 - e0)
+    if t_peak > peaks[K.K_TENSION]:
+        peaks[K.K_TENSION] = t_peak
+    for i in range(N):
+        if not (math.isfinite(pos[i, 0]) and math.isfinite(pos[i, 1]) and math.isfinite(pos[i, 2])):
+            return -(i + 1.0)
+    return 1.0
+
+
+def _tree(node_count: int, edges: np.ndarray):
+    """(order, parent, parent element) of the tether graph, every node after its children; None
+    when the graph has a cycle (the block elimination needs a forest)."""
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(node_count)]
+    for e, (i, j) in enumerate(np.asarray(edges, np.int64)):
+        adj[int(i)].append((int(j), e))
+        adj[int(j)].append((int(i), e))
+    parent = np.full(node_count, -1, np.int64)
+    pedge = np.full(node_count, -1, np.int64)
+    seen = np.zeros(node_count, bool)
+    bfs: list[int] = []
+    for root in range(node_count):
+        if seen[root]:
+            continue
+        seen[root] = True
+        queue = [root]
+        while queue:
+            i = queue.pop()
+            bfs.append(i)
+            for j, e in adj[i]:
+                if e == pedge[i]:
+                    continue
+                if seen[j]:
+                    return None
+                seen[j] = True
+                parent[j], pedge[j] = i, e
+                queue.append(j)
+    return np.array(bfs[::-1], np.int64), parent, pedge
+
+
+class FreeFlight:
+    """The free-flight integrator of one :class:`~tetheropt.sim.Simulator` (module docstring).
+
+    :meth:`advance` integrates a macro-step by ROS2 when the flight is free (no contact, grip or
+    reel in play, and no body able to reach the target's bounding sphere within the step, with
+    margin) and returns None otherwise: the caller then takes the explicit step."""
+
+    def __init__(self, model, state):
+        self.model, self.state = model, state
+        N, E = model.node_count, model.edge_count
+        tree = _tree(N, model.edges)
+        self.available = tree is not None and model.prm[P_REELS_ON] == 0.0
+        self.order, self.parent, self.pedge = tree if tree is not None else (None, None, None)
+        z = np.zeros
+        self.work = dict(blk=z((E, 2, 3, 3)), diag=z((N, 3, 3)), dinv=z((N, 3, 3)), off=z((E, 3, 3)), tmp=z((3, 3)),
+                         x0=z((N, 3)), v0=z((N, 3)), a1=z((N, 3)), xg=z((N, 3)), vg=z((N, 3)), bx=z((N, 3)),
+                         bv=z((N, 3)), rhs=z((N, 3)), dv=z((N, 3)), R=z((3, 3)), tw=z((5, 13)),
+                         backup=z((3 * N + 4, 3)))
+        self.stats = np.zeros(3, np.int64)  # TR-BDF2 steps, Newton iterations, declined macro-steps
+        self.macro_steps = 0  # macro-steps taken in free flight (and explicit substeps, by the caller)
+        self.switches: list[float] = []  # times of the hand-overs between the two integrators
+        self._last = None
+
+    def free(self, steps: int) -> bool:
+        """Whether the next ``steps`` substeps of ``sim.dt_s`` are a free flight."""
+        m, s = self.model, self.state
+        if not self.available or s.scratch["contact_flag"][0] != 0 or s.grip_on.any():
+            return False
+        if m.prm[P_TARGET_ON] == 0.0:
+            return True
+        gap, vmax = clearance(s.pos, s.vel, s.target_pos, s.target_vel, m.edges, m.node_radius, m.prm)
+        return gap > SPEED_MARGIN * vmax * steps * m.prm[K.P_DT] + GAP_MARGIN_M
+
+    def advance(self, steps: int) -> float | None:
+        """Advance ``steps`` substeps' time by ROS2 if the flight is free: the new time (or a
+        negative node code as :meth:`Simulator.advance`), or None (nothing done)."""
+        if not self.free(steps):
+            self._switch(False)
+            return None
+        self._switch(True)
+        m, s, w = self.model, self.state, self.work
+        dt = m.prm[K.P_DT]
+        H = steps * dt
+        n_sub = max(1, math.ceil(H / MAX_STEP_S - 1e-9))
+        r = trbdf2_advance(n_sub, H / n_sub, m.prm, s.pos, s.vel, s.body_mass, s.inv_mass, m.node_radius, m.drag_area,
+                         m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, s.target_pos,
+                         s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, s.audit, s.audit_ff,
+                         s.peaks, s.scratch["fdrag"], self.order, self.parent, self.pedge, s.scratch["stiff"],
+                         w["blk"], w["diag"], w["dinv"], w["off"], w["tmp"], w["x0"], w["v0"], w["a1"], w["xg"],
+                         w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"], w["tw"], self.stats, w["backup"])
+        if r < 0:
+            return r
+        if r == 0:  # the implicit stages did not converge (a violent tether): the explicit step
+            self._switch(False)
+            return None
+        self.macro_steps += 1
+        s.seg_clear[:] = 0.0  # the explicit step's segment clearances are stale after the jump
+        s.scratch["tload"][:] = 0.0
+        s.t = s.t + steps * dt
+        return s.t
+
+    def _switch(self, free: bool) -> None:
+        if self._last is not None and self._last != free:
+            self.switches.append(float(self.state.t))
+        self._last = free
+
