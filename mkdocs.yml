@@ -44,6 +44,7 @@ nav:
   - Home: index.md
   - Tour: tour.md
   - Models and verification: models.md
+  - Free flight: free_flight.md
   - Planning: planning.md
   - Reel-in: reel_in.md
   - Tracking: tracking.md

@@ -2,8 +2,11 @@
 
 Reference: springs + semi-implicit Euler only (the same tether, same dt, no contact, friction,
 drag, HCW, target or audit) -- the floor any lumped-mass tether code pays. Phases: contact-free
-flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Also the
-whole 3 s paper capture and its real-time factor. Medians of repeated runs; one core.
+flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Free flight
+(``sim.free_flight = "fast"``): the same net 100 m from the cube, the wall time per simulated
+second of the free-flight step (TR-BDF2, 0.5 ms, in output intervals of 5 ms) against the explicit
+step's, alternating in the same run. Also the whole 3 s paper capture and its real-time factor.
+Medians of repeated runs; one core.
 
     python benchmarks/sim_step.py [--repeats 5] [--json benchmarks/results/sim_step.json]
 """
@@ -95,6 +98,28 @@ def wrapping_simulator(problem) -> Simulator:
     return sim
 
 
+def free_flight_pair(problem, interval_s: float, blocks: int) -> tuple[list[float], list[float]]:
+    """Wall seconds per simulated second of the explicit step and of the free-flight step from the
+    same far-away state (alternating blocks of one output interval each)."""
+    sim = flight_simulator(problem)
+    sim.state.pos[:, 1] -= 100.0
+    n = int(round(interval_s / problem.sim.dt_s))
+    start = [a.copy() for a in (sim.state.pos, sim.state.vel)]
+    sim.advance(2)
+    assert sim.free_flight.advance(n) is not None, "the free-flight bound refused a net 100 m away"
+    explicit, free = [], []
+    for _ in range(blocks):
+        sim.state.pos[:], sim.state.vel[:] = start
+        t0 = time.perf_counter()
+        sim.advance(n)
+        explicit.append((time.perf_counter() - t0) / interval_s)
+        sim.state.pos[:], sim.state.vel[:] = start
+        t0 = time.perf_counter()
+        sim.free_flight.advance(n)
+        free.append((time.perf_counter() - t0) / interval_s)
+    return explicit, free
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=5)
@@ -119,6 +144,13 @@ def main() -> None:
         f, r = statistics.median(full), statistics.median(ref)
         rows.append({"phase": phase, "contacts": contacts, "full_us_step": f * 1e6, "reference_us_step": r * 1e6,
                      "full_ns_node_step": f * 1e9 / N, "reference_ns_node_step": r * 1e9 / N, "ratio": f / r})
+    explicit, free = [], []
+    for _ in range(args.repeats):
+        e_, f_ = free_flight_pair(problem, 1.0 / problem.sim.output_rate_hz, 4)
+        explicit += e_
+        free += f_
+    e, f = statistics.median(explicit), statistics.median(free)
+    free_row = {"explicit_s_per_s": e, "free_flight_s_per_s": f, "ratio": e / f}
     simulate(problem.with_overrides({"sim.duration_s": 0.01}))  # compile everything a run calls first
     walls = []
     for _ in range(max(1, args.repeats // 2)):
@@ -134,11 +166,13 @@ def main() -> None:
     for r in rows:
         print(f"{r['phase']:10s} {r['contacts']:8d} {r['full_us_step']:13.3f} {r['reference_us_step']:12.3f}"
               f" {r['full_ns_node_step']:18.2f} {r['reference_ns_node_step']:17.2f} {r['ratio']:6.2f}")
+    print(f"\nfree flight (100 m away): explicit step {e:.3f} s wall per simulated s, free-flight step"
+          f" {f:.4f} -> {e / f:.0f}x")
     print(f"\nwhole capture: {capture['simulated_s']:.2f} s simulated in {wall:.2f} s wall"
           f" -> real-time factor {capture['realtime_factor']:.2f}")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps({"nodes": N, "dt_s": problem.sim.dt_s, "phases": rows,
-                                           "capture": capture, "repeats": args.repeats}, indent=2))
+                                           "free_flight": free_row, "capture": capture, "repeats": args.repeats}, indent=2))
 
 
 if __name__ == "__main__":

@@ -131,16 +131,17 @@ def test_free_flight_key_is_validated():
 
 @pytest.mark.slow
 def test_second_order_in_the_step():
-    """TR-BDF2 is second order: halving the free-flight step divides the robots' distance to the
-    explicit step's trajectory by about 4 (≥ 3)."""
-    full, _ = _flight("full", duration=1.0)
-    errs = []
+    """TR-BDF2 is second order: halving the free-flight step (10 ms -> 5 ms, output and control
+    intervals of 20 ms) divides the robots' distance to a 0.5 ms free flight by about 4 (> 3)."""
+    rates = {"sim.output_rate_hz": 50.0}
     saved = FF.MAX_STEP_S
+    runs = {}
     try:
-        for h in (2e-3, 1e-3):
+        for h in (1e-2, 5e-3, 5e-4):
             FF.MAX_STEP_S = h
-            fast, _ = _flight("fast", duration=1.0)
-            errs.append(np.abs(fast.node_pos[:, full.robot_nodes] - full.node_pos[:, full.robot_nodes]).max())
+            runs[h], _ = _flight("fast", duration=1.0, **rates)
     finally:
         FF.MAX_STEP_S = saved
+    rn = runs[5e-4].robot_nodes
+    errs = [np.abs(runs[h].node_pos[:, rn] - runs[5e-4].node_pos[:, rn]).max() for h in (1e-2, 5e-3)]
     assert errs[0] / errs[1] > 3.0, errs

@@ -37,8 +37,9 @@ from .model import P_N, P_RHO, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_RMAX, P_EDGE
 
 GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coefficient c = γh/2
 NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity changes by more
-NEWTON_MAX = 8
-MAX_STEP_S = 5e-4  # s, the largest free-flight step (measured choice: docs/free_flight.md)
+NEWTON_MAX = 12
+NEWTON_CONTRACTION = 0.1  # an iteration that shrinks the update less than this refreshes S
+MAX_STEP_S = 1e-3  # s, the largest free-flight step (measured choice: docs/free_flight.md)
 SPEED_MARGIN = 2.0  # the hand-over bound: gap > SPEED_MARGIN × (largest closing speed) × the macro-step
 GAP_MARGIN_M = 0.05  # ... + this
 
@@ -284,24 +285,33 @@ def clearance(pos, vel, tpos, tvel, edges, node_radius, prm):
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust, robot_nodes, fdrag,
-                    n_mean, acc, blk, order, parent, pedge, diag, dinv, off, tmp, rhs, dv):
-    """Solve y = b + c f(y) for y = (x, v) (Newton on v with x = b_x + c v, the tangent refreshed at
-    every iterate; ``vel`` holds the first guess): the result in ``pos``, ``vel``; returns (the
-    tether's damping power there, its largest tension, the iterations taken)."""
+                    n_mean, acc, blk, order, parent, pedge, diag, dinv, off, tmp, rhs, dv, factored):
+    """Solve y = b + c f(y) for y = (x, v): Newton on v with x = b_x + c v (``vel`` holds the first
+    guess), the result in ``pos``, ``vel``. The residual is exact at every iterate; the matrix S is
+    the last one factored (``factored[0]`` its c), refreshed at the current iterate only when the
+    iterations contract slowly (an element tightened or went slack, or the tension changed): the
+    factorization serves both stages and many steps. Returns (the tether's damping power at the
+    solution, its largest tension, the iterations; −1 when not converged)."""
     N = pos.shape[0]
     it = 0
+    prev = np.inf
+    refresh = factored[0] != c
     while True:
         for i in range(N):
             for a in range(3):
                 pos[i, a] = bx[i, a] + c * vel[i, a]
         p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean,
-                              acc, blk, True)
+                              acc, blk, refresh)
         if it == NEWTON_MAX:
             return p, tm, -1
         for i in range(N):
             for a in range(3):
                 rhs[i, a] = node_mass[i] * (bv[i, a] + c * acc[i, a] - vel[i, a])
-        _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp)
+        if refresh:
+            _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp)
+            factored[0] = c
+            factored[1] += 1.0
+            refresh = False
         _solve(rhs, order, parent, pedge, dinv, off, dv)
         big = 0.0
         for i in range(N):
@@ -316,13 +326,16 @@ def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damp
             p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
                                   n_mean, acc, blk, False)
             return p, tm, it
+        if big > NEWTON_CONTRACTION * prev:
+            refresh = True
+        prev = big
 
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, drag_area, robot_nodes, thrust, edges,
                    EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia, inv_inertia, audit, ff_audit,
                    peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp, x0, v0, a1, xg, vg, bx, bv,
-                   rhs, dv, R, tw, stats, backup):
+                   rhs, dv, R, tw, stats, backup, factored):
     """``n_sub`` TR-BDF2 steps of ``h`` (module docstring), the audit booked over the call. Returns
     1; 0 when a stage's Newton iterations did not converge (the state is then restored from the
     call's start: the caller takes the explicit step); or −(node + 1) of the first node whose
@@ -368,7 +381,7 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
                 bv[i, a] = vel[i, a] + c * a1[i, a]
         pg, tm, it1 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
                                       robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
-                                      rhs, dv)
+                                      rhs, dv, factored)
         t_peak = max(t_peak, tm)
         for i in range(N):  # BDF2 over the rest: y₁ = w₀ y_g − w₁ y + c f(y₁)
             for a in range(3):
@@ -378,7 +391,7 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
                 bv[i, a] = w0 * vel[i, a] - w1 * v0[i, a]
         p1, tm, it2 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
                                       robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
-                                      rhs, dv)
+                                      rhs, dv, factored)
         t_peak = max(t_peak, tm)
         if it1 < 0 or it2 < 0:  # not converged: decline the whole call
             for i in range(N):
@@ -468,7 +481,7 @@ class FreeFlight:
         self.work = dict(blk=z((E, 2, 3, 3)), diag=z((N, 3, 3)), dinv=z((N, 3, 3)), off=z((E, 3, 3)), tmp=z((3, 3)),
                          x0=z((N, 3)), v0=z((N, 3)), a1=z((N, 3)), xg=z((N, 3)), vg=z((N, 3)), bx=z((N, 3)),
                          bv=z((N, 3)), rhs=z((N, 3)), dv=z((N, 3)), R=z((3, 3)), tw=z((5, 13)),
-                         backup=z((3 * N + 4, 3)))
+                         backup=z((3 * N + 4, 3)), factored=z(2))  # [c of the factored S, factorizations]
         self.stats = np.zeros(3, np.int64)  # TR-BDF2 steps, Newton iterations, declined macro-steps
         self.macro_steps = 0  # macro-steps taken in free flight (and explicit substeps, by the caller)
         self.switches: list[float] = []  # times of the hand-overs between the two integrators
@@ -500,7 +513,7 @@ class FreeFlight:
                          s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, s.audit, s.audit_ff,
                          s.peaks, s.scratch["fdrag"], self.order, self.parent, self.pedge, s.scratch["stiff"],
                          w["blk"], w["diag"], w["dinv"], w["off"], w["tmp"], w["x0"], w["v0"], w["a1"], w["xg"],
-                         w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"], w["tw"], self.stats, w["backup"])
+                         w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"], w["tw"], self.stats, w["backup"], w["factored"])
         if r < 0:
             return r
         if r == 0:  # the implicit stages did not converge (a violent tether): the explicit step
