@@ -120,13 +120,14 @@ def test_hand_over_before_contact():
         assert abs(a - b) < 0.02 * a, (key, a, b)
 
 
-def test_free_flight_key_is_validated():
-    """``sim.free_flight`` is "fast" by default and refuses anything but "fast" / "full", naming
-    its key path."""
+def test_free_flight_keys_are_validated():
+    """``sim.free_flight`` is "fast" by default and refuses anything but "fast" / "full";
+    ``sim.free_flight_step_s`` must be > 0; each error names its key path."""
     assert tetheropt.load_problem("approach_leo").sim.free_flight == "fast"
-    with pytest.raises(ProblemError) as info:
-        tetheropt.load_problem("approach_leo", {"sim.free_flight": "implicit"})
-    assert "sim.free_flight" in str(info.value)
+    for key, bad in (("sim.free_flight", "implicit"), ("sim.free_flight_step_s", 0.0)):
+        with pytest.raises(ProblemError) as info:
+            tetheropt.load_problem("approach_leo", {key: bad})
+        assert key in str(info.value)
 
 
 @pytest.mark.slow
@@ -134,14 +135,7 @@ def test_second_order_in_the_step():
     """TR-BDF2 is second order: halving the free-flight step (10 ms -> 5 ms, output and control
     intervals of 20 ms) divides the robots' distance to a 0.5 ms free flight by about 4 (> 3)."""
     rates = {"sim.output_rate_hz": 50.0}
-    saved = FF.MAX_STEP_S
-    runs = {}
-    try:
-        for h in (1e-2, 5e-3, 5e-4):
-            FF.MAX_STEP_S = h
-            runs[h], _ = _flight("fast", duration=1.0, **rates)
-    finally:
-        FF.MAX_STEP_S = saved
+    runs = {h: _flight("fast", duration=1.0, **rates, **{"sim.free_flight_step_s": h})[0] for h in (1e-2, 5e-3, 5e-4)}
     rn = runs[5e-4].robot_nodes
     errs = [np.abs(runs[h].node_pos[:, rn] - runs[5e-4].node_pos[:, rn]).max() for h in (1e-2, 5e-3)]
     assert errs[0] / errs[1] > 3.0, errs

@@ -229,6 +229,7 @@ class Sim(_Section):
     # milliseconds (tetheropt.sim.free_flight), handed over to the explicit dt_s step before any
     # contact is possible; "full": the explicit step throughout
     free_flight: Literal["fast", "full"] = "fast"
+    free_flight_step_s: Pos = 1e-3  # the largest free-flight step (docs/free_flight.md: the choice measured)
 
     @model_validator(mode="after")
     def _rates(self):

@@ -1,28 +1,24 @@
 """Free flight: the tether far from the target, integrated at steps its axial stiffness does not bound.
 
 While no node, robot or segment can reach the target within the next macro-step (the output or
-control interval), :class:`FreeFlight` advances the whole state by a linearly implicit
-two-stage Rosenbrock method, ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, γ = 1 + 1/√2):
-
-    (I − γ h J) k₁ = f(yₙ)
-    (I − γ h J) k₂ = f(yₙ + h k₁) − 2 k₁
-    yₙ₊₁ = yₙ + h (3/2 k₁ + 1/2 k₂)
-
-of y = (x, v) of every node. It is L-stable (the axial modes, periods of microseconds, are damped
-to the slow motion in one step instead of resolved) and second order for any matrix J (a
-W-method), so J holds only what makes the tether stiff: the Kelvin-Voigt elements' tangent
-stiffness k êêᵀ + (T/L)(I − êêᵀ) and damping d êêᵀ. Thrust, drag and the HCW terms enter f only,
-from the same kernels the explicit step calls (:func:`kernels.kelvin_voigt_tension`,
-:func:`kernels.drag_forces`). Eliminating k_x leaves one solve per stage with
-S = M + γh Lap(d êêᵀ) + γ²h² Lap(K_e): the tether graph is a tree ('x', 'star', 'line'), so S is
-factored by block elimination from the leaves (3 × 3 blocks, O(N)) once per step and used for
-both stages. The target (no load in free flight) follows HCW and Euler's equations by Heun's
-method (ROS2 with J = 0).
+control interval), :class:`FreeFlight` advances every node by TR-BDF2 (γ = 2 − √2: a trapezoid
+over γh, then BDF2 over the rest) at steps of ``sim.free_flight_step_s``. It is L-stable (the
+axial modes, periods of microseconds, are damped to the slow motion within a step instead of
+resolved) and second order, with 34× less phase error and 1000× less damping than the L-stable
+Rosenbrock ROS2 on the net's slow modes (docs/free_flight.md). Both stages solve y = b + c f(y)
+with one c = γh/2; with x = b_x + c v each Newton iteration solves
+S δv = M (b_v + c a(x, v) − v), S = M + c Lap(d êêᵀ) + c² Lap(k êêᵀ + (T/L)(I − êêᵀ)) over the
+taut elements. The tether graph is a tree ('x', 'star', 'line'), so S is factored by block
+elimination from the leaves (3 × 3 blocks, O(N)) and kept for both stages and many steps, refreshed
+only when an iteration contracts slowly. The forces are the explicit step's own
+(:func:`kernels.kelvin_voigt_tension`, :func:`kernels.drag_forces`, thrust, HCW), all in f; the
+target (no load in free flight) follows HCW and Euler's equations by Heun's method.
 
 Energy: the method loses the energy of the modes it damps. Per macro-step it books, with the
 physical terms evaluated as the explicit step does (thrust and held drag: F·Δx; HCW: −ΔU of its
-conservative part, the Coriolis terms do no work; tether damping: the trapezoid of its power), the
-rest of the balance as ``dissipated_free_flight``, so that the audit closes across the switches.
+conservative part, the Coriolis terms do no work; tether damping: the trapezoid of its power over
+the stages), the rest of the balance as ``dissipated_free_flight``, so that the audit closes
+across the switches.
 """
 
 from __future__ import annotations
@@ -39,7 +35,6 @@ GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coef
 NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity changes by more
 NEWTON_MAX = 12
 NEWTON_CONTRACTION = 0.1  # an iteration that shrinks the update less than this refreshes S
-MAX_STEP_S = 1e-3  # s, the largest free-flight step (measured choice: docs/free_flight.md)
 SPEED_MARGIN = 2.0  # the hand-over bound: gap > SPEED_MARGIN × (largest closing speed) × the macro-step
 GAP_MARGIN_M = 0.05  # ... + this
 
@@ -319,12 +314,14 @@ def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damp
                 vel[i, a] += dv[i, a]
                 big = max(big, abs(dv[i, a]))
         it += 1
-        if big < NEWTON_TOL:
+        # converged when the update, or the error left estimated from the contraction θ of the
+        # last two updates (Hairer & Wanner IV.8: θ/(1 − θ) × the last update), is below the
+        # tolerance; the damping power and tension reported are those of the last evaluation
+        theta = big / prev if it > 1 else 1.0
+        if big < NEWTON_TOL or (theta < 0.5 and big * theta / (1.0 - theta) < NEWTON_TOL):
             for i in range(N):
                 for a in range(3):
                     pos[i, a] = bx[i, a] + c * vel[i, a]
-            p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
-                                  n_mean, acc, blk, False)
             return p, tm, it
         if big > NEWTON_CONTRACTION * prev:
             refresh = True
@@ -467,12 +464,13 @@ def _tree(node_count: int, edges: np.ndarray):
 class FreeFlight:
     """The free-flight integrator of one :class:`~tetheropt.sim.Simulator` (module docstring).
 
-    :meth:`advance` integrates a macro-step by ROS2 when the flight is free (no contact, grip or
+    :meth:`advance` integrates a macro-step by TR-BDF2 when the flight is free (no contact, grip or
     reel in play, and no body able to reach the target's bounding sphere within the step, with
     margin) and returns None otherwise: the caller then takes the explicit step."""
 
     def __init__(self, model, state):
         self.model, self.state = model, state
+        self.step_s = float(model.problem.sim.free_flight_step_s)  # the largest step, s
         N, E = model.node_count, model.edge_count
         tree = _tree(N, model.edges)
         self.available = tree is not None and model.prm[P_REELS_ON] == 0.0
@@ -498,7 +496,7 @@ class FreeFlight:
         return gap > SPEED_MARGIN * vmax * steps * m.prm[K.P_DT] + GAP_MARGIN_M
 
     def advance(self, steps: int) -> float | None:
-        """Advance ``steps`` substeps' time by ROS2 if the flight is free: the new time (or a
+        """Advance ``steps`` substeps' time by TR-BDF2 if the flight is free: the new time (or a
         negative node code as :meth:`Simulator.advance`), or None (nothing done)."""
         if not self.free(steps):
             self._switch(False)
@@ -507,7 +505,7 @@ class FreeFlight:
         m, s, w = self.model, self.state, self.work
         dt = m.prm[K.P_DT]
         H = steps * dt
-        n_sub = max(1, math.ceil(H / MAX_STEP_S - 1e-9))
+        n_sub = max(1, math.ceil(H / self.step_s - 1e-9))
         r = trbdf2_advance(n_sub, H / n_sub, m.prm, s.pos, s.vel, s.body_mass, s.inv_mass, m.node_radius, m.drag_area,
                          m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, s.target_pos,
                          s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, s.audit, s.audit_ff,

@@ -71,7 +71,15 @@ class Simulator:
 
     # --- one call into numba --------------------------------------------------------------
     def _arrays(self) -> tuple:
-        """Everything ``kernels.advance`` reads or writes after its time argument, in its order."""
+        """Everything ``kernels.advance`` reads or writes after its time argument, in its order
+        (built once per model and state: the kernels change the arrays in place)."""
+        key = (self.model, self.state)
+        cached = getattr(self, "_arrays_cache", None)
+        if cached is None or cached[0][0] is not key[0] or cached[0][1] is not key[1]:
+            cached = self._arrays_cache = (key, self._build_arrays())
+        return cached[1]
+
+    def _build_arrays(self) -> tuple:
         m, s, w = self.model, self.state, self.state.scratch
         return (m.prm, s.pos, s.vel, s.inv_mass, s.body_mass, m.node_K, m.node_radius, m.drag_area, m.robot_nodes,
                 m.node_robot, m.node_inv_inertia, s.node_omega, s.thrust, m.edges, m.EA, m.damping, s.rest,
