@@ -4,7 +4,7 @@ Reference: springs + semi-implicit Euler only (the same tether, same dt, no cont
 drag, HCW, target or audit) -- the floor any lumped-mass tether code pays. Phases: contact-free
 flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Free flight
 (``sim.free_flight = "fast"``): the same net 100 m from the cube, the wall time per simulated
-second of the free-flight step (TR-BDF2, 0.5 ms, in output intervals of 5 ms) against the explicit
+second of the free-flight step (TR-BDF2 at sim.free_flight_step_s, in output intervals of 5 ms) against the explicit
 step's, alternating in the same run. Also the whole 3 s paper capture and its real-time factor.
 Medians of repeated runs; one core.
 
