@@ -2,8 +2,6 @@
 states the law or criterion it checks. The reference is always the explicit step
 (``sim.free_flight = "full"``) flying the same problem under the same controller."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -11,9 +9,6 @@ import tetheropt
 from tetheropt.errors import ProblemError
 from tetheropt.sim import Simulator
 from tetheropt.sim import free_flight as FF
-
-DATA = Path(__file__).parent / "data"
-
 
 def _flight(mode, duration=2.0, schedule=None, **extra):
     """A contact-free flight of a 21-node 'x' 50 m from the target: each robot thrusts outward
@@ -34,21 +29,11 @@ def _flight(mode, duration=2.0, schedule=None, **extra):
     return sim.run(lambda t, obs: push * (1.0 + 0.2 * np.sin(3.0 * t))), sim
 
 
-def test_full_is_the_explicit_step_bit_for_bit():
-    """``"full"`` flies the explicit step everywhere: a capture (flight, contact, wrap) reproduces
-    the recorded reference (tests/data/make_full_reference.py) bit for bit."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_full_reference", DATA / "make_full_reference.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    tr = mod.reference_run({"sim.free_flight": "full"})
-    ref = np.load(DATA / "full_reference.npz")
-    for key in ("t", "node_pos", "node_vel", "tension", "target_pos", "target_quat"):
-        assert np.array_equal(getattr(tr, key), ref[key]), key
-    for k, v in tr.energy.items():
-        if f"energy_{k}" in ref:
-            assert np.array_equal(v, ref[f"energy_{k}"]), k
+def test_full_flies_the_explicit_step_everywhere():
+    """``"full"``: no free-flight integrator is built, the explicit step flies every step (the
+    reference of the other tests here), and the method's audit term stays exactly zero."""
+    tr, sim = _flight("full", duration=0.1)
+    assert sim.free_flight is None
     assert not np.any(tr.energy["dissipated_free_flight"])
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels as K
-from .model import P_N, P_RHO, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_RMAX, P_EDGE_R, P_REELS_ON
+from .model import P_N, P_RHO, P_T_DRAG, P_T_MASS, P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_RADIUS, P_TARGET_ON, P_RMAX, P_EDGE_R, P_REELS_ON
 
 GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coefficient c = γh/2
 NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity changes by more
@@ -186,12 +186,13 @@ def _solve(b, order, parent, pedge, dinv, off, x):
 
 
 @njit(cache=True, _nrt=False)
-def _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, out):
-    """d/dt of the free target (13,): HCW translation, Euler's equations, q̇ = ½ q ⊗ (0, ω_rel)."""
+def _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, acc, R, out):
+    """d/dt of the free target (13,): HCW translation plus the held acceleration ``acc`` (3,) (its
+    drag), Euler's equations, q̇ = ½ q ⊗ (0, ω_rel)."""
     out[0], out[1], out[2] = tvel[0], tvel[1], tvel[2]
-    out[3] = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
-    out[4] = -2.0 * n_mean * tvel[0]
-    out[5] = -n_mean * n_mean * tpos[2]
+    out[3] = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1] + acc[0]
+    out[4] = -2.0 * n_mean * tvel[0] + acc[1]
+    out[5] = -n_mean * n_mean * tpos[2] + acc[2]
     K.quat_to_matrix(tquat, R)
     L0 = inertia[0, 0] * tomega[0] + inertia[0, 1] * tomega[1] + inertia[0, 2] * tomega[2]
     L1 = inertia[1, 0] * tomega[0] + inertia[1, 1] * tomega[1] + inertia[1, 2] * tomega[2]
@@ -213,16 +214,17 @@ def _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, out
 
 @njit(cache=True, _nrt=False)
 def _target_heun(h, tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, tw):
-    """One Heun step of the free target (``tw`` (5, 13) work rows)."""
-    y0, k1, k2, y1 = tw[0], tw[1], tw[2], tw[3]
+    """One Heun step of the free target (``tw`` (5, 13) work rows; ``tw[4, :3]`` its drag
+    acceleration, held over the step)."""
+    y0, k1, k2, y1, acc = tw[0], tw[1], tw[2], tw[3], tw[4]
     for a in range(3):
         y0[a], y0[3 + a], y0[6 + a] = tpos[a], tvel[a], tomega[a]
     for a in range(4):
         y0[9 + a] = tquat[a]
-    _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, k1)
+    _target_rate(tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, acc, R, k1)
     for a in range(13):
         y1[a] = y0[a] + h * k1[a]
-    _target_rate(y1[0:3], y1[3:6], y1[9:13], y1[6:9], inertia, inv_inertia, n_mean, R, k2)
+    _target_rate(y1[0:3], y1[3:6], y1[9:13], y1[6:9], inertia, inv_inertia, n_mean, acc, R, k2)
     for a in range(3):
         tpos[a] = y0[a] + 0.5 * h * (k1[a] + k2[a])
         tvel[a] = y0[3 + a] + 0.5 * h * (k1[3 + a] + k2[3 + a])
@@ -415,7 +417,15 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
                 w_thrust += thrust[r, a] * (pos[n, a] - x0[n, a])
         d_tether += 0.5 * g * h * (p0 + pg) + 0.5 * (1.0 - g) * h * (pg + p1)
         if target_on:
+            # the target's drag at its centre (kernels.body_drag), held over the step like the nodes'
+            dfx = dfy = dfz = 0.0
+            if prm[P_RHO] > 0.0 and prm[P_T_DRAG] > 0.0:
+                dfx, dfy, dfz = K.body_drag(prm[P_RHO] * prm[P_T_DRAG], tvel[0] - prm[P_VAIR_X],
+                                            tvel[1] - prm[P_VAIR_Y], tvel[2] - prm[P_VAIR_Z])
+            tw[4, 0], tw[4, 1], tw[4, 2] = dfx / t_mass, dfy / t_mass, dfz / t_mass
+            tp0, tp1, tp2 = tpos[0], tpos[1], tpos[2]
             _target_heun(h, tpos, tvel, tquat, tomega, inertia, inv_inertia, n_mean, R, tw)
+            w_drag += dfx * (tpos[0] - tp0) + dfy * (tpos[1] - tp1) + dfz * (tpos[2] - tp2)
     e1, u1 = _energy(pos, vel, node_mass, edges, EA, rest, n_mean, target_on, t_mass, tpos, tvel, tomega, inertia)
     audit[K.A_WORK_THRUST] += w_thrust
     audit[K.A_WORK_DRAG] += w_drag
