@@ -27,17 +27,33 @@ class Truth:
 
 class GaussianNav:
     """Gaussian navigation errors on the robots' positions (m) and velocities (m/s), each axis,
-    each robot, redrawn at every call; the target's state and the tether nodes are left at truth."""
+    each robot; the target's state and the tether nodes are left at truth.
 
-    def __init__(self, position_sigma_m: float, velocity_sigma_m_s: float, rng: np.random.Generator):
+    ``correlation_s = 0``: white, redrawn at every call. ``correlation_s = τ > 0``: first-order
+    Gauss-Markov, ``e(t + Δt) = φ e(t) + σ √(1 − φ²) ε`` with ``φ = exp(−Δt/τ)`` over the time
+    between calls, stationary at σ (the error a tracker cannot average away within τ)."""
+
+    def __init__(self, position_sigma_m: float, velocity_sigma_m_s: float, rng: np.random.Generator,
+                 correlation_s: float = 0.0):
         self.position_sigma_m = float(position_sigma_m)
         self.velocity_sigma_m_s = float(velocity_sigma_m_s)
+        self.correlation_s = float(correlation_s)
         self.rng = rng
+        self._err = None  # (2, R, 3) standard-normal state of the Gauss-Markov process
+        self._t = None
+
+    def _draw(self, t, R):
+        eps = self.rng.standard_normal((2, R, 3))
+        if self.correlation_s <= 0.0 or self._err is None or self._err.shape[1] != R:
+            self._err = eps
+        else:
+            phi = math.exp(-max(float(t) - self._t, 0.0) / self.correlation_s)
+            self._err = phi * self._err + math.sqrt(1.0 - phi * phi) * eps
+        self._t = float(t)
+        return self.position_sigma_m * self._err[0], self.velocity_sigma_m_s * self._err[1]
 
     def __call__(self, obs):
-        R = obs.robot_pos.shape[0]
-        dp = self.position_sigma_m * self.rng.standard_normal((R, 3))
-        dv = self.velocity_sigma_m_s * self.rng.standard_normal((R, 3))
+        dp, dv = self._draw(getattr(obs, "t", 0.0), obs.robot_pos.shape[0])
         if dataclasses.is_dataclass(obs):
             return dataclasses.replace(obs, robot_pos=obs.robot_pos + dp, robot_vel=obs.robot_vel + dv)
         out = copy.copy(obs)  # any object with robot_pos / robot_vel (benchmarks, tests)
