@@ -12,7 +12,9 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+import typing
 from collections.abc import Mapping
+from datetime import datetime, timezone
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -22,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from . import materials as _materials
 from .errors import ProblemError
-from .orbit import atmosphere_density_kg_m3, mean_motion_rad_s, orbital_speed_m_s
+from .orbit import MU_EARTH_M3_S2, R_EARTH_M, atmosphere_density_kg_m3, mean_motion_rad_s, orbital_speed_m_s
 from .resources import resolve
 
 Pos = Annotated[float, Field(gt=0)]
@@ -56,13 +58,204 @@ def _hashable(value):
     return value
 
 
+# t = 0 of an altitude-only orbit without ``start_utc``: J2000.0 (2000-01-01 12:00 UTC)
+DEFAULT_START_UTC = datetime(2000, 1, 1, 12, 0, 0, tzinfo=timezone.utc)
+# a TLE (SGP4) or a set of elements (two-body) predicts the orbit within this many days of its epoch
+EPOCH_LIMIT_DAYS = 30.0
+MIN_PERIGEE_KM = 100.0
+
+
+def _utc(value: datetime) -> datetime:
+    """``value`` as an aware UTC datetime (a time without a zone is UTC)."""
+    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+
+
+def tle_checksum(line: str) -> int:
+    """The mod-10 checksum of a TLE line: the sum of the digits of columns 1-68, a minus sign
+    counting 1."""
+    return sum(int(c) if c.isdigit() else (1 if c == "-" else 0) for c in line[:68]) % 10
+
+
+# (first column, last column (1-based, inclusive), field) of the numbers read from each TLE line
+_TLE_FIELDS = {1: ((19, 32, "epoch"), (34, 43, "mean motion derivative")),
+               2: ((9, 16, "inclination"), (18, 25, "right ascension of the node"), (27, 33, "eccentricity"),
+                   (35, 42, "argument of perigee"), (44, 51, "mean anomaly"), (53, 63, "mean motion"))}
+
+
+def _check_tle_line(number: int, line: str) -> str:
+    """A reason why ``line`` is not TLE line ``number`` (1 or 2), or ""."""
+    if len(line) != 69:
+        return f"must be 69 characters (got {len(line)})"
+    if not line.startswith(f"{number} "):
+        return f"must start with '{number} ' (got {line[:2]!r})"
+    if not line[68].isdigit():
+        return f"column 69 must be the checksum digit (got {line[68]!r})"
+    want = tle_checksum(line)
+    if int(line[68]) != want:
+        return f"checksum of line {number} is {want}, the line says {line[68]}"
+    for first, last, what in _TLE_FIELDS[number]:
+        text = line[first - 1:last].strip()
+        try:
+            float(("0" + text) if what == "eccentricity" else text)
+        except ValueError:
+            return f"unparsable {what} in columns {first}-{last} ({line[first - 1:last]!r})"
+    return ""
+
+
+class Elements(_Section):
+    """Osculating Keplerian elements in the inertial frame (GCRS) at ``epoch_utc``; two-body motion."""
+    a_km: Pos
+    e: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    i_deg: Annotated[float, Field(ge=0, le=180)] = 0.0
+    raan_deg: float = 0.0
+    argp_deg: float = 0.0
+    mean_anomaly_deg: float = 0.0
+    epoch_utc: datetime
+
+    @field_validator("epoch_utc")
+    @classmethod
+    def _epoch(cls, v):
+        return _utc(v)
+
+    @model_validator(mode="after")
+    def _perigee(self):
+        perigee_km = self.a_km * (1.0 - self.e) - R_EARTH_M / 1e3
+        if perigee_km < MIN_PERIGEE_KM:
+            raise ValueError(f"orbit.elements: perigee altitude {perigee_km:.1f} km (a_km (1 - e) - R_earth) is below"
+                             f" {MIN_PERIGEE_KM:g} km")
+        return self
+
+
+_ORBIT_KINDS = ("altitude_km", "tle", "elements")
+_CIRCULAR_ONLY = ("inclination_deg", "raan_deg", "arg_latitude_deg")
+
+
 class Orbit(_Section):
-    altitude_km: Annotated[float, Field(ge=100, le=100000)] = 500.0
+    """The reference orbit: one of ``altitude_km`` (circular, in the plane of ``inclination_deg``,
+    ``raan_deg``, at argument of latitude ``arg_latitude_deg`` at t = 0; 500 km when none is given),
+    ``tle`` (SGP4) or ``elements`` (two-body). ``start_utc`` is t = 0 of the simulation (default: the
+    TLE's or the elements' epoch; :data:`DEFAULT_START_UTC` for the circular orbit)."""
+    altitude_km: Annotated[float, Field(ge=100, le=100000)] | None = None
+    tle: tuple[str, str] | None = None
+    elements: Elements | None = None
+    start_utc: datetime | None = None
+    inclination_deg: Annotated[float, Field(ge=0, le=180)] | None = None
+    raan_deg: float | None = None
+    arg_latitude_deg: float | None = None
     dynamics: Literal["hcw", "free"] = "hcw"  # "free": no orbital terms (deep space; for tests)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_kind(cls, data):
+        if not isinstance(data, Mapping):
+            return data
+        given = [k for k in _ORBIT_KINDS if data.get(k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"orbit.{given[1]}: give one of orbit.altitude_km, orbit.tle, orbit.elements"
+                             f" (orbit.{given[0]} is given too)")
+        if not given:
+            data = {**data, "altitude_km": 500.0}
+        return data
+
+    @field_validator("start_utc")
+    @classmethod
+    def _start(cls, v):
+        return None if v is None else _utc(v)
+
+    @field_validator("tle")
+    @classmethod
+    def _tle_lines(cls, v):
+        if v is None:
+            return v
+        lines = tuple(line.rstrip() for line in v)
+        for k, line in enumerate(lines):
+            reason = _check_tle_line(k + 1, line)
+            if reason:
+                raise ValueError(f"orbit.tle[{k}]: {reason}")
+        if lines[0][2:7] != lines[1][2:7]:
+            raise ValueError(f"orbit.tle[1]: catalogue number {lines[1][2:7].strip()!r} differs from line 1's"
+                             f" {lines[0][2:7].strip()!r}")
+        return lines
+
+    @model_validator(mode="after")
+    def _orbit_checks(self):
+        if self.altitude_km is None:
+            for key in _CIRCULAR_ONLY:
+                if getattr(self, key) is not None:
+                    raise ValueError(f"orbit.{key}: only for the circular orbit of altitude_km (the"
+                                     f" {'TLE gives' if self.kind == 'tle' else 'elements give'} the orbit's plane)")
+        if self.tle is not None:
+            sat = self.satrec
+            if sat.error != 0:
+                raise ValueError(f"orbit.tle: unparsable (SGP4 initialisation error {sat.error})")
+            if not 0.0 <= sat.ecco < 1.0:
+                raise ValueError(f"orbit.tle: eccentricity must be in [0, 1) (got {sat.ecco})")
+            perigee_km = self.semi_major_axis_m * (1.0 - sat.ecco) / 1e3 - R_EARTH_M / 1e3
+            if perigee_km < MIN_PERIGEE_KM:
+                raise ValueError(f"orbit.tle: perigee altitude {perigee_km:.1f} km is below {MIN_PERIGEE_KM:g} km")
+        if self.kind != "altitude_km" and self.start_utc is not None:
+            days = abs((self.start_utc - self.epoch_utc).total_seconds()) / 86400.0
+            if days > EPOCH_LIMIT_DAYS:
+                whose = "TLE's" if self.kind == "tle" else "elements'"
+                raise ValueError(f"orbit.start_utc: {days:.1f} days from the {whose} epoch"
+                                 f" {self.epoch_utc.isoformat()}; SGP4 and two-body predictions are used within"
+                                 f" {EPOCH_LIMIT_DAYS:g} days of the epoch")
+        return self
+
+    @property
+    def kind(self) -> str:
+        """Which orbit is given: "altitude_km", "tle" or "elements"."""
+        return "tle" if self.tle is not None else "elements" if self.elements is not None else "altitude_km"
+
+    @property
+    def satrec(self):
+        """The TLE's ``sgp4.api.Satrec`` (WGS72, as TLEs are made; a fresh one each call); None
+        without a TLE."""
+        if self.tle is None:
+            return None
+        from sgp4.api import WGS72, Satrec
+
+        return Satrec.twoline2rv(self.tle[0], self.tle[1], WGS72)
+
+    @property
+    def epoch_utc(self) -> datetime:
+        """The TLE's or the elements' epoch (UTC); the start for the circular orbit."""
+        if self.tle is not None:
+            from sgp4.conveniences import sat_epoch_datetime
+
+            return _utc(sat_epoch_datetime(self.satrec))
+        if self.elements is not None:
+            return self.elements.epoch_utc
+        return self.start_utc_or_default
+
+    @property
+    def start_utc_or_default(self) -> datetime:
+        """t = 0 of the simulation (UTC): ``start_utc``, else the epoch (TLE, elements), else
+        :data:`DEFAULT_START_UTC`."""
+        if self.start_utc is not None:
+            return self.start_utc
+        return DEFAULT_START_UTC if self.kind == "altitude_km" else self.epoch_utc
+
+    @property
+    def inclination_rad(self) -> float:
+        """The circular orbit's inclination (``inclination_deg``, default 51.6°)."""
+        return math.radians(51.6 if self.inclination_deg is None else self.inclination_deg)
+
+    @property
+    def semi_major_axis_m(self) -> float:
+        """a: R_EARTH_M + altitude (circular); ``elements.a_km``; for a TLE (μ/n²)^(1/3) of its SGP4
+        mean motion n (Satrec.no_kozai), so that the HCW mean motion is the TLE's."""
+        if self.tle is not None:
+            n = self.satrec.no_kozai / 60.0
+            return float((MU_EARTH_M3_S2 / n**2) ** (1.0 / 3.0))
+        if self.elements is not None:
+            return self.elements.a_km * 1e3
+        return R_EARTH_M + self.altitude_km * 1e3
 
     @property
     def altitude_m(self) -> float:
-        return self.altitude_km * 1e3
+        """a − R_EARTH_M: the circular altitude, or that of the orbit's semi-major axis."""
+        return self.semi_major_axis_m - R_EARTH_M
 
     @property
     def mean_motion_rad_s(self) -> float:
@@ -172,6 +365,7 @@ class Robots(_Section):
     # sphere's cross-section π r²)
     drag_coefficient: NonNeg | None = None
     drag_area_m2: NonNeg | None = None
+    retroreflectors: bool = False  # laser ranging stations can range to the robots
 
 
 class Target(_Section):
@@ -192,6 +386,7 @@ class Target(_Section):
     # orientations, its surface area / 4 by Cauchy's formula; 1.98 m² for the 1.15 m cube)
     drag_coefficient: NonNeg | None = None
     drag_area_m2: NonNeg | None = None
+    retroreflectors: bool = False  # laser ranging stations can range to the target
 
     @model_validator(mode="after")
     def _shape_keys(self):
@@ -417,6 +612,46 @@ class Disturbances(_Section):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
+class Station(_Section):
+    """A ground station (WGS84 geodetic position) that measures what it ``tracks`` above
+    ``min_elevation_deg``: "radar" range, azimuth/elevation and range rate; "optical" azimuth and
+    elevation; "laser" range (to retroreflectors). Measurements every 1/``rate_hz`` s, delivered
+    ``latency_s`` late, with Gaussian errors of the sigmas and constant biases."""
+    name: Annotated[str, Field(min_length=1)]
+    latitude_deg: Annotated[float, Field(ge=-90, le=90)]
+    longitude_deg: Annotated[float, Field(ge=-180, le=360)]
+    altitude_m: Annotated[float, Field(ge=-500, le=10000)] = 0.0
+    min_elevation_deg: Annotated[float, Field(ge=0, lt=90)] = 10.0
+    kind: Literal["radar", "optical", "laser"] = "radar"
+    range_sigma_m: Pos = 10.0
+    angle_sigma_arcsec: Pos = 300.0
+    range_rate_sigma_m_s: Pos = 0.05
+    range_bias_m: float = 0.0
+    angle_bias_arcsec: float = 0.0
+    rate_hz: Pos = 1.0
+    latency_s: NonNeg = 0.0
+    tracks: Annotated[tuple[Literal["target", "robots"], ...], Field(min_length=1)] = ("target",)
+
+
+class Navigation(_Section):
+    """Where the controller's state estimate comes from. "truth": the simulator's state; "noise":
+    the Gaussian errors of ``[disturbances]`` (white, or first-order Gauss-Markov of time constant
+    ``noise_correlation_s`` > 0); "ground": a filter of the stations' measurements; "ground+relative":
+    also an onboard relative sensor robot -> target (range and bearing within
+    ``relative_max_range_m``). Priors are per axis, 1σ."""
+    source: Literal["truth", "noise", "ground", "ground+relative"] = "noise"
+    noise_correlation_s: NonNeg = 0.0
+    relative_range_sigma_m: Pos = 0.01
+    relative_angle_sigma_arcsec: Pos = 36.0
+    relative_max_range_m: Pos = 500.0
+    relative_rate_hz: Pos = 10.0
+    target_prior_position_sigma_m: Pos = 1000.0
+    target_prior_velocity_sigma_m_s: Pos = 1.0
+    robot_prior_position_sigma_m: Pos = 10.0
+    robot_prior_velocity_sigma_m_s: Pos = 0.01
+    process_accel_sigma_m_s2: NonNeg = 1e-6
+
+
 class Problem(_Section):
     """A validated, frozen problem. Sections mirror the TOML file; SI throughout (unit-named keys
     keep their file units and offer SI properties)."""
@@ -435,6 +670,24 @@ class Problem(_Section):
     capture: Capture = Capture()
     approach: Approach | None = None
     disturbances: Disturbances | None = None
+    stations: list[Station] = []
+    navigation: Navigation = Navigation()
+
+    @model_validator(mode="after")
+    def _stations(self):
+        names = {}
+        for k, s in enumerate(self.stations):
+            if s.name in names:
+                raise ValueError(f"stations[{k}].name: duplicate station name {s.name!r} (also stations[{names[s.name]}])")
+            names[s.name] = k
+            if s.kind == "laser":
+                for what, section in (("robots", self.robots), ("target", self.target)):
+                    if what in s.tracks and not section.retroreflectors:
+                        raise ValueError(f"stations[{k}].tracks: laser ranging of the {what} needs retroreflectors"
+                                         f" ({what}.retroreflectors is false)")
+        if self.navigation.source in ("ground", "ground+relative") and not self.stations:
+            raise ValueError(f"navigation.source: {self.navigation.source!r} needs at least one [[stations]] entry")
+        return self
 
     @model_validator(mode="after")
     def _cross_checks(self):
@@ -580,6 +833,11 @@ def unknown_key_error(data: Mapping, model, prefix: str = "",
             e = unknown_key_error(value, sub, path + ".", error)
             if e is not None:
                 return e
+        if sub is not None and typing.get_origin(ann) is list and isinstance(value, (list, tuple)):
+            for k, item in enumerate(value):  # a list of sections: stations[0].key
+                e = unknown_key_error(item, sub, f"{path}[{k}].", error) if isinstance(item, Mapping) else None
+                if e is not None:
+                    return e
     return None
 
 
