@@ -383,9 +383,12 @@ def test_bad_input_names_its_key_path(data, path, words):
 
 
 def test_bad_input_through_overrides():
-    """Law: dotted overrides of these keys are validated the same way."""
+    """Law: dotted overrides of these keys are validated the same way; a file's altitude_km is
+    replaced by a TLE by overriding it with None."""
     _assert_error(_error_override({"navigation.source": "ground"}), "navigation.source", "station")
     _assert_error(_error_override({"orbit.tle": list(ISS)}), "orbit.tle", "one of")
+    p = load_problem("paper_capture", {"orbit.altitude_km": None, "orbit.tle": list(ISS)})
+    assert p.orbit.kind == "tle" and p.orbit.altitude_km is None
 
 
 def _error_override(overrides) -> ProblemError:

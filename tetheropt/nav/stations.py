@@ -27,12 +27,13 @@ TIME_TOLERANCE_S = 0.1
 def topocentric(r_sta, enu, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(range_m, azimuth_rad ∈ [0, 2π), elevation_rad)`` of the points ``r (n, 3)`` seen from
     stations at ``r_sta (n, 3)`` with ENU axes ``enu (n, 3, 3)`` (columns east, north, up), all in
-    the same frame; shapes broadcast over the leading axes."""
+    the same frame; shapes broadcast over the leading axes. With ``(e, n, u) = enuᵀ (r − r_sta)``:
+    azimuth ``atan2(e, n)`` (from north towards east), elevation ``atan2(u, √(e² + n²))``."""
     d = np.asarray(r, float) - np.asarray(r_sta, float)
     local = np.einsum("...ij,...i->...j", np.asarray(enu, float), d)
     range_m = np.linalg.norm(d, axis=-1)
     azimuth_rad = np.mod(np.arctan2(local[..., 0], local[..., 1]), 2.0 * math.pi)
-    elevation_rad = np.arcsin(np.clip(local[..., 2] / range_m, -1.0, 1.0))
+    elevation_rad = np.arctan2(local[..., 2], np.hypot(local[..., 0], local[..., 1]))
     return range_m, azimuth_rad, elevation_rad
 
 
