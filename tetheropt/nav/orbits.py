@@ -117,11 +117,12 @@ class ReferenceOrbit:
         t = np.asarray(t_s, float)
         return self.start.ts.tt_jd(self.start.whole, self.start.tt_fraction + t / 86400.0)
 
-    def state(self, t_s) -> tuple[np.ndarray, np.ndarray]:
-        """GCRS ``(r (n, 3) m, v (n, 3) m/s)`` at ``t_s`` (scalar or (n,)) seconds after the start."""
+    def state(self, t_s, times=None) -> tuple[np.ndarray, np.ndarray]:
+        """GCRS ``(r (n, 3) m, v (n, 3) m/s)`` at ``t_s`` (scalar or (n,)) seconds after the start;
+        ``times``: ``self.times(t_s)`` when already made (skyfield keeps its rotations)."""
         t = np.atleast_1d(np.asarray(t_s, float))
         if self.kind == "tle":
-            g = self._satellite.at(self.times(t))
+            g = self._satellite.at(self.times(t) if times is None else times)
             return np.asarray(g.position.m).T.reshape(-1, 3), np.asarray(g.velocity.m_per_s).T.reshape(-1, 3)
         a, e, i, raan, argp, m0 = self._elements
         M = m0 + self.mean_motion_rad_s * (self.start_offset_s + t)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import frames
 from .orbits import ReferenceOrbit
 
 EARTH_ROTATION_RAD_S = 7.2921150e-5  # skyfield.constants.ANGVEL
@@ -35,6 +36,16 @@ def topocentric(r_sta, enu, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     azimuth_rad = np.mod(np.arctan2(local[..., 0], local[..., 1]), 2.0 * math.pi)
     elevation_rad = np.arctan2(local[..., 2], np.hypot(local[..., 0], local[..., 1]))
     return range_m, azimuth_rad, elevation_rad
+
+
+def itrs_to_gcrs(t) -> np.ndarray:
+    """``(n, 3, 3)`` rotations ITRS -> GCRS at the skyfield ``Time`` (array) ``t``: the transposes
+    of ``skyfield.framelib.itrs.rotation_at(t)``."""
+    from skyfield.framelib import itrs
+
+    R = np.asarray(itrs.rotation_at(t), float)  # GCRS -> ITRS, (3, 3) or (3, 3, n)
+    R = R[..., None] if R.ndim == 2 else R
+    return np.moveaxis(R, -1, 0).transpose(0, 2, 1)
 
 
 class Station:
@@ -65,13 +76,10 @@ class Station:
         start; ``enu``'s columns are the east, north and up axes."""
         return self.state_at(orbit.times(np.atleast_1d(np.asarray(t_s, float))))
 
-    def state_at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`state` at the skyfield ``Time`` (array) ``t``."""
-        from skyfield.framelib import itrs
-
-        R = np.asarray(itrs.rotation_at(t), float)  # GCRS -> ITRS, (3, 3) or (3, 3, n)
-        R = R[..., None] if R.ndim == 2 else R
-        RT = np.moveaxis(R, -1, 0).transpose(0, 2, 1)  # (n, 3, 3): ITRS -> GCRS
+    def state_at(self, t, RT=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`state` at the skyfield ``Time`` (array) ``t``; ``RT``: :func:`itrs_to_gcrs` of
+        ``t`` when already computed."""
+        RT = itrs_to_gcrs(t) if RT is None else RT
         r = RT @ self.r_itrs_m
         v = RT @ self.v_itrs_m_s
         enu = RT @ self.enu_itrs
@@ -105,39 +113,32 @@ class Pass:
 
 
 def _object_track(problem, orbit: ReferenceOrbit, target: str):
-    """``t_s -> r (n, 3)``: the GCRS position of the tracked object."""
-    if target == "target":
-        p = np.asarray(problem.target.position_m, float)
-        if not np.any(p):
-            return lambda t_s: orbit.state(t_s)[0]
-        w = np.asarray(problem.target.velocity_m_s, float)
-        # the target's LVLH offset, taken as fixed (metres: it does not move a pass by a tenth of a second)
-        return lambda t_s: orbit.lvlh_to_inertial(t_s, p, w)[0]
-    if target == "reference":
-        return lambda t_s: orbit.state(t_s)[0]
-    raise ValueError(f"passes: target must be 'target' or 'reference' (got {target!r})")
+    """``(t_s, times) -> r (n, 3)``: the GCRS position of the tracked object."""
+    if target not in ("target", "reference"):
+        raise ValueError(f"passes: target must be 'target' or 'reference' (got {target!r})")
+    p = np.asarray(problem.target.position_m, float) if target == "target" else np.zeros(3)
+    if not np.any(p):
+        return lambda t_s, times: orbit.state(t_s, times)[0]
+    w = np.asarray(problem.target.velocity_m_s, float)
 
-
-def _elevations(stations, orbit, track, t_s):
-    """Elevation (rad) of the tracked object at ``t_s (n,)`` from each station: (n_stations, n)."""
-    times = orbit.times(t_s)
-    r = track(t_s)
-    out = []
-    for s in stations:
-        r_sta, _, enu = s.state_at(times)
-        out.append(topocentric(r_sta, enu, r)[2])
-    return np.array(out)
+    # the target's LVLH offset, taken as fixed (metres: it does not move a pass by a tenth of a second)
+    def track(t_s, times):
+        r_ref, v_ref = orbit.state(t_s, times)
+        return frames.lvlh_to_inertial(r_ref, v_ref, p, w)[0]
+    return track
 
 
 def _elevation_at(stations, orbit, track, k, t_s):
     """Elevation (rad) from station ``k[j]`` at ``t_s[j]`` (vectorised over j)."""
     t_s = np.asarray(t_s, float)
     times = orbit.times(t_s)
-    r = track(t_s)
+    r = track(t_s, times)
+    RT = itrs_to_gcrs(times)
     el = np.empty(t_s.shape)
     for i in np.unique(k):
         sel = k == i
-        r_sta, _, enu = stations[i].state_at(times[sel])
+        r_sta = RT[sel] @ stations[i].r_itrs_m
+        enu = RT[sel] @ stations[i].enu_itrs
         el[sel] = topocentric(r_sta, enu, r[sel])[2]
     return el
 
@@ -163,7 +164,9 @@ def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceO
     n = max(2, int(math.ceil(duration_s / step_s)) + 1)
     t = np.linspace(0.0, duration_s, n)
     mask = np.array([s.min_elevation_rad for s in stations])
-    f = _elevations(stations, orbit, track, t) - mask[:, None]
+    times = orbit.times(t)
+    r, RT = track(t, times), itrs_to_gcrs(times)
+    f = np.array([topocentric(RT @ s.r_itrs_m, RT @ s.enu_itrs, r)[2] for s in stations]) - mask[:, None]
     up = f > 0.0
 
     # crossings between grid points i and i+1: rises (down -> up) and sets (up -> down)
