@@ -347,6 +347,8 @@ def test_orbit_keys_and_round_trip():
     ({"stations": [_station(rate_hz=-1.0)]}, "stations[0].rate_hz", ("> 0",)),
     ({"stations": [_station(kind="laser", tracks=["target", "robots"])], "target": {"retroreflectors": True}},
      "stations[0].tracks", ("laser ranging", "retroreflectors", "robots.retroreflectors")),
+    ({"stations": [_station(kind="laser")]}, "stations[0].tracks",
+     ("laser ranging of the target", "target.retroreflectors")),
     ({"stations": [_station(kind="sonar")]}, "stations[0].kind", ("radar",)),
     ({"stations": [_station(), _station()]}, "stations[1].name", ("duplicate", "'s'")),
     ({"navigation": {"source": "ground"}}, "navigation.source", ("station",)),
