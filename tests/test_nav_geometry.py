@@ -19,6 +19,7 @@ from tetheropt.problem import tle_checksum
 ISS = ("1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927",
        "2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537")
 EARTH_ROTATION_RAD_S = 7.2921150e-5
+EPOCH = "2026-03-20T12:00:00Z"
 
 
 def _error(source) -> ProblemError:
@@ -99,7 +100,8 @@ def test_tle_state_is_skyfields_gcrs():
     g = sat.at(ts.tt_jd(sat.epoch.whole, sat.epoch.tt_fraction + t_s / 86400.0))
     np.testing.assert_allclose(r, g.position.m.T, atol=1e-6)
     np.testing.assert_allclose(v, g.velocity.m_per_s.T, atol=1e-9)
-    later = ReferenceOrbit.from_problem(load_problem({"orbit": {"tle": list(ISS), "start_utc": "2008-09-21T00:00:00Z"}}))
+    later = ReferenceOrbit.from_problem(load_problem({"orbit": {"tle": list(ISS),
+                                                                "start_utc": "2008-09-21T00:00:00Z"}}))
     g = sat.at(ts.utc(2008, 9, 21, 0, 0, 100.0))
     np.testing.assert_allclose(later.state(100.0)[0][0], g.position.m, atol=1e-3)
     assert later.start_utc.isoformat() == "2008-09-21T00:00:00+00:00"
@@ -341,7 +343,8 @@ def test_orbit_keys_and_round_trip():
 @pytest.mark.parametrize("data, path, words", [
     ({"stations": [_station(latitude_deg=95.0)]}, "stations[0].latitude_deg", ("<= 90", "95")),
     ({"stations": [_station(latitude_deg=-90.5)]}, "stations[0].latitude_deg", (">= -90",)),
-    ({"stations": [_station(), _station(name="b", min_elevation_deg=90.0)]}, "stations[1].min_elevation_deg", ("< 90",)),
+    ({"stations": [_station(), _station(name="b", min_elevation_deg=90.0)]}, "stations[1].min_elevation_deg",
+     ("< 90",)),
     ({"stations": [_station(min_elevation_deg=-1.0)]}, "stations[0].min_elevation_deg", (">= 0",)),
     ({"stations": [_station(rate_hz=0.0)]}, "stations[0].rate_hz", ("> 0",)),
     ({"stations": [_station(rate_hz=-1.0)]}, "stations[0].rate_hz", ("> 0",)),
@@ -364,10 +367,10 @@ def test_orbit_keys_and_round_trip():
     ({"orbit": {"tle": [ISS[0][:60], ISS[1]]}}, "orbit.tle[0]", ("69 characters",)),
     ({"orbit": {"tle": [ISS[1], ISS[0]]}}, "orbit.tle[0]", ("start with '1 '",)),
     ({"orbit": {"tle": list(ISS), "start_utc": "2008-10-21T00:00:00Z"}}, "orbit.start_utc", ("30 days", "epoch")),
-    ({"orbit": {"elements": {"a_km": 7000.0, "epoch_utc": "2026-03-20T12:00:00Z"}, "start_utc": "2026-01-01T00:00:00Z"}},
+    ({"orbit": {"elements": {"a_km": 7000.0, "epoch_utc": EPOCH}, "start_utc": "2026-01-01T00:00:00Z"}},
      "orbit.start_utc", ("30 days",)),
-    ({"orbit": {"elements": {"a_km": 7000.0, "e": 1.0, "epoch_utc": "2026-03-20T12:00:00Z"}}}, "orbit.elements.e", ("< 1",)),
-    ({"orbit": {"elements": {"a_km": 7000.0, "e": -0.1, "epoch_utc": "2026-03-20T12:00:00Z"}}}, "orbit.elements.e", (">= 0",)),
+    ({"orbit": {"elements": {"a_km": 7000.0, "e": 1.0, "epoch_utc": EPOCH}}}, "orbit.elements.e", ("< 1",)),
+    ({"orbit": {"elements": {"a_km": 7000.0, "e": -0.1, "epoch_utc": EPOCH}}}, "orbit.elements.e", (">= 0",)),
     ({"orbit": {"elements": {"a_km": 7000.0, "e": 0.1, "epoch_utc": "2026-03-20T12:00:00Z"}}}, "orbit.elements",
      ("perigee", "below 100 km")),
     ({"orbit": {"tle": [_with_checksum(ISS[0]), _with_checksum(ISS[1][:26] + "0500000" + ISS[1][33:])]}}, "orbit.tle",

@@ -678,7 +678,8 @@ class Problem(_Section):
         names = {}
         for k, s in enumerate(self.stations):
             if s.name in names:
-                raise ValueError(f"stations[{k}].name: duplicate station name {s.name!r} (also stations[{names[s.name]}])")
+                raise ValueError(f"stations[{k}].name: duplicate station name {s.name!r}"
+                                 f" (also stations[{names[s.name]}])")
             names[s.name] = k
             if s.kind == "laser":
                 for what, section in (("robots", self.robots), ("target", self.target)):
