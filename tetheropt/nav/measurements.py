@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from .frames import lvlh_basis
@@ -60,8 +61,9 @@ class Geometry:
     """The frames at one measurement's time, all GCRS (m, m/s): the reference orbit's state
     ``r_ref, v_ref`` (3,), the station's position and inertial velocity ``r_station, v_station``
     (3,) and ``enu`` (3, 3), whose columns are the station's east, north and up. The relative
-    sensor needs none of it (``None``). ``C``, ``omega`` (``frames.lvlh_basis``) and ``C_omega``
-    ``= C [ω]×`` are derived once."""
+    sensor needs none of it (``None``). Derived once: ``C``, ``omega`` (``frames.lvlh_basis``),
+    ``C_omega = C [ω]×`` and ``packed`` (33,) ``[r_ref − r_station, v_ref − v_station, C, C_omega,
+    enu]`` (row-major) for the compiled station models."""
 
     r_ref: np.ndarray
     v_ref: np.ndarray
@@ -71,6 +73,7 @@ class Geometry:
     C: np.ndarray = field(init=False, repr=False, compare=False)
     omega: np.ndarray = field(init=False, repr=False, compare=False)
     C_omega: np.ndarray = field(init=False, repr=False, compare=False)
+    packed: np.ndarray | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ("r_ref", "v_ref", "r_station", "v_station", "enu"):
@@ -81,6 +84,11 @@ class Geometry:
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "omega", omega)
         object.__setattr__(self, "C_omega", C @ _skew(omega))
+        packed = None
+        if self.r_station is not None:
+            packed = np.concatenate([self.r_ref - self.r_station, self.v_ref - self.v_station, C.ravel(),
+                                     self.C_omega.ravel(), self.enu.ravel()])
+        object.__setattr__(self, "packed", packed)
 
 
 @dataclass(frozen=True)
@@ -114,14 +122,6 @@ def residual(kind: str, z: np.ndarray, z_pred: np.ndarray) -> np.ndarray:
     return y
 
 
-def _line_of_sight(x: np.ndarray, g: Geometry):
-    """``ρ, ρ̇`` (GCRS) of the object at LVLH state ``x`` seen from the station of ``g``."""
-    p, w = x[:3], x[3:]
-    rho = g.r_ref - g.r_station + g.C @ p
-    rho_dot = g.v_ref - g.v_station + g.C @ w + g.C_omega @ p
-    return rho, rho_dot
-
-
 def _angles(a: float, b: float, u: float):
     """Azimuth ``atan2(a, b)`` (from ``b`` toward ``a``) and elevation ``atan2(u, √(a² + b²))`` of
     the vector with horizontal components ``(a, b)`` and vertical ``u``, and their gradients (3,)
@@ -139,48 +139,89 @@ def _angles(a: float, b: float, u: float):
     return az, el, d_az, d_el
 
 
-def _station_rows(x: np.ndarray, g: Geometry, want: tuple[str, ...]):
-    rho, rho_dot = _line_of_sight(x, g)
-    rng = math.sqrt(rho @ rho)
+@numba.njit(cache=True)
+def _station_kernel(x, geo, want_range, want_angles, want_rate, z, H):  # pragma: no cover - compiled
+    """``z`` and ``H`` (filled in place, rows in the order range, azimuth, elevation, range rate,
+    those wanted) of LVLH state ``x`` with the packed geometry ``geo`` (:attr:`Geometry.packed`)."""
+    rho = np.empty(3)
+    rd = np.empty(3)
+    for i in range(3):
+        s = geo[i]
+        t = geo[3 + i]
+        for j in range(3):
+            s += geo[6 + 3 * i + j] * x[j]
+            t += geo[6 + 3 * i + j] * x[3 + j] + geo[15 + 3 * i + j] * x[j]
+        rho[i] = s
+        rd[i] = t
+    rng = math.sqrt(rho[0] * rho[0] + rho[1] * rho[1] + rho[2] * rho[2])
     los = rho / rng
-    z, d_rho, d_rho_dot = [], [], []
-    if "range" in want:
-        z.append(rng)
-        d_rho.append(los)
-        d_rho_dot.append(np.zeros(3))
-    if "angles" in want:
-        e, n, u = g.enu.T @ rho
-        az, el, d_az, d_el = _angles(e, n, u)
-        z += [az, el]
-        d_rho += [g.enu @ d_az, g.enu @ d_el]
-        d_rho_dot += [np.zeros(3), np.zeros(3)]
-    if "range_rate" in want:
-        rr = los @ rho_dot
-        z.append(rr)
-        d_rho.append((rho_dot - rr * los) / rng)
-        d_rho_dot.append(los)
-    d_rho = np.array(d_rho)
-    d_rho_dot = np.array(d_rho_dot)
-    H = np.empty((len(z), 6))
-    H[:, :3] = d_rho @ g.C + d_rho_dot @ g.C_omega
-    H[:, 3:] = d_rho_dot @ g.C
-    return np.array(z), H
+    m = z.shape[0]
+    g_rho = np.zeros((m, 3))  # ∂z/∂ρ
+    g_rd = np.zeros((m, 3))  # ∂z/∂ρ̇
+    row = 0
+    if want_range:
+        z[row] = rng
+        g_rho[row] = los
+        row += 1
+    if want_angles:
+        loc = np.zeros(3)  # (e, n, u) = enuᵀ ρ
+        for k in range(3):
+            for i in range(3):
+                loc[k] += geo[24 + 3 * i + k] * rho[i]
+        e, nn, u = loc[0], loc[1], loc[2]
+        h2 = e * e + nn * nn
+        h = math.sqrt(h2)
+        r2 = h2 + u * u
+        z[row + 1] = math.atan2(u, h)
+        if h == 0.0:
+            z[row] = 0.0
+        else:
+            z[row] = math.atan2(e, nn)
+            ka = -u / (h * r2)
+            for i in range(3):  # enu (gradient in ENU)
+                g_rho[row, i] = (geo[24 + 3 * i] * nn - geo[24 + 3 * i + 1] * e) / h2
+                g_rho[row + 1, i] = (geo[24 + 3 * i] * e + geo[24 + 3 * i + 1] * nn) * ka + geo[24 + 3 * i + 2] * h / r2
+        row += 2
+    if want_rate:
+        rr = los[0] * rd[0] + los[1] * rd[1] + los[2] * rd[2]
+        z[row] = rr
+        for i in range(3):
+            g_rho[row, i] = (rd[i] - rr * los[i]) / rng
+            g_rd[row, i] = los[i]
+    # H = [∂z/∂ρ C + ∂z/∂ρ̇ C[ω]×, ∂z/∂ρ̇ C]
+    for a in range(m):
+        for j in range(3):
+            sp = 0.0
+            sw = 0.0
+            for i in range(3):
+                sp += g_rho[a, i] * geo[6 + 3 * i + j] + g_rd[a, i] * geo[15 + 3 * i + j]
+                sw += g_rd[a, i] * geo[6 + 3 * i + j]
+            H[a, j] = sp
+            H[a, 3 + j] = sw
+
+
+def _station(x, g: Geometry, want_range: bool, want_angles: bool, want_rate: bool):
+    m = want_range + 2 * want_angles + want_rate
+    z = np.empty(m)
+    H = np.empty((m, 6))
+    _station_kernel(np.asarray(x, float), g.packed, want_range, want_angles, want_rate, z, H)
+    return z, H
 
 
 def radar(x, geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
     """``[range_m, azimuth_rad, elevation_rad, range_rate_m_s]`` of LVLH state ``x`` (6,) seen from
     the station of ``geometry``, and ``H`` (4, 6)."""
-    return _station_rows(np.asarray(x, float), geometry, ("range", "angles", "range_rate"))
+    return _station(x, geometry, True, True, True)
 
 
 def optical(x, geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
     """``[azimuth_rad, elevation_rad]`` of LVLH state ``x`` (6,) seen from the station, and ``H`` (2, 6)."""
-    return _station_rows(np.asarray(x, float), geometry, ("angles",))
+    return _station(x, geometry, False, True, False)
 
 
 def laser(x, geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
     """``[range_m]`` of LVLH state ``x`` (6,) from the station, and ``H`` (1, 6)."""
-    return _station_rows(np.asarray(x, float), geometry, ("range",))
+    return _station(x, geometry, True, False, False)
 
 
 def relative(x_robot, x_target) -> tuple[np.ndarray, np.ndarray]:

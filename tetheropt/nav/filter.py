@@ -1,0 +1,394 @@
+"""Orbit determination of the target and the robots: a joint extended Kalman filter in LVLH.
+
+State: ``[x_0, x_1, …, x_R]`` (6(R+1),), ``x_i = [p, w]`` of object ``i`` (0 = target, 1..R =
+robots) relative to the reference orbit in LVLH axes; covariance ``P`` over all of it, so that
+a relative measurement couples the robot to the target and :meth:`NavFilter.relative` carries
+the cross terms.
+
+Dynamics: HCW (``tetheropt.orbit``), linear, so the prediction is exact: ``x ← Φ(Δt) x + Γ(Δt) a``
+with the closed-form ``Φ = orbit.hcw_stm`` and ``Γ = ∫₀^Δt Φ(s) B ds`` for the known commanded
+acceleration ``a``, piecewise constant (:meth:`NavFilter.set_input`). Process noise: white
+acceleration of power spectral density ``σ_a²`` per axis (``σ_a`` per object, m s^-3/2), discretised
+exactly for HCW by Van Loan's method, ``expm([[−A, BBᵀ], [0, Aᵀ]] Δt) = [[·, Φ⁻¹Q₁], [0, Φᵀ]]``,
+``Q = σ_a² Q₁`` (``scipy.linalg.expm``, and ``Γ`` from ``expm([[A, B], [0, 0]] Δt)``), cached per
+step size (rounded to 1 ns; the last 256 sizes, shared by all filters).
+
+Why an EKF and not a UKF. The dynamics are linear, so a UKF's only gain would be in the
+measurement update, and there the curvature over the error ellipsoid is tiny at ground-station
+ranges: the second-order term of a model ``½ δᵀ∇²h δ`` over the 1σ position error ``σ_p`` is
+``σ_p²/(2ρ)`` for the range and ``~σ_p²/ρ²`` for the angles; at ``ρ = 1000 km``, ``σ_p = 100 m``:
+5 mm against a range σ of metres (< 1e-3 σ) and 1e-8 rad against angle σ of 1e-4 rad (1e-4 σ);
+the range rate's, ``|ρ̇| σ_p²/ρ² + σ_p σ_w/ρ`` with ``|ρ̇| = 7 km/s``, ``σ_w = 0.1 m/s``: 9e-5 m/s
+against ~0.05 m/s (2e-3 σ). A UKF would spend ``2n + 1 = 61`` sigma points (target + 4 robots)
+on that. The exception is the azimuth near its singularity (``tetheropt.nav.measurements``),
+where the filter leaves the azimuth out; the relative sensor at metres with metre-level relative
+uncertainty is the regime where the EKF's linearisation is weakest (``σ_p/ρ`` of the range).
+
+Update: Joseph form ``P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ`` (``R`` diagonal, the measurement's σ²),
+computed on the columns of ``H`` that are not zero: the measured object's 6 states, or 12 for a
+relative measurement; then symmetrised (``P ← (P + Pᵀ)/2``). One compiled kernel (numba) does the
+gain, the state, the Joseph product and the normalised innovation squared.
+
+Late measurements: the filter keeps, in time order, every input, measurement and prediction
+point of the last ``max_latency_s`` with a checkpoint ``(x, P, input)`` at each prediction point.
+A measurement (or input) whose time is earlier than the filter's sends it back to the last
+checkpoint before it, and the events after it are replayed in time order up to the filter's time:
+the same arithmetic as if it had come on time. Events at the same time keep their arrival order.
+"""
+
+from __future__ import annotations
+
+import bisect
+import functools
+import math
+
+import numba
+import numpy as np
+from scipy.linalg import expm
+
+from ..orbit import hcw_matrices, hcw_stm
+from . import measurements as _m
+
+_CACHE_SIZE = 256
+_STOP, _INPUT, _MEAS = 0, 1, 2
+
+
+def hcw_discrete(n_rad_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Φ (6,6), Γ (6,3), Q₁ (6,6))`` of one HCW step ``dt_s``: the state transition, the input
+    integral ``∫₀^Δt Φ(s) B ds`` and the process noise of a unit white acceleration PSD (module
+    docstring)."""
+    A, B = hcw_matrices(n_rad_s)
+    F = np.zeros((12, 12))
+    F[:6, :6] = -A
+    F[:6, 6:] = B @ B.T
+    F[6:, 6:] = A.T
+    E = expm(F * dt_s)
+    phi_e = E[6:, 6:].T
+    Q = phi_e @ E[:6, 6:]
+    G = np.zeros((9, 9))
+    G[:6, :6] = A
+    G[:6, 6:] = B
+    Gamma = expm(G * dt_s)[:6, 6:]
+    return hcw_stm(n_rad_s, dt_s), Gamma, 0.5 * (Q + Q.T)
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def _discrete_cached(n_rad_s: float, dt_ns: int):
+    """:func:`hcw_discrete` of a step of ``dt_ns`` nanoseconds, shared by all filters."""
+    return hcw_discrete(n_rad_s, dt_ns * 1e-9)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _propagate_kernel(x, P, u, phi, gamma, q1, q):  # pragma: no cover - compiled
+    """In place: ``x_i ← Φ x_i + Γ u_i``, ``P_ij ← Φ P_ij Φᵀ + δ_ij q_i Q₁`` over the (6, 6) blocks of
+    the objects, then ``P`` symmetrised (``x (6n,), P (6n, 6n), u (n, 3)``)."""
+    n = u.shape[0]
+    xi = np.empty(6)
+    T = np.empty((6, 6))
+    for o in range(n):
+        b = 6 * o
+        for r in range(6):
+            s = 0.0
+            for c in range(6):
+                s += phi[r, c] * x[b + c]
+            for c in range(3):
+                s += gamma[r, c] * u[o, c]
+            xi[r] = s
+        for r in range(6):
+            x[b + r] = xi[r]
+    for bi in range(n):
+        for bj in range(bi, n):
+            i0 = 6 * bi
+            j0 = 6 * bj
+            for r in range(6):  # T = Φ P_ij
+                for c in range(6):
+                    s = 0.0
+                    for k in range(6):
+                        s += phi[r, k] * P[i0 + k, j0 + c]
+                    T[r, c] = s
+            for r in range(6):  # Φ P_ij Φᵀ
+                for c in range(6):
+                    s = 0.0
+                    for k in range(6):
+                        s += T[r, k] * phi[c, k]
+                    P[i0 + r, j0 + c] = s
+            if bi == bj:
+                for r in range(6):
+                    for c in range(6):
+                        P[i0 + r, i0 + c] += q[bi] * q1[r, c]
+                for r in range(6):
+                    for c in range(r):
+                        v = 0.5 * (P[i0 + r, i0 + c] + P[i0 + c, i0 + r])
+                        P[i0 + r, i0 + c] = v
+                        P[i0 + c, i0 + r] = v
+            else:
+                for r in range(6):
+                    for c in range(6):
+                        P[j0 + c, i0 + r] = P[i0 + r, j0 + c]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _joseph_update(x, P, idx, Hb, y, r_var):  # pragma: no cover - compiled
+    """In place: the EKF update of ``x (N,), P (N,N)`` by the measurement rows ``Hb (m, k)`` on the
+    states ``idx (k,)``, residual ``y (m,)``, noise variances ``r_var (m,)``; returns the NIS."""
+    N = P.shape[0]
+    m, k = Hb.shape
+    U = np.zeros((N, m))  # P Hᵀ
+    for i in range(N):
+        for a in range(m):
+            s = 0.0
+            for j in range(k):
+                s += P[i, idx[j]] * Hb[a, j]
+            U[i, a] = s
+    S = np.zeros((m, m))  # H P Hᵀ + R
+    for a in range(m):
+        for b in range(m):
+            s = 0.0
+            for j in range(k):
+                s += Hb[a, j] * U[idx[j], b]
+            S[a, b] = s
+        S[a, a] += r_var[a]
+    for a in range(m):  # symmetric S
+        for b in range(a):
+            v = 0.5 * (S[a, b] + S[b, a])
+            S[a, b] = v
+            S[b, a] = v
+    L = np.zeros((m, m))  # S = L Lᵀ
+    for a in range(m):
+        for b in range(a + 1):
+            s = S[a, b]
+            for c in range(b):
+                s -= L[a, c] * L[b, c]
+            if a == b:
+                if s <= 0.0:
+                    raise np.linalg.LinAlgError("innovation covariance not positive definite")
+                L[a, a] = math.sqrt(s)
+            else:
+                L[a, b] = s / L[b, b]
+    # K = U S⁻¹: solve S Kᵀ = Uᵀ by the two triangles
+    K = np.zeros((N, m))
+    for i in range(N):
+        for a in range(m):
+            s = U[i, a]
+            for b in range(a):
+                s -= L[a, b] * K[i, b]
+            K[i, a] = s / L[a, a]
+        for a in range(m - 1, -1, -1):
+            s = K[i, a]
+            for b in range(a + 1, m):
+                s -= L[b, a] * K[i, b]
+            K[i, a] = s / L[a, a]
+    # NIS = yᵀ S⁻¹ y
+    v = np.zeros(m)
+    nis = 0.0
+    for a in range(m):
+        s = y[a]
+        for b in range(a):
+            s -= L[a, b] * v[b]
+        v[a] = s / L[a, a]
+        nis += v[a] * v[a]
+    for i in range(N):
+        s = 0.0
+        for a in range(m):
+            s += K[i, a] * y[a]
+        x[i] += s
+    # Joseph: M = (I − KH) P = P − K Uᵀ (H P = Uᵀ, P symmetric); P ← M (I − KH)ᵀ + K R Kᵀ
+    # = M − V Kᵀ with V = M Hᵀ − K R, whose columns idx of M are formed first (N k m); then one
+    # pass over the upper triangle, mirrored (P symmetric by construction)
+    Mc = np.empty((N, k))
+    for i in range(N):
+        for j in range(k):
+            c = idx[j]
+            s = P[i, c]
+            for b in range(m):
+                s -= K[i, b] * U[c, b]
+            Mc[i, j] = s
+    V = np.empty((N, m))
+    for i in range(N):
+        for a in range(m):
+            s = -K[i, a] * r_var[a]
+            for j in range(k):
+                s += Mc[i, j] * Hb[a, j]
+            V[i, a] = s
+    for i in range(N):
+        for j in range(i, N):
+            s = P[i, j]
+            for a in range(m):
+                s -= K[i, a] * U[j, a] + V[i, a] * K[j, a]
+            P[i, j] = s
+            P[j, i] = s
+    return nis
+
+
+class NavFilter:
+    """Joint EKF over the target and ``R`` robots in LVLH (module docstring).
+
+    ``n_rad_s``: the reference orbit's mean motion; ``x0`` (R+1, 6) and ``P0`` (6(R+1), 6(R+1))
+    the estimate at ``t0_s``; ``accel_sigma``: white acceleration noise per object (scalar or
+    (R+1,), m s^-3/2, the square root of the PSD per axis); ``max_latency_s``: how far back a
+    late measurement may reach."""
+
+    def __init__(self, n_rad_s: float, x0, P0, accel_sigma, *, t0_s: float = 0.0, max_latency_s: float = 10.0):
+        x0 = np.asarray(x0, float)
+        if x0.ndim != 2 or x0.shape[1] != 6:
+            raise ValueError(f"x0 must be (R+1, 6), got {x0.shape}")
+        self.n_objects = x0.shape[0]
+        N = 6 * self.n_objects
+        P0 = np.asarray(P0, float)
+        if P0.shape != (N, N):
+            raise ValueError(f"P0 must be ({N}, {N}), got {P0.shape}")
+        self.n_rad_s = float(n_rad_s)
+        self.max_latency_s = float(max_latency_s)
+        self._q = np.broadcast_to(np.asarray(accel_sigma, float) ** 2, (self.n_objects,)).copy()
+        self._x = x0.reshape(-1).copy()
+        self._P = 0.5 * (P0 + P0.T)
+        self._u = np.zeros((self.n_objects, 3))
+        self._t = float(t0_s)
+        self._seq = 0
+        # the event log, in time order: [t_s, seq, type, payload, checkpoint]; _done: processed events
+        self._events: list[list] = []
+        self._keys: list[tuple[float, int]] = []
+        self._done = 0
+        self._insert(self._t, _STOP, None)
+        self._process(1)
+        self.nis = math.nan
+        self.nis_dof = 0
+        self.replays = 0
+
+    # ---- the state ------------------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """The time of the estimate."""
+        return self._t
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(x (R+1, 6), P (6(R+1), 6(R+1)))`` at :attr:`t_s` (copies)."""
+        return self._x.reshape(self.n_objects, 6).copy(), self._P.copy()
+
+    def relative(self, robot: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_robot − x_target (6,), its covariance (6, 6))``: ``J P Jᵀ`` with ``J = [−I, …, I]``,
+        i.e. ``P_rr + P_tt − P_rt − P_tr``."""
+        r = slice(6 * robot, 6 * robot + 6)
+        t = slice(0, 6)
+        P = self._P
+        Pr = P[r, r] + P[t, t] - P[r, t] - P[t, r]
+        return self._x[r] - self._x[t], 0.5 * (Pr + Pr.T)
+
+    # ---- the events --------------------------------------------------------------------------------
+    def set_input(self, t_s: float, accel) -> None:
+        """The known commanded accelerations ``accel`` (R+1, 3) (m/s², LVLH axes) from ``t_s`` on."""
+        a = np.array(accel, float).reshape(self.n_objects, 3)
+        self._event(float(t_s), _INPUT, a)
+
+    def predict(self, t_s: float) -> None:
+        """Advance the estimate to ``t_s`` (not before :attr:`t_s`), through the inputs set up to it;
+        a checkpoint for late measurements."""
+        t_s = float(t_s)
+        if t_s < self._t:
+            raise ValueError(f"predict to {t_s} s is before the filter's time {self._t} s")
+        self._event(t_s, _STOP, None)
+        self._prune()
+
+    def update(self, measurement: _m.Measurement) -> None:
+        """Apply ``measurement`` at its own time ``t_s``: after a prediction to it when it is later
+        than the filter's time, by a replay from the last checkpoint before it when earlier."""
+        t = float(measurement.t_s)
+        if t < self._events[0][0]:
+            raise ValueError(f"measurement at {t} s is older than the history kept (from {self._events[0][0]} s; "
+                             f"max_latency_s = {self.max_latency_s})")
+        self._event(t, _MEAS, measurement)
+
+    def _insert(self, t: float, kind: int, payload) -> int:
+        key = (t, self._seq)
+        self._seq += 1
+        j = bisect.bisect_right(self._keys, key)
+        self._keys.insert(j, key)
+        self._events.insert(j, [t, key[1], kind, payload, None])
+        return j
+
+    def _event(self, t: float, kind: int, payload) -> None:
+        j = self._insert(t, kind, payload)
+        if j < self._done:  # earlier than events already processed: replay from the checkpoint before it
+            end = self._done + 1
+            i = j - 1
+            while self._events[i][2] != _STOP:
+                i -= 1
+            x, P, u, tc = self._events[i][4]
+            self._x[:] = x
+            self._P[:] = P
+            self._u[:] = u
+            self._t = tc
+            self._done = i + 1
+            self.replays += 1
+            self._process(end)
+        elif t <= self._t or kind != _INPUT:
+            self._process(j + 1)
+        # a later input waits in the log until a prediction or a measurement passes it
+        if kind == _MEAS:
+            self.nis, self.nis_dof = self._events[j][4]
+
+    def _process(self, end: int) -> None:
+        events = self._events
+        while self._done < end:
+            ev = events[self._done]
+            t, kind = ev[0], ev[2]
+            if t > self._t:
+                self._propagate(t)
+            if kind == _INPUT:
+                self._u[:] = ev[3]
+            elif kind == _MEAS:
+                ev[4] = self._apply(ev[3])
+            else:
+                ev[4] = (self._x.copy(), self._P.copy(), self._u.copy(), self._t)
+            self._done += 1
+
+    def _prune(self) -> None:
+        cutoff = self._t - self.max_latency_s
+        events = self._events
+        i0 = 0
+        for i in range(self._done):
+            if events[i][0] > cutoff:
+                break
+            if events[i][2] == _STOP:
+                i0 = i
+        if i0 > 0:
+            del events[:i0]
+            del self._keys[:i0]
+            self._done -= i0
+
+    # ---- the steps ---------------------------------------------------------------------------------
+    def _step(self, dt: float):
+        return _discrete_cached(self.n_rad_s, round(dt * 1e9))
+
+    def _propagate(self, t: float) -> None:
+        phi, gamma, q1 = self._step(t - self._t)
+        _propagate_kernel(self._x, self._P, self._u, phi, gamma, q1, self._q)
+        self._t = t
+
+    def _apply(self, m: _m.Measurement) -> tuple[float, int]:
+        X = self._x.reshape(self.n_objects, 6)
+        kind = m.kind
+        if kind == "relative":
+            z_pred, H = _m.relative(X[m.obj], X[0])
+            idx = np.r_[6 * m.obj:6 * m.obj + 6, 0:6]
+            pos_var = self.relative(m.obj)[1][:3, :3].trace()
+        else:
+            z_pred, H = _m.model(kind, X[m.obj], m.geometry)
+            idx = np.arange(6 * m.obj, 6 * m.obj + 6)
+            o = 6 * m.obj
+            pos_var = self._P[o, o] + self._P[o + 1, o + 1] + self._P[o + 2, o + 2]
+        y = _m.residual(kind, m.z, z_pred)
+        sigma = np.asarray(m.sigma, float)
+        r_var = sigma * sigma
+        a = _m.AZIMUTH.get(kind)
+        if a is not None:
+            gp = H[a, :3] if kind != "relative" else H[a, 6:9]
+            g2 = gp @ gp
+            if g2 == 0.0 or 0.5 * pos_var * g2 > _m.AZ_CURVATURE_FRACTION * sigma[a]:
+                keep = np.arange(len(y)) != a
+                H, y, r_var = H[keep], y[keep], r_var[keep]
+        nis = _joseph_update(self._x, self._P, idx, np.ascontiguousarray(H), y, r_var)
+        return float(nis), len(y)
+
+
+__all__ = ["NavFilter", "hcw_discrete"]
