@@ -21,8 +21,10 @@ ranges: the second-order term of a model ``½ δᵀ∇²h δ`` over the 1σ posi
 the range rate's, ``|ρ̇| σ_p²/ρ² + σ_p σ_w/ρ`` with ``|ρ̇| = 7 km/s``, ``σ_w = 0.1 m/s``: 9e-5 m/s
 against ~0.05 m/s (2e-3 σ). A UKF would spend ``2n + 1 = 61`` sigma points (target + 4 robots)
 on that. The exception is the azimuth near its singularity (``tetheropt.nav.measurements``),
-where the filter leaves the azimuth out; the relative sensor at metres with metre-level relative
-uncertainty is the regime where the EKF's linearisation is weakest (``σ_p/ρ`` of the range).
+where the filter leaves the azimuth out, and the relative sensor at tens of metres with a
+ground-level relative prior (``σ_p/ρ`` of order 1): its update is iterated (Gauss-Newton on the
+robot's and the target's 12 states, the iterated EKF), which costs 12-state products, not 61
+sigma points; once the relative state is known to the sensor's level, one iteration suffices.
 
 Update: Joseph form ``P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ`` (``R`` diagonal, the measurement's σ²),
 computed on the columns of ``H`` that are not zero: the measured object's 6 states, or 12 for a
@@ -51,6 +53,7 @@ from . import measurements as _m
 
 _CACHE_SIZE = 256
 _STOP, _INPUT, _MEAS = 0, 1, 2
+_IEKF_ITERATIONS = 20  # Gauss-Newton iterations of a relative update at most
 
 
 def hcw_discrete(n_rad_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -239,6 +242,7 @@ class NavFilter:
             raise ValueError(f"P0 must be ({N}, {N}), got {P0.shape}")
         self.n_rad_s = float(n_rad_s)
         self.max_latency_s = float(max_latency_s)
+        self._idx: dict[int, np.ndarray] = {}
         self._q = np.broadcast_to(np.asarray(accel_sigma, float) ** 2, (self.n_objects,)).copy()
         self._x = x0.reshape(-1).copy()
         self._P = 0.5 * (P0 + P0.T)
@@ -366,29 +370,69 @@ class NavFilter:
         self._t = t
 
     def _apply(self, m: _m.Measurement) -> tuple[float, int]:
-        X = self._x.reshape(self.n_objects, 6)
-        kind = m.kind
-        if kind == "relative":
-            z_pred, H = _m.relative(X[m.obj], X[0])
-            idx = np.r_[6 * m.obj:6 * m.obj + 6, 0:6]
-            pos_var = self.relative(m.obj)[1][:3, :3].trace()
-        else:
-            z_pred, H = _m.model(kind, X[m.obj], m.geometry)
-            idx = np.arange(6 * m.obj, 6 * m.obj + 6)
-            o = 6 * m.obj
-            pos_var = self._P[o, o] + self._P[o + 1, o + 1] + self._P[o + 2, o + 2]
-        y = _m.residual(kind, m.z, z_pred)
+        if m.kind == "relative":
+            return self._apply_relative(m)
+        o = 6 * m.obj
+        idx = self._idx.get(m.obj)
+        if idx is None:
+            idx = self._idx[m.obj] = np.arange(o, o + 6)
+        z_pred, H = _m.model(m.kind, self._x[o:o + 6], m.geometry)
+        y = _m.residual(m.kind, m.z, z_pred)
         sigma = np.asarray(m.sigma, float)
         r_var = sigma * sigma
-        a = _m.AZIMUTH.get(kind)
+        a = _m.AZIMUTH.get(m.kind)
         if a is not None:
-            gp = H[a, :3] if kind != "relative" else H[a, 6:9]
-            g2 = gp @ gp
-            if g2 == 0.0 or 0.5 * pos_var * g2 > _m.AZ_CURVATURE_FRACTION * sigma[a]:
+            pos_var = self._P[o, o] + self._P[o + 1, o + 1] + self._P[o + 2, o + 2]
+            if not _azimuth_usable(H[a, :3], pos_var, sigma[a]):
                 keep = np.arange(len(y)) != a
-                H, y, r_var = H[keep], y[keep], r_var[keep]
-        nis = _joseph_update(self._x, self._P, idx, np.ascontiguousarray(H), y, r_var)
+                H, y, r_var = np.ascontiguousarray(H[keep]), y[keep], r_var[keep]
+        nis = _joseph_update(self._x, self._P, idx, H, y, r_var)
         return float(nis), len(y)
+
+    def _apply_relative(self, m: _m.Measurement) -> tuple[float, int]:
+        """Iterated EKF (Gauss-Newton on the robot's and the target's 12 states): at metres the
+        relative sensor's curvature over a ground-level prior is not small (σ_p/ρ of order 1). The
+        final step is the EKF update linearised at the last iterate, Joseph form over all states.
+        The azimuth rule is checked with the iterate's posterior position variance."""
+        o = 6 * m.obj
+        idx = np.r_[o:o + 6, 0:6]
+        xb0 = self._x[idx]
+        Pbb = self._P[np.ix_(idx, idx)]
+        sigma = np.asarray(m.sigma, float)
+        keep = np.ones(3, bool)
+        for attempt in range(2):
+            xi = xb0.copy()
+            for _ in range(_IEKF_ITERATIONS):
+                z_pred, H = _m.relative(xi[:6], xi[6:])
+                Hk = H[keep]
+                y = _m.residual("relative", m.z, z_pred)[keep] - Hk @ (xb0 - xi)
+                PHt = Pbb @ Hk.T
+                S = Hk @ PHt + np.diag(sigma[keep] ** 2)
+                K = np.linalg.solve(S, PHt.T).T
+                step = xb0 + K @ y - xi
+                xi += step
+                if np.all(np.abs(Hk @ step) < 1e-6 * sigma[keep]):
+                    break
+            if attempt == 1 or not keep[1]:
+                break
+            P_post = Pbb - K @ PHt.T
+            pos_var = (P_post[:3, :3] + P_post[6:9, 6:9] - P_post[:3, 6:9] - P_post[6:9, :3]).trace()
+            z_pred, H = _m.relative(xi[:6], xi[6:])
+            if _azimuth_usable(H[1, 6:9], pos_var, sigma[1]):
+                break
+            keep[1] = False
+        z_pred, H = _m.relative(xi[:6], xi[6:])
+        Hk = np.ascontiguousarray(H[keep])
+        y = _m.residual("relative", m.z, z_pred)[keep] - Hk @ (xb0 - xi)
+        nis = _joseph_update(self._x, self._P, idx, Hk, y, sigma[keep] ** 2)
+        return float(nis), int(keep.sum())
+
+
+def _azimuth_usable(grad_p: np.ndarray, pos_var: float, sigma_az: float) -> bool:
+    """The azimuth rule (``tetheropt.nav.measurements``): its second-order term over the position
+    variance ``pos_var``, ``½ pos_var |∂az/∂p|²``, within ``AZ_CURVATURE_FRACTION`` of its σ."""
+    g2 = float(grad_p @ grad_p)
+    return g2 > 0.0 and 0.5 * pos_var * g2 <= _m.AZ_CURVATURE_FRACTION * sigma_az
 
 
 __all__ = ["NavFilter", "hcw_discrete"]
