@@ -154,6 +154,33 @@ def test_measure_adds_bias_and_noise_of_the_given_sigma():
     assert (m.t_s, m.arrival_s, m.kind, m.station, m.obj, m.z.shape) == (3.0, 3.25, "laser", "S", 2, (1,))
 
 
+def test_radar_curvature_over_the_prior_is_small():
+    """The ground for an EKF (``tetheropt.nav.filter``): over the Monte-Carlo prior below (300 m,
+    0.3 m/s per axis), the radar's second-order term ½ δᵀ∇²h δ (δ ~ N(0, P): mean ½ tr(∇²h P),
+    standard deviation √(½ tr((∇²h P)²)), Hessians by central differences) is below 5 % of each
+    component's σ at the pass's start, middle and closest approach."""
+    site = station_site()
+    x = np.array([200.0, -3000.0, 100.0, 0.2, 0.0, 0.1])
+    P = np.diag(P0_DIAG)
+    h = np.r_[[10.0] * 3, [1e-2] * 3]
+    for t in (T_CLOSE_S - 230, T_CLOSE_S - 100, T_CLOSE_S):
+        g = geometry(t, site)
+
+        def f(v):
+            return meas.radar(v, g)[0]
+
+        Hs = np.zeros((4, 6, 6))
+        for i in range(6):
+            for j in range(6):
+                ei, ej = np.eye(6)[i] * h[i], np.eye(6)[j] * h[j]
+                d1 = meas.residual("radar", f(x + ei + ej), f(x + ei - ej))
+                d2 = meas.residual("radar", f(x - ei + ej), f(x - ei - ej))
+                Hs[:, i, j] = meas.residual("radar", d1, d2) / (4 * h[i] * h[j])
+        for c in range(4):
+            M = Hs[c] @ P
+            assert abs(0.5 * np.trace(M)) + math.sqrt(0.5 * np.trace(M @ M)) < 0.05 * SIGMA_RADAR[c]
+
+
 # ---- the discrete model and the update ------------------------------------------------------------------
 
 def test_hcw_discretisation_is_exact():
@@ -282,7 +309,7 @@ def test_nees_and_nis_are_inside_the_95_percent_bounds(monte_carlo):
     bounds in at least 90 % of the times (about 5 % fall outside by chance); the NIS over all runs
     and updates, white if the filter is consistent, lies inside the 95 % bounds of its χ²(4 · runs
     · updates). After the pass the error only drifts, so its NEES is one sample carried along (no
-    new information): the 3σ test below covers that part."""
+    further information): the 3σ test below covers that part."""
     err, cov, nis, seen = monte_carlo["err"], monte_carlo["cov"], monte_carlo["nis"], monte_carlo["seen"]
     assert 300 < seen.sum() < 800  # a pass of 5..13 minutes
     upto = np.nonzero(seen)[0].max() + 1

@@ -18,7 +18,7 @@ measurement update, and there the curvature over the error ellipsoid is tiny at 
 ranges: the second-order term of a model ``½ δᵀ∇²h δ`` over the 1σ position error ``σ_p`` is
 ``σ_p²/(2ρ)`` for the range and ``~σ_p²/ρ²`` for the angles; at ``ρ = 1000 km``, ``σ_p = 100 m``:
 5 mm against a range σ of metres (< 1e-3 σ) and 1e-8 rad against angle σ of 1e-4 rad (1e-4 σ);
-the range rate's, ``|ρ̇| σ_p²/ρ² + σ_p σ_w/ρ`` with ``|ρ̇| = 7 km/s``, ``σ_w = 0.1 m/s``: 9e-5 m/s
+the range rate's, ``|ρ̇| σ_p²/ρ² + σ_p σ_w/ρ`` with ``|ρ̇| = 7 km/s``, ``σ_w = 0.1 m/s``: 8e-5 m/s
 against ~0.05 m/s (2e-3 σ). A UKF would spend ``2n + 1 = 61`` sigma points (target + 4 robots)
 on that. The exception is the azimuth near its singularity (``tetheropt.nav.measurements``),
 where the filter leaves the azimuth out, and the relative sensor at tens of metres with a
@@ -300,6 +300,8 @@ class NavFilter:
         if t < self._events[0][0]:
             raise ValueError(f"measurement at {t} s is older than the history kept (from {self._events[0][0]} s; "
                              f"max_latency_s = {self.max_latency_s})")
+        if t > self._t:
+            self.predict(t)
         self._event(t, _MEAS, measurement)
 
     def _insert(self, t: float, kind: int, payload) -> int:
