@@ -124,6 +124,22 @@ def test_relative_jacobian_matches_central_differences():
         assert np.all(H[:, 3:6] == 0) and np.all(H[:, 9:12] == 0)  # no velocity dependence
 
 
+def test_station_models_see_the_object_where_the_frames_put_it():
+    """The compiled station models use the transform of ``tetheropt.nav.frames``: range and range
+    rate equal |ρ| and ρ·ρ̇/|ρ| of ``lvlh_to_inertial`` minus the station, azimuth and elevation
+    the ENU angles of ρ (to 1e-12 relative)."""
+    from tetheropt.nav.frames import lvlh_to_inertial
+
+    g = geometry(T_CLOSE_S - 50, station_site())
+    x = np.array([1200.0, -800.0, 300.0, 1.5, -0.7, 0.2])
+    r, v = lvlh_to_inertial(g.r_ref, g.v_ref, x[:3], x[3:])
+    rho, rho_dot = r - g.r_station, v - g.v_station
+    e, n, u = g.enu.T @ rho
+    rng = np.linalg.norm(rho)
+    expect = [rng, math.atan2(e, n), math.atan2(u, math.hypot(e, n)), rho @ rho_dot / rng]
+    np.testing.assert_allclose(meas.radar(x, g)[0], expect, rtol=1e-12)
+
+
 def test_angle_residuals_wrap_and_zenith_is_finite():
     """Angle residuals lie in (−π, π] (azimuth 179° against −179° is −2°, not 358°); exactly at the
     zenith the model returns azimuth 0, elevation π/2 and zero angle rows."""
@@ -467,3 +483,4 @@ def test_azimuth_is_left_out_near_the_zenith():
     assert 3 in dofs and dofs[0] == 4 and dofs[-1] == 4
     x, P = f.estimate()
     assert np.all(np.abs(x[0] - x_true) < 3 * np.sqrt(np.diag(P)))
+

@@ -54,6 +54,7 @@ from . import measurements as _m
 _CACHE_SIZE = 256
 _STOP, _INPUT, _MEAS = 0, 1, 2
 _IEKF_ITERATIONS = 20  # Gauss-Newton iterations of a relative update at most
+_IEKF_FRACTION = 0.01  # a relative update iterates when its curvature over the prior exceeds this × σ
 
 
 def hcw_discrete(n_rad_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -392,15 +393,32 @@ class NavFilter:
         return float(nis), len(y)
 
     def _apply_relative(self, m: _m.Measurement) -> tuple[float, int]:
-        """Iterated EKF (Gauss-Newton on the robot's and the target's 12 states): at metres the
-        relative sensor's curvature over a ground-level prior is not small (σ_p/ρ of order 1). The
-        final step is the EKF update linearised at the last iterate, Joseph form over all states.
-        The azimuth rule is checked with the iterate's posterior position variance."""
+        """One EKF step when the second-order terms over the prior relative position variance
+        ``σ_p²`` (``σ_p²/(2ρ)`` of the range, ``σ_p²/(2ρ²)`` of the angles) are within
+        ``_IEKF_FRACTION`` of the σ's; else the iterated EKF (Gauss-Newton on the robot's and the
+        target's 12 states; at tens of metres a ground-level prior has ``σ_p/ρ`` of order 1), whose
+        final step is the EKF update linearised at the last iterate, Joseph form over all states,
+        and whose azimuth rule uses the iterate's posterior position variance."""
         o = 6 * m.obj
-        idx = np.r_[o:o + 6, 0:6]
+        idx = self._idx.get(-m.obj)
+        if idx is None:
+            idx = self._idx[-m.obj] = np.r_[o:o + 6, 0:6]
+        sigma = np.asarray(m.sigma, float)
+        z_pred, H = _m.relative(self._x[o:o + 6], self._x[0:6])
+        P = self._P
+        pos_var = sum(P[o + i, o + i] + P[i, i] - 2.0 * P[o + i, i] for i in range(3))
+        rng = z_pred[0]
+        if (0.5 * pos_var / rng <= _IEKF_FRACTION * sigma[0]
+                and 0.5 * pos_var / rng**2 <= _IEKF_FRACTION * sigma[1:].min()):
+            # curvature negligible over the prior: one EKF step
+            y = _m.residual("relative", m.z, z_pred)
+            r_var = sigma * sigma
+            if not _azimuth_usable(H[1, 6:9], pos_var, sigma[1]):
+                y, r_var, H = y[[0, 2]], r_var[[0, 2]], H[[0, 2]]
+            nis = _joseph_update(self._x, self._P, idx, H, y, r_var)
+            return float(nis), len(y)
         xb0 = self._x[idx]
         Pbb = self._P[np.ix_(idx, idx)]
-        sigma = np.asarray(m.sigma, float)
         keep = np.ones(3, bool)
         for attempt in range(2):
             xi = xb0.copy()

@@ -31,8 +31,9 @@ of ``H``, and elevation ``±π/2`` with a zero row (a cone point: it falls off i
 direction). Close to it, the linearisation is poor over the state's error ellipsoid: the
 filter (``tetheropt.nav.filter``) leaves the azimuth out of an update when its second-order term
 over the position uncertainty, ``½ σ_p² |∂az/∂p|²`` (``σ_p² = trace`` of the position
-covariance), exceeds :data:`AZ_CURVATURE_FRACTION` of the azimuth's σ. The elevation's curvature
-near the zenith is ``~1/(ρ h)``, smaller by ``h/ρ``: it stays in.
+covariance; for the relative sensor, of the relative position, after the iterations when the
+update is iterated), exceeds :data:`AZ_CURVATURE_FRACTION` of the azimuth's σ. The elevation's
+curvature near the zenith is ``~1/(ρ h)``, smaller by ``h/ρ``: it stays in.
 """
 
 from __future__ import annotations
