@@ -141,18 +141,22 @@ def test_station_models_see_the_object_where_the_frames_put_it():
 
 
 def test_angle_residuals_wrap_and_zenith_is_finite():
-    """Angle residuals lie in (−π, π] (azimuth 179° against −179° is −2°, not 358°); exactly at the
-    zenith the model returns azimuth 0, elevation π/2 and zero angle rows."""
+    """Angle residuals lie in (−π, π] (azimuth −179° measured, 179° predicted: +2°, not −358°);
+    exactly at the zenith (station) or along the orbit normal (relative sensor) the models return
+    azimuth 0, elevation ±π/2 and zero angle rows; next to it, finite values."""
     y = meas.residual("optical", np.array([math.radians(-179), 0.1]), np.array([math.radians(179), 0.1]))
     assert y[0] == pytest.approx(math.radians(2))
     assert meas.wrap_angle(math.pi) == pytest.approx(math.pi) and meas.wrap_angle(-math.pi) == pytest.approx(math.pi)
+    r_ref, v_ref = np.array([A_M, 0.0, 0.0]), np.array([0.0, A_M * N_RAD_S, 0.0])
+    g = Geometry(r_ref, v_ref, r_ref - [5e5, 0.0, 0.0], np.zeros(3), np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]))
+    z, H = meas.optical(np.zeros(6), g)  # up = radial: straight above, exactly
+    assert z[0] == 0.0 and z[1] == math.pi / 2 and np.all(H == 0.0)
+    z, H = meas.relative(np.zeros(6), np.r_[0.0, 0.0, -40.0, 0, 0, 0])
+    assert z[1] == 0.0 and z[2] == -math.pi / 2 and np.all(H[1:] == 0.0) and z[0] == 40.0
     g = geometry(T_CLOSE_S, station_site())
-    up = g.enu[:, 2]
-    p = g.C.T @ (g.r_station + 5e5 * up - g.r_ref)  # the LVLH position 500 km straight above
+    p = g.C.T @ (g.r_station + 5e5 * g.enu[:, 2] - g.r_ref)  # 500 km above, to rounding
     z, H = meas.optical(np.r_[p, 0, 0, 0], g)
-    assert abs(z[0]) < 1e-6 or np.all(np.isfinite(H))
-    assert z[1] == pytest.approx(math.pi / 2, abs=1e-6)
-    assert np.all(np.isfinite(H))
+    assert z[1] == pytest.approx(math.pi / 2, abs=1e-6) and np.all(np.isfinite(z)) and np.all(np.isfinite(H))
 
 
 def test_measure_adds_bias_and_noise_of_the_given_sigma():
