@@ -649,7 +649,16 @@ class Navigation(_Section):
     target_prior_velocity_sigma_m_s: Pos = 1.0
     robot_prior_position_sigma_m: Pos = 10.0
     robot_prior_velocity_sigma_m_s: Pos = 0.01
-    process_accel_sigma_m_s2: NonNeg = 1e-6
+    # white acceleration the filter allows every object (density, m/s² per √Hz): the target's
+    # drag and everything else its model leaves out (differential drag at 500 km: ~1e-7 m/s²)
+    process_noise_m_s2_rthz: NonNeg = 1e-6
+    # the robots' accelerometers (delta-v over each control interval; density, m/s² per √Hz; a
+    # tactical-grade unit is ~5 µg/√Hz): the filter propagates each robot with what it measures,
+    # tether pull and thrust alike
+    accelerometer_noise_m_s2_rthz: NonNeg = 5e-5
+    # "ground": before t = 0 the stations track the target this long from the TLE-grade prior
+    # (tetheropt.nav.ground.prior_arc); the flight starts from that estimate
+    prior_arc_s: NonNeg = 21600.0
 
 
 class Problem(_Section):

@@ -77,7 +77,8 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         mode, ctl = "custom", controller
     else:
         raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
-    case = DisturbedCase(problem) if disturbed else DisturbedCase(problem.with_overrides({"disturbances": {}}))
+    case = DisturbedCase(problem) if disturbed else DisturbedCase(
+        problem.with_overrides({"disturbances": {}, "navigation.source": "truth"}))
     wrapped = case.wrap(ctl)
     metrics, traj = fly_plan(plan, problem, wrapped, prepare=case.prepare, capture_window_s=capture_window_s,
                              progress=progress)
@@ -98,7 +99,11 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         "actuator_saturations": int(case.thrusters.saturations),
         "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
         "initial_dispersion_reflected": int(case.applied.get("reflected", 0)),
+        "navigation": case.source,
     })
+    nav_metrics = getattr(case.sensor, "metrics", None)
+    if nav_metrics is not None:  # the filter's relative error and σ at the planned capture time
+        metrics.update(nav_metrics(at_s=plan.duration_s))
     ref = tracker
     if ref is None:  # a reference for the tracking error of open-loop flights
         try:

@@ -16,8 +16,8 @@ class PlanMismatch(TetheroptError, ValueError):
 
 
 # sections that may differ between the planned and the flown case: the simulator's settings and
-# the disturbances are properties of the flight, not of the plan
-_FLIGHT_ONLY = ("name", "description", "sim", "disturbances", "initial")
+# the disturbances and the navigation (stations, source) are properties of the flight, not of the plan
+_FLIGHT_ONLY = ("name", "description", "sim", "disturbances", "initial", "stations", "navigation")
 
 
 def _problem_differences(planned: dict, flown: dict, prefix: str = "") -> list[str]:

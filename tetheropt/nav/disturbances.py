@@ -234,8 +234,15 @@ class DisturbedCase:
         self.dpos, self.dvel = initial_dispersion(R, d.initial_position_sigma_m, d.initial_velocity_sigma_m_s, g_init)
         self.thrusters = ThrusterErrors(R, d.thrust_noise_sigma, d.thrust_bias, d.thrust_misalignment_deg,
                                         problem.robots.max_thrust_n, g_thr)
-        if d.nav_position_sigma_m > 0 or d.nav_velocity_sigma_m_s > 0:
-            self.sensor = GaussianNav(d.nav_position_sigma_m, d.nav_velocity_sigma_m_s, g_nav)
+        source = problem.navigation.source
+        self.source = source
+        if source in ("ground", "ground+relative"):
+            from .ground import GroundNav
+
+            self.sensor = GroundNav(problem, g_nav)
+        elif source == "noise" and (d.nav_position_sigma_m > 0 or d.nav_velocity_sigma_m_s > 0):
+            self.sensor = GaussianNav(d.nav_position_sigma_m, d.nav_velocity_sigma_m_s, g_nav,
+                                      problem.navigation.noise_correlation_s)
         else:
             self.sensor = Truth()
         self.applied: dict = {}
@@ -243,6 +250,8 @@ class DisturbedCase:
     @property
     def any(self) -> bool:
         d = self.disturbances
+        if self.source in ("ground", "ground+relative"):
+            return True
         return any(getattr(d, k) > 0 for k in ("initial_position_sigma_m", "initial_velocity_sigma_m_s",
                                                "thrust_noise_sigma", "thrust_bias", "thrust_misalignment_deg",
                                                "nav_position_sigma_m", "nav_velocity_sigma_m_s"))

@@ -144,15 +144,15 @@ def _elevation_at(stations, orbit, track, k, t_s):
 
 
 def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceOrbit | None = None,
-           step_s: float | None = None) -> list[Pass]:
+           step_s: float | None = None, start_s: float = 0.0) -> list[Pass]:
     """The passes of ``target`` ("target": the reference orbit plus the target's LVLH
     ``position_m``; "reference": the reference orbit) above each station's ``min_elevation_deg``
-    within ``[0, duration_s]`` s after the start, sorted by rise time.
+    within ``[start_s, start_s + duration_s]`` s after the start, sorted by rise time.
 
     A coarse grid (``step_s``, default min(30 s, period / 200)) brackets every crossing of the
     elevation mask; bisection refines each to 0.1 s and golden-section search the culmination to
     0.1 s, all brackets at once. A pass shorter than the grid step may be missed. A pass in
-    progress at 0 or ``duration_s`` is clipped there and flagged (GEO seen from below: one pass of
+    progress at either end of the interval is clipped there and flagged (GEO seen from below: one pass of
     the whole interval)."""
     stations = Station.from_problem(problem)
     if not stations:
@@ -162,7 +162,8 @@ def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceO
     if step_s is None:
         step_s = min(GRID_STEP_MAX_S, orbit.period_s / 200.0)
     n = max(2, int(math.ceil(duration_s / step_s)) + 1)
-    t = np.linspace(0.0, duration_s, n)
+    end_s = start_s + duration_s
+    t = np.linspace(start_s, end_s, n)
     mask = np.array([s.min_elevation_rad for s in stations])
     times = orbit.times(t)
     r, RT = track(t, times), itrs_to_gcrs(times)
@@ -188,7 +189,7 @@ def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceO
         sel = k_idx == k
         events = sorted(zip(crossing[sel], rising[sel]))
         spans = []
-        start = 0.0 if up[k, 0] else None
+        start = start_s if up[k, 0] else None
         for tc, is_rise in events:
             if is_rise:
                 start = tc
@@ -196,7 +197,7 @@ def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceO
                 spans.append((start, tc))
                 start = None
         if start is not None:
-            spans.append((start, float(duration_s)))
+            spans.append((start, float(end_s)))
         for a, b in spans:
             out.append((k, a, b))
     if not out:
@@ -234,7 +235,7 @@ def passes(problem, duration_s: float, target: str = "target", orbit: ReferenceO
     rise_u, culm_u, set_u = utc(a), utc(t_max), utc(b)
     result = [Pass(station=stations[k].name, rise_s=float(a[j]), culmination_s=float(t_max[j]), set_s=float(b[j]),
                    max_elevation_deg=math.degrees(el_max[j]), rise_utc=rise_u[j], culmination_utc=culm_u[j],
-                   set_utc=set_u[j], rise_clipped=bool(a[j] == 0.0 and up[k, 0]),
-                   set_clipped=bool(b[j] == duration_s and up[k, -1]))
+                   set_utc=set_u[j], rise_clipped=bool(a[j] == start_s and up[k, 0]),
+                   set_clipped=bool(b[j] == end_s and up[k, -1]))
               for j, k in enumerate(kk)]
     return sorted(result, key=lambda p: (p.rise_s, p.station))

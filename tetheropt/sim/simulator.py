@@ -37,6 +37,9 @@ class Observation:
     reel_tension: np.ndarray  # (R,) N, tension of the element at robot r's reel
     stored_length: np.ndarray  # (R,) m, spare tether left on robot r's reel
     contact: np.ndarray  # (R,) 1 while robot r's shell touches the target
+    # a navigation filter's covariance of each robot's state relative to the target (R, 6, 6);
+    # None: the state is the simulator's truth, or its errors have no covariance
+    nav_covariance: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,346 @@
+"""Ground-supported navigation: the stations' and the onboard relative sensor's measurements, as
+they are taken, delayed and delivered, and the filter that turns them into the estimate a
+controller flies on.
+
+- :class:`Schedule`: when each station (every 1/``rate_hz`` s, while the object is above its
+  ``min_elevation_deg``) and each robot's relative sensor (every 1/``relative_rate_hz`` s, within
+  ``relative_max_range_m`` of the target) measures what, with its noise, bias and latency, and
+  the geometry of the frames at that time (station and reference orbit in GCRS, on cached grids).
+- :class:`GroundTracking`: a :class:`~tetheropt.nav.filter.NavFilter` fed by a schedule: at each
+  call with the true states it takes the measurements that fall due, queues them until they
+  arrive (``latency_s``), applies what has arrived at its own time, and predicts to now.
+- :func:`prior_arc`: the target tracked by the stations for ``navigation.prior_arc_s`` before
+  t = 0, from the TLE-grade prior: the estimate and covariance the flight starts from.
+- :class:`GroundNav`: the sensor of ``navigation.source = "ground" | "ground+relative"`` between
+  the simulator and a controller (:class:`tetheropt.nav.Sensed`): the controller sees the filter's
+  estimates of the robots' and the target's LVLH states; the robots' accelerometers drive the
+  filter's prediction.
+
+The true states between t = 0 and the flight are the simulator's; before t = 0 (the prior arc)
+the target drifts on HCW (the simulator's own dynamics) back from its state at t = 0.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+from ..orbit import hcw_stm
+from . import frames
+from . import measurements as _m
+
+ARCSEC_RAD = math.pi / (180.0 * 3600.0)
+GRID_CHUNK_S = 600.0  # the station and orbit geometry is computed on sample grids this long at a time
+_EPS_S = 1e-9
+
+
+def station_sigma(spec) -> tuple[np.ndarray, np.ndarray]:
+    """``(sigma, bias)`` per component of a station's measurement kind (units of ``z``: m, rad, m/s)."""
+    a, ab = spec.angle_sigma_arcsec * ARCSEC_RAD, spec.angle_bias_arcsec * ARCSEC_RAD
+    if spec.kind == "radar":
+        return (np.array([spec.range_sigma_m, a, a, spec.range_rate_sigma_m_s]),
+                np.array([spec.range_bias_m, ab, ab, 0.0]))
+    if spec.kind == "optical":
+        return np.array([a, a]), np.array([ab, ab])
+    return np.array([spec.range_sigma_m]), np.array([spec.range_bias_m])
+
+
+class _Grid:
+    """Station and reference-orbit geometry on one station's sample grid ``k / rate_hz``, computed
+    :data:`GRID_CHUNK_S` at a time (one vectorised skyfield evaluation per chunk)."""
+
+    def __init__(self, orbit, station, rate_hz: float):
+        self.orbit, self.station, self.period = orbit, station, 1.0 / rate_hz
+        self.k0 = None
+        self.data = None
+
+    def _fill(self, k: int):
+        n = max(int(GRID_CHUNK_S / self.period), 1)
+        t = (k + np.arange(n)) * self.period
+        times = self.orbit.times(t)
+        r_ref, v_ref = self.orbit.state(t, times)
+        r_sta, v_sta, enu = self.station.state_at(times)
+        self.k0, self.data = k, (r_ref, v_ref, r_sta, v_sta, enu)
+
+    def at(self, t_s: float):
+        """``(r_ref, v_ref, r_station, v_station, enu)`` at ``t_s``: the grid's when ``t_s`` is on it,
+        else computed at ``t_s``."""
+        k = round(t_s / self.period)
+        if abs(k * self.period - t_s) > 1e-6:
+            times = self.orbit.times(np.array([t_s]))
+            r_ref, v_ref = self.orbit.state(np.array([t_s]), times)
+            r_sta, v_sta, enu = self.station.state_at(times)
+            return r_ref[0], v_ref[0], r_sta[0], v_sta[0], enu[0]
+        if self.k0 is None or not (self.k0 <= k < self.k0 + self.data[0].shape[0]):
+            self._fill(k)
+        i = k - self.k0
+        return tuple(a[i] for a in self.data)
+
+
+class Schedule:
+    """What is measured when (module docstring). ``objects``: the object ids of the filter's
+    state (0 = target, 1..R = robots); ``relative``: the robots' onboard sensor is on."""
+
+    def __init__(self, problem, orbit, stations, objects, rng: np.random.Generator, relative: bool):
+        nav = problem.navigation
+        self.orbit, self.stations, self.rng = orbit, stations, rng
+        self.objects = list(objects)
+        self.grids = [_Grid(orbit, s, s.spec.rate_hz) for s in stations]
+        self.sigma = [station_sigma(s.spec) for s in stations]
+        self.tracked = [[o for o in self.objects if (o == 0 and "target" in s.spec.tracks)
+                         or (o > 0 and "robots" in s.spec.tracks)] for s in stations]
+        self.next_k = [None] * len(stations)
+        self.relative = relative and 0 in self.objects
+        self.rel_period = 1.0 / nav.relative_rate_hz
+        self.rel_max = nav.relative_max_range_m
+        a = nav.relative_angle_sigma_arcsec * ARCSEC_RAD
+        self.rel_sigma = np.array([nav.relative_range_sigma_m, a, a])
+        self.rel_next_k = None
+        self.max_latency_s = max([s.spec.latency_s for s in stations], default=0.0)
+        self.counts = {"taken": 0, "relative": 0}
+
+    def due(self, t_s: float, truth: np.ndarray) -> list:
+        """The measurements taken at ``t_s`` of the true states ``truth`` (len(objects), 6): every
+        station sample due since the last call (taken now, at ``t_s``) of each tracked object above
+        the station's elevation mask, and the relative sensor's."""
+        out = []
+        index = {o: i for i, o in enumerate(self.objects)}
+        for s, (st, grid) in enumerate(zip(self.stations, self.grids)):
+            k = math.floor(t_s / grid.period + 1e-6)
+            if self.next_k[s] is None:
+                self.next_k[s] = k
+            if k < self.next_k[s] or not self.tracked[s]:
+                continue
+            self.next_k[s] = k + 1
+            r_ref, v_ref, r_sta, v_sta, enu = grid.at(t_s)
+            geo = None
+            for o in self.tracked[s]:
+                x = truth[index[o]]
+                r, _ = frames.lvlh_to_inertial(r_ref, v_ref, x[:3], x[3:])
+                u = (r - r_sta) @ enu[:, 2]
+                if u <= math.sin(st.min_elevation_rad) * np.linalg.norm(r - r_sta):
+                    continue
+                if geo is None:
+                    geo = _m.Geometry(r_ref, v_ref, r_sta, v_sta, enu)
+                sigma, bias = self.sigma[s]
+                out.append(_m.measure(st.spec.kind, x, geo, sigma, bias, self.rng, t_s=t_s,
+                                      latency_s=st.spec.latency_s, station=st.name, obj=index[o]))
+                self.counts["taken"] += 1
+        if self.relative:
+            k = math.floor(t_s / self.rel_period + 1e-6)
+            if self.rel_next_k is None:
+                self.rel_next_k = k
+            if k >= self.rel_next_k:
+                self.rel_next_k = k + 1
+                xt = truth[index[0]]
+                for o in self.objects:
+                    if o == 0:
+                        continue
+                    x = truth[index[o]]
+                    if np.linalg.norm(xt[:3] - x[:3]) > self.rel_max:
+                        continue
+                    out.append(_m.measure("relative", np.stack([x, xt]), None, self.rel_sigma, 0.0, self.rng,
+                                          t_s=t_s, station=None, obj=index[o]))
+                    self.counts["relative"] += 1
+        return out
+
+
+class GroundTracking:
+    """A filter fed by a :class:`Schedule` (module docstring). ``x0 (M, 6)``, ``P0 (6M, 6M)``: the
+    estimate of the ``objects`` at ``t0_s``; ``accel (M, 3)`` known accelerations via
+    :meth:`commanded`."""
+
+    def __init__(self, problem, orbit, stations, objects, x0, P0, t0_s: float, rng, relative: bool):
+        from .filter import NavFilter
+
+        self.schedule = Schedule(problem, orbit, stations, objects, rng, relative)
+        nav = problem.navigation
+        sigma_a = np.array([nav.process_noise_m_s2_rthz if o == 0 else
+                            math.hypot(nav.process_noise_m_s2_rthz, nav.accelerometer_noise_m_s2_rthz)
+                            for o in objects])
+        self.filter = NavFilter(orbit.mean_motion_rad_s, x0, P0, sigma_a, t0_s=t0_s,
+                                max_latency_s=self.schedule.max_latency_s + 1.0)
+        self._queue: list = []  # (arrival_s, seq, measurement)
+        self._seq = 0
+        self.applied = 0
+
+    def sensed(self, t_s: float, accel) -> None:
+        """The objects' sensed non-gravitational accelerations from ``t_s`` on (m/s², LVLH), (M, 3)."""
+        self.filter.set_input(t_s, accel)
+
+    def step(self, t_s: float, truth) -> None:
+        """Take what falls due at ``t_s`` from the true states ``truth (M, 6)``, apply every
+        measurement that has arrived by ``t_s`` (at its own time) and predict to ``t_s``."""
+        for m in self.schedule.due(t_s, np.asarray(truth, float)):
+            heapq.heappush(self._queue, (m.arrival_s, self._seq, m))
+            self._seq += 1
+        if t_s > self.filter.t_s:
+            self.filter.predict(t_s)
+        arrived = []
+        while self._queue and self._queue[0][0] <= t_s + _EPS_S:
+            arrived.append(heapq.heappop(self._queue)[2])
+        arrived.sort(key=lambda m: m.t_s)
+        for m in arrived:
+            self.filter.update(m)
+        self.applied += len(arrived)
+
+    def estimate(self):
+        """``(x (M, 6), P)`` at the filter's time."""
+        return self.filter.estimate()
+
+
+def _prior_covariance(nav, objects) -> np.ndarray:
+    """The diagonal start covariance of ``objects`` from the ``navigation`` priors (per axis, 1σ)."""
+    d = []
+    for o in objects:
+        sp, sv = ((nav.target_prior_position_sigma_m, nav.target_prior_velocity_sigma_m_s) if o == 0 else
+                  (nav.robot_prior_position_sigma_m, nav.robot_prior_velocity_sigma_m_s))
+        d += [sp * sp] * 3 + [sv * sv] * 3
+    return np.diag(d)
+
+
+def prior_arc(problem, orbit, stations, x_target0, rng, duration_s: float | None = None,
+              record_s: float | None = None):
+    """The target tracked by the stations over ``[−duration_s, 0]`` (default
+    ``navigation.prior_arc_s``) from the TLE-grade prior, its true state drifting on HCW into
+    ``x_target0`` (6,) at t = 0. Returns ``(x (6,), P (6, 6), history)``: the estimate at t = 0
+    and, when ``record_s`` is given, ``history`` = (t, σ_position_m, error_m) every ``record_s``."""
+    nav = problem.navigation
+    T = float(nav.prior_arc_s if duration_s is None else duration_s)
+    n = orbit.mean_motion_rad_s
+    P0 = _prior_covariance(nav, [0])
+    x_true0 = np.asarray(x_target0, float)
+    x_start_true = hcw_stm(n, -T) @ x_true0
+    x0 = x_start_true + np.sqrt(np.diag(P0)) * rng.standard_normal(6)
+    trk = GroundTracking(problem, orbit, stations, [0], x0[None], P0, -T, rng, relative=False)
+    times = _arc_times(problem, orbit, stations, -T, 0.0, record_s)
+    hist = []
+    for t in times:
+        truth = hcw_stm(n, t + T) @ x_start_true
+        trk.step(t, truth[None])
+        if record_s is not None:
+            x, P = trk.estimate()
+            hist.append((t, math.sqrt(np.trace(P[:3, :3])), float(np.linalg.norm(x[0, :3] - truth[:3]))))
+    if trk.filter.t_s < 0.0:
+        trk.step(0.0, x_true0[None])
+    x, P = trk.estimate()
+    return x[0], P, (np.array(hist) if hist else np.zeros((0, 3)))
+
+
+def _arc_times(problem, orbit, stations, t0: float, t1: float, record_s: float | None) -> np.ndarray:
+    """The instants a tracking arc over ``[t0, t1]`` must visit: every station sample inside a pass
+    of the target (with the latencies after it), and the recording grid."""
+    from .stations import passes
+
+    sets = []
+    if stations:
+        for p in passes(problem, t1 - t0, orbit=orbit, start_s=t0):
+            st = next(s for s in stations if s.name == p.station)
+            per = 1.0 / st.spec.rate_hz
+            k0 = math.ceil(p.rise_s / per - 1e-6)
+            k1 = math.floor(p.set_s / per + 1e-6)
+            ts = np.arange(k0, k1 + 1) * per
+            sets.append(ts)
+            if st.spec.latency_s > 0:
+                sets.append(ts + st.spec.latency_s)
+    if record_s is not None:
+        sets.append(np.arange(math.ceil(t0 / record_s), math.floor(t1 / record_s) + 1) * record_s)
+    if not sets:
+        return np.array([t1])
+    t = np.unique(np.round(np.concatenate(sets), 9))
+    return t[(t >= t0) & (t <= t1)]
+
+
+class GroundNav:
+    """The sensor of ``navigation.source = "ground" | "ground+relative"`` (module docstring).
+
+    Called with the simulator's observation at each control instant; returns it with the robots'
+    and the target's positions and velocities replaced by the filter's estimates (and
+    ``nav_covariance`` (R, 6, 6): each robot's relative state covariance). The filter propagates
+    the robots with their accelerometers (:meth:`_accelerometers`). :attr:`log` keeps, per call,
+    the time, the true and estimated relative positions and the relative σ."""
+
+    def __init__(self, problem, rng: np.random.Generator):
+        from .orbits import ReferenceOrbit
+        from .stations import Station
+
+        self.problem = problem
+        self.rng = rng
+        self.orbit = ReferenceOrbit.from_problem(problem)
+        self.stations = Station.from_problem(problem)
+        self.relative = problem.navigation.source == "ground+relative"
+        self.robot_mass_kg = problem.robots.mass_kg
+        self.tracking = None
+        self._prev = None  # (t, true states) of the last call: the accelerometers' interval
+        self.log: list = []
+
+    def _start(self, obs, truth):
+        R = truth.shape[0] - 1
+        xt, Pt, _ = prior_arc(self.problem, self.orbit, self.stations, truth[0], self.rng)
+        nav = self.problem.navigation
+        Pr = _prior_covariance(nav, range(1, R + 1))
+        x0 = truth.copy()
+        x0[0] = xt
+        x0[1:] += (np.sqrt(np.diag(Pr)) * self.rng.standard_normal(6 * R)).reshape(R, 6)
+        P0 = np.zeros((6 * (R + 1),) * 2)
+        P0[:6, :6] = Pt
+        P0[6:, 6:] = Pr
+        self.tracking = GroundTracking(self.problem, self.orbit, self.stations, range(R + 1), x0, P0,
+                                       float(obs.t), self.rng, self.relative)
+
+    def _accelerometers(self, t_s: float, truth) -> np.ndarray:
+        """Each robot's accelerometer over the last control interval: the mean non-gravitational
+        acceleration ``(w(t) − [Φ(Δt) x(t − Δt)]_w) / Δt`` of its true motion (thrust, tether, drag:
+        what HCW does not explain), plus white noise of the density over √Δt; the target's: 0."""
+        t0, prev = self._prev
+        dt = t_s - t0
+        accel = np.zeros((truth.shape[0], 3))
+        if dt <= 0.0:
+            return accel
+        phi = hcw_stm(self.orbit.mean_motion_rad_s, dt)
+        drift = prev[1:] @ phi.T
+        density = self.problem.navigation.accelerometer_noise_m_s2_rthz
+        accel[1:] = (truth[1:, 3:] - drift[:, 3:]) / dt + density / math.sqrt(dt) * self.rng.standard_normal(
+            (truth.shape[0] - 1, 3))
+        return accel
+
+    def __call__(self, obs):
+        import dataclasses
+
+        truth = np.vstack([np.concatenate([obs.target_pos, obs.target_vel])[None],
+                           np.hstack([obs.robot_pos, obs.robot_vel])])
+        t = float(obs.t)
+        if self.tracking is None:
+            self._start(obs, truth)
+        else:
+            self.tracking.sensed(self._prev[0], self._accelerometers(t, truth))
+        self.tracking.step(t, truth)
+        self._prev = (t, truth)
+        f = self.tracking.filter
+        x, _ = f.estimate()
+        R = truth.shape[0] - 1
+        rel = [f.relative(r) for r in range(1, R + 1)]
+        cov = np.stack([c for _, c in rel])
+        est_rel = np.stack([d for d, _ in rel])
+        true_rel = truth[1:] - truth[0]
+        self.log.append((float(obs.t), true_rel[:, :3].copy(), est_rel[:, :3].copy(),
+                         np.sqrt(np.trace(cov[:, :3, :3], axis1=1, axis2=2))))
+        return dataclasses.replace(obs, robot_pos=x[1:, :3].copy(), robot_vel=x[1:, 3:].copy(),
+                                   target_pos=x[0, :3].copy(), target_vel=x[0, 3:].copy(), nav_covariance=cov)
+
+    def metrics(self, at_s: float | None = None) -> dict:
+        """The relative navigation error and σ (m, the robots' worst) at the call nearest ``at_s``
+        (default: the last) and its RMS over the flight, and the measurements taken and applied."""
+        if not self.log:
+            return {}
+        t = np.array([e[0] for e in self.log])
+        i = len(t) - 1 if at_s is None else int(np.argmin(np.abs(t - at_s)))
+        err = np.array([np.linalg.norm(e[1] - e[2], axis=1) for e in self.log])  # (n, R)
+        sig = np.array([e[3] for e in self.log])
+        c = self.tracking.schedule.counts
+        return {"nav_relative_error_m": float(err[i].max()), "nav_relative_sigma_m": float(sig[i].max()),
+                "nav_relative_error_rms_m": float(np.sqrt(np.mean(err ** 2))),
+                "nav_measurements": int(c["taken"]), "nav_relative_measurements": int(c["relative"]),
+                "nav_replays": int(self.tracking.filter.replays)}
