@@ -19,7 +19,7 @@ interleaved (``timing.interleaved``: the same load):
 - ``predict``: ``NavFilter.predict(t + 0.02 s)`` (step cached) against
   ``ExtendedKalmanFilter.predict`` with ``F = Φ``, ``B = Γ``, ``Q`` of the same step over the 30
   states (block diagonal) and the same input;
-- ``predict_miss`` (ours only): a prediction over a step size not cached (Van Loan's ``expm``);
+- ``predict_miss`` (ours only): a prediction over a step size not cached (its process noise by quadrature);
 - ``late_update`` (ours only): a radar update 0.3 s late at 50 Hz (the replay of 15 steps and 3
   measurements).
 

@@ -95,19 +95,49 @@ def hcw_matrices(n: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hcw_stm(n: float, t: float) -> np.ndarray:
-    """Closed-form HCW state-transition matrix Φ(t) (6,6) for free drift (Clohessy & Wiltshire 1960)."""
+    """Closed-form HCW state-transition matrix Φ(t) (6,6) for free drift (Clohessy & Wiltshire 1960);
+    an array of times gives (..., 6, 6)."""
+    t = np.asarray(t, float)
+    phi = np.zeros(t.shape + (6, 6))
     if n == 0.0:
-        phi = np.eye(6)
-        phi[0:3, 3:6] = t * np.eye(3)
+        phi[..., range(6), range(6)] = 1.0
+        phi[..., range(3), range(3, 6)] = t[..., None]
         return phi
     s, c = np.sin(n * t), np.cos(n * t)
+    phi[..., 0, 0], phi[..., 0, 3], phi[..., 0, 4] = 4 - 3 * c, s / n, 2 * (1 - c) / n
+    phi[..., 1, 0], phi[..., 1, 1], phi[..., 1, 3], phi[..., 1, 4] = (6 * (s - n * t), 1.0, -2 * (1 - c) / n,
+                                                                      (4 * s - 3 * n * t) / n)
+    phi[..., 2, 2], phi[..., 2, 5] = c, s / n
+    phi[..., 3, 0], phi[..., 3, 3], phi[..., 3, 4] = 3 * n * s, c, 2 * s
+    phi[..., 4, 0], phi[..., 4, 3], phi[..., 4, 4] = -6 * n * (1 - c), -2 * s, 4 * c - 3
+    phi[..., 5, 2], phi[..., 5, 5] = -n * s, c
+    return phi
+
+
+def hcw_input_matrix(n: float, t: float) -> np.ndarray:
+    """Closed-form ``Γ(t) = ∫₀ᵗ Φ(s) B ds`` (6,3): the state an acceleration ``a`` held constant over
+    ``t`` adds to the HCW drift, ``x(t) = Φ(t) x(0) + Γ(t) a`` (the integral of :func:`hcw_stm`'s
+    velocity columns)."""
+    if n == 0.0:
+        g = np.zeros((6, 3))
+        g[0:3, :] = 0.5 * t * t * np.eye(3)
+        g[3:6, :] = t * np.eye(3)
+        return g
+    nt = n * t
+    s = np.sin(nt)
+    one_c = 2.0 * np.sin(0.5 * nt) ** 2  # 1 − cos(nt) without cancellation
+    if abs(nt) < 0.1:  # (t − sin(nt)/n)/n by its series (the difference cancels at small nt)
+        u = nt * nt
+        t_s = n * t**3 / 6.0 * (1.0 - u / 20.0 * (1.0 - u / 42.0 * (1.0 - u / 72.0)))
+    else:
+        t_s = (t - s / n) / n
     return np.array([
-        [4 - 3 * c, 0, 0, s / n, 2 * (1 - c) / n, 0],
-        [6 * (s - n * t), 1, 0, -2 * (1 - c) / n, (4 * s - 3 * n * t) / n, 0],
-        [0, 0, c, 0, 0, s / n],
-        [3 * n * s, 0, 0, c, 2 * s, 0],
-        [-6 * n * (1 - c), 0, 0, -2 * s, 4 * c - 3, 0],
-        [0, 0, -n * s, 0, 0, c],
+        [one_c / n**2, 2 * t_s, 0],
+        [-2 * t_s, 4 * one_c / n**2 - 1.5 * t * t, 0],
+        [0, 0, one_c / n**2],
+        [s / n, 2 * one_c / n, 0],
+        [-2 * one_c / n, 4 * s / n - 3 * t, 0],
+        [0, 0, s / n],
     ])
 
 

@@ -6,12 +6,13 @@ a relative measurement couples the robot to the target and :meth:`NavFilter.rela
 the cross terms.
 
 Dynamics: HCW (``tetheropt.orbit``), linear, so the prediction is exact: ``x ← Φ(Δt) x + Γ(Δt) a``
-with the closed-form ``Φ = orbit.hcw_stm`` and ``Γ = ∫₀^Δt Φ(s) B ds`` for the known commanded
-acceleration ``a``, piecewise constant (:meth:`NavFilter.set_input`). Process noise: white
-acceleration of power spectral density ``σ_a²`` per axis (``σ_a`` per object, m s^-3/2), discretised
-exactly for HCW by Van Loan's method, ``expm([[−A, BBᵀ], [0, Aᵀ]] Δt) = [[·, Φ⁻¹Q₁], [0, Φᵀ]]``,
-``Q = σ_a² Q₁`` (``scipy.linalg.expm``, and ``Γ`` from ``expm([[A, B], [0, 0]] Δt)``), cached per
-step size (rounded to 1 ns; the last 256 sizes, shared by all filters).
+with the closed forms ``Φ = orbit.hcw_stm`` and ``Γ = ∫₀^Δt Φ(s) B ds = orbit.hcw_input_matrix``
+for the known acceleration ``a`` (the robots' accelerometers), piecewise constant
+(:meth:`NavFilter.set_input`). Process noise: white acceleration of power spectral density ``σ_a²``
+per axis (``σ_a`` per object, m s^-3/2), discretised exactly, ``Q = σ_a² ∫₀^Δt Φ(s) B Bᵀ Φ(s)ᵀ ds``,
+by Gauss-Legendre quadrature (the integrand is a trigonometric polynomial in ``n s``; 12 nodes per
+piece of ``n Δs ≤ 0.5`` reach rounding, against Van Loan's ``expm`` to 1e-13), cached per step size
+(rounded to 1 ns; the last 256 sizes, shared by all filters).
 
 Why an EKF and not a UKF. The dynamics are linear, so a UKF's only gain would be in the
 measurement update, and there the curvature over the error ellipsoid is tiny at ground-station
@@ -46,12 +47,12 @@ import math
 
 import numba
 import numpy as np
-from scipy.linalg import expm
 
-from ..orbit import hcw_matrices, hcw_stm
+from ..orbit import hcw_input_matrix, hcw_stm
 from . import measurements as _m
 
 _CACHE_SIZE = 256
+_GAUSS_LEGENDRE = np.polynomial.legendre.leggauss(12)
 _STOP, _INPUT, _MEAS = 0, 1, 2
 _IEKF_ITERATIONS = 20  # Gauss-Newton iterations of a relative update at most
 _IEKF_FRACTION = 0.01  # a relative update iterates when its curvature over the prior exceeds this × σ
@@ -61,19 +62,15 @@ def hcw_discrete(n_rad_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, n
     """``(Φ (6,6), Γ (6,3), Q₁ (6,6))`` of one HCW step ``dt_s``: the state transition, the input
     integral ``∫₀^Δt Φ(s) B ds`` and the process noise of a unit white acceleration PSD (module
     docstring)."""
-    A, B = hcw_matrices(n_rad_s)
-    F = np.zeros((12, 12))
-    F[:6, :6] = -A
-    F[:6, 6:] = B @ B.T
-    F[6:, 6:] = A.T
-    E = expm(F * dt_s)
-    phi_e = E[6:, 6:].T
-    Q = phi_e @ E[:6, 6:]
-    G = np.zeros((9, 9))
-    G[:6, :6] = A
-    G[:6, 6:] = B
-    Gamma = expm(G * dt_s)[:6, 6:]
-    return hcw_stm(n_rad_s, dt_s), Gamma, 0.5 * (Q + Q.T)
+    # Q₁ = ∫₀^Δt Φ(s) B Bᵀ Φ(s)ᵀ ds by Gauss-Legendre on pieces of n·Δs ≤ 0.5 (the integrand is a
+    # trigonometric polynomial in n s: 12 nodes a piece integrate it to rounding)
+    pieces = max(1, math.ceil(abs(n_rad_s * dt_s) / 0.5))
+    x, w = _GAUSS_LEGENDRE
+    h = dt_s / pieces
+    s = ((np.arange(pieces)[:, None] + 0.5 * (x + 1.0)[None, :]) * h).ravel()
+    G = hcw_stm(n_rad_s, s)[:, :, 3:6]  # Φ(s) B
+    Q = np.einsum("k,kij,klj->il", np.tile(w, pieces) * (0.5 * h), G, G)
+    return hcw_stm(n_rad_s, dt_s), hcw_input_matrix(n_rad_s, dt_s), 0.5 * (Q + Q.T)
 
 
 @functools.lru_cache(maxsize=_CACHE_SIZE)
@@ -281,7 +278,7 @@ class NavFilter:
 
     # ---- the events --------------------------------------------------------------------------------
     def set_input(self, t_s: float, accel) -> None:
-        """The known commanded accelerations ``accel`` (R+1, 3) (m/s², LVLH axes) from ``t_s`` on."""
+        """The known non-gravitational accelerations ``accel`` (R+1, 3) (m/s², LVLH axes) from ``t_s`` on."""
         a = np.array(accel, float).reshape(self.n_objects, 3)
         self._event(float(t_s), _INPUT, a)
 

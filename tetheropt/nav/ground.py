@@ -32,7 +32,7 @@ from . import frames
 from . import measurements as _m
 
 ARCSEC_RAD = math.pi / (180.0 * 3600.0)
-GRID_CHUNK_S = 600.0  # the station and orbit geometry is computed on sample grids this long at a time
+GRID_CHUNK_S = 3600.0  # the station and orbit geometry is computed on sample grids this long at a time
 _EPS_S = 1e-9
 
 
@@ -49,32 +49,40 @@ def station_sigma(spec) -> tuple[np.ndarray, np.ndarray]:
 
 class _Grid:
     """Station and reference-orbit geometry on one station's sample grid ``k / rate_hz``, computed
-    :data:`GRID_CHUNK_S` at a time (one vectorised skyfield evaluation per chunk)."""
+    :data:`GRID_CHUNK_S` at a time. Within a chunk the Earth turns about the ITRS pole at the
+    sidereal rate from skyfield's exact rotation at the chunk's start, ``RT(t) = RT(t₀) R_z(ω⊕ (t −
+    t₀))``: precession and nutation move the pole by ~1e-3 arcsec an hour, a few centimetres at the
+    station, the same for the truth and the filter."""
 
     def __init__(self, orbit, station, rate_hz: float):
         self.orbit, self.station, self.period = orbit, station, 1.0 / rate_hz
         self.k0 = None
         self.data = None
 
-    def _fill(self, k: int):
-        n = max(int(GRID_CHUNK_S / self.period), 1)
-        t = (k + np.arange(n)) * self.period
-        times = self.orbit.times(t)
-        r_ref, v_ref = self.orbit.state(t, times)
-        r_sta, v_sta, enu = self.station.state_at(times)
-        self.k0, self.data = k, (r_ref, v_ref, r_sta, v_sta, enu)
+    def geometry(self, t):
+        """``(r_ref, v_ref, C, omega, r_station, v_station, enu)`` at the times ``t`` (n,)."""
+        from .stations import EARTH_ROTATION_RAD_S, itrs_to_gcrs
+
+        t = np.asarray(t, float)
+        RT0 = itrs_to_gcrs(self.orbit.times(t[:1]))[0]
+        th = EARTH_ROTATION_RAD_S * (t - t[0])
+        c, s = np.cos(th), np.sin(th)
+        Rz = np.zeros((t.size, 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+        RT = RT0 @ Rz
+        st = self.station
+        r_ref, v_ref = self.orbit.state(t)
+        C, omega = frames.lvlh_basis(r_ref, v_ref)
+        return r_ref, v_ref, C, omega, RT @ st.r_itrs_m, RT @ st.v_itrs_m_s, RT @ st.enu_itrs
 
     def at(self, t_s: float):
-        """``(r_ref, v_ref, r_station, v_station, enu)`` at ``t_s``: the grid's when ``t_s`` is on it,
-        else computed at ``t_s``."""
+        """:meth:`geometry` at ``t_s``: the grid's when ``t_s`` is on it, else computed at ``t_s``."""
         k = round(t_s / self.period)
         if abs(k * self.period - t_s) > 1e-6:
-            times = self.orbit.times(np.array([t_s]))
-            r_ref, v_ref = self.orbit.state(np.array([t_s]), times)
-            r_sta, v_sta, enu = self.station.state_at(times)
-            return r_ref[0], v_ref[0], r_sta[0], v_sta[0], enu[0]
+            return tuple(a[0] for a in self.geometry(np.array([t_s])))
         if self.k0 is None or not (self.k0 <= k < self.k0 + self.data[0].shape[0]):
-            self._fill(k)
+            n = max(int(GRID_CHUNK_S / self.period), 1)
+            self.k0, self.data = k, self.geometry((k + np.arange(n)) * self.period)
         i = k - self.k0
         return tuple(a[i] for a in self.data)
 
@@ -114,20 +122,20 @@ class Schedule:
             if k < self.next_k[s] or not self.tracked[s]:
                 continue
             self.next_k[s] = k + 1
-            r_ref, v_ref, r_sta, v_sta, enu = grid.at(t_s)
-            geo = None
-            for o in self.tracked[s]:
-                x = truth[index[o]]
-                r, _ = frames.lvlh_to_inertial(r_ref, v_ref, x[:3], x[3:])
-                u = (r - r_sta) @ enu[:, 2]
-                if u <= math.sin(st.min_elevation_rad) * np.linalg.norm(r - r_sta):
-                    continue
-                if geo is None:
-                    geo = _m.Geometry(r_ref, v_ref, r_sta, v_sta, enu)
-                sigma, bias = self.sigma[s]
-                out.append(_m.measure(st.spec.kind, x, geo, sigma, bias, self.rng, t_s=t_s,
-                                      latency_s=st.spec.latency_s, station=st.name, obj=index[o]))
-                self.counts["taken"] += 1
+            r_ref, v_ref, C, omega, r_sta, v_sta, enu = grid.at(t_s)
+            objs = self.tracked[s]
+            x = truth[[index[o] for o in objs]]
+            d = r_ref + x[:, :3] @ C.T - r_sta
+            seen = d @ enu[:, 2] > math.sin(st.min_elevation_rad) * np.linalg.norm(d, axis=1)
+            if not seen.any():
+                continue
+            geo = _m.Geometry(r_ref, v_ref, r_sta, v_sta, enu, C=C, omega=omega)
+            sigma, bias = self.sigma[s]
+            for o, xo, up in zip(objs, x, seen):
+                if up:
+                    out.append(_m.measure(st.spec.kind, xo, geo, sigma, bias, self.rng, t_s=t_s,
+                                          latency_s=st.spec.latency_s, station=st.name, obj=index[o]))
+                    self.counts["taken"] += 1
         if self.relative:
             k = math.floor(t_s / self.rel_period + 1e-6)
             if self.rel_next_k is None:
@@ -186,9 +194,42 @@ class GroundTracking:
             self.filter.update(m)
         self.applied += len(arrived)
 
+    def visits(self, times):
+        """The instants ``times`` (sorted) and, between them, the arrival time of every measurement
+        queued by then: iterate over it and :meth:`step` at each, so that nothing arrives later
+        than the filter can take it back."""
+        for t in times:
+            while self._queue and self._queue[0][0] < t - _EPS_S:
+                yield self._queue[0][0]
+            yield float(t)
+
     def estimate(self):
         """``(x (M, 6), P)`` at the filter's time."""
         return self.filter.estimate()
+
+    def accuracy(self, truth) -> dict:
+        """The estimate against the true states ``truth (M, 6)``: per object the position and velocity
+        σ (√trace of the 3 × 3 block) and error; with the target (object 0) and robots among the
+        objects, the same for each robot's state relative to the target."""
+        x, P = self.filter.estimate()
+        truth = np.asarray(truth, float)
+        out = {"sigma_pos": [], "err_pos": [], "sigma_vel": [], "err_vel": []}
+        for i in range(x.shape[0]):
+            b = 6 * i
+            out["sigma_pos"].append(math.sqrt(np.trace(P[b:b + 3, b:b + 3])))
+            out["sigma_vel"].append(math.sqrt(np.trace(P[b + 3:b + 6, b + 3:b + 6])))
+            out["err_pos"].append(float(np.linalg.norm(x[i, :3] - truth[i, :3])))
+            out["err_vel"].append(float(np.linalg.norm(x[i, 3:] - truth[i, 3:])))
+        rel = {"sigma_pos": [], "err_pos": [], "sigma_vel": [], "err_vel": []}
+        if self.schedule.objects[0] == 0:
+            for i in range(1, x.shape[0]):
+                d, C = self.filter.relative(i)
+                dt = truth[i] - truth[0]
+                rel["sigma_pos"].append(math.sqrt(np.trace(C[:3, :3])))
+                rel["sigma_vel"].append(math.sqrt(np.trace(C[3:, 3:])))
+                rel["err_pos"].append(float(np.linalg.norm(d[:3] - dt[:3])))
+                rel["err_vel"].append(float(np.linalg.norm(d[3:] - dt[3:])))
+        return {"objects": out, "relative": rel}
 
 
 def _prior_covariance(nav, objects) -> np.ndarray:
@@ -201,32 +242,43 @@ def _prior_covariance(nav, objects) -> np.ndarray:
     return np.diag(d)
 
 
-def prior_arc(problem, orbit, stations, x_target0, rng, duration_s: float | None = None,
-              record_s: float | None = None):
-    """The target tracked by the stations over ``[−duration_s, 0]`` (default
-    ``navigation.prior_arc_s``) from the TLE-grade prior, its true state drifting on HCW into
-    ``x_target0`` (6,) at t = 0. Returns ``(x (6,), P (6, 6), history)``: the estimate at t = 0
-    and, when ``record_s`` is given, ``history`` = (t, σ_position_m, error_m) every ``record_s``."""
+def arc_objects(problem) -> list[int]:
+    """The objects a prior arc tracks: the target, and the robots when a station tracks them."""
+    robots = any("robots" in s.tracks for s in problem.stations)
+    return [0] + (list(range(1, problem.robots.count + 1)) if robots else [])
+
+
+def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: float | None = None,
+              record_s: float | None = None, relative: bool = False):
+    """``objects`` (default :func:`arc_objects`; 0 = target) tracked by the stations (and, with
+    ``relative``, the robots' relative sensor) over ``[−duration_s, 0]`` (default
+    ``navigation.prior_arc_s``) from the priors of ``[navigation]``, their true states drifting on
+    HCW into ``x_true0`` (M, 6) at t = 0. Returns ``(x (M, 6), P (6M, 6M), history)``: the estimate
+    at t = 0 and, when ``record_s`` is given, ``history`` (n, 5) every ``record_s``: t, the first
+    object's position σ (√trace, m) and error (m), the worst robot's relative position σ and error
+    (NaN without robots)."""
     nav = problem.navigation
+    objects = arc_objects(problem) if objects is None else list(objects)
     T = float(nav.prior_arc_s if duration_s is None else duration_s)
     n = orbit.mean_motion_rad_s
-    P0 = _prior_covariance(nav, [0])
-    x_true0 = np.asarray(x_target0, float)
-    x_start_true = hcw_stm(n, -T) @ x_true0
-    x0 = x_start_true + np.sqrt(np.diag(P0)) * rng.standard_normal(6)
-    trk = GroundTracking(problem, orbit, stations, [0], x0[None], P0, -T, rng, relative=False)
-    times = _arc_times(problem, orbit, stations, -T, 0.0, record_s)
+    P0 = _prior_covariance(nav, objects)
+    x_true0 = np.asarray(x_true0, float).reshape(len(objects), 6)
+    x_start_true = x_true0 @ hcw_stm(n, -T).T
+    x0 = x_start_true + (np.sqrt(np.diag(P0)) * rng.standard_normal(P0.shape[0])).reshape(-1, 6)
+    trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=relative)
     hist = []
-    for t in times:
-        truth = hcw_stm(n, t + T) @ x_start_true
-        trk.step(t, truth[None])
-        if record_s is not None:
-            x, P = trk.estimate()
-            hist.append((t, math.sqrt(np.trace(P[:3, :3])), float(np.linalg.norm(x[0, :3] - truth[:3]))))
+    for t in trk.visits(_arc_times(problem, orbit, stations, -T, 0.0, record_s)):
+        truth = x_start_true @ hcw_stm(n, t + T).T
+        trk.step(t, truth)
+        if record_s is not None and abs(t / record_s - round(t / record_s)) < 1e-9:
+            a = trk.accuracy(truth)
+            rel = a["relative"]
+            hist.append([t, a["objects"]["sigma_pos"][0], a["objects"]["err_pos"][0],
+                         max(rel["sigma_pos"], default=math.nan), max(rel["err_pos"], default=math.nan)])
     if trk.filter.t_s < 0.0:
-        trk.step(0.0, x_true0[None])
+        trk.step(0.0, x_true0)
     x, P = trk.estimate()
-    return x[0], P, (np.array(hist) if hist else np.zeros((0, 3)))
+    return x, P, (np.array(hist) if hist else np.zeros((0, 5)))
 
 
 def _arc_times(problem, orbit, stations, t0: float, t1: float, record_s: float | None) -> np.ndarray:
@@ -278,15 +330,23 @@ class GroundNav:
 
     def _start(self, obs, truth):
         R = truth.shape[0] - 1
-        xt, Pt, _ = prior_arc(self.problem, self.orbit, self.stations, truth[0], self.rng)
         nav = self.problem.navigation
-        Pr = _prior_covariance(nav, range(1, R + 1))
-        x0 = truth.copy()
-        x0[0] = xt
-        x0[1:] += (np.sqrt(np.diag(Pr)) * self.rng.standard_normal(6 * R)).reshape(R, 6)
-        P0 = np.zeros((6 * (R + 1),) * 2)
-        P0[:6, :6] = Pt
-        P0[6:, 6:] = Pr
+        tracked = arc_objects(self.problem)
+        xa, Pa, _ = prior_arc(self.problem, self.orbit, self.stations, truth[tracked], self.rng, tracked)
+        # robots no station tracks start from their prior at t = 0 (their release as known)
+        rest = [o for o in range(1, R + 1) if o not in tracked]
+        Pr = _prior_covariance(nav, rest)
+        order = tracked + rest
+        x0 = np.empty_like(truth)
+        x0[tracked] = xa
+        x0[rest] = truth[rest] + (np.sqrt(np.diag(Pr)) * self.rng.standard_normal(6 * len(rest))).reshape(-1, 6)
+        N = 6 * (R + 1)
+        P_order = np.zeros((N, N))
+        P_order[:Pa.shape[0], :Pa.shape[0]] = Pa
+        P_order[Pa.shape[0]:, Pa.shape[0]:] = Pr
+        idx = np.concatenate([np.arange(6 * o, 6 * o + 6) for o in order])
+        P0 = np.zeros((N, N))
+        P0[np.ix_(idx, idx)] = P_order
         self.tracking = GroundTracking(self.problem, self.orbit, self.stations, range(R + 1), x0, P0,
                                        float(obs.t), self.rng, self.relative)
 

@@ -62,7 +62,8 @@ class Geometry:
     """The frames at one measurement's time, all GCRS (m, m/s): the reference orbit's state
     ``r_ref, v_ref`` (3,), the station's position and inertial velocity ``r_station, v_station``
     (3,) and ``enu`` (3, 3), whose columns are the station's east, north and up. The relative
-    sensor needs none of it (``None``). Derived once: ``C``, ``omega`` (``frames.lvlh_basis``),
+    sensor needs none of it (``None``). Derived once: ``C``, ``omega`` (``frames.lvlh_basis``,
+    unless given),
     ``C_omega = C [ω]×`` and ``packed`` (33,) ``[r_ref − r_station, v_ref − v_station, C, C_omega,
     enu]`` (row-major) for the compiled station models."""
 
@@ -71,8 +72,8 @@ class Geometry:
     r_station: np.ndarray | None = None
     v_station: np.ndarray | None = None
     enu: np.ndarray | None = None
-    C: np.ndarray = field(init=False, repr=False, compare=False)
-    omega: np.ndarray = field(init=False, repr=False, compare=False)
+    C: np.ndarray | None = field(default=None, repr=False, compare=False)
+    omega: np.ndarray | None = field(default=None, repr=False, compare=False)
     C_omega: np.ndarray = field(init=False, repr=False, compare=False)
     packed: np.ndarray | None = field(init=False, repr=False, compare=False)
 
@@ -81,7 +82,10 @@ class Geometry:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, np.asarray(v, float))
-        C, omega = lvlh_basis(self.r_ref, self.v_ref)
+        if self.C is None or self.omega is None:
+            C, omega = lvlh_basis(self.r_ref, self.v_ref)
+        else:
+            C, omega = np.asarray(self.C, float), np.asarray(self.omega, float)
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "omega", omega)
         object.__setattr__(self, "C_omega", C @ _skew(omega))
