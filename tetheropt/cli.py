@@ -249,7 +249,7 @@ def cmd_validate(args) -> int:
     return validate(args.only)
 
 
-PACKAGE_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.study.command")
+PACKAGE_COMMANDS = ("tetheropt.plan.command", "tetheropt.mpc.command", "tetheropt.nav.command", "tetheropt.study.command")
 
 
 def build_parser() -> argparse.ArgumentParser:

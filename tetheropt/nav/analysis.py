@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,64 +24,64 @@ from ..orbit import hcw_input_matrix, hcw_stm
 
 @dataclass
 class NavAnalysis:
-    """The result of :func:`analyse`. Series (every ``record_s`` and at the capture time), times
-    in s from the release (negative: before it): ``sigma_target_m`` / ``error_target_m`` the target's
-    position σ and error; ``sigma_relative_m`` / ``error_relative_m`` the worst robot's relative
-    position σ and error (NaN while the robots are not estimated yet). ``at_capture``: the numbers
-    at the planned capture time."""
+    """The result of :func:`analyse`. ``runs``: per sensor set ("ground", "ground+relative"), the
+    series (every ``record_s`` and at the capture time; times ``t_s`` from the release, negative
+    before it) ``sigma_target_m`` / ``error_target_m`` (the target's position σ, √trace, and error)
+    and ``sigma_relative_m`` / ``error_relative_m`` (the worst robot's relative position), the
+    numbers ``at_capture`` (the planned capture time) and the measurement ``counts``."""
 
     problem: str
     start_utc: str
     hours: float
     capture_s: float
-    source: str
     stations: list
     passes: list
-    t_s: np.ndarray
-    sigma_target_m: np.ndarray
-    error_target_m: np.ndarray
-    sigma_relative_m: np.ndarray
-    error_relative_m: np.ndarray
-    at_capture: dict
-    counts: dict = field(default_factory=dict)
+    runs: dict
     wall_s: float = 0.0
 
     def to_dict(self) -> dict:
         return {"problem": self.problem, "start_utc": self.start_utc, "hours": self.hours,
-                "capture_s": self.capture_s, "source": self.source, "stations": self.stations,
+                "capture_s": self.capture_s, "stations": self.stations,
                 "passes": [p.__dict__ | {"duration_s": p.duration_s} for p in self.passes],
-                "at_capture": self.at_capture, "counts": self.counts, "wall_s": self.wall_s}
+                "at_capture": {k: r["at_capture"] for k, r in self.runs.items()},
+                "counts": {k: r["counts"] for k, r in self.runs.items()}, "wall_s": self.wall_s}
 
     def table(self) -> str:
-        """The accuracy at the capture time and the passes per station, as text."""
-        a = self.at_capture
-        lines = [f"navigation of {self.problem}: {self.source}, {len(self.stations)} station(s),"
-                 f" {self.hours:g} h of tracking before the release, capture at t = {self.capture_s:g} s",
-                 "", "at the planned capture time     σ          actual error",
-                 f"  target position          {_m(a['target_sigma_pos_m'])}  {_m(a['target_error_pos_m'])}",
-                 f"  target velocity          {_ms(a['target_sigma_vel_m_s'])}  {_ms(a['target_error_vel_m_s'])}"]
-        if a.get("relative_sigma_pos_m") is not None:
-            lines += [f"  relative position (worst robot) {_m(a['relative_sigma_pos_m'])}  {_m(a['relative_error_pos_m'])}",
-                      f"  relative velocity (worst robot) {_ms(a['relative_sigma_vel_m_s'])}  "
-                      f"{_ms(a['relative_error_vel_m_s'])}"]
-        lines += ["", "station         kind     passes  in view (min)  longest (min)  best elevation (deg)"]
+        """The accuracy at the capture time per sensor set and the passes per station, as text."""
+        lines = [f"navigation of {self.problem}: {len(self.stations)} station(s), {self.hours:g} h of tracking"
+                 f" before the release (t = 0), capture at t = {self.capture_s:g} s", ""]
+        rows = [("target position", "target_sigma_pos_m", "target_error_pos_m", "m"),
+                ("target velocity", "target_sigma_vel_m_s", "target_error_vel_m_s", "m/s"),
+                ("relative position, worst robot", "relative_sigma_pos_m", "relative_error_pos_m", "m"),
+                ("relative velocity, worst robot", "relative_sigma_vel_m_s", "relative_error_vel_m_s", "m/s")]
+        names = list(self.runs)
+        head = f"{'at the planned capture time':<32}" + "".join(f"{n + ': σ':>22}{'error':>12}" for n in names)
+        lines.append(head)
+        for label, ks, ke, unit in rows:
+            if all(self.runs[n]["at_capture"].get(ks) is None for n in names):
+                continue
+            cells = "".join(f"{self.runs[n]['at_capture'][ks]:>18.3g} {unit:<3}{self.runs[n]['at_capture'][ke]:>12.3g}"
+                            for n in names)
+            lines.append(f"  {label:<30}" + cells)
+        w = max([len(s["name"]) for s in self.stations] + [7]) + 2
+        lines += ["", f"  {'station':<{w}}{'kind':<9}{'passes':>6}{'in view (min)':>15}{'longest (min)':>15}"
+                      f"{'best elevation (deg)':>22}"]
         for s in self.stations:
             mine = [p for p in self.passes if p.station == s["name"]]
             dur = [p.duration_s / 60.0 for p in mine]
-            lines.append(f"  {s['name']:<14}{s['kind']:<9}{len(mine):>6}  {sum(dur):>13.1f}  "
-                         f"{(max(dur) if dur else 0.0):>13.1f}  "
-                         f"{(max(p.max_elevation_deg for p in mine) if mine else float('nan')):>20.1f}")
+            best = max((p.max_elevation_deg for p in mine), default=float("nan"))
+            lines.append(f"  {s['name']:<{w}}{s['kind']:<9}{len(mine):>6}{sum(dur):>15.1f}"
+                         f"{max(dur, default=0.0):>15.1f}{best:>22.1f}")
         return "\n".join(lines)
 
     def plot(self, path) -> Path:
         """Visibility per station (bars), the target's and the relative position σ and error over
-        time (log scale), the release and the capture marked: a PNG at ``path``."""
+        time (log scale) for each sensor set, the release and the capture marked: a PNG at ``path``."""
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        h = self.t_s / 3600.0
         fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=True,
                                gridspec_kw={"height_ratios": [max(len(self.stations), 1) * 0.35 + 0.6, 2, 2]})
         names = [s["name"] for s in self.stations]
@@ -91,18 +91,23 @@ class NavAnalysis:
         ax[0].set_yticks(range(len(names)), names)
         ax[0].set_ylim(-0.6, max(len(names), 1) - 0.4)
         ax[0].set_title("passes above each station's elevation mask")
-        for a, sig, err, what in ((ax[1], self.sigma_target_m, self.error_target_m, "target position"),
-                                  (ax[2], self.sigma_relative_m, self.error_relative_m, "relative position (worst robot)")):
-            a.semilogy(h, sig, label="filter σ (√trace)", color="tab:orange")
-            a.semilogy(h, err, label="actual error", color="k", lw=0.8, alpha=0.7)
-            a.set_ylabel(f"{what} (m)")
+        colours = {"ground": "tab:orange", "ground+relative": "tab:purple"}
+        for run, r in self.runs.items():
+            h = r["t_s"] / 3600.0
+            c = colours.get(run, "tab:gray")
+            for a, sig, err in ((ax[1], r["sigma_target_m"], r["error_target_m"]),
+                                (ax[2], r["sigma_relative_m"], r["error_relative_m"])):
+                a.semilogy(h, sig, color=c, label=f"{run}: filter σ (√trace)")
+                a.semilogy(h, err, color=c, lw=0.7, ls="--", alpha=0.8, label=f"{run}: actual error")
+        for a, what in ((ax[1], "target position (m)"), (ax[2], "relative position, worst robot (m)")):
+            a.set_ylabel(what)
             a.grid(True, which="both", alpha=0.3)
-            a.legend(loc="upper right", fontsize=8)
+            a.legend(loc="upper right", fontsize=7)
         for a in ax:
             a.axvline(0.0, color="tab:green", ls="--", lw=1)
             a.axvline(self.capture_s / 3600.0, color="tab:red", ls=":", lw=1)
         ax[2].set_xlabel("time from the robots' release (h); green: release, red: planned capture")
-        fig.suptitle(f"{self.problem}: {self.source}")
+        fig.suptitle(f"{self.problem}: ground-supported navigation")
         fig.tight_layout()
         path = Path(path)
         fig.savefig(path, dpi=110)
@@ -120,20 +125,14 @@ class NavAnalysis:
         rows += [f"{p.station},{p.rise_s:.1f},{p.culmination_s:.1f},{p.set_s:.1f},{p.duration_s:.1f},"
                  f"{p.max_elevation_deg:.2f},{p.rise_utc},{p.set_utc}" for p in self.passes]
         paths["passes"].write_text("\n".join(rows) + "\n")
-        tl = np.column_stack([self.t_s, self.sigma_target_m, self.error_target_m, self.sigma_relative_m,
-                              self.error_relative_m])
-        np.savetxt(paths["timeline"], tl, delimiter=",", fmt="%.6g",
-                   header="t_s,sigma_target_m,error_target_m,sigma_relative_m,error_relative_m", comments="")
+        lines = ["sensors,t_s,sigma_target_m,error_target_m,sigma_relative_m,error_relative_m"]
+        for run, r in self.runs.items():
+            for row in zip(r["t_s"], r["sigma_target_m"], r["error_target_m"], r["sigma_relative_m"],
+                           r["error_relative_m"]):
+                lines.append(run + "," + ",".join(f"{v:.6g}" for v in row))
+        paths["timeline"].write_text("\n".join(lines) + "\n")
         self.plot(paths["plot"])
         return paths
-
-
-def _m(v) -> str:
-    return f"{v:10.4g} m " if v is not None else "         - "
-
-
-def _ms(v) -> str:
-    return f"{v:10.4g} m/s" if v is not None else "         - "
 
 
 def _plan_truth(plan, n: float):
@@ -165,21 +164,67 @@ def _plan_truth(plan, n: float):
     return truth, t
 
 
+SENSORS = ("ground", "ground+relative")
+
+
+def _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, record_s, rng, relative: bool):
+    """The joint filter from the release to the capture time ``T``: ``(t, σ_target, err_target,
+    σ_rel, err_rel)`` lists on the record grid, the accuracy at ``T`` and the measurement counts."""
+    from .ground import GroundTracking, _arc_times
+
+    nav = problem.navigation
+    R = x0.shape[0] - 1
+    trk = GroundTracking(problem, orbit, stations, range(R + 1), x0, P0, 0.0, rng, relative)
+    # the instants: the plan's nodes (the accelerations change there), the station samples in
+    # passes, the relative sensor's samples and the record grid
+    rel_t = np.arange(0.0, T, 1.0 / nav.relative_rate_hz) if relative else np.zeros(0)
+    station_times = _arc_times(problem, orbit, stations, 0.0, T, record_s)
+    times = np.unique(np.round(np.concatenate([node_t, rel_t, station_times, [T]]), 9))
+    times = times[(times > 0.0) & (times <= T)]
+    density = nav.accelerometer_noise_m_s2_rthz
+    series = ([], [], [], [], [])
+    prev = 0.0
+    for t in trk.visits(times):
+        xtrue, _ = truth_at(t)
+        accel = np.zeros((R + 1, 3))
+        # each robot's accelerometer over (prev, t]: the interval's acceleration and its noise
+        accel[1:] = truth_at(0.5 * (prev + t))[1] + density / math.sqrt(t - prev) * rng.standard_normal((R, 3))
+        trk.sensed(prev, accel)
+        trk.step(t, xtrue)
+        prev = t
+        if abs(t / record_s - round(t / record_s)) < 1e-9 or t == T:
+            acc = trk.accuracy(xtrue)
+            for lst, v in zip(series, (t, acc["objects"]["sigma_pos"][0], acc["objects"]["err_pos"][0],
+                                       max(acc["relative"]["sigma_pos"]), max(acc["relative"]["err_pos"]))):
+                lst.append(v)
+    acc = trk.accuracy(truth_at(T)[0])
+    at = {"target_sigma_pos_m": acc["objects"]["sigma_pos"][0], "target_error_pos_m": acc["objects"]["err_pos"][0],
+          "target_sigma_vel_m_s": acc["objects"]["sigma_vel"][0], "target_error_vel_m_s": acc["objects"]["err_vel"][0],
+          "relative_sigma_pos_m": max(acc["relative"]["sigma_pos"]),
+          "relative_error_pos_m": max(acc["relative"]["err_pos"]),
+          "relative_sigma_vel_m_s": max(acc["relative"]["sigma_vel"]),
+          "relative_error_vel_m_s": max(acc["relative"]["err_vel"])}
+    return series, at, {k: int(v) for k, v in trk.schedule.counts.items()}
+
+
 def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int = 0, plan=None,
-            progress: bool = False) -> NavAnalysis:
-    """Track for ``hours`` before the release and along the approach (module docstring). ``plan``:
-    the approach plan (default: :func:`tetheropt.plan.approach` of the problem's ``[approach]``;
-    without one, the target alone up to t = 0)."""
+            sensors=SENSORS) -> NavAnalysis:
+    """Track for ``hours`` before the release and along the approach (module docstring), once per
+    sensor set of ``sensors`` ("ground": the stations alone; "ground+relative": with the robots'
+    relative sensor), both from the same tracking before the release. ``plan``: the approach plan
+    (default: :func:`tetheropt.plan.approach` of the problem's ``[approach]``; without one, the
+    target alone up to t = 0)."""
     import time
 
-    from .ground import GroundTracking, _arc_times, _prior_covariance, arc_objects, prior_arc
+    from .ground import _prior_covariance, arc_objects, prior_arc
     from .orbits import ReferenceOrbit
     from .stations import Station, passes
 
     t_wall = time.perf_counter()
     orbit = ReferenceOrbit.from_problem(problem)
     stations = Station.from_problem(problem)
-    rng = np.random.default_rng(seed)
+    streams = np.random.SeedSequence(seed).spawn(1 + len(sensors))
+    rng = np.random.default_rng(streams[0])
     n = orbit.mean_motion_rad_s
     nav = problem.navigation
     if plan is None and problem.approach is not None:
@@ -203,12 +248,8 @@ def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int =
     x0_all, _ = truth_at(0.0)
     xa, Pa, hist = prior_arc(problem, orbit, stations, x0_all[tracked], rng, tracked, duration_s=H,
                              record_s=record_s)
-    # the series of the arc: the target's σ and error; relative ones only where robots are tracked
-    t_list = list(hist[:, 0])
-    sig_t, err_t = list(hist[:, 1]), list(hist[:, 2])
-    sig_r, err_r = list(hist[:, 3]), list(hist[:, 4])
-    counts = {"arc_measurements": 0}
-    at_capture: dict = {}
+    arc = [list(hist[:, i]) for i in range(5)]  # t, σ_target, err_target, σ_rel, err_rel
+    runs: dict = {}
     if R:
         rest = [o for o in range(1, R + 1) if o not in tracked]
         Pr = _prior_covariance(nav, rest)
@@ -222,52 +263,22 @@ def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int =
         P_order[Pa.shape[0]:, Pa.shape[0]:] = Pr
         P0 = np.zeros((N, N))
         P0[np.ix_(idx, idx)] = P_order
-        relative = nav.source == "ground+relative"
-        trk = GroundTracking(problem, orbit, stations, range(R + 1), x0, P0, 0.0, rng, relative)
-        # the instants: the plan's nodes (the accelerations change there), the station samples in
-        # passes, the relative sensor's samples and the record grid
-        rel_t = np.arange(0.0, T, 1.0 / nav.relative_rate_hz) if relative else np.zeros(0)
-        station_times = _arc_times(problem, orbit, stations, 0.0, T, record_s)
-        times = np.unique(np.round(np.concatenate([node_t, rel_t, station_times, [T]]), 9))
-        times = times[(times > 0.0) & (times <= T)]
-        density = nav.accelerometer_noise_m_s2_rthz
-        prev = 0.0
-        for t in trk.visits(times):
-            xtrue, a = truth_at(t)
-            accel = np.zeros((R + 1, 3))
-            # each robot's accelerometer over (prev, t]: the interval's acceleration and its noise
-            accel[1:] = truth_at(0.5 * (prev + t))[1] + density / math.sqrt(t - prev) * rng.standard_normal((R, 3))
-            trk.sensed(prev, accel)
-            trk.step(t, xtrue)
-            prev = t
-            on_record = abs(t / record_s - round(t / record_s)) < 1e-9 or t == T
-            if on_record:
-                acc = trk.accuracy(xtrue)
-                t_list.append(t)
-                sig_t.append(acc["objects"]["sigma_pos"][0])
-                err_t.append(acc["objects"]["err_pos"][0])
-                sig_r.append(max(acc["relative"]["sigma_pos"]))
-                err_r.append(max(acc["relative"]["err_pos"]))
-        acc = trk.accuracy(truth_at(T)[0])
-        at_capture = {"target_sigma_pos_m": acc["objects"]["sigma_pos"][0],
-                      "target_error_pos_m": acc["objects"]["err_pos"][0],
-                      "target_sigma_vel_m_s": acc["objects"]["sigma_vel"][0],
-                      "target_error_vel_m_s": acc["objects"]["err_vel"][0],
-                      "relative_sigma_pos_m": max(acc["relative"]["sigma_pos"]),
-                      "relative_error_pos_m": max(acc["relative"]["err_pos"]),
-                      "relative_sigma_vel_m_s": max(acc["relative"]["sigma_vel"]),
-                      "relative_error_vel_m_s": max(acc["relative"]["err_vel"])}
-        counts.update({k: int(v) for k, v in trk.schedule.counts.items()})
+        for k, name in enumerate(sensors):
+            series, at, counts = _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, record_s,
+                                                 np.random.default_rng(streams[1 + k]), name == "ground+relative")
+            runs[name] = {"series": [arc[i] + series[i] for i in range(5)], "at_capture": at, "counts": counts}
     else:
-        P = Pa
-        at_capture = {"target_sigma_pos_m": math.sqrt(np.trace(P[:3, :3])),
-                      "target_error_pos_m": float(np.linalg.norm(xa[0, :3] - target0[:3])),
-                      "target_sigma_vel_m_s": math.sqrt(np.trace(P[3:6, 3:6])),
-                      "target_error_vel_m_s": float(np.linalg.norm(xa[0, 3:] - target0[3:]))}
+        runs["ground"] = {"series": arc, "counts": {},
+                          "at_capture": {"target_sigma_pos_m": math.sqrt(np.trace(Pa[:3, :3])),
+                                         "target_error_pos_m": float(np.linalg.norm(xa[0, :3] - target0[:3])),
+                                         "target_sigma_vel_m_s": math.sqrt(np.trace(Pa[3:6, 3:6])),
+                                         "target_error_vel_m_s": float(np.linalg.norm(xa[0, 3:] - target0[3:]))}}
     all_passes = passes(problem, H + T, orbit=orbit, start_s=-H) if stations else []
     return NavAnalysis(problem=problem.name, start_utc=orbit.start_utc.isoformat(), hours=float(hours), capture_s=T,
-                       source=nav.source, stations=[{"name": s.name, "kind": s.spec.kind} for s in stations],
-                       passes=all_passes, t_s=np.array(t_list), sigma_target_m=np.array(sig_t),
-                       error_target_m=np.array(err_t), sigma_relative_m=np.array(sig_r),
-                       error_relative_m=np.array(err_r), at_capture=at_capture, counts=counts,
+                       stations=[{"name": s.name, "kind": s.spec.kind} for s in stations], passes=all_passes,
+                       runs={k: {"t_s": np.array(v["series"][0]), "sigma_target_m": np.array(v["series"][1]),
+                                 "error_target_m": np.array(v["series"][2]),
+                                 "sigma_relative_m": np.array(v["series"][3]),
+                                 "error_relative_m": np.array(v["series"][4]),
+                                 "at_capture": v["at_capture"], "counts": v["counts"]} for k, v in runs.items()},
                        wall_s=time.perf_counter() - t_wall)

@@ -370,23 +370,42 @@ class NavFilter:
         self._t = t
 
     def _apply(self, m: _m.Measurement) -> tuple[float, int]:
+        """A station measurement: one EKF step when the second-order terms over the prior
+        (:func:`_station_curvature`) are within ``_IEKF_FRACTION`` of the σ's, else the iterated EKF
+        on the object's 6 states (a TLE-grade prior reaches a first pass tens of kilometres off,
+        where the range's curvature alone, σ_p²/(2ρ), is hundreds of metres), closed by the EKF
+        update linearised at the last iterate, Joseph form over all states."""
         if m.kind == "relative":
             return self._apply_relative(m)
         o = 6 * m.obj
         idx = self._idx.get(m.obj)
         if idx is None:
             idx = self._idx[m.obj] = np.arange(o, o + 6)
-        z_pred, H = _m.model(m.kind, self._x[o:o + 6], m.geometry)
-        y = _m.residual(m.kind, m.z, z_pred)
+        xb0 = self._x[o:o + 6].copy()
         sigma = np.asarray(m.sigma, float)
         r_var = sigma * sigma
+        z_pred, H = _m.model(m.kind, xb0, m.geometry)
+        Pbb = self._P[o:o + 6, o:o + 6]
+        pos_var = Pbb[0, 0] + Pbb[1, 1] + Pbb[2, 2]
+        y = _m.residual(m.kind, m.z, z_pred)
+        if _station_curvature(m, xb0, Pbb) > _IEKF_FRACTION:
+            xi = xb0.copy()
+            for _ in range(_IEKF_ITERATIONS):
+                z_pred, H = _m.model(m.kind, xi, m.geometry)
+                y = _m.residual(m.kind, m.z, z_pred) - H @ (xb0 - xi)
+                PHt = Pbb @ H.T
+                K = np.linalg.solve(H @ PHt + np.diag(r_var), PHt.T).T
+                step = xb0 + K @ y - xi
+                xi += step
+                if np.all(np.abs(H @ step) < 1e-6 * sigma):
+                    break
+            z_pred, H = _m.model(m.kind, xi, m.geometry)
+            y = _m.residual(m.kind, m.z, z_pred) - H @ (xb0 - xi)
         a = _m.AZIMUTH.get(m.kind)
-        if a is not None:
-            pos_var = self._P[o, o] + self._P[o + 1, o + 1] + self._P[o + 2, o + 2]
-            if not _azimuth_usable(H[a, :3], pos_var, sigma[a]):
-                keep = np.arange(len(y)) != a
-                H, y, r_var = np.ascontiguousarray(H[keep]), y[keep], r_var[keep]
-        nis = _joseph_update(self._x, self._P, idx, H, y, r_var)
+        if a is not None and not _azimuth_usable(H[a, :3], pos_var, sigma[a]):
+            keep = np.arange(len(y)) != a
+            H, y, r_var = H[keep], y[keep], r_var[keep]
+        nis = _joseph_update(self._x, self._P, idx, np.ascontiguousarray(H), y, r_var)
         return float(nis), len(y)
 
     def _apply_relative(self, m: _m.Measurement) -> tuple[float, int]:
@@ -443,6 +462,25 @@ class NavFilter:
         y = _m.residual("relative", m.z, z_pred)[keep] - Hk @ (xb0 - xi)
         nis = _joseph_update(self._x, self._P, idx, Hk, y, sigma[keep] ** 2)
         return float(nis), int(keep.sum())
+
+
+def _station_curvature(m: _m.Measurement, x: np.ndarray, P: np.ndarray) -> float:
+    """The largest second-order term of a station model over the prior ``P`` (6, 6) of the object
+    at ``x``, in units of its σ: ``σ_p²/(2ρ)`` of the range, ``σ_p²/ρ²`` of the angles and
+    ``|ρ̇| σ_p²/ρ² + σ_p σ_w/ρ`` of the range rate (``σ_p², σ_w²``: traces of the position and
+    velocity blocks; ``ρ`` the range)."""
+    g = m.geometry
+    rel = g.r_ref + g.C @ x[:3] - g.r_station
+    rho = float(np.linalg.norm(rel))
+    pv, wv = P[0, 0] + P[1, 1] + P[2, 2], P[3, 3] + P[4, 4] + P[5, 5]
+    sigma = np.asarray(m.sigma, float)
+    if m.kind == "laser":
+        return 0.5 * pv / rho / sigma[0]
+    angles = pv / rho**2 / sigma[_m.ANGLES[m.kind][0]]
+    if m.kind == "optical":
+        return angles
+    rate = abs(m.z[3]) * pv / rho**2 + math.sqrt(pv * wv) / rho
+    return max(0.5 * pv / rho / sigma[0], angles, rate / sigma[3])
 
 
 def _azimuth_usable(grad_p: np.ndarray, pos_var: float, sigma_az: float) -> bool:

@@ -160,13 +160,16 @@ class GroundTracking:
     estimate of the ``objects`` at ``t0_s``; ``accel (M, 3)`` known accelerations via
     :meth:`commanded`."""
 
-    def __init__(self, problem, orbit, stations, objects, x0, P0, t0_s: float, rng, relative: bool):
+    def __init__(self, problem, orbit, stations, objects, x0, P0, t0_s: float, rng, relative: bool,
+                 accelerometers: bool = True):
         from .filter import NavFilter
 
         self.schedule = Schedule(problem, orbit, stations, objects, rng, relative)
         nav = problem.navigation
-        sigma_a = np.array([nav.process_noise_m_s2_rthz if o == 0 else
-                            math.hypot(nav.process_noise_m_s2_rthz, nav.accelerometer_noise_m_s2_rthz)
+        # process noise: the unmodelled accelerations, and for robots flown on their accelerometers
+        # the accelerometers' noise too (before the release they ride passively, like the target)
+        imu = nav.accelerometer_noise_m_s2_rthz if accelerometers else 0.0
+        sigma_a = np.array([nav.process_noise_m_s2_rthz if o == 0 else math.hypot(nav.process_noise_m_s2_rthz, imu)
                             for o in objects])
         self.filter = NavFilter(orbit.mean_motion_rad_s, x0, P0, sigma_a, t0_s=t0_s,
                                 max_latency_s=self.schedule.max_latency_s + 1.0)
@@ -265,7 +268,8 @@ def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: 
     x_true0 = np.asarray(x_true0, float).reshape(len(objects), 6)
     x_start_true = x_true0 @ hcw_stm(n, -T).T
     x0 = x_start_true + (np.sqrt(np.diag(P0)) * rng.standard_normal(P0.shape[0])).reshape(-1, 6)
-    trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=relative)
+    trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=relative,
+                         accelerometers=False)
     hist = []
     for t in trk.visits(_arc_times(problem, orbit, stations, -T, 0.0, record_s)):
         truth = x_start_true @ hcw_stm(n, t + T).T
