@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from ..orbit import hcw_stm
+from ..orbit import hcw_input_matrix, hcw_stm
 from . import frames
 from . import measurements as _m
 
@@ -355,19 +355,21 @@ class GroundNav:
                                        float(obs.t), self.rng, self.relative)
 
     def _accelerometers(self, t_s: float, truth) -> np.ndarray:
-        """Each robot's accelerometer over the last control interval: the mean non-gravitational
-        acceleration ``(w(t) − [Φ(Δt) x(t − Δt)]_w) / Δt`` of its true motion (thrust, tether, drag:
-        what HCW does not explain), plus white noise of the density over √Δt; the target's: 0."""
+        """Each robot's accelerometer over the last control interval: the constant non-gravitational
+        acceleration ``a`` with ``Γ_w(Δt) a = w(t) − [Φ(Δt) x(t − Δt)]_w`` (thrust, tether, drag: the
+        velocity change HCW does not explain), plus white noise of the density over √Δt; the
+        target's: 0."""
         t0, prev = self._prev
         dt = t_s - t0
         accel = np.zeros((truth.shape[0], 3))
         if dt <= 0.0:
             return accel
-        phi = hcw_stm(self.orbit.mean_motion_rad_s, dt)
-        drift = prev[1:] @ phi.T
+        n = self.orbit.mean_motion_rad_s
+        drift = prev[1:] @ hcw_stm(n, dt).T
+        # the constant acceleration a that HCW turns into this velocity change: Γ_w(Δt) a = Δw
+        a = np.linalg.solve(hcw_input_matrix(n, dt)[3:6], (truth[1:, 3:] - drift[:, 3:]).T).T
         density = self.problem.navigation.accelerometer_noise_m_s2_rthz
-        accel[1:] = (truth[1:, 3:] - drift[:, 3:]) / dt + density / math.sqrt(dt) * self.rng.standard_normal(
-            (truth.shape[0] - 1, 3))
+        accel[1:] = a + density / math.sqrt(dt) * self.rng.standard_normal((truth.shape[0] - 1, 3))
         return accel
 
     def __call__(self, obs):
