@@ -212,34 +212,43 @@ DEMO_APPROACH = {"approach.start_position_m": [0.0, -600.0, 0.0], "approach.dura
 def _demo_approach(out: Path, quiet: bool) -> str:
     """Plan an approach (600 m in 90 s to 15 m/s, LEO; peak thrust 0.7 N, inside the tracker's
     14-facet thrust polytope (80.7 % of the 1 N bound)) and fly it in the simulator with the
-    problem's disturbances, under the MPC tracker and open loop, through the capture; returns the
-    printed summary."""
+    problem's disturbances through the capture: under the MPC tracker on three navigation sources
+    (the true state; the problem's Gaussian errors; the ground stations' filter with the onboard
+    relative sensor) and open loop; returns the printed summary."""
     from . import load_problem
     from .mpc import fly
     from .plan import approach
 
     problem = load_problem(shipped("problems", "approach_leo"), DEMO_APPROACH)
     print("\n== planned approach: approach_leo.toml shortened to 600 m / 90 s, flown with its [disturbances]"
-          " under the MPC tracker and open loop, then the passive capture", flush=True)
+          " under the MPC tracker (navigation: truth, Gaussian noise, ground stations + relative sensor) and open"
+          " loop, then the passive capture", flush=True)
     plan = approach(problem)
     out.mkdir(parents=True, exist_ok=True)
     plan.save(out / "plan.h5")
-    flights = {mode: fly(plan, problem, mode, progress=not quiet) for mode in ("mpc", "open-loop")}
-    flights["mpc"].trajectory.save(out / "trajectory.h5")
-    flights["open-loop"].trajectory.save(out / "trajectory_open_loop.h5")
+    runs = (("MPC, noise", "mpc", "noise"), ("MPC, truth", "mpc", "truth"),
+            ("MPC, ground+relative", "mpc", "ground+relative"), ("open loop", "open-loop", "noise"))
+    flights = {label: fly(plan, problem.with_overrides({"navigation.source": source}), mode, progress=not quiet)
+               for label, mode, source in runs}
+    flights["MPC, noise"].trajectory.save(out / "trajectory.h5")
+    flights["MPC, ground+relative"].trajectory.save(out / "trajectory_ground_relative.h5")
+    flights["open loop"].trajectory.save(out / "trajectory_open_loop.h5")
     dv = ", ".join(f"{v:.2f}" for v in plan.delta_v_m_s())
     lines = [f"plan      {plan.status}, {plan.iterations} IPOPT iterations, {plan.solve_s:.2f} s; Δv per robot {dv} m/s"]
-    for mode, f in flights.items():
+    w = max(len(k) for k in flights)
+    for label, f in flights.items():
         m = f.metrics
-        lines.append(f"{mode:9s} miss position {m['miss_position_m']:.3f} m, velocity {m['miss_velocity_m_s']:.3f} m/s,"
+        nav = (f"; navigation error {m['nav_relative_error_m'] * 1e3:.2f} mm (σ {m['nav_relative_sigma_m'] * 1e3:.2f} mm)"
+               if "nav_relative_error_m" in m else "")
+        lines.append(f"{label:<{w}} miss position {m['miss_position_m']:.3f} m, velocity {m['miss_velocity_m_s']:.3f} m/s,"
                      f" shape {m['miss_shape_m']:.3f} m; captured {_fmt(m['captured'])},"
-                     f" max tension {m['max_tension_n']:.4g} N")
-    m = flights["mpc"].metrics
+                     f" max tension {m['max_tension_n']:.4g} N{nav}")
+    m = flights["MPC, noise"].metrics
     lines.append(f"MPC       step median {m['mpc_step_median_ms']:.2f} ms, p99 {m['mpc_step_p99_ms']:.2f} ms,"
                  f" failures {m['mpc_failures']}; disturbances of approach_leo.toml, seed {m.get('seed')}")
     text = "\n".join(lines)
     print(text)
-    print(f"wrote {out}/plan.h5, trajectory.h5 (MPC), trajectory_open_loop.h5")
+    print(f"wrote {out}/plan.h5, trajectory.h5 (MPC, noise), trajectory_ground_relative.h5, trajectory_open_loop.h5")
     return text
 
 

@@ -187,15 +187,17 @@ class GroundTracking:
         for m in self.schedule.due(t_s, np.asarray(truth, float)):
             heapq.heappush(self._queue, (m.arrival_s, self._seq, m))
             self._seq += 1
-        if t_s > self.filter.t_s:
-            self.filter.predict(t_s)
         arrived = []
         while self._queue and self._queue[0][0] <= t_s + _EPS_S:
             arrived.append(heapq.heappop(self._queue)[2])
+        # in time order, before the prediction to t_s: only a measurement older than the filter's
+        # time (one that another station's overtook) makes it go back and replay
         arrived.sort(key=lambda m: m.t_s)
         for m in arrived:
             self.filter.update(m)
         self.applied += len(arrived)
+        if t_s > self.filter.t_s:
+            self.filter.predict(t_s)
 
     def visits(self, times):
         """The instants ``times`` (sorted) and, between them, the arrival time of every measurement

@@ -21,10 +21,39 @@ __all__ = ["Case", "Study", "case_key", "set_key", "axis_keys", "problem_key_che
            "format_value"]
 
 _INDEXED = re.compile(r"^(?P<key>[A-Za-z_][\w.]*?)\[(?P<index>\d+)\]$")
+# a key inside the tables of a list of tables: "stations[*].latency_s" (each), "stations[0].kind"
+_IN_TABLES = re.compile(r"^(?P<key>[A-Za-z_][\w.]*?)\[(?P<index>\d+|\*)\]\.(?P<rest>[A-Za-z_][\w.]*)$")
+
+
+def _set_in_tables(data: dict, m: re.Match, value) -> dict:
+    base, index, rest = m.group("key"), m.group("index"), m.group("rest")
+    node = data
+    for depth, p in enumerate(base.split(".")):
+        if not isinstance(node, Mapping) or p not in node:
+            raise ProblemError(".".join(base.split(".")[: depth + 1]), "unknown key, or a list of tables not set yet")
+        node = node[p]
+    if not isinstance(node, (list, tuple)) or not all(isinstance(t, Mapping) for t in node):
+        raise ProblemError(base, "is not a list of tables")
+    tables = [dict(t) for t in node]
+    which = range(len(tables)) if index == "*" else [int(index)]
+    for i in which:
+        if i >= len(tables):
+            raise ProblemError(base, f"has {len(tables)} tables: index [{i}] is out of range")
+        from ..problem import apply_overrides
+
+        tables[i] = apply_overrides(tables[i], {rest: value})
+    from ..problem import apply_overrides
+
+    return apply_overrides(data, {base: tables})
 
 
 def set_key(data: dict, key: str, value) -> dict:
-    """Set dotted ``key`` (``a.b`` or ``a.b[i]``) in a copy of the problem mapping ``data``."""
+    """Set dotted ``key`` in a copy of the problem mapping ``data``: ``a.b``; ``a.b[i]``, one element
+    of a vector; ``a[i].b`` or ``a[*].b``, a key of one or of every table of a list of tables
+    (``stations[*].latency_s``)."""
+    t = _IN_TABLES.match(key)
+    if t is not None:
+        return _set_in_tables(data, t, value)
     m = _INDEXED.match(key)
     if m is None:
         from ..problem import apply_overrides
@@ -56,6 +85,21 @@ def axis_keys(axis: str) -> list[str]:
 
 def problem_key_check(key: str) -> ProblemError | None:
     """An unknown problem key in ``key`` (without building a problem)."""
+    t = _IN_TABLES.match(key)
+    if t is not None:  # a key of the tables of a list: checked against the list's table model
+        nested: dict = {}
+        node = nested
+        parts = t.group("key").split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        inner: dict = {}
+        leaf = inner
+        rest = t.group("rest").split(".")
+        for p in rest[:-1]:
+            leaf = leaf.setdefault(p, {})
+        leaf[rest[-1]] = 0
+        node[parts[-1]] = [inner]
+        return unknown_key_error(nested, Problem)
     m = _INDEXED.match(key)
     base = m.group("key") if m else key
     parts = base.split(".")
@@ -195,7 +239,10 @@ def make_cases(study: Study, base: dict, grid: dict, draws: dict, n_draws: int, 
 
 
 def format_value(v) -> str:
-    """A parameter value as case lists and errors show it (floats to 6 significant digits)."""
+    """A parameter value as case lists and errors show it (floats to 6 significant digits; a list
+    of named tables, such as ``stations``, by its names)."""
     if isinstance(v, float):
         return f"{v:.6g}"
+    if isinstance(v, (list, tuple)) and v and all(isinstance(t, Mapping) and "name" in t for t in v):
+        return "+".join(str(t["name"]) for t in v)
     return json.dumps(v) if not isinstance(v, str) else v

@@ -65,6 +65,8 @@ def _fmt(v) -> str:
         if math.isinf(v):
             return "∞" if v > 0 else "-∞"
         return f"{v:.4g}"
+    if isinstance(v, (list, tuple)) and v and all(isinstance(t, dict) and "name" in t for t in v):
+        return "+".join(str(t["name"]) for t in v)  # a list of named tables (stations) by its names
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
