@@ -172,3 +172,34 @@ def test_nav_command_refuses_bad_input(args, words, capsys):
 
     assert main(args) == 2
     assert words in capsys.readouterr().err
+
+
+def test_capture_timed_inside_a_pass(short_plan):
+    """approach.capture_in_pass: the approach starts when its capture (arrival and the capture
+    window) falls inside a pass of a station tracking the target, 60 s inside its rise and set;
+    the flight then starts at that time on the same orbit, and the station measures during it."""
+    from tetheropt import mpc
+    from tetheropt.plan import approach
+
+    problem = load_problem("approach_leo", SHORT | {"approach.capture_in_pass": True, "navigation.source": "ground"})
+    plan = approach(problem, "ipopt_fast")
+    cp = plan.meta["capture_pass"]
+    assert cp["wait_s"] > 0.0
+    later = problem.with_overrides(cp["orbit_overrides"])
+    # the same orbit, later: the reference state at the new start is the old one's at wait_s
+    r0, v0 = ReferenceOrbit.from_problem(problem).state(cp["wait_s"])
+    r1, v1 = ReferenceOrbit.from_problem(later).state(0.0)
+    assert np.allclose(r1, r0, atol=1e-3) and np.allclose(v1, v0, atol=1e-6)
+    T, window = plan.duration_s, problem.sim.duration_s
+    inside = [q for q in passes(later, T + window + 1200.0, start_s=-600.0) if q.station == cp["station"]
+              and q.rise_s + 60.0 - 1e-3 <= T and T + window <= q.set_s - 60.0 + 1e-3]
+    assert len(inside) == 1
+    flight = mpc.fly(plan, problem, "mpc").metrics
+    assert flight["nav_measurements"] > 0
+
+
+def test_capture_in_pass_needs_a_station_tracking_the_target():
+    from tetheropt.errors import ProblemError
+
+    with pytest.raises(ProblemError, match=r"^approach.capture_in_pass: needs a station that tracks the target"):
+        load_problem("approach_leo", {"approach.capture_in_pass": True, "stations": []})

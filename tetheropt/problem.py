@@ -528,6 +528,12 @@ class Approach(_Section):
     # robot's thrust norm), leaving the rest to a tracker (the MPC's inner polytope guarantees
     # 80.7 % of the ball; disturbances need more). 1.0: the whole bound.
     thrust_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+    # Start the approach when its capture (the arrival and the capture window, sim.duration_s)
+    # falls inside a pass of a station that tracks the target, at least pass_margin_s after its
+    # rise and before its set (the robots hold at the start point until then): the plan's
+    # start_utc (tetheropt.plan.capture_pass)
+    capture_in_pass: bool = False
+    pass_margin_s: NonNeg = 60.0
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -707,6 +713,10 @@ class Problem(_Section):
         r = self.reels
         if r.enabled is True and self.tether.topology == "none":
             raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")
+        if (self.approach is not None and self.approach.capture_in_pass
+                and not any("target" in s.tracks for s in self.stations)):
+            raise ValueError("approach.capture_in_pass: needs a station that tracks the target"
+                             " ([[stations]] with \"target\" in tracks)")
         if self.capture.mode == "active" and self.tether.topology == "none":
             raise ValueError("capture.mode: 'active' pulls the robots in with their reels; topology 'none' has no tether")
         if r.enabled is False and self.capture.mode == "active":

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import TetheroptError
 from ..nav import DisturbedCase
 from ..plan import open_loop
-from ..plan.verification import fly_plan
+from ..plan.verification import approach_problem, fly_plan
 from .plan_check import check_plan
 from .tracker import Tracker
 
@@ -77,8 +77,9 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         mode, ctl = "custom", controller
     else:
         raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
-    case = DisturbedCase(problem) if disturbed else DisturbedCase(
-        problem.with_overrides({"disturbances": {}, "navigation.source": "truth"}))
+    flown = approach_problem(plan, problem, capture_window_s) if plan.kind != "reel-in" else problem
+    case = DisturbedCase(flown) if disturbed else DisturbedCase(
+        flown.with_overrides({"disturbances": {}, "navigation.source": "truth"}))
     wrapped = case.wrap(ctl)
     metrics, traj = fly_plan(plan, problem, wrapped, prepare=case.prepare, capture_window_s=capture_window_s,
                              progress=progress)

@@ -142,6 +142,15 @@ class ReferenceOrbit:
         v[err != 0] = np.nan
         return r, v
 
+    def later(self, wait_s: float) -> dict:
+        """Problem overrides that start the same orbit ``wait_s`` seconds later: ``orbit.start_utc``,
+        and for the circular orbit the argument of latitude it has reached by then."""
+        out = {"orbit.start_utc": self.times(float(wait_s)).utc_datetime().isoformat()}
+        if self.kind == "altitude_km":
+            u0 = self.orbit.arg_latitude_deg or 0.0
+            out["orbit.arg_latitude_deg"] = float((u0 + math.degrees(self.mean_motion_rad_s * wait_s)) % 360.0)
+        return out
+
     def lvlh_basis(self, t_s) -> tuple[np.ndarray, np.ndarray]:
         """``(C (n, 3, 3), omega (n, 3))`` of :func:`frames.lvlh_basis` along the orbit."""
         return frames.lvlh_basis(*self.state(t_s))

@@ -118,9 +118,44 @@ def approach(problem, solver=None, *, warm_start: Plan | None = None, settings: 
     res = solve_with_fallbacks(nlp, num, start, warm_start)
     plan = _make_plan(problem, model, nlp, res, num.xs, num.P, build_s, d, integrator, st, n_taut)
     plan.meta.update(start.info)
+    if a.capture_in_pass:
+        plan.meta["capture_pass"] = capture_pass(problem, plan.duration_s)
     if not res.success and raise_on_fail:
         raise_failed(nlp.ms, res, num.lbg, num.ubg, plan, _failure_hint(problem, model, d, num))
     return plan
+
+
+CAPTURE_PASS_SEARCH_S = 2 * 86400.0  # how far ahead capture_pass looks for a pass
+
+
+def capture_pass(problem, duration_s: float) -> dict:
+    """The earliest start of an approach of ``duration_s`` whose capture (arrival, then the capture
+    window ``sim.duration_s``) falls inside a pass of a station that tracks the target, at least
+    ``approach.pass_margin_s`` inside it: ``{"wait_s", "start_utc", "station", "rise_utc", "set_utc",
+    "max_elevation_deg", "orbit_overrides"}`` (``orbit_overrides``: the problem keys that start the
+    flight then, :meth:`tetheropt.nav.orbits.ReferenceOrbit.later`)."""
+    from ..nav.orbits import ReferenceOrbit
+    from ..nav.stations import passes
+
+    a = problem.approach
+    tracking = {s.name for s in problem.stations if "target" in s.tracks}
+    if not tracking:
+        raise ProblemError("approach.capture_in_pass", "needs a station that tracks the target"
+                                                       " ([[stations]] with \"target\" in tracks)")
+    window = problem.sim.duration_s
+    orbit = ReferenceOrbit.from_problem(problem)
+    for p in passes(problem, CAPTURE_PASS_SEARCH_S + duration_s + window, orbit=orbit):
+        if p.station not in tracking:
+            continue
+        wait = max(0.0, p.rise_s + a.pass_margin_s - duration_s)
+        if wait + duration_s + window <= p.set_s - a.pass_margin_s:
+            over = orbit.later(wait)
+            return {"wait_s": wait, "start_utc": over["orbit.start_utc"], "station": p.station,
+                    "rise_utc": p.rise_utc, "set_utc": p.set_utc, "max_elevation_deg": p.max_elevation_deg,
+                    "orbit_overrides": over}
+    raise ProblemError("approach.capture_in_pass", f"no pass of {', '.join(sorted(tracking))} within"
+                                                   f" {CAPTURE_PASS_SEARCH_S / 86400:g} days holds the capture window"
+                                                   f" ({window:g} s) with {a.pass_margin_s:g} s margins")
 
 
 def solve_with_fallbacks(nlp: ApproachNLP, num: ApproachNumbers, start: StartingPoint,

@@ -91,19 +91,23 @@ def verify(plan: Plan, problem, controller=None, *, capture_window_s: float | No
 def approach_problem(plan: Plan, problem, capture_window_s: float | None = None):
     """The problem the simulator flies an approach ``plan`` in: the formation at the approach
     start, moving at the plan's start velocity, facing the approach direction, for the plan's
-    duration plus the capture window (default ``sim.duration_s``)."""
+    duration plus the capture window (default ``sim.duration_s``), starting at the plan's
+    ``start_utc`` when it timed the capture inside a pass."""
     if problem.approach is None:
         raise TetheroptError("verify: the problem has no [approach] section")
     meta = plan.meta
     d = np.asarray(meta["direction"], float)
     window = problem.sim.duration_s if capture_window_s is None else float(capture_window_s)
     v0 = np.asarray(problem.target.velocity_m_s, float) + np.asarray(meta["start_velocity_m_s"], float)
-    return problem.with_overrides({
+    overrides = {
         "initial.position_m": list(meta["start_position_m"]),
         "initial.velocity_m_s": v0.tolist(),
         "initial.normal": d.tolist(),
         "sim.duration_s": plan.duration_s + window,
-    })
+    }
+    # a capture timed inside a pass (approach.capture_in_pass): the flight starts when the plan says
+    overrides.update(meta.get("capture_pass", {}).get("orbit_overrides", {}))
+    return problem.with_overrides(overrides)
 
 
 def _fly_approach(plan: Plan, problem, controller=None, *, prepare: Prepare | None = None, progress: bool = False,
