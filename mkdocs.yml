@@ -48,6 +48,7 @@ nav:
   - Planning: planning.md
   - Reel-in: reel_in.md
   - Tracking: tracking.md
+  - Navigation from the ground: navigation.md
   - Reels and the active capture: reels_and_capture.md
   - Capture metric: capture_metric.md
   - Studies: studies.md

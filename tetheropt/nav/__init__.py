@@ -1,28 +1,32 @@
-"""Sensing and actuation errors between a controller and the simulator.
+"""Navigation: what the controller knows of the robots and the target, and what its thrusters deliver.
 
 Composition, not simulator changes: the simulator stays the judge of physics; what a controller
 sees and what its thrusters deliver are wrapped around it::
 
-    controller -> nav.Sensed(ctl, sensor) -> nav.Actuated(..., actuator) -> sim.simulate(problem, wrapped)
+    controller -> nav.Sensed(ctl, sensor, actuator) -> sim.simulate(problem, wrapped)
 
-- :class:`Truth`: the simulator's observation as is.
-- :class:`GaussianNav`: Gaussian errors on the robots' positions and velocities
-  (``disturbances.nav_position_sigma_m``, ``nav_velocity_sigma_m_s``), redrawn at every call.
-- :class:`ThrusterErrors`: relative thrust noise (redrawn every control step), a ± scale bias per
-  robot and a misalignment rotation per robot (both drawn once).
-- :func:`initial_dispersion`: the robots' start-state errors, and :func:`apply_initial_dispersion`
-  to a simulator's state.
-- :class:`DisturbedCase`: all of the above from a problem's ``[disturbances]`` section, one seed,
-  separate random streams, so open and closed loop fly the same disturbed case.
+``navigation.source`` picks the sensor (:class:`DisturbedCase`):
 
-Ground surveillance geometry (imported on first use; skyfield and sgp4 load with them):
+- "truth" — :class:`Truth`: the simulator's observation as is.
+- "noise" — :class:`GaussianNav`: Gaussian errors on the robots' positions and velocities
+  (``disturbances.nav_position_sigma_m``, ``nav_velocity_sigma_m_s``), white or first-order
+  Gauss-Markov (``navigation.noise_correlation_s``).
+- "ground", "ground+relative" — :class:`GroundNav` (``nav.ground``): the stations of
+  ``[[stations]]`` (radar, optical, laser) measure the target and the robots in their passes, with
+  noise, bias and latency; the onboard relative sensor measures robot -> target; a joint EKF
+  (:class:`NavFilter`, ``nav.filter``; models in ``nav.measurements``) propagated on HCW with the
+  robots' accelerometers gives the controller its estimates.
 
-- :class:`ReferenceOrbit` (``nav.orbits``): the problem's orbit in GCRS over the simulated time
-  ``t_s`` (SGP4 for a TLE, two-body Kepler for elements and the circular ``altitude_km`` orbit),
-  and the LVLH <-> inertial transform along it (``nav.frames``).
-- :class:`Station` (``nav.stations``): a ``[[stations]]`` entry's GCRS position, velocity and
-  East-North-Up axes; :func:`topocentric` range, azimuth and elevation; :func:`passes`
-  (:class:`Pass`) above each station's elevation mask.
+Also: :class:`ThrusterErrors` (noise, bias, misalignment), :func:`initial_dispersion` and
+:func:`apply_initial_dispersion` (the robots' start-state errors); :class:`DisturbedCase` builds
+them all from a problem, one seed, separate random streams, so open and closed loop fly the same
+disturbed case.
+
+Ground surveillance (imported on first use; skyfield and sgp4 load with them):
+:class:`ReferenceOrbit` (``nav.orbits``: the problem's orbit in GCRS, SGP4 for a TLE, two-body
+otherwise, and the LVLH <-> inertial transform of ``nav.frames``); :class:`Station` and
+:func:`passes` (``nav.stations``); :func:`analyse` (``nav.analysis``: the accuracy before and along
+a planned approach, what ``tetheropt nav`` prints).
 """
 
 import importlib as _importlib
@@ -31,7 +35,8 @@ from .disturbances import (DisturbedCase, GaussianNav, Sensed, ThrusterErrors, T
                            initial_dispersion)
 
 _LAZY = {"ReferenceOrbit": "orbits", "Station": "stations", "Pass": "stations", "passes": "stations",
-         "topocentric": "stations"}
+         "topocentric": "stations", "GroundNav": "ground", "NavFilter": "filter", "Measurement": "measurements",
+         "analyse": "analysis", "NavAnalysis": "analysis"}
 
 __all__ = ["DisturbedCase", "GaussianNav", "Sensed", "ThrusterErrors", "Truth", "apply_initial_dispersion",
            "initial_dispersion", *_LAZY]
