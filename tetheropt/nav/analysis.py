@@ -82,8 +82,11 @@ class NavAnalysis:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=True,
-                               gridspec_kw={"height_ratios": [max(len(self.stations), 1) * 0.35 + 0.6, 2, 2]})
+        fig = plt.figure(figsize=(10, 10.5))
+        grid = fig.add_gridspec(4, 1, height_ratios=[max(len(self.stations), 1) * 0.35 + 0.6, 2, 2, 2])
+        ax = [fig.add_subplot(grid[0])]
+        ax += [fig.add_subplot(grid[i], sharex=ax[0]) for i in (1, 2)]
+        zoom = fig.add_subplot(grid[3])
         names = [s["name"] for s in self.stations]
         for k, name in enumerate(names):
             spans = [(p.rise_s / 3600.0, p.duration_s / 3600.0) for p in self.passes if p.station == name]
@@ -107,6 +110,20 @@ class NavAnalysis:
             a.axvline(0.0, color="tab:green", ls="--", lw=1)
             a.axvline(self.capture_s / 3600.0, color="tab:red", ls=":", lw=1)
         ax[2].set_xlabel("time from the robots' release (h); green: release, red: planned capture")
+        # the approach itself, in seconds: where the relative sensor takes over
+        t0 = -0.1 * max(self.capture_s, 60.0)
+        for run, r in self.runs.items():
+            sel = r["t_s"] >= t0
+            c = colours.get(run, "tab:gray")
+            zoom.semilogy(r["t_s"][sel], r["sigma_relative_m"][sel], color=c, label=f"{run}: filter σ")
+            zoom.semilogy(r["t_s"][sel], r["error_relative_m"][sel], color=c, lw=0.7, ls="--",
+                          label=f"{run}: actual error")
+        zoom.axvline(0.0, color="tab:green", ls="--", lw=1)
+        zoom.axvline(self.capture_s, color="tab:red", ls=":", lw=1)
+        zoom.set_xlabel("the approach: time from the release (s)")
+        zoom.set_ylabel("relative position, worst robot (m)")
+        zoom.grid(True, which="both", alpha=0.3)
+        zoom.legend(loc="lower left", fontsize=7)
         fig.suptitle(f"{self.problem}: ground-supported navigation")
         fig.tight_layout()
         path = Path(path)
@@ -264,7 +281,8 @@ def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int =
         P0 = np.zeros((N, N))
         P0[np.ix_(idx, idx)] = P_order
         for k, name in enumerate(sensors):
-            series, at, counts = _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, record_s,
+            rec = min(record_s, max(T / 300.0, 0.1))  # the approach recorded finer: its last seconds matter
+            series, at, counts = _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, rec,
                                                  np.random.default_rng(streams[1 + k]), name == "ground+relative")
             runs[name] = {"series": [arc[i] + series[i] for i in range(5)], "at_capture": at, "counts": counts}
     else:
