@@ -471,7 +471,7 @@ def _station_curvature(m: _m.Measurement, x: np.ndarray, P: np.ndarray) -> float
     velocity blocks; ``ρ`` the range)."""
     g = m.geometry
     rel = g.r_ref + g.C @ x[:3] - g.r_station
-    rho = float(np.linalg.norm(rel))
+    rho = math.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2])
     pv, wv = P[0, 0] + P[1, 1] + P[2, 2], P[3, 3] + P[4, 4] + P[5, 5]
     sigma = np.asarray(m.sigma, float)
     if m.kind == "laser":

@@ -181,9 +181,11 @@ class GroundTracking:
         """The objects' sensed non-gravitational accelerations from ``t_s`` on (m/s², LVLH), (M, 3)."""
         self.filter.set_input(t_s, accel)
 
-    def step(self, t_s: float, truth) -> None:
+    def step(self, t_s: float, truth, predict: bool = True) -> None:
         """Take what falls due at ``t_s`` from the true states ``truth (M, 6)``, apply every
-        measurement that has arrived by ``t_s`` (at its own time) and predict to ``t_s``."""
+        measurement that has arrived by ``t_s`` (at its own time) and, with ``predict``, predict to
+        ``t_s`` (a filter nobody reads until later need not: the measurements that arrive late
+        then find it no further than their own time, and nothing is replayed)."""
         for m in self.schedule.due(t_s, np.asarray(truth, float)):
             heapq.heappush(self._queue, (m.arrival_s, self._seq, m))
             self._seq += 1
@@ -196,7 +198,7 @@ class GroundTracking:
         for m in arrived:
             self.filter.update(m)
         self.applied += len(arrived)
-        if t_s > self.filter.t_s:
+        if predict and t_s > self.filter.t_s:
             self.filter.predict(t_s)
 
     def visits(self, times):
@@ -275,14 +277,14 @@ def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: 
     hist = []
     for t in trk.visits(_arc_times(problem, orbit, stations, -T, 0.0, record_s)):
         truth = x_start_true @ hcw_stm(n, t + T).T
-        trk.step(t, truth)
-        if record_s is not None and abs(t / record_s - round(t / record_s)) < 1e-9:
+        on_record = record_s is not None and abs(t / record_s - round(t / record_s)) < 1e-9
+        trk.step(t, truth, predict=on_record)
+        if on_record:
             a = trk.accuracy(truth)
             rel = a["relative"]
             hist.append([t, a["objects"]["sigma_pos"][0], a["objects"]["err_pos"][0],
                          max(rel["sigma_pos"], default=math.nan), max(rel["err_pos"], default=math.nan)])
-    if trk.filter.t_s < 0.0:
-        trk.step(0.0, x_true0)
+    trk.step(0.0, x_true0)
     x, P = trk.estimate()
     return x, P, (np.array(hist) if hist else np.zeros((0, 5)))
 
