@@ -35,6 +35,19 @@ GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coef
 NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity changes by more
 NEWTON_MAX = 12
 NEWTON_CONTRACTION = 0.1  # an iteration that shrinks the update less than this refreshes S
+NEWTON_CYCLE = 3  # iterations in a row that flip an element and do not contract: no root (see _implicit_stage)
+# the cost switch: the measured cost, per node, of a TR-BDF2 step (its explicit evaluation, the
+# stages' set-up and the audit), a Newton iteration, a factorization of S, and a substep of the
+# explicit step (benchmarks/sim_step.py, 21- and 121-node nets; ns, the ratios are what matter)
+COST_STEP = 50.0
+COST_NEWTON = 44.0
+COST_FACTOR = 75.0
+COST_EXPLICIT = 26.0
+COST_EWMA = 0.25  # the weight of the newest macro-step in the running cost ratio
+HOLD_S = 0.05  # the explicit step flies this long after the free flight stopped paying, doubled per
+HOLD_DOUBLINGS = 6  # ... consecutive hold, at most this often (3.2 s)
+TRIAL_MACRO_STEPS = 40  # macro-steps of free flight that pay, in a row, reset the doubling
+DECLINES_IN_A_ROW = 2  # ... and this many declined macro-steps in a row hold at once
 SPEED_MARGIN = 2.0  # the hand-over bound: gap > SPEED_MARGIN × (largest closing speed) × the macro-step
 GAP_MARGIN_M = 0.05  # ... + this
 
@@ -60,10 +73,12 @@ def _inv3_sym(a, out):
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean, acc, blk,
-                  want_jacobian):
+                  want_jacobian, taut):
     """Accelerations (N, 3) into ``acc``: tether (eq. 1, the explicit step's law), thrust, the held
     drag and HCW. With ``want_jacobian`` the element blocks K_e (tangent stiffness, ``blk[e, 0]``)
-    and d êêᵀ (``blk[e, 1]``). Returns (the tether's damping power, the largest tension)."""
+    and d êêᵀ (``blk[e, 1]``), and ``taut[e]`` = 1 where element e pulls (0 slack). Returns (the
+    tether's damping power, the largest tension, the elements whose taut state differs from
+    ``taut``'s on entry)."""
     N = pos.shape[0]
     for i in range(N):
         acc[i, 0] = fdrag[i, 0]
@@ -71,6 +86,7 @@ def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot
         acc[i, 2] = fdrag[i, 2]
     p_damp = 0.0
     t_max = 0.0
+    flips = 0
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
         rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
@@ -92,6 +108,11 @@ def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot
             acc[j, 2] -= T * ez
             if T > t_max:
                 t_max = T
+        now = 1 if T > 0.0 else 0
+        if now != taut[e]:
+            flips += 1
+            if want_jacobian:
+                taut[e] = now
         if want_jacobian:
             kk, g, dd = 0.0, 0.0, 0.0  # the tangent at this iterate: a slack element has none
             if T > 0.0:
@@ -114,7 +135,7 @@ def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot
         ay = acc[i, 1] * im - 2.0 * n_mean * vel[i, 0]
         az = acc[i, 2] * im - nn * pos[i, 2]
         acc[i, 0], acc[i, 1], acc[i, 2] = ax, ay, az
-    return p_damp, t_max
+    return p_damp, t_max, flips
 
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
@@ -282,28 +303,40 @@ def clearance(pos, vel, tpos, tvel, edges, node_radius, prm):
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust, robot_nodes, fdrag,
-                    n_mean, acc, blk, order, parent, pedge, diag, dinv, off, tmp, rhs, dv, factored):
+                    n_mean, acc, blk, order, parent, pedge, diag, dinv, off, tmp, rhs, dv, factored, taut):
     """Solve y = b + c f(y) for y = (x, v): Newton on v with x = b_x + c v (``vel`` holds the first
     guess), the result in ``pos``, ``vel``. The residual is exact at every iterate; the matrix S is
-    the last one factored (``factored[0]`` its c), refreshed at the current iterate only when the
-    iterations contract slowly (an element tightened or went slack, or the tension changed): the
-    factorization serves both stages and many steps. Returns (the tether's damping power at the
-    solution, its largest tension, the iterations; −1 when not converged)."""
+    the last one factored (``factored[0]`` its c, ``taut`` its taut elements), refreshed at the
+    current iterate when an element tightened or went slack since (the generalized Jacobian of the
+    slack/taut switch: semi-smooth Newton) or when the iterations contract slowly: otherwise the
+    factorization serves both stages and many steps. Converged when the update, or the error left
+    estimated from the contraction θ (Hairer & Wanner IV.8: θ/(1 − θ) × the update; at the first
+    iteration θ of the last solve, ``factored[2]``), is below the tolerance. An element that
+    tightens while stretching takes the damping force d × rate at once (eq. 1 jumps at L = l₀), so
+    the equations may have no root: iterates that keep flipping an element without contracting
+    (``NEWTON_CYCLE`` in a row) stop the solve. Returns (the tether's damping power at the
+    solution, its largest tension, the iterations; their negative when not converged)."""
     N = pos.shape[0]
     it = 0
+    cycling = 0
     prev = np.inf
     refresh = factored[0] != c
     while True:
         for i in range(N):
             for a in range(3):
                 pos[i, a] = bx[i, a] + c * vel[i, a]
-        p, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean,
-                              acc, blk, refresh)
-        if it == NEWTON_MAX:
-            return p, tm, -1
+        p, tm, flips = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
+                                     n_mean, acc, blk, refresh, taut)
+        if it == NEWTON_MAX or cycling == NEWTON_CYCLE:
+            return p, tm, -max(it, 1)
+        if flips > 0 and not refresh:
+            refresh = True
+            p, tm, flips = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
+                                         n_mean, acc, blk, True, taut)
         for i in range(N):
             for a in range(3):
                 rhs[i, a] = node_mass[i] * (bv[i, a] + c * acc[i, a] - vel[i, a])
+        fresh = refresh
         if refresh:
             _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp)
             factored[0] = c
@@ -316,17 +349,20 @@ def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damp
                 vel[i, a] += dv[i, a]
                 big = max(big, abs(dv[i, a]))
         it += 1
-        # converged when the update, or the error left estimated from the contraction θ of the
-        # last two updates (Hairer & Wanner IV.8: θ/(1 − θ) × the last update), is below the
-        # tolerance; the damping power and tension reported are those of the last evaluation
-        theta = big / prev if it > 1 else 1.0
+        if it > 1:
+            theta = big / prev
+            factored[2] = theta
+        else:  # the last solve's contraction, if S is the same
+            theta = 1.0 if fresh else factored[2]
+        # the damping power and tension reported are those of the last evaluation
         if big < NEWTON_TOL or (theta < 0.5 and big * theta / (1.0 - theta) < NEWTON_TOL):
             for i in range(N):
                 for a in range(3):
                     pos[i, a] = bx[i, a] + c * vel[i, a]
             return p, tm, it
-        if big > NEWTON_CONTRACTION * prev:
+        if it > 1 and big > NEWTON_CONTRACTION * prev:
             refresh = True
+        cycling = cycling + 1 if flips > 0 and it > 1 and big > 0.5 * prev else 0
         prev = big
 
 
@@ -334,11 +370,12 @@ def _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damp
 def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, drag_area, robot_nodes, thrust, edges,
                    EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia, inv_inertia, audit, ff_audit,
                    peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp, x0, v0, a1, xg, vg, bx, bv,
-                   rhs, dv, R, tw, stats, backup, factored):
+                   rhs, dv, R, tw, stats, backup, factored, taut):
     """``n_sub`` TR-BDF2 steps of ``h`` (module docstring), the audit booked over the call. Returns
     1; 0 when a stage's Newton iterations did not converge (the state is then restored from the
     call's start: the caller takes the explicit step); or −(node + 1) of the first node whose
-    position became non-finite. ``stats`` [steps, Newton iterations, declined calls] accumulate."""
+    position became non-finite. ``stats`` [steps, Newton iterations (declined calls' too), declined
+    calls] accumulate; ``factored[1]`` the factorizations."""
     n_mean = prm[P_N]
     target_on = prm[P_TARGET_ON] > 0.0
     t_mass = prm[P_T_MASS]
@@ -369,8 +406,8 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
     for _ in range(n_sub):
         if prm[P_RHO] > 0.0:  # drag held over the step, as over the explicit step's drag windows
             K.drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
-        p0, tm = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag, n_mean,
-                               a1, blk, False)
+        p0, tm, _ = tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot_nodes, fdrag,
+                                  n_mean, a1, blk, False, taut)
         t_peak = max(t_peak, tm)
         for i in range(N):  # trapezoid over γh: y_g = y + c (f(y) + f(y_g))
             for a in range(3):
@@ -378,20 +415,26 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
                 v0[i, a] = vel[i, a]
                 bx[i, a] = pos[i, a] + c * vel[i, a]
                 bv[i, a] = vel[i, a] + c * a1[i, a]
+                vel[i, a] += g * h * a1[i, a]  # the first guess: explicit Euler over γh
         pg, tm, it1 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
                                       robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
-                                      rhs, dv, factored)
+                                      rhs, dv, factored, taut)
         t_peak = max(t_peak, tm)
-        for i in range(N):  # BDF2 over the rest: y₁ = w₀ y_g − w₁ y + c f(y₁)
-            for a in range(3):
-                xg[i, a] = pos[i, a]
-                vg[i, a] = vel[i, a]
-                bx[i, a] = w0 * pos[i, a] - w1 * x0[i, a]
-                bv[i, a] = w0 * vel[i, a] - w1 * v0[i, a]
-        p1, tm, it2 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest, thrust,
-                                      robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag, dinv, off, tmp,
-                                      rhs, dv, factored)
-        t_peak = max(t_peak, tm)
+        it2 = 0
+        p1 = 0.0
+        if it1 > 0:
+            for i in range(N):  # BDF2 over the rest: y₁ = w₀ y_g − w₁ y + c f(y₁)
+                for a in range(3):
+                    xg[i, a] = pos[i, a]
+                    vg[i, a] = vel[i, a]
+                    bx[i, a] = w0 * pos[i, a] - w1 * x0[i, a]
+                    bv[i, a] = w0 * vel[i, a] - w1 * v0[i, a]
+                    vel[i, a] = v0[i, a] + (vel[i, a] - v0[i, a]) / g  # the first guess: extrapolated to t + h
+            p1, tm, it2 = _implicit_stage(c, bx, bv, pos, vel, node_mass, inv_mass, edges, stiff, damping, rest,
+                                          thrust, robot_nodes, fdrag, n_mean, a1, blk, order, parent, pedge, diag,
+                                          dinv, off, tmp, rhs, dv, factored, taut)
+            t_peak = max(t_peak, tm)
+        stats[1] += abs(it1) + abs(it2)
         if it1 < 0 or it2 < 0:  # not converged: decline the whole call
             for i in range(N):
                 for a in range(3):
@@ -407,7 +450,6 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
             stats[2] += 1
             return 0.0
         stats[0] += 1
-        stats[1] += it1 + it2
         for i in range(N):
             for a in range(3):
                 w_drag += fdrag[i, a] * (pos[i, a] - x0[i, a])
@@ -476,7 +518,15 @@ class FreeFlight:
 
     :meth:`advance` integrates a macro-step by TR-BDF2 when the flight is free (no contact, grip or
     reel in play, and no body able to reach the target's bounding sphere within the step, with
-    margin) and returns None otherwise: the caller then takes the explicit step."""
+    margin) and pays, and returns None otherwise: the caller then takes the explicit step.
+
+    The cost switch: each macro-step's cost, counted from its steps, Newton iterations and
+    factorizations (``COST_*`` per node) plus, when it is declined, the explicit step's for the same
+    interval, is divided by the explicit step's; when the running mean of that ratio
+    (``cost_ratio``, weight ``COST_EWMA``) exceeds 1, or ``DECLINES_IN_A_ROW`` macro-steps in a row
+    were declined, the explicit step flies for ``HOLD_S``, doubled
+    for each hold that follows the last without ``TRIAL_MACRO_STEPS`` paying macro-steps between
+    them. Counted, not timed: a run is reproducible."""
 
     def __init__(self, model, state):
         self.model, self.state = model, state
@@ -489,10 +539,17 @@ class FreeFlight:
         self.work = dict(blk=z((E, 2, 3, 3)), diag=z((N, 3, 3)), dinv=z((N, 3, 3)), off=z((E, 3, 3)), tmp=z((3, 3)),
                          x0=z((N, 3)), v0=z((N, 3)), a1=z((N, 3)), xg=z((N, 3)), vg=z((N, 3)), bx=z((N, 3)),
                          bv=z((N, 3)), rhs=z((N, 3)), dv=z((N, 3)), R=z((3, 3)), tw=z((5, 13)),
-                         backup=z((3 * N + 4, 3)), factored=z(2))  # [c of the factored S, factorizations]
+                         backup=z((3 * N + 4, 3)), factored=z(3),  # [c of the factored S, factorizations, last contraction]
+                         taut=np.zeros(E, np.int64))  # the taut elements of the factored S
         self.stats = np.zeros(3, np.int64)  # TR-BDF2 steps, Newton iterations, declined macro-steps
         self.macro_steps = 0  # macro-steps taken in free flight (and explicit substeps, by the caller)
         self.switches: list[float] = []  # times of the hand-overs between the two integrators
+        self.cost_ratio = None  # running cost of the free flight over the explicit step's (None: a trial starts)
+        self.holds: list[float] = []  # times the cost switch handed over to the explicit step
+        self.hold_until = -math.inf  # s, the explicit step flies until then
+        self._doublings = 0
+        self._paying = 0  # paying macro-steps in a row
+        self._declined = 0  # declined macro-steps in a row
         self._last = None
 
     def free(self, steps: int) -> bool:
@@ -508,7 +565,7 @@ class FreeFlight:
     def advance(self, steps: int) -> float | None:
         """Advance ``steps`` substeps' time by TR-BDF2 if the flight is free: the new time (or a
         negative node code as :meth:`Simulator.advance`), or None (nothing done)."""
-        if not self.free(steps):
+        if self.state.t < self.hold_until or not self.free(steps):
             self._switch(False)
             return None
         self._switch(True)
@@ -516,14 +573,20 @@ class FreeFlight:
         dt = m.prm[K.P_DT]
         H = steps * dt
         n_sub = max(1, math.ceil(H / self.step_s - 1e-9))
+        done, newton, factored = self.stats[0], self.stats[1], w["factored"][1]
         r = trbdf2_advance(n_sub, H / n_sub, m.prm, s.pos, s.vel, s.body_mass, s.inv_mass, m.node_radius, m.drag_area,
                          m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, s.target_pos,
                          s.target_vel, s.target_quat, s.target_omega, m.inertia, m.inv_inertia, s.audit, s.audit_ff,
                          s.peaks, s.scratch["fdrag"], self.order, self.parent, self.pedge, s.scratch["stiff"],
                          w["blk"], w["diag"], w["dinv"], w["off"], w["tmp"], w["x0"], w["v0"], w["a1"], w["xg"],
-                         w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"], w["tw"], self.stats, w["backup"], w["factored"])
+                         w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"], w["tw"], self.stats, w["backup"], w["factored"],
+                         w["taut"])
         if r < 0:
             return r
+        cost = (COST_STEP * (self.stats[0] - done) + COST_NEWTON * (self.stats[1] - newton)
+                + COST_FACTOR * (w["factored"][1] - factored))
+        explicit = COST_EXPLICIT * steps
+        self._book((cost + (explicit if r == 0 else 0.0)) / explicit, r == 0)
         if r == 0:  # the implicit stages did not converge (a violent tether): the explicit step
             self._switch(False)
             return None
@@ -532,6 +595,23 @@ class FreeFlight:
         s.scratch["tload"][:] = 0.0
         s.t = s.t + steps * dt
         return s.t
+
+    def _book(self, ratio: float, declined: bool) -> None:
+        """The cost switch (class docstring): one macro-step's cost ratio."""
+        self.cost_ratio = ratio if self.cost_ratio is None else self.cost_ratio + COST_EWMA * (ratio - self.cost_ratio)
+        self._declined = self._declined + 1 if declined else 0
+        if self.cost_ratio <= 1.0 and self._declined < DECLINES_IN_A_ROW:
+            self._paying += 1
+            if self._paying >= TRIAL_MACRO_STEPS:
+                self._doublings = 0
+            return
+        t = float(self.state.t)
+        self.holds.append(t)
+        self.hold_until = t + HOLD_S * 2.0 ** self._doublings
+        self._doublings = min(self._doublings + 1, HOLD_DOUBLINGS)
+        self._paying = 0
+        self._declined = 0
+        self.cost_ratio = None
 
     def _switch(self, free: bool) -> None:
         if self._last is not None and self._last != free:
