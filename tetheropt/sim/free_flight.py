@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels as K
+from .trajectory import ENERGY_TERMS
 from .model import P_N, P_RHO, P_T_DRAG, P_T_MASS, P_VAIR_X, P_VAIR_Y, P_VAIR_Z, P_T_RADIUS, P_TARGET_ON, P_RMAX, P_EDGE_R, P_REELS_ON
 
 GAMMA = 2.0 - math.sqrt(2.0)  # TR-BDF2's split: both stages then share one coefficient c = γh/2
@@ -483,6 +484,121 @@ def trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, dr
     return 1.0
 
 
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def _record(k, t, prm, pos, vel, node_mass, node_inv_inertia, node_omega, robot_nodes, edges, EA, damping, rest,
+            tension, tpos, tvel, tquat, tomega, inertia, peaks, audit, base_audit, ff_audit, base_ff, term_audit, R,
+            out_t, out_pos, out_vel, out_tension, out_tpos, out_tvel, out_tquat, out_tomega, out_peaks, out_energy,
+            out_work):
+    """Output sample ``k`` of a free-flight state, as ``Simulator``'s recorder takes it: the tensions
+    (refreshed in ``tension`` by the explicit step's law), the energy terms as
+    :func:`kernels.mechanical_energy` counts them (no contact or grip in free flight) and the audit
+    since the run's start (``term_audit``: the audit entry of each energy term; −1 a term of the
+    state, −2 the free-flight term); the running peaks are reset."""
+    out_t[k] = t
+    tau = prm[K.P_KV_TAU]
+    t_max = 0.0
+    elastic = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+        L = math.sqrt(rx * rx + ry * ry + rz * rz)
+        T = 0.0
+        l0 = rest[e]
+        if L > l0:
+            kk = EA[e] / l0
+            rate = ((vel[j, 0] - vel[i, 0]) * rx + (vel[j, 1] - vel[i, 1]) * ry + (vel[j, 2] - vel[i, 2]) * rz) / L
+            T = K.kelvin_voigt_tension(kk, K.element_damping(damping[e], tau, kk), L, l0, rate)
+            elastic += 0.5 * kk * (L - l0) ** 2
+        tension[e] = T
+        out_tension[k, e] = T
+        t_max = max(t_max, T)
+    ke = 0.0
+    for i in range(pos.shape[0]):
+        ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        for a in range(3):
+            out_pos[k, i, a] = pos[i, a]
+            out_vel[k, i, a] = vel[i, a]
+    for r in range(robot_nodes.shape[0]):  # robot spin, ½ I |ω|²
+        n = robot_nodes[r]
+        if node_inv_inertia[n] > 0.0:
+            ke += 0.5 * (node_omega[n, 0] ** 2 + node_omega[n, 1] ** 2 + node_omega[n, 2] ** 2) / node_inv_inertia[n]
+    ke_t = 0.0
+    if prm[P_TARGET_ON] > 0.0:
+        ke_t = 0.5 * prm[P_T_MASS] * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
+        for a in range(3):
+            for b in range(3):
+                ke_t += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    K.quat_to_matrix(tquat, R)
+    for a in range(3):
+        out_tpos[k, a] = tpos[a]
+        out_tvel[k, a] = tvel[a]
+        out_tomega[k, a] = tomega[a] - prm[P_N] * R[2, a]
+    for a in range(4):
+        out_tquat[k, a] = tquat[a]
+    out_peaks[k, 0] = max(peaks[K.K_TENSION], t_max)
+    out_peaks[k, 1] = peaks[K.K_PENETRATION]
+    out_peaks[k, 2] = peaks[K.K_CONTACT_FORCE]
+    out_peaks[k, 3] = peaks[K.K_CONTACTS]
+    for q in range(peaks.shape[0]):
+        peaks[q] = 0.0
+    for q in range(term_audit.shape[0]):
+        a = term_audit[q]
+        out_energy[k, q] = audit[a] - base_audit[a] if a >= 0 else ff_audit[0] - base_ff if a == -2 else 0.0
+    out_energy[k, 0], out_energy[k, 1], out_energy[k, 2] = ke, ke_t, elastic
+    out_work[k] = (audit[K.A_WORK_THRUST] - base_audit[K.A_WORK_THRUST] + audit[K.A_WORK_DRAG]
+                   - base_audit[K.A_WORK_DRAG] + audit[K.A_WORK_ORBIT] - base_audit[K.A_WORK_ORBIT]
+                   + max(audit[K.A_WORK_REEL] - base_audit[K.A_WORK_REEL], 0.0))
+
+
+@njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
+def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv_mass, node_radius, drag_area,
+                   robot_nodes, thrust, edges, EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia,
+                   inv_inertia, audit, ff_audit, peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp,
+                   x0, v0, a1, xg, vg, bx, bv, rhs, dv, R, tw, stats, backup, factored, taut, seg_clear, tload,
+                   node_inv_inertia, node_omega, base_audit, base_ff, term_audit, cost, out_t, out_pos, out_vel,
+                   out_tension, out_tpos, out_tvel, out_tquat, out_tomega, out_peaks, out_energy, out_work):
+    """Up to ``n_samples`` macro-steps of ``steps`` substeps (``n_sub`` TR-BDF2 steps each), each
+    ended by output sample ``k0 + j`` (:func:`_record`), while the hand-over bound holds
+    (:meth:`FreeFlight.free`'s clearance test) and the stages converge. ``cost[j]`` the counted cost
+    of macro-step j (``COST_*``, per node). Returns (macro-steps flown, 1; 0 when the next was
+    declined or not free; −(node + 1) of a non-finite node)."""
+    dt = prm[K.P_DT]
+    H = steps * dt
+    h = H / n_sub
+    for j in range(n_samples):
+        if prm[P_TARGET_ON] > 0.0:
+            gap, vmax = clearance(pos, vel, tpos, tvel, edges, node_radius, prm)
+            if not gap > SPEED_MARGIN * vmax * H + GAP_MARGIN_M:
+                return j, 0.0
+        s0, n0, f0 = stats[0], stats[1], factored[1]
+        r = trbdf2_advance(n_sub, h, prm, pos, vel, node_mass, inv_mass, node_radius, drag_area, robot_nodes, thrust,
+                           edges, EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia, inv_inertia, audit,
+                           ff_audit, peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp, x0, v0,
+                           a1, xg, vg, bx, bv, rhs, dv, R, tw, stats, backup, factored, taut)
+        cost[j] = COST_STEP * (stats[0] - s0) + COST_NEWTON * (stats[1] - n0) + COST_FACTOR * (factored[1] - f0)
+        if r < 0.0:
+            return j, r
+        if r == 0.0:
+            return j, 0.0
+        for e in range(seg_clear.shape[0]):  # the explicit step's segment clearances are stale after the jump
+            seg_clear[e] = 0.0
+        for q in range(tload.shape[0]):
+            tload[q] = 0.0
+        t = t + H
+        _record(k0 + j, t, prm, pos, vel, node_mass, node_inv_inertia, node_omega, robot_nodes, edges, EA, damping,
+                rest, tension, tpos, tvel, tquat, tomega, inertia, peaks, audit, base_audit, ff_audit, base_ff,
+                term_audit, R, out_t, out_pos, out_vel, out_tension, out_tpos, out_tvel, out_tquat, out_tomega,
+                out_peaks, out_energy, out_work)
+    return n_samples, 1.0
+
+
+# the audit entry of each energy term of the trajectory (-1: a term of the state, -2: the free-flight term)
+TERM_AUDIT = np.array([-1, -1, -1, -1, -1, K.A_DISS_TETHER, K.A_DISS_CONTACT, K.A_DISS_FRICTION, K.A_DISS_GRIP,
+                       K.A_WORK_THRUST, K.A_WORK_DRAG, K.A_WORK_ORBIT, K.A_WORK_SWITCH, K.A_WORK_REEL,
+                       K.A_DISS_CLUTCH, K.A_DISS_REEL, -2], np.int64)
+assert len(TERM_AUDIT) == len(ENERGY_TERMS) and ENERGY_TERMS[-1] == "dissipated_free_flight"
+
+
 def _tree(node_count: int, edges: np.ndarray):
     """(order, parent, parent element) of the tether graph, every node after its children; None
     when the graph has a cycle (the block elimination needs a forest)."""
@@ -540,7 +656,8 @@ class FreeFlight:
                          x0=z((N, 3)), v0=z((N, 3)), a1=z((N, 3)), xg=z((N, 3)), vg=z((N, 3)), bx=z((N, 3)),
                          bv=z((N, 3)), rhs=z((N, 3)), dv=z((N, 3)), R=z((3, 3)), tw=z((5, 13)),
                          backup=z((3 * N + 4, 3)), factored=z(3),  # [c of the factored S, factorizations, last contraction]
-                         taut=np.zeros(E, np.int64))  # the taut elements of the factored S
+                         taut=np.zeros(E, np.int64),  # the taut elements of the factored S
+                         cost=z(8))  # the counted cost of each macro-step of a trbdf2_samples call
         self.stats = np.zeros(3, np.int64)  # TR-BDF2 steps, Newton iterations, declined macro-steps
         self.macro_steps = 0  # macro-steps taken in free flight (and explicit substeps, by the caller)
         self.switches: list[float] = []  # times of the hand-overs between the two integrators
@@ -550,6 +667,7 @@ class FreeFlight:
         self._doublings = 0
         self._paying = 0  # paying macro-steps in a row
         self._declined = 0  # declined macro-steps in a row
+        self._declined_next = False  # advance_samples declined the next macro-step
         self._last = None
 
     def free(self, steps: int) -> bool:
@@ -565,7 +683,8 @@ class FreeFlight:
     def advance(self, steps: int) -> float | None:
         """Advance ``steps`` substeps' time by TR-BDF2 if the flight is free: the new time (or a
         negative node code as :meth:`Simulator.advance`), or None (nothing done)."""
-        if self.state.t < self.hold_until or not self.free(steps):
+        if self._declined_next or self.state.t < self.hold_until or not self.free(steps):
+            self._declined_next = False
             self._switch(False)
             return None
         self._switch(True)
@@ -595,6 +714,45 @@ class FreeFlight:
         s.scratch["tload"][:] = 0.0
         s.t = s.t + steps * dt
         return s.t
+
+    def advance_samples(self, n: int, steps: int, rec, k0: int, base_audit: np.ndarray) -> int:
+        """Fly up to ``n`` macro-steps of ``steps`` substeps by TR-BDF2, each ended by an output
+        sample recorded into ``rec`` (the simulator's recorder, samples ``k0``…), while the flight is
+        free and pays: the macro-steps flown (the next then falls to :meth:`advance`), or a negative
+        node code as :meth:`Simulator.advance`. Only the state's series are written; what holds over
+        the macro-steps (thrust, rest lengths, grips, reels) is the caller's to fill."""
+        m, s, w = self.model, self.state, self.work
+        if self._declined_next or s.t < self.hold_until or not self.free(steps):
+            return 0
+        dt = m.prm[K.P_DT]
+        n_sub = max(1, math.ceil(steps * dt / self.step_s - 1e-9))
+        declined = self.stats[2]
+        S, cost = rec.series, self.work["cost"]
+        if cost.size < n:
+            cost = self.work["cost"] = np.zeros(n)
+        j, r = trbdf2_samples(
+            n, steps, n_sub, s.t, k0, m.prm, s.pos, s.vel, s.body_mass, s.inv_mass, m.node_radius, m.drag_area,
+            m.robot_nodes, s.thrust, m.edges, m.EA, m.damping, s.rest, s.tension, s.target_pos, s.target_vel,
+            s.target_quat, s.target_omega, m.inertia, m.inv_inertia, s.audit, s.audit_ff, s.peaks, s.scratch["fdrag"],
+            self.order, self.parent, self.pedge, s.scratch["stiff"], w["blk"], w["diag"], w["dinv"], w["off"],
+            w["tmp"], w["x0"], w["v0"], w["a1"], w["xg"], w["vg"], w["bx"], w["bv"], w["rhs"], w["dv"], w["R"],
+            w["tw"], self.stats, w["backup"], w["factored"], w["taut"], s.seg_clear, s.scratch["tload"],
+            m.node_inv_inertia, s.node_omega, base_audit, rec.base_ff, TERM_AUDIT, cost, S["t"], S["node_pos"],
+            S["node_vel"], S["tension"], S["target_pos"], S["target_vel"], S["target_quat"], S["target_omega"],
+            rec.peaks, rec.energy_rows, S["energy_work"])
+        if r < 0:
+            return int(r)
+        explicit = COST_EXPLICIT * steps
+        for q in range(j):
+            self._book(cost[q] / explicit, False)
+        if j:
+            self._switch(True)
+            self.macro_steps += j
+            s.t = float(S["t"][k0 + j - 1])
+        if self.stats[2] > declined:  # the next macro-step is the explicit step's
+            self._book((cost[j] + explicit) / explicit, True)
+            self._declined_next = True
+        return j
 
     def _book(self, ratio: float, declined: bool) -> None:
         """The cost switch (class docstring): one macro-step's cost ratio."""

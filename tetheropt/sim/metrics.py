@@ -86,11 +86,23 @@ def reach_m(traj: Trajectory) -> float:
     return TETHER_REACH * _arm_length(traj) + _target_radius(traj)
 
 
-def _body_frame(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """(T,3,3) attitude matrices body -> LVLH and (T,N,3) node positions about the centre, body axes."""
-    R = quat_matrix(traj.target_quat)
-    P = np.einsum("tji,tnj->tni", R, traj.node_pos - traj.target_pos[:, None, :])
+def _body_frame(traj: Trajectory, k: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    """(T,3,3) attitude matrices body -> LVLH and (T,N,3) node positions about the centre, body axes
+    (of the samples ``k``)."""
+    R = quat_matrix(traj.target_quat[k])
+    P = np.einsum("tji,tnj->tni", R, traj.node_pos[k] - traj.target_pos[k][:, None, :])
     return R, P
+
+
+def _near(traj: Trajectory, radius: float) -> np.ndarray:
+    """Indices of the samples at which a node or a tether segment may be within ``radius`` of the
+    target's centre (every point of a segment is within half its length of an end node); a sample
+    with a non-finite node counts as near."""
+    d = np.linalg.norm(traj.node_pos - traj.target_pos[:, None, :], axis=2).min(axis=1)
+    edges = np.asarray(traj.edges, np.int64).reshape(-1, 2)
+    if len(edges):
+        d = d - 0.5 * np.linalg.norm(traj.node_pos[:, edges[:, 1]] - traj.node_pos[:, edges[:, 0]], axis=2).max(axis=1)
+    return np.nonzero(~(d > radius * (1.0 + 1e-9) + 1e-9))[0]
 
 
 def enclosure_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -100,14 +112,20 @@ def enclosure_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     com_in = np.zeros(T, bool)
     if traj.target_vertices.size == 0 or traj.node_pos.shape[1] < 4:
         return share, com_in
-    _, P = _body_frame(traj)  # the hull test in body axes: the vertices are fixed there
+    # the hull lies in the net's LVLH bounding box: where that misses the target's bounding sphere
+    # (every vertex and the centre lie in it), nothing is inside the hull
+    r_t = _target_radius(traj) * (1.0 + 1e-9) + 1e-9
+    c = traj.target_pos
+    gap = np.maximum(traj.node_pos.min(axis=1) - c, 0.0) + np.maximum(c - traj.node_pos.max(axis=1), 0.0)
+    near = np.nonzero(~(np.linalg.norm(gap, axis=1) > r_t))[0]
+    _, P = _body_frame(traj, near)  # the hull test in body axes: the vertices are fixed there
     verts = np.asarray(traj.target_vertices, float)
     tol = 1e-9
-    lo, hi = P.min(axis=1) - tol, P.max(axis=1) + tol  # (T, 3) the net's bounding box, body axes
+    lo, hi = P.min(axis=1, initial=np.inf) - tol, P.max(axis=1, initial=-np.inf) + tol  # the net's box, body axes
     probes = np.vstack([np.zeros((1, 3)), verts])
     maybe = np.all((probes[None] >= lo[:, None]) & (probes[None] <= hi[:, None]), axis=2).any(axis=1)
-    for k in np.nonzero(maybe & np.isfinite(P).all(axis=(1, 2)))[0]:  # nothing outside the box is inside the hull
-        pts = P[k]
+    for q in np.nonzero(maybe & np.isfinite(P).all(axis=(1, 2)))[0]:  # nothing outside the box is inside the hull
+        k, pts = near[q], P[q]
         try:
             eq = ConvexHull(pts).equations  # a·x + b <= 0 inside
         except QhullError:  # flat or degenerate net: encloses nothing
@@ -140,12 +158,13 @@ def closure_series(traj: Trajectory, directions: np.ndarray | None = None) -> tu
     if rho <= 0.0 or T == 0 or N == 0 or K == 0:
         return blocked.mean(axis=1) if K else np.zeros(T), blocked
     L, r2 = reach_m(traj), rho * rho
-    _, P = _body_frame(traj)
+    close = _near(traj, L + rho)  # elsewhere no node or segment reaches a path's capsule
+    _, P = _body_frame(traj, close)
     P = np.where(np.isfinite(P), P, 1e30)  # a non-finite node blocks nothing
     edges = np.asarray(traj.edges, np.int64).reshape(-1, 2)
     i0, i1 = edges[:, 0], edges[:, 1]
     D32 = D.astype(np.float32)
-    for k0 in range(0, T, _CHUNK):
+    for k0 in range(0, len(close), _CHUNK):
         p = P[k0:k0 + _CHUNK]  # (t, N, 3)
         # nodes: squared distance to each path, (t, K, N) in float32 (metres: ~1e-6 m resolution)
         pd = D32 @ p.astype(np.float32).transpose(0, 2, 1)
@@ -186,7 +205,7 @@ def closure_series(traj: Trajectory, directions: np.ndarray | None = None) -> tu
                 far = aa_ + uL * (2 * ae_ + uL * ee_) - 2 * L * (ad + uL * ed) + L * L <= r2
                 hit = inner | far
                 blk[ti[hit], ki[hit]] = True
-        blocked[k0:k0 + _CHUNK] = blk
+        blocked[close[k0:k0 + _CHUNK]] = blk
     return blocked.mean(axis=1), blocked
 
 

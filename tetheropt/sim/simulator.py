@@ -194,6 +194,23 @@ class Simulator:
                 t_new = None
                 if self.free_flight is not None:
                     self.free_flight.state = s  # (a caller may have replaced the state)
+                    # whole output intervals before the next controller call: flown and sampled in one call
+                    end = total if controller is None else min(total, (step // ctl_every + 1) * ctl_every)
+                    n = (end - step) // out_every if step % out_every == 0 else 0
+                    if n > 0:
+                        j = self.free_flight.advance_samples(n, out_every, rec, k_out, base_audit)
+                        if j < 0:
+                            error = f"non-finite position of node {-j - 1} near t ≈ {s.t:.6g} s"
+                            break
+                        if j > 0:
+                            rec.held(k_out, k_out + j, self)
+                            step += j * out_every
+                            if bar is not None:
+                                bar.update(j * out_every * dt)
+                            error, k_out = rec.check_growth(k_out, k_out + j, e_ref, p.sim.energy_growth_limit)
+                            if error is not None:
+                                break
+                            continue
                     t_new = self.free_flight.advance(nxt - step)
                 if t_new is None:
                     t_new = self.advance(nxt - step)
@@ -262,7 +279,9 @@ class _Recorder:
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
             "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
         }
-        self.energy = {k: z(n) for k in ENERGY_TERMS}
+        self.energy_rows = z((n, len(ENERGY_TERMS)))  # one row a sample; ``energy`` its columns
+        self.energy = {k: self.energy_rows[:, i] for i, k in enumerate(ENERGY_TERMS)}
+        self.peaks = z((n, 4))  # (peak tension, penetration, contact force, contacts) of free-flight samples
         self.events: list[dict] = []
         self.base_ff = 0.0  # the free-flight audit at the run's start
 
@@ -303,6 +322,35 @@ class _Recorder:
                                                                        a[K.A_WORK_ORBIT])
         S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT] + max(a[K.A_WORK_REEL], 0.0)
 
+    def held(self, k0: int, k1: int, sim: Simulator) -> None:
+        """Samples k0…k1−1 recorded by the free flight: the series it leaves to the caller (what
+        holds over its macro-steps: thrust, rest lengths, grips, reels, robot spin; no contact)."""
+        s, S, rn = sim.state, self.series, sim.model.robot_nodes
+        sl = slice(k0, k1)
+        S["rest_length"][sl], S["thrust"][sl], S["grip"][sl] = s.rest, s.thrust, s.grip_on
+        S["robot_omega"][sl] = s.node_omega[rn]
+        S["arm_length"][sl], S["reel_tension"][sl], S["stored_length"][sl] = (s.arm_length,
+                                                                             s.scratch["reel_book"][:, 5], s.reel_stored)
+        S["reel_k"][sl], S["grip_anchor"][sl], S["grip_normal"][sl] = s.reel_k, s.grip_anchor, s.grip_normal
+        S["reel_speed"][sl], S["reel_command"][sl] = s.reel_speed, s.reel_cmd
+        S["contact"][sl] = s.node_depth[rn] > 0.0
+        S["contact_force"][sl], S["contact_torque"][sl] = 0.0, 0.0
+        P = self.peaks
+        S["peak_tension"][sl], S["peak_penetration"][sl] = P[sl, 0], P[sl, 1]
+        S["peak_contact_force"][sl], S["contact_count"][sl] = P[sl, 2], P[sl, 3]
+        self.energy_rows[sl, 3:5] = 0.0
+
+    def check_growth(self, k0: int, k1: int, e_ref: float, limit: float) -> tuple[str | None, int]:
+        """(the runaway-energy message of the first of samples k0…k1−1 whose energy exceeds ``limit`` ×
+        (the start's + the work in), or None; the samples to keep)."""
+        for k in range(k0, k1):
+            work_in = abs(self.series["energy_work"][k])
+            if self.energy_total(k) > limit * (e_ref + work_in):
+                return (f"runaway energy at t = {self.series['t'][k]:.6g} s: {self.energy_total(k):.4g} J against"
+                        f" {e_ref:.4g} J at start and {work_in:.4g} J of work in (limit ×{limit:g}); node"
+                        f" {self.fastest_node(k)} is the fastest"), k + 1
+        return None, k1
+
     def energy_total(self, k: int) -> float:
         e = self.energy
         return float(sum(e[x][k] for x in ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential",
@@ -316,7 +364,7 @@ class _Recorder:
         S = {k: v[:n] for k, v in self.series.items() if k != "energy_work"}
         poly = sim.problem.target.polyhedron
         faces = [np.asarray(f, np.int64) for f in poly.faces] if poly is not None else []
-        return Trajectory(**S, energy={k: v[:n] for k, v in self.energy.items()}, node_mass=m.node_mass.copy(),
+        return Trajectory(**S, energy={k: v[:n].copy() for k, v in self.energy.items()}, node_mass=m.node_mass.copy(),
                           edges=m.edges.copy(), robot_nodes=m.robot_nodes.copy(), target_vertices=m.shape_verts.copy(),
                           target_faces=faces, events=list(self.events), problem=sim.problem.to_dict(),
                           dt_s=sim.problem.sim.dt_s, wall_time_s=wall_s, breaking_load_n=m.breaking_load_n,
