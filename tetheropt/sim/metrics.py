@@ -36,8 +36,10 @@ are the co-motion measure at the last sample.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 from scipy.spatial import ConvexHull, QhullError
 
 from ..orbit import quat_matrix
@@ -94,14 +96,34 @@ def _body_frame(traj: Trajectory, k: np.ndarray | slice = slice(None)) -> tuple[
     return R, P
 
 
+@njit(cache=True)
+def _reach_gap(node_pos, target_pos, edges, out):
+    """Per sample, a lower bound of the distance of every node and tether segment to the target's
+    centre: the nearest node's distance less half the longest element (every point of a segment
+    is within half its length of an end node)."""
+    for k in range(node_pos.shape[0]):
+        d2 = np.inf
+        for i in range(node_pos.shape[1]):
+            x = node_pos[k, i, 0] - target_pos[k, 0]
+            y = node_pos[k, i, 1] - target_pos[k, 1]
+            z = node_pos[k, i, 2] - target_pos[k, 2]
+            d2 = min(d2, x * x + y * y + z * z)
+        l2 = 0.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            x = node_pos[k, j, 0] - node_pos[k, i, 0]
+            y = node_pos[k, j, 1] - node_pos[k, i, 1]
+            z = node_pos[k, j, 2] - node_pos[k, i, 2]
+            l2 = max(l2, x * x + y * y + z * z)
+        out[k] = math.sqrt(d2) - 0.5 * math.sqrt(l2)
+
+
 def _near(traj: Trajectory, radius: float) -> np.ndarray:
     """Indices of the samples at which a node or a tether segment may be within ``radius`` of the
-    target's centre (every point of a segment is within half its length of an end node); a sample
-    with a non-finite node counts as near."""
-    d = np.linalg.norm(traj.node_pos - traj.target_pos[:, None, :], axis=2).min(axis=1)
-    edges = np.asarray(traj.edges, np.int64).reshape(-1, 2)
-    if len(edges):
-        d = d - 0.5 * np.linalg.norm(traj.node_pos[:, edges[:, 1]] - traj.node_pos[:, edges[:, 0]], axis=2).max(axis=1)
+    target's centre (:func:`_reach_gap`); a sample with a non-finite node counts as near."""
+    d = np.empty(traj.t.size)
+    _reach_gap(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.target_pos, float),
+               np.asarray(traj.edges, np.int64).reshape(-1, 2), d)
     return np.nonzero(~(d > radius * (1.0 + 1e-9) + 1e-9))[0]
 
 
