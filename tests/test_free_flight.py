@@ -2,6 +2,8 @@
 states the law or criterion it checks. The reference is always the explicit step
 (``sim.free_flight = "full"``) flying the same problem under the same controller."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -85,6 +87,49 @@ def test_switching_back_and_forth_follows_the_explicit_step():
     scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
     assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
     assert fast.energy["dissipated_free_flight"].min() > -1e-6 * scale
+
+
+def _slack_taut_flight(mode):
+    """A contact-free flight whose arms go slack and taut every few macro-steps: the outward thrust
+    reverses at 20 rad/s, with seeded noise on top (the tracker's commands under disturbances)."""
+    p = tetheropt.load_problem("approach_leo", {
+        "tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 2.0, "initial.position_m": [0, -50, 0],
+        "initial.velocity_m_s": [0, 1.0, 0], "tether.damping_model": "material", "sim.free_flight": mode})
+    sim = Simulator(p)
+    rn = sim.model.robot_nodes
+    d = sim.state.pos[rn] - sim.state.pos[0]
+    push = 0.2 * d / np.linalg.norm(d, axis=1)[:, None]
+    rng = np.random.default_rng(1)
+    noise = lambda: 0.3 * rng.normal(size=push.shape)
+    with warnings.catch_warnings():  # the noise saturates the thrusters at times
+        warnings.simplefilter("ignore", UserWarning)
+        return sim.run(lambda t, obs: push * (1.0 + 1.5 * np.sin(20.0 * t)) + [0.0, 0.1, 0.05] + noise()), sim
+
+
+def test_cost_switch_bounds_the_cost_of_declines():
+    """Arms switching slack and taut (declined macro-steps): the cost switch holds the explicit step,
+    so that the free flight's cost counted from its steps, Newton iterations and factorizations
+    plus the explicit step's substeps (``COST_*``) stays within 1.2× the explicit step's alone,
+    declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
+    follows the explicit step's: robots within 1 mm and, the arms snapping taut at up to 1 N of
+    thrust, 1 mm/s (docs/free_flight.md: 42 µm and 0.86 mm/s measured); the audit closes."""
+    full, _ = _slack_taut_flight("full")
+    fast, sim = _slack_taut_flight("fast")
+    ff, m = sim.free_flight, sim.model
+    steps, newton, declined = ff.stats
+    per_macro = int(round(1.0 / (sim.problem.sim.output_rate_hz * sim.problem.sim.dt_s)))
+    total = int(round(sim.problem.sim.duration_s / sim.problem.sim.dt_s))
+    explicit = total - ff.macro_steps * per_macro  # the substeps the explicit step flew, re-flights included
+    cost = (FF.COST_STEP * steps + FF.COST_NEWTON * newton + FF.COST_FACTOR * ff.work["factored"][1]
+            + FF.COST_EXPLICIT * explicit)
+    assert declined > 0 and ff.holds and ff.macro_steps > 20
+    assert cost < 1.2 * FF.COST_EXPLICIT * total, (cost / (FF.COST_EXPLICIT * total), ff.stats, len(ff.holds))
+    assert declined <= FF.DECLINES_IN_A_ROW * (len(ff.holds) + 1)
+    rn = full.robot_nodes
+    assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3
+    assert np.abs(fast.node_vel[:, rn] - full.node_vel[:, rn]).max() < 1e-3
+    scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
+    assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
 
 
 def test_hand_over_before_contact():
