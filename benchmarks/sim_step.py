@@ -5,7 +5,7 @@ drag, HCW, target or audit) -- the floor any lumped-mass tether code pays. Phase
 flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Free flight
 (``sim.free_flight = "fast"``): the same net 100 m from the cube, the wall time per simulated
 second of the free-flight step (TR-BDF2 at sim.free_flight_step_s, in output intervals of 5 ms) against the explicit
-step's, alternating in the same run. Also the whole 3 s paper capture and its real-time factor.
+step's, alternating in the same run, beside the ratio the cost switch counts (free_flight.COST_*). Also the whole 3 s paper capture and its real-time factor.
 Medians of repeated runs; one core.
 
     python benchmarks/sim_step.py [--repeats 5] [--json benchmarks/results/sim_step.json]
@@ -26,6 +26,7 @@ from numba import njit
 
 import tetheropt
 from tetheropt.sim import Simulator, simulate
+from tetheropt.sim import free_flight as FF
 from tetheropt.sim.kernels import FASTMATH
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,6 +109,8 @@ def free_flight_pair(problem, interval_s: float, blocks: int) -> tuple[list[floa
     sim.advance(2)
     assert sim.free_flight.advance(n) is not None, "the free-flight bound refused a net 100 m away"
     explicit, free = [], []
+    ff = sim.free_flight
+    counts0 = (*ff.stats[:2], ff.work["factored"][1])
     for _ in range(blocks):
         sim.state.pos[:], sim.state.vel[:] = start
         t0 = time.perf_counter()
@@ -115,9 +118,13 @@ def free_flight_pair(problem, interval_s: float, blocks: int) -> tuple[list[floa
         explicit.append((time.perf_counter() - t0) / interval_s)
         sim.state.pos[:], sim.state.vel[:] = start
         t0 = time.perf_counter()
-        sim.free_flight.advance(n)
+        ff.advance(n)
         free.append((time.perf_counter() - t0) / interval_s)
-    return explicit, free
+    steps, newton, factored = (c1 - c0 for c1, c0 in zip((*ff.stats[:2], ff.work["factored"][1]), counts0))
+    # the cost switch's model (tetheropt.sim.free_flight.COST_*): explicit over free flight, counted
+    counted = FF.COST_EXPLICIT * n * blocks / (FF.COST_STEP * steps + FF.COST_NEWTON * newton
+                                               + FF.COST_FACTOR * factored)
+    return explicit, free, counted
 
 
 def main() -> None:
@@ -144,13 +151,15 @@ def main() -> None:
         f, r = statistics.median(full), statistics.median(ref)
         rows.append({"phase": phase, "contacts": contacts, "full_us_step": f * 1e6, "reference_us_step": r * 1e6,
                      "full_ns_node_step": f * 1e9 / N, "reference_ns_node_step": r * 1e9 / N, "ratio": f / r})
-    explicit, free = [], []
+    explicit, free, counted = [], [], []
     for _ in range(args.repeats):
-        e_, f_ = free_flight_pair(problem, 1.0 / problem.sim.output_rate_hz, 4)
+        e_, f_, c_ = free_flight_pair(problem, 1.0 / problem.sim.output_rate_hz, 4)
         explicit += e_
         free += f_
+        counted.append(c_)
     e, f = statistics.median(explicit), statistics.median(free)
-    free_row = {"explicit_s_per_s": e, "free_flight_s_per_s": f, "ratio": e / f}
+    free_row = {"explicit_s_per_s": e, "free_flight_s_per_s": f, "ratio": e / f,
+                "counted_ratio": statistics.median(counted)}
     simulate(problem.with_overrides({"sim.duration_s": 0.01}))  # compile everything a run calls first
     walls = []
     for _ in range(max(1, args.repeats // 2)):
@@ -167,7 +176,7 @@ def main() -> None:
         print(f"{r['phase']:10s} {r['contacts']:8d} {r['full_us_step']:13.3f} {r['reference_us_step']:12.3f}"
               f" {r['full_ns_node_step']:18.2f} {r['reference_ns_node_step']:17.2f} {r['ratio']:6.2f}")
     print(f"\nfree flight (100 m away): explicit step {e:.3f} s wall per simulated s, free-flight step"
-          f" {f:.4f} -> {e / f:.0f}x")
+          f" {f:.4f} -> {e / f:.0f}x (the cost switch's count: {free_row['counted_ratio']:.0f}x)")
     print(f"\nwhole capture: {capture['simulated_s']:.2f} s simulated in {wall:.2f} s wall"
           f" -> real-time factor {capture['realtime_factor']:.2f}")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -240,11 +240,26 @@ def relative_motion_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     (body axes), so the frame's own turn at the orbital rate is already taken out."""
     R = quat_matrix(traj.target_quat)
     w = np.einsum("tij,tj->ti", R, traj.target_omega)  # relative to LVLH, LVLH axes
-    r = traj.node_pos - traj.target_pos[:, None, :]
-    v = traj.node_vel - traj.target_vel[:, None, :] - np.cross(w[:, None, :], r)
-    speed = np.linalg.norm(v, axis=2)
+    speed = np.empty(traj.node_pos.shape[:2])
+    _relative_speed(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.node_vel, float),
+                    np.ascontiguousarray(traj.target_pos, float), np.ascontiguousarray(traj.target_vel, float), w,
+                    speed)
     ke = 0.5 * (speed * speed) @ np.asarray(traj.node_mass, float)
     return ke, speed
+
+
+@njit(cache=True)
+def _relative_speed(node_pos, node_vel, target_pos, target_vel, w, out):
+    """|v − v_t − ω × (r − r_t)| of every node at every sample into ``out`` (T, N)."""
+    for k in range(node_pos.shape[0]):
+        for i in range(node_pos.shape[1]):
+            rx = node_pos[k, i, 0] - target_pos[k, 0]
+            ry = node_pos[k, i, 1] - target_pos[k, 1]
+            rz = node_pos[k, i, 2] - target_pos[k, 2]
+            vx = node_vel[k, i, 0] - target_vel[k, 0] - (w[k, 1] * rz - w[k, 2] * ry)
+            vy = node_vel[k, i, 1] - target_vel[k, 1] - (w[k, 2] * rx - w[k, 0] * rz)
+            vz = node_vel[k, i, 2] - target_vel[k, 2] - (w[k, 0] * ry - w[k, 1] * rx)
+            out[k, i] = math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
 def _series(traj: Trajectory) -> dict:
