@@ -118,6 +118,26 @@ def _reach_gap(node_pos, target_pos, edges, out):
         out[k] = math.sqrt(d2) - 0.5 * math.sqrt(l2)
 
 
+@njit(cache=True)
+def _box_gap(node_pos, target_pos, out):
+    """Per sample, the distance of the target's centre to the nodes' bounding box (LVLH axes; NaN
+    with a non-finite node)."""
+    for k in range(node_pos.shape[0]):
+        g2 = 0.0
+        for a in range(3):
+            lo, hi = np.inf, -np.inf
+            for i in range(node_pos.shape[1]):
+                x = node_pos[k, i, a]
+                if not math.isfinite(x):
+                    lo = hi = math.nan
+                    break
+                lo, hi = min(lo, x), max(hi, x)
+            c = target_pos[k, a]
+            d = max(lo - c, 0.0) + max(c - hi, 0.0) if math.isfinite(lo) else math.nan
+            g2 += d * d
+        out[k] = math.sqrt(g2)
+
+
 def _near(traj: Trajectory, radius: float) -> np.ndarray:
     """Indices of the samples at which a node or a tether segment may be within ``radius`` of the
     target's centre (:func:`_reach_gap`); a sample with a non-finite node counts as near."""
@@ -137,9 +157,9 @@ def enclosure_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     # the hull lies in the net's LVLH bounding box: where that misses the target's bounding sphere
     # (every vertex and the centre lie in it), nothing is inside the hull
     r_t = _target_radius(traj) * (1.0 + 1e-9) + 1e-9
-    c = traj.target_pos
-    gap = np.maximum(traj.node_pos.min(axis=1) - c, 0.0) + np.maximum(c - traj.node_pos.max(axis=1), 0.0)
-    near = np.nonzero(~(np.linalg.norm(gap, axis=1) > r_t))[0]
+    gap = np.empty(T)
+    _box_gap(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.target_pos, float), gap)
+    near = np.nonzero(~(gap > r_t))[0]
     _, P = _body_frame(traj, near)  # the hull test in body axes: the vertices are fixed there
     verts = np.asarray(traj.target_vertices, float)
     tol = 1e-9

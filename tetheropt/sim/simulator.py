@@ -341,15 +341,17 @@ class _Recorder:
         self.energy_rows[sl, 3:5] = 0.0
 
     def check_growth(self, k0: int, k1: int, e_ref: float, limit: float) -> tuple[str | None, int]:
-        """(the runaway-energy message of the first of samples k0…k1−1 whose energy exceeds ``limit`` ×
-        (the start's + the work in), or None; the samples to keep)."""
-        for k in range(k0, k1):
-            work_in = abs(self.series["energy_work"][k])
-            if self.energy_total(k) > limit * (e_ref + work_in):
-                return (f"runaway energy at t = {self.series['t'][k]:.6g} s: {self.energy_total(k):.4g} J against"
-                        f" {e_ref:.4g} J at start and {work_in:.4g} J of work in (limit ×{limit:g}); node"
-                        f" {self.fastest_node(k)} is the fastest"), k + 1
-        return None, k1
+        """(the runaway-energy message of the first of samples k0…k1−1 whose energy (the first five
+        terms: the state's) exceeds ``limit`` × (the start's + the work in), or None; the samples to
+        keep)."""
+        work = np.abs(self.series["energy_work"][k0:k1])
+        over = np.nonzero(self.energy_rows[k0:k1, :5].sum(axis=1) > limit * (e_ref + work))[0]
+        if not over.size:
+            return None, k1
+        k = k0 + int(over[0])
+        return (f"runaway energy at t = {self.series['t'][k]:.6g} s: {self.energy_total(k):.4g} J against"
+                f" {e_ref:.4g} J at start and {work[k - k0]:.4g} J of work in (limit ×{limit:g}); node"
+                f" {self.fastest_node(k)} is the fastest"), k + 1
 
     def energy_total(self, k: int) -> float:
         e = self.energy
