@@ -122,8 +122,8 @@ def free_flight_pair(problem, interval_s: float, blocks: int) -> tuple[list[floa
         free.append((time.perf_counter() - t0) / interval_s)
     steps, newton, factored = (c1 - c0 for c1, c0 in zip((*ff.stats[:2], ff.work["factored"][1]), counts0))
     # the cost switch's model (tetheropt.sim.free_flight.COST_*): explicit over free flight, counted
-    counted = FF.COST_EXPLICIT * n * blocks / (FF.COST_STEP * steps + FF.COST_NEWTON * newton
-                                               + FF.COST_FACTOR * factored)
+    N = sim.model.node_count
+    counted = FF.explicit_cost(N, n * blocks) / FF.counted_cost(N, steps, newton, factored)
     return explicit, free, counted
 
 

@@ -109,7 +109,7 @@ def _slack_taut_flight(mode):
 def test_cost_switch_bounds_the_cost_of_declines():
     """Arms switching slack and taut (declined macro-steps): the cost switch holds the explicit step,
     so that the free flight's cost counted from its steps, Newton iterations and factorizations
-    plus the explicit step's substeps (``COST_*``) stays within 1.2× the explicit step's alone,
+    plus the explicit step's substeps (``counted_cost``, ``explicit_cost``) stays within 1.2× the explicit step's alone,
     declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
     follows the explicit step's: robots within 1 mm and, the arms snapping taut at up to 1 N of
     thrust, 1 mm/s (docs/free_flight.md: 42 µm and 0.86 mm/s measured); the audit closes."""
@@ -120,10 +120,10 @@ def test_cost_switch_bounds_the_cost_of_declines():
     per_macro = int(round(1.0 / (sim.problem.sim.output_rate_hz * sim.problem.sim.dt_s)))
     total = int(round(sim.problem.sim.duration_s / sim.problem.sim.dt_s))
     explicit = total - ff.macro_steps * per_macro  # the substeps the explicit step flew, re-flights included
-    cost = (FF.COST_STEP * steps + FF.COST_NEWTON * newton + FF.COST_FACTOR * ff.work["factored"][1]
-            + FF.COST_EXPLICIT * explicit)
+    N = m.node_count
+    cost = FF.counted_cost(N, steps, newton, ff.work["factored"][1]) + FF.explicit_cost(N, explicit)
     assert declined > 0 and ff.holds and ff.macro_steps > 20
-    assert cost < 1.2 * FF.COST_EXPLICIT * total, (cost / (FF.COST_EXPLICIT * total), ff.stats, len(ff.holds))
+    assert cost < 1.2 * FF.explicit_cost(N, total), (cost / FF.explicit_cost(N, total), ff.stats, len(ff.holds))
     assert declined <= FF.DECLINES_IN_A_ROW * (len(ff.holds) + 1)
     rn = full.robot_nodes
     assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3

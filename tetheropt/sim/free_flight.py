@@ -37,13 +37,16 @@ NEWTON_TOL = 1e-7  # m/s, a stage's Newton iterations stop when no velocity chan
 NEWTON_MAX = 12
 NEWTON_CONTRACTION = 0.1  # an iteration that shrinks the update less than this refreshes S
 NEWTON_CYCLE = 3  # iterations in a row that flip an element and do not contract: no root (see _implicit_stage)
-# the cost switch: the measured cost, per node, of a TR-BDF2 step (its explicit evaluation, the
-# stages' set-up and the audit), a Newton iteration, a factorization of S, and a substep of the
-# explicit step (benchmarks/sim_step.py, 21- and 121-node nets; ns, the ratios are what matter)
+# the cost switch: the measured cost (ns; the ratios are what matter), per node, of a TR-BDF2 step
+# (its explicit evaluation, the stages' set-up and the audit), a Newton iteration and a
+# factorization of S (a regression of a tracked approach's macro-steps, 21 nodes, on their counts),
+# and of a substep of the explicit step: fixed plus per node (the 21-node flight and the 121-node
+# one of benchmarks/sim_step.py)
 COST_STEP = 50.0
 COST_NEWTON = 44.0
 COST_FACTOR = 75.0
-COST_EXPLICIT = 26.0
+COST_EXPLICIT_SUBSTEP = 370.0
+COST_EXPLICIT = 8.4
 COST_EWMA = 0.25  # the weight of the newest macro-step in the running cost ratio
 HOLD_S = 0.05  # the explicit step flies this long after the free flight stopped paying, doubled per
 HOLD_DOUBLINGS = 6  # ... consecutive hold, at most this often (3.2 s)
@@ -560,7 +563,7 @@ def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv
     """Up to ``n_samples`` macro-steps of ``steps`` substeps (``n_sub`` TR-BDF2 steps each), each
     ended by output sample ``k0 + j`` (:func:`_record`), while the hand-over bound holds
     (:meth:`FreeFlight.free`'s clearance test) and the stages converge. ``cost[j]`` the counted cost
-    of macro-step j (``COST_*``, per node). Returns (macro-steps flown, 1; 0 when the next was
+    of macro-step j (``COST_*``). Returns (macro-steps flown, 1; 0 when the next was
     declined or not free; −(node + 1) of a non-finite node)."""
     dt = prm[K.P_DT]
     H = steps * dt
@@ -575,7 +578,8 @@ def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv
                            edges, EA, damping, rest, tension, tpos, tvel, tquat, tomega, inertia, inv_inertia, audit,
                            ff_audit, peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp, x0, v0,
                            a1, xg, vg, bx, bv, rhs, dv, R, tw, stats, backup, factored, taut)
-        cost[j] = COST_STEP * (stats[0] - s0) + COST_NEWTON * (stats[1] - n0) + COST_FACTOR * (factored[1] - f0)
+        cost[j] = pos.shape[0] * (COST_STEP * (stats[0] - s0) + COST_NEWTON * (stats[1] - n0)
+                                  + COST_FACTOR * (factored[1] - f0))
         if r < 0.0:
             return j, r
         if r == 0.0:
@@ -590,6 +594,16 @@ def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv
                 term_audit, R, out_t, out_pos, out_vel, out_tension, out_tpos, out_tvel, out_tquat, out_tomega,
                 out_peaks, out_energy, out_work)
     return n_samples, 1.0
+
+
+def counted_cost(nodes: int, steps, newton, factorizations) -> float:
+    """The cost switch's count of TR-BDF2 work (ns on the machine of the ``COST_*`` constants)."""
+    return nodes * (COST_STEP * steps + COST_NEWTON * newton + COST_FACTOR * factorizations)
+
+
+def explicit_cost(nodes: int, substeps) -> float:
+    """The cost switch's count of ``substeps`` of the explicit step."""
+    return (COST_EXPLICIT_SUBSTEP + COST_EXPLICIT * nodes) * substeps
 
 
 # the audit entry of each energy term of the trajectory (-1: a term of the state, -2: the free-flight term)
@@ -637,7 +651,7 @@ class FreeFlight:
     margin) and pays, and returns None otherwise: the caller then takes the explicit step.
 
     The cost switch: each macro-step's cost, counted from its steps, Newton iterations and
-    factorizations (``COST_*`` per node) plus, when it is declined, the explicit step's for the same
+    factorizations (:func:`counted_cost`) plus, when it is declined, the explicit step's for the same
     interval, is divided by the explicit step's; when the running mean of that ratio
     (``cost_ratio``, weight ``COST_EWMA``) exceeds 1, or ``DECLINES_IN_A_ROW`` macro-steps in a row
     were declined, the explicit step flies for ``HOLD_S``, doubled
@@ -702,9 +716,8 @@ class FreeFlight:
                          w["taut"])
         if r < 0:
             return r
-        cost = (COST_STEP * (self.stats[0] - done) + COST_NEWTON * (self.stats[1] - newton)
-                + COST_FACTOR * (w["factored"][1] - factored))
-        explicit = COST_EXPLICIT * steps
+        cost = counted_cost(m.node_count, self.stats[0] - done, self.stats[1] - newton, w["factored"][1] - factored)
+        explicit = explicit_cost(m.node_count, steps)
         self._book((cost + (explicit if r == 0 else 0.0)) / explicit, r == 0)
         if r == 0:  # the implicit stages did not converge (a violent tether): the explicit step
             self._switch(False)
@@ -742,7 +755,7 @@ class FreeFlight:
             rec.peaks, rec.energy_rows, S["energy_work"])
         if r < 0:
             return int(r)
-        explicit = COST_EXPLICIT * steps
+        explicit = explicit_cost(m.node_count, steps)
         for q in range(j):
             self._book(cost[q] / explicit, False)
         if j:
