@@ -102,11 +102,13 @@ def run_pipeline(pipeline: str, problem_data: dict, solver: dict | None = None):
 
 
 def warm_kernels(problem_data: dict | None = None) -> float:
-    """Compile/load the simulator's numba kernels in this process (a few steps of a tiny problem).
+    """Compile/load the simulator's numba kernels in this process (a few steps of a tiny problem),
+    the free flight's (the formation 1 km from the target for two output intervals) and the
+    capture metrics'.
 
     Returns the seconds it took. Called once per worker by the study runner's initializer.
     """
-    from .. import load_problem, simulate
+    from .. import assess, load_problem, simulate
     from ..problem import apply_overrides
 
     t0 = time.perf_counter()
@@ -116,6 +118,10 @@ def warm_kernels(problem_data: dict | None = None) -> float:
     small.pop("approach", None)
     try:
         simulate(load_problem(small), progress=False)
+        rate = float(data.get("sim", {}).get("output_rate_hz", 200.0))
+        far = apply_overrides(small, {"sim.duration_s": 2.0 / rate, "sim.free_flight": "fast",
+                                      "initial.position_m": [0.0, -1000.0, 0.0]})
+        assess(simulate(load_problem(far), progress=False))
     except Exception:  # noqa: BLE001 - warming is an optimisation; the case itself reports real errors
         pass
     return time.perf_counter() - t0
