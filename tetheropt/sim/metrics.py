@@ -36,8 +36,10 @@ are the co-motion measure at the last sample.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 from scipy.spatial import ConvexHull, QhullError
 
 from ..orbit import quat_matrix
@@ -86,11 +88,63 @@ def reach_m(traj: Trajectory) -> float:
     return TETHER_REACH * _arm_length(traj) + _target_radius(traj)
 
 
-def _body_frame(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """(T,3,3) attitude matrices body -> LVLH and (T,N,3) node positions about the centre, body axes."""
-    R = quat_matrix(traj.target_quat)
-    P = np.einsum("tji,tnj->tni", R, traj.node_pos - traj.target_pos[:, None, :])
+def _body_frame(traj: Trajectory, k: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    """(T,3,3) attitude matrices body -> LVLH and (T,N,3) node positions about the centre, body axes
+    (of the samples ``k``)."""
+    R = quat_matrix(traj.target_quat[k])
+    P = np.einsum("tji,tnj->tni", R, traj.node_pos[k] - traj.target_pos[k][:, None, :])
     return R, P
+
+
+@njit(cache=True)
+def _reach_gap(node_pos, target_pos, edges, out):
+    """Per sample, a lower bound of the distance of every node and tether segment to the target's
+    centre: the nearest node's distance less half the longest element (every point of a segment
+    is within half its length of an end node)."""
+    for k in range(node_pos.shape[0]):
+        d2 = np.inf
+        for i in range(node_pos.shape[1]):
+            x = node_pos[k, i, 0] - target_pos[k, 0]
+            y = node_pos[k, i, 1] - target_pos[k, 1]
+            z = node_pos[k, i, 2] - target_pos[k, 2]
+            d2 = min(d2, x * x + y * y + z * z)
+        l2 = 0.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            x = node_pos[k, j, 0] - node_pos[k, i, 0]
+            y = node_pos[k, j, 1] - node_pos[k, i, 1]
+            z = node_pos[k, j, 2] - node_pos[k, i, 2]
+            l2 = max(l2, x * x + y * y + z * z)
+        out[k] = math.sqrt(d2) - 0.5 * math.sqrt(l2)
+
+
+@njit(cache=True)
+def _box_gap(node_pos, target_pos, out):
+    """Per sample, the distance of the target's centre to the nodes' bounding box (LVLH axes; NaN
+    with a non-finite node)."""
+    for k in range(node_pos.shape[0]):
+        g2 = 0.0
+        for a in range(3):
+            lo, hi = np.inf, -np.inf
+            for i in range(node_pos.shape[1]):
+                x = node_pos[k, i, a]
+                if not math.isfinite(x):
+                    lo = hi = math.nan
+                    break
+                lo, hi = min(lo, x), max(hi, x)
+            c = target_pos[k, a]
+            d = max(lo - c, 0.0) + max(c - hi, 0.0) if math.isfinite(lo) else math.nan
+            g2 += d * d
+        out[k] = math.sqrt(g2)
+
+
+def _near(traj: Trajectory, radius: float) -> np.ndarray:
+    """Indices of the samples at which a node or a tether segment may be within ``radius`` of the
+    target's centre (:func:`_reach_gap`); a sample with a non-finite node counts as near."""
+    d = np.empty(traj.t.size)
+    _reach_gap(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.target_pos, float),
+               np.asarray(traj.edges, np.int64).reshape(-1, 2), d)
+    return np.nonzero(~(d > radius * (1.0 + 1e-9) + 1e-9))[0]
 
 
 def enclosure_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -100,14 +154,20 @@ def enclosure_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     com_in = np.zeros(T, bool)
     if traj.target_vertices.size == 0 or traj.node_pos.shape[1] < 4:
         return share, com_in
-    _, P = _body_frame(traj)  # the hull test in body axes: the vertices are fixed there
+    # the hull lies in the net's LVLH bounding box: where that misses the target's bounding sphere
+    # (every vertex and the centre lie in it), nothing is inside the hull
+    r_t = _target_radius(traj) * (1.0 + 1e-9) + 1e-9
+    gap = np.empty(T)
+    _box_gap(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.target_pos, float), gap)
+    near = np.nonzero(~(gap > r_t))[0]
+    _, P = _body_frame(traj, near)  # the hull test in body axes: the vertices are fixed there
     verts = np.asarray(traj.target_vertices, float)
     tol = 1e-9
-    lo, hi = P.min(axis=1) - tol, P.max(axis=1) + tol  # (T, 3) the net's bounding box, body axes
+    lo, hi = P.min(axis=1, initial=np.inf) - tol, P.max(axis=1, initial=-np.inf) + tol  # the net's box, body axes
     probes = np.vstack([np.zeros((1, 3)), verts])
     maybe = np.all((probes[None] >= lo[:, None]) & (probes[None] <= hi[:, None]), axis=2).any(axis=1)
-    for k in np.nonzero(maybe & np.isfinite(P).all(axis=(1, 2)))[0]:  # nothing outside the box is inside the hull
-        pts = P[k]
+    for q in np.nonzero(maybe & np.isfinite(P).all(axis=(1, 2)))[0]:  # nothing outside the box is inside the hull
+        k, pts = near[q], P[q]
         try:
             eq = ConvexHull(pts).equations  # a·x + b <= 0 inside
         except QhullError:  # flat or degenerate net: encloses nothing
@@ -140,12 +200,13 @@ def closure_series(traj: Trajectory, directions: np.ndarray | None = None) -> tu
     if rho <= 0.0 or T == 0 or N == 0 or K == 0:
         return blocked.mean(axis=1) if K else np.zeros(T), blocked
     L, r2 = reach_m(traj), rho * rho
-    _, P = _body_frame(traj)
+    close = _near(traj, L + rho)  # elsewhere no node or segment reaches a path's capsule
+    _, P = _body_frame(traj, close)
     P = np.where(np.isfinite(P), P, 1e30)  # a non-finite node blocks nothing
     edges = np.asarray(traj.edges, np.int64).reshape(-1, 2)
     i0, i1 = edges[:, 0], edges[:, 1]
     D32 = D.astype(np.float32)
-    for k0 in range(0, T, _CHUNK):
+    for k0 in range(0, len(close), _CHUNK):
         p = P[k0:k0 + _CHUNK]  # (t, N, 3)
         # nodes: squared distance to each path, (t, K, N) in float32 (metres: ~1e-6 m resolution)
         pd = D32 @ p.astype(np.float32).transpose(0, 2, 1)
@@ -186,7 +247,7 @@ def closure_series(traj: Trajectory, directions: np.ndarray | None = None) -> tu
                 far = aa_ + uL * (2 * ae_ + uL * ee_) - 2 * L * (ad + uL * ed) + L * L <= r2
                 hit = inner | far
                 blk[ti[hit], ki[hit]] = True
-        blocked[k0:k0 + _CHUNK] = blk
+        blocked[close[k0:k0 + _CHUNK]] = blk
     return blocked.mean(axis=1), blocked
 
 
@@ -199,11 +260,26 @@ def relative_motion_series(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     (body axes), so the frame's own turn at the orbital rate is already taken out."""
     R = quat_matrix(traj.target_quat)
     w = np.einsum("tij,tj->ti", R, traj.target_omega)  # relative to LVLH, LVLH axes
-    r = traj.node_pos - traj.target_pos[:, None, :]
-    v = traj.node_vel - traj.target_vel[:, None, :] - np.cross(w[:, None, :], r)
-    speed = np.linalg.norm(v, axis=2)
+    speed = np.empty(traj.node_pos.shape[:2])
+    _relative_speed(np.ascontiguousarray(traj.node_pos, float), np.ascontiguousarray(traj.node_vel, float),
+                    np.ascontiguousarray(traj.target_pos, float), np.ascontiguousarray(traj.target_vel, float), w,
+                    speed)
     ke = 0.5 * (speed * speed) @ np.asarray(traj.node_mass, float)
     return ke, speed
+
+
+@njit(cache=True)
+def _relative_speed(node_pos, node_vel, target_pos, target_vel, w, out):
+    """|v − v_t − ω × (r − r_t)| of every node at every sample into ``out`` (T, N)."""
+    for k in range(node_pos.shape[0]):
+        for i in range(node_pos.shape[1]):
+            rx = node_pos[k, i, 0] - target_pos[k, 0]
+            ry = node_pos[k, i, 1] - target_pos[k, 1]
+            rz = node_pos[k, i, 2] - target_pos[k, 2]
+            vx = node_vel[k, i, 0] - target_vel[k, 0] - (w[k, 1] * rz - w[k, 2] * ry)
+            vy = node_vel[k, i, 1] - target_vel[k, 1] - (w[k, 2] * rx - w[k, 0] * rz)
+            vz = node_vel[k, i, 2] - target_vel[k, 2] - (w[k, 0] * ry - w[k, 1] * rx)
+            out[k, i] = math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
 def _series(traj: Trajectory) -> dict:
