@@ -15,6 +15,8 @@ from tetheropt.nav.stations import Station, passes, topocentric
 from tetheropt.orbit import MU_EARTH_M3_S2, R_EARTH_M
 from tetheropt.problem import tle_checksum
 
+from problem_errors import assert_error, load_error
+
 # ISS (ZARYA), 2008-09-20, valid checksums
 ISS = ("1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927",
        "2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537")
@@ -22,17 +24,7 @@ EARTH_ROTATION_RAD_S = 7.2921150e-5
 EPOCH = "2026-03-20T12:00:00Z"
 
 
-def _error(source) -> ProblemError:
-    with pytest.raises(ProblemError) as info:
-        load_problem(source)
-    return info.value
 
-
-def _assert_error(err: ProblemError, path: str, *words: str):
-    assert err.path == path, str(err)
-    assert str(err).startswith(f"{path}: "), str(err)
-    for w in words:
-        assert w in err.reason, str(err)
 
 
 def _station(**kw):
@@ -384,19 +376,15 @@ def test_orbit_keys_and_round_trip():
 ])
 def test_bad_input_names_its_key_path(data, path, words):
     """Law: each bad orbit, station or navigation input is one ProblemError naming its key path."""
-    _assert_error(_error(data), path, *words)
+    assert_error(load_error(data), path, *words)
 
 
 def test_bad_input_through_overrides():
     """Law: dotted overrides of these keys are validated the same way; a file's altitude_km is
     replaced by a TLE by overriding it with None."""
-    _assert_error(_error_override({"navigation.source": "ground"}), "navigation.source", "station")
-    _assert_error(_error_override({"orbit.tle": list(ISS)}), "orbit.tle", "one of")
+    assert_error(load_error("paper_capture", {"navigation.source": "ground"}), "navigation.source", "station")
+    assert_error(load_error("paper_capture", {"orbit.tle": list(ISS)}), "orbit.tle", "one of")
     p = load_problem("paper_capture", {"orbit.altitude_km": None, "orbit.tle": list(ISS)})
     assert p.orbit.kind == "tle" and p.orbit.altitude_km is None
 
 
-def _error_override(overrides) -> ProblemError:
-    with pytest.raises(ProblemError) as info:
-        load_problem("paper_capture", overrides)
-    return info.value

@@ -7,6 +7,8 @@ import pytest
 
 from tetheropt import Problem, ProblemError, load_problem
 from tetheropt.errors import GeometryError
+
+from problem_errors import assert_error, load_error
 from tetheropt.sim.model import compile_model
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
@@ -14,17 +16,7 @@ PAPER = PROBLEMS / "paper_capture.toml"
 TUMBLING = PROBLEMS / "paper_capture_tumbling.toml"
 
 
-def _error(source, overrides=None) -> ProblemError:
-    with pytest.raises(ProblemError) as info:
-        load_problem(source, overrides)
-    return info.value
 
-
-def _assert_error(err: ProblemError, path: str, *words: str):
-    assert err.path == path, str(err)
-    assert str(err).startswith(f"{path}: "), str(err)
-    for w in words:
-        assert w in err.reason, str(err)
 
 
 # ------------------------------------------------------------------- loading
@@ -85,25 +77,25 @@ def test_override_creates_optional_section():
 
 
 def test_override_errors_are_validated_too():
-    _assert_error(_error(PAPER, {"target.mass_kg": -1}), "target.mass_kg", "> 0", "-1")
-    _assert_error(_error(PAPER, {"tether.colour": "red"}), "tether.colour", "unknown key")
+    assert_error(load_error(PAPER, {"target.mass_kg": -1}), "target.mass_kg", "> 0", "-1")
+    assert_error(load_error(PAPER, {"tether.colour": "red"}), "tether.colour", "unknown key")
 
 
 def test_override_into_a_value_is_refused():
-    _assert_error(_error(PAPER, {"target.mass_kg.value": 3}), "target.mass_kg", "is a value, not a section")
+    assert_error(load_error(PAPER, {"target.mass_kg.value": 3}), "target.mass_kg", "is a value, not a section")
 
 
 # ------------------------------------------------------------------- bad input, one key path each
 
 
 def test_unknown_key_top_level():
-    err = _error({"tethers": {"nodes": 5}})
-    _assert_error(err, "tethers", "unknown key", "tether")  # lists the allowed keys
+    err = load_error({"tethers": {"nodes": 5}})
+    assert_error(err, "tethers", "unknown key", "tether")  # lists the allowed keys
 
 
 def test_unknown_key_nested():
-    _assert_error(_error({"tether": {"node": 5}}), "tether.node", "unknown key", "nodes")
-    _assert_error(_error({"sim": {"dt": 1e-6}}), "sim.dt", "unknown key", "dt_s")
+    assert_error(load_error({"tether": {"node": 5}}), "tether.node", "unknown key", "nodes")
+    assert_error(load_error({"sim": {"dt": 1e-6}}), "sim.dt", "unknown key", "dt_s")
 
 
 @pytest.mark.parametrize("key, value", [
@@ -115,7 +107,7 @@ def test_unknown_key_nested():
 ])
 def test_wrong_type(key, value):
     section, field = key.split(".")
-    err = _error({section: {field: value}})
+    err = load_error({section: {field: value}})
     assert err.path.startswith(key), str(err)
     assert str(value) in str(err) or "tuple" in err.reason or "input" in err.reason, str(err)
 
@@ -127,7 +119,7 @@ def test_wrong_type(key, value):
 ])
 def test_non_positive_quantities(key, value):
     section, field = key.split(".")
-    _assert_error(_error({section: {field: value}}), key, "must be > 0", repr(value))
+    assert_error(load_error({section: {field: value}}), key, "must be > 0", repr(value))
 
 
 def test_nan_and_infinity_in_a_file_are_refused_at_load_naming_the_key(tmp_path):
@@ -136,11 +128,11 @@ def test_nan_and_infinity_in_a_file_are_refused_at_load_naming_the_key(tmp_path)
     not accepted to show up later as a diverged run."""
     f = tmp_path / "nan.toml"
     f.write_text("[initial]\nvelocity_m_s = [nan, 15.0, 0.0]\n")
-    _assert_error(_error(f), "initial.velocity_m_s[0]", "must be finite", "nan")
+    assert_error(load_error(f), "initial.velocity_m_s[0]", "must be finite", "nan")
     f.write_text("[tether]\ndiameter_m = inf\n")  # (> 0, yet not a diameter)
-    _assert_error(_error(f), "tether.diameter_m", "must be finite", "inf")
+    assert_error(load_error(f), "tether.diameter_m", "must be finite", "inf")
     f.write_text('[target]\nshape = "polyhedron"\nvertices_m = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, -inf]]\n')
-    _assert_error(_error(f), "target.vertices_m[3][2]", "must be finite", "-inf")
+    assert_error(load_error(f), "target.vertices_m[3][2]", "must be finite", "-inf")
     for key, value, path in [("initial.yaw_deg", float("-inf"), "initial.yaw_deg"),
                              ("target.size_m", [1.0, float("nan"), 1.0], "target.size_m[1]"),
                              ("target.size_m", float("inf"), "target.size_m"),
@@ -149,20 +141,20 @@ def test_nan_and_infinity_in_a_file_are_refused_at_load_naming_the_key(tmp_path)
                              ("contact.stiffness", float("inf"), "contact.stiffness"),
                              ("robots.count", float("nan"), "robots.count"),
                              ("sim.energy_growth_limit", float("inf"), "sim.energy_growth_limit")]:
-        _assert_error(_error(PAPER, {key: value}), path, "must be finite")
+        assert_error(load_error(PAPER, {key: value}), path, "must be finite")
 
 
 def test_negative_size_and_ratio():
-    _assert_error(_error({"target": {"size_m": [1.0, -1.0, 1.0]}}), "target.size_m[1]", "> 0")
-    _assert_error(_error({"tether": {"damping_ratio": -0.1}}), "tether.damping_ratio", ">= 0")
-    _assert_error(_error({"friction": {"static": 0.3, "dynamic": 0.5}}), "friction.dynamic", "must not exceed")
+    assert_error(load_error({"target": {"size_m": [1.0, -1.0, 1.0]}}), "target.size_m[1]", "> 0")
+    assert_error(load_error({"tether": {"damping_ratio": -0.1}}), "tether.damping_ratio", ">= 0")
+    assert_error(load_error({"friction": {"static": 0.3, "dynamic": 0.5}}), "friction.dynamic", "must not exceed")
 
 
 def test_non_convex_polyhedron():
     cube = [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]
-    err = _error({"target": {"shape": "polyhedron", "vertices_m": cube + [[0.0, 0.0, 0.0]]}})
+    err = load_error({"target": {"shape": "polyhedron", "vertices_m": cube + [[0.0, 0.0, 0.0]]}})
     assert isinstance(err, GeometryError)
-    _assert_error(err, "target.vertices_m", "point 8")
+    assert_error(err, "target.vertices_m", "point 8")
 
 
 @pytest.mark.parametrize("verts, word", [
@@ -172,13 +164,13 @@ def test_non_convex_polyhedron():
     ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "at least 4"),
 ])
 def test_degenerate_polyhedron(verts, word):
-    err = _error({"target": {"shape": "polyhedron", "vertices_m": verts}})
-    _assert_error(err, "target.vertices_m", word)
+    err = load_error({"target": {"shape": "polyhedron", "vertices_m": verts}})
+    assert_error(err, "target.vertices_m", word)
 
 
 def test_polyhedron_keys_must_match_shape():
-    _assert_error(_error({"target": {"shape": "polyhedron"}}), "target.vertices_m", "required")
-    _assert_error(_error({"target": {"vertices_m": [[0, 0, 0]] * 4}}), "target.vertices_m", "only used")
+    assert_error(load_error({"target": {"shape": "polyhedron"}}), "target.vertices_m", "required")
+    assert_error(load_error({"target": {"vertices_m": [[0, 0, 0]] * 4}}), "target.vertices_m", "only used")
 
 
 def test_valid_polyhedron_loads():
@@ -197,11 +189,11 @@ def test_valid_polyhedron_loads():
     ({"tether.topology": "none", "robots.count": 2, "tether.nodes": 5}, "tether.nodes", "must be 2"),
 ])
 def test_too_few_nodes_for_topology(over, path, word):
-    _assert_error(_error({}, over), path, word)
+    assert_error(load_error({}, over), path, word)
 
 
 def test_unknown_topology():
-    _assert_error(_error({}, {"tether.topology": "mesh"}), "tether.topology", "must be one of", "mesh")
+    assert_error(load_error({}, {"tether.topology": "mesh"}), "tether.topology", "must be one of", "mesh")
 
 
 def test_dt_too_large_refused_by_compile_model():
@@ -216,31 +208,31 @@ def test_dt_too_large_refused_by_compile_model():
 
 
 def test_output_rate_against_dt():
-    _assert_error(_error({"sim": {"dt_s": 0.1, "output_rate_hz": 200.0}}), "sim.output_rate_hz", "shorter than dt_s")
+    assert_error(load_error({"sim": {"dt_s": 0.1, "output_rate_hz": 200.0}}), "sim.output_rate_hz", "shorter than dt_s")
 
 
 def test_unknown_material():
-    _assert_error(_error({"tether": {"material": "unobtainium"}}), "tether.material", "must be one of", "unobtainium")
-    _assert_error(_error({"robots": {"material": "wood"}}), "robots.material", "must be one of")
-    _assert_error(_error({"target": {"material": "cheese"}}), "target.material", "must be one of")
+    assert_error(load_error({"tether": {"material": "unobtainium"}}), "tether.material", "must be one of", "unobtainium")
+    assert_error(load_error({"robots": {"material": "wood"}}), "robots.material", "must be one of")
+    assert_error(load_error({"target": {"material": "cheese"}}), "target.material", "must be one of")
 
 
 def test_custom_material_needs_values():
-    _assert_error(_error({"tether": {"material": "custom", "youngs_modulus_pa": 1e9}}),
+    assert_error(load_error({"tether": {"material": "custom", "youngs_modulus_pa": 1e9}}),
                   "tether.density_kg_m3", "required with material 'custom'")
 
 
 def test_bad_quaternion_and_normal():
-    _assert_error(_error({"target": {"attitude_quat": [1, 1, 0, 0]}}), "target.attitude_quat", "unit quaternion")
-    _assert_error(_error({"initial": {"normal": [0, 0, 0]}}), "initial.normal", "non-zero")
+    assert_error(load_error({"target": {"attitude_quat": [1, 1, 0, 0]}}), "target.attitude_quat", "unit quaternion")
+    assert_error(load_error({"initial": {"normal": [0, 0, 0]}}), "initial.normal", "non-zero")
 
 
 def test_missing_and_invalid_files(tmp_path):
-    err = _error(tmp_path / "nope.toml")
+    err = load_error(tmp_path / "nope.toml")
     assert "not found" in str(err)
     bad = tmp_path / "bad.toml"
     bad.write_text("[tether\nnodes = 3")
-    assert "not valid TOML" in str(_error(bad))
+    assert "not valid TOML" in str(load_error(bad))
 
 
 # ------------------------------------------------------------------- immutability

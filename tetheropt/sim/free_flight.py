@@ -515,22 +515,11 @@ def _record(k, t, prm, pos, vel, node_mass, node_inv_inertia, node_omega, robot_
         tension[e] = T
         out_tension[k, e] = T
         t_max = max(t_max, T)
-    ke = 0.0
     for i in range(pos.shape[0]):
-        ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
         for a in range(3):
             out_pos[k, i, a] = pos[i, a]
             out_vel[k, i, a] = vel[i, a]
-    for r in range(robot_nodes.shape[0]):  # robot spin, ½ I |ω|²
-        n = robot_nodes[r]
-        if node_inv_inertia[n] > 0.0:
-            ke += 0.5 * (node_omega[n, 0] ** 2 + node_omega[n, 1] ** 2 + node_omega[n, 2] ** 2) / node_inv_inertia[n]
-    ke_t = 0.0
-    if prm[P_TARGET_ON] > 0.0:
-        ke_t = 0.5 * prm[P_T_MASS] * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
-        for a in range(3):
-            for b in range(3):
-                ke_t += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    ke, ke_t = K.kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia)
     K.quat_to_matrix(tquat, R)
     for a in range(3):
         out_tpos[k, a] = tpos[a]

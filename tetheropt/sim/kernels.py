@@ -1469,6 +1469,26 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     return t
 
 
+@njit(cache=True, inline="always")
+def kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia):
+    """``(network, target)`` kinetic energy: the nodes' ½mv² and the robots' spin ½Iω²; the target's
+    ½Mv² + ½ωᵀIω (0 without a target)."""
+    ke = 0.0
+    for i in range(vel.shape[0]):
+        ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+    for r in range(robot_nodes.shape[0]):  # robot spin, ½ I |ω|²
+        n = robot_nodes[r]
+        if node_inv_inertia[n] > 0.0:
+            ke += 0.5 * (node_omega[n, 0] ** 2 + node_omega[n, 1] ** 2 + node_omega[n, 2] ** 2) / node_inv_inertia[n]
+    ke_t = 0.0
+    if prm[P_TARGET_ON] > 0.0:
+        ke_t = 0.5 * prm[P_T_MASS] * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
+        for a in range(3):
+            for b in range(3):
+                ke_t += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    return ke, ke_t
+
+
 @njit(cache=True)
 def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius, drag_area, robot_nodes, node_robot,
                       node_inv_inertia, node_omega,
@@ -1494,25 +1514,13 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
             reel_book, reel_speed, reel_clutch, grip_slow)
-    ke = 0.0
-    for i in range(pos.shape[0]):
-        ke += 0.5 * node_mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
-    ke_t = 0.0
-    if prm[P_TARGET_ON] > 0.0:
-        ke_t = 0.5 * prm[P_T_MASS] * (tvel[0] ** 2 + tvel[1] ** 2 + tvel[2] ** 2)
-        for a in range(3):
-            for b in range(3):
-                ke_t += 0.5 * tomega[a] * inertia[a, b] * tomega[b]
+    ke, ke_t = kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia)
     elastic = 0.0
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
         L = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
         if L > rest[e]:
             elastic += 0.5 * EA[e] / rest[e] * (L - rest[e]) ** 2
-    for r in range(robot_nodes.shape[0]):  # robot spin, ½ I |ω|²
-        n = robot_nodes[r]
-        if node_inv_inertia[n] > 0.0:
-            ke += 0.5 * (node_omega[n, 0] ** 2 + node_omega[n, 1] ** 2 + node_omega[n, 2] ** 2) / node_inv_inertia[n]
     ne = prm[P_EXP]
     contact = 0.0
     for i in range(pos.shape[0]):
