@@ -280,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-approach", action="store_true",
-                   help="skip the planned approach flown closed and open loop (about 3 minutes)")
+                   help="skip the planned approach flown closed loop (three navigation sources) and open loop"
+                        " (about 1.5 minutes)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("simulate", help="simulate one problem file",
