@@ -436,8 +436,14 @@ class NavFilter:
         xb0 = self._x[idx]
         Pbb = self._P[np.ix_(idx, idx)]
         keep = np.ones(3, bool)
+        # Gauss-Newton starts where the measurement puts the robot relative to the prior target (the
+        # inverse of range and bearing): from the prior itself, kilometres off at tens of metres of
+        # range, it can end far from the minimum with a covariance of millimetres
+        rho, az, el = m.z
+        start = xb0.copy()
+        start[:3] = xb0[6:9] - rho * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
         for attempt in range(2):
-            xi = xb0.copy()
+            xi = start.copy()
             for _ in range(_IEKF_ITERATIONS):
                 z_pred, H = _m.relative(xi[:6], xi[6:])
                 Hk = H[keep]

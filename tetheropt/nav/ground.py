@@ -22,6 +22,7 @@ the target drifts on HCW (the simulator's own dynamics) back from its state at t
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 
@@ -313,6 +314,13 @@ def _arc_times(problem, orbit, stations, t0: float, t1: float, record_s: float |
     return t[(t >= t0) & (t <= t1)]
 
 
+@functools.lru_cache(maxsize=64)
+def _imu_matrices(n_rad_s: float, dt_ns: int):
+    """``(Φ(Δt), Γ_w(Δt)⁻¹)`` of a control interval of ``dt_ns`` nanoseconds (the accelerometers')."""
+    dt = dt_ns * 1e-9
+    return hcw_stm(n_rad_s, dt), np.linalg.inv(hcw_input_matrix(n_rad_s, dt)[3:6])
+
+
 class GroundNav:
     """The sensor of ``navigation.source = "ground" | "ground+relative"`` (module docstring).
 
@@ -368,10 +376,10 @@ class GroundNav:
         accel = np.zeros((truth.shape[0], 3))
         if dt <= 0.0:
             return accel
-        n = self.orbit.mean_motion_rad_s
-        drift = prev[1:] @ hcw_stm(n, dt).T
+        phi, gamma_w_inv = _imu_matrices(self.orbit.mean_motion_rad_s, round(dt * 1e9))
+        drift = prev[1:] @ phi.T
         # the constant acceleration a that HCW turns into this velocity change: Γ_w(Δt) a = Δw
-        a = np.linalg.solve(hcw_input_matrix(n, dt)[3:6], (truth[1:, 3:] - drift[:, 3:]).T).T
+        a = (truth[1:, 3:] - drift[:, 3:]) @ gamma_w_inv.T
         density = self.problem.navigation.accelerometer_noise_m_s2_rthz
         accel[1:] = a + density / math.sqrt(dt) * self.rng.standard_normal((truth.shape[0] - 1, 3))
         return accel

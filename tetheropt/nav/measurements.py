@@ -267,8 +267,9 @@ def measure(kind: str, x_true, geometry: Geometry | None, sigma, bias, rng: np.r
     ``z``), azimuth wrapped to ``(−π, π]``; ``arrival_s = t_s + latency_s``."""
     z, _ = model(kind, x_true, geometry)
     k = SIZES[kind]
-    sigma = np.broadcast_to(np.asarray(sigma, float), (k,)).copy()
-    bias = np.broadcast_to(np.asarray(bias, float), (k,))
+    sigma = np.asarray(sigma, float)
+    if sigma.shape != (k,):
+        sigma = np.broadcast_to(sigma, (k,)).copy()
     z = z + bias + sigma * rng.standard_normal(k)
     for i in ANGLES[kind]:
         z[i] = wrap_angle(z[i])
