@@ -98,8 +98,8 @@ class Ours:
 
     def reset(self):
         f = self.f
-        f._x[:] = self.x0.reshape(-1)
-        f._P[:] = self.P0
+        f._x[:] = f._T @ self.x0.reshape(-1)  # the filter keeps the target and the relative states
+        f._P[:] = f._T @ self.P0 @ f._T.T
         del f._events[1:]
         del f._keys[1:]
         f._done = 1
@@ -181,12 +181,16 @@ def main():
     r_var = m.sigma**2
     H = np.zeros((4, N))
     H[:, idx] = Hb
+    # what the filter's own algebra touches: a robot's station measurement depends on the target's
+    # state and the robot's relative one, the same rows on both blocks
+    idx_kept = idx if OBJ == 0 else np.r_[0:6, idx]
+    Hb_kept = Hb if OBJ == 0 else np.ascontiguousarray(np.hstack([Hb, Hb]))
     R = np.diag(r_var)
     rng = np.random.default_rng(9)
 
     def ours_run():
         row = {"update": _time_us(lambda: ours.f.update(m), ours.reset, args.calls),
-               "update_algebra": _time_us(lambda: _joseph_update(ours.f._x, ours.f._P, idx, Hb, y, r_var),
+               "update_algebra": _time_us(lambda: _joseph_update(ours.f._x, ours.f._P, idx_kept, Hb_kept, y, r_var),
                                           ours.reset, args.calls),
                "predict": _time_us(lambda: ours.f.predict(DT_S), ours.reset, args.calls),
                "predict_miss": _time_us(lambda: ours.f.predict(rng.uniform(0.001, 0.019)), ours.reset,

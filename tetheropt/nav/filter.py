@@ -1,9 +1,12 @@
 """Orbit determination of the target and the robots: a joint extended Kalman filter in LVLH.
 
-State: ``[x_0, x_1, …, x_R]`` (6(R+1),), ``x_i = [p, w]`` of object ``i`` (0 = target, 1..R =
-robots) relative to the reference orbit in LVLH axes; covariance ``P`` over all of it, so that
-a relative measurement couples the robot to the target and :meth:`NavFilter.relative` carries
-the cross terms.
+State: object ``i``'s ``x_i = [p, w]`` (0 = target, 1..R = robots) is its position and velocity
+relative to the reference orbit in LVLH axes. The filter keeps ``y = [x_0, x_1 − x_0, …, x_R −
+x_0]`` and its covariance: the target's state and each robot's relative to it, so that a relative
+state known to millimetres next to absolute ones known to kilometres is held as such, not as the
+rounding of a difference (:meth:`NavFilter.estimate` gives the objects' states and their joint
+covariance). A station measures the target (``x_0``) or a robot (``x_0 + x_r``: both blocks); the
+relative sensor, ``x_r − x_0`` alone.
 
 Dynamics: HCW (``tetheropt.orbit``), linear, so the prediction is exact: ``x ← Φ(Δt) x + Γ(Δt) a``
 with the closed forms ``Φ = orbit.hcw_stm`` and ``Γ = ∫₀^Δt Φ(s) B ds = orbit.hcw_input_matrix``
@@ -81,8 +84,8 @@ def _discrete_cached(n_rad_s: float, dt_ns: int):
 
 @numba.njit(cache=True, error_model="numpy")
 def _propagate_kernel(x, P, u, phi, gamma, q1, q):  # pragma: no cover - compiled
-    """In place: ``x_i ← Φ x_i + Γ u_i``, ``P_ij ← Φ P_ij Φᵀ + δ_ij q_i Q₁`` over the (6, 6) blocks of
-    the objects, then ``P`` symmetrised (``x (6n,), P (6n, 6n), u (n, 3)``)."""
+    """In place: ``x_i ← Φ x_i + Γ u_i``, ``P_ij ← Φ P_ij Φᵀ + q_ij Q₁`` over the (6, 6) blocks of
+    the state, then ``P`` symmetrised (``x (6n,), P (6n, 6n), u (n, 3), q (n, n)``)."""
     n = u.shape[0]
     xi = np.empty(6)
     T = np.empty((6, 6))
@@ -112,11 +115,8 @@ def _propagate_kernel(x, P, u, phi, gamma, q1, q):  # pragma: no cover - compile
                     s = 0.0
                     for k in range(6):
                         s += T[r, k] * phi[c, k]
-                    P[i0 + r, j0 + c] = s
+                    P[i0 + r, j0 + c] = s + q[bi, bj] * q1[r, c]
             if bi == bj:
-                for r in range(6):
-                    for c in range(6):
-                        P[i0 + r, i0 + c] += q[bi] * q1[r, c]
                 for r in range(6):
                     for c in range(r):
                         v = 0.5 * (P[i0 + r, i0 + c] + P[i0 + c, i0 + r])
@@ -241,10 +241,22 @@ class NavFilter:
         self.n_rad_s = float(n_rad_s)
         self.max_latency_s = float(max_latency_s)
         self._idx: dict[int, np.ndarray] = {}
-        self._q = np.broadcast_to(np.asarray(accel_sigma, float) ** 2, (self.n_objects,)).copy()
-        self._x = x0.reshape(-1).copy()
-        self._P = 0.5 * (P0 + P0.T)
-        self._u = np.zeros((self.n_objects, 3))
+        n = self.n_objects
+        # the state kept: the target's, and each robot's relative to the target, y = T x
+        self._T = np.eye(N)
+        self._T[6:, :6] = np.tile(-np.eye(6), (n - 1, 1))
+        self._T_inv = np.eye(N)
+        self._T_inv[6:, :6] = np.tile(np.eye(6), (n - 1, 1))
+        q = np.broadcast_to(np.asarray(accel_sigma, float) ** 2, (n,))
+        # process noise of y: T diag(q_i) Tᵀ per unit Q₁ (blocks q_0, −q_0, q_0 + δ_rs q_r)
+        self._q = np.full((n, n), q[0])
+        self._q[0, 1:] = -q[0]
+        self._q[1:, 0] = -q[0]
+        self._q[1:, 1:] += np.diag(q[1:])
+        y0 = self._T @ x0.reshape(-1)
+        self._x = y0
+        self._P = self._T @ (0.5 * (P0 + P0.T)) @ self._T.T
+        self._u = np.zeros((n, 3))
         self._t = float(t0_s)
         self._seq = 0
         # the event log, in time order: [t_s, seq, type, payload, checkpoint]; _done: processed events
@@ -264,22 +276,24 @@ class NavFilter:
         return self._t
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(x (R+1, 6), P (6(R+1), 6(R+1)))`` at :attr:`t_s` (copies)."""
-        return self._x.reshape(self.n_objects, 6).copy(), self._P.copy()
+        """``(x (R+1, 6), P (6(R+1), 6(R+1)))`` at :attr:`t_s`: every object's state and their joint
+        covariance (from the kept target-and-relative state)."""
+        P = self._T_inv @ self._P @ self._T_inv.T
+        return (self._T_inv @ self._x).reshape(self.n_objects, 6), 0.5 * (P + P.T)
 
     def relative(self, robot: int) -> tuple[np.ndarray, np.ndarray]:
-        """``(x_robot − x_target (6,), its covariance (6, 6))``: ``J P Jᵀ`` with ``J = [−I, …, I]``,
-        i.e. ``P_rr + P_tt − P_rt − P_tr``."""
+        """``(x_robot − x_target (6,), its covariance (6, 6))``, as kept (no difference of two
+        absolute covariances: at kilometres of absolute and millimetres of relative uncertainty
+        that difference would be rounding)."""
         r = slice(6 * robot, 6 * robot + 6)
-        t = slice(0, 6)
-        P = self._P
-        Pr = P[r, r] + P[t, t] - P[r, t] - P[t, r]
-        return self._x[r] - self._x[t], 0.5 * (Pr + Pr.T)
+        Pr = self._P[r, r]
+        return self._x[r].copy(), 0.5 * (Pr + Pr.T)
 
     # ---- the events --------------------------------------------------------------------------------
     def set_input(self, t_s: float, accel) -> None:
         """The known non-gravitational accelerations ``accel`` (R+1, 3) (m/s², LVLH axes) from ``t_s`` on."""
         a = np.array(accel, float).reshape(self.n_objects, 3)
+        a[1:] -= a[0]  # the relative states are driven by the difference
         self._event(float(t_s), _INPUT, a)
 
     def predict(self, t_s: float) -> None:
@@ -370,7 +384,8 @@ class NavFilter:
         self._t = t
 
     def _apply(self, m: _m.Measurement) -> tuple[float, int]:
-        """A station measurement: one EKF step when the second-order terms over the prior
+        """A station measurement of object ``m.obj``, whose state is the target's plus (a robot) its
+        relative state: one EKF step when the second-order terms over the prior
         (:func:`_station_curvature`) are within ``_IEKF_FRACTION`` of the σ's, else the iterated EKF
         on the object's 6 states (a TLE-grade prior reaches a first pass tens of kilometres off,
         where the range's curvature alone, σ_p²/(2ρ), is hundreds of metres), closed by the EKF
@@ -380,12 +395,17 @@ class NavFilter:
         o = 6 * m.obj
         idx = self._idx.get(m.obj)
         if idx is None:
-            idx = self._idx[m.obj] = np.arange(o, o + 6)
-        xb0 = self._x[o:o + 6].copy()
+            idx = self._idx[m.obj] = np.arange(0, 6) if m.obj == 0 else np.r_[0:6, o:o + 6]
+        if m.obj == 0:
+            xb0 = self._x[0:6].copy()
+            Pbb = self._P[0:6, 0:6]
+        else:  # the robot's own state and covariance: x_0 + x_r, P_00 + P_rr + P_0r + P_r0
+            xb0 = self._x[0:6] + self._x[o:o + 6]
+            P = self._P
+            Pbb = P[0:6, 0:6] + P[o:o + 6, o:o + 6] + P[0:6, o:o + 6] + P[o:o + 6, 0:6]
         sigma = np.asarray(m.sigma, float)
         r_var = sigma * sigma
         z_pred, H = _m.model(m.kind, xb0, m.geometry)
-        Pbb = self._P[o:o + 6, o:o + 6]
         pos_var = Pbb[0, 0] + Pbb[1, 1] + Pbb[2, 2]
         y = _m.residual(m.kind, m.z, z_pred)
         if _station_curvature(m, xb0, Pbb) > _IEKF_FRACTION:
@@ -405,47 +425,52 @@ class NavFilter:
         if a is not None and not _azimuth_usable(H[a, :3], pos_var, sigma[a]):
             keep = np.arange(len(y)) != a
             H, y, r_var = H[keep], y[keep], r_var[keep]
-        nis = _joseph_update(self._x, self._P, idx, np.ascontiguousarray(H), y, r_var)
+        Hb = H if m.obj == 0 else np.hstack([H, H])  # ∂z/∂x_0 = ∂z/∂x_r for a robot
+        nis = _joseph_update(self._x, self._P, idx, np.ascontiguousarray(Hb), y, r_var)
         return float(nis), len(y)
 
     def _apply_relative(self, m: _m.Measurement) -> tuple[float, int]:
-        """One EKF step when the second-order terms over the prior relative position variance
-        ``σ_p²`` (``σ_p²/(2ρ)`` of the range, ``σ_p²/(2ρ²)`` of the angles) are within
-        ``_IEKF_FRACTION`` of the σ's; else the iterated EKF (Gauss-Newton on the robot's and the
-        target's 12 states; at tens of metres a ground-level prior has ``σ_p/ρ`` of order 1), whose
-        final step is the EKF update linearised at the last iterate, Joseph form over all states,
-        and whose azimuth rule uses the iterate's posterior position variance."""
+        """The relative sensor of robot ``m.obj``: a function of its relative state alone. One EKF
+        step when the second-order terms over the prior relative position variance ``σ_p²``
+        (``σ_p²/(2ρ)`` of the range, ``σ_p²/(2ρ²)`` of the angles) are within ``_IEKF_FRACTION`` of
+        the σ's; else the iterated EKF (Gauss-Newton on the relative state, started where the
+        measurement's range and bearing put the robot: from a kilometre-scale prior at tens of
+        metres it would end far from the minimum), whose final step is the EKF update linearised
+        at the last iterate, Joseph form over all states, and whose azimuth rule uses the iterate's
+        posterior position variance."""
         o = 6 * m.obj
         idx = self._idx.get(-m.obj)
         if idx is None:
-            idx = self._idx[-m.obj] = np.r_[o:o + 6, 0:6]
+            idx = self._idx[-m.obj] = np.arange(o, o + 6)
         sigma = np.asarray(m.sigma, float)
-        z_pred, H = _m.relative(self._x[o:o + 6], self._x[0:6])
-        P = self._P
-        pos_var = sum(P[o + i, o + i] + P[i, i] - 2.0 * P[o + i, i] for i in range(3))
+        zero = np.zeros(6)
+
+        def model(xr):  # the target at the origin of the relative state
+            z, H = _m.relative(xr, zero)
+            return z, np.ascontiguousarray(H[:, :6])
+
+        xb0 = self._x[o:o + 6].copy()
+        Pbb = self._P[o:o + 6, o:o + 6]
+        pos_var = Pbb[0, 0] + Pbb[1, 1] + Pbb[2, 2]
+        z_pred, H = model(xb0)
         rng = z_pred[0]
         if (0.5 * pos_var / rng <= _IEKF_FRACTION * sigma[0]
                 and 0.5 * pos_var / rng**2 <= _IEKF_FRACTION * sigma[1:].min()):
             # curvature negligible over the prior: one EKF step
             y = _m.residual("relative", m.z, z_pred)
             r_var = sigma * sigma
-            if not _azimuth_usable(H[1, 6:9], pos_var, sigma[1]):
-                y, r_var, H = y[[0, 2]], r_var[[0, 2]], H[[0, 2]]
+            if not _azimuth_usable(H[1, :3], pos_var, sigma[1]):
+                y, r_var, H = y[[0, 2]], r_var[[0, 2]], np.ascontiguousarray(H[[0, 2]])
             nis = _joseph_update(self._x, self._P, idx, H, y, r_var)
             return float(nis), len(y)
-        xb0 = self._x[idx]
-        Pbb = self._P[np.ix_(idx, idx)]
         keep = np.ones(3, bool)
-        # Gauss-Newton starts where the measurement puts the robot relative to the prior target (the
-        # inverse of range and bearing): from the prior itself, kilometres off at tens of metres of
-        # range, it can end far from the minimum with a covariance of millimetres
         rho, az, el = m.z
         start = xb0.copy()
-        start[:3] = xb0[6:9] - rho * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        start[:3] = -rho * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
         for attempt in range(2):
             xi = start.copy()
             for _ in range(_IEKF_ITERATIONS):
-                z_pred, H = _m.relative(xi[:6], xi[6:])
+                z_pred, H = model(xi)
                 Hk = H[keep]
                 y = _m.residual("relative", m.z, z_pred)[keep] - Hk @ (xb0 - xi)
                 PHt = Pbb @ Hk.T
@@ -458,12 +483,11 @@ class NavFilter:
             if attempt == 1 or not keep[1]:
                 break
             P_post = Pbb - K @ PHt.T
-            pos_var = (P_post[:3, :3] + P_post[6:9, 6:9] - P_post[:3, 6:9] - P_post[6:9, :3]).trace()
-            z_pred, H = _m.relative(xi[:6], xi[6:])
-            if _azimuth_usable(H[1, 6:9], pos_var, sigma[1]):
+            z_pred, H = model(xi)
+            if _azimuth_usable(H[1, :3], P_post[:3, :3].trace(), sigma[1]):
                 break
             keep[1] = False
-        z_pred, H = _m.relative(xi[:6], xi[6:])
+        z_pred, H = model(xi)
         Hk = np.ascontiguousarray(H[keep])
         y = _m.residual("relative", m.z, z_pred)[keep] - Hk @ (xb0 - xi)
         nis = _joseph_update(self._x, self._P, idx, Hk, y, sigma[keep] ** 2)
