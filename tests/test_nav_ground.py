@@ -203,3 +203,37 @@ def test_capture_in_pass_needs_a_station_tracking_the_target():
 
     with pytest.raises(ProblemError, match=r"^approach.capture_in_pass: needs a station that tracks the target"):
         load_problem("approach_leo", {"approach.capture_in_pass": True, "stations": []})
+
+
+@pytest.mark.parametrize("prior_sigma_m", [0.1, 30000.0])
+def test_relative_sensor_is_consistent_from_any_prior(prior_sigma_m):
+    """A robot ranging the target at 30 m (1 cm, 36 arcsec) under a held 2 m/s² push: the
+    relative estimate's NEES averaged over 20 runs lies inside its 95 % χ² bounds (6 dof), from a
+    10 cm prior and from a 30 km one (the ground's before any pass: the relative state is then a
+    difference of kilometre-scale absolute states)."""
+    from scipy.stats import chi2
+
+    p = load_problem("approach_leo", {"stations": [], "navigation.accelerometer_noise_m_s2_rthz": 1e-9,
+                                      "navigation.process_noise_m_s2_rthz": 1e-9})
+    orbit = ReferenceOrbit.from_problem(p)
+    n = orbit.mean_motion_rad_s
+    a = np.array([0.0, 2.0, 0.0])
+    runs = 20
+    nees = []
+    for seed in range(runs):
+        rng = np.random.default_rng(seed)
+        x = np.zeros((2, 6))
+        x[1, 1] = -30.0
+        P0 = np.diag(([prior_sigma_m**2] * 3 + [(prior_sigma_m * 1e-2)**2] * 3) * 2)
+        x0 = x + (np.sqrt(np.diag(P0)) * rng.standard_normal(12)).reshape(2, 6)
+        trk = GroundTracking(p, orbit, [], [0, 1], x0, P0, 0.0, rng, relative=True)
+        for k in range(1, 41):
+            trk.sensed((k - 1) * 0.1, np.array([[0.0, 0.0, 0.0], a]))
+            x[1] = hcw_stm(n, 0.1) @ x[1] + hcw_input_matrix(n, 0.1) @ a
+            x[0] = hcw_stm(n, 0.1) @ x[0]
+            trk.step(k * 0.1, x)
+        d, C = trk.filter.relative(1)
+        e = d - (x[1] - x[0])
+        nees.append(e @ np.linalg.solve(C, e))
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
+    assert lo < np.mean(nees) < hi
