@@ -237,3 +237,36 @@ def test_relative_sensor_is_consistent_from_any_prior(prior_sigma_m):
         nees.append(e @ np.linalg.solve(C, e))
     lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
     assert lo < np.mean(nees) < hi
+
+
+def test_measurements_in_transit_at_the_release_are_not_lost():
+    """The flight's filter continues the prior arc from one latency before the release: what the
+    station measured in the last 20 s of the arc, still in transit at t = 0, is applied at its own
+    time as it arrives, and once everything taken up to 30 s has arrived the estimate is the one a
+    station without latency gives from the same measurements (a GEO object, always in view)."""
+    from tetheropt.nav.ground import flight_tracking
+
+    out = []
+    for latency in (0.0, 20.0):
+        p = load_problem("approach_geo", {"navigation.prior_arc_s": 7200.0, "navigation.source": "ground"})
+        spec = p.to_dict()["stations"][0] | {"latency_s": latency, "rate_hz": 0.1, "tracks": ["target"]}
+        p = p.with_overrides({"stations": [spec]})
+        orbit, stations = ReferenceOrbit.from_problem(p), Station.from_problem(p)
+        n = orbit.mean_motion_rad_s
+        truth = np.zeros((5, 6))
+        truth[1:, 1] = -1000.0
+        trk = flight_tracking(p, orbit, stations, truth, np.random.default_rng(4), relative=False)
+        for t in np.arange(0.0, 30.0 + 1e-9, 0.5):
+            trk.step(t, truth @ hcw_stm(n, t).T)
+        applied_30 = trk.applied
+        for t in np.arange(30.5, 50.0 + 1e-9, 0.5):  # the station's samples of 40 and 50 s are left out
+            trk.schedule.next_k = [10**9]
+            trk.step(t, truth @ hcw_stm(n, t).T)
+        out.append((applied_30, trk.applied, trk.estimate()))
+    (a0_30, a0_50, e0), (a20_30, a20_50, e20) = out
+    assert (a0_30, a0_50) == (3, 3)    # 10, 20, 30 s, each on time
+    assert (a20_30, a20_50) == (4, 6)  # −20, −10, 0 s (in transit at the release) and 10 s by 30 s; 20, 30 s later
+    # the target's estimate (the robots, which no station tracks here, start from prior draws made
+    # at different times)
+    assert np.allclose(e20[0][0], e0[0][0], rtol=1e-9, atol=1e-6)
+    assert np.allclose(e20[1][:6, :6], e0[1][:6, :6], rtol=1e-6, atol=1e-9)

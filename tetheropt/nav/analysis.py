@@ -184,14 +184,16 @@ def _plan_truth(plan, n: float):
 SENSORS = ("ground", "ground+relative")
 
 
-def _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, record_s, rng, relative: bool):
-    """The joint filter from the release to the capture time ``T``: ``(t, σ_target, err_target,
-    σ_rel, err_rel)`` lists on the record grid, the accuracy at ``T`` and the measurement counts."""
-    from .ground import GroundTracking, _arc_times
+def _approach_phase(problem, orbit, stations, arc, T, node_t, truth_at, record_s, rng, relative: bool):
+    """The joint filter from the release to the capture time ``T`` (continuing the prior arc
+    ``arc``): ``(t, σ_target, err_target, σ_rel, err_rel)`` lists on the record grid, the accuracy
+    at ``T`` and the measurement counts."""
+    from .ground import _arc_times, flight_tracking
 
     nav = problem.navigation
-    R = x0.shape[0] - 1
-    trk = GroundTracking(problem, orbit, stations, range(R + 1), x0, P0, 0.0, rng, relative)
+    truth0 = truth_at(0.0)[0]
+    R = truth0.shape[0] - 1
+    trk = flight_tracking(problem, orbit, stations, truth0, rng, relative, 0.0, arc)
     # the instants: the plan's nodes (the accelerations change there), the station samples in
     # passes, the relative sensor's samples and the record grid
     rel_t = np.arange(0.0, T, 1.0 / nav.relative_rate_hz) if relative else np.zeros(0)
@@ -233,7 +235,7 @@ def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int =
     target alone up to t = 0)."""
     import time
 
-    from .ground import _prior_covariance, arc_objects, prior_arc
+    from .ground import arc_handover_s, arc_objects, prior_arc
     from .orbits import ReferenceOrbit
     from .stations import Station, passes
 
@@ -263,27 +265,17 @@ def analyse(problem, hours: float = 24.0, *, record_s: float = 60.0, seed: int =
 
     tracked = arc_objects(problem) if R else [0]
     x0_all, _ = truth_at(0.0)
+    hand: dict = {}
     xa, Pa, hist = prior_arc(problem, orbit, stations, x0_all[tracked], rng, tracked, duration_s=H,
-                             record_s=record_s)
+                             record_s=record_s, handover_s=arc_handover_s(stations), handover=hand)
     arc = [list(hist[:, i]) for i in range(5)]  # t, σ_target, err_target, σ_rel, err_rel
     runs: dict = {}
     if R:
-        rest = [o for o in range(1, R + 1) if o not in tracked]
-        Pr = _prior_covariance(nav, rest)
-        x0 = np.empty_like(x0_all)
-        x0[tracked] = xa
-        x0[rest] = x0_all[rest] + (np.sqrt(np.diag(Pr)) * rng.standard_normal(6 * len(rest))).reshape(-1, 6)
-        N = 6 * (R + 1)
-        idx = np.concatenate([np.arange(6 * o, 6 * o + 6) for o in tracked + rest])
-        P_order = np.zeros((N, N))
-        P_order[:Pa.shape[0], :Pa.shape[0]] = Pa
-        P_order[Pa.shape[0]:, Pa.shape[0]:] = Pr
-        P0 = np.zeros((N, N))
-        P0[np.ix_(idx, idx)] = P_order
         for k, name in enumerate(sensors):
             rec = min(record_s, max(T / 300.0, 0.1))  # the approach recorded finer: its last seconds matter
-            series, at, counts = _approach_phase(problem, orbit, stations, x0, P0, T, node_t, truth_at, rec,
-                                                 np.random.default_rng(streams[1 + k]), name == "ground+relative")
+            series, at, counts = _approach_phase(problem, orbit, stations, (xa, Pa, hand), T, node_t, truth_at,
+                                                 rec, np.random.default_rng(streams[1 + k]),
+                                                 name == "ground+relative")
             runs[name] = {"series": [arc[i] + series[i] for i in range(5)], "at_capture": at, "counts": counts}
     else:
         runs["ground"] = {"series": arc, "counts": {},

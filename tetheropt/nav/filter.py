@@ -281,6 +281,16 @@ class NavFilter:
         P = self._T_inv @ self._P @ self._T_inv.T
         return (self._T_inv @ self._x).reshape(self.n_objects, 6), 0.5 * (P + P.T)
 
+    def checkpoint(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`estimate` as the filter's history now holds it at ``t_s`` (a prediction point still
+        kept): every measurement taken before ``t_s`` that has arrived since is included."""
+        for ev in self._events:
+            if ev[2] == _STOP and ev[0] == t_s and ev[4] is not None:
+                y, P = ev[4][0], ev[4][1]
+                P = self._T_inv @ P @ self._T_inv.T
+                return (self._T_inv @ y).reshape(self.n_objects, 6), 0.5 * (P + P.T)
+        raise ValueError(f"no prediction point at {t_s} s in the history kept")
+
     def relative(self, robot: int) -> tuple[np.ndarray, np.ndarray]:
         """``(x_robot − x_target (6,), its covariance (6, 6))``, as kept (no difference of two
         absolute covariances: at kilometres of absolute and millimetres of relative uncertainty

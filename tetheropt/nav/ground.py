@@ -177,6 +177,7 @@ class GroundTracking:
         self._queue: list = []  # (arrival_s, seq, measurement)
         self._seq = 0
         self.applied = 0
+        self.taken: list | None = None  # a list: every measurement taken is appended to it too
 
     def sensed(self, t_s: float, accel) -> None:
         """The objects' sensed non-gravitational accelerations from ``t_s`` on (m/s², LVLH), (M, 3)."""
@@ -190,6 +191,8 @@ class GroundTracking:
         for m in self.schedule.due(t_s, np.asarray(truth, float)):
             heapq.heappush(self._queue, (m.arrival_s, self._seq, m))
             self._seq += 1
+            if self.taken is not None:
+                self.taken.append(m)
         arrived = []
         while self._queue and self._queue[0][0] <= t_s + _EPS_S:
             arrived.append(heapq.heappop(self._queue)[2])
@@ -201,6 +204,11 @@ class GroundTracking:
         self.applied += len(arrived)
         if predict and t_s > self.filter.t_s:
             self.filter.predict(t_s)
+
+    def queue(self, m) -> None:
+        """Deliver measurement ``m`` at its ``arrival_s`` (applied then, at its own time)."""
+        heapq.heappush(self._queue, (m.arrival_s, self._seq, m))
+        self._seq += 1
 
     def visits(self, times):
         """The instants ``times`` (sorted) and, between them, the arrival time of every measurement
@@ -257,14 +265,21 @@ def arc_objects(problem) -> list[int]:
 
 
 def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: float | None = None,
-              record_s: float | None = None, relative: bool = False):
+              record_s: float | None = None, relative: bool = False, handover_s: float = 0.0,
+              handover: dict | None = None):
     """``objects`` (default :func:`arc_objects`; 0 = target) tracked by the stations (and, with
     ``relative``, the robots' relative sensor) over ``[−duration_s, 0]`` (default
     ``navigation.prior_arc_s``) from the priors of ``[navigation]``, their true states drifting on
     HCW into ``x_true0`` (M, 6) at t = 0. Returns ``(x (M, 6), P (6M, 6M), history)``: the estimate
     at t = 0 and, when ``record_s`` is given, ``history`` (n, 5) every ``record_s``: t, the first
     object's position σ (√trace, m) and error (m), the worst robot's relative position σ and error
-    (NaN without robots)."""
+    (NaN without robots).
+
+    ``handover_s`` > 0 (a flight's latency) and a dict ``handover``: filled with what a filter
+    continuing the arc needs so that the measurements taken in the last ``handover_s`` before t = 0,
+    some of them still in transit then, are applied at their own time: the estimate at
+    −``handover_s`` with every measurement taken before it (``t_s``, ``x``, ``P``), those taken
+    since (``obj``: object ids) and the stations' next samples."""
     nav = problem.navigation
     objects = arc_objects(problem) if objects is None else list(objects)
     T = float(nav.prior_arc_s if duration_s is None else duration_s)
@@ -276,9 +291,21 @@ def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: 
     trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=relative,
                          accelerometers=False)
     hist = []
-    for t in trk.visits(_arc_times(problem, orbit, stations, -T, 0.0, record_s)):
+    L = float(handover_s)
+    times = _arc_times(problem, orbit, stations, -T, 0.0, record_s)
+    if L > 0.0:
+        times = np.unique(np.concatenate([times, [-L]]))
+    at_handover = None
+    for t in trk.visits(times):
         truth = x_start_true @ hcw_stm(n, t + T).T
         on_record = record_s is not None and abs(t / record_s - round(t / record_s)) < 1e-9
+        if L > 0.0 and at_handover is None and t >= -L - _EPS_S:
+            # a prediction point at −L: at the arc's end the history holds there the estimate with
+            # every measurement taken before −L (all have arrived by 0); those taken from −L on
+            # go to the flight's filter
+            trk.filter.predict(-L)
+            at_handover = {"t_s": -L}
+            trk.taken = []
         trk.step(t, truth, predict=on_record)
         if on_record:
             a = trk.accuracy(truth)
@@ -287,7 +314,65 @@ def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: 
                          max(rel["sigma_pos"], default=math.nan), max(rel["err_pos"], default=math.nan)])
     trk.step(0.0, x_true0)
     x, P = trk.estimate()
+    if handover is not None:
+        import dataclasses
+
+        if at_handover is not None:
+            handover.update(at_handover)
+            handover["x"], handover["P"] = trk.filter.checkpoint(-L)
+            handover["measurements"] = [dataclasses.replace(m, obj=objects[m.obj]) for m in trk.taken]
+        else:  # no latency: the flight starts from the arc's end
+            handover.update({"t_s": 0.0, "x": x, "P": P, "measurements": []})
+        handover["next_k"] = list(trk.schedule.next_k)
     return x, P, (np.array(hist) if hist else np.zeros((0, 5)))
+
+
+def arc_handover_s(stations) -> float:
+    """How long before the release a flight's filter starts: the largest latency (the measurements
+    of that last stretch of the prior arc may still be in transit at t = 0)."""
+    return max([s.spec.latency_s for s in stations], default=0.0)
+
+
+def flight_tracking(problem, orbit, stations, truth, rng, relative: bool, t0: float = 0.0, arc=None):
+    """The filter of a flight starting at ``t0`` with the objects' true states ``truth (R+1, 6)``,
+    continuing the prior arc (:func:`prior_arc` with its hand-over; ``arc``: its ``(x, P, handover)``
+    when already computed): from the arc's estimate :func:`arc_handover_s` before the start, the
+    measurements of that last stretch applied at their own time as they arrive (none in transit at
+    the release is lost), the stations' samples continuing the arc's. Robots no station tracks
+    start from their prior (their release as known)."""
+    R = truth.shape[0] - 1
+    nav = problem.navigation
+    n = orbit.mean_motion_rad_s
+    tracked = arc_objects(problem)
+    if arc is None:
+        hand: dict = {}
+        xa, Pa, _ = prior_arc(problem, orbit, stations, truth[tracked], rng, tracked,
+                              handover_s=arc_handover_s(stations), handover=hand)
+    else:
+        xa, Pa, hand = arc
+    if hand:
+        xa, Pa, t_start = hand["x"], hand["P"], t0 + hand["t_s"]
+    else:
+        t_start = t0
+    rest = [o for o in range(1, R + 1) if o not in tracked]
+    Pr = _prior_covariance(nav, rest)
+    x0 = np.empty_like(truth)
+    x0[tracked] = xa
+    x0[rest] = (truth[rest] @ hcw_stm(n, t_start - t0).T
+                + (np.sqrt(np.diag(Pr)) * rng.standard_normal(6 * len(rest))).reshape(-1, 6))
+    N = 6 * (R + 1)
+    P_order = np.zeros((N, N))
+    P_order[:Pa.shape[0], :Pa.shape[0]] = Pa
+    P_order[Pa.shape[0]:, Pa.shape[0]:] = Pr
+    idx = np.concatenate([np.arange(6 * o, 6 * o + 6) for o in tracked + rest])
+    P0 = np.zeros((N, N))
+    P0[np.ix_(idx, idx)] = P_order
+    trk = GroundTracking(problem, orbit, stations, range(R + 1), x0, P0, t_start, rng, relative)
+    if hand:
+        trk.schedule.next_k = list(hand["next_k"])
+        for m in sorted(hand["measurements"], key=lambda m: m.t_s):
+            trk.queue(m)
+    return trk
 
 
 def _arc_times(problem, orbit, stations, t0: float, t1: float, record_s: float | None) -> np.ndarray:
@@ -345,26 +430,8 @@ class GroundNav:
         self.log: list = []
 
     def _start(self, obs, truth):
-        R = truth.shape[0] - 1
-        nav = self.problem.navigation
-        tracked = arc_objects(self.problem)
-        xa, Pa, _ = prior_arc(self.problem, self.orbit, self.stations, truth[tracked], self.rng, tracked)
-        # robots no station tracks start from their prior at t = 0 (their release as known)
-        rest = [o for o in range(1, R + 1) if o not in tracked]
-        Pr = _prior_covariance(nav, rest)
-        order = tracked + rest
-        x0 = np.empty_like(truth)
-        x0[tracked] = xa
-        x0[rest] = truth[rest] + (np.sqrt(np.diag(Pr)) * self.rng.standard_normal(6 * len(rest))).reshape(-1, 6)
-        N = 6 * (R + 1)
-        P_order = np.zeros((N, N))
-        P_order[:Pa.shape[0], :Pa.shape[0]] = Pa
-        P_order[Pa.shape[0]:, Pa.shape[0]:] = Pr
-        idx = np.concatenate([np.arange(6 * o, 6 * o + 6) for o in order])
-        P0 = np.zeros((N, N))
-        P0[np.ix_(idx, idx)] = P_order
-        self.tracking = GroundTracking(self.problem, self.orbit, self.stations, range(R + 1), x0, P0,
-                                       float(obs.t), self.rng, self.relative)
+        self.tracking = flight_tracking(self.problem, self.orbit, self.stations, truth, self.rng, self.relative,
+                                        float(obs.t))
 
     def _accelerometers(self, t_s: float, truth) -> np.ndarray:
         """Each robot's accelerometer over the last control interval: the constant non-gravitational
