@@ -24,7 +24,7 @@ def _flight(mode, duration=2.0, schedule=None, **extra):
     if schedule is not None:
         ff = sim.free_flight
         plain = ff.free
-        ff.free = lambda steps: schedule(ff.state.t) and plain(steps)
+        ff.free = lambda steps, bound=True: schedule(ff.state.t) and plain(steps, bound)
     rn = sim.model.robot_nodes
     d = sim.state.pos[rn] - sim.state.pos[0]
     push = 0.2 * d / np.linalg.norm(d, axis=1)[:, None] + np.array([0.0, 0.1, 0.05])

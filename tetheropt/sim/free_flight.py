@@ -553,12 +553,15 @@ def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv
                    inv_inertia, audit, ff_audit, peaks, fdrag, order, parent, pedge, stiff, blk, diag, dinv, off, tmp,
                    x0, v0, a1, xg, vg, bx, bv, rhs, dv, R, tw, stats, backup, factored, taut, seg_clear, tload,
                    node_inv_inertia, node_omega, base_audit, base_ff, term_audit, cost, out_t, out_pos, out_vel,
-                   out_tension, out_tpos, out_tvel, out_tquat, out_tomega, out_peaks, out_energy, out_work):
+                   out_tension, out_tpos, out_tvel, out_tquat, out_tomega, out_peaks, out_energy, out_work, e_ref,
+                   growth_limit):
     """Up to ``n_samples`` macro-steps of ``steps`` substeps (``n_sub`` TR-BDF2 steps each), each
     ended by output sample ``k0 + j`` (:func:`_record`), while the hand-over bound holds
     (:meth:`FreeFlight.free`'s clearance test) and the stages converge. ``cost[j]`` the counted cost
     of macro-step j (``COST_*``). Returns (macro-steps flown, 1; 0 when the next was
-    declined or not free; −(node + 1) of a non-finite node)."""
+    declined or not free; 2 when the last sample's energy (its first five terms, the state's) exceeds
+    ``growth_limit`` × (``e_ref`` + the work in): the simulator's runaway test; −(node + 1) of a
+    non-finite node)."""
     dt = prm[K.P_DT]
     H = steps * dt
     h = H / n_sub
@@ -587,6 +590,10 @@ def trbdf2_samples(n_samples, steps, n_sub, t, k0, prm, pos, vel, node_mass, inv
                 rest, tension, tpos, tvel, tquat, tomega, inertia, peaks, audit, base_audit, ff_audit, base_ff,
                 term_audit, R, out_t, out_pos, out_vel, out_tension, out_tpos, out_tvel, out_tquat, out_tomega,
                 out_peaks, out_energy, out_work)
+        k = k0 + j
+        if (out_energy[k, 0] + out_energy[k, 1] + out_energy[k, 2] + out_energy[k, 3] + out_energy[k, 4]
+                > growth_limit * (e_ref + abs(out_work[k]))):
+            return j + 1, 2.0
     return n_samples, 1.0
 
 
@@ -676,14 +683,16 @@ class FreeFlight:
         self._paying = 0  # paying macro-steps in a row
         self._declined = 0  # declined macro-steps in a row
         self._declined_next = False  # advance_samples declined the next macro-step
+        self.runaway = False  # advance_samples' last sample failed the simulator's runaway-energy test
         self._last = None
 
-    def free(self, steps: int) -> bool:
-        """Whether the next ``steps`` substeps of ``sim.dt_s`` are a free flight."""
+    def free(self, steps: int, bound: bool = True) -> bool:
+        """Whether the next ``steps`` substeps of ``sim.dt_s`` are a free flight (without
+        ``bound``: all but the hand-over bound, which :func:`trbdf2_samples` tests itself)."""
         m, s = self.model, self.state
         if not self.available or s.scratch["contact_flag"][0] != 0 or s.grip_on.any():
             return False
-        if m.prm[P_TARGET_ON] == 0.0:
+        if m.prm[P_TARGET_ON] == 0.0 or not bound:
             return True
         gap, vmax = clearance(s.pos, s.vel, s.target_pos, s.target_vel, m.edges, m.node_radius, m.prm)
         return gap > SPEED_MARGIN * vmax * steps * m.prm[K.P_DT] + GAP_MARGIN_M
@@ -722,14 +731,17 @@ class FreeFlight:
         s.t = s.t + steps * dt
         return s.t
 
-    def advance_samples(self, n: int, steps: int, rec, k0: int, base_audit: np.ndarray) -> int:
+    def advance_samples(self, n: int, steps: int, rec, k0: int, base_audit: np.ndarray, e_ref: float,
+                        growth_limit: float) -> int:
         """Fly up to ``n`` macro-steps of ``steps`` substeps by TR-BDF2, each ended by an output
         sample recorded into ``rec`` (the simulator's recorder, samples ``k0``…), while the flight is
         free and pays: the macro-steps flown (the next then falls to :meth:`advance`), or a negative
         node code as :meth:`Simulator.advance`. Only the state's series are written; what holds over
-        the macro-steps (thrust, rest lengths, grips, reels) is the caller's to fill."""
+        the macro-steps (thrust, rest lengths, grips, reels) is the caller's to fill. ``runaway`` is
+        set when the last sample's energy exceeds ``growth_limit`` × (``e_ref`` + the work in) (the
+        simulator's runaway test, :func:`trbdf2_samples`); the flight then stops there."""
         m, s, w = self.model, self.state, self.work
-        if self._declined_next or s.t < self.hold_until or not self.free(steps):
+        if self._declined_next or s.t < self.hold_until or not self.free(steps, bound=False):
             return 0
         dt = m.prm[K.P_DT]
         n_sub = max(1, math.ceil(steps * dt / self.step_s - 1e-9))
@@ -746,9 +758,10 @@ class FreeFlight:
             w["tw"], self.stats, w["backup"], w["factored"], w["taut"], s.seg_clear, s.scratch["tload"],
             m.node_inv_inertia, s.node_omega, base_audit, rec.base_ff, TERM_AUDIT, cost, S["t"], S["node_pos"],
             S["node_vel"], S["tension"], S["target_pos"], S["target_vel"], S["target_quat"], S["target_omega"],
-            rec.peaks, rec.energy_rows, S["energy_work"])
+            rec.peaks, rec.energy_rows, S["energy_work"], e_ref, growth_limit)
         if r < 0:
             return int(r)
+        self.runaway = r == 2.0
         explicit = explicit_cost(m.node_count, steps)
         for q in range(j):
             self._book(cost[q] / explicit, False)

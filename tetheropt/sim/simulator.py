@@ -201,7 +201,8 @@ class Simulator:
                     end = total if controller is None else min(total, (step // ctl_every + 1) * ctl_every)
                     n = (end - step) // out_every if step % out_every == 0 else 0
                     if n > 0:
-                        j = self.free_flight.advance_samples(n, out_every, rec, k_out, base_audit)
+                        j = self.free_flight.advance_samples(n, out_every, rec, k_out, base_audit, e_ref,
+                                                             p.sim.energy_growth_limit)
                         if j < 0:
                             error = f"non-finite position of node {-j - 1} near t ≈ {s.t:.6g} s"
                             break
@@ -210,9 +211,10 @@ class Simulator:
                             step += j * out_every
                             if bar is not None:
                                 bar.update(j * out_every * dt)
-                            error, k_out = rec.check_growth(k_out, k_out + j, e_ref, p.sim.energy_growth_limit)
-                            if error is not None:
+                            if self.free_flight.runaway:  # the last sample's energy ran away
+                                error, k_out = rec.check_growth(k_out, k_out + j, e_ref, p.sim.energy_growth_limit)
                                 break
+                            k_out += j
                             continue
                     t_new = self.free_flight.advance(nxt - step)
                 if t_new is None:
@@ -327,7 +329,8 @@ class _Recorder:
 
     def held(self, k0: int, k1: int, sim: Simulator) -> None:
         """Samples k0…k1−1 recorded by the free flight: the series it leaves to the caller (what
-        holds over its macro-steps: thrust, rest lengths, grips, reels, robot spin; no contact)."""
+        holds over its macro-steps: thrust, rest lengths, grips, reels, robot spin; no contact: the
+        contact force, torque and potentials keep their allocated zeros, every sample being written once)."""
         s, S, rn = sim.state, self.series, sim.model.robot_nodes
         sl = slice(k0, k1)
         S["rest_length"][sl], S["thrust"][sl], S["grip"][sl] = s.rest, s.thrust, s.grip_on
@@ -337,11 +340,9 @@ class _Recorder:
         S["reel_k"][sl], S["grip_anchor"][sl], S["grip_normal"][sl] = s.reel_k, s.grip_anchor, s.grip_normal
         S["reel_speed"][sl], S["reel_command"][sl] = s.reel_speed, s.reel_cmd
         S["contact"][sl] = s.node_depth[rn] > 0.0
-        S["contact_force"][sl], S["contact_torque"][sl] = 0.0, 0.0
         P = self.peaks
         S["peak_tension"][sl], S["peak_penetration"][sl] = P[sl, 0], P[sl, 1]
         S["peak_contact_force"][sl], S["contact_count"][sl] = P[sl, 2], P[sl, 3]
-        self.energy_rows[sl, 3:5] = 0.0
 
     def check_growth(self, k0: int, k1: int, e_ref: float, limit: float) -> tuple[str | None, int]:
         """(the runaway-energy message of the first of samples k0…k1−1 whose energy (the first five
