@@ -473,7 +473,9 @@ class Sim(_Section):
     # milliseconds (tetheropt.sim.free_flight), handed over to the explicit dt_s step before any
     # contact is possible; "full": the explicit step throughout
     free_flight: Literal["fast", "full"] = "fast"
-    free_flight_step_s: Pos = 1e-3  # the largest free-flight step (docs/free_flight.md: the choice measured)
+    # the largest free-flight step: the switching test's hand-over tension error grows as h², 1 % near
+    # 1.25 ms (docs/free_flight.md: the step measured at 1-5 ms)
+    free_flight_step_s: Pos = 1e-3
 
     @model_validator(mode="after")
     def _rates(self):
