@@ -211,10 +211,12 @@ class Simulator:
                             step += j * out_every
                             if bar is not None:
                                 bar.update(j * out_every * dt)
-                            if self.free_flight.runaway:  # the last sample's energy ran away
+                            if self.free_flight.runaway:  # the last sample's energy ran away: the recorder's message
                                 error, k_out = rec.check_growth(k_out, k_out + j, e_ref, p.sim.energy_growth_limit)
-                                break
-                            k_out += j
+                                if error is not None:
+                                    break
+                            else:
+                                k_out += j
                             continue
                     t_new = self.free_flight.advance(nxt - step)
                 if t_new is None:
