@@ -10,18 +10,20 @@ Track PROBLEM's target (and its robots, where a station tracks them) with the st
 [[stations]] for --hours before the approach starts (t = 0, the robots' release), then along the
 planned approach of its [approach] to the capture time, with the filter of tetheropt.nav
 (a joint EKF in LVLH: HCW, the robots' accelerometers, late measurements at their own time).
-navigation.source = "ground+relative" adds the robots' onboard relative sensor (range and bearing
-to the target within navigation.relative_max_range_m).
+The approach is tracked twice from the same hours of tracking: by the stations alone ("ground")
+and with the robots' onboard relative sensor ("ground+relative": range and bearing to the target
+within navigation.relative_max_range_m).
 
-Prints the filter's σ and its actual error at the planned capture time, for the target's state and
-for each robot's state relative to the target, and each station's passes. Writes into --out:
+Prints, for both, the filter's σ and its actual error at the planned capture time, for the
+target's state and for each robot's state relative to the target, and each station's passes.
+Writes into --out:
 nav.png (passes per station; σ and error over time), nav.json, passes.csv and timeline.csv.
 """
 
 EPILOG = """\
 examples:
   tetheropt nav approach_leo --hours 24
-  tetheropt nav approach_leo --set navigation.source='"ground"' --out out/nav/leo-ground
+  tetheropt nav approach_leo --set navigation.relative_max_range_m=100 --out out/nav/leo-100m
   tetheropt nav approach_geo --hours 6 --set navigation.prior_arc_s=3600
 """
 
