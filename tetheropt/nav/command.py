@@ -16,8 +16,8 @@ within navigation.relative_max_range_m).
 
 Prints, for both, the filter's σ and its actual error at the planned capture time, for the
 target's state and for each robot's state relative to the target, and each station's passes.
-Writes into --out:
-nav.png (passes per station; σ and error over time), nav.json, passes.csv and timeline.csv.
+Writes into --out: nav.png (passes per station; σ and error over time, the approach on its own
+panel), nav.json, passes.csv and timeline.csv.
 """
 
 EPILOG = """\
