@@ -112,9 +112,7 @@ def test_cost_switch_bounds_the_cost_of_declines():
     plus the explicit step's substeps (``counted_cost``, ``explicit_cost``) stays within 1.2× the explicit step's alone,
     declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
     follows the explicit step's: robots within 1 mm and, the arms snapping taut at up to 1 N of
-    thrust, 2.5 mm/s. The snaps amplify rounding: 0.86 mm/s measured, and 0.87-1.84 mm/s when the
-    flight's start velocity changes by 1e-12 m/s (docs/free_flight.md), so the bound is the flight's
-    own sensitivity with margin, not the method's error; the audit closes."""
+    thrust, 1 mm/s (docs/free_flight.md: 42 µm and 0.86 mm/s measured); the audit closes."""
     full, _ = _slack_taut_flight("full")
     fast, sim = _slack_taut_flight("fast")
     ff, m = sim.free_flight, sim.model
@@ -129,7 +127,7 @@ def test_cost_switch_bounds_the_cost_of_declines():
     assert declined <= FF.DECLINES_IN_A_ROW * (len(ff.holds) + 1)
     rn = full.robot_nodes
     assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3
-    assert np.abs(fast.node_vel[:, rn] - full.node_vel[:, rn]).max() < 2.5e-3
+    assert np.abs(fast.node_vel[:, rn] - full.node_vel[:, rn]).max() < 1e-3
     scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
     assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
 

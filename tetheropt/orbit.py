@@ -97,7 +97,21 @@ def hcw_matrices(n: float) -> tuple[np.ndarray, np.ndarray]:
 def hcw_stm(n: float, t: float) -> np.ndarray:
     """Closed-form HCW state-transition matrix Φ(t) (6,6) for free drift (Clohessy & Wiltshire 1960);
     an array of times gives (..., 6, 6)."""
-    t = np.asarray(t, float)
+    if isinstance(t, (float, int)) or np.ndim(t) == 0:
+        if n == 0.0:
+            phi = np.eye(6)
+            phi[0:3, 3:6] = t * np.eye(3)
+            return phi
+        s, c = np.sin(n * t), np.cos(n * t)
+        return np.array([
+            [4 - 3 * c, 0, 0, s / n, 2 * (1 - c) / n, 0],
+            [6 * (s - n * t), 1, 0, -2 * (1 - c) / n, (4 * s - 3 * n * t) / n, 0],
+            [0, 0, c, 0, 0, s / n],
+            [3 * n * s, 0, 0, c, 2 * s, 0],
+            [-6 * n * (1 - c), 0, 0, -2 * s, 4 * c - 3, 0],
+            [0, 0, -n * s, 0, 0, c],
+        ])
+    t = np.asarray(t, float)  # an array of times: the same entries, filled along the leading axes
     phi = np.zeros(t.shape + (6, 6))
     if n == 0.0:
         phi[..., range(6), range(6)] = 1.0

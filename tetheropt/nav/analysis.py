@@ -188,7 +188,7 @@ def _approach_phase(problem, orbit, stations, arc, T, node_t, truth_at, record_s
     """The joint filter from the release to the capture time ``T`` (continuing the prior arc
     ``arc``): ``(t, σ_target, err_target, σ_rel, err_rel)`` lists on the record grid, the accuracy
     at ``T`` and the measurement counts."""
-    from .ground import _arc_times, flight_tracking
+    from .ground import _arc_times, accelerometer_noise, flight_tracking
 
     nav = problem.navigation
     truth0 = truth_at(0.0)[0]
@@ -207,7 +207,7 @@ def _approach_phase(problem, orbit, stations, arc, T, node_t, truth_at, record_s
         xtrue, _ = truth_at(t)
         accel = np.zeros((R + 1, 3))
         # each robot's accelerometer over (prev, t]: the interval's acceleration and its noise
-        accel[1:] = truth_at(0.5 * (prev + t))[1] + density / math.sqrt(t - prev) * rng.standard_normal((R, 3))
+        accel[1:] = truth_at(0.5 * (prev + t))[1] + accelerometer_noise(density, t - prev, rng, (R, 3))
         trk.sensed(prev, accel)
         trk.step(t, xtrue)
         prev = t

@@ -96,6 +96,7 @@ class Schedule:
         nav = problem.navigation
         self.orbit, self.stations, self.rng = orbit, stations, rng
         self.objects = list(objects)
+        self.index = {o: i for i, o in enumerate(self.objects)}  # object id -> the filter's row
         self.grids = [_Grid(orbit, s, s.spec.rate_hz) for s in stations]
         self.sigma = [station_sigma(s.spec) for s in stations]
         self.tracked = [[o for o in self.objects if (o == 0 and "target" in s.spec.tracks)
@@ -115,7 +116,7 @@ class Schedule:
         station sample due since the last call (taken now, at ``t_s``) of each tracked object above
         the station's elevation mask, and the relative sensor's."""
         out = []
-        index = {o: i for i, o in enumerate(self.objects)}
+        index = self.index
         for s, (st, grid) in enumerate(zip(self.stations, self.grids)):
             k = math.floor(t_s / grid.period + 1e-6)
             if self.next_k[s] is None:
@@ -154,6 +155,11 @@ class Schedule:
                                           t_s=t_s, station=None, obj=index[o]))
                     self.counts["relative"] += 1
         return out
+
+
+def accelerometer_noise(density_m_s2_rthz: float, dt_s: float, rng, shape):
+    """The white noise of an accelerometer's mean over ``dt_s``: σ = density / √Δt, per axis."""
+    return density_m_s2_rthz / math.sqrt(dt_s) * rng.standard_normal(shape)
 
 
 class GroundTracking:
@@ -265,10 +271,11 @@ def arc_objects(problem) -> list[int]:
 
 
 def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: float | None = None,
-              record_s: float | None = None, relative: bool = False, handover_s: float = 0.0,
+              record_s: float | None = None, handover_s: float = 0.0,
               handover: dict | None = None):
-    """``objects`` (default :func:`arc_objects`; 0 = target) tracked by the stations (and, with
-    ``relative``, the robots' relative sensor) over ``[−duration_s, 0]`` (default
+    """``objects`` (default :func:`arc_objects`; 0 = target) tracked by the stations (the robots ride
+    passively at their release states; the relative sensor starts with the flight) over
+    ``[−duration_s, 0]`` (default
     ``navigation.prior_arc_s``) from the priors of ``[navigation]``, their true states drifting on
     HCW into ``x_true0`` (M, 6) at t = 0. Returns ``(x (M, 6), P (6M, 6M), history)``: the estimate
     at t = 0 and, when ``record_s`` is given, ``history`` (n, 5) every ``record_s``: t, the first
@@ -288,7 +295,7 @@ def prior_arc(problem, orbit, stations, x_true0, rng, objects=None, duration_s: 
     x_true0 = np.asarray(x_true0, float).reshape(len(objects), 6)
     x_start_true = x_true0 @ hcw_stm(n, -T).T
     x0 = x_start_true + (np.sqrt(np.diag(P0)) * rng.standard_normal(P0.shape[0])).reshape(-1, 6)
-    trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=relative,
+    trk = GroundTracking(problem, orbit, stations, objects, x0, P0, -T, rng, relative=False,
                          accelerometers=False)
     hist = []
     L = float(handover_s)
@@ -448,7 +455,7 @@ class GroundNav:
         # the constant acceleration a that HCW turns into this velocity change: Γ_w(Δt) a = Δw
         a = (truth[1:, 3:] - drift[:, 3:]) @ gamma_w_inv.T
         density = self.problem.navigation.accelerometer_noise_m_s2_rthz
-        accel[1:] = a + density / math.sqrt(dt) * self.rng.standard_normal((truth.shape[0] - 1, 3))
+        accel[1:] = a + accelerometer_noise(density, dt, self.rng, (truth.shape[0] - 1, 3))
         return accel
 
     def __call__(self, obs):
