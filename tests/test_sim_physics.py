@@ -394,8 +394,8 @@ def test_dt_bound_of_the_physical_variant_is_conservative():
     from tetheropt import load_problem
     from tetheropt.sim.model import compile_model
 
-    def run(dt):
-        p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": dt, "sim.duration_s": 0.4})
+    def run(dt, **extra):
+        p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": dt, "sim.duration_s": 0.4, **extra})
         return Simulator(p, compile_model(p, check_dt=False)).run()
 
     p = load_problem("problems/paper_capture_physical.toml", {"sim.dt_s": 1e-7})
@@ -405,8 +405,8 @@ def test_dt_bound_of_the_physical_variant_is_conservative():
         compile_model(p.with_overrides({"sim.dt_s": 3e-6}))
     traj = run(2e-6)
     assert float(np.abs(traj.energy_residual()).max() / traj.total_energy()[0]) < 0.01
-    with pytest.raises(SimulationDiverged):
-        run(6e-6)
+    with pytest.raises(SimulationDiverged):  # (an unbreakable line: else the blow-up's first tensions break it)
+        run(6e-6, **{"tether.breakage": False})
 
 
 def test_rounded_edges_core_and_distance():

@@ -283,6 +283,12 @@ class Tether(_Section):
     # η = viscosity_pa_s or, unset, eq. 3's at the paper's element (see element_damping_n_s_m)
     damping_model: Literal["paper", "material"] = "paper"
     viscosity_pa_s: NonNeg | None = None
+    # an element whose tension exceeds its breaking load breaks; false: the line never breaks (the
+    # paper's model). Each element's load is strength × area times a factor drawn once (sim.seed)
+    # from a normal distribution of this relative spread, clipped at ±3σ: a real cord fails at
+    # its weakest point, and a line of identical elements would fail everywhere at once
+    breakage: bool = True
+    strength_scatter: Annotated[float, Field(ge=0, le=0.2)] = 0.05
 
     @model_validator(mode="after")
     def _custom_needs_values(self):
@@ -366,6 +372,8 @@ class Robots(_Section):
     drag_coefficient: NonNeg | None = None
     drag_area_m2: NonNeg | None = None
     retroreflectors: bool = False  # laser ranging stations can range to the robots
+    # a gripping robot rolls its anchor over the target's surface at up to this speed (Command.roll_to)
+    roll_speed_m_s: Pos = 0.1
 
 
 class Target(_Section):

@@ -21,6 +21,7 @@ from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_
                     P_DRAG_EVERY, P_EDGE_R, P_GRIP_SETTLE, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 from .model import P_DRAG_LAW, P_T_DRAG
+from .model import P_ROLL_SPEED
 
 # fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
 # diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
@@ -30,10 +31,14 @@ FASTMATH = {"contract", "arcp", "nsz"}
 
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
- A_WORK_ORBIT, A_WORK_SWITCH, A_WORK_REEL, A_DISS_CLUTCH, A_DISS_REEL, A_SIZE) = range(12)
+ A_WORK_ORBIT, A_WORK_SWITCH, A_WORK_REEL, A_DISS_CLUTCH, A_DISS_REEL, A_DISS_BREAK, A_WORK_ROLL,
+ A_SIZE) = range(14)
 # A_WORK_REEL: work of the reel motors on the tether (reeling in under tension: +; braking a
 # pay-out: −); A_DISS_CLUTCH: heat of the slip clutches, ∫ T dl; A_DISS_REEL: kinetic and elastic
 # energy lost when a reel takes a node in (an inelastic catch of the node's relative motion)
+# A_DISS_BREAK: the strain energy an element held when it broke (or its robot detached it);
+# A_WORK_ROLL: the work of the roll drives, the change of a rolling robot's mount energy as its
+# anchor moves over the surface
 # A_WORK_SWITCH: the potential that contact episodes bring in (+) or take out (−) by starting or
 # ending at a depth, where the penalty model is not continuous (a node first found penetrating, a
 # segment whose ends sink into the core). Reported beside the balance, not part of it, so that
@@ -42,6 +47,14 @@ FASTMATH = {"contract", "arcp", "nsz"}
 (K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
 # event kinds
 EV_GRIP, EV_RELEASE, EV_OPEN = 1.0, 2.0, 3.0  # closed; torn off (value: load); opened on command
+# an element broke (robot: the element's index, value: its tension); a robot let go of its tether
+# (robot: the robot, value: the tension of the element it let go)
+EV_BREAK, EV_DETACH = 4.0, 5.0
+# what each robot does on the surface and with its tether end (``service`` (R, SV_SIZE), per robot):
+# the body-frame anchor its rolling gripper heads for (NaN: none), the anchor's distance from the
+# target's contact core (kept while rolling), 1 while it rolls, 1 once its arm is cut (detached or
+# broken: its reel no longer acts), and the anchor's velocity while it rolls (body frame)
+(SV_GOAL_X, SV_GOAL_Y, SV_GOAL_Z, SV_STANDOFF, SV_ROLLING, SV_CUT, SV_VX, SV_VY, SV_VZ, SV_SIZE) = range(10)
 MAX_EVENTS = 256
 
 
@@ -284,7 +297,7 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
- CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_SIZE) = range(25)
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_SIZE) = range(26)
 # CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
 # CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted,
 # CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep)
@@ -332,6 +345,7 @@ def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, f
     cbuf[c, CB_FY] = 0.0
     cbuf[c, CB_FZ] = 0.0
     cbuf[c, CB_RHO] = rho
+    cbuf[c, CB_ROLL] = 0.0
 
 
 @njit(cache=True, inline='always')
@@ -446,8 +460,8 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
         change = 0.0
         for c in range(nc):
             fn = cbuf[c, CB_FN]
-            if fn <= 0.0 or (sweep > 0 and cbuf[c, CB_SHARED] == 0.0):
-                continue  # a contact alone on its node is solved in the first sweep
+            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and cbuf[c, CB_SHARED] == 0.0):
+                continue  # a contact alone on its node is solved in the first sweep; a rolling shell slides free
             bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                               n_mean, pos, h)
             sx, sy, sz = _surface_velocity(cbuf, c, tpos, vt, wt)
@@ -534,7 +548,7 @@ def _press_node(node_geo, i, f, frc, tload, tpos, pos):
 
 
 @njit(cache=True, inline='always')
-def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel, wrel):
+def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel, wrel, service):
     """Force of robot r's gripper mount on its node n: a spring-damper from the robot's centre to
     its body-fixed anchor, tension-only along the anchor's normal (eq. 1's law: it cannot push),
     full in the tangent plane. Returns (f (3), |e_t|², e_n, damping power)."""
@@ -547,6 +561,11 @@ def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel,
     ny = R[1, 0] * nb0 + R[1, 1] * nb1 + R[1, 2] * nb2
     nz = R[2, 0] * nb0 + R[2, 1] * nb1 + R[2, 2] * nb2
     svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[n, 0], pos[n, 1], pos[n, 2])
+    # relative to the anchor, which moves over the body while the robot rolls
+    va0, va1, va2 = service[r, SV_VX], service[r, SV_VY], service[r, SV_VZ]
+    svx += R[0, 0] * va0 + R[0, 1] * va1 + R[0, 2] * va2
+    svy += R[1, 0] * va0 + R[1, 1] * va1 + R[1, 2] * va2
+    svz += R[2, 0] * va0 + R[2, 1] * va1 + R[2, 2] * va2
     wx, wy, wz = vel[n, 0] - svx, vel[n, 1] - svy, vel[n, 2] - svz
     e_n = ex * nx + ey * ny + ez * nz
     w_n = wx * nx + wy * ny + wz * nz
@@ -558,6 +577,48 @@ def _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel, tpos, tvel,
     fz = -kg * etz - cg * wtz - T * nz
     p_d = cg * (wtx * wtx + wty * wty + wtz * wtz) + (T - kg * max(e_n, 0.0)) * w_n
     return fx, fy, fz, etx * etx + ety * ety + etz * etz, e_n, p_d
+
+
+@njit(cache=True, inline='always')
+def _stop_roll(service, r):
+    service[r, SV_ROLLING] = 0.0
+    service[r, SV_VX] = service[r, SV_VY] = service[r, SV_VZ] = 0.0
+
+
+@njit(cache=True, _nrt=False)
+def roll_anchor(r, step, h, service, grip_anchor, grip_normal, verts, face_n, face_h, warm):
+    """Move robot r's grip anchor (body frame) up to ``step`` metres toward its goal over the
+    target's surface: along the chord to the goal, then back onto the surface at the anchor's
+    standoff from the contact core (``SV_STANDOFF``), the mount's normal turned with the surface.
+    Each step goes ``step`` along the chord's part in the tangent plane.
+    On a convex body this walks around edges (over the rounded edge's arc). Arrival ends the roll."""
+    gx, gy, gz = service[r, SV_GOAL_X], service[r, SV_GOAL_Y], service[r, SV_GOAL_Z]
+    ax, ay, az = grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2]
+    dx, dy, dz = gx - ax, gy - ay, gz - az
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d <= step:
+        px, py, pz = gx, gy, gz
+        service[r, SV_ROLLING] = 0.0
+    else:  # a full step in the tangent plane toward the goal (along the chord when the goal is straight below)
+        nx, ny, nz = grip_normal[r, 0], grip_normal[r, 1], grip_normal[r, 2]
+        dn = dx * nx + dy * ny + dz * nz
+        tx, ty, tz = dx - dn * nx, dy - dn * ny, dz - dn * nz
+        tm = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if tm < 1e-3 * d:
+            tx, ty, tz, tm = dx, dy, dz, d
+        f = step / tm
+        px, py, pz = ax + f * tx, ay + f * ty, az + f * tz
+    dist, nx, ny, nz, cx, cy, cz = point_query(px, py, pz, verts, face_n, face_h, warm[r])
+    if dist <= 0.0:  # (the anchor stands off the core; only a degenerate goal gets here)
+        cx, cy, cz = px + (-dist) * nx, py + (-dist) * ny, pz + (-dist) * nz
+    so = service[r, SV_STANDOFF]
+    bx, by, bz = cx + so * nx, cy + so * ny, cz + so * nz
+    if service[r, SV_ROLLING] != 0.0:  # the anchor's velocity over the body (the mount damps relative to it)
+        service[r, SV_VX], service[r, SV_VY], service[r, SV_VZ] = (bx - ax) / h, (by - ay) / h, (bz - az) / h
+    else:
+        service[r, SV_VX] = service[r, SV_VY] = service[r, SV_VZ] = 0.0
+    grip_anchor[r, 0], grip_anchor[r, 1], grip_anchor[r, 2] = bx, by, bz
+    grip_normal[r, 0], grip_normal[r, 1], grip_normal[r, 2] = nx, ny, nz
 
 
 @njit(cache=True, inline='always')
@@ -760,7 +821,7 @@ def _book_reel_start(reel_book, r, EA, l1, audit):
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_mem, EA, damping, rest, stiff,
               rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, reel_nominal,
-              audit, reel_book, reel_speed, reel_clutch):
+              audit, reel_book, reel_speed, reel_clutch, service):
     """One step of every reel: the element at robot r (``arm_edges[r, reel_k[r]]``, from its
     innermost stowed node, which rides at the robot, to the first free one) changes its rest
     length l at the rate the motor, its stall and the clutch allow; the audit books the work.
@@ -777,7 +838,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
     tau = prm[P_KV_TAU]
     for r in range(arm_nodes.shape[0]):
         M = arm_count[r]
-        if M <= 0:
+        if M <= 0 or service[r, SV_CUT] != 0.0:  # a cut arm: the reel holds what it has
             continue
         k = reel_k[r]
         e = arm_edges[r, k]
@@ -906,7 +967,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch,
-            grip_slow):
+            grip_slow, service, roll_warm, edge_robot, break_load):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -960,7 +1021,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         if apply and reels_on:  # the reels move the rest length at the robots first
             reel_step(h, prm, pos, vel, node_mass0, node_mass, inv_mass, node_host, node_mem, EA, damping, rest,
                       stiff, rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd,
-                      reel_nominal, audit, reel_book, reel_speed, reel_clutch)
+                      reel_nominal, audit, reel_book, reel_speed, reel_clutch, service)
         relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
@@ -974,6 +1035,11 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         d_tether = 0.0
         peak_t = 0.0
         lmax = 0.0
+        # the element most over its breaking load (if any) breaks after the loop: one break a step,
+        # the unloading then travels from it at the wave speed
+        brk_e, brk_T, brk_over = -1, 0.0, 0.0
+        brk_i = brk_j = 0
+        brk_x = brk_y = brk_z = brk_k = brk_s = brk_r = 0.0
         for e in range(E):
             i, j = edges[e, 0], edges[e, 1]
             rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
@@ -988,6 +1054,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
                 T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
+                if T > break_load[e] and apply and T - break_load[e] > brk_over:
+                    brk_e, brk_T, brk_over, brk_i, brk_j = e, T, T - break_load[e], i, j
+                    brk_x, brk_y, brk_z, brk_k, brk_s, brk_r = ex, ey, ez, k, L - l0, rate
                 d_tether += (T - k * (L - l0)) * rate
                 frc[i, 0] += T * ex
                 frc[i, 1] += T * ey
@@ -999,6 +1068,22 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     peak_t = T
             if not apply:  # tensions are output, refreshed by the evaluation at each sample
                 tension[e] = T
+        if brk_e >= 0:  # it breaks: its force is taken back, its strain energy is lost
+            for a_, f_ in ((brk_i, brk_T), (brk_j, -brk_T)):
+                frc[a_, 0] -= f_ * brk_x
+                frc[a_, 1] -= f_ * brk_y
+                frc[a_, 2] -= f_ * brk_z
+            d_tether -= (brk_T - brk_k * brk_s) * brk_r
+            audit[A_DISS_BREAK] += 0.5 * brk_k * brk_s * brk_s
+            _record_event(events, ecount, t, EV_BREAK, brk_e, brk_T)
+            rest[brk_e] = np.inf
+            stiff[brk_e] = 0.0
+            rest_rate[brk_e] = 0.0
+            rr_ = edge_robot[brk_e]
+            if rr_ >= 0:  # its robot's arm is cut: the reel stops, its pending booking with it
+                service[rr_, SV_CUT] = 1.0
+                if int(reel_book[rr_, 0]) == brk_e:
+                    reel_book[rr_, 0] = -1.0
         if reels_on:  # the reel elements' damping acts on the material's strain rate L̇ − l̇
             d_tether += _reel_damping(arm_nodes, arm_edges, arm_count, reel_k, edges, pos, vel, stiff, damping,
                                       rest, rest_rate, frc, tension, apply, tau)
@@ -1123,6 +1208,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     rvz += rho * (node_omega[i, 1] * nx - node_omega[i, 0] * ny)
                 _record_contact(cbuf, nc, i, -1, 0.0, nx, ny, nz, px, py, pz, fn, im_n, rho, fd, rate, 1.0, 0.0, 0.0,
                                 rvx, rvy, rvz)
+                if r_id >= 0 and service[r_id, SV_ROLLING] != 0.0:  # a rolling shell: no friction
+                    cbuf[nc, CB_ROLL] = 1.0
                 nc += 1
                 peak_pen = max(peak_pen, delta)
                 peak_fc = max(peak_fc, fn)
@@ -1320,16 +1407,32 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     n = robot_nodes[r]
                     if grip_cmd[r] == 0:  # commanded open: the mount lets go, its stored energy is lost
                         _, _, _, e_t2, e_n, _ = _grip_mount(r, n, kg, 0.0, grip_anchor, grip_normal, R, pos, vel,
-                                                            tpos, tvel, wrel)
+                                                            tpos, tvel, wrel, service)
                         grip_on[r] = 0
+                        _stop_roll(service, r)
                         audit[A_DISS_GRIP] += 0.5 * kg * (e_t2 + max(e_n, 0.0) ** 2)
                         _record_event(events, ecount, t, EV_OPEN, r, 0.0)
                         continue
+                    if service[r, SV_ROLLING] != 0.0:  # its anchor rolls toward the goal; the drive's work booked
+                        _, _, _, e_t2, e_n, _ = _grip_mount(r, n, kg, 0.0, grip_anchor, grip_normal, R, pos, vel,
+                                                            tpos, tvel, wrel, service)
+                        u0 = e_t2 + max(e_n, 0.0) ** 2
+                        roll_anchor(r, h * prm[P_ROLL_SPEED], h, service, grip_anchor, grip_normal, verts,
+                                    face_n, face_h, roll_warm)
+                        sx_, sy_, sz_, e_t2, e_n, _ = _grip_mount(r, n, kg, 0.0, grip_anchor, grip_normal, R, pos,
+                                                                  vel, tpos, tvel, wrel, service)
+                        audit[A_WORK_ROLL] += 0.5 * kg * (e_t2 + max(e_n, 0.0) ** 2 - u0)
                     fx, fy, fz, e_t2, e_n, p_d = _grip_mount(r, n, kg, cg, grip_anchor, grip_normal, R, pos, vel,
-                                                             tpos, tvel, wrel)
+                                                             tpos, tvel, wrel, service)
+                    if service[r, SV_ROLLING] != 0.0:  # and the damper's force through the moving anchor, h f_d · v_a
+                        va0, va1, va2 = service[r, SV_VX], service[r, SV_VY], service[r, SV_VZ]
+                        audit[A_WORK_ROLL] += h * ((fx - sx_) * (R[0, 0] * va0 + R[0, 1] * va1 + R[0, 2] * va2)
+                                                   + (fy - sy_) * (R[1, 0] * va0 + R[1, 1] * va1 + R[1, 2] * va2)
+                                                   + (fz - sz_) * (R[2, 0] * va0 + R[2, 1] * va1 + R[2, 2] * va2))
                     f_mount = math.sqrt(fx * fx + fy * fy + fz * fz)
                     if f_mount > prm[P_GRIP_STRENGTH]:
                         grip_on[r] = 0
+                        _stop_roll(service, r)
                         # the mount's stored energy is lost when the gripper tears free
                         audit[A_DISS_GRIP] += 0.5 * kg * (e_t2 + max(e_n, 0.0) ** 2)
                         grip_free_at[r] = t + prm[P_GRIP_RETRY]
@@ -1499,7 +1602,8 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
-                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, out):
+                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm,
+                      edge_robot, break_load, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1513,7 +1617,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
-            reel_book, reel_speed, reel_clutch, grip_slow)
+            reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm, edge_robot, break_load)
     ke, ke_t = kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia)
     elastic = 0.0
     for e in range(edges.shape[0]):
@@ -1534,7 +1638,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
     for r in range(robot_nodes.shape[0]):
         if grip_on[r] != 0:
             _, _, _, e_t2, e_n, _ = _grip_mount(r, robot_nodes[r], 1.0, 0.0, grip_anchor, grip_normal, R, pos, vel,
-                                                tpos, tvel, wz)
+                                                tpos, tvel, wz, service)
             grip += 0.5 * prm[P_GRIP_K] * (e_t2 + max(e_n, 0.0) ** 2)
     out[0] = ke
     out[1] = ke_t

@@ -341,6 +341,7 @@ def assess(traj: Trajectory) -> dict:
     release = sum(1 for e in traj.events if e["kind"] == "release")
     grips = sum(1 for e in traj.events if e["kind"] == "grip")
     docked = int(traj.grip[-1].sum()) if traj.grip.size else 0
+    breaks = [e["t"] for e in traj.events if e["kind"] == "break"]
     return {
         "status": traj.status,
         "captured": captured,
@@ -363,6 +364,9 @@ def assess(traj: Trajectory) -> dict:
         "max_tension_n": max_tension,
         "breaking_load_n": float(traj.breaking_load_n),
         "tension_margin": float(traj.breaking_load_n / max_tension) if max_tension > 0 else float("inf"),
+        "tether_breaks": len(breaks),
+        "first_break_s": float(min(breaks)) if breaks else float("nan"),
+        "robots_detached": int((traj.attached[-1] == 0).sum()) if traj.attached.size else 0,
         "max_penetration_m": float(traj.peak_penetration.max(initial=0.0)),
         "peak_contact_force_n": float(traj.peak_contact_force.max(initial=0.0)),
         "target_final_speed_m_s": float(np.linalg.norm(traj.target_vel[-1])),

@@ -35,6 +35,10 @@ REEL_MERGE_RATIO, REEL_SPLIT_RATIO = 0.5, 2.0
 
 DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 
+# the speed at which a gripping robot rolls its anchor over the surface (m/s, robots.roll_speed_m_s)
+P_ROLL_SPEED = P_SIZE
+P_SIZE += 1
+
 # the tether's retardation time τ = η/E (s) of the material damping form (d = τ k of each element at
 # its current rest length); 0 under eq. 3 (d fixed per element, SimModel.damping)
 P_KV_TAU = P_SIZE
@@ -79,6 +83,8 @@ class SimModel:
     reel_k0: np.ndarray  # (R,) int, initial count of stowed nodes (entries 1..k of arm_nodes[r])
     reel_nominal: np.ndarray  # (R,) m, the arm's nominal element length (split/merge reference)
     node_origin: np.ndarray  # (N,) int, the topology node whose formation position a node starts at
+    edge_robot: np.ndarray  # (E,) int, the robot whose arm an element is part of (reel elements included), −1: none
+    break_load: np.ndarray  # (E,) N, the tension at which each element breaks (inf: tether.breakage = false)
     prm: np.ndarray  # (P_SIZE,) scalar constants, indexed by P_*
     breaking_load_n: float
     stable_dt_s: float  # largest stable explicit step (eigenvalue bound, see check_time_step)
@@ -320,6 +326,15 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN] = reels.clutch_tension_n, reels.min_length_m
     prm[P_REEL_ACCEL] = reels.max_accel_m_s2
     prm[P_KV_TAU] = tet.retardation_s
+    break_load = np.full(E, math.inf)
+    if tet.breakage:
+        spread = np.random.default_rng(problem.sim.seed).standard_normal(E)
+        break_load[:] = tet.breaking_load_n * (1.0 + tet.strength_scatter * np.clip(spread, -3.0, 3.0))
+    prm[P_ROLL_SPEED] = rob.roll_speed_m_s
+    edge_robot = np.full(E, -1, np.int64)
+    for r in range(R):
+        ce = arm_edges[r]
+        edge_robot[ce[ce >= 0]] = r
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
     # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or
@@ -367,4 +382,5 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                     inv_inertia=np.linalg.inv(inertia), prm=prm, breaking_load_n=tet.breaking_load_n,
                     stable_dt_s=dt_max, arm_nodes=arm_nodes, arm_edges=arm_edges, arm_count=arm_count,
                     reel_k0=np.array(stowed if chains else [0] * R, np.int64),
-                    reel_nominal=np.array(nominal if chains else [0.0] * R), node_origin=node_origin)
+                    reel_nominal=np.array(nominal if chains else [0.0] * R), node_origin=node_origin,
+                    edge_robot=edge_robot, break_load=break_load)

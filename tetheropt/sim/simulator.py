@@ -37,6 +37,12 @@ class Observation:
     reel_tension: np.ndarray  # (R,) N, tension of the element at robot r's reel
     stored_length: np.ndarray  # (R,) m, spare tether left on robot r's reel
     contact: np.ndarray  # (R,) 1 while robot r's shell touches the target
+    # its gripper's anchor (the robot's centre when it closed, moved by rolling), target body frame
+    # (NaN while not gripping); 1 while it rolls toward a Command.roll_to goal; 1 while its arm is
+    # whole (0: let go with Command.detach, or broken)
+    grip_anchor: np.ndarray | None = None  # (R, 3) m
+    rolling: np.ndarray | None = None  # (R,)
+    attached: np.ndarray | None = None  # (R,)
     # a navigation filter's covariance of each robot's state relative to the target (R, 6, 6);
     # None: the state is the simulator's truth, or its errors have no covariance
     nav_covariance: np.ndarray | None = None
@@ -50,15 +56,23 @@ class Command:
     limited to ``reels.max_rate_m_s`` (None: as before); ``grip`` (R,) 1 = gripper armed (closes
     on a slow touch and holds), 0 = open (lets go at once) (None: as before; armed at the start);
     ``clutch`` (R,) N, the slip clutch's setting, at most ``reels.clutch_tension_n`` (None: as
-    before; that value at the start)."""
+    before; that value at the start); ``roll_to`` (R, 3) m, a point of the target's surface (body
+    frame) each gripping robot rolls its gripper to at up to ``robots.roll_speed_m_s`` (a NaN row:
+    it stops where it is; a robot that does not grip does not roll; None: as before);
+    ``detach`` (R,) 1 = the robot lets go of its tether end now (once; None or 0: nothing)."""
 
     thrust: np.ndarray
     reel_rate: np.ndarray | None = None
     grip: np.ndarray | None = None
     clutch: np.ndarray | None = None
+    roll_to: np.ndarray | None = None
+    detach: np.ndarray | None = None
 
 
 Controller = Callable[[float, Observation], "np.ndarray | Command"]
+
+
+RUNAWAY_FLOOR_M_S = 0.01  # see Simulator.run
 
 
 class Simulator:
@@ -94,7 +108,8 @@ class Simulator:
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
-                s.reel_speed, s.reel_clutch, s.grip_slow)
+                s.reel_speed, s.reel_clutch, s.grip_slow, s.service, w["roll_warm"], m.edge_robot,
+                m.break_load)
 
     def advance(self, steps: int) -> float:
         """Integrate ``steps`` raw substeps of ``sim.dt_s`` from the current state: no controller
@@ -124,15 +139,19 @@ class Simulator:
                            target_quat=s.target_quat.copy(),
                            target_omega=relative_omega_body(s, self.model.prm[K.P_N]), grip=s.grip_on.copy(),
                            arm_length=s.arm_length.copy(), reel_tension=self.reel_tension(),
-                           stored_length=s.reel_stored.copy(), contact=(s.node_depth[rn] > 0.0).astype(np.int64))
+                           stored_length=s.reel_stored.copy(), contact=(s.node_depth[rn] > 0.0).astype(np.int64),
+                           grip_anchor=np.where(s.grip_on[:, None] != 0, s.grip_anchor, np.nan),
+                           rolling=(s.service[:, K.SV_ROLLING] != 0).astype(np.int64),
+                           attached=(s.service[:, K.SV_CUT] == 0).astype(np.int64))
 
     def _command(self, controller: Controller) -> None:
         out = controller(self.state.t, self.observe())
         R = self.model.robot_nodes.size
         t = self.state.t
-        reel_rate = grip = clutch = None
+        reel_rate = grip = clutch = roll_to = detach = None
         if isinstance(out, Command):
             thrust, reel_rate, grip, clutch = out.thrust, out.reel_rate, out.grip, out.clutch
+            roll_to, detach = out.roll_to, out.detach
         else:
             thrust = out
         thrust = np.asarray(thrust, dtype=float)
@@ -159,6 +178,14 @@ class Simulator:
             if clutch.shape != (R,) or not np.all(clutch >= 0.0):
                 raise TetheroptError(f"controller returned clutch of shape {clutch.shape} (expected ({R},) N, ≥ 0)")
             self.state.reel_clutch[:] = clutch  # the kernel caps it at reels.clutch_tension_n
+        if roll_to is not None:
+            self._roll_to(np.asarray(roll_to, dtype=float))
+        if detach is not None:
+            detach = np.asarray(detach)
+            if detach.shape != (R,):
+                raise TetheroptError(f"controller returned detach of shape {detach.shape}; expected ({R},) 1 = let go")
+            for r in np.flatnonzero(detach != 0):
+                self.detach(int(r))
         limit = self.problem.robots.max_thrust_n
         norm = np.linalg.norm(thrust, axis=1)
         over = norm > limit * (1 + 1e-9)
@@ -166,6 +193,63 @@ class Simulator:
             self.thrust_saturations += int(over.sum())
             thrust[over] *= (limit / norm[over])[:, None]
         self.state.thrust[:] = thrust
+
+    ROLL_GOAL_TOLERANCE_M = 0.01  # a roll_to point farther than this from the target's surface is refused
+
+    def _roll_to(self, goal: np.ndarray) -> None:
+        """Set each gripping robot's rolling goal (kernels.roll_anchor moves the anchor): the goal's
+        anchor is its surface point stood off the contact core as far as the anchor is now."""
+        from .gjk import point_query
+
+        m, s = self.model, self.state
+        R = m.robot_nodes.size
+        if goal.shape != (R, 3):
+            raise TetheroptError(f"controller returned roll_to of shape {goal.shape}; expected ({R}, 3) m, body frame")
+        warm = np.zeros(5, np.int64)
+        sv = s.service
+        for r in range(R):
+            g = goal[r]
+            if not np.all(np.isfinite(g)) or s.grip_on[r] == 0:
+                sv[r, K.SV_ROLLING] = 0.0
+                continue
+            d, nx, ny, nz, cx, cy, cz = point_query(g[0], g[1], g[2], m.verts, m.face_n, m.face_h, warm)
+            off = d - m.prm[K.P_EDGE_R]
+            if abs(off) > self.ROLL_GOAL_TOLERANCE_M:
+                raise TetheroptError(f"controller returned roll_to[{r}] = {np.round(g, 4).tolist()} m, {off:+.3g} m off"
+                                     f" the target's surface (at most {self.ROLL_GOAL_TOLERANCE_M} m)")
+            a = s.grip_anchor[r]
+            standoff = point_query(a[0], a[1], a[2], m.verts, m.face_n, m.face_h, warm)[0]
+            anchor = np.array([cx, cy, cz]) + standoff * np.array([nx, ny, nz])
+            sv[r, K.SV_GOAL_X:K.SV_GOAL_Z + 1] = anchor
+            sv[r, K.SV_STANDOFF] = standoff
+            sv[r, K.SV_ROLLING] = 1.0 if np.linalg.norm(anchor - a) > 1e-9 else 0.0
+
+    def detach(self, r: int) -> None:
+        """Robot ``r`` lets go of its tether end: the element at its reel (or at the robot) is
+        removed at once, its strain energy booked as ``dissipated_break``; momentum is untouched
+        (an internal force stops acting). The reel keeps what it holds."""
+        m, s = self.model, self.state
+        if m.arm_count[r] <= 0:
+            raise TetheroptError(f"detach: robot {r} has no tether (tether.topology = {self.problem.tether.topology!r})")
+        if s.service[r, K.SV_CUT] != 0:
+            raise TetheroptError(f"detach: robot {r} has no tether left to let go (detached or broken before"
+                                 f" t = {s.t:.6g} s)")
+        e = int(m.arm_edges[r, s.reel_k[r] if m.prm[K.P_REELS_ON] else 0])
+        i, j = m.edges[e]
+        L = float(np.linalg.norm(s.pos[j] - s.pos[i]))
+        l0 = s.rest[e]
+        strain = 0.5 * m.EA[e] / l0 * (L - l0) ** 2 if L > l0 else 0.0
+        tension = m.EA[e] / l0 * (L - l0) if L > l0 else 0.0
+        s.audit[K.A_DISS_BREAK] += strain
+        s.rest[e] = np.inf
+        s.rest_rate[e] = 0.0
+        s.scratch["stiff"][e] = 0.0
+        s.service[r, K.SV_CUT] = 1.0
+        s.reel_cmd[r] = 0.0
+        n = int(s.ecount[0])
+        if n < s.events.shape[0]:
+            s.events[n] = (s.t, K.EV_DETACH, r, tension)
+            s.ecount[0] = n + 1
 
     # --- the run -----------------------------------------------------------------------------
     def run(self, controller: Controller | None = None, duration_s: float | None = None,
@@ -184,7 +268,10 @@ class Simulator:
         base_audit = s.audit.copy()
         rec.base_ff = float(s.audit_ff[0])
         rec.sample(0, self, base_audit)
-        e_ref = max(abs(rec.energy_total(0)), 1e-12)
+        # the runaway check's scale: the energy at the start, at least that of the whole system moving
+        # at RUNAWAY_FLOOR_M_S (a run starting at rest is not a runaway for its first millijoule)
+        e_floor = 0.5 * (m.node_mass.sum() + p.target.mass_kg) * RUNAWAY_FLOOR_M_S ** 2
+        e_ref = max(abs(rec.energy_total(0)), e_floor)
         bar = _progress_bar(progress, total * dt, p.name)
         step, k_out, error = 0, 1, None
         try:
@@ -281,7 +368,8 @@ class _Recorder:
             "robot_omega": z((n, R, 3)), "arm_length": z((n, R)), "reel_tension": z((n, R)),
             "stored_length": z((n, R)), "reel_k": z((n, R), np.int64), "reel_speed": z((n, R)),
             "reel_command": z((n, R)), "grip_anchor": z((n, R, 3)),
-            "grip_normal": z((n, R, 3)), "contact": z((n, R), np.int8),
+            "grip_normal": z((n, R, 3)), "contact": z((n, R), np.int8), "rolling": z((n, R), np.int8),
+            "attached": z((n, R), np.int8),
             "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
             "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
@@ -307,6 +395,7 @@ class _Recorder:
         S["reel_k"][k], S["grip_anchor"][k], S["grip_normal"][k] = s.reel_k, s.grip_anchor, s.grip_normal
         S["reel_speed"][k], S["reel_command"][k] = s.reel_speed, s.reel_cmd
         S["contact"][k] = s.node_depth[sim.model.robot_nodes] > 0.0
+        S["rolling"][k], S["attached"][k] = s.service[:, K.SV_ROLLING] != 0, s.service[:, K.SV_CUT] == 0
         S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
         S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
         S["contact_force"][k], S["contact_torque"][k] = tload[:3], tload[3:]
@@ -325,9 +414,11 @@ class _Recorder:
         e["dissipated_free_flight"][k] = s.audit_ff[0] - self.base_ff
         e["work_reel"][k], e["dissipated_clutch"][k], e["dissipated_reel"][k] = (a[K.A_WORK_REEL], a[K.A_DISS_CLUTCH],
                                                                                  a[K.A_DISS_REEL])
+        e["dissipated_break"][k], e["work_roll"][k] = a[K.A_DISS_BREAK], a[K.A_WORK_ROLL]
         e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],
                                                                        a[K.A_WORK_ORBIT])
-        S["energy_work"][k] = a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT] + max(a[K.A_WORK_REEL], 0.0)
+        S["energy_work"][k] = (a[K.A_WORK_THRUST] + a[K.A_WORK_DRAG] + a[K.A_WORK_ORBIT] + max(a[K.A_WORK_REEL], 0.0)
+                               + max(a[K.A_WORK_ROLL], 0.0))
 
     def held(self, k0: int, k1: int, sim: Simulator) -> None:
         """Samples k0…k1−1 recorded by the free flight: the series it leaves to the caller (what
@@ -342,6 +433,7 @@ class _Recorder:
         S["reel_k"][sl], S["grip_anchor"][sl], S["grip_normal"][sl] = s.reel_k, s.grip_anchor, s.grip_normal
         S["reel_speed"][sl], S["reel_command"][sl] = s.reel_speed, s.reel_cmd
         S["contact"][sl] = s.node_depth[rn] > 0.0
+        S["rolling"][sl], S["attached"][sl] = s.service[:, K.SV_ROLLING] != 0, s.service[:, K.SV_CUT] == 0
         P = self.peaks
         S["peak_tension"][sl], S["peak_penetration"][sl] = P[sl, 0], P[sl, 1]
         S["peak_contact_force"][sl], S["contact_count"][sl] = P[sl, 2], P[sl, 3]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..topology import formation_basis
-from .kernels import A_SIZE, CB_SIZE, K_SIZE, MAX_EVENTS, quat_to_matrix
+from .kernels import A_SIZE, CB_SIZE, K_SIZE, MAX_EVENTS, SV_GOAL_X, SV_GOAL_Z, SV_SIZE, quat_to_matrix
 from .model import SimModel
 
 
@@ -55,6 +55,8 @@ class SimState:
     peaks: np.ndarray  # (K_SIZE,) running maxima since the last output (kernels.K_*)
     events: np.ndarray  # (MAX_EVENTS, 4) [t, kind, robot, value], drained by the simulator
     ecount: np.ndarray  # (1,) int, events pending
+    # per robot: its rolling anchor's goal and standoff, rolling and cut flags (kernels.SV_*)
+    service: np.ndarray = field(default_factory=lambda: np.zeros((0, SV_SIZE)))
     scratch: dict = field(default_factory=dict)  # work arrays of the kernels (no allocation per step)
     audit_ff: np.ndarray = field(default_factory=lambda: np.zeros(1))  # J, the free-flight method's dissipation
 
@@ -103,7 +105,9 @@ def initial_state(model: SimModel) -> SimState:
         arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), reel_clutch=np.full(R_, p.reels.clutch_tension_n), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
-    st.scratch = {"frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
+    st.service = np.zeros((R_, SV_SIZE))
+    st.service[:, SV_GOAL_X:SV_GOAL_Z + 1] = np.nan
+    st.scratch = {"roll_warm": np.zeros((R_, 5), np.int64), "frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
                   "energy": np.zeros(5), "node_dist": np.zeros(N),
                   "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
                   "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),

@@ -33,7 +33,9 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
                            dissipated_clutch (the slip clutches' ∫T dl), dissipated_reel (nodes
                            caught by a reel), work_switching (energy that contact episodes bring
                            in by starting or ending at a depth: reported, not part of the balance),
-                           dissipated_free_flight (lost by the free-flight step, sim.free_flight)
+                           dissipated_break (strain energy of elements that broke or were
+                           let go), work_roll (the roll drives'), dissipated_free_flight (lost by
+                           the free-flight step, sim.free_flight)
     /reels/arm_length      (T, R)      m            deployed rest length of each arm
     /reels/tension         (T, R)      N            tension at each robot's reel
     /reels/stored_length   (T, R)      m            spare tether on each reel
@@ -43,6 +45,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /reels/arm_nodes       (R, M+1)    int          each arm from the robot to its junction, −1 padded
     /grip_anchor, /grip_normal (T, R, 3) m, 1       body frame, of each closed grip
     /robot_contact         (T, R)      1 while robot r's shell touches the target
+    /robot_rolling         (T, R)      1 while robot r's gripper rolls over the surface
+    /robot_attached        (T, R)      1 while robot r's arm is whole (0: detached or broken)
     /events                (K, 4)      [t s, kind (1 grip, 2 release, 3 opened), robot, value]
 """
 
@@ -60,8 +64,8 @@ from ..errors import TetheroptError
 ENERGY_TERMS = ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential", "grip_potential",
                 "dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
                 "work_thrust", "work_drag", "work_orbit", "work_switching", "work_reel", "dissipated_clutch",
-                "dissipated_reel", "dissipated_free_flight")
-EVENT_KINDS = {1: "grip", 2: "release", 3: "open"}
+                "dissipated_reel", "dissipated_break", "work_roll", "dissipated_free_flight")
+EVENT_KINDS = {1: "grip", 2: "release", 3: "open", 4: "break", 5: "detach"}
 FORMAT = "tetheropt-trajectory"
 VERSION = 1
 
@@ -79,7 +83,8 @@ _REELS = {"arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tensi
           "stored_length": ("reels/stored_length", "m"), "reel_k": ("reels/stowed", "1"),
           "reel_speed": ("reels/speed", "m/s"), "reel_command": ("reels/command", "m/s"),
           "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
-          "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1")}
+          "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1"),
+          "rolling": ("robot_rolling", "1"), "attached": ("robot_attached", "1")}
 
 
 @dataclass
@@ -120,6 +125,8 @@ class Trajectory:
     grip_anchor: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     grip_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     contact: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
+    rolling: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
+    attached: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
     arm_nodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     status: str = "completed"
     message: str = ""
@@ -149,11 +156,12 @@ class Trajectory:
         penalty model's onset error, ``work_switching``) is counted as work in."""
         e = self.energy
         z = np.zeros_like(e["work_thrust"])
-        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"] + e.get("work_reel", z)
+        work = e["work_thrust"] + e["work_drag"] + e["work_orbit"] + e.get("work_reel", z) + e.get("work_roll", z)
         if credit_switching:
             work = work + e.get("work_switching", 0.0)
         diss = (e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
-                + e.get("dissipated_clutch", z) + e.get("dissipated_reel", z) + e.get("dissipated_free_flight", z))
+                + e.get("dissipated_clutch", z) + e.get("dissipated_reel", z) + e.get("dissipated_break", z)
+                + e.get("dissipated_free_flight", z))
         E = self.total_energy()
         return (E - E[0]) - (work - diss)
 
@@ -230,7 +238,10 @@ class Trajectory:
 
 
 def event(t: float, code: float, robot: float, value: float) -> dict:
-    """One trajectory event as a dict: grips carry the touch speed, releases the load."""
+    """One trajectory event as a dict: grips carry the touch speed, releases and detaches the load;
+    a break names its ``element`` (robot −1) and carries the tension it broke at."""
     code = int(code)
+    if code == 4:
+        return {"t": float(t), "code": code, "kind": "break", "robot": -1, "element": int(robot), "value": float(value)}
     return {"t": float(t), "code": code, "kind": EVENT_KINDS.get(code, str(code)), "robot": int(robot),
             "value": float(value)}

@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import Problem
-from .sim.simulator import Command, Observation
+from ..problem import Problem
+from ..sim.simulator import Command, Observation
 
 __all__ = ["CaptureController", "controller_for"]
 
@@ -103,7 +103,7 @@ class CaptureController:
 
 def surface_speed(obs: Observation) -> np.ndarray:
     """(R,) m/s, each robot's speed relative to the target's point it is at: v − (v_t + ω × r)."""
-    from .sim.kernels import quat_to_matrix
+    from ..sim.kernels import quat_to_matrix
 
     Rm = np.zeros((3, 3))
     quat_to_matrix(np.asarray(obs.target_quat, float), Rm)

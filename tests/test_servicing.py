@@ -1,0 +1,188 @@
+"""Servicing physics: a tether that breaks at its load, a robot that lets go of its tether, a
+docked network at rest, and a gripping robot that rolls over the target's surface and around an
+edge. Each test names the law it checks."""
+
+import numpy as np
+import pytest
+
+from tetheropt.capture import docked
+from tetheropt.errors import ProblemError, TetheroptError
+from tetheropt.problem import load_problem
+from tetheropt.sim import Command, Simulator
+from tetheropt.validation.problems import base_problem
+
+# a thin 'line' between two robots flying apart in deep space: 0.3 mm cord, 212 N breaking load
+LINE = {"tether.topology": "line", "tether.nodes": 9, "tether.arm_length_m": 1.0, "robots.count": 2,
+        "tether.diameter_m": 3e-4, "sim.dt_s": 1e-5, "sim.duration_s": 0.4, "sim.output_rate_hz": 1000.0,
+        "initial.normal": [0.0, 0.0, 1.0], "robots.mass_kg": 60.0}
+
+
+def _momentum(traj, k):
+    return (traj.node_mass[:, None] * traj.node_vel[k]).sum(axis=0)
+
+
+def _flying_apart(speed, **extra):
+    sim = Simulator(base_problem({**LINE, **extra}))
+    s, m = sim.state, sim.model
+    a, b = m.robot_nodes
+    axis = s.pos[b] - s.pos[a]
+    axis /= np.linalg.norm(axis)
+    s.vel[a], s.vel[b] = -speed * axis, speed * axis
+    return sim, sim.run()
+
+
+def test_a_line_pulled_past_its_breaking_load_breaks_at_that_load():
+    """An element breaks when its tension exceeds its breaking load (strength × area, scattered by
+    tether.strength_scatter): the event's tension is that element's load within 1 %, the weakest
+    element of the uniformly loaded line breaks, and only it; the halves then fly apart (each robot keeps moving away), total
+    momentum is conserved to round-off (no external force), and the audit closes with the lost
+    strain energy booked as dissipated_break."""
+    sim, traj = _flying_apart(1.0)
+    load = sim.model.breaking_load_n
+    breaks = [e for e in traj.events if e["kind"] == "break"]
+    assert len(breaks) == 1, traj.events
+    e = breaks[0]["element"]
+    own = sim.model.break_load[e]
+    assert own <= breaks[0]["value"] <= 1.01 * own, (breaks[0], own)
+    assert own == sim.model.break_load.min() and abs(own / load - 1) <= 3 * 0.05
+    p0 = _momentum(traj, 0)
+    scale = float((traj.node_mass * np.linalg.norm(traj.node_vel[0], axis=1)).sum())
+    for k in range(len(traj.t)):
+        np.testing.assert_allclose(_momentum(traj, k), p0, atol=1e-12 * scale)
+    a, b = sim.model.robot_nodes
+    axis = traj.node_pos[-1, b] - traj.node_pos[-1, a]
+    axis /= np.linalg.norm(axis)
+    assert traj.node_vel[-1, b] @ axis > 0 and traj.node_vel[-1, a] @ axis < 0
+    assert traj.tension[-1].max() == 0.0  # nothing joins the halves
+    # the lost strain energy is the broken element's ½ k s² at the break: about 1/8 of the line's
+    k = int(np.searchsorted(traj.t, breaks[0]["t"]))
+    assert 0.08 < traj.energy["dissipated_break"][-1] / traj.energy["elastic"][k - 1] < 0.2
+
+
+def test_the_audit_across_a_break_closes_to_first_order_in_the_step():
+    """The halves recoil violently (the released elements' nodes snap back at ~10⁷ m/s²); what the
+    audit does not explain is the explicit step's error, first order in dt: it halves with the step
+    (and is 3 % of the released strain energy at dt = 10 µs)."""
+    res = []
+    for dt in (1e-5, 5e-6):
+        _, traj = _flying_apart(1.0, **{"sim.dt_s": dt, "sim.duration_s": 0.1})
+        res.append(abs(traj.energy_residual()[-1]))
+    assert 1.7 < res[0] / res[1] < 3.0, res
+    assert res[0] < 0.05 * 60.0, res
+
+
+def test_an_unbreakable_line_holds_the_same_pull():
+    """tether.breakage = false: the same pull passes the breaking load with no break (the
+    control case: the break above comes from the load, not from the set-up)."""
+    sim, traj = _flying_apart(1.0, **{"tether.breakage": False})
+    assert not [e for e in traj.events if e["kind"] == "break"]
+    assert traj.peak_tension.max() > sim.model.breaking_load_n
+
+
+def test_a_robot_that_lets_go_of_its_tether_keeps_momentum():
+    """Command.detach removes the element at the robot at once: the event names the robot, total
+    momentum is unchanged (an internal force stops acting), the robot then moves freely (no
+    tension reaches it) and its arm reads detached; a second detach is refused in one line."""
+    p = base_problem({**LINE, "tether.diameter_m": 1e-3, "sim.duration_s": 0.1, "robots.mass_kg": 3.0})
+    sim = Simulator(p)
+    s, m = sim.state, sim.model
+    a, b = m.robot_nodes
+    axis = (s.pos[b] - s.pos[a]) / np.linalg.norm(s.pos[b] - s.pos[a])
+    s.vel[a], s.vel[b] = -1.0 * axis, 1.0 * axis
+
+    def let_go(t, obs):
+        return Command(np.zeros((2, 3)), detach=np.array([1, 0]) if 0.03 <= t < 0.035 else None)
+
+    traj = sim.run(let_go)
+    ev = [e for e in traj.events if e["kind"] == "detach"]
+    assert len(ev) == 1 and ev[0]["robot"] == 0 and ev[0]["value"] >= 0, traj.events
+    p0 = _momentum(traj, 0)
+    for k in range(len(traj.t)):
+        np.testing.assert_allclose(_momentum(traj, k), p0, atol=1e-12)
+    after = traj.t > ev[0]["t"] + 1e-3
+    v_robot = traj.node_vel[after][:, a]
+    np.testing.assert_allclose(v_robot, v_robot[:1].repeat(len(v_robot), 0), atol=1e-12)  # free flight
+    assert traj.attached[-1].tolist() == [0, 1]
+    with pytest.raises(TetheroptError, match="robot 0 has no tether left"):
+        sim.detach(0)
+
+
+def test_detach_without_a_tether_is_refused():
+    p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1})
+    sim = Simulator(p)
+    with pytest.raises(TetheroptError) as info:
+        sim.run(lambda t, obs: Command(np.zeros((1, 3)), detach=np.ones(1)), duration_s=1e-3)
+    assert "robot 0 has no tether" in str(info.value) and "\n" not in str(info.value)
+
+
+# ------------------------------------------------------------------- docked and rolling
+
+# the paper's 1.15 m cube in deep space, its front face y = −0.575 m; robots at its corners
+DOCK = {"tether.nodes": 29, "sim.dt_s": 1e-5, "reels.enabled": True, "orbit.dynamics": "free",
+        "aero.density_kg_m3": 0.0}
+FRONT = np.array([[0.4, -0.575, 0.4], [-0.4, -0.575, 0.4], [-0.4, -0.575, -0.4], [0.4, -0.575, -0.4]])
+
+
+def test_a_docked_network_stays_at_rest():
+    """Built on the surface with zero strain and at rest with the target, the docked network stays
+    there: after 0.3 s every node moves slower than 1 mm/s relative to the target, every grip holds."""
+    sim = docked(load_problem("paper_capture", DOCK), FRONT)
+    assert sim.state.grip_on.tolist() == [1, 1, 1, 1]
+    traj = sim.run(duration_s=0.3)
+    assert traj.status == "completed"
+    rel = traj.node_vel[-1] - traj.target_vel[-1]
+    assert np.linalg.norm(rel, axis=1).max() < 1e-3
+    assert traj.grip[-1].tolist() == [1, 1, 1, 1]
+    assert traj.tension.max() < 1.0
+
+
+def test_a_grip_point_off_the_surface_is_refused():
+    with pytest.raises(ProblemError) as info:
+        docked(load_problem("paper_capture", DOCK), FRONT + [0.0, -0.3, 0.0] * np.eye(4, 3)[[1]])
+    err = info.value
+    assert err.path == "grip_points[0]" and "off the target's surface" in err.reason, str(err)
+
+
+def test_a_gripping_robot_rolls_around_an_edge_to_its_goal():
+    """Command.roll_to moves a gripping robot's anchor over the surface at robots.roll_speed_m_s:
+    from the front face around the edge x = y = ±0.575 onto the side face. The roll takes its
+    surface path's length over the roll speed (within 5 %: the path over the edge's arc), ends
+    gripping at the goal (within 1 cm), and the audit closes with the drive's work (work_roll)."""
+    p = load_problem("paper_capture", {**DOCK, "robots.roll_speed_m_s": 0.2})
+    sim = docked(p, FRONT)
+    goal = np.full((4, 3), np.nan)
+    goal[0] = [0.575, 0.0, 0.3]
+
+    def roll(t, obs):
+        rate = np.zeros(4)
+        rate[0] = -0.25 if obs.rolling[0] else 0.0  # pay the arm out as the robot moves away from the hub
+        return Command(np.zeros((4, 3)), roll_to=goal, reel_rate=rate)
+
+    traj = sim.run(roll, duration_s=6.0)
+    rolling = np.flatnonzero(traj.rolling[:, 0])
+    t_roll = traj.t[rolling[-1] + 1] - traj.t[rolling[0]]
+    # the anchor (the robot's centre, 0.1 m off the surface) heads for the goal in the tangent plane:
+    # over the front face along (0.275, −0.1) to the edge's arc, a quarter turn of radius 0.1 m,
+    # then straight down the side face
+    front = 0.175 * np.hypot(0.275, 0.1) / 0.275
+    z_edge = 0.4 - 0.175 * 0.1 / 0.275
+    length = front + 0.5 * np.pi * 0.1 + np.hypot(0.575, z_edge - 0.3)
+    assert t_roll == pytest.approx(length / 0.2, rel=0.02)
+    assert traj.grip[-1].tolist() == [1, 1, 1, 1]
+    assert not [e for e in traj.events if e["kind"] == "release"]
+    R = np.zeros((3, 3))
+    from tetheropt.sim.kernels import quat_to_matrix
+    quat_to_matrix(traj.target_quat[-1], R)
+    robot_b = R.T @ (traj.robot_pos[-1, 0] - traj.target_pos[-1])
+    assert np.linalg.norm(robot_b - [0.675, 0.0, 0.3]) < 0.01
+    E_scale = max(abs(traj.energy["work_roll"]).max(), 1e-3)
+    assert abs(traj.energy_residual()[-1]) < 0.05 * E_scale
+
+
+def test_a_roll_goal_off_the_surface_is_refused():
+    sim = docked(load_problem("paper_capture", DOCK), FRONT)
+    goal = np.full((4, 3), np.nan)
+    goal[2] = [0.0, 0.0, 0.0]  # the target's centre
+    with pytest.raises(TetheroptError) as info:
+        sim.run(lambda t, obs: Command(np.zeros((4, 3)), roll_to=goal), duration_s=1e-3)
+    assert "roll_to[2]" in str(info.value) and "off the target's surface" in str(info.value)

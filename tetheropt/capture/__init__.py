@@ -1,0 +1,8 @@
+"""What the robots do once the net meets the target: the active capture controller (close, cinch
+and dock), the docked network servicing starts from, and the servicing controllers (crawl, slip
+recovery) that work on it."""
+
+from .controller import CaptureController, controller_for, surface_speed
+from .docked import docked, surface_path, surface_point
+
+__all__ = ["CaptureController", "controller_for", "docked", "surface_path", "surface_point", "surface_speed"]
