@@ -50,6 +50,7 @@ nav:
   - Tracking: tracking.md
   - Navigation from the ground: navigation.md
   - Reels and the active capture: reels_and_capture.md
+  - Servicing: servicing.md
   - Capture metric: capture_metric.md
   - Studies: studies.md
   - Paper replication: replication.md

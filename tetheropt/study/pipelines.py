@@ -20,6 +20,7 @@ import time
 SIMULATE_METRICS = (
     "sim_status", "captured", "capture_time_s", "held_share", "held_by", "closure", "max_closure", "centre_enclosed",
     "enclosure", "max_enclosure", "robots_docked", "robots_gripping", "grip_events", "grip_releases",
+    "tether_breaks", "first_break_s", "robots_detached",
     "relative_speed_m_s", "relative_kinetic_energy_j", "robot_relative_speed_m_s", "robot_reach_m",
     "max_tension_n", "breaking_load_n", "tension_margin", "max_penetration_m", "peak_contact_force_n",
     "target_final_speed_m_s", "target_final_spin_deg_s", "energy_balance_error",
