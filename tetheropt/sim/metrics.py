@@ -31,6 +31,11 @@ robot may be docked on a target the net does not hold); ``robots_gripping`` is t
 outside every corner), ``closure`` the share of blocked escape directions; both at the last
 sample, with their maxima over the run. ``relative_speed_m_s`` and ``relative_kinetic_energy_j``
 are the co-motion measure at the last sample.
+
+Tangle (:mod:`tetheropt.sim.tangle`): ``tangle_wraps`` is how many times a tether loop (a robot
+pair's path closed by the chord between the robots, or a cycle of the graph) winds round a body
+axis of the target at the last sample, ``tangle_links`` the largest linking number between
+tether loops; ``tangle_wraps_max`` and ``tangle_links_max`` their maxima over the run.
 """
 
 from __future__ import annotations
@@ -320,6 +325,12 @@ def _with_arm(traj: Trajectory, arm_length_m: float) -> Trajectory:
     return dataclasses.replace(traj, problem=problem)
 
 
+def _nanmax(x: np.ndarray) -> float:
+    """The largest finite value (NaN when there is none)."""
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else float("nan")
+
+
 def assess(traj: Trajectory) -> dict:
     """Capture metrics (module docstring) of ``traj``; a flat dict of floats, ints and bools."""
     s = _series(traj)
@@ -341,6 +352,9 @@ def assess(traj: Trajectory) -> dict:
     release = sum(1 for e in traj.events if e["kind"] == "release")
     grips = sum(1 for e in traj.events if e["kind"] == "grip")
     docked = int(traj.grip[-1].sum()) if traj.grip.size else 0
+    from .tangle import tangle_series
+
+    tangle = tangle_series(traj)
     return {
         "status": traj.status,
         "captured": captured,
@@ -360,6 +374,10 @@ def assess(traj: Trajectory) -> dict:
         "relative_kinetic_energy_j": float(s["ke"][-1]),
         "robot_relative_speed_m_s": float(s["robot_speed"][-1]),
         "robot_reach_m": float(s["reach"][-1]),
+        "tangle_wraps": float(tangle["wraps"][-1]),
+        "tangle_wraps_max": _nanmax(tangle["wraps"]),
+        "tangle_links": float(tangle["links"][-1]),
+        "tangle_links_max": _nanmax(tangle["links"]),
         "max_tension_n": max_tension,
         "breaking_load_n": float(traj.breaking_load_n),
         "tension_margin": float(traj.breaking_load_n / max_tension) if max_tension > 0 else float("inf"),
