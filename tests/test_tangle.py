@@ -279,8 +279,7 @@ def test_wrapped_x_is_one_wrap_and_unlinked():
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.05, 0.0, 0.02), (0.83, 0.0, 0.0), (0.0, 0.6, 0.0)])
 def test_flat_x_in_front_of_the_target_is_not_tangled(offset):
     """The 'x' flat in front of the cube, its hub on the target's y axis or off it (0.83 m aside
-    puts the axis at the centre of a wedge of the net, clear of its tether by more than the core
-    radius; 0.6 m closer, 0.4 m off the face): 0 wraps and 0 links. A wedge round the infinite
+    puts the axis at the centre of a wedge of the net, clear of its tether by 0.59 m; 0.6 m closer, 0.4 m off the face): 0 wraps and 0 links. A wedge round the infinite
     y axis winds once about it, but lies wholly in front of the cube, outside its extent along
     the axis: no wrap."""
     nodes, edges, robots = _x_flat(offset)
@@ -289,7 +288,7 @@ def test_flat_x_in_front_of_the_target_is_not_tangled(offset):
     if offset[0] > 0.5:  # the winding about the infinite line alone would count a wrap here
         a, b = robots[2], robots[3]
         loop = [a, *range(a - 1, robots[1], -1), 0, *range(a + 1, b + 1)]
-        assert abs(TG.winding_about_line(nodes[loop], [0, 0, 0], [0, 1, 0], clearance=M.CORE_SHARE * H)) == 1.0
+        assert abs(TG.winding_about_line(nodes[loop], [0, 0, 0], [0, 1, 0], clearance=TG.WRAP_CLEARANCE * H)) == 1.0
 
 
 def _figure_eight(same_sense: bool):
@@ -382,14 +381,21 @@ def test_cost_of_a_121_node_trajectory():
 
 # ----------------------------------------------------------------------------- simulated
 
-def test_simulated_capture_before_contact_has_no_tangle():
-    """Simulated: the paper's 'x' (29 nodes) flying at the cube for 0.15 s, up to the first touch:
-    assess reports the tangle keys, 0 wraps and 0 links throughout."""
+def test_simulated_capture_wraps_once_after_contact():
+    """Simulated: the paper's 'x' (29 nodes) flying at the cube, 0.3 s. assess reports the tangle
+    keys. Before the first touch (0.165 s) the net is flat in front: 0 wraps and 0 links at every
+    sample. After it, the arms fold round the cube onto its back and the loops through opposite
+    robots go once round it (about the axes across the approach): 1 wrap; the wedges stay
+    unlinked."""
     import tetheropt
 
     traj = tetheropt.simulate(tetheropt.load_problem("paper_capture", {
-        "tether.nodes": 29, "sim.duration_s": 0.15, "sim.dt_s": 1e-5}), progress=False)
+        "tether.nodes": 29, "sim.duration_s": 0.3, "sim.dt_s": 1e-5}), progress=False)
     m = tetheropt.assess(traj)
-    assert m["tangle_wraps"] == 0.0 and m["tangle_wraps_max"] == 0.0 and m["tangle_links_max"] == 0.0
+    assert {"tangle_wraps", "tangle_wraps_max", "tangle_links", "tangle_links_max"} <= m.keys()
     s = TG.tangle_series(traj)
-    assert s["wraps"].shape == traj.t.shape and (s["wraps"] == 0).all() and (s["links"] == 0).all()
+    assert s["wraps"].shape == s["links"].shape == traj.t.shape
+    before = traj.t < traj.t[np.argmax(traj.contact_count > 0)]
+    assert before.sum() > 20 and (s["wraps"][before] == 0).all() and (s["links"][before] == 0).all()
+    assert m["tangle_wraps_max"] == 1.0 and m["tangle_links_max"] == 0.0
+    assert m["tangle_wraps_max"] == s["wraps"].max() and m["tangle_wraps"] == s["wraps"][-1]

@@ -16,11 +16,12 @@ normal to the axis turns about the axis, over 2π (:func:`winding_about_line`, e
 a straight segment turns through the signed angle between its ends' projections). It counts
 as a wrap of the target when the loop
 
-1. stays clear of the axis line by the target's core radius (``CORE_SHARE`` × the inscribed
-   radius, as in the closure test): a tether wrapped round the target lies outside it, and a loop
-   that passes through the line (where the integer is undefined) or within the core's radius of
-   it, a chord cutting through the target or the hub lying over the axis's end, does not wrap the
-   target about that axis; and
+1. stays clear of the axis line by ``WRAP_CLEARANCE`` × the target's inscribed radius: on the
+   line the integer is undefined, and a loop that passes close to it, such as every loop through
+   the hub while the hub lies over the axis's end, has a winding that small offsets decide, which
+   is no wrap of the target about that axis (a tether wrapped round the target lies outside it,
+   further from the axis; the margin is a quarter of the inscribed radius, not all of it, since a
+   soft contact lets the net sink into the target); and
 2. reaches into the target's extent along the axis: a loop entirely in front of (or behind) the
    target, such as a flat net before contact, may wind about the line without being round the
    target.
@@ -51,6 +52,7 @@ from numba import njit
 from ..orbit import quat_matrix
 from .trajectory import Trajectory
 
+WRAP_CLEARANCE = 0.25  # a loop closer to an axis than this share of the target's inscribed radius has no winding
 LINK_CLEARANCE = 0.25  # pairs of loops closer than this share of the median element rest length are left out
 
 
@@ -337,10 +339,10 @@ def _neighbour_pairs(traj: Trajectory, loops: list[dict]) -> list[tuple[int, int
 
 # ----------------------------------------------------------------------------- the series
 
-def _core_radius(traj: Trajectory) -> float:
-    from .metrics import CORE_SHARE, _inscribed_radius
+def _wrap_clearance(traj: Trajectory) -> float:
+    from .metrics import _inscribed_radius
 
-    return CORE_SHARE * _inscribed_radius(traj)
+    return WRAP_CLEARANCE * _inscribed_radius(traj)
 
 
 def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
@@ -361,7 +363,7 @@ def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
     V = np.asarray(traj.target_vertices, float).reshape(-1, 3)
     lo = V.min(axis=0) if len(V) else np.zeros(3)
     hi = V.max(axis=0) if len(V) else np.zeros(3)
-    rho = _core_radius(traj)
+    rho = _wrap_clearance(traj)
     winding = np.full((T, len(loops), 3), np.nan)
     c = np.asarray(traj.target_pos, float)[:, None, :]
     for q, P in enumerate(P_loops):
