@@ -279,9 +279,10 @@ def test_wrapped_x_is_one_wrap_and_unlinked():
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.05, 0.0, 0.02), (0.83, 0.0, 0.0), (0.0, 0.6, 0.0)])
 def test_flat_x_in_front_of_the_target_is_not_tangled(offset):
     """The 'x' flat in front of the cube, its hub on the target's y axis or off it (0.83 m aside
-    puts the axis at the centre of a wedge of the net, clear of its tether by 0.59 m; 0.6 m closer, 0.4 m off the face): 0 wraps and 0 links. A wedge round the infinite
-    y axis winds once about it, but lies wholly in front of the cube, outside its extent along
-    the axis: no wrap."""
+    puts the axis at the centre of a wedge of the net, clear of its tether by 0.59 m; 0.6 m
+    closer, 0.4 m off the face): 0 wraps and 0 links. A wedge round the infinite y axis winds
+    once about it, but lies wholly in front of the cube, outside its extent along the axis: no
+    wrap."""
     nodes, edges, robots = _x_flat(offset)
     s = TG.tangle_series(_traj(nodes, edges, robots))
     assert s["wraps"][0] == 0.0 and s["links"][0] == 0.0
@@ -364,7 +365,8 @@ def test_cycles_of_the_graph_are_loops():
 
 
 def test_cost_of_a_121_node_trajectory():
-    """A 121-node 'x' over 1200 samples (the paper's resolution) costs well under a second."""
+    """A 121-node 'x' over 1200 samples (the paper's resolution) costs well under a second: 0.3-0.4 s
+    measured (the machine shared); the bound, 1.5 s, leaves room for a busier one."""
     import time
 
     nodes, edges, robots = _x_flat()
@@ -375,7 +377,7 @@ def test_cost_of_a_121_node_trajectory():
     TG.tangle_series(traj)  # compiled
     t0 = time.perf_counter()
     s = TG.tangle_series(traj)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.perf_counter() - t0 < 1.5
     assert (s["wraps"] == 0).all() and (s["links"] == 0).all()
 
 

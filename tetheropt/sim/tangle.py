@@ -95,57 +95,73 @@ def _seg_dist2(p1, p2, q1, q2):
 
 
 @njit(cache=True)
-def _triangle_angle(ax, ay, az, la, bx, by, bz, lb, cx, cy, cz, lc):
-    """Signed solid angle of the spherical triangle of directions a, b, c (lengths la, lb, lc), by
-    Van Oosterom & Strackee (IEEE Trans. Biomed. Eng. 30 (1983) 125): tan(Ω/2) = a·(b × c) /
-    (|a||b||c| + (a·b)|c| + (a·c)|b| + (b·c)|a|)."""
+def _triangle_tan(ax, ay, az, la, bx, by, bz, lb, cx, cy, cz, lc):
+    """(den, num) with tan(Ω/2) = num / den for the signed solid angle Ω of the spherical
+    triangle of directions a, b, c (lengths la, lb, lc): Van Oosterom & Strackee (IEEE Trans.
+    Biomed. Eng. 30 (1983) 125), num = a·(b × c), den = |a||b||c| + (a·b)|c| + (a·c)|b| + (b·c)|a|."""
     num = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
     den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb
            + (bx * cx + by * cy + bz * cz) * la)
-    return 2.0 * math.atan2(num, den)
+    return den, num
 
 
 @njit(cache=True)
-def _pair_omega(p1, p2, p3, p4):
-    """Signed solid angle Ω of the segments p1→p2 and p3→p4: the area of the sphere swept by the
-    direction from a point of the first to a point of the second, the spherical quadrilateral of
-    r13, r14, r24, r23 (Klenin & Langowski 2000, eqs. 13-16); the pair's Gauss integral is Ω / 4π.
-    Summed here as two triangles; 0 for coplanar or degenerate pairs."""
-    ax, ay, az = p3[0] - p1[0], p3[1] - p1[1], p3[2] - p1[2]  # r13
-    bx, by, bz = p4[0] - p1[0], p4[1] - p1[1], p4[2] - p1[2]  # r14
-    cx, cy, cz = p4[0] - p2[0], p4[1] - p2[1], p4[2] - p2[2]  # r24
-    dx, dy, dz = p3[0] - p2[0], p3[1] - p2[1], p3[2] - p2[2]  # r23
-    la = math.sqrt(ax * ax + ay * ay + az * az)
-    lb = math.sqrt(bx * bx + by * by + bz * bz)
-    lc = math.sqrt(cx * cx + cy * cy + cz * cz)
-    ld = math.sqrt(dx * dx + dy * dy + dz * dz)
-    return -(_triangle_angle(ax, ay, az, la, bx, by, bz, lb, cx, cy, cz, lc)
-             + _triangle_angle(ax, ay, az, la, cx, cy, cz, lc, dx, dy, dz, ld))
+def _quad_omega(a, la, b, lb, c, lc, d, ld):
+    """Signed solid angle Ω of two segments p1→p2 and p3→p4, the area of the sphere swept by the
+    direction from a point of the first to a point of the second (Klenin & Langowski 2000, eqs.
+    13-16; the pair's Gauss integral is Ω / 4π): the spherical quadrilateral of a = r13, b = r14,
+    c = r24, d = r23 (lengths la … ld), 0 for coplanar or degenerate pairs. Summed as the two
+    triangles a b c and a c d, their half-angles added as the argument of the product of
+    (den + i num); the quadrilateral lies in an open hemisphere (two skew segments are seen
+    from each other along directions with a positive component on their common normal), so the
+    sum stays within (−π, π) and one atan2 gives it."""
+    d1, n1 = _triangle_tan(a[0], a[1], a[2], la, b[0], b[1], b[2], lb, c[0], c[1], c[2], lc)
+    d2, n2 = _triangle_tan(a[0], a[1], a[2], la, c[0], c[1], c[2], lc, d[0], d[1], d[2], ld)
+    return -2.0 * math.atan2(d1 * n2 + n1 * d2, d1 * d2 - n1 * n2)
 
 
 @njit(cache=True)
 def _gauss_sum(A, B, closed_a, closed_b, clear):
     """Σ Ω / 4π over the segment pairs of the polylines A (n, 3), B (m, 3), and the squared
-    distance between them where it is below ``clear`` (else a value above ``clear``²)."""
-    na = A.shape[0] if closed_a else A.shape[0] - 1
-    nb = B.shape[0] if closed_b else B.shape[0] - 1
+    distance between them where it is below ``clear`` (else a value above ``clear``²).
+
+    For each segment p1→p2 of A the vectors from p1 and from p2 to every vertex of B and their
+    lengths are formed once (those from p2 serve the next segment's p1)."""
+    n, m = A.shape[0], B.shape[0]
+    na = n if closed_a else n - 1
+    nb = m if closed_b else m - 1
+    lb = np.empty(m)
+    for j in range(m):
+        q = B[(j + 1) % m] - B[j]
+        lb[j] = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+    r1, r2 = np.empty((m, 3)), np.empty((m, 3))
+    l1, l2 = np.empty(m), np.empty(m)
+    for j in range(m):
+        for k in range(3):
+            r2[j, k] = B[j, k] - A[0, k]
+        l2[j] = math.sqrt(r2[j, 0] ** 2 + r2[j, 1] ** 2 + r2[j, 2] ** 2)
     total = 0.0
     d2 = np.inf
     for i in range(na):
-        p1, p2 = A[i], A[(i + 1) % A.shape[0]]
-        l1 = math.sqrt((p2[0] - p1[0]) ** 2 + (p2[1] - p1[1]) ** 2 + (p2[2] - p1[2]) ** 2)
+        p1, p2 = A[i], A[(i + 1) % n]
+        r1, r2 = r2, r1  # vectors from p1: last segment's from its end
+        l1, l2 = l2, l1
+        for j in range(m):
+            for k in range(3):
+                r2[j, k] = B[j, k] - p2[k]
+            l2[j] = math.sqrt(r2[j, 0] ** 2 + r2[j, 1] ** 2 + r2[j, 2] ** 2)
+        la = math.sqrt((p2[0] - p1[0]) ** 2 + (p2[1] - p1[1]) ** 2 + (p2[2] - p1[2]) ** 2)
         for j in range(nb):
-            p3, p4 = B[j], B[(j + 1) % B.shape[0]]
-            total += _pair_omega(p1, p2, p3, p4)
+            jn = (j + 1) % m
+            # a = r13, b = r14, c = r24, d = r23
+            total += _quad_omega(r1[j], l1[j], r1[jn], l1[jn], r2[jn], l2[jn], r2[j], l2[j])
             # the segments are at least |p1 p3| − |p1 p2| − |p3 p4| apart: the exact distance only
             # where that bound does not clear
-            l2 = math.sqrt((p4[0] - p3[0]) ** 2 + (p4[1] - p3[1]) ** 2 + (p4[2] - p3[2]) ** 2)
-            r = math.sqrt((p3[0] - p1[0]) ** 2 + (p3[1] - p1[1]) ** 2 + (p3[2] - p1[2]) ** 2)
-            bound = r - l1 - l2
+            bound = l1[j] - la - lb[j]
             if bound > clear:
                 d2 = min(d2, bound * bound)
             else:
-                d2 = min(d2, _seg_dist2(p1, p2, p3, p4))
+                d2 = min(d2, _seg_dist2(p1, p2, B[j], B[jn]))
     return total / (4.0 * math.pi), d2
 
 
@@ -164,10 +180,11 @@ def linking_number(curve_a, curve_b, closed: bool = True) -> float:
     in modeling of supercoiled DNA", Biopolymers 54 (2000) 307-317, eqs. 13-16; Banchoff,
     "Self-linking numbers of space polygons", Indiana Univ. Math. J. 25 (1976) 1171-1188), each
     Ω the spherical quadrilateral of the four end-to-end directions, summed as two triangles by
-    Van Oosterom & Strackee's formula (accurate where asin of a dot product is not). An integer up to
-    rounding (~1e-12) for disjoint curves; undefined (the value jumps by 1) where they touch: NaN
-    when they meet (closer than 1e-12 × their size). With ``closed=False`` the polylines are open and the value is the Gauss
-    double integral of the open pair (not an integer)."""
+    Van Oosterom & Strackee's formula (accurate where asin of a dot product is not). An integer
+    up to rounding (~1e-12) for disjoint curves; undefined (the value jumps by 1) where they
+    touch: NaN when they meet (closer than 1e-12 × their size). With ``closed=False`` the
+    polylines are open and the value is the Gauss double integral of the open pair (not an
+    integer)."""
     A = np.ascontiguousarray(curve_a, float).reshape(-1, 3)
     B = np.ascontiguousarray(curve_b, float).reshape(-1, 3)
     if len(A) < 2 or len(B) < 2:
@@ -382,9 +399,11 @@ def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
     pairs = _neighbour_pairs(traj, loops)
     linking = np.full((T, len(pairs)), np.nan)
     rest = np.asarray(traj.rest_length, float).reshape(T, -1)
-    with np.errstate(invalid="ignore"):
-        scale = (np.array([np.median(r[np.isfinite(r)]) if np.isfinite(r).any() else 0.0 for r in rest])
-                 if rest.size else np.zeros(T))
+    if rest.size and np.isfinite(rest).any(axis=1).all():
+        scale = np.nanmedian(np.where(np.isfinite(rest), rest, np.nan), axis=1)
+    else:
+        scale = np.array([np.median(r[np.isfinite(r)]) if np.isfinite(r).any() else 0.0 for r in rest]) \
+            if rest.size else np.zeros(T)
     clear = LINK_CLEARANCE * scale
     for p, (a, b) in enumerate(pairs):
         shared = set(loops[a]["nodes"]) & set(loops[b]["nodes"])
