@@ -186,3 +186,32 @@ def test_a_roll_goal_off_the_surface_is_refused():
     with pytest.raises(TetheroptError) as info:
         sim.run(lambda t, obs: Command(np.zeros((4, 3)), roll_to=goal), duration_s=1e-3)
     assert "roll_to[2]" in str(info.value) and "off the target's surface" in str(info.value)
+
+
+# ------------------------------------------------------------------- the servicing section
+
+
+@pytest.mark.parametrize("overrides, path, reason", [
+    ({"servicing.crawl_goals_m": [[0.575, -0.2, 0.35], [-0.35, -0.2, 0.575], [0.0, 0.0, 0.0], [0.35, -0.2, -0.575]]},
+     "servicing.crawl_goals_m[2]", "-0.575 m off the target's surface"),
+    ({"servicing.dock_points_m": [[0.4, -0.575, 0.4]]}, "servicing.dock_points_m", "4 expected (got 1)"),
+    ({"servicing.slip_robot": 4}, "servicing.slip_robot", "below robots.count = 4"),
+    ({"servicing.min_anchored": 4}, "servicing.min_anchored", "at most robots.count − 1 = 3"),
+    ({"reels.enabled": "auto"}, "reels.enabled", "servicing needs the reels"),
+    ({"servicing.bogus": 1}, "servicing.bogus", "unknown key"),
+])
+def test_bad_servicing_input_is_refused_with_its_key(overrides, path, reason):
+    with pytest.raises(ProblemError) as info:
+        load_problem("servicing", overrides)
+    err = info.value
+    assert err.path == path and reason in err.reason and "\n" not in str(err), str(err)
+
+
+def test_the_shipped_servicing_problem_docks_at_rest():
+    """problems/servicing.toml (physical Hertz contact) docks its network at rest: 0.2 s later no
+    node moves faster than 1 mm/s relative to the target, every grip holds, the audit closes."""
+    p = load_problem("servicing")
+    sim = docked(p, np.array(p.servicing.dock_points_m))
+    traj = sim.run(duration_s=0.2)
+    assert np.linalg.norm(traj.node_vel[-1] - traj.target_vel[-1], axis=1).max() < 1e-3
+    assert traj.grip[-1].tolist() == [1, 1, 1, 1]

@@ -677,6 +677,23 @@ class Navigation(_Section):
     prior_arc_s: NonNeg = 21600.0
 
 
+SURFACE_TOLERANCE_M = 0.01  # a point of the servicing section farther than this from the target's surface is refused
+
+
+class Servicing(_Section):
+    """The servicing scenario (paper §5, ``tetheropt.capture.servicing``): the network docked on
+    the target at ``dock_points_m`` crawls, one robot at a time, to ``crawl_goals_m``; then one robot
+    is torn off by a pull and recovers. Points are on the target's surface, body frame, one per robot."""
+    dock_points_m: list[Vec3]
+    hub_point_m: Vec3 | None = None  # the junction's surface point when docked (unset: over the grips' mean)
+    crawl_goals_m: list[Vec3]
+    min_anchored: Annotated[int, Field(ge=0)] | None = None  # robots gripped and still while one moves (unset: all others)
+    slip_robot: Annotated[int, Field(ge=0)] = 0
+    slip_pull_n: Pos | None = None  # the pull that tears it off (unset: twice robots.grip_strength_n)
+    slip_pull_s: Pos = 0.05  # for this long, away from the surface
+    settle_s: NonNeg = 0.5  # between the phases
+
+
 class Problem(_Section):
     """A validated, frozen problem. Sections mirror the TOML file; SI throughout (unit-named keys
     keep their file units and offer SI properties)."""
@@ -697,6 +714,7 @@ class Problem(_Section):
     disturbances: Disturbances | None = None
     stations: list[Station] = []
     navigation: Navigation = Navigation()
+    servicing: Servicing | None = None
 
     @model_validator(mode="after")
     def _stations(self):
@@ -734,6 +752,8 @@ class Problem(_Section):
         if self.capture.mode == "active" and self.capture.hold_clutch_n >= self.robots.grip_strength_n:
             raise ValueError(f"capture.hold_clutch_n: must be below robots.grip_strength_n = {self.robots.grip_strength_n}"
                              f" so that an arm cannot tear its robot's grip off (got {self.capture.hold_clutch_n})")
+        if self.servicing is not None:
+            self._check_servicing()
         if self.reels_on:
             if self.tether.topology == "none":
                 raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")
@@ -746,6 +766,30 @@ class Problem(_Section):
             if r.min_length_m >= arm:
                 raise ValueError(f"reels.min_length_m: must be below the arm length {arm:.4g} m (got {r.min_length_m})")
         return self
+
+    def _check_servicing(self):
+        sv, R = self.servicing, self.robots.count
+        poly = self.target.polyhedron
+        if poly is None:
+            raise ValueError("servicing: needs a target (target.shape is 'none')")
+        if self.reels.enabled is not True:
+            raise ValueError("reels.enabled: servicing needs the reels (set it to true)")
+        if not self.robots.grip:
+            raise ValueError("robots.grip: servicing needs the grippers")
+        for key in ("dock_points_m", "crawl_goals_m"):
+            pts = np.asarray(getattr(sv, key), float)
+            if len(pts) != R:
+                raise ValueError(f"servicing.{key}: one point per robot: {R} expected (got {len(pts)})")
+            d, _ = poly.signed_distance(pts + poly.centroid)  # (body frame: about the centre of mass)
+            for k, dk in enumerate(np.atleast_1d(d)):
+                if abs(dk) > SURFACE_TOLERANCE_M:
+                    raise ValueError(f"servicing.{key}[{k}]: {pts[k].tolist()} m is {dk:+.3g} m off the target's surface"
+                                     f" (at most {SURFACE_TOLERANCE_M} m)")
+        if sv.slip_robot >= R:
+            raise ValueError(f"servicing.slip_robot: must be below robots.count = {R} (got {sv.slip_robot})")
+        if sv.min_anchored is not None and sv.min_anchored > R - 1:
+            raise ValueError(f"servicing.min_anchored: at most robots.count − 1 = {R - 1} while one robot moves"
+                             f" (got {sv.min_anchored})")
 
     @property
     def reels_on(self) -> bool:
