@@ -422,6 +422,7 @@ class Contact(_Section):
     damping_model: Literal["lankarani-nikravesh", "flores", "calibrated"] = "lankarani-nikravesh"
     min_impact_speed_m_s: Pos = 1e-3  # clamp of the remembered ^(-)δ̇ of eq. 8 away from zero
     segments: bool = True  # tether segments (capsules) collide, not only the nodes
+    self_contact: bool = True  # non-adjacent tether elements cannot pass through each other (tetheropt.sim.self_contact)
 
 
 class Friction(_Section):

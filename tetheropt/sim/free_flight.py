@@ -605,7 +605,7 @@ def explicit_cost(nodes: int, substeps) -> float:
 # the audit entry of each energy term of the trajectory (-1: a term of the state, -2: the free-flight term)
 TERM_AUDIT = np.array([-1, -1, -1, -1, -1, K.A_DISS_TETHER, K.A_DISS_CONTACT, K.A_DISS_FRICTION, K.A_DISS_GRIP,
                        K.A_WORK_THRUST, K.A_WORK_DRAG, K.A_WORK_ORBIT, K.A_WORK_SWITCH, K.A_WORK_REEL,
-                       K.A_DISS_CLUTCH, K.A_DISS_REEL, -2], np.int64)
+                       K.A_DISS_CLUTCH, K.A_DISS_REEL, K.A_DISS_SELF, -2], np.int64)
 assert len(TERM_AUDIT) == len(ENERGY_TERMS) and ENERGY_TERMS[-1] == "dissipated_free_flight"
 
 

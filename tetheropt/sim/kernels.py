@@ -21,6 +21,8 @@ from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_
                     P_DRAG_EVERY, P_EDGE_R, P_GRIP_SETTLE, P_RMAX, P_SEGMENTS, P_T_MASS, P_T_RADIUS, P_TARGET_ON, P_TETHER_R, P_VAIR_X, P_VAIR_Y,
                     P_VAIR_Z, P_VMIN, P_VS)
 from .model import P_DRAG_LAW, P_T_DRAG
+from .model import P_SELF_CONTACT  # tether self-contact
+from .self_contact import self_contact_step  # tether self-contact
 
 # fast-math flags that keep IEEE inf/NaN semantics (the inf sentinels and the isfinite check of a
 # diverging run stay exact): fused multiply-adds, reciprocal multiplication, no signed zeros. With
@@ -31,6 +33,10 @@ FASTMATH = {"contract", "arcp", "nsz"}
 # energy audit accumulators (J)
 (A_DISS_TETHER, A_DISS_CONTACT, A_DISS_FRICTION, A_DISS_GRIP, A_WORK_THRUST, A_WORK_DRAG,
  A_WORK_ORBIT, A_WORK_SWITCH, A_WORK_REEL, A_DISS_CLUTCH, A_DISS_REEL, A_SIZE) = range(12)
+# --- tether self-contact: kinetic energy its impulses remove (self_contact.self_contact_step) ---
+A_DISS_SELF = A_SIZE
+A_SIZE += 1
+# --- end self-contact ---
 # A_WORK_REEL: work of the reel motors on the tether (reeling in under tension: +; braking a
 # pay-out: −); A_DISS_CLUTCH: heat of the slip clutches, ∫ T dl; A_DISS_REEL: kinetic and elastic
 # energy lost when a reel takes a node in (an inelastic catch of the node's relative motion)
@@ -906,7 +912,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch,
-            grip_slow):
+            grip_slow, sc_pairs, sc_rows, sc_node, sc_elem, sc_order, sc_info):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -1360,6 +1366,11 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
                 peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
                 peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
+        # --- tether self-contact (self_contact.py): impulses as forces of this step, last of all ---
+        if apply and prm[P_SELF_CONTACT] > 0.0:
+            audit[A_DISS_SELF] += self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges, rest,
+                                                    sc_pairs, sc_rows, sc_node, sc_elem, sc_order, sc_info)
+        # --- end self-contact ---
         if not apply:
             break
         tp0, tp1, tp2 = tpos[0], tpos[1], tpos[2]
@@ -1499,7 +1510,8 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
-                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, out):
+                      reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow,
+                      sc_pairs, sc_rows, sc_node, sc_elem, sc_order, sc_info, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1513,7 +1525,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
-            reel_book, reel_speed, reel_clutch, grip_slow)
+            reel_book, reel_speed, reel_clutch, grip_slow, sc_pairs, sc_rows, sc_node, sc_elem, sc_order, sc_info)
     ke, ke_t = kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia)
     elastic = 0.0
     for e in range(edges.shape[0]):

@@ -40,6 +40,12 @@ DAMPING_LAW_CODES = {"lankarani-nikravesh": 0, "flores": 1, "calibrated": 2}
 P_KV_TAU = P_SIZE
 P_SIZE += 1
 
+# --- tether self-contact (tetheropt.sim.self_contact): on/off, and the Verlet list's margin (m) ---
+P_SELF_CONTACT, P_SELF_MARGIN = P_SIZE, P_SIZE + 1
+P_SIZE += 2
+SELF_CONTACT_MARGIN_M = 0.01  # pairs within 2r + this at a build are candidates (measured: docs/models.md)
+# --- end self-contact ---
+
 
 @dataclass
 class SimModel:
@@ -320,6 +326,9 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     prm[P_REEL_CLUTCH], prm[P_REEL_MINLEN] = reels.clutch_tension_n, reels.min_length_m
     prm[P_REEL_ACCEL] = reels.max_accel_m_s2
     prm[P_KV_TAU] = tet.retardation_s
+    # --- tether self-contact: needs two elements that share no node ---
+    prm[P_SELF_CONTACT] = 1.0 if (con.self_contact and E >= 3) else 0.0
+    prm[P_SELF_MARGIN] = SELF_CONTACT_MARGIN_M
 
     # peak linearised contact stiffness n K δ^(n-1) of the lightest node: δ from its impact at the
     # largest speed it can have (approach + target surface speed), ½ m v² = K δ^(n+1)/(n+1), or

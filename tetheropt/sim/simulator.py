@@ -14,6 +14,7 @@ from ..problem import Problem
 from . import kernels as K
 from .free_flight import FreeFlight
 from .model import SimModel, compile_model
+from .self_contact import SC_OVERFLOW
 from .state import SimState, initial_state, relative_omega_body
 from .trajectory import ENERGY_TERMS, Trajectory, event
 
@@ -94,7 +95,8 @@ class Simulator:
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
-                s.reel_speed, s.reel_clutch, s.grip_slow)
+                s.reel_speed, s.reel_clutch, s.grip_slow,
+                w["sc_pairs"], w["sc_rows"], w["sc_node"], w["sc_elem"], w["sc_order"], w["sc_info"])  # self-contact
 
     def advance(self, steps: int) -> float:
         """Integrate ``steps`` raw substeps of ``sim.dt_s`` from the current state: no controller
@@ -105,6 +107,9 @@ class Simulator:
         t = K.advance(steps, self.state.t, *self._arrays())
         if t >= 0:
             self.state.t = t
+        if self.state.scratch["sc_info"][SC_OVERFLOW] > 0:  # tether self-contact: never drop a pair silently
+            raise TetheroptError(f"tether self-contact: more candidate element pairs than the list's capacity"
+                                 f" ({self.state.scratch['sc_pairs'].shape[0]}) at t ≈ {self.state.t:.6g} s")
         return t
 
     def energy_terms(self) -> np.ndarray:
@@ -323,6 +328,7 @@ class _Recorder:
         e["dissipated_friction"][k], e["dissipated_grip"][k] = a[K.A_DISS_FRICTION], a[K.A_DISS_GRIP]
         e["work_switching"][k] = a[K.A_WORK_SWITCH]
         e["dissipated_free_flight"][k] = s.audit_ff[0] - self.base_ff
+        e["dissipated_self_contact"][k] = a[K.A_DISS_SELF]
         e["work_reel"][k], e["dissipated_clutch"][k], e["dissipated_reel"][k] = (a[K.A_WORK_REEL], a[K.A_DISS_CLUTCH],
                                                                                  a[K.A_DISS_REEL])
         e["work_thrust"][k], e["work_drag"][k], e["work_orbit"][k] = (a[K.A_WORK_THRUST], a[K.A_WORK_DRAG],

@@ -9,6 +9,7 @@ import numpy as np
 from ..topology import formation_basis
 from .kernels import A_SIZE, CB_SIZE, K_SIZE, MAX_EVENTS, quat_to_matrix
 from .model import SimModel
+from .self_contact import scratch_arrays as self_contact_scratch
 
 
 @dataclass
@@ -112,6 +113,7 @@ def initial_state(model: SimModel) -> SimState:
                   "cbuf": np.zeros((N + E, CB_SIZE)), "node_tq": np.zeros((N, 3)), "Iw": np.zeros((3, 3)),
                   "vt": np.zeros(3), "wt": np.zeros(3), "wrel": np.zeros(3), "wb": np.zeros(3),
                   "reel_book": np.hstack([np.full((R_, 1), -1.0), np.zeros((R_, 5))])}
+    st.scratch.update(self_contact_scratch(N, E))  # tether self-contact: Verlet list and contact rows
     return st
 
 

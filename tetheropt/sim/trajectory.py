@@ -31,7 +31,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
                            dissipated_contact, dissipated_friction, dissipated_grip,
                            work_thrust, work_drag, work_orbit, work_reel (the reel motors'),
                            dissipated_clutch (the slip clutches' ∫T dl), dissipated_reel (nodes
-                           caught by a reel), work_switching (energy that contact episodes bring
+                           caught by a reel), dissipated_self_contact (the tether's
+                           impulses on itself, contact.self_contact), work_switching (energy that contact episodes bring
                            in by starting or ending at a depth: reported, not part of the balance),
                            dissipated_free_flight (lost by the free-flight step, sim.free_flight)
     /reels/arm_length      (T, R)      m            deployed rest length of each arm
@@ -60,7 +61,7 @@ from ..errors import TetheroptError
 ENERGY_TERMS = ("kinetic_nodes", "kinetic_target", "elastic", "contact_potential", "grip_potential",
                 "dissipated_tether", "dissipated_contact", "dissipated_friction", "dissipated_grip",
                 "work_thrust", "work_drag", "work_orbit", "work_switching", "work_reel", "dissipated_clutch",
-                "dissipated_reel", "dissipated_free_flight")
+                "dissipated_reel", "dissipated_self_contact", "dissipated_free_flight")
 EVENT_KINDS = {1: "grip", 2: "release", 3: "open"}
 FORMAT = "tetheropt-trajectory"
 VERSION = 1
@@ -153,7 +154,8 @@ class Trajectory:
         if credit_switching:
             work = work + e.get("work_switching", 0.0)
         diss = (e["dissipated_tether"] + e["dissipated_contact"] + e["dissipated_friction"] + e["dissipated_grip"]
-                + e.get("dissipated_clutch", z) + e.get("dissipated_reel", z) + e.get("dissipated_free_flight", z))
+                + e.get("dissipated_clutch", z) + e.get("dissipated_reel", z) + e.get("dissipated_free_flight", z)
+                + e.get("dissipated_self_contact", z))
         E = self.total_energy()
         return (E - E[0]) - (work - diss)
 
