@@ -1368,7 +1368,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
         # --- tether self-contact (self_contact.py): impulses as forces of this step, last of all ---
         if apply and prm[P_SELF_CONTACT] > 0.0:
-            audit[A_DISS_SELF] += self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges, rest,
+            audit[A_DISS_SELF] += self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edges, rest,
                                                     sc_pairs, sc_rows, sc_node, sc_elem, sc_order, sc_info)
         # --- end self-contact ---
         if not apply:

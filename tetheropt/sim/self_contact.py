@@ -19,8 +19,10 @@ sweeps over the pairs resolve contacts that share nodes. The impulses enter the 
 (the two impulses act along the line through the closest points). Their work with the step-
 averaged velocity, Σ f·(v + v⁺)/2 h (their exact share of the kinetic energy change in symplectic
 Euler), is booked as dissipated (``audit[A_DISS_SELF]``): an inelastic catch dissipates, the
-removal of an overlap may give energy back. There is no friction between tether elements and no
-contact between robot spheres and elements.
+removal of an overlap may give energy back. There is no friction between tether elements. Robots
+are not part of it: a contact point inside a robot's sphere (within its radius of the robot's
+node) is inside the robot's shell and ignored, and robot spheres touch neither elements nor each
+other.
 
 Broad phase: a Verlet list of element pairs whose bounding boxes, inflated by r + margin/2, overlap
 (sort and sweep along the axis of largest spread, the element order kept between builds so that
@@ -48,13 +50,14 @@ FASTMATH = {"contract", "arcp", "nsz"}  # as kernels.FASTMATH (IEEE inf/NaN kept
 
 # sc_info: state of the broad phase and counters (float64 entries)
 (SC_BUILT, SC_REF, SC_STOWED, SC_PAIRS, SC_REBUILDS, SC_OVERFLOW, SC_MAX_OVERLAP, SC_IMPULSES, SC_ROWS,
- SC_SIZE) = range(10)
+ SC_STAMP, SC_SWEEPS, SC_SIZE) = range(12)
 # sc_rows: one row per pair that may be in contact in this step
 (R_I, R_J, R_K, R_L, R_S, R_U, R_NX, R_NY, R_NZ, R_W, R_BIAS, R_LAM, R_SIZE) = range(13)
 
 REBUILD_FRACTION = 0.25  # rebuild once a node moved this fraction of the margin (relative to the reference node)
 OVERLAP_RATE = 0.2  # β: fraction of an overlap removed per step
-SWEEPS = 8  # projected Gauss-Seidel sweeps at most (they stop once no impulse changes by 1e-9 of its size)
+SWEEPS = 8  # projected Gauss-Seidel sweeps at most
+SWEEP_TOL = 1e-3  # ... they stop once no row's closing speed changes by more than this × r/h (a gap error of 1e-3 r)
 
 
 def capacity(edge_count: int) -> int:
@@ -68,7 +71,7 @@ def scratch_arrays(node_count: int, edge_count: int) -> dict:
     """The preallocated work arrays of :func:`self_contact_step` (entries of ``SimState.scratch``)."""
     cap = capacity(edge_count)
     return {"sc_pairs": np.zeros((cap, 2), np.int64), "sc_rows": np.zeros((cap, R_SIZE)),
-            "sc_node": np.zeros((node_count, 6)), "sc_elem": np.zeros((max(edge_count, 1), 6)),
+            "sc_node": np.zeros((node_count, 7)), "sc_elem": np.zeros((max(edge_count, 1), 6)),
             "sc_order": np.arange(max(edge_count, 1), dtype=np.int64), "sc_info": np.zeros(SC_SIZE)}
 
 
@@ -201,8 +204,12 @@ def build_pairs(pos, edges, rest, node_host, inflate, sc_pairs, sc_node, sc_elem
 
 
 @njit(cache=True, inline='always')
-def _predict(i, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node):
-    """v* of node i into sc_node[i, 3:6]: the step's velocity update by every other force and the HCW terms."""
+def _predict(i, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp):
+    """v* of node i into sc_node[i, 3:6], once a step (sc_node[i, 6] = the step's stamp): the
+    step's velocity update by every other force and the HCW terms."""
+    if sc_node[i, 6] == stamp:
+        return
+    sc_node[i, 6] = stamp
     im = inv_mass[i]
     sc_node[i, 3] = vel[i, 0] + h * (frc[i, 0] * im + 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1])
     sc_node[i, 4] = vel[i, 1] + h * (frc[i, 1] * im - 2.0 * n_mean * vel[i, 0])
@@ -223,7 +230,7 @@ def _normal_speed(sc_rows, c, sc_node):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
-def self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges, rest, sc_pairs, sc_rows, sc_node,
+def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edges, rest, sc_pairs, sc_rows, sc_node,
                       sc_elem, sc_order, sc_info):
     """One step's self-contact impulses, added to ``frc`` as forces; returns the energy they
     dissipate (J, their work with the step-averaged velocity, negated). Call it once every other
@@ -255,24 +262,41 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges,
             sc_info[SC_OVERFLOW] += 1.0
     # --- narrow phase: closest points and the rows that may touch in this step -------------------
     n_pairs = int(sc_info[SC_PAIRS])
-    near = 0.5 * margin  # a pair this close gets its velocities predicted
-    predicted = False
+    near = 0.5 * margin  # a pair this close gets its nodes' velocities predicted
+    stamp = sc_info[SC_STAMP] + 1.0
+    sc_info[SC_STAMP] = stamp
     nr = 0
     inv_h = 1.0 / h
+    reach = 2.0 * r + near
     for p in range(n_pairs):
         ea, eb = sc_pairs[p, 0], sc_pairs[p, 1]
         i, j = edges[ea, 0], edges[ea, 1]
         k, l = edges[eb, 0], edges[eb, 1]
+        # separating axes x, y, z of the two segments' boxes first (cheaper than the closest points)
+        far = False
+        for a in range(3):
+            if (min(pos[i, a], pos[j, a]) - max(pos[k, a], pos[l, a]) > reach
+                    or min(pos[k, a], pos[l, a]) - max(pos[i, a], pos[j, a]) > reach):
+                far = True
+                break
+        if far:
+            continue
         s, u, gx, gy, gz = segment_closest(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2],
                                            pos[k, 0], pos[k, 1], pos[k, 2], pos[l, 0], pos[l, 1], pos[l, 2])
         d2 = gx * gx + gy * gy + gz * gz
-        if d2 > (2.0 * r + near) ** 2:
+        if d2 > reach * reach:
             continue
-        if not predicted:  # v* of every free node, once a pair is near
-            for q in range(N):
-                if node_host[q] < 0:
-                    _predict(q, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node)
-            predicted = True
+        # a point inside a robot's sphere is inside its shell: the tether's capsule ends there
+        if node_radius[i] > r or node_radius[j] > r or node_radius[k] > r or node_radius[l] > r:
+            la = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
+            lb = math.sqrt((pos[l, 0] - pos[k, 0]) ** 2 + (pos[l, 1] - pos[k, 1]) ** 2 + (pos[l, 2] - pos[k, 2]) ** 2)
+            if (s * la < node_radius[i] - r or (1.0 - s) * la < node_radius[j] - r or u * lb < node_radius[k] - r
+                    or (1.0 - u) * lb < node_radius[l] - r):
+                continue
+        _predict(i, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp)
+        _predict(j, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp)
+        _predict(k, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp)
+        _predict(l, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp)
         d = math.sqrt(d2)
         if d > 1e-12:
             nx, ny, nz = gx / d, gy / d, gz / d
@@ -310,9 +334,10 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges,
         return 0.0
     sc_info[SC_ROWS] += nr
     # --- projected Gauss-Seidel on n·(v_a − v_b) ≥ bias, λ ≥ 0 ------------------------------------
+    tol = SWEEP_TOL * r * inv_h
     for sweep in range(SWEEPS):
+        sc_info[SC_SWEEPS] += 1.0
         change = 0.0
-        size = 0.0
         for c in range(nr):
             vn = _normal_speed(sc_rows, c, sc_node)
             lam = sc_rows[c, R_LAM]
@@ -321,8 +346,7 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges,
             if dl == 0.0:
                 continue
             sc_rows[c, R_LAM] = new
-            change = max(change, abs(dl))
-            size = max(size, new)
+            change = max(change, abs(dl) / sc_rows[c, R_W])  # the row's change of closing speed
             i, j, k, l = int(sc_rows[c, R_I]), int(sc_rows[c, R_J]), int(sc_rows[c, R_K]), int(sc_rows[c, R_L])
             s, u = sc_rows[c, R_S], sc_rows[c, R_U]
             for a in range(3):
@@ -331,7 +355,7 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_mass, node_host, edges,
                 sc_node[j, 3 + a] += s * inv_mass[j] * jn
                 sc_node[k, 3 + a] -= (1.0 - u) * inv_mass[k] * jn
                 sc_node[l, 3 + a] -= u * inv_mass[l] * jn
-        if change <= 1e-9 * size:
+        if change <= tol:
             break
     # --- the impulses as forces of the step, and their work with v̄ = (v + v⁺)/2 ------------------
     diss = 0.0
