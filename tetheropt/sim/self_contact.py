@@ -32,9 +32,11 @@ a reference node since the last build, or a reel has stowed or let out a node. P
 are then at least 2r + margin − 2 × REBUILD_FRACTION × margin apart, which leaves half a margin
 for the motion within one step. The list's capacity is every pair for up to 128 elements and 64
 pairs per element beyond; a build that would exceed it is counted (``SC_OVERFLOW``) and the
-simulator raises: no contact is dropped silently.
+simulator raises after the call: no contact is dropped silently.
 
-All arrays are preallocated (:func:`scratch_arrays`); nothing allocates in the step.
+All arrays are preallocated (:func:`scratch_arrays`); nothing allocates in the step. Numba
+compiles :func:`self_contact_step` into ``kernels.advance``, whose on-disk cache is keyed on the
+text of kernels.py only: after editing this module, delete ``tetheropt/sim/__pycache__/kernels.*``.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import P_DT, P_N, P_SELF_MARGIN, P_TETHER_R
+from .model import P_DT, P_N, P_REELS_ON, P_SELF_MARGIN, P_TETHER_R
 
 FASTMATH = {"contract", "arcp", "nsz"}  # as kernels.FASTMATH (IEEE inf/NaN kept)
 
@@ -246,17 +248,22 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edge
     if not rebuild:
         ref = int(sc_info[SC_REF])
         cx, cy, cz = pos[ref, 0] - sc_node[ref, 0], pos[ref, 1] - sc_node[ref, 1], pos[ref, 2] - sc_node[ref, 2]
-        # branch-free (vectorised) over every node: a stowed node rides at its robot, whose own
-        # displacement is in the maximum; a reel's change of the stowed set is the count's
-        d2max = 0.0
-        stowed = 0
+        # branch-free over every node, counts without a loop-carried maximum (the check runs every
+        # step): a stowed node rides at its robot, whose own displacement is counted; a reel's
+        # change of the stowed set is the count's
+        lim2 = (REBUILD_FRACTION * margin) ** 2
+        moved = 0
         for i in range(N):
             dx = pos[i, 0] - sc_node[i, 0] - cx
             dy = pos[i, 1] - sc_node[i, 1] - cy
             dz = pos[i, 2] - sc_node[i, 2] - cz
-            d2max = max(d2max, dx * dx + dy * dy + dz * dz)
-            stowed += node_host[i] >= 0
-        rebuild = d2max > (REBUILD_FRACTION * margin) ** 2 or stowed != int(sc_info[SC_STOWED])
+            moved += dx * dx + dy * dy + dz * dz > lim2
+        stowed = 0
+        if prm[P_REELS_ON] > 0.0:  # (without reels no node is stowed or let out)
+            for i in range(N):
+                stowed += node_host[i] >= 0
+            stowed -= int(sc_info[SC_STOWED])
+        rebuild = moved > 0 or stowed != 0
     if rebuild:
         if build_pairs(pos, edges, rest, node_host, r + 0.5 * margin, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
             sc_info[SC_OVERFLOW] += 1.0
