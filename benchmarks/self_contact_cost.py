@@ -2,11 +2,11 @@
 with and without it (``time.process_time``: robust to other load on the machine), alternating in
 the same run, medians of repeated runs; one core.
 
-Runs of the paper capture with ``sim.free_flight = "full"`` (every step the explicit one): a
-contact-free flight (its first 0.1 s) and its first 0.3 s (the flight and the impact at 0.16 s;
-the arms first touch each other at 0.35 s), each run whole with the key on and off. In the wrap
-the two runs move differently, so the wrap is timed on the same states instead: snapshots of the
-run with self-contact at 0.4, 1.0 and 1.8 s, each advanced 4000 steps with the key on and off.
+The paper capture with ``sim.free_flight = "full"`` (every step the explicit one): its first
+0.3 s (the flight and the impact at 0.16 s; the arms first touch each other at 0.35 s), run whole
+with the key on and off; and, since past 0.35 s the two runs move differently, the same states
+with the key on and off: snapshots of the run with self-contact at 0.05 s (contact-free flight),
+0.4 s (the wrap on the cube), 1.0 and 1.8 s (the tangle), each advanced 4000 steps.
 
     python benchmarks/self_contact_cost.py [--repeats 5] [--json benchmarks/results/self_contact.json]
 """
@@ -24,8 +24,8 @@ from tetheropt.sim import Simulator
 from tetheropt.sim import self_contact as SC
 from tetheropt.sim.model import P_SELF_CONTACT
 
-RUNS = {"flight": 0.1, "capture": 0.3}
-SNAPSHOTS = (0.4, 1.0, 1.8)
+RUNS = {"capture": 0.3}
+SNAPSHOTS = (0.05, 0.4, 1.0, 1.8)
 SNAP_STEPS = 4000
 
 
@@ -88,11 +88,11 @@ def main(argv=None):
                              (info[SC.SC_SWEEPS] - p0) / n, n / max(info[SC.SC_REBUILDS] - b0, 1))
         sim.model.prm[P_SELF_CONTACT] = 1.0
         off, on = statistics.median(cost[0.0]), statistics.median(cost[1.0])
-        key = f"wrap_{snap.t:.1f}s"
+        key = f"state_{snap.t:.2f}s"
         out[key] = {"step_us_off": off * 1e6, "step_us_on": on * 1e6, "added": on / off - 1.0,
                     "pairs_listed": int(info[SC.SC_PAIRS]), "rows_per_step": rates[0],
                     "impulses_per_step": rates[1], "sweeps_per_step": rates[2], "steps_per_build": rates[3]}
-        print(f"wrap at {snap.t:.1f} s: {off * 1e6:.3f} µs/step without, {on * 1e6:.3f} with"
+        print(f"state at {snap.t:.2f} s: {off * 1e6:.3f} µs/step without, {on * 1e6:.3f} with"
               f" (+{100 * (on / off - 1):.1f} %, {1e6 * (on - off):.2f} µs); {int(info[SC.SC_PAIRS])} pairs listed,"
               f" {rates[0]:.1f} rows, {rates[1]:.1f} impulses, {rates[2]:.1f} sweeps a step, a build every"
               f" {rates[3]:.0f} steps")
