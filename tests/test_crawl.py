@@ -1,0 +1,212 @@
+"""The crawl (paper §5: once docked, the robots "crawl onto the satellite's surface with each robot
+moving one by one"): the planner's moves and their bounds, its refusals, and the controller flying
+the plan in the simulator from the docked network. Each test names the law or requirement it
+checks."""
+
+import numpy as np
+import pytest
+
+from tetheropt.capture.crawl import CrawlController
+from tetheropt.capture.docked import docked
+from tetheropt.errors import ProblemError
+from tetheropt.plan.crawl import DEFAULT_ACCEL_M_S2, DEFAULT_SLACK_M, _arm_distance, crawl
+from tetheropt.problem import load_problem
+from tetheropt.sim.kernels import quat_to_matrix
+
+# the paper's 1.15 m cube in deep space, the network docked on its front face (y = −0.575 m); the
+# contact stiffer than the paper's K = 500 (which lets a 20 N arm press a robot 6 cm into the
+# face), the roll twice the default speed and the controller at 250 Hz to keep the flights short
+CRAWL = {"tether.nodes": 29, "sim.dt_s": 1e-5, "reels.enabled": True, "orbit.dynamics": "free",
+         "aero.density_kg_m3": 0.0, "robots.roll_speed_m_s": 0.2, "sim.control_rate_hz": 250.0,
+         "contact.stiffness": 2e4}
+FRONT = np.array([[0.4, -0.575, 0.4], [-0.4, -0.575, 0.4], [-0.4, -0.575, -0.4], [0.4, -0.575, -0.4]])
+# each robot over its nearest edge onto a side face (x = ±0.575, z = ±0.575), 0.275 m past the edge
+SIDES = np.array([[0.575, -0.3, 0.4], [-0.4, -0.3, 0.575], [-0.575, -0.3, -0.4], [0.4, -0.3, -0.575]])
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem("paper_capture", CRAWL)
+
+
+@pytest.fixture(scope="module")
+def plan(problem):
+    return crawl(problem, docked(problem, FRONT).state, SIDES)
+
+
+@pytest.fixture(scope="module")
+def flight(problem, plan):
+    sim = docked(problem, FRONT)
+    ctl = CrawlController(problem, plan)
+    traj = sim.run(ctl, duration_s=plan.duration_s + 3.0)
+    return sim, ctl, traj
+
+
+def _normal(goal):
+    """The outward normal of the cube's face a point of it lies on."""
+    n = np.zeros(3)
+    axis = int(np.argmax(np.abs(goal)))
+    n[axis] = np.sign(goal[axis])
+    return n
+
+
+def _body(traj, k, x):
+    R = np.zeros((3, 3))
+    quat_to_matrix(traj.target_quat[k], R)
+    return (x - traj.target_pos[k]) @ R
+
+
+def test_each_move_is_a_converged_minimum_time_profile_within_its_bounds(problem, plan):
+    """Per move, IPOPT succeeds; 0 ≤ ṡ ≤ roll speed, |s̈| ≤ its bound, |l̇| ≤ reels.max_rate_m_s and
+    |l̈| ≤ reels.max_accel_m_s2; the arm stays taut, d(s) ≤ l ≤ d(s) + slack; the planned lengths
+    integrate the planned reel rates. Minimum time with |s̈| ≤ a and ṡ ≤ v over a path of length S
+    (S > v²/a) is the bang-coast-bang profile, T* = S/v + v/a: the plan's time within 1 %."""
+    v, a = problem.robots.roll_speed_m_s, DEFAULT_ACCEL_M_S2
+    w, j = problem.reels.max_rate_m_s, problem.reels.max_accel_m_s2
+    assert sorted(plan.order) == [0, 1, 2, 3] and len(plan.moves) == 4
+    for m in plan.moves:
+        assert m.stats["status"] == "Solve_Succeeded" and m.stats["success"], m.stats
+        assert m.s[0] == pytest.approx(0.0, abs=1e-9) and m.s[-1] == pytest.approx(m.length_m, abs=1e-6)
+        assert m.speed.min() >= -1e-7 and m.speed.max() <= v * (1 + 1e-6)
+        assert np.abs(m.accel).max() <= a * (1 + 1e-6)
+        assert np.abs(m.reel_rate).max() <= w * (1 + 1e-6)
+        dt = np.diff(m.t)
+        assert np.abs(np.diff(m.reel_rate)).max() <= j * dt[0] * (1 + 1e-6)
+        np.testing.assert_allclose(np.diff(m.arm_length), -m.reel_rate * dt, atol=1e-9)
+        band = m.arm_length - m.distance
+        assert band.min() >= -1e-6 and band.max() <= DEFAULT_SLACK_M + 1e-6, (band.min(), band.max())
+        assert m.duration_s == pytest.approx(m.length_m / v + v / a, rel=0.01)
+        # the path ends at the goal's anchor (its surface point stood off by the robot's radius)
+        np.testing.assert_allclose(m.contact[-1], m.goal, atol=1e-6)
+        np.testing.assert_allclose(m.anchor[-1], m.goal + problem.robots.radius_m * _normal(m.goal), atol=1e-6)
+    assert plan.duration_s == pytest.approx(sum(m.duration_s for m in plan.moves))
+
+
+def test_the_arm_bound_is_the_taut_length_over_the_surface(problem):
+    """On the flat face the taut arm from the hub (on the surface) to a robot's centre (its radius
+    off the surface) is the straight line between them, which clears the face: d = |centre − hub|
+    (to the path's sampling, 1 mm); round an edge it is longer than that line (the line would cut
+    the target) and no longer than the docked network's path (surface path plus the stub up to the
+    centre)."""
+    sim = docked(problem, FRONT)
+    m = sim.model
+    hub = np.array([0.0, -0.575 - 5e-4, 0.0])
+    centre = np.array([0.4, -0.675, 0.4])
+    assert _arm_distance(m, hub, FRONT[0], centre, 5e-4) == pytest.approx(np.linalg.norm(centre - hub), abs=1e-3)
+    side_c, side_a = np.array([0.575, -0.3, 0.4]), np.array([0.675, -0.3, 0.4])
+    d = _arm_distance(m, hub, side_c, side_a, 5e-4)
+    from tetheropt.capture.docked import surface_path
+    p = np.vstack([surface_path(m, hub, side_c, 5e-4), side_a])
+    stub_path = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+    assert np.linalg.norm(side_a - hub) < d <= stub_path + 1e-9
+
+
+def test_the_order_is_balanced_then_shortest_move_first(problem):
+    """The stated rule: every move of the 'x' is balanced at the hub, so the shortest goes first
+    (robot 2's goal 0.1 m over its edge), the rest by robot index (equal lengths to the mm)."""
+    goals = SIDES.copy()
+    goals[2] = [-0.575, -0.475, -0.4]
+    p = crawl(problem, docked(problem, FRONT).state, goals)
+    assert p.order == [2, 0, 1, 3], p.order
+    lengths = {m.robot: m.length_m for m in p.moves}
+    assert lengths[2] < min(lengths[r] for r in (0, 1, 3))
+
+
+def test_a_goal_off_the_surface_is_refused(problem):
+    sim = docked(problem, FRONT)
+    goals = SIDES.copy()
+    goals[2] = [-0.3, -0.3, -0.3]  # inside the target
+    with pytest.raises(ProblemError) as info:
+        crawl(problem, sim.state, goals)
+    assert info.value.path == "goals[2]" and "off the target's surface" in info.value.reason
+    assert "\n" not in str(info.value)
+
+
+def test_a_goal_for_a_robot_that_does_not_grip_is_refused(problem):
+    sim = docked(problem, FRONT)
+    sim.state.grip_on[1] = 0
+    with pytest.raises(ProblemError) as info:
+        crawl(problem, sim.state, SIDES)
+    assert info.value.path == "goals[1]" and "does not grip" in info.value.reason and "\n" not in str(info.value)
+
+
+def test_more_anchored_robots_than_one_moving_allows_is_refused(problem):
+    sim = docked(problem, FRONT)
+    with pytest.raises(ProblemError) as info:
+        crawl(problem, sim.state, SIDES, min_anchored=4)
+    assert info.value.path == "min_anchored" and "at most R − 1 = 3" in info.value.reason
+    assert "\n" not in str(info.value)
+
+
+def test_all_four_robots_crawl_onto_the_side_faces_one_at_a_time(problem, plan, flight):
+    """Paper §5 flown in the simulator: every robot crawls from the front face over an edge onto
+    a side face. Requirements: at every sample at least three robots grip and do not roll (and
+    never two roll at once); no grip is lost (no release event, every grip closed throughout); no
+    element breaks and every tension stays below the grip strength and the breaking load; each
+    move starts only once the previous robot has arrived; every robot ends within 2 cm of its
+    goal (its centre at the goal's surface point stood off by its radius)."""
+    sim, ctl, traj = flight
+    assert traj.status == "completed" and ctl.done, (traj.status, ctl.phase, ctl.log)
+    anchored = ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1)
+    assert anchored.min() >= 3
+    assert traj.rolling.sum(axis=1).max() <= 1
+    assert traj.grip.min() == 1
+    kinds = {e["kind"] for e in traj.events}
+    assert "release" not in kinds and "break" not in kinds, traj.events
+    peak = float(traj.peak_tension.max())
+    assert peak < problem.robots.grip_strength_n and peak < sim.model.breaking_load_n, peak
+    assert [e["robot"] for e in ctl.log] == plan.order
+    for prev, nxt in zip(ctl.log, ctl.log[1:]):
+        assert prev["arrive_s"] is not None and nxt["start_s"] >= prev["arrive_s"] + ctl.settle_s - 1e-9
+    # each robot rolled only during its own move
+    t = traj.t
+    for e in ctl.log:
+        during = (t >= e["start_s"]) & (t <= e["arrive_s"] + 0.01)
+        others = [r for r in range(4) if r != e["robot"]]
+        assert traj.rolling[during][:, others].max() == 0
+    for m in plan.moves:
+        robot_b = _body(traj, -1, traj.robot_pos[-1, m.robot])
+        assert np.linalg.norm(robot_b - m.path_anchor[-1]) < 0.02, (m.robot, robot_b, m.path_anchor[-1])
+
+
+def test_each_move_is_flown_in_the_planned_time_with_its_arm_taut(problem, plan, flight):
+    """The controller follows the plan's profile: each move takes its planned duration (within
+    5 % and one control step). At arrival the moving arm is taut: its deployed length is at least
+    the taut length over the surface from where the hub is to where the robot is (d of the
+    planner, on the flown geometry, less 5 mm: the robot presses into the contact) and within 5 cm
+    of it (the 29-node tether's elements are 0.29 m long: the one crossing an edge is a straight
+    chord that clears it, longer than the arm wrapped round it), and it carries tension."""
+    sim, ctl, traj = flight
+    hub_node = int(sim.model.arm_nodes[0, sim.model.arm_count[0]])
+    tether_r = 0.5 * problem.tether.diameter_m
+    for m, e in zip(plan.moves, ctl.log):
+        flown = e["arrive_s"] - e["start_s"]
+        assert flown == pytest.approx(m.duration_s, rel=0.05, abs=0.01), (m.robot, flown, m.duration_s)
+        k = int(np.searchsorted(traj.t, e["arrive_s"]))
+        hub = _body(traj, k, traj.node_pos[k, hub_node])
+        a = traj.grip_anchor[k, m.robot]
+        d = _arm_distance(sim.model, hub, m.goal, a, tether_r)
+        assert -0.005 <= traj.arm_length[k, m.robot] - d <= 0.05, (m.robot, traj.arm_length[k, m.robot], d)
+        assert traj.reel_tension[k, m.robot] > 1.0
+
+
+def test_the_next_move_waits_for_the_robot_to_arrive():
+    """Event-driven: planned at 0.2 m/s but flown by robots that roll at 0.1 m/s, each move takes
+    longer than planned, the next one starts only once the robot has arrived and settled, and the
+    network still keeps three robots anchored."""
+    fast = load_problem("paper_capture", CRAWL)
+    slow = load_problem("paper_capture", {**CRAWL, "robots.roll_speed_m_s": 0.1})
+    goals = np.full((4, 3), np.nan)
+    goals[0] = [0.575, -0.5, 0.4]
+    goals[1] = [-0.4, -0.5, 0.575]
+    p = crawl(fast, docked(fast, FRONT).state, goals)
+    assert p.order == [0, 1]
+    sim = docked(slow, FRONT)
+    ctl = CrawlController(slow, p)
+    traj = sim.run(ctl, duration_s=2 * p.duration_s + 2.5)
+    assert ctl.done, ctl.log
+    a, b = ctl.log
+    assert a["arrive_s"] - a["start_s"] > 1.3 * p.moves[0].duration_s
+    assert b["start_s"] >= a["arrive_s"] + ctl.settle_s - 1e-9
+    assert ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1).min() >= 3
+    assert not [e for e in traj.events if e["kind"] == "release"]
