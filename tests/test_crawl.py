@@ -9,7 +9,7 @@ import pytest
 from tetheropt.capture.crawl import CrawlController
 from tetheropt.capture.docked import docked
 from tetheropt.errors import ProblemError
-from tetheropt.plan.crawl import DEFAULT_ACCEL_M_S2, DEFAULT_SLACK_M, _arm_distance, crawl
+from tetheropt.plan.crawl import DEFAULT_ACCEL_M_S2, DEFAULT_SLACK_M, _arm_distance, _balance_residual, crawl
 from tetheropt.problem import load_problem
 from tetheropt.sim.kernels import quat_to_matrix
 
@@ -112,6 +112,17 @@ def test_the_order_is_balanced_then_shortest_move_first(problem):
     assert lengths[2] < min(lengths[r] for r in (0, 1, 3))
 
 
+def test_a_pull_is_balanced_only_by_arms_that_span_its_opposite():
+    """Statics at the hub (tensions ≥ 0, the surface takes the normal part): arms along −x, ±y
+    balance a pull along +x exactly; arms along +x and +y alone cannot (residual 1: no
+    non-negative tension has a −x part); the normal part of a pull is the surface's."""
+    n = np.array([0.0, 0.0, 1.0])
+    x, y = np.eye(3)[0], np.eye(3)[1]
+    assert _balance_residual(x, [-x, y, -y], n) == pytest.approx(0.0, abs=1e-12)
+    assert _balance_residual(x, [x, y], n) == pytest.approx(1.0)
+    assert _balance_residual(x + 3 * n, [-x, y, -y], n) == pytest.approx(0.0, abs=1e-12)
+
+
 def test_a_goal_off_the_surface_is_refused(problem):
     sim = docked(problem, FRONT)
     goals = SIDES.copy()
@@ -210,3 +221,22 @@ def test_the_next_move_waits_for_the_robot_to_arrive():
     assert b["start_s"] >= a["arrive_s"] + ctl.settle_s - 1e-9
     assert ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1).min() >= 3
     assert not [e for e in traj.events if e["kind"] == "release"]
+
+
+def test_the_crawl_at_the_problems_own_control_rate_and_roll_speed():
+    """The tension gain follows the control step (its discrete pole at 0.7 at any rate): at the
+    shipped 50 Hz and 0.1 m/s two robots cross to their side faces, three robots anchored
+    throughout, no grip lost, tensions below the grip strength, each within 2 cm of its goal."""
+    p = load_problem("paper_capture", {**CRAWL, "robots.roll_speed_m_s": 0.1, "sim.control_rate_hz": 50.0})
+    goals = np.full((4, 3), np.nan)
+    goals[[0, 2]] = SIDES[[0, 2]]
+    plan = crawl(p, docked(p, FRONT).state, goals)
+    sim = docked(p, FRONT)
+    ctl = CrawlController(p, plan)
+    traj = sim.run(ctl, duration_s=plan.duration_s + 2.5)
+    assert ctl.done, ctl.log
+    assert ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1).min() >= 3
+    assert not [e for e in traj.events if e["kind"] in ("release", "break")]
+    assert traj.peak_tension.max() < p.robots.grip_strength_n
+    for m in plan.moves:
+        assert np.linalg.norm(_body(traj, -1, traj.robot_pos[-1, m.robot]) - m.path_anchor[-1]) < 0.02

@@ -9,10 +9,12 @@ Model (target body frame, the hub held still by the anchored arms)
   each edge, as the simulator's rolling gripper goes). ``s`` is the arc length along it,
   ``0 ≤ ṡ ≤ robots.roll_speed_m_s``, ``|s̈| ≤ accel_m_s2``.
 - Its arm lies on the surface from the hub: the shortest it can be at ``s`` is ``d(s)``, the
-  length of the central-projection path hub → robot (``tetheropt.capture.docked.surface_path``,
-  the docked network's own arm path) plus the contact-to-centre stub, sampled along the robot's
-  path and interpolated by a cubic B-spline. The deployed length ``l`` keeps
-  ``d(s) ≤ l ≤ d(s) + slack_m`` (taut, not stretched), ``|l̇| ≤ reels.max_rate_m_s``,
+  taut length over the docked network's own arm path (``tetheropt.capture.docked.surface_path``,
+  the central projection of the chord hub → robot onto the face planes), straight where it
+  leaves the surface, to the robot's centre and from the hub when that stands off it
+  (``_arm_distance``); sampled along the robot's path (``DISTANCE_SAMPLES``) and interpolated by
+  a cubic B-spline. The deployed length ``l`` keeps ``d(s) ≤ l ≤ d(s) + slack_m`` (taut, not
+  stretched) at the nodes and mid-interval, ``|l̇| ≤ reels.max_rate_m_s``,
   ``|l̈| ≤ reels.max_accel_m_s2``.
 - Objective: minimum time plus ``EFFORT_WEIGHT ∫ (s̈²/a_max² + l̇²/v_reel²) dt``.
 
@@ -28,6 +30,12 @@ plane) come first; among them the shortest move. Balanced first because the hub 
 held only by the arms: an unbalanced pull drags it, and the other arms' paths with it; shortest
 first because a short move returns a robot to the anchored set soonest (on the 'x' every move is
 balanced, so the order is by length, ties by robot index).
+
+Limits: the hub is held where the plan starts (the anchored arms' stretch and the mover's pull
+move it by centimetres); the arm's friction over an edge, which can hold it off the taut path, is
+not modelled (the controller's tension loop and clutch take the difference); moves do not
+overlap, so a ``min_anchored`` below R − 1 changes nothing; a goal opposite its robot (chord
+through the centre of mass) needs an intermediate goal.
 """
 
 from __future__ import annotations
@@ -163,16 +171,18 @@ def _offset_point(model, u, standoff):
     return 0.5 * (lo + hi) * u
 
 
-def anchor_path(model, a_b, b_b, standoff) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def anchor_path(model, a_b, b_b, standoff, key: str = "goals") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(arc length (S,), anchor points (S, 3), surface points (S, 3)) of the path between the
     anchors ``a_b`` and ``b_b`` (body frame) at ``standoff`` from the contact core: each chord
-    point's ray from the centre of mass meets the offset surface (module docstring)."""
+    point's ray from the centre of mass meets the offset surface (module docstring); ``key`` names
+    the goal in the error for a chord through the centre of mass."""
     edge_r = model.prm[K.P_EDGE_R]
     w = np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None]
     chord = (1.0 - w) * np.asarray(a_b, float) + w * np.asarray(b_b, float)
     norms = np.linalg.norm(chord, axis=1)
     if norms.min() < 1e-6:
-        raise ProblemError("goals", "a move's chord passes through the target's centre of mass (opposite points)")
+        raise ProblemError(key, "the move's chord passes through the target's centre of mass (the goal is"
+                                " opposite the robot): give an intermediate goal")
     anchors = np.array([_offset_point(model, c / n, standoff) for c, n in zip(chord, norms)])
     contacts = np.empty_like(anchors)
     for i, p in enumerate(anchors):
@@ -394,7 +404,7 @@ def crawl(problem: Problem, state, goals, *, min_anchored: int | None = None, so
         standoff = _query(model, anchors[r])[0]
         d, nx, ny, nz, cx, cy, cz = _query(model, G[r])
         goal_anchor = np.array([cx, cy, cz]) + standoff * np.array([nx, ny, nz])
-        paths[r] = anchor_path(model, anchors[r], goal_anchor, standoff)
+        paths[r] = anchor_path(model, anchors[r], goal_anchor, standoff, f"goals[{r}]")
 
     todo = [r for r in moving if paths[r][0][-1] > 1e-4]
     order = []
