@@ -18,6 +18,9 @@ An ordinary controller ``(t, observation) -> Command``. Phases, event-driven:
    until then).
 3. **Settle.** ``settle_s`` with every robot anchored, then the next move.
 
+A moving robot whose grip is lost stops its move (the plan's clock waits, its gripper armed to
+close again on the surface); nothing else starts meanwhile.
+
 A robot not moving is anchored: gripper closed, no roll, its reel reeling in at
 ``gain·(tension_n − T)`` (at most ``take_up_m_s``) while its arm carries less than ``tension_n``,
 never paying out, its clutch at ``capture.hold_clutch_n`` (below the grip strength: no arm can
@@ -148,14 +151,12 @@ class CrawlController:
             if arrived:
                 self.log[-1]["arrive_s"] = t
                 self.phase, self._t_phase = self.SETTLE, t
+            elif not gripping[r]:  # its grip lost: the move waits (its clock stopped), the gripper armed
+                self._t_phase += self._dt_c
             else:
-                if np.all(np.isfinite(a)):
-                    s_robot = float(move.path_s[np.argmin(np.linalg.norm(move.path_anchor - a, axis=1))])
-                else:
-                    s_robot = 0.0
-                s_cmd = min(move.s_at(tau + self.lookahead_s), s_robot + self.max_lead_m)
-                if tau >= move.duration_s:
-                    s_cmd = move.length_m
+                s_robot = float(move.path_s[np.argmin(np.linalg.norm(move.path_anchor - a, axis=1))])
+                s_plan = move.length_m if tau >= move.duration_s else move.s_at(tau + self.lookahead_s)
+                s_cmd = min(s_plan, s_robot + self.max_lead_m)
                 roll[r] = move.path_contact[-1] if s_cmd >= move.length_m else move.roll_target(s_cmd)
                 rate[r] = np.clip(move.reel_rate_at(tau) + gain[r] * (self.tension_n - T[r]),
                                   -reels.max_rate_m_s, reels.max_rate_m_s)

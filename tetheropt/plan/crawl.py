@@ -70,13 +70,14 @@ class CrawlMove:
     """One robot's planned move (target body frame, SI; times from the move's start).
 
     ``t`` (N+1,); ``s``, ``speed`` (N+1,) arc length along the path and its rate; ``anchor``
-    (N+1, 3) the robot's centre; ``contact`` (N+1, 3) the surface point below it (what
-    ``Command.roll_to`` takes); ``arm_length`` (N+1,) the planned deployed length; ``distance``
-    (N+1,) the surface distance hub → robot ``d(s)``; ``reel_rate`` (N,) m/s on each interval,
+    (N+1, 3) the robot's centre; ``contact`` (N+1, 3) the surface point below it (the edge itself
+    on an edge's arc); ``arm_length`` (N+1,) the planned deployed length; ``distance`` (N+1,) the
+    taut length over the surface hub → robot ``d(s)``; ``reel_rate`` (N,) m/s on each interval,
     positive reels in (as ``Command.reel_rate``: −l̇); ``accel`` (N,); ``path_s``, ``path_anchor``,
     ``path_contact``: the dense path (``PATH_SAMPLES``), ``path_roll`` the surface point to roll
-    toward from each sample (past an edge's arc: ``_roll_targets``); ``goal`` (3,) the goal's surface point;
-    ``stats``: IPOPT's status, iterations, solve time."""
+    toward from each sample (what ``Command.roll_to`` takes; past an edge's arc:
+    ``_roll_targets``); ``goal`` (3,) the goal's surface point; ``stats``: IPOPT's status,
+    iterations, solve time."""
 
     robot: int
     t: np.ndarray
@@ -335,7 +336,8 @@ def _solve_move(problem, r, s_grid, dist, l0, *, N, slack, accel, ipopt) -> dict
     stats = {"status": st.get("return_status", ""), "success": bool(st.get("success", False)),
              "iterations": int(st.get("iter_count", -1)), "solve_s": wall}
     Tf = float(xs[0])
-    return {"t": np.linspace(0.0, Tf, N + 1), "s": xs[o_s:o_s + N + 1], "v": xs[o_v:o_v + N + 1],
+    d_k = np.array([float(dfun(min(max(x, 0.0), S))) for x in xs[o_s:o_s + N + 1]])  # the B-spline the rows use
+    return {"d": d_k, "t": np.linspace(0.0, Tf, N + 1), "s": xs[o_s:o_s + N + 1], "v": xs[o_v:o_v + N + 1],
             "l": xs[o_l:o_l + N + 1], "a": xs[4 + 3 * N:4 + 4 * N], "w": xs[4 + 4 * N:4 + 5 * N], "stats": stats}
 
 
@@ -348,7 +350,7 @@ def crawl(problem: Problem, state, goals, *, min_anchored: int | None = None, so
     an ``Observation`` (what the robots see: a controller re-plans from it); ``goals`` (R, 3) m,
     body-frame surface points each robot crawls to (a NaN row: it stays); ``min_anchored``: robots
     gripped and still at every moment, default and at most R − 1 (one moves at a time);
-    ``solver``: a solver file or name (its ``[ipopt]`` options), default the built-in settings.
+    ``solver``: a solver file or name (its ``[ipopt]`` options), default ``solvers/ipopt.toml``.
     ``intervals``, ``slack_m``, ``accel_m_s2``: the transcription's N, the arm's slack band, the
     bound on s̈; ``model``: the problem's compiled ``SimModel`` (default: compiled here).
     Raises ``ProblemError`` on bad input, ``PlanFailed`` when IPOPT does not converge."""
@@ -381,7 +383,7 @@ def crawl(problem: Problem, state, goals, *, min_anchored: int | None = None, so
     if moving and int(grip.sum()) - 1 < min_anchored:
         raise ProblemError("min_anchored", f"{int(grip.sum())} robots grip: with one moving, {int(grip.sum()) - 1}"
                                            f" stay anchored, fewer than {min_anchored}")
-    settings = load_solver(solver)
+    settings = load_solver("ipopt" if solver is None else solver)
     ipopt = dict(settings.ipopt)
 
     Rm = _rotation(state.target_quat)
@@ -436,8 +438,8 @@ def crawl(problem: Problem, state, goals, *, min_anchored: int | None = None, so
         anc = np.array([[np.interp(x, ps, pa[:, a]) for a in range(3)] for x in s_k])
         con = np.array([[np.interp(x, ps, pc[:, a]) for a in range(3)] for x in s_k])
         move = CrawlMove(robot=r, t=sol["t"], s=sol["s"], speed=sol["v"], accel=sol["a"], anchor=anc, contact=con,
-                         arm_length=sol["l"], distance=np.interp(s_k, s_grid, dist), reel_rate=-sol["w"],
-                         path_s=ps, path_anchor=pa, path_contact=pc, path_roll=_roll_targets(model, pa, pc), goal=G[r].copy(), stats=st)
+                         arm_length=sol["l"], distance=sol["d"], reel_rate=-sol["w"], path_s=ps, path_anchor=pa,
+                         path_contact=pc, path_roll=_roll_targets(model, pa, pc), goal=G[r].copy(), stats=st)
         moves.append(move)
         if not st["success"]:
             raise PlanFailed(f"crawl: robot {r}'s move did not converge ({st['status']})", status=st["status"],
