@@ -83,22 +83,27 @@ def test_each_move_is_a_converged_minimum_time_profile_within_its_bounds(problem
 
 
 def test_the_arm_bound_is_the_taut_length_over_the_surface(problem):
-    """On the flat face the taut arm from the hub (on the surface) to a robot's centre (its radius
-    off the surface) is the straight line between them, which clears the face: d = |centre − hub|
-    (to the path's sampling, 1 mm); round an edge it is longer than that line (the line would cut
-    the target) and no longer than the docked network's path (surface path plus the stub up to the
-    centre)."""
+    """A taut arm takes the shortest route over the target. On the flat face, from the hub (on
+    the surface) to a robot's centre (its radius off it), that is the straight line between them.
+    Over one edge it is the unfolding law: with a and b the hub's and the centre's distances from
+    the edge's line and Δ their separation along it, d = √((a + b)² + Δ²); that is shorter than
+    the central-projection path with its stub up to the centre (the docked network's)."""
     sim = docked(problem, FRONT)
     m = sim.model
-    hub = np.array([0.0, -0.575 - 5e-4, 0.0])
+    r_t = 0.5 * problem.tether.diameter_m
+    hub = np.array([0.0, -0.575 - r_t, 0.0])
     centre = np.array([0.4, -0.675, 0.4])
-    assert _arm_distance(m, hub, FRONT[0], centre, 5e-4) == pytest.approx(np.linalg.norm(centre - hub), abs=1e-3)
-    side_c, side_a = np.array([0.575, -0.3, 0.4]), np.array([0.675, -0.3, 0.4])
-    d = _arm_distance(m, hub, side_c, side_a, 5e-4)
-    from tetheropt.capture.docked import surface_path
-    p = np.vstack([surface_path(m, hub, side_c, 5e-4), side_a])
-    stub_path = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
-    assert np.linalg.norm(side_a - hub) < d <= stub_path + 1e-9
+    assert _arm_distance(m, hub, FRONT[0], centre, r_t) == pytest.approx(np.linalg.norm(centre - hub), rel=1e-9)
+    for hub in (np.array([0.0, -0.575 - r_t, 0.0]), np.array([0.05, -0.69, -0.02])):  # on the face, lifted off it
+        side_c, side_a = np.array([0.575, -0.3, 0.4]), np.array([0.675, -0.3, 0.4])
+        d = _arm_distance(m, hub, side_c, side_a, r_t)
+        edge = np.array([0.575, -0.575, 0.0]) + r_t * np.array([1.0, -1.0, 0.0]) / np.sqrt(2.0)  # the edge x = −y = 0.575
+        a = np.hypot(*(hub - edge)[:2])
+        b = np.hypot(*(side_a - edge)[:2])
+        assert d == pytest.approx(np.hypot(a + b, side_a[2] - hub[2]), rel=1e-6)
+        from tetheropt.capture.docked import surface_path
+        p = np.vstack([surface_path(m, hub, side_c, r_t), side_a])
+        assert d < np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
 
 
 def test_the_order_is_balanced_then_shortest_move_first(problem):
@@ -180,25 +185,47 @@ def test_all_four_robots_crawl_onto_the_side_faces_one_at_a_time(problem, plan, 
         assert np.linalg.norm(robot_b - m.path_anchor[-1]) < 0.02, (m.robot, robot_b, m.path_anchor[-1])
 
 
+def _arm_excess(problem, sim, plan, ctl, traj):
+    """Per move, the moving arm's deployed length at arrival less the taut length over the surface
+    (the planner's d on the flown geometry: where the hub and the robot's anchor are then), and
+    the arm's tension then."""
+    hub_node = int(sim.model.arm_nodes[0, sim.model.arm_count[0]])
+    out = []
+    for m, e in zip(plan.moves, ctl.log):
+        k = int(np.searchsorted(traj.t, e["arrive_s"]))
+        hub = _body(traj, k, traj.node_pos[k, hub_node])
+        d = _arm_distance(sim.model, hub, m.goal, traj.grip_anchor[k, m.robot], 0.5 * problem.tether.diameter_m)
+        out.append((traj.arm_length[k, m.robot] - d, traj.reel_tension[k, m.robot]))
+    return out
+
+
 def test_each_move_is_flown_in_the_planned_time_with_its_arm_taut(problem, plan, flight):
     """The controller follows the plan's profile: each move takes its planned duration (within
-    5 % and one control step). At arrival the moving arm is taut: its deployed length is at least
-    the taut length over the surface from where the hub is to where the robot is (d of the
-    planner, on the flown geometry, less 5 mm: the robot presses into the contact) and within 5 cm
-    of it (the 29-node tether's elements are 0.29 m long: the one crossing an edge is a straight
-    chord that clears it, longer than the arm wrapped round it), and it carries tension."""
+    5 % and one control step). At arrival the moving arm is taut: it carries tension, and its
+    deployed length is the taut length over the surface less at most 2 cm (the robot and the
+    tether press into the contact) and more by at most 7 cm: the 29-node tether's elements are
+    0.29 m long, and the one crossing an edge is a straight chord clear of it, longer than the arm
+    wrapped round it (with 61 nodes: within 2 cm, ``test_a_finer_tether_lies_taut_over_the_edge``)."""
     sim, ctl, traj = flight
-    hub_node = int(sim.model.arm_nodes[0, sim.model.arm_count[0]])
-    tether_r = 0.5 * problem.tether.diameter_m
     for m, e in zip(plan.moves, ctl.log):
         flown = e["arrive_s"] - e["start_s"]
         assert flown == pytest.approx(m.duration_s, rel=0.05, abs=0.01), (m.robot, flown, m.duration_s)
-        k = int(np.searchsorted(traj.t, e["arrive_s"]))
-        hub = _body(traj, k, traj.node_pos[k, hub_node])
-        a = traj.grip_anchor[k, m.robot]
-        d = _arm_distance(sim.model, hub, m.goal, a, tether_r)
-        assert -0.005 <= traj.arm_length[k, m.robot] - d <= 0.05, (m.robot, traj.arm_length[k, m.robot], d)
-        assert traj.reel_tension[k, m.robot] > 1.0
+    for excess, tension in _arm_excess(problem, sim, plan, ctl, traj):
+        assert -0.02 <= excess <= 0.07 and tension > 1.0, (excess, tension)
+
+
+@pytest.mark.slow
+def test_a_finer_tether_lies_taut_over_the_edge():
+    """With 61 nodes (7 free elements an arm) each moving arm ends within 2 cm of the taut length
+    over the surface: the planner's d is the length a taut arm takes."""
+    p = load_problem("paper_capture", {**CRAWL, "tether.nodes": 61, "sim.dt_s": 8e-6})
+    sim = docked(p, FRONT)
+    plan = crawl(p, sim.state, SIDES)
+    ctl = CrawlController(p, plan)
+    traj = sim.run(ctl, duration_s=plan.duration_s + 3.0)
+    assert ctl.done and ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1).min() >= 3
+    for excess, tension in _arm_excess(p, sim, plan, ctl, traj):
+        assert abs(excess) <= 0.02 and tension > 1.0, (excess, tension)
 
 
 def test_the_next_move_waits_for_the_robot_to_arrive():

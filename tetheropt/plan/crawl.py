@@ -9,10 +9,11 @@ Model (target body frame, the hub held still by the anchored arms)
   each edge, as the simulator's rolling gripper goes). ``s`` is the arc length along it,
   ``0 ≤ ṡ ≤ robots.roll_speed_m_s``, ``|s̈| ≤ accel_m_s2``.
 - Its arm lies on the surface from the hub: the shortest it can be at ``s`` is ``d(s)``, the
-  taut length over the docked network's own arm path (``tetheropt.capture.docked.surface_path``,
-  the central projection of the chord hub → robot onto the face planes), straight where it
-  leaves the surface, to the robot's centre and from the hub when that stands off it
-  (``_arm_distance``); sampled along the robot's path (``DISTANCE_SAMPLES``) and interpolated by
+  taut length over the faces of the docked network's own arm path
+  (``tetheropt.capture.docked.surface_path``, the central projection of the chord hub → robot
+  onto the face planes): the shortest line from the hub over the edges that path crosses to the
+  robot's centre (``_arm_distance``; a taut arm takes the shortest route, the projected path
+  itself is up to 4 cm longer over an edge); sampled along the robot's path (``DISTANCE_SAMPLES``) and interpolated by
   a cubic B-spline. The deployed length ``l`` keeps ``d(s) ≤ l ≤ d(s) + slack_m`` (taut, not
   stretched) at the nodes and mid-interval, ``|l̇| ≤ reels.max_rate_m_s``,
   ``|l̈| ≤ reels.max_accel_m_s2``.
@@ -195,33 +196,67 @@ def anchor_path(model, a_b, b_b, standoff, key: str = "goals") -> tuple[np.ndarr
 
 def _clear(model, a, b, tether_r):
     """(S,) whether the segments a → b (rows; a or b may be one point) clear the target (sampled)."""
-    lam = np.linspace(0.0, 1.0, 9)[1:-1]
+    lam = np.linspace(0.0, 1.0, 17)[1:-1]
     a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
     pts = a[:, None, :] + lam[None, :, None] * (b - a)[:, None, :]
     height = (pts @ model.face_n.T - model.face_h).max(axis=2)  # distance outside the core's face planes
     return (height >= model.prm[K.P_EDGE_R] + 0.5 * tether_r).all(axis=1)
 
 
+def _edge(model, fa, fb):
+    """The core's edge shared by faces ``fa`` and ``fb`` as (A, B, outward unit bisector), or None."""
+    v = model.verts
+    scale = max(float(np.abs(v).max()), 1e-9)
+    on = np.abs(v @ model.face_n[[fa, fb]].T - model.face_h[[fa, fb]]) <= 1e-9 * scale
+    both = np.flatnonzero(on.all(axis=1))
+    if both.size != 2:
+        return None
+    n = model.face_n[fa] + model.face_n[fb]
+    return v[both[0]], v[both[1]], n / np.linalg.norm(n)
+
+
 def _arm_distance(model, hub_b, contact, anchor, tether_r):
-    """The taut arm's length from the hub to a robot whose centre is ``anchor`` over ``contact``:
-    over the surface on the docked network's path (``surface_path`` hub → contact), straight from
-    the hub to where it meets the surface and from where it leaves it to the robot's centre (both
-    stand off the surface), each straight part clear of the target; the shortest such length (or
-    the straight line hub → robot when it clears the target)."""
+    """The taut arm's length from the hub to a robot whose centre is ``anchor`` over ``contact``.
+
+    The docked network's arm path (``surface_path`` hub → contact, the central projection onto
+    the face planes) gives the faces the arm lies on and so the edges it crosses; the taut arm is
+    the shortest line hub → edge crossings → robot's centre with each crossing on its edge (stood
+    off by the edge radius and the tether's): a convex problem in the crossings' positions along
+    their edges. The straight line hub → centre where it clears the target (both stand off it)."""
+    from scipy.optimize import minimize
+
     from ..capture.docked import surface_path
 
+    hub_b, anchor = np.asarray(hub_b, float), np.asarray(anchor, float)
+    if _clear(model, hub_b, anchor, tether_r)[0]:
+        return float(np.linalg.norm(anchor - hub_b))
     q = surface_path(model, hub_b, contact, tether_r)
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(q[1:] - q[:-1], axis=1))])
-    A = np.where(_clear(model, hub_b, q, tether_r), np.linalg.norm(q - hub_b, axis=1), np.inf)
-    A[0] = np.linalg.norm(q[0] - hub_b)
-    B = np.where(_clear(model, q, anchor, tether_r), np.linalg.norm(anchor - q, axis=1), np.inf)
-    B[-1] = np.linalg.norm(anchor - q[-1])
-    # min over take-on i <= take-off j of A_i + (arc_j - arc_i) + B_j
-    head = np.minimum.accumulate(A - arc)
-    best = float(np.min(head + arc + B))
-    if _clear(model, hub_b, anchor, tether_r)[0]:  # hub and robot both off the surface, the line between clear
-        best = min(best, float(np.linalg.norm(anchor - hub_b)))
-    return best
+    face = np.argmax(q @ model.face_n.T - model.face_h, axis=1)
+    seq = [int(face[0])] + [int(f) for f, g in zip(face[1:], face[:-1]) if f != g]
+    edges = [_edge(model, a, b) for a, b in zip(seq[:-1], seq[1:])]
+    if not edges or any(e is None for e in edges):  # through a vertex: along the projected path itself
+        path = np.vstack([hub_b, q, anchor])
+        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    off = model.prm[K.P_EDGE_R] + tether_r
+    A = np.array([e[0] + off * e[2] for e in edges])
+    D = np.array([e[1] - e[0] for e in edges])
+
+    def length(x):
+        pts = np.vstack([hub_b, A + x[:, None] * D, anchor])
+        seg = np.diff(pts, axis=0)
+        n = np.maximum(np.linalg.norm(seg, axis=1), 1e-12)
+        u = seg / n[:, None]
+        grad = np.einsum("ij,ij->i", u[:-1] - u[1:], D)
+        return float(n.sum()), grad
+
+    # start at the projected path's crossings
+    x0 = []
+    for (a, b), e, Dk in zip(zip(seq[:-1], seq[1:]), edges, D):
+        i = int(np.flatnonzero((face[:-1] == a) & (face[1:] == b))[0])
+        x0.append(float(np.clip((q[i] - e[0]) @ Dk / (Dk @ Dk), 0.0, 1.0)))
+    res = minimize(length, np.array(x0), jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(edges),
+                   options={"ftol": 1e-12, "gtol": 1e-10})
+    return float(res.fun)
 
 
 def _roll_targets(model, anchors, contacts):
