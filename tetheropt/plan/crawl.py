@@ -223,8 +223,6 @@ def _arm_distance(model, hub_b, contact, anchor, tether_r):
     the shortest line hub → edge crossings → robot's centre with each crossing on its edge (stood
     off by the edge radius and the tether's): a convex problem in the crossings' positions along
     their edges. The straight line hub → centre where it clears the target (both stand off it)."""
-    from scipy.optimize import minimize
-
     from ..capture.docked import surface_path
 
     hub_b, anchor = np.asarray(hub_b, float), np.asarray(anchor, float)
@@ -242,21 +240,42 @@ def _arm_distance(model, hub_b, contact, anchor, tether_r):
     D = np.array([e[1] - e[0] for e in edges])
 
     def length(x):
-        pts = np.vstack([hub_b, A + x[:, None] * D, anchor])
-        seg = np.diff(pts, axis=0)
-        n = np.maximum(np.linalg.norm(seg, axis=1), 1e-12)
-        u = seg / n[:, None]
-        grad = np.einsum("ij,ij->i", u[:-1] - u[1:], D)
-        return float(n.sum()), grad
+        seg = np.diff(np.vstack([hub_b, A + x[:, None] * D, anchor]), axis=0)
+        return float(np.linalg.norm(seg, axis=1).sum()), seg
 
-    # start at the projected path's crossings
-    x0 = []
+    # start at the projected path's crossings; projected Newton on the box 0 <= x <= 1 (the length
+    # is convex in x: a sum of norms of affine maps), its Hessian tridiagonal
+    x = []
     for (a, b), e, Dk in zip(zip(seq[:-1], seq[1:]), edges, D):
         i = int(np.flatnonzero((face[:-1] == a) & (face[1:] == b))[0])
-        x0.append(float(np.clip((q[i] - e[0]) @ Dk / (Dk @ Dk), 0.0, 1.0)))
-    res = minimize(length, np.array(x0), jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(edges),
-                   options={"ftol": 1e-12, "gtol": 1e-10})
-    return float(res.fun)
+        x.append(float(np.clip((q[i] - e[0]) @ Dk / (Dk @ Dk), 0.0, 1.0)))
+    x = np.array(x)
+    f, seg = length(x)
+    for _ in range(50):
+        n = np.maximum(np.linalg.norm(seg, axis=1), 1e-12)
+        u = seg / n[:, None]
+        g = np.einsum("ij,ij->i", u[:-1] - u[1:], D)
+        P = (np.eye(3)[None] - u[:, :, None] * u[:, None, :]) / n[:, None, None]  # segment Hessians
+        H = np.diag(np.einsum("ki,kij,kj->k", D, P[:-1] + P[1:], D))
+        off = -np.einsum("ki,kij,kj->k", D[:-1], P[1:-1], D[1:])
+        H += np.diag(off, 1) + np.diag(off, -1)
+        free = ~(((x <= 0.0) & (g > 0)) | ((x >= 1.0) & (g < 0)))  # bounds not holding the step
+        step = np.zeros_like(x)
+        if free.any():
+            Hf = H[np.ix_(free, free)] + 1e-12 * np.eye(int(free.sum()))
+            step[free] = -np.linalg.solve(Hf, g[free])
+        lam = 1.0
+        while True:
+            xn = np.clip(x + lam * step, 0.0, 1.0)
+            fn, segn = length(xn)
+            if fn <= f or lam < 1e-6:
+                break
+            lam *= 0.5
+        done = f - fn < 1e-13
+        x, f, seg = xn, min(f, fn), segn
+        if done:
+            break
+    return f
 
 
 def _roll_targets(model, anchors, contacts):
