@@ -138,6 +138,17 @@ def test_a_goal_off_the_surface_is_refused(problem):
     assert "\n" not in str(info.value)
 
 
+def test_a_goal_opposite_its_robot_is_refused(problem):
+    """The path is the central projection of the chord start → goal: through the centre of mass
+    it has no direction (and near it the projection races round the body), so such a goal needs an
+    intermediate one."""
+    goals = np.full((4, 3), np.nan)
+    goals[0] = -FRONT[0]
+    with pytest.raises(ProblemError) as info:
+        crawl(problem, docked(problem, FRONT).state, goals)
+    assert info.value.path == "goals[0]" and "intermediate goal" in info.value.reason and "\n" not in str(info.value)
+
+
 def test_a_goal_for_a_robot_that_does_not_grip_is_refused(problem):
     sim = docked(problem, FRONT)
     sim.state.grip_on[1] = 0

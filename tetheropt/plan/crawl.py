@@ -64,6 +64,7 @@ DISTANCE_SAMPLES = 41  # d(s) samples along a move
 PATH_SAMPLES = 400  # samples of a move's anchor path
 BALANCE_TOL = 1e-3  # relative NNLS residual below which the anchored arms balance the mover's pull
 CRAWL_MAX_ITER = 500
+CENTRE_CLEARANCE = 0.2  # a move's chord nearer the centre of mass than this × the inradius is refused
 
 
 @dataclass
@@ -181,10 +182,12 @@ def anchor_path(model, a_b, b_b, standoff, key: str = "goals") -> tuple[np.ndarr
     edge_r = model.prm[K.P_EDGE_R]
     w = np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None]
     chord = (1.0 - w) * np.asarray(a_b, float) + w * np.asarray(b_b, float)
-    norms = np.linalg.norm(chord, axis=1)
-    if norms.min() < 1e-6:
-        raise ProblemError(key, "the move's chord passes through the target's centre of mass (the goal is"
+    a, b = np.asarray(a_b, float), np.asarray(b_b, float)
+    w_c = float(np.clip(-(a @ (b - a)) / max(float((b - a) @ (b - a)), 1e-300), 0.0, 1.0))
+    if np.linalg.norm(a + w_c * (b - a)) < CENTRE_CLEARANCE * float(model.face_h.min() + model.prm[K.P_EDGE_R]):
+        raise ProblemError(key, "the move's chord passes by the target's centre of mass (the goal is about"
                                 " opposite the robot): give an intermediate goal")
+    norms = np.linalg.norm(chord, axis=1)
     anchors = np.array([_offset_point(model, c / n, standoff) for c, n in zip(chord, norms)])
     contacts = np.empty_like(anchors)
     for i, p in enumerate(anchors):
