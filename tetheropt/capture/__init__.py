@@ -3,6 +3,7 @@ and dock), the docked network servicing starts from, and the servicing controlle
 recovery) that work on it."""
 
 from .controller import CaptureController, controller_for, surface_speed
+from .crawl import CrawlController
 from .docked import docked, surface_path, surface_point
 
-__all__ = ["CaptureController", "controller_for", "docked", "surface_path", "surface_point", "surface_speed"]
+__all__ = ["CaptureController", "CrawlController", "controller_for", "docked", "surface_path", "surface_point", "surface_speed"]
