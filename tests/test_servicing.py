@@ -215,3 +215,18 @@ def test_the_shipped_servicing_problem_docks_at_rest():
     traj = sim.run(duration_s=0.2)
     assert np.linalg.norm(traj.node_vel[-1] - traj.target_vel[-1], axis=1).max() < 1e-3
     assert traj.grip[-1].tolist() == [1, 1, 1, 1]
+
+
+def test_a_push_changes_momentum_by_its_impulse():
+    """Simulator.push applies an external force at a robot for whole controller intervals: the
+    total momentum changes by exactly force × duration (Newton's second law), and the push's work
+    is booked with the thrust's, so the audit still closes."""
+    sim = Simulator(base_problem({**LINE, "tether.diameter_m": 1e-3, "robots.mass_kg": 3.0, "sim.duration_s": 0.1,
+                                  "sim.control_rate_hz": 100.0}))
+    f = np.array([0.0, 40.0, 0.0])
+    sim.push(1, f, 0.05)
+    traj = sim.run(lambda t, obs: np.zeros((2, 3)))
+    np.testing.assert_allclose(_momentum(traj, -1) - _momentum(traj, 0), f * 0.05, atol=1e-9)
+    assert abs(traj.energy_residual()[-1]) < 1e-3 * traj.energy["work_thrust"][-1]
+    with pytest.raises(TetheroptError, match="no robot 2"):
+        sim.push(2, f, 0.1)

@@ -84,6 +84,7 @@ class Simulator:
         self.model = model if model is not None else compile_model(problem)
         self.state: SimState = initial_state(self.model)
         self.thrust_saturations = 0
+        self.pushes: list[tuple[int, np.ndarray, float]] = []  # (robot, force N LVLH, until s): see push
         # sim.free_flight = "fast": far from the target, macro-steps of the free-flight integrator
         self.free_flight = FreeFlight(self.model, self.state) if problem.sim.free_flight == "fast" else None
 
@@ -197,7 +198,22 @@ class Simulator:
         if np.any(over):  # a thruster saturates: physical, but never silent
             self.thrust_saturations += int(over.sum())
             thrust[over] *= (limit / norm[over])[:, None]
+        self.pushes = [q for q in self.pushes if q[2] > t + 1e-12]
+        for r, force, _ in self.pushes:  # external forces, beside the robots' own thrust
+            thrust[r] += force
         self.state.thrust[:] = thrust
+
+    def push(self, robot: int, force_n, duration_s: float) -> None:
+        """An external force (N, LVLH) on robot ``robot``'s centre for ``duration_s`` from now — a
+        snagged line, a tool's kick, the test of a grip. It acts over whole controller intervals
+        (it is added to the robot's thrust at each controller call while it lasts, beyond the
+        thrusters' limit), so a run needs a controller; its work is booked with the thrust's."""
+        f = np.asarray(force_n, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise TetheroptError(f"push: force_n must be a finite (3,) vector in N (got {force_n!r})")
+        if not 0 <= robot < self.model.robot_nodes.size:
+            raise TetheroptError(f"push: no robot {robot} (robots.count = {self.model.robot_nodes.size})")
+        self.pushes.append((int(robot), f, self.state.t + float(duration_s)))
 
     ROLL_GOAL_TOLERANCE_M = 0.01  # a roll_to point farther than this from the target's surface is refused
 

@@ -29,7 +29,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
                            contact_potential, grip_potential, dissipated_tether,
                            dissipated_contact, dissipated_friction, dissipated_grip,
-                           work_thrust, work_drag, work_orbit, work_reel (the reel motors'),
+                           work_thrust (of the thrust and of Simulator.push), work_drag,
+                           work_orbit, work_reel (the reel motors'),
                            dissipated_clutch (the slip clutches' ∫T dl), dissipated_reel (nodes
                            caught by a reel), dissipated_self_contact (the tether's
                            impulses on itself, contact.self_contact), work_switching (energy that contact episodes bring
