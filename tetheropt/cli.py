@@ -176,10 +176,48 @@ DEMO_READING = ("How to read it: captured = held (centre enclosed and net closed
                 "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and docs/replication.md.")
 
 
+SERVICING_KEYS = ("crawl_time_s", "crawl_arrived", "crawl_min_anchored", "crawl_grips_lost", "slip_torn",
+                  "slip_torn_at_s", "slip_load_n", "slip_recovered", "slip_recovery_s", "slip_regrip_off_anchor_m",
+                  "other_grips_lost", "robots_gripping_at_end", "tether_breaks", "max_tension_n", "grip_strength_n",
+                  "tangle_wraps", "energy_balance_error", "duration_s", "wall_time_s")
+
+
+def _demo_servicing(out: Path, quiet: bool) -> int:
+    """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery;
+    its trajectory, metrics, snapshots at the phases' instants, reels and the 3-D viewer."""
+    from . import load_problem
+    from .capture.servicing import run_servicing
+    from .viz import plot_energy, plot_reels, plot_snapshots, write_html
+
+    problem = load_problem(shipped("problems", "servicing.toml"))
+    print(f"== servicing: {problem.description}", flush=True)
+    res = run_servicing(problem, progress=not quiet)
+    traj, m = res.trajectory, res.metrics
+    out.mkdir(parents=True, exist_ok=True)
+    traj.save(out / "trajectory.h5")
+    (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
+    times = sorted({0.0, *(x for x in (m["crawl_time_s"], m["slip_torn_at_s"] + 0.3,
+                                      m["slip_torn_at_s"] + (m["slip_recovery_s"] if m["slip_recovered"] else 2.0))
+                           if np.isfinite(x) and x < traj.t[-1]), float(traj.t[-1])})
+    plot_snapshots(traj, out / "snapshots.png", times_s=times, title="servicing")
+    plot_energy(traj, out / "energy.png")
+    plot_reels(traj, out / "reels.png")
+    write_html(traj, out / "view.html", frames=300, title="servicing")
+    print("\n" + metrics_table({"servicing": m}, keys=SERVICING_KEYS))
+    iters = sum(int(st["iterations"]) for st in res.plan.stats)
+    solve = sum(float(st["solve_s"]) for st in res.plan.stats)
+    print(f"\ncrawl plan: {len(res.plan.moves)} moves (order {res.plan.order}), {iters} IPOPT iterations,"
+          f" {solve:.2g} s;"
+          f" wrote {out}/trajectory.h5, metrics.json, snapshots.png, energy.png, reels.png, view.html")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from . import load_problem
 
     out = Path(args.out)
+    if args.servicing:
+        return _demo_servicing(out / "servicing", quiet=args.quiet)
     columns, notes = {}, []
     for title, fname, overrides in DEMO_SCENARIOS:
         problem = load_problem(shipped("problems", fname), overrides)
@@ -282,6 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-approach", action="store_true",
                    help="skip the planned approach flown closed loop (three navigation sources) and open loop"
                         " (about 1.5 minutes)")
+    p.add_argument("--servicing", action="store_true",
+                   help="instead, the servicing after capture (problems/servicing.toml): the docked robots crawl"
+                        " onto the side faces one at a time, then one is torn off and recovers; writes"
+                        " <out>/servicing/ with the 3-D viewer (view.html)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("simulate", help="simulate one problem file",

@@ -1,0 +1,124 @@
+"""The servicing scenario of a problem's ``[servicing]`` section (paper §5, problems/servicing.toml).
+
+1. **Docked.** The network grips the target at ``dock_points_m`` (:func:`~tetheropt.capture.docked`),
+   the state a capture ends in, at rest with the target.
+2. **Crawl.** :func:`tetheropt.plan.crawl` plans the moves to ``crawl_goals_m`` (one robot at a
+   time, at least ``min_anchored`` gripping and still); :class:`~tetheropt.capture.CrawlController`
+   flies them.
+3. **Slip.** ``settle_s`` after the last move, robot ``slip_robot`` is pulled away from the surface
+   (along its grip's normal) by ``slip_pull_n`` (default twice its grip strength) for
+   ``slip_pull_s`` (:meth:`tetheropt.sim.Simulator.push`): its grip tears.
+4. **Recovery.** :class:`~tetheropt.capture.recovery.SlipRecovery`, wrapped around the crawl
+   controller from the start, notices the torn grip, arrests the robot on its tether, flies it
+   back to its anchor and grips again; the others hold.
+
+One simulation of ``sim.duration_s`` records the whole scenario; :func:`servicing_metrics` says
+what each phase achieved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..problem import Problem
+from ..sim.kernels import quat_to_matrix
+from ..sim.metrics import assess
+from ..sim.trajectory import Trajectory
+from .crawl import CrawlController
+from .docked import docked
+from .recovery import SlipRecovery
+
+__all__ = ["ServicingResult", "run_servicing", "servicing_metrics"]
+
+GOAL_TOLERANCE_M = 0.02  # a robot's grip anchor within this of its goal's has arrived
+
+
+@dataclass
+class ServicingResult:
+    """The scenario's trajectory, crawl plan, metrics (:func:`servicing_metrics`) and the
+    recovery controller (its ``recoveries``)."""
+
+    trajectory: Trajectory
+    plan: object
+    metrics: dict
+    recovery: SlipRecovery
+
+
+def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingResult:
+    """Fly the scenario of ``problem.servicing`` (module docstring)."""
+    from ..plan.crawl import crawl
+
+    sv = problem.servicing
+    if sv is None:
+        raise ValueError("run_servicing: the problem has no [servicing] section")
+    sim = docked(problem, np.asarray(sv.dock_points_m, float),
+                 None if sv.hub_point_m is None else np.asarray(sv.hub_point_m, float))
+    goals = np.asarray(sv.crawl_goals_m, float)
+    plan = crawl(problem, sim.state, goals, min_anchored=sv.min_anchored)
+    crawler = CrawlController(problem, plan)
+    recovery = SlipRecovery(problem, base=crawler)
+    pull_n = sv.slip_pull_n if sv.slip_pull_n is not None else 2.0 * problem.robots.grip_strength_n
+    pulled = {"t": None, "crawl_done": None}
+    R = np.zeros((3, 3))
+
+    def controller(t, obs):
+        if crawler.done and pulled["crawl_done"] is None:
+            pulled["crawl_done"] = t
+        if pulled["t"] is None and pulled["crawl_done"] is not None and t >= pulled["crawl_done"] + sv.settle_s:
+            r = sv.slip_robot
+            quat_to_matrix(np.asarray(obs.target_quat, float), R)
+            normal = R @ sim.state.grip_normal[r]  # the grip's outward normal, LVLH
+            sim.push(r, pull_n * normal, sv.slip_pull_s)
+            pulled["t"] = t
+        return recovery(t, obs)
+
+    traj = sim.run(controller, progress=progress)
+    metrics = servicing_metrics(traj, problem, goals, pulled["crawl_done"], pulled["t"], recovery)
+    return ServicingResult(trajectory=traj, plan=plan, metrics=metrics, recovery=recovery)
+
+
+def servicing_metrics(traj: Trajectory, problem: Problem, goals: np.ndarray, crawl_done_s, pulled_s,
+                      recovery: SlipRecovery) -> dict:
+    """What each phase achieved: the crawl (robots at their goals, the fewest anchored while one
+    moved, grips lost), the slip (torn, back and gripping, how long it took, how far from its
+    anchor) and the whole run (breaks, peak tension against the grip strength and breaking load)."""
+    t = traj.t
+    crawl_end = crawl_done_s if crawl_done_s is not None else t[-1]
+    during = t <= crawl_end
+    anchored = ((traj.grip == 1) & (traj.rolling == 0)).sum(axis=1)
+    k_end = int(np.searchsorted(t, crawl_end, side="right")) - 1
+    goal_anchor = np.full_like(goals, np.nan)
+    for r, g in enumerate(goals):  # the goal's anchor: its surface point stood off by the robot's radius
+        n = traj.grip_normal[k_end, r]
+        goal_anchor[r] = g + problem.robots.radius_m * n
+    arrived = np.linalg.norm(traj.grip_anchor[k_end] - goal_anchor, axis=1) <= GOAL_TOLERANCE_M
+    releases = [e for e in traj.events if e["kind"] == "release"]
+    slip_r = problem.servicing.slip_robot
+    torn = [e for e in releases if pulled_s is not None and e["robot"] == slip_r and e["t"] >= pulled_s]
+    back = [rc for rc in recovery.recoveries if rc["robot"] == slip_r and torn and rc["lost_t"] >= torn[0]["t"] - 1e-9]
+    a = assess(traj)
+    return {
+        "crawl_time_s": float(crawl_done_s) if crawl_done_s is not None else float("nan"),
+        "crawl_arrived": int(arrived.sum()),
+        "crawl_min_anchored": int(anchored[during].min()),
+        "crawl_grips_lost": sum(1 for e in releases if e["t"] <= crawl_end),
+        "slip_torn": bool(torn),
+        "slip_torn_at_s": float(torn[0]["t"]) if torn else float("nan"),
+        "slip_load_n": float(torn[0]["value"]) if torn else float("nan"),
+        "slip_recovered": bool(back),
+        "slip_recovery_s": float(back[0]["duration_s"]) if back else float("nan"),
+        "slip_regrip_off_anchor_m": (float(np.linalg.norm(traj.grip_anchor[-1, slip_r] - traj.grip_anchor[k_end, slip_r]))
+                                     if back else float("nan")),
+        "other_grips_lost": sum(1 for e in releases if e["t"] > crawl_end and e["robot"] != slip_r),
+        "robots_gripping_at_end": int(traj.grip[-1].sum()),
+        "tether_breaks": a["tether_breaks"],
+        "max_tension_n": a["max_tension_n"],
+        "grip_strength_n": float(problem.robots.grip_strength_n),
+        "breaking_load_n": a["breaking_load_n"],
+        "tangle_wraps": a["tangle_wraps"],
+        "energy_balance_error": a["energy_balance_error"],
+        "duration_s": float(t[-1]),
+        "wall_time_s": float(traj.wall_time_s),
+    }
