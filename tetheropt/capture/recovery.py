@@ -21,8 +21,11 @@ length, its own motion and the target's pose) and, per robot:
    velocity, the goal converted from the body frame at each call). The point is the lost anchor
    pressed ``press_m`` into its face while the robot is over that face, else a waypoint around
    the edge (``clearance_m`` off the face it is over, ``lookahead_m`` toward the anchor's face).
-   The clutch keeps the law of 2; the reel takes up slack, reeling in while the arm carries less
-   than ``min_clutch_n`` and is longer than it was at the anchor (+ ``slack_m``).
+   The clutch keeps the law of 2, except that a robot slower than ``payout_speed_m_s`` has it at
+   ``payout_tension_n``, below the thrust, so that it draws out the tether it needs (the hub moves
+   when the arm goes slack: the other arms pull it toward themselves). With mechanism "both", the
+   reel takes up slack: it reels in while the arm carries less than the clutch setting and is
+   longer than it was at the anchor (+ ``slack_m``).
 4. **Grip.** While recovering, the gripper is armed only when the robot moves slower than
    ``dock_speed_m_s`` over the surface and is within ``goal_radius_m`` of its anchor (None:
    anywhere; after ``goal_timeout_s`` anywhere): it closes on the slow touch. Gripping again
@@ -74,8 +77,10 @@ def _defaults(problem: Problem) -> dict:
         lookahead_m=0.3,  # ... and this far along it toward the anchor's face
         reel_rate_m_s=c.cinch_rate_m_s,  # reel-in rate (hold, slack take-up, "reel")
         slack_m=0.02,  # the reel leaves the arm this much longer than it was at the anchor
+        payout_speed_m_s=0.2,  # a returning robot slower than this over the surface ...
+        payout_tension_n=0.5,  # ... has its clutch here, below the thrust: it draws out the tether it needs
         dock_speed_m_s=1.0,  # a recovering robot's gripper is armed only slower than this ...
-        goal_radius_m=0.2,  # ... and within this of its anchor (None: anywhere)
+        goal_radius_m=0.25,  # ... and within this of its anchor (None: anywhere)
         goal_timeout_s=15.0,  # after this long, anywhere
         mechanism="both",
     )
@@ -236,9 +241,14 @@ class SlipRecovery:
             de = v_g - obs.robot_vel[r]
             om, z = p["omega_rad_s"], p["zeta"]
             cmd["thrust"][r] = _saturate(m * (om * om * e + 2.0 * z * om * de), p["max_thrust_n"])
-            # "both": the reel takes up slack down to the arm it had at the anchor
+            # "both": the reel takes up slack down to the arm it had at the anchor, and pays out
+            # while the arm holds a slow robot back from its goal
             cmd["reel_rate"][r] = 0.0
-            if mech == "both" and obs.reel_tension[r] < p["min_clutch_n"] and np.isfinite(self.goal_arm[r]):
+            if mech != "both":
+                continue
+            if speed[r] < p["payout_speed_m_s"]:  # slow: the thrust may draw tether out through the clutch
+                cmd["clutch"][r] = p["payout_tension_n"]
+            if obs.reel_tension[r] < min(cmd["clutch"][r], p["min_clutch_n"]) and np.isfinite(self.goal_arm[r]):
                 excess = obs.arm_length[r] - (self.goal_arm[r] + p["slack_m"])
                 cmd["reel_rate"][r] = float(np.clip(2.0 * excess, 0.0, p["reel_rate_m_s"]))
 
