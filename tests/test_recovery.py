@@ -153,6 +153,41 @@ def test_a_commanded_opening_is_not_a_slip():
     assert rec.phase_names == ["hold"] * 4 and not rec.recoveries
 
 
+def test_the_base_keeps_the_other_robots_and_gets_the_victim_back():
+    """SlipRecovery overrides the base's command for a recovering robot only: while the victim is
+    arrested and returned the other robots get exactly the base's reel rate, clutch and grip; once
+    it grips again the victim gets the base's command too."""
+    p = load_problem("paper_capture", DOCK)
+    sim = docked(p, FRONT)
+    victim, d, t0, dur = _pull(0)
+
+    def base(t, obs):
+        return Command(np.zeros((4, 3)), reel_rate=np.full(4, 0.01), clutch=np.full(4, 77.0),
+                       grip=np.ones(4, np.int64))
+
+    rec = SlipRecovery(p, base=base, max_thrust_n=RECOVERY_THRUST_N)
+    seen = []
+
+    def controller(t, obs):
+        cmd = rec(t, obs)
+        seen.append((rec.phase[victim], cmd.clutch.copy(), cmd.reel_rate.copy(), cmd.grip.copy()))
+        if t0 <= t < t0 + dur:
+            cmd.thrust[victim] += 2.0 * p.robots.grip_strength_n * d
+        return cmd
+
+    while not rec.recoveries and sim.state.t < BACK_WITHIN_S:
+        sim.run(controller, duration_s=0.5)
+    sim.run(controller, duration_s=0.05)
+    others = [r for r in range(4) if r != victim]
+    recovering = [x for x in seen if x[0] != rec.HOLD]
+    assert recovering and rec.recoveries
+    for _, clutch, rate, grip in recovering:
+        assert (clutch[others] == 77.0).all() and (rate[others] == 0.01).all() and (grip[others] == 1).all()
+        assert clutch[victim] != 77.0
+    _, clutch, rate, _ = seen[-1]
+    assert clutch[victim] == 77.0 and rate[victim] == 0.01
+
+
 def test_unknown_parameters_and_excess_thrust_are_refused():
     p = load_problem("paper_capture", {**DOCK, "robots.max_thrust_n": 1.0})
     with pytest.raises(TypeError, match="unknown parameter"):
