@@ -189,6 +189,8 @@ def test_the_base_keeps_the_other_robots_and_gets_the_victim_back():
 
 
 def test_unknown_parameters_and_excess_thrust_are_refused():
+    """A misspelt parameter, a recovery thrust above robots.max_thrust_n and an unknown mechanism
+    are refused in one line each."""
     p = load_problem("paper_capture", {**DOCK, "robots.max_thrust_n": 1.0})
     with pytest.raises(TypeError, match="unknown parameter"):
         SlipRecovery(p, arrest_lenght_m=0.3)

@@ -241,8 +241,8 @@ class SlipRecovery:
             de = v_g - obs.robot_vel[r]
             om, z = p["omega_rad_s"], p["zeta"]
             cmd["thrust"][r] = _saturate(m * (om * om * e + 2.0 * z * om * de), p["max_thrust_n"])
-            # "both": the reel takes up slack down to the arm it had at the anchor, and pays out
-            # while the arm holds a slow robot back from its goal
+            # "both": the reel takes up slack down to the arm it had at the anchor; a slow robot's
+            # clutch lets its thrust draw out the tether it needs
             cmd["reel_rate"][r] = 0.0
             if mech != "both":
                 continue
