@@ -198,7 +198,7 @@ def _demo_servicing(out: Path, quiet: bool) -> int:
     (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
     times = sorted({0.0, *(x for x in (m["crawl_time_s"], m["slip_torn_at_s"] + 0.3,
                                       m["slip_torn_at_s"] + (m["slip_recovery_s"] if m["slip_recovered"] else 2.0))
-                           if np.isfinite(x) and x < traj.t[-1]), float(traj.t[-1])})
+                           if math.isfinite(x) and x < traj.t[-1]), float(traj.t[-1])})
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title="servicing")
     plot_energy(traj, out / "energy.png")
     plot_reels(traj, out / "reels.png")
