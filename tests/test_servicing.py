@@ -230,3 +230,25 @@ def test_a_push_changes_momentum_by_its_impulse():
     assert abs(traj.energy_residual()[-1]) < 1e-3 * traj.energy["work_thrust"][-1]
     with pytest.raises(TetheroptError, match="no robot 2"):
         sim.push(2, f, 0.1)
+
+
+@pytest.mark.slow
+def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
+    """`tetheropt demo --servicing` (problems/servicing.toml, physical contact): all four robots
+    cross from the front face to the side faces one at a time, never fewer than three anchored and
+    no grip lost; the pulled robot's grip tears at its strength and it is back and gripping within
+    15 s near its anchor, no other grip lost, no element broken; the outputs are written."""
+    import json
+
+    from tetheropt.cli import main
+
+    assert main(["demo", "--servicing", "--out", str(tmp_path), "--quiet"]) == 0
+    out = tmp_path / "servicing"
+    for name in ("trajectory.h5", "metrics.json", "snapshots.png", "energy.png", "reels.png", "view.html"):
+        assert (out / name).is_file(), name
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["crawl_arrived"] == 4 and m["crawl_min_anchored"] >= 3 and m["crawl_grips_lost"] == 0, m
+    assert m["slip_torn"] and m["slip_load_n"] == pytest.approx(m["grip_strength_n"], rel=0.05), m
+    assert m["slip_recovered"] and m["slip_recovery_s"] < 15.0 and m["slip_regrip_off_anchor_m"] < 0.3, m
+    assert m["other_grips_lost"] == 0 and m["robots_gripping_at_end"] == 4 and m["tether_breaks"] == 0, m
+    assert m["max_tension_n"] < m["grip_strength_n"] and m["energy_balance_error"] < 1e-2, m
