@@ -15,6 +15,8 @@ from tetheropt.orbit import quat_matrix
 from tetheropt.sim import metrics as M
 from tetheropt.sim.trajectory import ENERGY_TERMS, Trajectory
 
+from nets import star_net
+
 H = 0.575  # cube half-size, m (the paper's 1.15 m cube)
 GAP = 0.01  # nodes sit this far outside the faces, m
 ROBOT_KG, NODE_KG = 3.0, 0.01
@@ -41,18 +43,7 @@ def _star(legs_per_arm: list[list[np.ndarray]], points_per_leg: int = 3):
 
     ``legs_per_arm[a]`` lists the waypoints after the hub; each leg gets ``points_per_leg`` nodes
     ending on its waypoint (so corners and edge points are nodes)."""
-    hub = np.array([0.0, -(H + GAP), 0.0])
-    nodes, edges, robots = [hub], [], []
-    for way in legs_per_arm:
-        prev_pt, prev_idx = hub, 0
-        for w in way:
-            for j in range(1, points_per_leg + 1):
-                nodes.append(prev_pt + (w - prev_pt) * j / points_per_leg)
-                edges.append((prev_idx, len(nodes) - 1))
-                prev_idx = len(nodes) - 1
-            prev_pt = w
-        robots.append(prev_idx)
-    return np.array(nodes), np.array(edges), np.array(robots)
+    return star_net(np.array([0.0, -(H + GAP), 0.0]), legs_per_arm, points_per_leg)
 
 
 def _wrap8():

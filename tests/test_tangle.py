@@ -12,6 +12,8 @@ from tetheropt.sim import metrics as M
 from tetheropt.sim import tangle as TG
 from tetheropt.sim.trajectory import ENERGY_TERMS, Trajectory
 
+from nets import star_net
+
 H = 0.575  # cube half-size, m
 S = H + 0.01  # tether nodes this far from the centre over a face
 CUBE = np.array([[x, y, z] for x in (-H, H) for y in (-H, H) for z in (-H, H)])
@@ -215,18 +217,7 @@ def _traj(node_pos, edges, robots, rest=None, quat=(1.0, 0.0, 0.0, 0.0), centre=
 
 def _star(hub, arms, per_leg=4):
     """Hub (node 0) and arms along polylines of waypoints; each arm's last node is its robot."""
-    nodes, edges, robots = [np.asarray(hub, float)], [], []
-    for way in arms:
-        prev_pt, prev = nodes[0], 0
-        for w in way:
-            w = np.asarray(w, float)
-            for j in range(1, per_leg + 1):
-                nodes.append(prev_pt + (w - prev_pt) * j / per_leg)
-                edges.append((prev, len(nodes) - 1))
-                prev = len(nodes) - 1
-            prev_pt = w
-        robots.append(prev)
-    return np.array(nodes), np.array(edges), np.array(robots)
+    return star_net(hub, arms, per_leg)
 
 
 def _chain(points):

@@ -50,6 +50,7 @@ import numpy as np
 from numba import njit
 
 from ..orbit import quat_matrix
+from .self_contact import segment_closest
 from .trajectory import Trajectory
 
 WRAP_CLEARANCE = 0.25  # a loop closer to an axis than this share of the target's inscribed radius has no winding
@@ -61,37 +62,9 @@ LINK_CLEARANCE = 0.25  # pairs of loops closer than this share of the median ele
 @njit(cache=True)
 def _seg_dist2(p1, p2, q1, q2):
     """Squared distance between the segments p1p2 and q1q2 (closest points, clamped)."""
-    d1x, d1y, d1z = p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2]
-    d2x, d2y, d2z = q2[0] - q1[0], q2[1] - q1[1], q2[2] - q1[2]
-    rx, ry, rz = p1[0] - q1[0], p1[1] - q1[1], p1[2] - q1[2]
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    if a <= 1e-300 and e <= 1e-300:
-        return rx * rx + ry * ry + rz * rz
-    if a <= 1e-300:
-        s = 0.0
-        t = min(max(f / e, 0.0), 1.0)
-    else:
-        c = d1x * rx + d1y * ry + d1z * rz
-        if e <= 1e-300:
-            t = 0.0
-            s = min(max(-c / a, 0.0), 1.0)
-        else:
-            b = d1x * d2x + d1y * d2y + d1z * d2z
-            den = a * e - b * b
-            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > 1e-14 * a * e else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                t = 0.0
-                s = min(max(-c / a, 0.0), 1.0)
-            elif t > 1.0:
-                t = 1.0
-                s = min(max((b - c) / a, 0.0), 1.0)
-    x = rx + d1x * s - d2x * t
-    y = ry + d1y * s - d2y * t
-    z = rz + d1z * s - d2z * t
-    return x * x + y * y + z * z
+    _, _, gx, gy, gz = segment_closest(p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], q1[0], q1[1], q1[2],
+                                       q2[0], q2[1], q2[2])
+    return gx * gx + gy * gy + gz * gz
 
 
 @njit(cache=True)
