@@ -252,3 +252,16 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     assert m["slip_recovered"] and m["slip_recovery_s"] < 15.0 and m["slip_regrip_off_anchor_m"] < 0.3, m
     assert m["other_grips_lost"] == 0 and m["robots_gripping_at_end"] == 4 and m["tether_breaks"] == 0, m
     assert m["max_tension_n"] < m["grip_strength_n"] and m["energy_balance_error"] < 1e-2, m
+
+
+def test_rolling_and_attached_series_survive_a_file(tmp_path):
+    """The servicing series (rolling, attached, grip anchors) and a break's event are saved and
+    loaded unchanged."""
+    from tetheropt.sim import Trajectory
+
+    _, traj = _flying_apart(1.0)
+    back = Trajectory.load(traj.save(tmp_path / "t.h5"))
+    for name in ("rolling", "attached", "grip_anchor", "grip_normal"):
+        np.testing.assert_array_equal(getattr(traj, name), getattr(back, name), err_msg=name)
+    assert [e for e in back.events if e["kind"] == "break"] == [e for e in traj.events if e["kind"] == "break"]
+    assert back.attached[-1].tolist() == traj.attached[-1].tolist()

@@ -207,8 +207,9 @@ class Trajectory:
             f.create_dataset("target/face_start", data=start.astype(np.int64))
             for term, arr in self.energy.items():
                 f.create_dataset(f"energy/{term}", data=arr).attrs["units"] = "J"
-            ev = np.array([[e["t"], e["code"], e["robot"], e["value"]] for e in self.events]).reshape(-1, 4)
-            f.create_dataset("events", data=ev).attrs["columns"] = "t_s,kind(1 grip,2 release,3 open),robot,value"
+            ev = np.array([[e["t"], e["code"], e.get("element", e["robot"]), e["value"]] for e in self.events]).reshape(-1, 4)
+            f.create_dataset("events", data=ev).attrs["columns"] = ("t_s,kind(1 grip,2 release,3 open,4 break,5 detach),"
+                                                                    "robot (a break: its element),value")
         tmp.replace(path)
         return path
 
