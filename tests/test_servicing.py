@@ -265,3 +265,20 @@ def test_rolling_and_attached_series_survive_a_file(tmp_path):
         np.testing.assert_array_equal(getattr(traj, name), getattr(back, name), err_msg=name)
     assert [e for e in back.events if e["kind"] == "break"] == [e for e in traj.events if e["kind"] == "break"]
     assert back.attached[-1].tolist() == traj.attached[-1].tolist()
+
+
+def test_a_restart_keeps_a_let_go_arm_cut():
+    """tetheropt.sim.restart at a sample after a detach: the arm stays cut (no element joins the
+    robot again, its reel does not act), as in the run."""
+    from tetheropt.sim import restart
+
+    p = base_problem({**LINE, "tether.diameter_m": 1e-3, "sim.duration_s": 0.05, "robots.mass_kg": 3.0,
+                      "reels.enabled": True, "reels.stored_length_m": 0.3})
+    sim = Simulator(p)
+    traj = sim.run(lambda t, obs: Command(np.zeros((2, 3)), detach=np.array([1, 0]) if t < 0.01 else None))
+    again = restart(p, traj, 0.04)
+    from tetheropt.sim.kernels import SV_CUT
+
+    assert again.state.service[:, SV_CUT].tolist() == [1.0, 0.0]
+    e = again.model.arm_edges[0, again.state.reel_k[0]]
+    assert np.isinf(again.state.rest[e])

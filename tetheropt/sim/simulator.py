@@ -537,6 +537,8 @@ def restart(problem: Problem, trajectory: Trajectory, t_s: float) -> Simulator:
     if tr.reel_k.size:
         s.reel_k[:], s.reel_stored[:], s.arm_length[:] = tr.reel_k[k], tr.stored_length[k], tr.arm_length[k]
         s.scratch["reel_book"][:, 5] = tr.reel_tension[k]  # what the first observation senses
+    if tr.attached.size:  # an arm let go of or broken stays cut (a roll in progress does not resume)
+        s.service[:, K.SV_CUT] = (tr.attached[k] == 0).astype(float)
     if tr.reel_speed.size:  # the motors keep turning at their rates (they slew to a new command)
         s.reel_speed[:], s.reel_cmd[:] = tr.reel_speed[k], tr.reel_command[k]
     s.body_mass[:] = m.node_mass
