@@ -275,7 +275,7 @@ class Tether(_Section):
     strength_pa: Pos | None = None
     poisson_ratio: Annotated[float, Field(ge=0, lt=0.5)] | None = None
     diameter_m: Pos = 1e-3
-    topology: Literal["x", "star", "line", "none"] = "x"
+    topology: Literal["x", "star", "line", "none", "payload"] = "x"
     nodes: Annotated[int, Field(ge=1)] | None = 121
     arm_length_m: Pos = 2.0
     # element damping: "paper" eq. 3, d = 2ξ√(m_e k) (fixed per element: the viscosity grows with
@@ -677,6 +677,51 @@ class Navigation(_Section):
     prior_arc_s: NonNeg = 21600.0
 
 
+class Payload(_Section):
+    """A rigid box held by the robots' tethers (paper §5: "the rolling up of the tethers enables
+    fine level position control of a larger object"); ``tetheropt.sim.payload``, docs/servicing.md.
+
+    Poses are in the target's body frame. The payload's own frame has its centre at the box's
+    centre and its edges along its axes; its bottom face (−z) is the face set on the target. The
+    goal is a marked spot on the target's surface (``goal_point_m``) and a yaw about that face's
+    normal: the bottom face's centre on the spot, −z along the face's inward normal. Each robot's
+    arm ends at an attachment point of the payload (payload frame; default, for 4 robots: on the
+    four edges along z, ``attach_height`` of the height above the bottom face)."""
+    enabled: bool = False
+    mass_kg: Pos = 10.0
+    size_m: tuple[Pos, Pos, Pos] = (0.4, 0.3, 0.2)
+    material: Literal["aluminium", "cfrp", "steel"] = "aluminium"
+    corner_radius_m: Pos = 0.002  # the corners' rounding: their contact spheres
+    # initial pose, target body frame: the centre (unset: 2 cm above the goal) and the attitude
+    # payload -> target body, scalar first (unset: the goal's)
+    position_m: Vec3 | None = None
+    attitude_quat: tuple[float, float, float, float] | None = None
+    goal_point_m: Vec3 = (0.0, -0.575, 0.0)
+    goal_yaw_deg: float = 0.0
+    attachments_m: list[Vec3] | None = None
+    attach_height: Annotated[float, Field(gt=0, le=1)] = 1.0
+    # the placement's bounds: the largest acceleration it may demand of the payload, the least
+    # tension that keeps an arm taut, the margin below min(stall, grip strength, breaking load)
+    max_accel_m_s2: Pos = 0.05
+    min_tension_n: Pos = 0.2
+    tension_margin: Annotated[float, Field(ge=1)] = 1.5
+
+    @model_validator(mode="after")
+    def _payload_checks(self):
+        if self.attitude_quat is not None:
+            q = np.asarray(self.attitude_quat)
+            if not np.isclose(np.linalg.norm(q), 1.0, atol=1e-6):
+                raise ValueError(f"payload.attitude_quat: must be a unit quaternion (norm {np.linalg.norm(q):.6g})")
+        if self.attachments_m is not None:
+            half = 0.5 * np.asarray(self.size_m)
+            for k, a in enumerate(self.attachments_m):
+                a = np.abs(np.asarray(a, float))
+                if np.any(a > half + 1e-9) or not np.any(np.isclose(a, half, atol=1e-9)):
+                    raise ValueError(f"payload.attachments_m[{k}]: {list(self.attachments_m[k])} m is not on the"
+                                     f" payload's surface (half sizes {half.tolist()} m)")
+        return self
+
+
 class Problem(_Section):
     """A validated, frozen problem. Sections mirror the TOML file; SI throughout (unit-named keys
     keep their file units and offer SI properties)."""
@@ -697,6 +742,7 @@ class Problem(_Section):
     disturbances: Disturbances | None = None
     stations: list[Station] = []
     navigation: Navigation = Navigation()
+    payload: Payload = Payload()
 
     @model_validator(mode="after")
     def _stations(self):
@@ -734,6 +780,10 @@ class Problem(_Section):
         if self.capture.mode == "active" and self.capture.hold_clutch_n >= self.robots.grip_strength_n:
             raise ValueError(f"capture.hold_clutch_n: must be below robots.grip_strength_n = {self.robots.grip_strength_n}"
                              f" so that an arm cannot tear its robot's grip off (got {self.capture.hold_clutch_n})")
+        if self.payload.enabled or self.tether.topology == "payload":
+            from .sim.payload import check_payload
+
+            check_payload(self)
         if self.reels_on:
             if self.tether.topology == "none":
                 raise ValueError("reels.enabled: topology 'none' has no tether to reel (use 'x', 'star' or 'line')")

@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import ProblemError
 
-TOPOLOGIES = ("x", "star", "line", "none")
+TOPOLOGIES = ("x", "star", "line", "none", "payload")
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,27 @@ def build_topology(kind: str, robots: int, nodes: int | None, arm_length_m: floa
         pos[:, 0], pos[:, 1] = arm_length_m * np.cos(ang), arm_length_m * np.sin(ang)
         return Topology("none", robots, np.zeros((0, 2), np.int64), np.zeros(0),
                         np.arange(robots, dtype=np.int64), pos, np.zeros(0, np.int64))
+    if kind == "payload":
+        # one arm per robot from its end (the node that attaches to the payload) to the robot
+        if nodes is None or nodes < 2 * robots or nodes % robots:
+            raise ProblemError("tether.nodes", f"topology 'payload' needs {robots} × (1 + nodes per arm ≥ 1) nodes,"
+                               f" e.g. {robots * 6} (got {nodes})")
+        per = nodes // robots - 1
+        l0 = arm_length_m / per
+        pos = np.zeros((nodes, 3))
+        edges, arm_of, robot_ids = [], [], []
+        for k in range(robots):
+            ang = yaw_rad + np.pi / 4 + 2.0 * np.pi * k / robots
+            u = np.array([np.cos(ang), np.sin(ang), 0.0])
+            base = k * (per + 1)
+            for j in range(per + 1):
+                pos[base + j] = j * l0 * u
+                if j:
+                    edges.append((base + j - 1, base + j))
+                    arm_of.append(k)
+            robot_ids.append(base + per)
+        return Topology("payload", nodes, np.array(edges, np.int64), np.full(len(edges), l0),
+                        np.array(robot_ids, np.int64), pos, np.array(arm_of, np.int64))
     if kind == "line":
         if robots != 2:
             raise ProblemError("robots.count", f"topology 'line' joins exactly 2 robots (got {robots})")

@@ -967,7 +967,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch,
-            grip_slow, service, roll_warm, edge_robot, break_load):
+            grip_slow, service, roll_warm, edge_robot, break_load, bar):
     """Run ``n_steps`` symplectic-Euler substeps from time ``t0``; returns the new time.
 
     Per step: forces at (x, v); v ← v + h a; x ← x + h v (nodes and the target's CoM, HCW terms
@@ -1048,12 +1048,15 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 lmax = L
             T = 0.0
             l0 = rest[e]
-            if L > l0:
+            if L > l0 or bar[e] != 0:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
                 rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
-                T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
+                if bar[e] != 0:  # --- payload bar: Kelvin-Voigt in tension and compression, its own d
+                    T = k * (L - l0) + damping[e] * rate
+                else:
+                    T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
                 if T > break_load[e] and apply and T - break_load[e] > brk_over:
                     brk_e, brk_T, brk_over, brk_i, brk_j = e, T, T - break_load[e], i, j
                     brk_x, brk_y, brk_z, brk_k, brk_s, brk_r = ex, ey, ez, k, L - l0, rate
@@ -1064,7 +1067,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[j, 0] -= T * ex
                 frc[j, 1] -= T * ey
                 frc[j, 2] -= T * ez
-                if T > peak_t:
+                if T > peak_t and bar[e] == 0:
                     peak_t = T
             if not apply:  # tensions are output, refreshed by the evaluation at each sample
                 tension[e] = T
@@ -1226,6 +1229,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
                 for e in range(E):
                     i, j = edges[e, 0], edges[e, 1]
+                    if bar[e] != 0:  # a payload's bar is not a cord: no segment contact
+                        seg_mem[e] = 0.0
+                        seg_depth[e] = 0.0
+                        continue
                     if node_host[i] >= 0 or node_host[j] >= 0:
                         if node_host[i] >= 0 and node_host[j] >= 0:  # on a reel
                             seg_mem[e] = 0.0
@@ -1603,7 +1610,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
                       reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm,
-                      edge_robot, break_load, out):
+                      edge_robot, break_load, bar, out):
     """Energy terms at the current state into ``out``: kinetic (nodes + target, translation and
     rotation, robot spin ½Iω²), tether elastic ½k(L−l0)², contact potential Kδ^(n+1)/(n+1) (a
     segment's at its own depth e), gripper mounts ½k(|e_t|² + max(e_n, 0)²). Also refreshes ``tension`` and the contact depths (no memory, grip or event changes). Takes
@@ -1617,13 +1624,13 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
-            reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm, edge_robot, break_load)
+            reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm, edge_robot, break_load, bar)
     ke, ke_t = kinetic_energy(prm, vel, node_mass, robot_nodes, node_inv_inertia, node_omega, tvel, tomega, inertia)
     elastic = 0.0
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
         L = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 + (pos[j, 2] - pos[i, 2]) ** 2)
-        if L > rest[e]:
+        if L > rest[e] or bar[e] != 0:
             elastic += 0.5 * EA[e] / rest[e] * (L - rest[e]) ** 2
     ne = prm[P_EXP]
     contact = 0.0

@@ -7,7 +7,7 @@ shape documented; the kernels read scalar constants from ``prm`` by the ``P_*`` 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -88,6 +88,14 @@ class SimModel:
     prm: np.ndarray  # (P_SIZE,) scalar constants, indexed by P_*
     breaking_load_n: float
     stable_dt_s: float  # largest stable explicit step (eigenvalue bound, see check_time_step)
+    # the payload ([payload], tetheropt.sim.payload): bar[e] = 1 for an element that carries
+    # compression as well as tension (the payload's truss and attachment bars; no segment contact)
+    bar: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (E,) int
+    payload_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (9,) int, 8 corners, centre
+    payload_ref: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (9, 3) m, payload frame
+    payload_attach: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (R,) int, arm end nodes
+    payload_attach_ref: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (R, 3) m, payload frame
+    payload_bar_k_n_m: float = 0.0  # the truss bars' stiffness
 
     @property
     def node_count(self) -> int:
@@ -228,7 +236,38 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     reels = problem.reels
     edges, l0, N, node_origin, chains, chain_edges, stowed, nominal = _with_reels(
         topo, reels.stored_length_m if problem.reels_on else 0.0)
+    # --- the payload's truss (tetheropt.sim.payload): 9 nodes after the tether's, its bars and the
+    # attachment bars (each arm's end node to every truss node) after the tether's elements
+    pl_on = problem.payload.enabled
+    if pl_on:
+        from .payload import attachment_points, truss
+
+        pl_ref, pl_frac, pl_bars = truss(problem.payload.size_m)
+        pl_nodes = np.arange(N, N + 9, dtype=np.int64)
+        pl_attach_ref = attachment_points(problem)
+        pl_attach = np.array([path[-1] for path in chains], np.int64)
+        n_tether_e = edges.shape[0]
+        new_e, new_l = [], []
+        for i, j in pl_bars:
+            new_e.append((pl_nodes[i], pl_nodes[j]))
+            new_l.append(float(np.linalg.norm(pl_ref[i] - pl_ref[j])))
+        n_truss_e = len(new_e)
+        att_count = np.zeros(len(pl_attach), np.int64)
+        for r, end in enumerate(pl_attach):
+            for q in range(9):
+                d_ = float(np.linalg.norm(pl_attach_ref[r] - pl_ref[q]))
+                if d_ > 1e-9:
+                    new_e.append((end, pl_nodes[q]))
+                    new_l.append(d_)
+                    att_count[r] += 1
+        edges = np.vstack([edges, np.array(new_e, np.int64)])
+        l0 = np.concatenate([l0, new_l])
+        node_origin = np.concatenate([node_origin, np.full(9, -1, np.int64)])
+        N += 9
     E = edges.shape[0]
+    bar = np.zeros(E, np.int64)
+    if pl_on:
+        bar[n_tether_e:] = 1
     # lumped masses of the nominal discretisation: a stowed node carries one nominal element
     node_mass = np.zeros(N)
     for (i, j), le in zip(topo.edges, topo.rest_length_m):
@@ -237,6 +276,8 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     for path, cap, le in zip(chains, stowed, nominal):
         node_mass[path[1:1 + cap]] = tet.rho_kg_m3 * A * le
     node_mass[topo.robot_nodes] += rob.mass_kg
+    if pl_on:
+        node_mass[pl_nodes] = pl_frac * problem.payload.mass_kg
     R = topo.robot_nodes.size
     M = max((len(p) for p in chains), default=1)
     arm_nodes = np.full((R, M + 1), -1, np.int64)
@@ -287,6 +328,12 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         node_inv_inertia[topo.robot_nodes] = 1.0 / (0.4 * rob.mass_kg * rob.radius_m**2)
     node_K[topo.robot_nodes] = K_robot
     seg_K = np.full(E, K_tether)
+    if pl_on:  # the payload's corners touch as spheres of the corners' rounding, Hertz K of the materials
+        pm = MATERIALS[problem.payload.material]
+        node_radius[pl_nodes] = problem.payload.corner_radius_m
+        node_K[pl_nodes] = hertz_stiffness(problem.payload.corner_radius_m, pm.youngs_modulus_pa, pm.poisson_ratio,
+                                           math.inf, bm.youngs_modulus_pa, bm.poisson_ratio)
+        seg_K[bar != 0] = 0.0
 
     n_mean = problem.orbit.mean_motion_rad_s
     rho = problem.air_density_kg_m3
@@ -330,6 +377,7 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
     if tet.breakage:
         spread = np.random.default_rng(problem.sim.seed).standard_normal(E)
         break_load[:] = tet.breaking_load_n * (1.0 + tet.strength_scatter * np.clip(spread, -3.0, 3.0))
+        break_load[bar != 0] = math.inf  # the payload's bars do not break
     prm[P_ROLL_SPEED] = rob.roll_speed_m_s
     edge_robot = np.full(E, -1, np.int64)
     for r in range(R):
@@ -366,7 +414,42 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
         k_e = np.where(at_robot, k_e / REEL_MERGE_RATIO, k_e)
     topo_mass = node_mass[:topo.node_count]
     d_e = damping[:topo.edge_count] if tet.damping_model == "paper" else tet.retardation_s * k_e
-    dt_max, what = _stable_dt(topo_mass, topo.edges, k_e, d_e, k_contact)
+    bar_k = 0.0
+    if pl_on:
+        # the truss's bars: stiffness-proportional damping, their highest mode TRUSS_FREQUENCY_RATIO of
+        # the tether's (whose stable step is dt_t ≤ 2/ω_t), so that they do not reduce the step;
+        # each attachment's bars share the arm's nominal element's stiffness, undamped (the arm's own
+        # element damps its end node; damped bars would cut the stable step by 17 %)
+        from .payload import TRUSS_DAMPING_RATIO, TRUSS_FREQUENCY_RATIO
+
+        dt_t, _ = _stable_dt(topo_mass, topo.edges, k_e, d_e, 0.0)
+        w_truss = TRUSS_FREQUENCY_RATIO * 2.0 / dt_t
+        m_t = node_mass[pl_nodes]
+        unit = _stable_dt(m_t, pl_bars, np.ones(len(pl_bars)), np.zeros(len(pl_bars)), 0.0)[0]
+        bar_k = w_truss**2 / (2.0 / unit) ** 2  # ω² scales with k: unit-k ω = 2/dt
+        tau_b = 2.0 * TRUSS_DAMPING_RATIO / w_truss
+        idx_t = np.arange(n_tether_e, n_tether_e + n_truss_e)
+        EA[idx_t] = bar_k * l0[idx_t]
+        damping[idx_t] = tau_b * bar_k
+        k_arm = tet.E_pa * A / np.asarray(nominal, float)
+        e_ = n_tether_e + n_truss_e
+        for r in range(len(pl_attach)):
+            sl = slice(e_, e_ + att_count[r])
+            EA[sl] = k_arm[r] / att_count[r] * l0[sl]
+            damping[sl] = 0.0
+            e_ += att_count[r]
+        # one eigenproblem over the deployed tether and the payload (model node -> its row)
+        rows = np.full(N, -1, np.int64)
+        rows[:topo.node_count] = np.arange(topo.node_count)
+        rows[pl_nodes] = topo.node_count + np.arange(9)
+        pe = edges[n_tether_e:]
+        k_p = EA[n_tether_e:] / l0[n_tether_e:]
+        d_p = damping[n_tether_e:]
+        dt_max, what = _stable_dt(np.concatenate([topo_mass, m_t]), np.vstack([topo.edges, rows[pe]]),
+                                  np.concatenate([k_e, k_p]), np.concatenate([d_e, d_p]), k_contact)
+        what += " (tether and payload)"
+    else:
+        dt_max, what = _stable_dt(topo_mass, topo.edges, k_e, d_e, k_contact)
     if prm[P_REELS_ON] > 0.0:
         what += ", the element at a reel at its shortest"
     if check_dt and problem.sim.dt_s > dt_max:
@@ -383,4 +466,6 @@ def compile_model(problem: Problem, check_dt: bool = True) -> SimModel:
                     stable_dt_s=dt_max, arm_nodes=arm_nodes, arm_edges=arm_edges, arm_count=arm_count,
                     reel_k0=np.array(stowed if chains else [0] * R, np.int64),
                     reel_nominal=np.array(nominal if chains else [0.0] * R), node_origin=node_origin,
-                    edge_robot=edge_robot, break_load=break_load)
+                    edge_robot=edge_robot, break_load=break_load, bar=bar,
+                    **({} if not pl_on else dict(payload_nodes=pl_nodes, payload_ref=pl_ref, payload_attach=pl_attach,
+                                                 payload_attach_ref=pl_attach_ref, payload_bar_k_n_m=bar_k)))

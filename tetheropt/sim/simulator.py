@@ -46,6 +46,10 @@ class Observation:
     # a navigation filter's covariance of each robot's state relative to the target (R, 6, 6);
     # None: the state is the simulator's truth, or its errors have no covariance
     nav_covariance: np.ndarray | None = None
+    # the payload's pose ([payload]): centre of mass (3,) m and attitude payload -> LVLH (4,), LVLH,
+    # from the best rigid fit of its truss nodes (tetheropt.sim.payload.pose_lvlh); None without one
+    payload_pos: np.ndarray | None = None
+    payload_quat: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,9 @@ class Simulator:
         self.state: SimState = initial_state(self.model)
         self.thrust_saturations = 0
         # sim.free_flight = "fast": far from the target, macro-steps of the free-flight integrator
-        self.free_flight = FreeFlight(self.model, self.state) if problem.sim.free_flight == "fast" else None
+        # (a payload rests on the target: its runs take the explicit step throughout)
+        self.free_flight = (FreeFlight(self.model, self.state)
+                            if problem.sim.free_flight == "fast" and not problem.payload.enabled else None)
 
     # --- one call into numba --------------------------------------------------------------
     def _arrays(self) -> tuple:
@@ -109,7 +115,7 @@ class Simulator:
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],
                 s.reel_speed, s.reel_clutch, s.grip_slow, s.service, w["roll_warm"], m.edge_robot,
-                m.break_load)
+                m.break_load, m.bar)
 
     def advance(self, steps: int) -> float:
         """Integrate ``steps`` raw substeps of ``sim.dt_s`` from the current state: no controller
@@ -142,7 +148,16 @@ class Simulator:
                            stored_length=s.reel_stored.copy(), contact=(s.node_depth[rn] > 0.0).astype(np.int64),
                            grip_anchor=np.where(s.grip_on[:, None] != 0, s.grip_anchor, np.nan),
                            rolling=(s.service[:, K.SV_ROLLING] != 0).astype(np.int64),
-                           attached=(s.service[:, K.SV_CUT] == 0).astype(np.int64))
+                           attached=(s.service[:, K.SV_CUT] == 0).astype(np.int64),
+                           **self._payload_pose())
+
+    def _payload_pose(self) -> dict:
+        if not self.model.payload_nodes.size:
+            return {}
+        from .payload import pose_lvlh
+
+        c, q = pose_lvlh(self.model, self.state.pos)
+        return {"payload_pos": c, "payload_quat": q}
 
     def _command(self, controller: Controller) -> None:
         out = controller(self.state.t, self.observe())
@@ -374,6 +389,8 @@ class _Recorder:
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
             "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
         }
+        P = 1 if model.payload_nodes.size else 0  # the payload's pose (empty without one)
+        self.series["payload_pos"], self.series["payload_quat"] = z((n * P, 3)), z((n * P, 4))
         self.energy_rows = z((n, len(ENERGY_TERMS)))  # one row a sample; ``energy`` its columns
         self.energy = {k: self.energy_rows[:, i] for i, k in enumerate(ENERGY_TERMS)}
         self.peaks = z((n, 4))  # (peak tension, penetration, contact force, contacts) of free-flight samples
@@ -403,6 +420,10 @@ class _Recorder:
         S["peak_penetration"][k] = peaks[K.K_PENETRATION]
         S["peak_contact_force"][k] = peaks[K.K_CONTACT_FORCE]
         S["contact_count"][k] = peaks[K.K_CONTACTS]
+        if S["payload_pos"].shape[0]:
+            from .payload import pose_lvlh
+
+            S["payload_pos"][k], S["payload_quat"][k] = pose_lvlh(sim.model, s.pos)
         s.peaks[:] = 0.0
         a = s.audit - base_audit
         e = self.energy

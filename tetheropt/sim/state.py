@@ -105,6 +105,10 @@ def initial_state(model: SimModel) -> SimState:
         arm_length=arm_length, reel_cmd=np.zeros(R_), reel_speed=np.zeros(R_), reel_clutch=np.full(R_, p.reels.clutch_tension_n), grip_cmd=np.ones(R_, np.int64), audit=np.zeros(A_SIZE), peaks=np.zeros(K_SIZE),
         events=np.zeros((MAX_EVENTS, 4)), ecount=np.zeros(1, np.int64),
     )
+    if model.payload_nodes.size:  # the payload at its initial pose, each arm straight out from it
+        from .payload import initial_pose, place_network
+
+        place_network(model, st, *initial_pose(p))
     st.service = np.zeros((R_, SV_SIZE))
     st.service[:, SV_GOAL_X:SV_GOAL_Z + 1] = np.nan
     st.scratch = {"roll_warm": np.zeros((R_, 5), np.int64), "frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),

@@ -47,6 +47,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /robot_contact         (T, R)      1 while robot r's shell touches the target
     /robot_rolling         (T, R)      1 while robot r's gripper rolls over the surface
     /robot_attached        (T, R)      1 while robot r's arm is whole (0: detached or broken)
+    /payload/pos           (T, 3)      m            the payload's centre of mass, LVLH ([payload]; empty without)
+    /payload/quat          (T, 4)      1            its attitude payload->LVLH, scalar first (best fit of its nodes)
     /events                (K, 4)      [t s, kind (1 grip, 2 release, 3 opened), robot, value]
 """
 
@@ -84,7 +86,8 @@ _REELS = {"arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tensi
           "reel_speed": ("reels/speed", "m/s"), "reel_command": ("reels/command", "m/s"),
           "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
           "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1"),
-          "rolling": ("robot_rolling", "1"), "attached": ("robot_attached", "1")}
+          "rolling": ("robot_rolling", "1"), "attached": ("robot_attached", "1"),
+          "payload_pos": ("payload/pos", "m"), "payload_quat": ("payload/quat", "1")}
 
 
 @dataclass
@@ -128,6 +131,8 @@ class Trajectory:
     rolling: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
     attached: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
     arm_nodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    payload_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    payload_quat: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     status: str = "completed"
     message: str = ""
     problem: dict = field(default_factory=dict)
