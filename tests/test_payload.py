@@ -91,7 +91,9 @@ def test_a_free_payload_spinning_in_deep_space_keeps_its_momenta():
 
 
 def _resting(tensions):
-    p = _problem()
+    # the arms on the payload's top corners (attach_height = 1): 10 cm above the robots' centres,
+    # they press it onto the face (the placement's default, 0.55, presses 9 times less)
+    p = _problem(**{"payload.attach_height": 1.0})
     c, Rg = goal_pose(p)
     sim = payload_docked(p, FRONT, c, Rg, tension_n=np.asarray(tensions, float))
     return sim, sim.run(duration_s=0.8), c
@@ -111,10 +113,10 @@ def _arm_loads(sim, traj, k):
 
 
 def test_a_payload_resting_on_a_face_under_a_steady_pull_does_not_slide():
-    """Static friction (μs = 0.7): pressed onto the face by its arms (N ≈ 0.8 N, the arms 4° below
-    level) and pulled aside by their imbalance (≈ 0.3 N, below μs N), the payload rests on its
-    corners: from 0.3 s (the grips' mounts settled) to 0.8 s its centre moves less than 5 µm; the
-    truss's deformation stays below 1 µm (the stated bound)."""
+    """Static friction (μs = 0.7): pressed onto the face by its arms (N ≈ 3.2 N, the arms 17° below
+    level) and pulled aside by their imbalance (≈ 0.7 N, below μs N), the payload rests on its
+    corners: from 0.3 s to 0.8 s its centre moves less than 5 µm; the truss's deformation stays
+    below 1 µm (the stated bound)."""
     sim, traj, c = _resting([3.0, 3.0, 2.5, 2.5])
     k0 = int(np.searchsorted(traj.t, 0.3))
     loads = [_arm_loads(sim, traj, k) for k in range(k0, len(traj.t))]
@@ -168,3 +170,51 @@ def test_bad_payload_keys_name_their_path():
     with pytest.raises(ProblemError) as info:
         load_problem("paper_capture", {"payload.enabled": True})
     assert info.value.path == "tether.topology"
+
+
+def test_the_payloads_pose_is_saved_in_the_trajectory_file(tmp_path):
+    """payload_pos and payload_quat (LVLH, the best fit of the truss) round-trip through HDF5."""
+    from tetheropt.sim.trajectory import Trajectory
+
+    traj = Simulator(_problem()).run(duration_s=0.01)
+    back = Trajectory.load(traj.save(tmp_path / "t.h5"))
+    np.testing.assert_array_equal(back.payload_pos, traj.payload_pos)
+    np.testing.assert_array_equal(back.payload_quat, traj.payload_quat)
+    assert traj.payload_pos.shape == (len(traj.t), 3)
+
+
+def test_a_payload_is_placed_on_its_marked_spot_by_reel_rates():
+    """The placement: from 3 cm above the face, 3.6 cm aside and turned 6° from its goal, the plan
+    (tetheropt.plan.place: the payload a cable-driven parallel robot, tensions within their bounds,
+    a landing slower than 5 cm/s) flown by the reel-rate QP tracker (PlacementController) brings
+    the payload to rest on the face within 1 cm and 2° of its goal pose (measured: 0.01 mm and
+    0.01°), all four corners on the face. Every arm element stays below T_max = min(stall, grip
+    strength, breaking load)/1.5 all the way and every arm is taut within [T_min, T_max] once
+    placed (during the descent the arms, planned at 0.2-1 N, go slack at times: see
+    docs/servicing.md)."""
+    from tetheropt.capture.placement import PlacementController
+    from tetheropt.plan.place import face_frame, place, rotation_zyx
+    from tetheropt.sim.payload import tension_bounds
+
+    p = _problem(**{"sim.control_rate_hz": 100.0})
+    origin, RF = face_frame(p)
+    start_c = origin + RF @ np.array([0.03, -0.02, 0.102 + 0.03])
+    start_R = RF @ rotation_zyx(0.0, 0.0, np.radians(6.0))
+    sim = payload_docked(p, FRONT, start_c, start_R, tension_n=1.0)
+    plan = place(p, sim)
+    t_min, t_max = tension_bounds(p)
+    T = np.asarray(plan.meta["tension_nodes_n"])
+    assert plan.kind == "placement" and T.min() >= t_min - 1e-6 and T.max() <= t_max + 1e-6
+    assert np.abs(plan.meta["reel_rate_nodes_m_s"]).max() <= p.reels.max_rate_m_s + 1e-6
+    assert plan.meta["landing_speed_m_s"] <= 0.05 + 1e-9
+    traj = sim.run(PlacementController(p, plan), duration_s=plan.t[-1] + 2.0)
+    c, Rg = goal_pose(p)
+    cb, Rb = to_body(traj.target_pos[-1], traj.target_quat[-1], traj.payload_pos[-1], traj.payload_quat[-1])
+    angle = np.degrees(np.arccos(np.clip((np.trace(Rg.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)))
+    assert np.linalg.norm(cb - c) < 0.01 and angle < 2.0, (cb - c, angle)
+    assert traj.contact_count[-1] == 4
+    arms = sim.model.bar == 0
+    assert traj.tension[:, arms].max() <= t_max and traj.peak_tension.max() <= t_max
+    placed = traj.t >= traj.t[-1] - 1.0
+    assert traj.reel_tension[placed].min() >= t_min and traj.reel_tension[placed].max() <= t_max
+    assert traj.grip[-1].tolist() == [1, 1, 1, 1]

@@ -699,10 +699,10 @@ class Payload(_Section):
     goal_point_m: Vec3 = (0.0, -0.575, 0.0)
     goal_yaw_deg: float = 0.0
     attachments_m: list[Vec3] | None = None
-    attach_height: Annotated[float, Field(gt=0, le=1)] = 1.0
+    attach_height: Annotated[float, Field(gt=0, le=1)] = 0.55
     # the placement's bounds: the largest acceleration it may demand of the payload, the least
     # tension that keeps an arm taut, the margin below min(stall, grip strength, breaking load)
-    max_accel_m_s2: Pos = 0.05
+    max_accel_m_s2: Pos = 0.1
     min_tension_n: Pos = 0.2
     tension_margin: Annotated[float, Field(ge=1)] = 1.5
 

@@ -4,5 +4,6 @@ recovery) that work on it."""
 
 from .controller import CaptureController, controller_for, surface_speed
 from .docked import docked, surface_path, surface_point
+from .placement import PlacementController, payload_docked
 
-__all__ = ["CaptureController", "controller_for", "docked", "surface_path", "surface_point", "surface_speed"]
+__all__ = ["CaptureController", "PlacementController", "controller_for", "docked", "payload_docked", "surface_path", "surface_point", "surface_speed"]

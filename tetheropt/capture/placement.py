@@ -113,3 +113,135 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
     s.scratch["stiff"][:] = m.EA / s.rest
     s.scratch["reel_book"][:, 5] = 0.0
     return sim
+
+
+def arm_geometry(problem: Problem) -> np.ndarray:
+    """(R, 3) m, each arm's attachment point on the payload (payload frame)."""
+    from ..sim.payload import attachment_points
+
+    return attachment_points(problem)
+
+
+def _pose_in_face(obs: Observation, origin, RF):
+    """(centre, rotation payload -> face frame, robot centres) of an observation, in the face frame."""
+    c, Rb = to_body(obs.target_pos, obs.target_quat, obs.payload_pos, obs.payload_quat)
+    Rt = np.zeros((3, 3))
+    K.quat_to_matrix(obs.target_quat, Rt)
+    anchors_b = (obs.robot_pos - obs.target_pos) @ Rt
+    return RF.T @ (c - origin), RF.T @ Rb, (anchors_b - origin) @ RF
+
+
+class PlacementController:
+    """Flies a placement plan (``tetheropt.plan.place``) with the reel rates as the only inputs.
+
+    Each control step (``sim.control_rate_hz``), in the goal's face frame:
+
+    - the target pose: the plan's at the next step (after the plan's end: the goal);
+    - each arm's target rest length: its chord from the robot's measured centre to the target pose's
+      attachment, plus ``gain`` × (that chord − the chord at the measured pose) (pose feedback
+      through the arm lengths), less the stretch of the target tension: T ℓ/EA for the cord and
+      (T − T_measured)/k_grip for the grip mount, which gives way under the change (the target
+      tension is the plan's; after its end the balanced hold tension, ``hold_tension_n`` on
+      average with no net pull along the face and no yaw torque at the goal);
+    - a QP (OSQP) for the reel rates w: min Σ (l_r − w_r Δt − l*_r)² + ρ Σ s_r² subject to
+      |w_r| ≤ ``reels.max_rate_m_s`` and the linearised tension after the step,
+      T_r + k_r (ℓ̇_r + w_r) Δt, within [T_min, T_max] (softened by s_r ≥ 0: a slack arm must be
+      taken up, not refused), k_r = 1/(ℓ/EA + 1/k_grip) the arm's stiffness with its mount.
+    """
+
+    def __init__(self, problem: Problem, plan, gain: float = 0.3, hold_tension_n: float = 2.0,
+                 slack_weight: float = 1.0, time_constant_s: float = 0.3, tension_gain: float = 0.2,
+                 tension_floor_n: float = 1.0):
+        import osqp  # noqa: F401  (a dependency; imported here so that the module loads without it)
+
+        if plan.kind != "placement":
+            raise TetheroptError(f"PlacementController: a placement plan is needed (got kind {plan.kind!r})")
+        self.problem, self.plan = problem, plan
+        m = plan.meta
+        self.origin, self.RF = np.asarray(m["face_origin_b"]), np.asarray(m["face_R_b"])
+        self.attach = np.asarray(m["attachments_m"])
+        self.t0 = float(m["start_time_s"])
+        self.T_nodes = np.asarray(m["tension_nodes_n"])
+        self.t_min, self.t_max = m["tension_bounds_n"]
+        self.vmax = problem.reels.max_rate_m_s
+        self.EA = problem.tether.E_pa * problem.tether.area_m2
+        self.k_grip = problem.robots.grip_stiffness_n_m
+        self.dt = 1.0 / problem.sim.control_rate_hz
+        self.gain, self.hold, self.rho = gain, hold_tension_n, slack_weight
+        self.time_constant = time_constant_s
+        self.tension_gain = tension_gain
+        self.floor = tension_floor_n
+        self.goal = np.asarray(m["goal_f"])
+        self._prev = None  # (t, chords) of the last call
+        self.log = []  # (t, target rest lengths, commanded rates, QP status)
+
+    def planned(self, tau: float):
+        """(centre, rotation, tensions) of the plan at plan time ``tau`` (the goal and the hold tension
+        after its end)."""
+        from ..plan.place import rotation_zyx
+
+        p = self.plan
+        if tau >= p.t[-1]:
+            x = self.goal
+            return x[:3], rotation_zyx(*x[3:6]), None
+        x = np.array([np.interp(tau, p.t, p.x[:, i]) for i in range(6)])
+        T = np.array([np.interp(tau, p.t, self.T_nodes[:, r]) for r in range(self.T_nodes.shape[1])])
+        return x[:3], rotation_zyx(*x[3:6]), T
+
+    def chords(self, centre, R, anchors):
+        d = anchors - (centre + self.attach @ R.T)
+        return np.linalg.norm(d, axis=1), d
+
+    def hold_tensions(self, centre, R, anchors) -> np.ndarray:
+        """Tensions near ``hold_tension_n`` with no net force along the face and no torque about its
+        normal at the pose: the least-squares T nearest the mean hold tension on that balance."""
+        ell, d = self.chords(centre, R, anchors)
+        u = d / ell[:, None]
+        arm = self.attach @ R.T
+        A = np.vstack([u[:, 0], u[:, 1], np.cross(arm, u)[:, 2]])
+        T0 = np.full(len(ell), self.hold)
+        T = T0 - A.T @ np.linalg.solve(A @ A.T, A @ T0)
+        return np.clip(T, self.t_min, self.t_max)
+
+    def __call__(self, t: float, obs: Observation) -> Command:
+        import osqp
+
+        R_ = obs.robot_pos.shape[0]
+        tau = t - self.t0
+        c_m, R_m, anchors = _pose_in_face(obs, self.origin, self.RF)
+        c_p, R_p, T_p = self.planned(tau)
+        c_n, R_n, _ = self.planned(tau + self.dt)
+        ell_p, _ = self.chords(c_p, R_p, anchors)
+        ell_n, _ = self.chords(c_n, R_n, anchors)
+        ell_m, _ = self.chords(c_m, R_m, anchors)
+        if T_p is None:
+            T_p = self.hold_tensions(c_p, R_p, anchors)
+        T_p = np.maximum(T_p, self.floor)
+        T_meas = np.asarray(obs.reel_tension, float)
+        k = 1.0 / (ell_m / self.EA + 1.0 / self.k_grip)
+        # tension feedback: an arm below its target tension is shortened by part of the difference
+        # over its stiffness with the grip mount (the mount gives way by T/k_grip)
+        target = (ell_p + self.gain * (ell_p - ell_m) - T_p * ell_p / self.EA
+                  - self.tension_gain * (T_p - T_meas) / k)
+        rest = np.asarray(obs.arm_length, float)
+        # the plan's own rate (feedforward) and the length error taken out over time_constant_s
+        w_des = (ell_p - ell_n) / self.dt + (rest - target) / self.time_constant
+        ell_dot = np.zeros(R_) if self._prev is None else (ell_m - self._prev[1]) / max(t - self._prev[0], 1e-9)
+        self._prev = (t, ell_m)
+        dt = self.dt
+        P = sp.diags(np.concatenate([np.full(R_, 2.0), np.full(R_, 2 * self.rho)])).tocsc()
+        q = np.concatenate([-2.0 * w_des, np.zeros(R_)])
+        I = sp.eye(R_)
+        A = sp.vstack([sp.hstack([I, 0 * I]), sp.hstack([0 * I, I]), sp.hstack([sp.diags(k * dt), I]),
+                       sp.hstack([sp.diags(k * dt), -I])]).tocsc()
+        base = T_meas + k * ell_dot * dt
+        lo = np.concatenate([np.full(R_, -self.vmax), np.zeros(R_), max(self.t_min, self.floor) - base,
+                             np.full(R_, -np.inf)])
+        hi = np.concatenate([np.full(R_, self.vmax), np.full(R_, np.inf), np.full(R_, np.inf), self.t_max - base])
+        qp = osqp.OSQP()
+        qp.setup(P, q, A, lo, hi, verbose=False, eps_abs=1e-8, eps_rel=1e-8, polishing=True)
+        res = qp.solve(raise_error=False)
+        ok = res.x is not None and np.all(np.isfinite(res.x[:R_]))
+        w = np.clip(np.asarray(res.x[:R_]) if ok else w_des, -self.vmax, self.vmax)
+        self.log.append((t, target.copy(), w.copy(), res.info.status))
+        return Command(np.zeros((R_, 3)), reel_rate=w)

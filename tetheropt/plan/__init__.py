@@ -1,6 +1,7 @@
 """Planning: multiple-shooting transcription, the approach and reel-in problems, Plan, verification."""
 
 from .approach import approach
+from .place import PlacementStart, place
 from .reel_in import ReelInStart, reel_in
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
@@ -23,5 +24,5 @@ def fly_plan(plan, problem, controller=None, **kwargs):
     return _fly_plan(plan, problem, controller, **kwargs)
 
 
-__all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "ReelInStart", "SolverSettings", "approach",
-           "approach_direction", "fly_plan", "load_solver", "open_loop", "reel_in", "target_attitude", "verify"]
+__all__ = ["CACHE", "MultipleShooting", "OpenLoop", "Plan", "PlacementStart", "ReelInStart", "SolverSettings", "approach",
+           "approach_direction", "fly_plan", "load_solver", "open_loop", "place", "reel_in", "target_attitude", "verify"]
