@@ -187,10 +187,11 @@ def test_a_payload_is_placed_on_its_marked_spot_by_reel_rates():
     """The placement: from 3 cm above the face, 3.6 cm aside and turned 6° from its goal, the plan
     (tetheropt.plan.place: the payload a cable-driven parallel robot, tensions within their bounds,
     a landing slower than 5 cm/s) flown by the reel-rate QP tracker (PlacementController) brings
-    the payload to rest on the face within 1 cm and 2° of its goal pose (measured: 0.01 mm and
-    0.01°), all four corners on the face. Every arm element stays below T_max = min(stall, grip
-    strength, breaking load)/1.5 all the way and every arm is taut within [T_min, T_max] once
-    placed (during the descent the arms, planned at 0.2-1 N, go slack at times: see
+    the payload to rest on the face within 1 cm and 2° of its goal pose (measured: 0.003 mm and
+    0.02°), all four corners on the face. Every arm element stays below T_max = min(stall, grip
+    strength, breaking load)/1.5 = 100 N all the way (measured 9 N) and every arm is taut within
+    [T_min, T_max] once placed; the lower bound is not held all the way: as the first corner
+    touches the face an arm drops below T_min for a few samples (6 of 400 here; bound 3 %,
     docs/servicing.md)."""
     from tetheropt.capture.placement import PlacementController
     from tetheropt.plan.place import face_frame, place, rotation_zyx
@@ -215,6 +216,7 @@ def test_a_payload_is_placed_on_its_marked_spot_by_reel_rates():
     assert traj.contact_count[-1] == 4
     arms = sim.model.bar == 0
     assert traj.tension[:, arms].max() <= t_max and traj.peak_tension.max() <= t_max
+    assert (traj.reel_tension < t_min).any(axis=1).mean() < 0.03
     placed = traj.t >= traj.t[-1] - 1.0
     assert traj.reel_tension[placed].min() >= t_min and traj.reel_tension[placed].max() <= t_max
     assert traj.grip[-1].tolist() == [1, 1, 1, 1]

@@ -111,7 +111,7 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
     s.inv_mass[:] = np.divide(1.0, body_mass, out=np.zeros_like(body_mass), where=body_mass > 0)
     s.node_host[:] = host
     s.scratch["stiff"][:] = m.EA / s.rest
-    s.scratch["reel_book"][:, 5] = 0.0
+    s.scratch["reel_book"][:, 5] = tension  # what the first observation senses at each reel
     return sim
 
 
@@ -218,11 +218,14 @@ class PlacementController:
             T_p = self.hold_tensions(c_p, R_p, anchors)
         T_p = np.maximum(T_p, self.floor)
         T_meas = np.asarray(obs.reel_tension, float)
-        k = 1.0 / (ell_m / self.EA + 1.0 / self.k_grip)
+        # the arm's stiffness over a control step: the cord's (the robot, 3 kg on its mount, hardly
+        # moves within it); statically the mount gives way too, k_s = 1/(ℓ/EA + 1/k_grip)
+        k = self.EA / ell_m
+        k_s = 1.0 / (ell_m / self.EA + 1.0 / self.k_grip)
         # tension feedback: an arm below its target tension is shortened by part of the difference
-        # over its stiffness with the grip mount (the mount gives way by T/k_grip)
+        # over its static stiffness
         target = (ell_p + self.gain * (ell_p - ell_m) - T_p * ell_p / self.EA
-                  - self.tension_gain * (T_p - T_meas) / k)
+                  - self.tension_gain * (T_p - T_meas) / k_s)
         rest = np.asarray(obs.arm_length, float)
         # the plan's own rate (feedforward) and the length error taken out over time_constant_s
         w_des = (ell_p - ell_n) / self.dt + (rest - target) / self.time_constant

@@ -178,15 +178,16 @@ def place(problem, state=None, goal=None, intervals: int = INTERVALS, solver=Non
     N = intervals
     t0 = time.perf_counter()
     X = ca.SX.sym("X", 12, N + 1)
-    U = ca.SX.sym("U", R, N + 1)  # tensions / T_max at the nodes
+    t_ref = max(10.0 * t_min, 1.0)  # the tensions' scale: U = T / t_ref
+    U = ca.SX.sym("U", R, N + 1)  # tensions / t_ref at the nodes
     tf = ca.SX.sym("tf")
     g, lbg, ubg = [], [], []
     h = tf / N
     J = 0
     for k in range(N + 1):
-        Tk = t_max * U[:, k]
+        Tk = t_ref * U[:, k]
         if k < N:
-            Tn = t_max * U[:, k + 1]
+            Tn = t_ref * U[:, k + 1]
             g.append(X[:, k + 1] - X[:, k] - 0.5 * h * (f(X[:, k], Tk) + f(X[:, k + 1], Tn)))
             lbg += [0.0] * 12
             ubg += [0.0] * 12
@@ -209,8 +210,8 @@ def place(problem, state=None, goal=None, intervals: int = INTERVALS, solver=Non
     ubx = np.inf * np.ones(w.shape[0])
     Xi = np.arange(12 * (N + 1)).reshape(N + 1, 12)  # (column-major vec: X[:, k] contiguous)
     Ui = 12 * (N + 1) + np.arange(R * (N + 1)).reshape(N + 1, R)
-    lbx[Ui.ravel()] = t_min / t_max
-    ubx[Ui.ravel()] = 1.0
+    lbx[Ui.ravel()] = t_min / t_ref
+    ubx[Ui.ravel()] = t_max / t_ref
     x_start = np.concatenate([p0, a0, v0, start.omega_b])
     lbx[Xi[0]] = ubx[Xi[0]] = x_start
     # the end: the goal's position and yaw; level and at rest within the landing tolerances (the
@@ -230,7 +231,7 @@ def place(problem, state=None, goal=None, intervals: int = INTERVALS, solver=Non
     Xg = np.zeros((N + 1, 12))
     Xg[:, 0:6] = (1 - sm)[:, None] * np.concatenate([p0, a0]) + sm[:, None] * np.concatenate([pg, ag])
     Xg[:, 6:12] = np.gradient(Xg[:, 0:6], tf0 / N, axis=0)
-    w0 = np.concatenate([Xg.ravel(), np.full((N + 1) * R, 2 * t_min / t_max), [tf0]])
+    w0 = np.concatenate([Xg.ravel(), np.full((N + 1) * R, 2 * t_min / t_ref), [tf0]])
     st = load_solver(solver)
     opts = {k: v for k, v in st.ipopt.items()}
     opts["max_iter"] = min(int(opts.get("max_iter", 1000)), 1000)
@@ -246,7 +247,7 @@ def place(problem, state=None, goal=None, intervals: int = INTERVALS, solver=Non
         raise TetheroptError(f"place: IPOPT found no placement ({stats['return_status']}, "
                              f"{stats['iter_count']} iterations)")
     Xs = wopt[Xi]
-    Ts = t_max * wopt[Ui]
+    Ts = t_ref * wopt[Ui]
     T_f = float(wopt[-1])
     tt = np.linspace(0.0, T_f, N + 1)
     lengths = np.array([np.asarray(ell(Xs[k])).ravel() for k in range(N + 1)])
