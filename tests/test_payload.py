@@ -144,7 +144,7 @@ def test_a_payload_pulled_harder_than_friction_holds_slides():
 
 def test_a_payload_too_heavy_for_the_reels_is_refused():
     """The hold rule: mass × (payload.max_accel_m_s2 + |ω|² r) must not exceed robots × the reels'
-    stall tension (4 × 150 N here): 2e4 kg at 0.05 m/s² needs 1000 N."""
+    stall tension (4 × 150 N here): 2e4 kg at 0.1 m/s² needs 2000 N."""
     with pytest.raises(ProblemError) as info:
         _problem(**{"payload.mass_kg": 2e4})
     assert info.value.path == "payload.mass_kg" and "stall" in info.value.reason, str(info.value)
