@@ -80,7 +80,8 @@ def face_frame(problem) -> tuple[np.ndarray, np.ndarray]:
 
 class PlacementStart:
     """Where a placement starts (target body frame): the payload's centre and attitude (payload ->
-    body), its velocity and body rates, each robot's centre (its reel), the time."""
+    body), its velocity relative to the target (body axes) and its rates relative to the target
+    (payload axes), each robot's centre (its reel), the time."""
 
     def __init__(self, centre_b, R_b, anchors_b, vel_b=None, omega_b=None, t_s=0.0):
         self.centre_b = np.asarray(centre_b, float)
@@ -101,9 +102,18 @@ class PlacementStart:
         anchors = (obs.robot_pos - obs.target_pos) @ Rt
         m = sim.model
         pn = m.payload_nodes
-        w = m.node_mass[pn] / m.node_mass[pn].sum()
-        v_rel = w @ obs.node_vel[pn] - obs.target_vel - np.cross(Rt @ obs.target_omega, obs.payload_pos - obs.target_pos)
-        return cls(c, R, anchors, vel_b=Rt.T @ v_rel, t_s=obs.t)
+        mass = m.node_mass[pn]
+        w_t = Rt @ obs.target_omega  # the target's rate relative to LVLH, LVLH axes
+        v_c = (mass / mass.sum()) @ obs.node_vel[pn]
+        v_rel = v_c - obs.target_vel - np.cross(w_t, obs.payload_pos - obs.target_pos)
+        # the payload's own rate from its nodes' angular momentum about its centre, L = I ω
+        r = obs.node_pos[pn] - obs.payload_pos
+        L = (mass[:, None] * np.cross(r, obs.node_vel[pn] - v_c)).sum(axis=0)
+        inertia = (mass[:, None, None] * ((r * r).sum(axis=1)[:, None, None] * np.eye(3)
+                                          - r[:, :, None] * r[:, None, :])).sum(axis=0)
+        w_rel = np.linalg.solve(inertia, L) - w_t
+        Rp = Rt @ R  # payload -> LVLH
+        return cls(c, R, anchors, vel_b=Rt.T @ v_rel, omega_b=Rp.T @ w_rel, t_s=obs.t)
 
 
 def _dynamics(problem, anchors_f, attach, mu, inertia):
