@@ -111,7 +111,7 @@ def test_broad_phase_lists_every_near_pair():
     host = np.full(60, -1, np.int64)
     rest = m.rest_length0.copy()
     margin = m.prm[P_SELF_MARGIN]
-    assert not SC.build_pairs(pos, m.edges, rest, host, R_TETHER + 0.5 * margin, w["sc_pairs"], w["sc_node"],
+    assert not SC.build_pairs(pos, m.edges, rest, m.bar, host, R_TETHER + 0.5 * margin, w["sc_pairs"], w["sc_node"],
                               w["sc_elem"], w["sc_order"], w["sc_info"])
     listed = {tuple(sorted(q)) for q in w["sc_pairs"][:int(w["sc_info"][SC.SC_PAIRS])]}
     near = set()

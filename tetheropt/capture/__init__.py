@@ -6,7 +6,9 @@ from .controller import CaptureController, controller_for, surface_speed
 from .crawl import CrawlController
 from .recovery import SlipRecovery
 from .docked import docked, surface_path, surface_point
+from .placement import PlacementController, payload_docked
 from .servicing import ServicingResult, run_servicing, servicing_metrics
 
-__all__ = ["CaptureController", "CrawlController", "ServicingResult", "SlipRecovery", "controller_for", "docked",
-           "run_servicing", "servicing_metrics", "surface_path", "surface_point", "surface_speed"]
+__all__ = ["CaptureController", "CrawlController", "PlacementController", "ServicingResult", "SlipRecovery",
+           "controller_for", "docked", "payload_docked", "run_servicing", "servicing_metrics", "surface_path",
+           "surface_point", "surface_speed"]

@@ -2,6 +2,7 @@
 
 from .approach import approach
 from .crawl import CrawlMove, CrawlPlan, crawl
+from .place import PlacementStart, place
 from .reel_in import ReelInStart, reel_in
 from .result import OpenLoop, Plan, open_loop
 from .solver import SolverSettings, load_solver
@@ -24,5 +25,6 @@ def fly_plan(plan, problem, controller=None, **kwargs):
     return _fly_plan(plan, problem, controller, **kwargs)
 
 
-__all__ = ["CACHE", "CrawlMove", "CrawlPlan", "MultipleShooting", "OpenLoop", "Plan", "ReelInStart", "SolverSettings", "approach",
-           "approach_direction", "crawl", "fly_plan", "load_solver", "open_loop", "reel_in", "target_attitude", "verify"]
+__all__ = ["CACHE", "CrawlMove", "CrawlPlan", "MultipleShooting", "OpenLoop", "Plan", "PlacementStart", "ReelInStart",
+           "SolverSettings", "approach", "approach_direction", "crawl", "fly_plan", "load_solver", "open_loop", "place",
+           "reel_in", "target_attitude", "verify"]

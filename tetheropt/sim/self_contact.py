@@ -117,7 +117,7 @@ def segment_closest(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
 
 
 @njit(cache=True, _nrt=False)
-def build_pairs(pos, edges, rest, node_host, inflate, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
+def build_pairs(pos, edges, rest, bar, node_host, inflate, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
     """The Verlet list: element pairs sharing no node whose boxes, each inflated by ``inflate``,
     overlap (sort and sweep). Remembers the positions, the reference node and the stowed count."""
     N = pos.shape[0]
@@ -150,10 +150,10 @@ def build_pairs(pos, edges, rest, node_host, inflate, sc_pairs, sc_node, sc_elem
             if d2 < best:
                 best = d2
                 ref = i
-    # element boxes; a stowed element (inf rest length, or an end on a reel) sorts last
+    # element boxes; a stowed element (inf rest length, or an end on a reel) or a payload bar sorts last
     for e in range(E):
         i, j = edges[e, 0], edges[e, 1]
-        if not math.isfinite(rest[e]) or node_host[i] >= 0 or node_host[j] >= 0:
+        if not math.isfinite(rest[e]) or bar[e] != 0 or node_host[i] >= 0 or node_host[j] >= 0:
             for a in range(3):
                 sc_elem[e, a] = np.inf
                 sc_elem[e, 3 + a] = np.inf
@@ -232,7 +232,7 @@ def _normal_speed(sc_rows, c, sc_node):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
-def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edges, rest, sc_pairs, sc_rows, sc_node,
+def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edges, rest, bar, sc_pairs, sc_rows, sc_node,
                       sc_elem, sc_order, sc_info):
     """One step's self-contact impulses, added to ``frc`` as forces; returns the energy they
     dissipate (J, their work with the step-averaged velocity, negated). Call it once every other
@@ -265,7 +265,7 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edge
             stowed -= int(sc_info[SC_STOWED])
         rebuild = moved > 0 or stowed != 0
     if rebuild:
-        if build_pairs(pos, edges, rest, node_host, r + 0.5 * margin, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
+        if build_pairs(pos, edges, rest, bar, node_host, r + 0.5 * margin, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
             sc_info[SC_OVERFLOW] += 1.0
     # --- narrow phase: closest points and the rows that may touch in this step -------------------
     n_pairs = int(sc_info[SC_PAIRS])
