@@ -237,7 +237,8 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     """`tetheropt demo --servicing` (problems/servicing.toml, physical contact): all four robots
     cross from the front face to the side faces one at a time, never fewer than three anchored and
     no grip lost; the pulled robot's grip tears at its strength and it is back and gripping within
-    15 s near its anchor, no other grip lost, no element broken; the outputs are written."""
+    15 s near its anchor, no other grip lost, no element broken. Then (payload_placement.toml) the
+    10 kg box is placed within 1 cm and 2° of its spot by reeling. The outputs are written."""
     import json
 
     from tetheropt.cli import main
@@ -252,6 +253,13 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     assert m["slip_recovered"] and m["slip_recovery_s"] < 15.0 and m["slip_regrip_off_anchor_m"] < 0.3, m
     assert m["other_grips_lost"] == 0 and m["robots_gripping_at_end"] == 4 and m["tether_breaks"] == 0, m
     assert m["max_tension_n"] < m["grip_strength_n"] and m["energy_balance_error"] < 1e-2, m
+    # then the payload: placed within 1 cm and 2° of its spot, every arm below its bound all the way
+    pm = json.loads((out / "placement" / "metrics.json").read_text())
+    assert pm["position_error_m"] < 0.01 and pm["attitude_error_deg"] < 2.0, pm
+    assert pm["max_peak_tension_n"] < pm["tension_bound_n"] and pm["grips_lost"] == 0, pm
+    assert pm["min_arm_tension_placed_n"] > 0.0, pm  # every arm taut once placed
+    for name in ("trajectory.h5", "metrics.json", "snapshots.png", "reels.png", "view.html"):
+        assert (out / "placement" / name).is_file(), name
 
 
 def test_rolling_and_attached_series_survive_a_file(tmp_path):
@@ -282,3 +290,11 @@ def test_a_restart_keeps_a_let_go_arm_cut():
     assert again.state.service[:, SV_CUT].tolist() == [1.0, 0.0]
     e = again.model.arm_edges[0, again.state.reel_k[0]]
     assert np.isinf(again.state.rest[e])
+
+
+def test_payload_grip_points_off_the_surface_are_refused():
+    with pytest.raises(ProblemError) as info:
+        load_problem("payload_placement", {"payload.grip_points_m": [[0.4, -0.575, 0.4], [-0.4, -0.575, 0.4],
+                                                                     [-0.4, -0.9, -0.4], [0.4, -0.575, -0.4]]})
+    err = info.value
+    assert err.path == "payload.grip_points_m[2]" and "off the target's surface" in err.reason, str(err)

@@ -184,7 +184,8 @@ SERVICING_KEYS = ("crawl_time_s", "crawl_arrived", "crawl_min_anchored", "crawl_
 
 def _demo_servicing(out: Path, quiet: bool) -> int:
     """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery;
-    its trajectory, metrics, snapshots at the phases' instants, reels and the 3-D viewer."""
+    then problems/payload_placement.toml: a 10 kg box set on a marked spot by reeling. Each with its
+    trajectory, metrics, snapshots, reels and the 3-D viewer."""
     from . import load_problem
     from .capture.servicing import run_servicing
     from .viz import plot_energy, plot_reels, plot_snapshots, write_html
@@ -209,7 +210,30 @@ def _demo_servicing(out: Path, quiet: bool) -> int:
     print(f"\ncrawl plan: {len(res.plan.moves)} moves (order {res.plan.order}), {iters} IPOPT iterations,"
           f" {solve:.2g} s;"
           f" wrote {out}/trajectory.h5, metrics.json, snapshots.png, energy.png, reels.png, view.html")
+
+    from .capture.servicing import run_placement
+
+    problem = load_problem(shipped("problems", "payload_placement.toml"))
+    print(f"\n== placement: {problem.description}", flush=True)
+    placed = run_placement(problem, progress=not quiet)
+    sub = out / "placement"
+    sub.mkdir(parents=True, exist_ok=True)
+    placed.trajectory.save(sub / "trajectory.h5")
+    (sub / "metrics.json").write_text(json.dumps(placed.metrics, indent=2, default=float))
+    end = float(placed.trajectory.t[-1])
+    plot_snapshots(placed.trajectory, sub / "snapshots.png", times_s=[0.0, 0.5 * placed.metrics["plan_duration_s"],
+                                                                       placed.metrics["plan_duration_s"], end],
+                   title="payload placement")
+    plot_reels(placed.trajectory, sub / "reels.png")
+    write_html(placed.trajectory, sub / "view.html", frames=200, title="payload placement")
+    print("\n" + metrics_table({"placement": placed.metrics}, keys=PLACEMENT_KEYS))
+    print(f"\nwrote {sub}/trajectory.h5, metrics.json, snapshots.png, reels.png, view.html")
     return 0
+
+
+PLACEMENT_KEYS = ("position_error_m", "attitude_error_deg", "max_arm_tension_n", "max_peak_tension_n", "tension_bound_n",
+                  "min_arm_tension_placed_n", "samples_below_floor", "grips_lost", "plan_iterations", "plan_solve_s",
+                  "plan_duration_s", "energy_balance_error", "wall_time_s")
 
 
 def cmd_demo(args) -> int:
@@ -321,9 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the planned approach flown closed loop (three navigation sources) and open loop"
                         " (about 1.5 minutes)")
     p.add_argument("--servicing", action="store_true",
-                   help="instead, the servicing after capture (problems/servicing.toml): the docked robots crawl"
-                        " onto the side faces one at a time, then one is torn off and recovers; writes"
-                        " <out>/servicing/ with the 3-D viewer (view.html)")
+                   help="instead, the servicing after capture: the docked robots crawl onto the side faces one at"
+                        " a time, then one is torn off and recovers (problems/servicing.toml); then four gripping"
+                        " robots set a 10 kg box on a marked spot by reeling (problems/payload_placement.toml);"
+                        " writes <out>/servicing/ and <out>/servicing/placement/, each with a 3-D viewer (view.html)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("simulate", help="simulate one problem file",

@@ -678,7 +678,21 @@ class Navigation(_Section):
     prior_arc_s: NonNeg = 21600.0
 
 
-SURFACE_TOLERANCE_M = 0.01  # a point of the servicing section farther than this from the target's surface is refused
+SURFACE_TOLERANCE_M = 0.01  # a grip point farther than this from the target's surface is refused
+
+
+def check_surface_points(problem, key: str, points) -> None:
+    """One point per robot (body frame, about the target's centre of mass), each on the target's
+    surface within ``SURFACE_TOLERANCE_M``; else a ``ProblemError`` naming ``key`` (and the point)."""
+    R, poly = problem.robots.count, problem.target.polyhedron
+    pts = np.asarray(points, float).reshape(-1, 3)
+    if len(pts) != R:
+        raise ProblemError(key, f"one point per robot: {R} expected (got {len(pts)})")
+    d, _ = poly.signed_distance(pts + poly.centroid)
+    for k, dk in enumerate(np.atleast_1d(d)):
+        if abs(dk) > SURFACE_TOLERANCE_M:
+            raise ProblemError(f"{key}[{k}]", f"{pts[k].tolist()} m is {dk:+.3g} m off the target's surface"
+                                              f" (at most {SURFACE_TOLERANCE_M} m)")
 
 
 class Servicing(_Section):
@@ -723,6 +737,10 @@ class Payload(_Section):
     max_accel_m_s2: Pos = 0.1
     min_tension_n: Pos = 0.2
     tension_margin: Annotated[float, Field(ge=1)] = 1.5
+    # the placement scenario (tetheropt.capture.run_placement): where each robot grips the target
+    # (body frame, on its surface) and the arms' pretension at the start
+    grip_points_m: list[Vec3] | None = None
+    start_tension_n: NonNeg = 1.0
 
     @model_validator(mode="after")
     def _payload_checks(self):
@@ -828,14 +846,7 @@ class Problem(_Section):
         if not self.robots.grip:
             raise ValueError("robots.grip: servicing needs the grippers")
         for key in ("dock_points_m", "crawl_goals_m"):
-            pts = np.asarray(getattr(sv, key), float)
-            if len(pts) != R:
-                raise ValueError(f"servicing.{key}: one point per robot: {R} expected (got {len(pts)})")
-            d, _ = poly.signed_distance(pts + poly.centroid)  # (body frame: about the centre of mass)
-            for k, dk in enumerate(np.atleast_1d(d)):
-                if abs(dk) > SURFACE_TOLERANCE_M:
-                    raise ValueError(f"servicing.{key}[{k}]: {pts[k].tolist()} m is {dk:+.3g} m off the target's surface"
-                                     f" (at most {SURFACE_TOLERANCE_M} m)")
+            check_surface_points(self, f"servicing.{key}", getattr(sv, key))
         if sv.slip_robot >= R:
             raise ValueError(f"servicing.slip_robot: must be below robots.count = {R} (got {sv.slip_robot})")
         if sv.min_anchored is not None and sv.min_anchored > R - 1:

@@ -7,8 +7,9 @@ from .crawl import CrawlController
 from .recovery import SlipRecovery
 from .docked import docked, surface_path, surface_point
 from .placement import PlacementController, payload_docked
-from .servicing import ServicingResult, run_servicing, servicing_metrics
+from .servicing import (PlacementResult, ServicingResult, placement_metrics, run_placement, run_servicing,
+                        servicing_metrics)
 
-__all__ = ["CaptureController", "CrawlController", "PlacementController", "ServicingResult", "SlipRecovery",
-           "controller_for", "docked", "payload_docked", "run_servicing", "servicing_metrics", "surface_path",
-           "surface_point", "surface_speed"]
+__all__ = ["CaptureController", "CrawlController", "PlacementController", "PlacementResult", "ServicingResult",
+           "SlipRecovery", "controller_for", "docked", "payload_docked", "placement_metrics", "run_placement",
+           "run_servicing", "servicing_metrics", "surface_path", "surface_point", "surface_speed"]

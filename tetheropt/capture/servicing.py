@@ -13,7 +13,8 @@
    back to its anchor and grips again; the others hold.
 
 One simulation of ``sim.duration_s`` records the whole scenario; :func:`servicing_metrics` says
-what each phase achieved.
+what each phase achieved. :func:`run_placement` flies a problem's ``[payload]`` placement
+(problems/payload_placement.toml): its tethers end on the payload, another network.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from .crawl import CrawlController
 from .docked import docked
 from .recovery import SlipRecovery
 
-__all__ = ["ServicingResult", "run_servicing", "servicing_metrics"]
+__all__ = ["PlacementResult", "ServicingResult", "placement_metrics", "run_placement", "run_servicing",
+           "servicing_metrics"]
 
 GOAL_TOLERANCE_M = 0.02  # a robot's grip anchor within this of its goal's has arrived
 
@@ -120,5 +122,65 @@ def servicing_metrics(traj: Trajectory, problem: Problem, goals: np.ndarray, cra
         "tangle_wraps": a["tangle_wraps"],
         "energy_balance_error": a["energy_balance_error"],
         "duration_s": float(t[-1]),
+        "wall_time_s": float(traj.wall_time_s),
+    }
+
+
+@dataclass
+class PlacementResult:
+    """The placement's trajectory, plan and metrics (:func:`placement_metrics`)."""
+
+    trajectory: Trajectory
+    plan: object
+    metrics: dict
+
+
+def run_placement(problem: Problem, progress: bool | None = None) -> PlacementResult:
+    """Place the payload of ``problem.payload`` (paper §5): the robots gripping at
+    ``payload.grip_points_m``, the payload at its start pose on pretensioned arms
+    (:func:`~tetheropt.capture.payload_docked`); :func:`tetheropt.plan.place` plans the move to the
+    goal, :class:`~tetheropt.capture.PlacementController` flies it by reel rates for
+    ``sim.duration_s``."""
+    from ..plan.place import place
+    from .placement import PlacementController, payload_docked
+
+    pl = problem.payload
+    if not pl.enabled or pl.grip_points_m is None:
+        raise ValueError("run_placement: needs payload.enabled and payload.grip_points_m")
+    sim = payload_docked(problem, np.asarray(pl.grip_points_m, float), tension_n=pl.start_tension_n)
+    plan = place(problem, sim)
+    traj = sim.run(PlacementController(problem, plan), progress=progress)
+    return PlacementResult(trajectory=traj, plan=plan, metrics=placement_metrics(traj, problem, plan))
+
+
+def placement_metrics(traj: Trajectory, problem: Problem, plan=None) -> dict:
+    """The payload's final pose against its goal (position m, attitude deg, target body frame),
+    the arms' tensions against the placement's bounds over the flight and once placed, the
+    planner's solve."""
+    from ..sim.payload import goal_pose, tension_bounds, to_body
+
+    c_goal, R_goal = goal_pose(problem)
+    c, Rq = to_body(traj.target_pos[-1], traj.target_quat[-1], traj.payload_pos[-1], traj.payload_quat[-1])
+    cos = np.clip(0.5 * (np.trace(R_goal.T @ Rq) - 1.0), -1.0, 1.0)
+    lo, hi = tension_bounds(problem)
+    arm = traj.reel_tension
+    placed = traj.t >= traj.t[-1] - 1.0
+    return {
+        "position_error_m": float(np.linalg.norm(np.asarray(c) - c_goal)),
+        "attitude_error_deg": float(np.degrees(np.arccos(cos))),
+        "max_arm_tension_n": float(arm.max()),
+        "max_peak_tension_n": float(traj.peak_tension.max()),
+        "tension_bound_n": float(hi),
+        "min_arm_tension_n": float(arm.min()),
+        "min_arm_tension_placed_n": float(arm[placed].min()),
+        "tension_floor_n": float(lo),
+        "samples_below_floor": float((arm < lo).any(axis=1).mean()),
+        "grips_lost": sum(1 for e in traj.events if e["kind"] == "release"),
+        "tether_breaks": sum(1 for e in traj.events if e["kind"] == "break"),
+        "plan_iterations": int(plan.iterations) if plan is not None else -1,
+        "plan_solve_s": float(plan.build_s + plan.solve_s) if plan is not None else float("nan"),
+        "plan_duration_s": float(plan.t[-1]) if plan is not None else float("nan"),
+        "energy_balance_error": float(assess(traj)["energy_balance_error"]),
+        "duration_s": float(traj.t[-1]),
         "wall_time_s": float(traj.wall_time_s),
     }

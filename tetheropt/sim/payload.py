@@ -189,6 +189,10 @@ def check_payload(problem) -> None:
         raise ProblemError("target.shape", "a payload is placed on a target")
     attachment_points(problem)
     goal_pose(problem)
+    if pl.grip_points_m is not None:
+        from ..problem import check_surface_points
+
+        check_surface_points(problem, "payload.grip_points_m", pl.grip_points_m)
     need = hold_force_n(problem)
     can = problem.robots.count * problem.reels.max_tension_n
     if need > can:
