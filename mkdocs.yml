@@ -63,6 +63,7 @@ nav:
       - tetheropt.sim: api/sim.md
       - tetheropt.study: api/study.md
       - tetheropt.nav: api/nav.md
+      - tetheropt.capture: api/capture.md
 
 validation:
   omitted_files: warn
