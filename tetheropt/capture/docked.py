@@ -20,7 +20,7 @@ from ..sim.gjk import point_query
 from ..sim.model import REEL_MERGE_RATIO
 from ..sim.simulator import Simulator
 
-__all__ = ["docked", "surface_point", "surface_path"]
+__all__ = ["arm_split", "docked", "gripping_simulator", "stow", "surface_path", "surface_point"]
 
 PATH_SAMPLES = 400  # chord samples per arm path
 SURFACE_TOLERANCE_M = 0.01  # a grip point farther than this from the target's surface is refused
@@ -57,6 +57,51 @@ def _arc(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
+def gripping_simulator(problem: Problem, grip_points, what: str) -> tuple[Simulator, np.ndarray]:
+    """A simulator of ``problem`` and the (R, 3) grip points of its robots, checked for shape
+    (``what`` names the set-up in errors): the start of every docked set-up."""
+    if not problem.reels_on:
+        raise ProblemError("reels.enabled", f"{what} needs reels: each arm's unused length is stowed on its reel")
+    sim = Simulator(problem)
+    R = sim.model.robot_nodes.size
+    grips = np.asarray(grip_points, float)
+    if grips.shape != (R, 3):
+        raise ProblemError("grip_points", f"expected ({R}, 3) m, body frame (got shape {grips.shape})")
+    return sim, grips
+
+
+def arm_split(problem: Problem, model, r: int, length_m: float, what: str) -> tuple[int, float, float]:
+    """How robot ``r``'s arm deploys ``length_m`` from its reel: (k, the reel element's rest length,
+    the tether left on the reel). Entries 1..k of ``model.arm_nodes[r]`` are stowed, the reel's
+    element (from the robot to the first free node) is in [1, 2) nominal lengths, the rest nominal."""
+    l_nom = float(model.reel_nominal[r])
+    M = int(model.arm_count[r])
+    nominal = max(0, int(np.floor(length_m / l_nom)) - 1)  # elements of nominal length from the far end
+    l_reel = length_m - nominal * l_nom
+    k = M - nominal - 1
+    if k < 0 or l_reel < REEL_MERGE_RATIO * l_nom:
+        raise TetheroptError(f"{what}: robot {r}'s arm cannot span {length_m:.3g} m (the arm holds {M * l_nom:.3g} m)")
+    deployed0 = float(np.sum(model.rest_length0[model.arm_edges[r][model.reel_k0[r]:M]]))
+    stored = problem.reels.stored_length_m + deployed0 - length_m
+    if stored < 0.0:
+        raise TetheroptError(f"{what}: robot {r}'s arm would deploy {length_m:.3g} m, more than its arm and reel"
+                             f" hold ({deployed0 + problem.reels.stored_length_m:.3g} m)")
+    return k, l_reel, stored
+
+
+def stow(sim: Simulator, host: np.ndarray) -> None:
+    """Put the nodes with ``host`` ≥ 0 on their robots' reels: their mass rides with the robot."""
+    m, s = sim.model, sim.state
+    body_mass = m.node_mass.copy()
+    for node in np.flatnonzero(host >= 0):
+        body_mass[host[node]] += body_mass[node]
+        body_mass[node] = 0.0
+    s.body_mass[:] = body_mass
+    s.inv_mass[:] = np.divide(1.0, body_mass, out=np.zeros_like(body_mass), where=body_mass > 0)
+    s.node_host[:] = host
+    s.scratch["stiff"][:] = m.EA / s.rest
+
+
 def docked(problem: Problem, grip_points, hub_point=None) -> Simulator:
     """A simulator whose network is docked on the target at rest with it (module docstring).
 
@@ -66,16 +111,11 @@ def docked(problem: Problem, grip_points, hub_point=None) -> Simulator:
     not use) and grippers."""
     if problem.target.polyhedron is None:
         raise ProblemError("target.shape", "docking needs a target")
-    if not problem.reels_on:
-        raise ProblemError("reels.enabled", "docking needs reels: each arm's unused length is stowed on its reel")
     if not problem.robots.grip:
         raise ProblemError("robots.grip", "docking needs grippers")
-    sim = Simulator(problem)
+    sim, grips = gripping_simulator(problem, grip_points, "docking")
     m, s = sim.model, sim.state
     R = m.robot_nodes.size
-    grips = np.asarray(grip_points, float)
-    if grips.shape != (R, 3):
-        raise ProblemError("grip_points", f"expected ({R}, 3) m, body frame (got shape {grips.shape})")
     if np.any(m.arm_count <= 0):
         raise ProblemError("tether.topology", "docking needs a tether with arms")
     tether_r = 0.5 * problem.tether.diameter_m
@@ -97,7 +137,6 @@ def docked(problem: Problem, grip_points, hub_point=None) -> Simulator:
     def rigid_vel(x):
         return s.target_vel + np.cross(w_rel, x - s.target_pos)
 
-    body_mass = m.node_mass.copy()
     host = np.full(m.node_count, -1, np.int64)
     rest = m.rest_length0.copy()
     for r in range(R):
@@ -108,15 +147,8 @@ def docked(problem: Problem, grip_points, hub_point=None) -> Simulator:
         D = float(arc[-1])
         l_nom = float(m.reel_nominal[r])
         M = int(m.arm_count[r])
-        nominal = max(0, int(np.floor(D / l_nom)) - 1)  # elements of nominal length from the hub
-        l_reel = D - nominal * l_nom  # the reel's element, in [l, 2 l)
-        k = M - nominal - 1  # stowed entries 1..k of the arm
-        if k < 0 or l_reel < REEL_MERGE_RATIO * l_nom:
-            raise TetheroptError(f"docked: robot {r}'s arm cannot span its {D:.3g} m path from the junction"
-                                 f" (the arm holds {M * l_nom:.3g} m)")
+        k, l_reel, stored = arm_split(problem, m, r, D, "docked")
         nodes, edges = m.arm_nodes[r], m.arm_edges[r]
-        stored0 = problem.reels.stored_length_m
-        deployed0 = float(np.sum(m.rest_length0[edges[m.reel_k0[r]:M]]))
         for q in range(M + 1):
             node = nodes[q]
             if q == 0:
@@ -132,22 +164,13 @@ def docked(problem: Problem, grip_points, hub_point=None) -> Simulator:
             s.vel[node] = rigid_vel(x)
         for q in range(M):
             rest[edges[q]] = np.inf if q < k else (l_reel if q == k else l_nom)
-        if stored0 + deployed0 - D < 0.0:
-            raise TetheroptError(f"docked: robot {r}'s path is {D:.3g} m, more than its arm and reel hold"
-                                 f" ({deployed0 + stored0:.3g} m)")
         s.reel_k[r] = k
         s.arm_length[r] = D
-        s.reel_stored[r] = stored0 + deployed0 - D
+        s.reel_stored[r] = stored
         s.grip_on[r] = 1
         s.grip_anchor[r] = centre_b
         s.grip_normal[r] = n
-    for node in np.flatnonzero(host >= 0):
-        body_mass[host[node]] += body_mass[node]
-        body_mass[node] = 0.0
-    s.body_mass[:] = body_mass
-    s.inv_mass[:] = np.divide(1.0, body_mass, out=np.zeros_like(body_mass), where=body_mass > 0)
-    s.node_host[:] = host
     s.rest[:] = rest
-    s.scratch["stiff"][:] = m.EA / rest
+    stow(sim, host)
     s.scratch["reel_book"][:, 5] = 0.0
     return sim

@@ -18,10 +18,9 @@ import scipy.sparse as sp
 from ..errors import ProblemError, TetheroptError
 from ..problem import Problem
 from ..sim import kernels as K
-from ..sim.model import REEL_MERGE_RATIO
-from ..sim.payload import goal_pose, initial_pose, place_network, tension_bounds, to_body
+from ..sim.payload import initial_pose, place_network, to_body
 from ..sim.simulator import Command, Observation, Simulator
-from .docked import surface_point
+from .docked import arm_split, gripping_simulator, stow, surface_point
 
 __all__ = ["PlacementController", "arm_geometry", "payload_docked"]
 
@@ -36,14 +35,9 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
     (1 + T/EA), the reel holding the rest."""
     if not problem.payload.enabled:
         raise ProblemError("payload.enabled", "no payload in this problem")
-    if not problem.reels_on:
-        raise ProblemError("reels.enabled", "placement needs reels")
-    sim = Simulator(problem)
+    sim, grips = gripping_simulator(problem, grip_points, "placement")
     m, s = sim.model, sim.state
     R = m.robot_nodes.size
-    grips = np.asarray(grip_points, float)
-    if grips.shape != (R, 3):
-        raise ProblemError("grip_points", f"expected ({R}, 3) m, body frame (got shape {grips.shape})")
     c0, R0 = initial_pose(problem)
     centre_b = c0 if centre_b is None else np.asarray(centre_b, float)
     R_b = R0 if R_b is None else np.asarray(R_b, float)
@@ -61,7 +55,6 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
             raise TetheroptError(f"payload_docked: robot {r}'s arm would press it into the surface")
         robots_b.append(centre + tension[r] / problem.robots.grip_stiffness_n_m * u)
     host = np.full(m.node_count, -1, np.int64)
-    stored0 = problem.reels.stored_length_m if problem.reels_on else 0.0
     for r in range(R):
         M = int(m.arm_count[r])
         nodes, edges = m.arm_nodes[r], m.arm_edges[r]
@@ -69,15 +62,7 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
         D = float(np.linalg.norm(robots_b[r] - end_b))
         l_nom = float(m.reel_nominal[r])
         EA = float(m.EA[edges[0]])
-        nominal = max(0, int(np.floor(D / l_nom)) - 1)
-        l_reel = D - nominal * l_nom
-        k = M - nominal - 1
-        if k < 0 or l_reel < REEL_MERGE_RATIO * l_nom:
-            raise TetheroptError(f"payload_docked: robot {r}'s arm cannot span {D:.3g} m (it holds {M * l_nom:.3g} m)")
-        deployed0 = float(np.sum(m.rest_length0[edges[m.reel_k0[r]:M]]))
-        if stored0 + deployed0 - D < 0.0:
-            raise TetheroptError(f"payload_docked: robot {r}'s arm is {D:.3g} m, more than its arm and reel hold"
-                                 f" ({deployed0 + stored0:.3g} m)")
+        k, l_reel, stored = arm_split(problem, m, r, D, "payload_docked")
         shrink = D - D / (1.0 + tension[r] / EA)
         for q in range(M):
             s.rest[edges[q]] = np.inf if q < k else ((l_reel - shrink) if q == k else l_nom)
@@ -85,7 +70,7 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
             host[nodes[q]] = nodes[0]
         s.reel_k[r] = k
         s.arm_length[r] = D - shrink
-        s.reel_stored[r] = stored0 + deployed0 - s.arm_length[r]
+        s.reel_stored[r] = stored + shrink
     # positions along each straight arm: place_network walks the arms at their rest lengths; the
     # strained elements are then stretched uniformly to span the chord
     place_network(m, s, centre_b, R_b, robot_b=np.array(robots_b))
@@ -103,14 +88,7 @@ def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tensi
             s.pos[nodes[q]] = end + frac[i] * (rb - end)
         for q in range(0, k + 1):
             s.pos[nodes[q]] = rb
-    body_mass = m.node_mass.copy()
-    for node in np.flatnonzero(host >= 0):
-        body_mass[host[node]] += body_mass[node]
-        body_mass[node] = 0.0
-    s.body_mass[:] = body_mass
-    s.inv_mass[:] = np.divide(1.0, body_mass, out=np.zeros_like(body_mass), where=body_mass > 0)
-    s.node_host[:] = host
-    s.scratch["stiff"][:] = m.EA / s.rest
+    stow(sim, host)
     s.scratch["reel_book"][:, 5] = tension  # what the first observation senses at each reel
     return sim
 
