@@ -27,7 +27,7 @@ DEMO_SCENARIOS = (
      {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "capture.mode": "active"}),
 )
 SUMMARY_KEYS = ("captured", "capture_time_s", "held_by", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
-                "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin",
+                "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin", "tether_breaks",
                 "max_penetration_m", "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
                 "energy_balance_error", "energy_balance_error_switching_credited", "realtime_factor")
 
