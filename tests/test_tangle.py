@@ -306,16 +306,30 @@ def test_figure_eight_round_the_target():
 def test_linked_wedges_of_the_net_are_one_link():
     """An 'x' whose wedge r0-r1 (a loop in the x-y plane through the hub) is threaded once by the
     wedge r2-r3 (a loop in the x-z plane through the hub that passes through the first one's
-    disk): 1 link. The cube sits far away (no wraps)."""
+    disk): 1 link. The cube sits 3.5 m away: within reach (measured), but no loop reaches into its
+    extent (no wraps)."""
     a = np.linspace(0.0, np.pi - 0.1, 12)[1:]
     lobe = np.stack([1.5 - 1.5 * np.cos(a), 1.5 * np.sin(a), 0 * a], axis=1)  # hub to near (3, 0, 0)
     arm0, arm1 = lobe, lobe * [1, -1, 1]
     arm2 = np.array([[0, 0, 0.5], [0, 0, 1.0], [1.5, 0.1, 1.0], [1.5, 0.1, 0.2]])
     arm3 = np.array([[-0.3, 0, -0.5], [-0.5, 0, -1.0], [1.5, -0.1, -1.0], [1.5, -0.1, -0.2]])
     nodes, edges, robots = _star((0, 0, 0), [list(arm0), list(arm1), list(arm2), list(arm3)], per_leg=2)
-    s = TG.tangle_series(_traj(nodes + [0, 0, 10.0], edges, robots), detail=True)
+    s = TG.tangle_series(_traj(nodes + [0, 0, 3.5], edges, robots), detail=True)
     assert s["links"][0] == 1.0 and s["wraps"][0] == 0.0
     assert ("r0-r1", "r2-r3") in s["pairs"]
+
+
+def test_beyond_reach_of_the_target_nothing_is_measured():
+    """The series are measured only while some node is within the capture metric's reach of the
+    target (its bounding radius plus TETHER_REACH arm lengths): the same linked net 10 m away
+    reads NaN (not measured), not 0."""
+    a = np.linspace(0.0, np.pi - 0.1, 12)[1:]
+    lobe = np.stack([1.5 - 1.5 * np.cos(a), 1.5 * np.sin(a), 0 * a], axis=1)
+    arm2 = np.array([[0, 0, 0.5], [0, 0, 1.0], [1.5, 0.1, 1.0], [1.5, 0.1, 0.2]])
+    arm3 = np.array([[-0.3, 0, -0.5], [-0.5, 0, -1.0], [1.5, -0.1, -1.0], [1.5, -0.1, -0.2]])
+    nodes, edges, robots = _star((0, 0, 0), [list(lobe), list(lobe * [1, -1, 1]), list(arm2), list(arm3)], per_leg=2)
+    s = TG.tangle_series(_traj(nodes + [0, 0, 10.0], edges, robots))
+    assert np.isnan(s["links"][0]) and np.isnan(s["wraps"][0])
 
 
 def test_stowed_elements_count_as_zero_length():

@@ -339,23 +339,31 @@ def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
     """Per sample (T,): ``wraps``, the largest |winding| of a tether loop about a body axis of the
     target that counts as a wrap, and ``links``, the largest |linking number| between measured
     pairs of tether loops (module docstring); 0 where nothing counts, NaN at a sample where a
-    node of a loop is not finite. With ``detail``: ``winding`` (T, L, 3) signed, NaN where it does
+    node of a loop is not finite or where no node is within reach of the target (not measured:
+    the target's bounding radius plus the capture metric's ``TETHER_REACH`` arm lengths). With ``detail``: ``winding`` (T, L, 3) signed, NaN where it does
     not count; ``linking`` (T, P) signed, NaN where left out; ``loops`` (names) and ``pairs``."""
-    T = traj.t.size
+    T_all = traj.t.size
     loops = tether_loops(traj)
-    P_loops = [_loop_positions(traj, lp) for lp in loops]
-    finite = np.ones(T, bool)
-    for P in P_loops:
-        finite &= np.isfinite(P).all(axis=(1, 2))
+    P_all = [_loop_positions(traj, lp) for lp in loops]
+    finite_all = np.ones(T_all, bool)
+    for P in P_all:
+        finite_all &= np.isfinite(P).all(axis=(1, 2))
+    # measured only within reach of the target (the capture metric's reach): far from it there is
+    # nothing to wrap, and a long flight's samples would cost seconds
+    measured = _within_reach(traj)
+    idx = np.flatnonzero(measured)
+    T = idx.size
+    P_loops = [P[idx] for P in P_all]
+    finite = finite_all[idx]
 
     # wraps: winding about the body axes through the centre of mass
-    R = quat_matrix(np.asarray(traj.target_quat, float).reshape(T, 4))  # body -> LVLH, columns: body axes
+    R = quat_matrix(np.asarray(traj.target_quat, float).reshape(T_all, 4)[idx])  # body -> LVLH, columns: body axes
     V = np.asarray(traj.target_vertices, float).reshape(-1, 3)
     lo = V.min(axis=0) if len(V) else np.zeros(3)
     hi = V.max(axis=0) if len(V) else np.zeros(3)
     rho = _wrap_clearance(traj)
     winding = np.full((T, len(loops), 3), np.nan)
-    c = np.asarray(traj.target_pos, float)[:, None, :]
+    c = np.asarray(traj.target_pos, float)[idx][:, None, :]
     for q, P in enumerate(P_loops):
         X = P - c
         for ax in range(3):
@@ -371,7 +379,7 @@ def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
     # links: Gauss linking numbers of the measured pairs
     pairs = _neighbour_pairs(traj, loops)
     linking = np.full((T, len(pairs)), np.nan)
-    rest = np.asarray(traj.rest_length, float).reshape(T, -1)
+    rest = np.asarray(traj.rest_length, float).reshape(T_all, -1)[idx]
     if rest.size and np.isfinite(rest).any(axis=1).all():
         scale = np.nanmedian(np.where(np.isfinite(rest), rest, np.nan), axis=1)
     else:
@@ -391,10 +399,28 @@ def tangle_series(traj: Trajectory, detail: bool = False) -> dict:
         linking[:, p] = np.where(d2 > clear * clear, np.rint(lk), np.nan)
     links = np.abs(np.nan_to_num(linking, nan=0.0)).max(axis=1, initial=0.0)
 
-    wraps = np.where(finite, wraps, np.nan)
-    links = np.where(finite, links, np.nan)
-    out = {"wraps": wraps, "links": links}
+    def spread(x):  # back onto every sample: NaN where not measured
+        full = np.full((T_all,) + x.shape[1:], np.nan)
+        full[idx] = x
+        return full
+
+    out = {"wraps": spread(np.where(finite, wraps, np.nan)), "links": spread(np.where(finite, links, np.nan))}
     if detail:
-        out.update(winding=winding, linking=linking, loops=[lp["name"] for lp in loops],
+        out.update(winding=spread(winding), linking=spread(linking), loops=[lp["name"] for lp in loops],
                    pairs=[(loops[a]["name"], loops[b]["name"]) for a, b in pairs])
     return out
+
+
+def _within_reach(traj: Trajectory) -> np.ndarray:
+    """(T,) bool: some node within the capture metric's reach of the target's centre (its bounding
+    radius plus ``TETHER_REACH`` arm lengths); every sample without a target."""
+    from .metrics import TETHER_REACH, _arm_length, _target_radius
+
+    radius = _target_radius(traj)
+    pos = np.asarray(traj.node_pos, float)
+    if radius <= 0.0 or pos.size == 0:
+        return np.ones(traj.t.size, bool)
+    reach = radius + TETHER_REACH * _arm_length(traj)
+    d2 = ((pos - np.asarray(traj.target_pos, float)[:, None, :]) ** 2).sum(axis=2)
+    with np.errstate(invalid="ignore"):
+        return ~(np.nanmin(np.where(np.isfinite(d2), d2, np.inf), axis=1) > reach * reach)
