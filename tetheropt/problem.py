@@ -678,7 +678,7 @@ class Navigation(_Section):
     prior_arc_s: NonNeg = 21600.0
 
 
-SURFACE_TOLERANCE_M = 0.01  # a grip point farther than this from the target's surface is refused
+SURFACE_TOLERANCE_M = 0.01  # a grip, roll or goal point farther than this from the target's surface is refused
 
 
 def check_surface_points(problem, key: str, points) -> None:

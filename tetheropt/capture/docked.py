@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProblemError, TetheroptError
-from ..problem import Problem
+from ..problem import SURFACE_TOLERANCE_M, Problem
 from ..sim import kernels as K
 from ..sim.gjk import point_query
 from ..sim.model import REEL_MERGE_RATIO
@@ -23,7 +23,6 @@ from ..sim.simulator import Simulator
 __all__ = ["arm_split", "docked", "gripping_simulator", "stow", "surface_path", "surface_point"]
 
 PATH_SAMPLES = 400  # chord samples per arm path
-SURFACE_TOLERANCE_M = 0.01  # a grip point farther than this from the target's surface is refused
 
 
 def surface_point(model, point_b: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,6 @@ import numpy as np
 
 from ..errors import ProblemError
 
-SURFACE_TOLERANCE_M = 0.01  # a goal spot farther than this from the target's surface is refused
 # the truss's highest mode is kept this factor below the tether's (its stable step above the tether's)
 TRUSS_FREQUENCY_RATIO = 1.0 / 3.0
 TRUSS_DAMPING_RATIO = 0.3  # modal damping ratio of the truss's highest mode (stiffness-proportional)
@@ -110,6 +109,8 @@ def _faces(poly):
 
 def _face_of(poly, point_b, key):
     """(face index, normal, signed distance) of the face nearest the body-frame point."""
+    from ..problem import SURFACE_TOLERANCE_M
+
     n, h = _faces(poly)
     g = n @ np.asarray(point_b, float) - h
     f = int(np.argmax(g))

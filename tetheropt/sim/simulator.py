@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import SimulationDiverged, TetheroptError
-from ..problem import Problem
+from ..problem import SURFACE_TOLERANCE_M, Problem
 from . import kernels as K
 from .free_flight import FreeFlight
 from .model import SimModel, compile_model
@@ -230,8 +230,6 @@ class Simulator:
             raise TetheroptError(f"push: no robot {robot} (robots.count = {self.model.robot_nodes.size})")
         self.pushes.append((int(robot), f, self.state.t + float(duration_s)))
 
-    ROLL_GOAL_TOLERANCE_M = 0.01  # a roll_to point farther than this from the target's surface is refused
-
     def _roll_to(self, goal: np.ndarray) -> None:
         """Set each gripping robot's rolling goal (kernels.roll_anchor moves the anchor): the goal's
         anchor is its surface point stood off the contact core as far as the anchor is now."""
@@ -250,9 +248,9 @@ class Simulator:
                 continue
             d, nx, ny, nz, cx, cy, cz = point_query(g[0], g[1], g[2], m.verts, m.face_n, m.face_h, warm)
             off = d - m.prm[K.P_EDGE_R]
-            if abs(off) > self.ROLL_GOAL_TOLERANCE_M:
+            if abs(off) > SURFACE_TOLERANCE_M:
                 raise TetheroptError(f"controller returned roll_to[{r}] = {np.round(g, 4).tolist()} m, {off:+.3g} m off"
-                                     f" the target's surface (at most {self.ROLL_GOAL_TOLERANCE_M} m)")
+                                     f" the target's surface (at most {SURFACE_TOLERANCE_M} m)")
             a = s.grip_anchor[r]
             standoff = point_query(a[0], a[1], a[2], m.verts, m.face_n, m.face_h, warm)[0]
             anchor = np.array([cx, cy, cz]) + standoff * np.array([nx, ny, nz])
