@@ -6,14 +6,7 @@ STAMP   := $(VENV)/.installed
 OUT     ?= out/demo
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-all bench validate docs clean numba-cache
-
-# numba keeps a compiled kernel until its own file changes, but a kernel also freezes the constants
-# and inlined functions it takes from other modules (the P_* indices of sim/model.py, kernels.py's
-# inline helpers): after editing any of them, every cache older than the newest simulator source is stale
-NEWEST_SIM := $(shell ls -t tetheropt/sim/*.py 2>/dev/null | head -1)
-numba-cache:
-	@test -z "$(NEWEST_SIM)" || find tetheropt -name '*.nb[ic]' ! -newer $(NEWEST_SIM) -delete
+.PHONY: demo test test-slow test-all bench validate docs clean
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -21,20 +14,20 @@ $(STAMP): pyproject.toml setup.py
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
-demo: $(STAMP) numba-cache
+demo: $(STAMP)
 	$(BIN)/tetheropt demo --out $(OUT)
 
-test: $(STAMP) numba-cache
+test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
 
 # pytest exits 5 when no test is marked slow: that is not a failure
-test-slow: $(STAMP) numba-cache
+test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS); rc=$$?; if [ $$rc -eq 5 ]; then exit 0; else exit $$rc; fi
 
-test-all: $(STAMP) numba-cache
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
-validate: $(STAMP) numba-cache
+validate: $(STAMP)
 	$(BIN)/tetheropt validate
 
 bench: $(STAMP)
