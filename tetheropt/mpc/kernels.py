@@ -34,11 +34,12 @@ def deviation(pos, vel, tpos, tvel, y_ref_k, dy) -> bool:
 
 
 @nb.njit(cache=True)
-def take_solution(x, y, x_buf, y_buf, s_lo, s_hi, du_lo, u_ref_k, cmd):
+def take_solution(x, y, x_buf, y_buf, s_lo, s_hi, du_lo, u_ref_k, cmd, n_thrust=-1):
     """An OSQP solution's check and copy: ``x, y`` into ``x_buf, y_buf``, the command
     ``u_ref_k + δu_0`` (``δu_0`` at ``x[du_lo:]``) into ``cmd``; returns ``(largest keep-out slack
     max(0, x[s_lo:s_hi]), largest robot thrust norm² of the command)`` when every entry of ``x``
-    is finite, else ``(NaN, NaN)`` (the buffers are then partly written)."""
+    is finite, else ``(NaN, NaN)`` (the buffers are then partly written). The thrusts are the
+    command's first ``n_thrust`` entries (−1: all of it), any others (a reel-in's tensions) follow."""
     for i in range(x.size):
         v = x[i]
         if not v - v == 0.0:  # NaN or ±inf
@@ -50,13 +51,16 @@ def take_solution(x, y, x_buf, y_buf, s_lo, s_hi, du_lo, u_ref_k, cmd):
     for i in range(s_lo, s_hi):
         m = max(m, x[i])
     f2 = 0.0
-    for r in range(cmd.size // 3):
+    nt = cmd.size if n_thrust < 0 else n_thrust
+    for r in range(nt // 3):
         n2 = 0.0
         for a in range(3):
             c = u_ref_k[3 * r + a] + x[du_lo + 3 * r + a]
             cmd[3 * r + a] = c
             n2 += c * c
         f2 = max(f2, n2)
+    for i in range(3 * (nt // 3), cmd.size):
+        cmd[i] = u_ref_k[i] + x[du_lo + i]
     return m, f2
 
 

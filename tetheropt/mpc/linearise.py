@@ -19,6 +19,7 @@ import numpy as np
 
 from .plan_check import PlanMismatch
 
+HOLD_DOCKED = False
 SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× largest entry) are merged
 
 
@@ -27,6 +28,14 @@ def plan_model(problem, plan, dt: float):
     plan), with enough RK4 substeps for one MPC step ``dt``."""
     from ..symbolic import FormationModel
 
+    if plan.kind == "reel-in":
+        from .reel_model import ReelStepModel
+
+        model = ReelStepModel(problem, plan, dt)
+        if model.nx != plan.x.shape[1]:
+            raise PlanMismatch(f"plan state has {plan.x.shape[1]} entries, the reel-in model of"
+                               f" {plan.robots} robots {model.nx}")
+        return model
     s = plan.settings
     tm = s.get("tether_model", "quasi-static")
     M = int(s.get("tether_nodes_per_arm", 0)) if tm == "dynamic" else 0
@@ -70,6 +79,8 @@ def interval_params(model, plan) -> tuple[np.ndarray, np.ndarray]:
     J = plan.intervals
     p = model.params()
     p_int = np.tile(p, (J + 1, 1))
+    if plan.kind == "reel-in":  # (the anchors, fixed on the target's body)
+        return p, p_int
     tension, n_taut = float(plan.meta.get("arm_tension_n", 0.0)), int(plan.meta.get("taut_intervals", 0))
     if tension > 0.0 and n_taut > 0:
         from ..symbolic import P_TENSION
@@ -104,7 +115,10 @@ def reference(plan, model, p_int: np.ndarray, dt: float, K: int, N: int, relativ
     jk = np.searchsorted(plan.t, tk + 1e-9 * dt, side="right") - 1
     jk = np.clip(jk, 0, J - 1)
     jk[tk >= T - 1e-9 * dt] = J  # the coast after arrival
-    u_int = np.concatenate([plan.thrust.reshape(J, -1), np.zeros((1, 3 * plan.robots))])  # (J+1, 3R)
+    from .reel_model import plan_controls
+
+    uj = plan_controls(plan)
+    u_int = np.concatenate([uj, np.zeros((1, uj.shape[1]))])  # (J+1, nu)
     u_ref = u_int[jk]  # (n, 3R)
     node_x = np.concatenate([plan.x[:J], plan.x[-1:]])
     node_t = np.concatenate([plan.t[:J], plan.t[-1:]])
@@ -117,24 +131,54 @@ def reference(plan, model, p_int: np.ndarray, dt: float, K: int, N: int, relativ
             xr[k] = node_x[j] if tau < 1e-12 else np.asarray(step(node_x[j], u_int[j], p_int[j], tau)).ravel()
         else:
             xr[k] = np.asarray(step(xr[k - 1], u_int[j], p_int[j], dt)).ravel()
+    if plan.kind == "reel-in" and HOLD_DOCKED:
+        _hold_docked(plan, xr, jk == J)
     y_ref = relative(xr)
     xn = np.asarray(step.map(n)(xr.T, u_ref.T, p_int[jk].T, dt)).T
     defect = relative(xn)[:-1] - y_ref[1:]  # (n−1, 6R)
     return Reference(jk, u_int, u_ref, xr, y_ref, defect, tk)
 
 
+def _hold_docked(plan, xr: np.ndarray, past: np.ndarray) -> None:
+    """Past a reel-in plan's end the robots hold their docking points: each robot at its
+    body-frame point carried by the target's coast, moving with the target's surface there."""
+    from ..orbit import quat_matrix
+
+    R = plan.robots
+    y_b = np.asarray(plan.meta["docking_points_body_m"], float).reshape(R, 3)
+    n = float(plan.meta.get("mean_motion_rad_s", 0.0))
+    o = 6 * R
+    for k in np.nonzero(past)[0]:
+        c, V, q, w = xr[k, o:o + 3], xr[k, o + 3:o + 6], xr[k, o + 6:o + 10], xr[k, o + 10:o + 13]
+        Rm = quat_matrix(q / np.linalg.norm(q))
+        Om = Rm @ w - np.array([0.0, 0.0, n])  # relative to LVLH, LVLH axes
+        ry = y_b @ Rm.T
+        xr[k, :3 * R] = (c + ry).ravel()
+        xr[k, 3 * R:o] = (V + np.cross(Om, ry)).ravel()
+
+
 def linearise(plan, model, dt: float, u_int: np.ndarray, p_int: np.ndarray,
-              ridx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(A (J+1, 6R, 6R), B (J+1, 6R, 3R), lin_index (J+1,))``: the robots' block of the step's
+              ridx: np.ndarray, tidx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A (J+1, 6R, 6R), B (J+1, 6R, nu), lin_index (J+1,))``: the robots' block of the step's
     Jacobians at each plan node (+ the arrival state with zero thrust); ``lin_index[j]`` is the
-    interval whose matrices interval ``j`` shares (merged to :data:`SAME_ATOL`)."""
+    interval whose matrices interval ``j`` shares (merged to :data:`SAME_ATOL`). With ``tidx``
+    (the target's position and velocity in the state) the block is of the robots' state relative
+    to the target, ``∂(y_r − y_c)⁺/∂y_r``: the target's own response to the robots (an arm's
+    tension pulls it) taken out, as a reel-in's arms couple them."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", model.np)
     h = ca.SX.sym("h")
     xn = model.step(x, u, p, h)
     ri = [int(i) for i in ridx]
-    jac = ca.Function("mpc_jac", [x, u, p, h], [ca.jacobian(xn, x)[ri, ri], ca.jacobian(xn, u)[ri, :]])
+    Jx, Ju = ca.jacobian(xn, x), ca.jacobian(xn, u)
+    if tidx is None:
+        outs = [Jx[ri, ri], Ju[ri, :]]
+    else:
+        R = len(ri) // 6
+        ti = [int(i) for i in np.r_[np.tile(tidx[:3], R), np.tile(tidx[3:], R)]]
+        outs = [Jx[ri, ri] - Jx[ti, ri], Ju[ri, :] - Ju[ti, :]]
+    jac = ca.Function("mpc_jac", [x, u, p, h], outs)
     J = plan.intervals
     nxr, nu = len(ri), u_int.shape[1]
     X = np.concatenate([plan.x[:J], plan.x[-1:]])  # linearisation points: plan nodes (+ arrival, coast)
@@ -162,11 +206,12 @@ def linearise(plan, model, dt: float, u_int: np.ndarray, p_int: np.ndarray,
     return A, B, lin_index
 
 
-def weights(settings, robots: int) -> tuple[np.ndarray, np.ndarray]:
-    """The stage weights ``Q`` (6R, 6R: positions, then velocities) and ``R`` (3R, 3R)."""
+def weights(settings, robots: int, tensions: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The stage weights ``Q`` (6R, 6R: positions, then velocities) and ``R`` (3R + tensions:
+    ``thrust_weight`` on the thrusts, ``tension_weight`` on the arms' tensions)."""
     s = settings
     Q = np.diag(np.r_[np.full(3 * robots, s.position_weight), np.full(3 * robots, s.velocity_weight)])
-    R = s.thrust_weight * np.eye(3 * robots)
+    R = np.diag(np.r_[np.full(3 * robots, s.thrust_weight), np.full(tensions, s.tension_weight)])
     return Q, R
 
 

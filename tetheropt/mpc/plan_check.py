@@ -50,6 +50,8 @@ def check_plan(plan, problem) -> None:
     masses, initial target state, parameters) with the problem. Raises :class:`PlanMismatch`."""
     from ..plan import approach_direction
 
+    if plan.kind == "reel-in":
+        return _check_reel_in(plan, problem)
     if problem.approach is None:
         raise PlanMismatch("the problem has no [approach] section: nothing to track")
     meta, a = plan.meta, problem.approach
@@ -61,7 +63,7 @@ def check_plan(plan, problem) -> None:
             bad.append(f"{key}: plan {np.round(pv, 12).tolist()} vs problem {np.round(qv, 12).tolist()}")
 
     if plan.kind != "approach":
-        bad.append(f"plan kind: {plan.kind!r}, the tracker tracks 'approach' plans")
+        bad.append(f"plan kind: {plan.kind!r}, the tracker tracks 'approach' and 'reel-in' plans")
     if plan.robots != problem.robots.count:
         bad.append(f"robots.count: plan {plan.robots} vs problem {problem.robots.count}")
         raise PlanMismatch("plan does not match the problem: " + "; ".join(bad))
@@ -99,6 +101,32 @@ def check_plan(plan, problem) -> None:
     w_rel = relative_rate(st["target_quat"][0], st["target_omega"][0], problem.orbit.mean_motion_rad_s)
     cmp("target.angular_velocity_deg_s", np.rad2deg(w_rel), problem.target.angular_velocity_deg_s)
     if plan.problem:  # the plan carries its problem: every key that shapes the plan must agree
+        bad += _problem_differences(_with_defaults(plan.problem), problem.to_dict())
+    if bad:
+        name = f" (plan solved for {plan.problem_name!r}, problem is {problem.name!r})" \
+            if plan.problem_name != problem.name else ""
+        raise PlanMismatch("plan does not match the problem" + name + ": " + "; ".join(bad))
+
+
+def _check_reel_in(plan, problem) -> None:
+    """A reel-in plan against the problem: robots, the reel-in's bounds and masses it was solved
+    with, and every key of the problem it carries."""
+    bad: list[str] = []
+    if plan.robots != problem.robots.count:
+        raise PlanMismatch(f"plan does not match the problem: robots.count: plan {plan.robots} vs problem"
+                           f" {problem.robots.count}")
+    if plan.tension is None or plan.arm_length is None:
+        raise PlanMismatch("a reel-in plan without its tension and arm_length datasets: nothing to track")
+    meta = plan.meta
+    for key, prob_val in (("max_reel_rate_m_s", problem.reels.max_rate_m_s),
+                          ("min_length_m", problem.reels.min_length_m)):
+        if key in meta and not np.isclose(float(meta[key]), prob_val, rtol=1e-9, atol=1e-12):
+            bad.append(f"reels.{key.replace('max_reel_rate_m_s', 'max_rate_m_s')}: plan {meta[key]!r} vs problem"
+                       f" {prob_val!r}")
+    if len(plan.node_mass_kg) and not np.allclose(plan.node_mass_kg, problem.robots.mass_kg, rtol=1e-9):
+        bad.append(f"robots.mass_kg: plan {np.round(plan.node_mass_kg, 12).tolist()} vs problem"
+                   f" {problem.robots.mass_kg!r}")
+    if plan.problem:
         bad += _problem_differences(_with_defaults(plan.problem), problem.to_dict())
     if bad:
         name = f" (plan solved for {plan.problem_name!r}, problem is {problem.name!r})" \

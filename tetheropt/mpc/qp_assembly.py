@@ -46,6 +46,17 @@ class KeepOut:
         self.active = (t_grid < plan.duration_s - 1e-9) & (radius > 0)  # before arrival only
         self.radius = radius
         self._cache = (None, None, None)
+        # the rows' coefficients on δy (6R) per plan node and their fixed pattern: a robot's row
+        # is n on its position, the hub's n/R on every robot's
+        nxr = 6 * R
+        self.pattern = np.zeros((self.nk, nxr), bool)
+        self.coef = np.zeros((J + 1, self.nk, nxr))
+        for i in range(R):
+            self.pattern[i, 3 * i:3 * i + 3] = True
+            self.coef[:, i, 3 * i:3 * i + 3] = self.normal[:, i]
+        if self.centroid:
+            self.pattern[R, :3 * R] = True
+            self.coef[:, R, :3 * R] = np.tile(self.normal[:, R] / R, (1, R))
 
     def node_table(self, k: int) -> tuple[int, int, np.ndarray]:
         """``(j, k_first, table)``: the plan node ``j`` of ``k``, the first grid index of that
@@ -138,9 +149,9 @@ class TrackingQP:
 
     def __init__(self, settings, N: int, robots: int, fmax: float, A: np.ndarray, B: np.ndarray, S: np.ndarray,
                  Q: np.ndarray, Rw: np.ndarray, u_int: np.ndarray, jk: np.ndarray, lin_index: np.ndarray,
-                 defect: np.ndarray, keep_out: KeepOut):
+                 defect: np.ndarray, keep_out: KeepOut, tension: tuple | None = None, penalty: float | None = None):
         s, R = settings, robots
-        nxr, nu, nk = 6 * R, 3 * R, keep_out.nk
+        nxr, nu, nk = 6 * R, u_int.shape[1], keep_out.nk
         self.N, self.robots, self.nxr, self.nu, self.nk = N, R, nxr, nu, nk
         self.jk, self.lin_index = jk, lin_index
         G, hunit = inner_polytope(s.thrust_facets)
@@ -152,9 +163,18 @@ class TrackingQP:
         nf = Grow.shape[0]
         cap = (1.0 - s.thrust_margin) * hunit * fmax
         # per-interval thrust-bound rhs: cap − g u_ref and −cap − g u_ref (J+1, R·nf)
-        gu = np.einsum("fa,jra->jrf", Grow, u_int.reshape(-1, R, 3)).reshape(len(u_int), -1)
-        self.h_int = cap - gu
-        self.hl_int = -cap - gu if self.two_sided else np.full_like(gu, -np.inf)
+        gu = np.einsum("fa,jra->jrf", Grow, u_int[:, :3 * R].reshape(-1, R, 3))
+        hu, hl = cap - gu, (-cap - gu if self.two_sided else np.full_like(gu, -np.inf))
+        # inputs beyond the thrusts: one tension per robot (a reel-in), bounded T_min <= T <= T_max
+        # by one two-sided row after the robot's thrust rows (a robot ``fixed``: T = 0)
+        self.tensions = nu - 3 * R
+        if self.tensions:
+            t_min, t_max, fixed = tension
+            T = u_int[:, 3 * R:]
+            lo, hi = np.where(fixed, 0.0, t_min) - T, np.where(fixed, 0.0, t_max) - T
+            hu, hl = np.concatenate([hu, hi[:, :, None]], axis=2), np.concatenate([hl, lo[:, :, None]], axis=2)
+        self.nfr = nfr = hu.shape[2]  # rows per robot and stage
+        self.h_int, self.hl_int = hu.reshape(len(u_int), -1), hl.reshape(len(u_int), -1)
 
         iy = lambda k: k * nxr  # noqa: E731
         iu = lambda k: (N + 1) * nxr + k * nu  # noqa: E731
@@ -162,7 +182,7 @@ class TrackingQP:
         nz = (N + 1) * nxr + N * nu + N * nk
         r_dyn = nxr
         r_in = r_dyn + N * nxr
-        r_ko = r_in + N * R * nf
+        r_ko = r_in + N * R * nfr
         r_sb = r_ko + N * nk
         m = r_sb + N * nk
         self.nz, self.m = nz, m
@@ -178,13 +198,13 @@ class TrackingQP:
         bI, bJ = np.nonzero(maskB)
         nA, nB = aI.size, bI.size
         Jn = A.shape[0]
-        ko_normal = keep_out.normal
-        ko_coef = ko_normal[:, :R, :].reshape(Jn, -1)  # robot rows: n on the robot's position (the bound uses the same n)
-        parts = [-A[:, aI, aJ], -B[:, bI, bJ], ko_coef]
-        if keep_out.centroid:
-            parts.append(np.tile(ko_normal[:, R, :] / R, (1, R)))  # centroid row: n/R on every robot
-        self.Atab = np.concatenate(parts, axis=1)
-        oA, oB, oN, oC = 0, nA, nA + nB, nA + nB + 3 * R
+        # the soft rows' coefficients on δy per plan node, on their fixed pattern (keep-out: n on
+        # a robot's position, the hub's n/R on every robot's; the bound uses the same n)
+        pat = keep_out.pattern
+        self.Atab = np.concatenate([-A[:, aI, aJ], -B[:, bI, bJ], keep_out.coef[:, pat]], axis=1)
+        oA, oB, oN = 0, nA, nA + nB
+        ko_cols = [np.nonzero(pat[i])[0] for i in range(nk)]
+        ko_off = np.r_[0, np.cumsum([c.size for c in ko_cols])]
 
         E = _Entries()
         E.const(np.arange(nxr), iy(0) + np.arange(nxr), 1.0)
@@ -193,16 +213,18 @@ class TrackingQP:
             E.var(rb + aI, iy(k) + aJ, k, oA + np.arange(nA))
             E.var(rb + bI, iu(k) + bJ, k, oB + np.arange(nB))
             E.const(rb + np.arange(nxr), iy(k + 1) + np.arange(nxr), 1.0)
-            for r in range(R):  # thrust polytope of robot r at stage k
-                rr = r_in + k * R * nf + r * nf + np.repeat(np.arange(nf), 3)
+            for r in range(R):  # thrust polytope of robot r at stage k (then its tension row)
+                rr = r_in + k * R * nfr + r * nfr + np.repeat(np.arange(nf), 3)
                 cc = iu(k) + 3 * r + np.tile(np.arange(3), nf)
                 E.const(rr, cc, Grow.ravel())
+                if self.tensions:
+                    E.const([r_in + k * R * nfr + r * nfr + nf], [iu(k) + 3 * R + r], 1.0)
         for k in range(1, N + 1):
             rb = r_ko + (k - 1) * nk
-            for i in range(R):
-                E.var(np.full(3, rb + i), iy(k) + 3 * i + np.arange(3), k, oN + 3 * i + np.arange(3))
-            if keep_out.centroid:
-                E.var(np.full(3 * R, rb + R), iy(k) + np.arange(3 * R), k, oC + np.arange(3 * R))
+            for i in range(nk):
+                if ko_cols[i].size:
+                    E.var(np.full(ko_cols[i].size, rb + i), iy(k) + ko_cols[i], k,
+                          oN + ko_off[i] + np.arange(ko_cols[i].size))
             E.const(rb + np.arange(nk), is_(k) + np.arange(nk), 1.0)
             E.const(r_sb + (k - 1) * nk + np.arange(nk), is_(k) + np.arange(nk), 1.0)
         Amat, self._a_stage, self._a_local = E.build((m, nz))
@@ -223,7 +245,7 @@ class TrackingQP:
         self._p_var = np.nonzero(self._p_stage >= 0)[0]
 
         self.q = np.zeros(nz)
-        self.q[self.cols["s"]] = s.keep_out_penalty
+        self.q[self.cols["s"]] = s.keep_out_penalty if penalty is None else penalty
         self.l = np.full(m, -np.inf)
         self.u = np.full(m, np.inf)
         self.l[self.rows["slack"]] = 0.0
@@ -262,7 +284,7 @@ class TrackingQP:
         # room max |δu| may use without reaching any row: min over its rows of
         # min(hu, −hl)/‖g‖₁ (1e-6 relative margin for the exact check's roundoff)
         self.G_rows_T = np.ascontiguousarray(Grow.T)
-        g1 = np.tile(np.abs(Grow).sum(axis=1), R)
+        g1 = np.tile(np.r_[np.abs(Grow).sum(axis=1), np.ones(nfr - nf)], R)
         room = (np.minimum(self.hu_grid, -self.hl_grid) / g1).min(axis=1)  # per grid point
         room_k = np.lib.stride_tricks.sliding_window_view(room, N).min(axis=1) * (1 - 1e-6)
         thrust_room = np.full(n, -1.0)
@@ -284,7 +306,7 @@ class TrackingQP:
         self.xshift = shift([(0, nxr, N + 1), (iu(0), nu, N), (is_(1), nk, N)])
         # duals: init ← dyn[0] (the costate moves down one stage), dyn[k] ← dyn[k+1], …
         yinit = r_dyn + np.arange(nxr)
-        self.yshift = np.concatenate([yinit, shift([(r_dyn, nxr, N), (r_in, R * nf, N), (r_ko, nk, N),
+        self.yshift = np.concatenate([yinit, shift([(r_dyn, nxr, N), (r_in, R * nfr, N), (r_ko, nk, N),
                                                     (r_sb, nk, N)])])
 
     def clip_bounds(self, big: float) -> None:

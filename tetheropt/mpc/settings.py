@@ -11,6 +11,11 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     thrust_facets = 14        # facets of the polyhedral inner approximation of each robot's thrust ball
     thrust_margin = 1e-3      # the polytope is scaled to (1 − margin)·max_thrust_n (OSQP's tolerance)
     keep_out_penalty = 1e2    # exact L1 penalty on the keep-out slack, per m (exact above the multiplier)
+    tension_weight = 1.0      # reel-in plans: R on the arms' tension deviation from the plan's, per N²
+    reel_penalty = 1e3        # reel-in plans: exact L1 penalty on the reel rows' slacks (reel rate
+                              # beyond reels.max_rate_m_s, per m/s; arm below reels.min_length_m, per m)
+    grip_arm_distance_m = 0.05  # reel-in plans: a robot's gripper is armed within this of its
+                              # docking point (and slower over the surface than robots.grip_max_speed_m_s)
     accept_inaccurate = false # accept OSQP's "solved inaccurate" (else: fall back to the LQR)
     warm_start = "predict"    # "predict" (the no-active-row solution when it satisfies every row,
                               # else "shift"), "shift" (previous solution moved one stage),
@@ -69,6 +74,9 @@ class MPCSettings:
     thrust_facets: int = 14
     thrust_margin: float = Field(1e-3, ge=0, lt=0.5)
     keep_out_penalty: float = Field(1e2, gt=0)
+    tension_weight: float = Field(1.0, gt=0)
+    reel_penalty: float = Field(1e3, gt=0)
+    grip_arm_distance_m: float = Field(0.05, gt=0)
     accept_inaccurate: bool = False
     warm_start: Literal["predict", "shift", "previous", "none"] = "predict"
     predicted_check_termination: int = Field(1, ge=1)

@@ -74,6 +74,7 @@ from .linearise import interval_params, linearise, lqr, plan_model, reference, r
 from .plan_check import PlanMismatch, check_plan
 from .predictor import Predictor
 from .qp_assembly import KEEP_OUT_OFF_M, KeepOut, TrackingQP
+from .reel_model import ReelRows
 from .settings import DEFAULT_FILE, SettingsError, load_settings
 
 __all__ = ["KEEP_OUT_OFF_M", "PlanMismatch", "Tracker", "check_plan", "plan_model"]
@@ -116,8 +117,9 @@ class Tracker:
         t_build = time.perf_counter()
         model = self.model = plan_model(problem, plan, dt)
         R = self.robots = plan.robots
+        self.reel = plan.kind == "reel-in"
         self.fmax = float(problem.robots.max_thrust_n)
-        self.nxr, self.nu = 6 * R, 3 * R
+        self.nxr, self.nu = 6 * R, (4 if self.reel else 3) * R
         self._ridx, self._tidx = state_indices(model, R)
         self.J = plan.intervals
         self.p, self.p_int = interval_params(model, plan)
@@ -125,13 +127,21 @@ class Tracker:
         ref = reference(plan, model, self.p_int, dt, self.K, N, self.relative)
         self.jk, self.u_int, self.u_ref, self.t_grid = ref.jk, ref.u_int, ref.u_ref, ref.t_grid
         self.x_ref, self.y_ref, self.defect = ref.x_ref, ref.y_ref, ref.defect
-        self.A, self.B, self.lin_index = linearise(plan, model, dt, self.u_int, self.p_int, self._ridx)
-        self.Q, self.R = weights(s, R)
+        self.A, self.B, self.lin_index = linearise(plan, model, dt, self.u_int, self.p_int, self._ridx,
+                                                   self._tidx if self.reel else None)
+        self.Q, self.R = weights(s, R, R if self.reel else 0)
         self.S, self.Kgain = lqr(self.A, self.B, self.Q, self.R)
-        ko = self.keep_out = KeepOut(plan, problem, self.relative, self.y_ref, self.t_grid, self.jk, N)
+        if self.reel:  # the reel rows (rate, length) in the keep-out rows' place; tension bounds on the inputs
+            ko = self.keep_out = ReelRows(plan, model, self.x_ref, self.jk, N)
+            fixed = ~ko.live
+            tension = (float(plan.meta["min_tension_n"]), float(plan.meta["max_tension_n"]), fixed)
+            penalty = s.reel_penalty
+        else:
+            ko = self.keep_out = KeepOut(plan, problem, self.relative, self.y_ref, self.t_grid, self.jk, N)
+            tension = penalty = None
         self.centroid, self.nk, self.ko_normal = ko.centroid, ko.nk, ko.normal
         q = self.qp = TrackingQP(s, N, R, self.fmax, self.A, self.B, self.S, self.Q, self.R, self.u_int, self.jk,
-                                 self.lin_index, self.defect, ko)
+                                 self.lin_index, self.defect, ko, tension, penalty)
         self.G, self.h_unit, self.G_rows, self.two_sided = q.G, q.h_unit, q.G_rows, q.two_sided
         self.h_int, self.hl_int = q.h_int, q.hl_int
         self.nz, self.m, self.rows, self.cols = q.nz, q.m, q.rows, q.cols
@@ -154,11 +164,21 @@ class Tracker:
         self._dy = np.empty(self.nxr)  # the step's deviation (the compiled step writes it)
         self._ct = self._ct_iterating = self._qp.check_termination
         self._ct_predicted = int(s.predicted_check_termination)
-        self._ws_mode = s.warm_start
+        # a reel-in's window rides its plan's tension and rate bounds: the prediction with no row
+        # active is not built for it (its thrust check knows thrust rows only); it shifts instead
+        self._ws_mode = "shift" if self.reel and s.warm_start == "predict" else s.warm_start
         self._accept_status = (1, 2) if s.accept_inaccurate else (1,)  # OSQP's solved (, inaccurate)
         self._fmax2 = self.fmax * self.fmax * (1 - 1e-12)  # below: no robot's command can be clipped
         self._T_end = plan.duration_s - 1e-9
-        if s.warm_start == "predict" and q.uniform[0]:
+        if self.reel:
+            m = plan.meta
+            self.dock_body = np.asarray(m["docking_points_body_m"], float).reshape(R, 3)
+            self.v_max = float(m["max_reel_rate_m_s"])
+            self.grip_speed = float(problem.robots.grip_max_speed_m_s)
+            self.grip_distance = float(s.grip_arm_distance_m)
+            self._n_orbit = float(problem.orbit.mean_motion_rad_s)
+            self._iy1 = slice(self.nxr, 2 * self.nxr)  # δy_1 in the QP's variables
+        if self._ws_mode == "predict" and q.uniform[0]:
             self.predictor.kkt(int(q.lin_grid[0]))  # the first window's, at build time
         self._compile_step()
         self.build_s = time.perf_counter() - t_build
@@ -318,7 +338,7 @@ class Tracker:
         if ok:
             smax, self._cmd_f2 = kernels.take_solution(self._qp.x, self._qp.y, self._x_buf, self._y_buf,
                                                        self._s_cols.start, self._s_cols.stop, self._du0.start,
-                                                       self.u_ref[k], self._cmd)
+                                                       self.u_ref[k], self._cmd, 3 * self.robots)
             ok = smax == smax  # not NaN: every entry finite
         if ok:
             self._x_prev, self._y_prev = self._x_buf, self._y_buf
@@ -358,13 +378,15 @@ class Tracker:
         obs = (y[:3 * R].reshape(R, 3).copy(), y[3 * R:].reshape(R, 3).copy(), np.zeros(3), np.zeros(3))
         self._prepare(0, *obs)
         kernels.take_solution(np.zeros(self.nz), np.zeros(self.m), self._x_buf, self._y_buf, 0, 0, self._du0.start,
-                              self.u_ref[0], np.empty(self.nu))
+                              self.u_ref[0], np.empty(self.nu), 3 * R)
         if self._ws_mode == "predict":  # the path of windows that are not predicted
             kernels.deviation(*obs, y, self._dy)
             kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, 0, self.N, *self._ko_table(0),
                                 self._r_ko, self._n_ko)
 
     def __call__(self, t: float, obs) -> np.ndarray:
+        if self.reel:
+            return self._reel_call(t, obs)
         tau = float(t) - self.t0
         if tau < -1e-9 or tau >= self._T_end:
             return np.zeros((self.robots, 3))
@@ -395,6 +417,79 @@ class Tracker:
         self._last_k, self._last_cmd = k, cmd
         self._step_s.append(time.perf_counter() - t_start)
         return cmd.copy()
+
+    # ---- reel-in -----------------------------------------------------------------------------
+    def _reel_move(self, k: int, obs) -> None:
+        """The MPC move at grid index ``k`` of a reel-in: the thrust ``u_ref + δF_0`` (clipped to
+        the ball) and the reel rates at the step's start and end, ``w(δy_0)`` and ``w(δy_1)`` of the
+        QP's prediction (linearised as its rows), into ``self._reel``."""
+        R, nt = self.robots, 3 * self.robots
+        dy = self._dy
+        code = self._prepare(k, obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel)
+        j = self.jk[k]
+        if code == kernels.NOT_FINITE:
+            self.fallbacks += 1
+            du = np.zeros(self.nu)
+            dy0 = dy1 = np.zeros(self.nxr)
+        else:
+            self._update_bounds()
+            dy0 = dy.copy()
+            if self._solve_loaded(k, dy, False):
+                du = self._cmd - self.u_ref[k]
+                dy1 = self._x_buf[self._iy1].copy()
+            else:
+                du = self._fallback(k, dy)
+                dy1 = self.A[j] @ dy + self.B[j] @ du + self.defect[k]
+        F = (self.u_ref[k, :nt] + du[:nt]).reshape(R, 3)
+        norm = np.sqrt(np.einsum("ra,ra->r", F, F))
+        over = norm > self.fmax
+        if over.any():  # only the fallback or OSQP's tolerance can get here; counted
+            self.clipped += int(over.sum())
+            F[over] *= (self.fmax / norm[over])[:, None]
+        rows = self.keep_out
+        self._reel = (k, F, rows.rates(j, k, dy0), rows.rates(j, k + 1, dy1))
+
+    def grip_armed(self, obs) -> np.ndarray:
+        """(R,) 1 where a robot's gripper is armed: it grips already, or its centre is within
+        ``mpc.grip_arm_distance_m`` of its docking point (the plan's body point carried by the
+        observed target) and slower over the surface there than ``robots.grip_max_speed_m_s``."""
+        from ..orbit import quat_matrix
+
+        q = np.asarray(obs.target_quat, float)
+        Rm = quat_matrix(q / np.linalg.norm(q))
+        Om = Rm @ np.asarray(obs.target_omega, float)  # relative to LVLH, LVLH axes
+        rel = np.asarray(obs.robot_pos) - obs.target_pos
+        miss = rel - self.dock_body @ Rm.T
+        v_rel = np.asarray(obs.robot_vel) - (obs.target_vel + np.cross(Om, rel))
+        near = (np.linalg.norm(miss, axis=1) <= self.grip_distance) & \
+            (np.linalg.norm(v_rel, axis=1) < self.grip_speed)
+        return (near | (np.asarray(obs.grip) != 0)).astype(np.int64)
+
+    def _reel_call(self, t: float, obs):
+        """A reel-in's :class:`~tetheropt.sim.Command`: thrust, reel rate (interpolated between the
+        MPC move's start and end rates, within ``reels.max_rate_m_s``) and the grippers
+        (:meth:`grip_armed`); a robot that grips holds (no thrust, reel held); before the start and
+        after the plan's end no thrust and the reels held, grippers armed."""
+        from ..sim.simulator import Command
+
+        R = self.robots
+        tau = float(t) - self.t0
+        k = int(math.floor(tau / self.dt + 1e-6))
+        if tau < -1e-9 or tau >= self._T_end or k >= self.K:
+            return Command(thrust=np.zeros((R, 3)), reel_rate=np.zeros(R), grip=np.ones(R, np.int64))
+        if k != self._last_k:
+            t_start = time.perf_counter()
+            self._reel_move(k, obs)
+            self._last_k = k
+            self._step_s.append(time.perf_counter() - t_start)
+        _, F, w0, w1 = self._reel
+        a = min(max(tau / self.dt - k, 0.0), 1.0)
+        w = np.clip(w0 + a * (w1 - w0), -self.v_max, self.v_max)
+        F = F.copy()
+        grip = self.grip_armed(obs)
+        held = np.asarray(obs.grip) != 0
+        F[held], w[held] = 0.0, 0.0
+        return Command(thrust=F, reel_rate=w, grip=grip)
 
     # ---- reporting ---------------------------------------------------------------------------
     @property
