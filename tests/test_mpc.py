@@ -210,7 +210,7 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
     the plan fail with the key path and the reason, in the format of problem files."""
     f = tmp_path / "mpc.toml"
     f.write_text("[mpc]\nhorizn = 30\n")
-    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate, horizon,"):
+    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate, grip_arm_distance_m, horizon,"):
         load_settings(f)
     f.write_text("[mpc]\nhorizon = 0\n")
     with pytest.raises(SettingsError, match=r"^mpc\.horizon: must be >= 1 \(got 0\)$"):
@@ -219,7 +219,7 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
         load_settings({"osqp": {"eps_abss": 1e-3}})
     with pytest.raises(SettingsError, match=r"^osqp\.max_iter: rejected by OSQP"):
         load_settings({"osqp": {"max_iter": -1}})
-    with pytest.raises(SettingsError, match=r"^solver: unknown key \(allowed here: mpc, osqp\)$"):
+    with pytest.raises(SettingsError, match=r"^solver: unknown key \(allowed here: mpc, osqp, reel_in\)$"):
         load_settings({"solver": {}})
     with pytest.raises(SettingsError, match=r"^mpc\.source: unknown key"):
         load_settings({"mpc": {"source": "x"}})
@@ -235,6 +235,10 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
         load_settings({"mpc": {"velocity_weight": float("nan")}})
     with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key"):
         load_settings(None).with_values(horizn=3)
+    with pytest.raises(SettingsError, match=r"^reel_in\.horizn: unknown key"):
+        load_settings({"reel_in": {"horizn": 3}})
+    with pytest.raises(SettingsError, match=r"^reel_in\.tension_weight: must be > 0\.0 \(got -1\)$"):
+        load_settings({"reel_in": {"tension_weight": -1}})
     with pytest.raises(SettingsError, match=r"mpc\.horizon: 600 stages .* longer than the plan \(10 s\)"):
         Tracker(problem, plan, {"mpc": {"horizon": 600}})
     with pytest.raises(SettingsError, match=r"mpc\.rate_hz"):

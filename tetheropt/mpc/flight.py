@@ -26,7 +26,8 @@ from .tracker import Tracker
 class Flight:
     """One flight: ``metrics`` (verify's miss and capture metrics + tracking numbers), the
     simulator's ``trajectory``, the controller's ``commands`` and the ``delivered`` thrust
-    (both (n, R, 3) N at the control instants ``times``), the ``tracker`` (or None)."""
+    (both (n, R, 3) N at the control instants ``times``), the ``tracker`` (or None); a reel-in's
+    commanded ``reel_rates``."""
 
     mode: str
     metrics: dict
@@ -37,6 +38,7 @@ class Flight:
     tracker: object = None
     tracking_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tracking_error_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n, R) m
+    reel_rates: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n, R) m/s, a reel-in's commands
 
 
 def tracking_error(tracker, traj) -> tuple[np.ndarray, np.ndarray]:
@@ -53,8 +55,9 @@ def tracking_error(tracker, traj) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = True, progress: bool = False,
-        capture_window_s: float | None = None, tracker=None) -> Flight:
-    """Fly ``plan`` in the simulator from the approach start through the capture window.
+        capture_window_s: float | None = None, tracker=None, start=None, hold_s: float | None = None) -> Flight:
+    """Fly ``plan`` in the simulator from the approach start through the capture window (a
+    reel-in plan: from ``start``, :func:`fly_reel_in`).
 
     ``controller``: ``"mpc"`` (a :class:`~tetheropt.mpc.Tracker` with ``settings``, or the given
     ``tracker``), ``"open-loop"`` (the plan's thrust), or any ``controller(t, obs)``.
@@ -63,6 +66,12 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
     :func:`tetheropt.plan.verify` plus ``mode``, ``delta_v_m_s`` (per robot, delivered),
     ``plan_delta_v_m_s``, ``actuator_saturations``, ``max_command_n``, tracking-error summary and,
     under the tracker, its solve-time statistics (``mpc_*``)."""
+    if plan.kind == "reel-in":
+        if disturbed and DisturbedCase(problem).any:
+            raise TetheroptError("fly: a reel-in flight is flown without [disturbances] (the navigation and thruster"
+                                 " errors wrap thrust arrays, not a reel-in's Command): pass disturbed=False")
+        return fly_reel_in(plan, problem, controller, start=start, settings=settings, tracker=tracker,
+                           progress=progress, **({} if hold_s is None else {"hold_s": hold_s}))
     check_plan(plan, problem)
     if controller == "mpc":
         mode = "closed-loop"
@@ -119,3 +128,75 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         for k, v in tracker.stats().items():
             metrics[f"mpc_{k}"] = v
     return Flight(mode, metrics, traj, times, cmds, dlv, tracker if mode == "closed-loop" else None, te_t, te)
+
+
+class _Recorded:
+    """A reel-in controller whose Commands are kept: ``(t, Command)`` per call."""
+
+    def __init__(self, controller):
+        self.controller, self.calls = controller, []
+
+    def __call__(self, t, obs):
+        cmd = self.controller(t, obs)
+        self.calls.append((float(t), cmd))
+        return cmd
+
+
+def fly_reel_in(plan, problem, controller="mpc", *, start=None, settings=None, tracker=None, progress: bool = False,
+                hold_s: float | None = None) -> Flight:
+    """Fly a reel-in ``plan`` from ``start`` (a Simulator, a ``(trajectory, t_s)`` pair or a
+    :class:`~tetheropt.plan.ReelInStart` read from a simulator; default: the plan's own start)
+    under the tracker (``"mpc"``, with ``settings`` or the given ``tracker``), open loop
+    (``"open-loop"``) or any ``controller(t, obs) -> Command``, through
+    :func:`tetheropt.plan.verification.fly_plan`: ``flight.metrics`` has every key of
+    :func:`tetheropt.plan.verification.verify_reel_in` plus ``mode``, ``sim_reel_tension_max_n``
+    (per robot, at its reel, the largest over the control instants), the tracking error against
+    the tracker's reference and, under the tracker, its statistics (``mpc_*``);
+    ``flight.commands`` the thrust commanded, ``flight.reel_rates`` (n, R) m/s."""
+    from ..plan.verification import REEL_IN_HOLD_S
+
+    check_plan(plan, problem)
+    t0 = float(plan.meta.get("start_time_s", 0.0))
+    if controller == "mpc":
+        mode = "closed-loop"
+        if tracker is None:
+            tracker = Tracker(problem, plan, settings, t0=t0) if settings is not None else Tracker(problem, plan, t0=t0)
+        else:
+            tracker.reset()
+        ctl = tracker
+    elif controller == "open-loop":
+        mode, ctl = "open-loop", open_loop(plan, t0=t0)
+    elif callable(controller):
+        mode, ctl = "custom", controller
+    else:
+        raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
+    rec = _Recorded(ctl)
+    tensions: list = []
+
+    def observed(t, obs):
+        tensions.append(np.asarray(obs.reel_tension, float).copy())
+        return rec(t, obs)
+
+    metrics, traj = fly_plan(plan, problem, observed, start=start, progress=progress,
+                             hold_s=REEL_IN_HOLD_S if hold_s is None else float(hold_s))
+    R = plan.robots
+    times = np.array([c[0] for c in rec.calls])
+    cmds = np.array([np.asarray(c[1].thrust, float) for c in rec.calls]).reshape(len(times), R, 3)
+    rates = np.array([np.asarray(c[1].reel_rate, float) for c in rec.calls]).reshape(len(times), R)
+    metrics = dict(metrics)
+    metrics.update({"mode": mode, "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
+                    "sim_reel_tension_max_n": (np.max(tensions, axis=0).tolist() if tensions else [0.0] * R)})
+    ref = tracker
+    if ref is None:
+        try:
+            ref = Tracker(problem, plan, settings, t0=t0) if settings is not None else Tracker(problem, plan, t0=t0)
+        except TetheroptError:
+            ref = None
+    te_t, te = (tracking_error(ref, traj) if ref is not None else (np.zeros(0), np.zeros((0, R))))
+    if te.size:
+        metrics["tracking_error_max_m"] = float(te.max())
+        metrics["tracking_error_rms_m"] = float(np.sqrt(np.mean(te ** 2)))
+    if mode == "closed-loop":
+        for k, v in tracker.stats().items():
+            metrics[f"mpc_{k}"] = v
+    return Flight(mode, metrics, traj, times, cmds, cmds, tracker if mode == "closed-loop" else None, te_t, te, rates)

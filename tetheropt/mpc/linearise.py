@@ -19,7 +19,6 @@ import numpy as np
 
 from .plan_check import PlanMismatch
 
-HOLD_DOCKED = False
 SAME_ATOL = 1e-11  # linearisations of two plan intervals closer than this (× largest entry) are merged
 
 
@@ -131,30 +130,10 @@ def reference(plan, model, p_int: np.ndarray, dt: float, K: int, N: int, relativ
             xr[k] = node_x[j] if tau < 1e-12 else np.asarray(step(node_x[j], u_int[j], p_int[j], tau)).ravel()
         else:
             xr[k] = np.asarray(step(xr[k - 1], u_int[j], p_int[j], dt)).ravel()
-    if plan.kind == "reel-in" and HOLD_DOCKED:
-        _hold_docked(plan, xr, jk == J)
     y_ref = relative(xr)
     xn = np.asarray(step.map(n)(xr.T, u_ref.T, p_int[jk].T, dt)).T
     defect = relative(xn)[:-1] - y_ref[1:]  # (n−1, 6R)
     return Reference(jk, u_int, u_ref, xr, y_ref, defect, tk)
-
-
-def _hold_docked(plan, xr: np.ndarray, past: np.ndarray) -> None:
-    """Past a reel-in plan's end the robots hold their docking points: each robot at its
-    body-frame point carried by the target's coast, moving with the target's surface there."""
-    from ..orbit import quat_matrix
-
-    R = plan.robots
-    y_b = np.asarray(plan.meta["docking_points_body_m"], float).reshape(R, 3)
-    n = float(plan.meta.get("mean_motion_rad_s", 0.0))
-    o = 6 * R
-    for k in np.nonzero(past)[0]:
-        c, V, q, w = xr[k, o:o + 3], xr[k, o + 3:o + 6], xr[k, o + 6:o + 10], xr[k, o + 10:o + 13]
-        Rm = quat_matrix(q / np.linalg.norm(q))
-        Om = Rm @ w - np.array([0.0, 0.0, n])  # relative to LVLH, LVLH axes
-        ry = y_b @ Rm.T
-        xr[k, :3 * R] = (c + ry).ravel()
-        xr[k, 3 * R:o] = (V + np.cross(Om, ry)).ravel()
 
 
 def linearise(plan, model, dt: float, u_int: np.ndarray, p_int: np.ndarray,

@@ -29,6 +29,15 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     [osqp]                    # passed to OSQP's setup(); names checked against OSQP itself
     eps_abs = 1e-4
     ...
+
+    [reel_in]                 # [mpc] keys for reel-in plans, over REEL_IN_MPC (below) over [mpc]
+    position_weight = 1e4
+    ...
+
+A reel-in lasts seconds and docks within centimetres on a robot of 1 N thrust: it is tracked
+with stiffer weights and a shorter horizon than a 600 s approach (:data:`REEL_IN_MPC`, measured on
+the tests' single robot reeled over a cube's edge: docking 1.7 mm from a +5 cm/s lateral kick
+against 4.7 cm under the approach's weights); :meth:`MPCSettings.for_plan` applies them.
 """
 
 from __future__ import annotations
@@ -44,6 +53,8 @@ from ..errors import ProblemError
 from ..problem import format_validation_error, read_toml, unknown_key_error
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
+REEL_IN_MPC = {"horizon": 15, "position_weight": 1e4, "velocity_weight": 1e3, "thrust_weight": 1.0,
+               "tension_weight": 1.0}
 FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 WARM_STARTS = ("predict", "shift", "previous", "none")
 OSQP_BINDINGS = ("auto", "c", "python")
@@ -82,6 +93,7 @@ class MPCSettings:
     predicted_check_termination: int = Field(1, ge=1)
     osqp_binding: Literal["auto", "c", "python"] = "auto"
     osqp: dict[str, Any] = Field(default_factory=lambda: dict(DEFAULT_OSQP))
+    reel_in: dict[str, Any] = Field(default_factory=lambda: dict(REEL_IN_MPC))
     source: str = "defaults"
 
     @field_validator("thrust_facets")
@@ -113,17 +125,26 @@ class MPCSettings:
         return 1.0 / self.rate_hz
 
     def with_values(self, **kw) -> "MPCSettings":
-        """A copy with ``mpc`` keys changed (``osqp={...}`` merges into the OSQP options), validated."""
+        """A copy with ``mpc`` keys changed (``osqp={...}`` merges into the OSQP options,
+        ``reel_in={...}`` into the reel-in's keys), validated."""
         osqp = dict(self.osqp)
         osqp.update(kw.pop("osqp", {}) or {})
-        return _validated({**self.to_dict()["mpc"], **kw}, osqp, self.source)
+        reel = dict(self.reel_in)
+        reel.update(kw.pop("reel_in", {}) or {})
+        return _validated({**self.to_dict()["mpc"], **kw}, osqp, self.source, reel)
+
+    def for_plan(self, kind: str) -> "MPCSettings":
+        """The settings a plan of ``kind`` is tracked with: these, with the ``reel_in`` keys for a
+        reel-in."""
+        return self.with_values(**self.reel_in) if kind == "reel-in" else self
 
     def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("osqp", "source")}
-        return {"mpc": d, "osqp": dict(self.osqp), "source": self.source}
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _NOT_MPC}
+        return {"mpc": d, "osqp": dict(self.osqp), "reel_in": dict(self.reel_in), "source": self.source}
 
 
-MPC_KEYS = sorted(f.name for f in dataclasses.fields(MPCSettings) if f.name not in ("osqp", "source"))
+_NOT_MPC = ("osqp", "reel_in", "source")
+MPC_KEYS = sorted(f.name for f in dataclasses.fields(MPCSettings) if f.name not in _NOT_MPC)
 
 
 class SettingsFile(BaseModel):
@@ -132,20 +153,32 @@ class SettingsFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     mpc: dict[str, Any] = {}  # the keys of MPCSettings
     osqp: dict[str, Any] = {}  # OSQP's own options, judged by OSQP
+    reel_in: dict[str, Any] = {}  # [mpc] keys for reel-in plans (over REEL_IN_MPC)
 
 
-def _validated(mpc: Mapping[str, Any], osqp: dict, source: str) -> MPCSettings:
-    """:class:`MPCSettings` from the ``[mpc]`` keys, the OSQP options and the source, or the first
-    error as :class:`SettingsError` (``mpc.<key>`` for the ``[mpc]`` keys)."""
+def _validated(mpc: Mapping[str, Any], osqp: dict, source: str, reel_in: Mapping[str, Any] | None = None) -> MPCSettings:
+    """:class:`MPCSettings` from the ``[mpc]`` keys, the OSQP options, the source and the
+    ``[reel_in]`` keys (default :data:`REEL_IN_MPC`), or the first error as :class:`SettingsError`
+    (``mpc.<key>`` for the ``[mpc]`` keys, ``reel_in.<key>`` for the reel-in's)."""
     for key in mpc:
         if key not in MPC_KEYS:
             raise SettingsError(f"mpc.{key}", f"unknown key (allowed here: {', '.join(MPC_KEYS)})")
+    reel = dict(REEL_IN_MPC if reel_in is None else reel_in)
+    for key in reel:
+        if key not in MPC_KEYS:
+            raise SettingsError(f"reel_in.{key}", f"unknown key (allowed here: {', '.join(MPC_KEYS)})")
     try:
-        return MPCSettings(**mpc, osqp=osqp, source=source)
+        out = MPCSettings(**mpc, osqp=osqp, reel_in=reel, source=source)
     except ValidationError as exc:
         err = max(exc.errors(), key=lambda e: len(e["loc"]))
         prefix = "" if err["loc"] and err["loc"][0] in ("osqp", "source") else "mpc."
         raise format_validation_error(err, SettingsError, prefix) from None
+    try:  # the reel-in's values, judged as [mpc] keys
+        MPCSettings(**{**mpc, **reel}, osqp=osqp, source=source)
+    except ValidationError as exc:
+        err = max(exc.errors(), key=lambda e: len(e["loc"]))
+        raise format_validation_error(err, SettingsError, "reel_in.") from None
+    return out
 
 
 def _check_osqp(options: Mapping[str, Any]) -> None:
@@ -194,4 +227,4 @@ def load_settings(source: str | Path | Mapping | MPCSettings | None = DEFAULT_FI
         file = SettingsFile.model_validate(data)
     except ValidationError as exc:
         raise format_validation_error(exc, SettingsError) from None
-    return _validated(file.mpc, {**DEFAULT_OSQP, **file.osqp}, name)
+    return _validated(file.mpc, {**DEFAULT_OSQP, **file.osqp}, name, {**REEL_IN_MPC, **file.reel_in})

@@ -101,7 +101,7 @@ class Tracker:
     """
 
     def __init__(self, problem, plan, settings=DEFAULT_FILE, *, t0: float = 0.0):
-        s = load_settings(settings)
+        s = load_settings(settings).for_plan(plan.kind)
         self.settings, self.problem, self.plan, self.t0 = s, problem, plan, float(t0)
         check_plan(plan, problem)
         dt = self.dt = s.dt_s
@@ -110,9 +110,14 @@ class Tracker:
         if N * dt > T + 1e-9:
             raise SettingsError("mpc.horizon", f"{N} stages × {dt:g} s = {N * dt:g} s is longer than the plan"
                                 f" ({T:g} s); use at most {int(T / dt + 1e-9)} stages")
-        ratio = problem.sim.control_rate_hz / s.rate_hz
+        rate = problem.sim.control_rate_hz
+        if plan.kind == "reel-in":  # (flown at the reel-in's command rate: plan.verification)
+            from ..plan.verification import REEL_IN_CONTROL_RATE_HZ
+
+            rate = max(rate, REEL_IN_CONTROL_RATE_HZ)
+        ratio = rate / s.rate_hz
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-            raise SettingsError("mpc.rate_hz", f"sim.control_rate_hz = {problem.sim.control_rate_hz:g} must be an"
+            raise SettingsError("mpc.rate_hz", f"the control rate {rate:g} Hz (sim.control_rate_hz) must be an"
                                 f" integer multiple of mpc.rate_hz = {s.rate_hz:g}")
         t_build = time.perf_counter()
         model = self.model = plan_model(problem, plan, dt)
