@@ -52,6 +52,8 @@ def check_plan(plan, problem) -> None:
 
     if plan.kind == "reel-in":
         return _check_reel_in(plan, problem)
+    if plan.kind != "approach":
+        raise PlanMismatch(f"plan kind: {plan.kind!r}, the tracker tracks 'approach' and 'reel-in' plans")
     if problem.approach is None:
         raise PlanMismatch("the problem has no [approach] section: nothing to track")
     meta, a = plan.meta, problem.approach
@@ -62,8 +64,6 @@ def check_plan(plan, problem) -> None:
         if pv.shape != qv.shape or not np.allclose(pv, qv, rtol=rtol, atol=atol):
             bad.append(f"{key}: plan {np.round(pv, 12).tolist()} vs problem {np.round(qv, 12).tolist()}")
 
-    if plan.kind != "approach":
-        bad.append(f"plan kind: {plan.kind!r}, the tracker tracks 'approach' and 'reel-in' plans")
     if plan.robots != problem.robots.count:
         bad.append(f"robots.count: plan {plan.robots} vs problem {problem.robots.count}")
         raise PlanMismatch("plan does not match the problem: " + "; ".join(bad))
