@@ -10,6 +10,14 @@ case, "saturating", releases the 4 robots 20 m / 0.2 m/s off (sigma) at horizon 
 rows bind for the first steps, the prediction is refused and OSQP iterates from the shifted
 previous solution.
 
+Case "reel-in": the tracker on a reel-in plan (tests/test_reel_in_tracking.py's start: robot 1
+reeled over the cube's edge onto its docking point, robot 0 gripping; 12 tracked states, 8 inputs:
+thrust and arm tension, the reel rows in the keep-out rows' place; settings [reel_in]: horizon 15),
+flown in the simulator itself (the plan's reduced model is not the plant's, so the plant cannot
+be the tracker's own model) from four starts: the plan's, robot 1 kicked 5 cm/s across its arm,
+that with a 20 N pre-load, the pre-load alone; 80 MPC steps each, the twins replaying after each
+flight; no cvxpy column (its baseline is written for thrust-only windows of one linearisation).
+
 Columns, all measured in the same run, per step, ms:
 
 - ``tracker``: the whole ``tracker(t, observation)`` call (deviation, vector updates, matrix
@@ -343,6 +351,78 @@ class CvxpyMPC:
         return self.U[0].value
 
 
+REEL_IN_STARTS = ({}, {"kick_m_s": (0.0, 0.0, 0.05)}, {"kick_m_s": (0.0, 0.0, 0.05), "preload_n": 20.0},
+                  {"preload_n": 20.0})
+
+
+def run_reel_in(settings=None, flights: int = 4) -> dict:
+    """The "reel-in" case (module docstring): one row."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_reel_in_tracking import hanging, line_problem
+
+    from tetheropt.mpc import Tracker, load_settings
+    from tetheropt.plan import reel_in, verify
+
+    base = load_settings(settings or ROOT / "solvers" / "osqp_mpc.toml")
+    problem = line_problem()
+    sim, dock = hanging(problem)
+    plan = reel_in(problem, sim, docking_points=[[0.0, 0.0, 0.0], dock], objective="energy")
+    tr = Tracker(problem, plan, base, t0=sim.state.t)
+    P0, A0, l0, u0 = tr.qp.P.copy(), tr.qp.A.copy(), tr.qp.l.copy(), tr.qp.u.copy()
+    rec = StepRecorder(tr)
+    bare, plain = TwinOSQP(tr, P0, A0, l0, u0, True), TwinOSQP(tr, P0, A0, l0, u0, False)
+    step_s, solve_s, iters, misses, first = [], [], [], [], []
+
+    def recording(t, obs):
+        k0 = tr._last_k
+        cmd = tr(t, obs)
+        if tr._last_k != k0 and tr._last_k is not None and len(tr.step_times_s) > len(rec.steps):
+            rec.step(tr._cmd - tr.u_ref[tr._last_k])
+        return cmd
+
+    for i in range(flights):
+        start, _ = hanging(problem, **REEL_IN_STARTS[i % len(REEL_IN_STARTS)])
+        tr.reset()
+        rec.steps = []
+        gc.collect()
+        gc.freeze()
+        rep = verify(plan, problem, recording, start=start)
+        gc.unfreeze()
+        n0 = len(bare.solve_s)
+        bare.replay(rec.steps)
+        plain.replay(rec.steps)
+        first.append(len(step_s))  # each flight's first step follows the other passes (caches cold): left out
+        step_s += tr.step_times_s
+        solve_s += tr.solve_times_s
+        iters += tr.iterations
+        misses.append(rep["docking_miss_m"][1])
+        assert len(bare.solve_s) - n0 == len(tr.step_times_s) == len(tr.solve_times_s)
+    keep = np.ones(len(step_s), bool)
+    keep[first] = False
+    step_a, solve_a = np.asarray(step_s)[keep], np.asarray(solve_s)[keep]
+    bare_a, plain_a = np.asarray(bare.solve_s)[keep], np.asarray(plain.solve_s)[keep]
+    row = {"scenario": "reel-in", "robots": tr.robots, "states": tr.nxr, "inputs": tr.nu, "horizon": tr.N,
+           "steps": int(keep.sum()), "block": len(step_s) // flights, "variables": tr.nz, "constraints": tr.m,
+           "tracker_median_ms": pct(step_a, 50), "tracker_p99_ms": pct(step_a, 99), "bare_median_ms": pct(bare_a, 50),
+           "bare_p99_ms": pct(bare_a, 99), "own_solve_median_ms": pct(solve_a, 50),
+           "bare_iterations_equal": bare.iters == iters, "bare_move_diff_max_n": float(max(bare.move_diff, default=float("nan"))),
+           "osqp_binding": type(tr.solver).__name__, "iterations_median": float(np.median(iters)),
+           "iterations_p99": float(np.percentile(iters, 99)), "failures": tr.fallbacks,
+           "warm_start": "shift", "check_termination": tr.settings.osqp.get("check_termination"),
+           "docking_miss_m": misses}
+    row["overhead_median_ms"] = pct(step_a - solve_a, 50)
+    row["overhead_p99_ms"] = pct(step_a - solve_a, 99)
+    row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
+    row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
+    row["plain_median_ms"] = pct(plain_a, 50)
+    row["plain_p99_ms"] = pct(plain_a, 99)
+    row["plain_iterations_median"] = float(np.median(plain.iters))
+    row["tracker_over_plain_median"] = row["tracker_median_ms"] / row["plain_median_ms"]
+    row["tracker_over_plain_p99"] = row["tracker_p99_ms"] / row["plain_p99_ms"]
+    row["plain_move_diff_max_n"] = float(max(plain.move_diff, default=float("nan")))
+    return row
+
+
 def pct(v, p):
     return float(np.percentile(np.asarray(v) * 1e3, p))
 
@@ -465,9 +545,15 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=500, help="MPC steps per case (default 500)")
     ap.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy baseline")
     ap.add_argument("--settings", default=None, help="MPC settings file (default solvers/osqp_mpc.toml)")
+    ap.add_argument("--reel-in-only", action="store_true", help="only the reel-in case")
+    ap.add_argument("--reel-in-flights", type=int, default=4, help="simulated flights of the reel-in case (default 4)")
     args = ap.parse_args(argv)
-    rows = run(args.steps, cvx=not args.no_cvxpy, settings=args.settings)
-    out = ROOT / "benchmarks" / "results" / "mpc_step.json"
+    rows = [] if args.reel_in_only else run(args.steps, cvx=not args.no_cvxpy, settings=args.settings)
+    rows.append(run_reel_in(args.settings, args.reel_in_flights))
+    print_row(rows[-1], header=len(rows) == 1)
+    print(f"reel-in docking misses (m): {np.round(rows[-1]['docking_miss_m'], 4).tolist()}, bare iterations equal:"
+          f" {rows[-1]['bare_iterations_equal']}")
+    out = ROOT / "benchmarks" / "results" / ("mpc_step_reel_in.json" if args.reel_in_only else "mpc_step.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     import platform
 

@@ -137,10 +137,12 @@ def reference(plan, model, p_int: np.ndarray, dt: float, K: int, N: int, relativ
 
 
 def linearise(plan, model, dt: float, u_int: np.ndarray, p_int: np.ndarray,
-              ridx: np.ndarray, tidx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              ridx: np.ndarray, tidx: np.ndarray | None = None,
+              rtol: float = SAME_ATOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(A (J+1, 6R, 6R), B (J+1, 6R, nu), lin_index (J+1,))``: the robots' block of the step's
     Jacobians at each plan node (+ the arrival state with zero thrust); ``lin_index[j]`` is the
-    interval whose matrices interval ``j`` shares (merged to :data:`SAME_ATOL`). With ``tidx``
+    interval whose matrices interval ``j`` shares (merged to ``rtol`` of the largest entry,
+    default :data:`SAME_ATOL`). With ``tidx``
     (the target's position and velocity in the state) the block is of the robots' state relative
     to the target, ``∂(y_r − y_c)⁺/∂y_r``: the target's own response to the robots (an arm's
     tension pulls it) taken out, as a reel-in's arms couple them."""
@@ -176,8 +178,8 @@ def linearise(plan, model, dt: float, u_int: np.ndarray, p_int: np.ndarray,
     lin_index = np.zeros(J + 1, dtype=np.int64)
     rep = 0
     for j in range(1, J + 1):
-        if np.abs(A[j] - A[rep]).max() <= SAME_ATOL * np.abs(A[rep]).max() and \
-                np.abs(B[j] - B[rep]).max() <= SAME_ATOL * np.abs(B[rep]).max():
+        if np.abs(A[j] - A[rep]).max() <= rtol * np.abs(A[rep]).max() and \
+                np.abs(B[j] - B[rep]).max() <= rtol * np.abs(B[rep]).max():
             A[j], B[j] = A[rep], B[rep]
         else:
             rep = j

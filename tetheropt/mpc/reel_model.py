@@ -87,13 +87,14 @@ class ReelRows:
     ``l ≥ l_min``, each written ``c·δy + s ≥ lb``. ``w`` and ``l`` are linearised in the robots'
     state at the plan node of the window's start (coefficients ``coef`` (J+1, nk, 6R) on the
     ``pattern`` (nk, 6R)) about the reference's exact values at each grid point (``w_ref, l_ref``
-    (n, R)), so ``lb = bound − g(x_ref[k])``. Robots that grip at the plan's start have no rows
+    (n, R)), so ``lb = bound − g(x_ref[k])``; consecutive nodes' slopes that agree to ``rtol`` (× the
+    largest) share the first's. Robots that grip at the plan's start have no rows
     and no row binds past the plan's end (lower bounds −:data:`KEEP_OUT_OFF_M`). Interface of :class:`.qp_assembly.KeepOut`."""
 
     centroid = False
     radius = 0.0
 
-    def __init__(self, plan, model: ReelStepModel, x_ref: np.ndarray, jk: np.ndarray, N: int):
+    def __init__(self, plan, model: ReelStepModel, x_ref: np.ndarray, jk: np.ndarray, N: int, rtol: float = 0.0):
         R, J = plan.robots, plan.intervals
         m = plan.meta
         self.jk, self.N, self.nk = jk, N, 3 * R
@@ -107,7 +108,14 @@ class ReelRows:
         live = np.ones(R, bool)
         live[list(m.get("gripped_at_start", []))] = False
         self.live = live
-        self.coef = np.concatenate([-jw, jw, jl], axis=1) * np.tile(live, 3)[None, :, None]  # (J+1, 3R, 6R)
+        coef = np.concatenate([-jw, jw, jl], axis=1) * np.tile(live, 3)[None, :, None]  # (J+1, 3R, 6R)
+        rep = 0
+        for j in range(1, J + 1):  # slopes that agree to rtol share the last distinct one's (as linearise)
+            if np.abs(coef[j] - coef[rep]).max() <= rtol * np.abs(coef[rep]).max():
+                coef[j] = coef[rep]
+            else:
+                rep = j
+        self.coef = coef
         pat = np.zeros((3 * R, 6 * R), bool)
         for r in range(R):  # robot r's rows touch its own position and velocity only
             own = np.r_[3 * r:3 * r + 3, 3 * R + 3 * r:3 * R + 3 * r + 3]

@@ -14,6 +14,9 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
     tension_weight = 1.0      # reel-in plans: R on the arms' tension deviation from the plan's, per N²
     reel_penalty = 1e3        # reel-in plans: exact L1 penalty on the reel rows' slacks (reel rate
                               # beyond reels.max_rate_m_s, per m/s; arm below reels.min_length_m, per m)
+    merge_rtol = 1e-11        # plan intervals whose linearisations (and soft rows' slopes) agree to this
+                              # (× the largest entry) share them: the QP's matrices change only where the
+                              # model does (each change refactors OSQP's KKT matrix)
     grip_arm_distance_m = 0.05  # reel-in plans: a robot's gripper is armed within this of its
                               # docking point (and slower over the surface than robots.grip_max_speed_m_s)
     accept_inaccurate = false # accept OSQP's "solved inaccurate" (else: fall back to the LQR)
@@ -54,7 +57,7 @@ from ..problem import format_validation_error, read_toml, unknown_key_error
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
 REEL_IN_MPC = {"horizon": 15, "position_weight": 1e4, "velocity_weight": 1e3, "thrust_weight": 1.0,
-               "tension_weight": 1.0}
+               "tension_weight": 1.0, "merge_rtol": 0.03}
 FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 WARM_STARTS = ("predict", "shift", "previous", "none")
 OSQP_BINDINGS = ("auto", "c", "python")
@@ -88,6 +91,7 @@ class MPCSettings:
     tension_weight: float = Field(1.0, gt=0)
     reel_penalty: float = Field(1e3, gt=0)
     grip_arm_distance_m: float = Field(0.05, gt=0)
+    merge_rtol: float = Field(1e-11, ge=0, lt=1)
     accept_inaccurate: bool = False
     warm_start: Literal["predict", "shift", "previous", "none"] = "predict"
     predicted_check_termination: int = Field(1, ge=1)

@@ -133,11 +133,11 @@ class Tracker:
         self.jk, self.u_int, self.u_ref, self.t_grid = ref.jk, ref.u_int, ref.u_ref, ref.t_grid
         self.x_ref, self.y_ref, self.defect = ref.x_ref, ref.y_ref, ref.defect
         self.A, self.B, self.lin_index = linearise(plan, model, dt, self.u_int, self.p_int, self._ridx,
-                                                   self._tidx if self.reel else None)
+                                                   self._tidx if self.reel else None, s.merge_rtol)
         self.Q, self.R = weights(s, R, R if self.reel else 0)
         self.S, self.Kgain = lqr(self.A, self.B, self.Q, self.R)
         if self.reel:  # the reel rows (rate, length) in the keep-out rows' place; tension bounds on the inputs
-            ko = self.keep_out = ReelRows(plan, model, self.x_ref, self.jk, N)
+            ko = self.keep_out = ReelRows(plan, model, self.x_ref, self.jk, N, s.merge_rtol)
             fixed = ~ko.live
             tension = (float(plan.meta["min_tension_n"]), float(plan.meta["max_tension_n"]), fixed)
             penalty = s.reel_penalty
