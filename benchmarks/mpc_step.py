@@ -408,7 +408,7 @@ def run_reel_in(settings=None, flights: int = 4) -> dict:
            "bare_iterations_equal": bare.iters == iters, "bare_move_diff_max_n": float(max(bare.move_diff, default=float("nan"))),
            "osqp_binding": type(tr.solver).__name__, "iterations_median": float(np.median(iters)),
            "iterations_p99": float(np.percentile(iters, 99)), "failures": tr.fallbacks,
-           "warm_start": "shift", "check_termination": tr.settings.osqp.get("check_termination"),
+           "warm_start": tr._ws_mode, "check_termination": tr.settings.osqp.get("check_termination"),
            "docking_miss_m": misses}
     row["overhead_median_ms"] = pct(step_a - solve_a, 50)
     row["overhead_p99_ms"] = pct(step_a - solve_a, 99)

@@ -346,19 +346,17 @@ def test_tracker_qp_holds_two_sided_thrust_rows(problem, plan, stiff):
 
 
 def test_merged_linearisations_differ_only_by_roundoff(problem, plan, stiff):
-    """Plan intervals whose linearisations agree to SAME_ATOL of the largest entry share one set
-    of matrices; the shared set is within that of every interval's own Jacobians."""
+    """Plan intervals whose linearisations agree to mpc.merge_rtol (default SAME_ATOL) of the
+    largest entry share one set of matrices; the shared set is within that of every interval's
+    own Jacobians."""
     from tetheropt.mpc import linearise
 
     tr = Tracker(problem, plan, stiff)
     merged = tr.A.copy(), tr.B.copy()
     assert len(set(tr.lin_index.tolist())) < tr.J + 1  # the straight approach: few distinct ones
     saved = linearise.SAME_ATOL
-    linearise.SAME_ATOL = -1.0  # nothing merged: every interval's own Jacobians
-    try:
-        own = Tracker(problem, plan, stiff)
-    finally:
-        linearise.SAME_ATOL = saved
+    assert stiff.merge_rtol == saved
+    own = Tracker(problem, plan, stiff.with_values(merge_rtol=0.0))  # only equal ones: every interval's own
     assert len(set(own.lin_index.tolist())) == tr.J + 1
     for M, O in zip(merged, (own.A, own.B)):
         assert np.abs(M - O).max() <= saved * np.abs(O).max()

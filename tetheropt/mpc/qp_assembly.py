@@ -261,7 +261,9 @@ class TrackingQP:
         self.uniform = np.zeros(n, bool)  # window k..k+N uses one linearisation
         self.uniform[:n - N] = changes[N:] == changes[:n - N]
         Jn = len(u_int)
-        self.fast_keys = np.where(self.uniform, self.lin_grid * Jn + jk, -1).tolist()
+        # the soft rows' coefficients of each plan node: its own, or those it shares (merged)
+        self.ko_index = np.asarray(getattr(keep_out, "coef_index", np.arange(Jn)), np.int64)
+        self.fast_keys = np.where(self.uniform, self.lin_grid * Jn + self.ko_index[jk], -1).tolist()
         self.fill_window(0, setup=True)
         self.l[self.rows["init"]] = self.u[self.rows["init"]] = 0.0
         self.l[self.rows["dyn"]] = self.u[self.rows["dyn"]] = defect[0:N].ravel()
@@ -319,12 +321,12 @@ class TrackingQP:
         """Put the linearisations of stages k0..k0+N into ``A``'s and ``P``'s values (changed
         entries only); returns the changes as OSQP's ``update`` arguments (``Ax, Ax_idx, Px,
         Px_idx``; empty: none)."""
-        win_ko = self.jk[k0]  # keep-out normals: the plan node at the window's start, for every stage
+        win_ko = self.ko_index[self.jk[k0]]  # keep-out normals: the plan node at the window's start, for every stage
         # a window of one linearisation: its values depend only on that one and the keep-out node
         fast = self.fast_keys[k0] if not setup else -1
         if fast >= 0 and fast == self.window_fast:
             return {}
-        win = self.jk[k0:k0 + self.N + 1].copy()
+        win = self.lin_grid[k0:k0 + self.N + 1].copy()  # (merged intervals' tables are equal)
         key = (win, win_ko)
         self.window_fast = fast
         if self._window is not None and np.array_equal(win, self._window[0]) and win_ko == self._window[1]:

@@ -110,11 +110,13 @@ class ReelRows:
         self.live = live
         coef = np.concatenate([-jw, jw, jl], axis=1) * np.tile(live, 3)[None, :, None]  # (J+1, 3R, 6R)
         rep = 0
+        self.coef_index = np.zeros(J + 1, np.int64)  # the node whose slopes each node shares
         for j in range(1, J + 1):  # slopes that agree to rtol share the last distinct one's (as linearise)
             if np.abs(coef[j] - coef[rep]).max() <= rtol * np.abs(coef[rep]).max():
                 coef[j] = coef[rep]
             else:
                 rep = j
+            self.coef_index[j] = rep
         self.coef = coef
         pat = np.zeros((3 * R, 6 * R), bool)
         for r in range(R):  # robot r's rows touch its own position and velocity only

@@ -40,7 +40,10 @@ File layout (every key optional; defaults below; unknown keys are errors naming 
 A reel-in lasts seconds and docks within centimetres on a robot of 1 N thrust: it is tracked
 with stiffer weights and a shorter horizon than a 600 s approach (:data:`REEL_IN_MPC`, measured on
 the tests' single robot reeled over a cube's edge: docking 1.7 mm from a +5 cm/s lateral kick
-against 4.7 cm under the approach's weights); :meth:`MPCSettings.for_plan` applies them.
+against 4.7 cm under the approach's weights), its plan intervals' linearisations merged to 3 %
+(3 distinct ones in 40 intervals, 6 matrix updates a flight instead of 80, the same dockings to
+0.2 mm) and OSQP's own warm start (50 iterations median against 80 from the shifted solution);
+:meth:`MPCSettings.for_plan` applies them.
 """
 
 from __future__ import annotations
@@ -57,7 +60,7 @@ from ..problem import format_validation_error, read_toml, unknown_key_error
 
 DEFAULT_FILE = "solvers/osqp_mpc.toml"
 REEL_IN_MPC = {"horizon": 15, "position_weight": 1e4, "velocity_weight": 1e3, "thrust_weight": 1.0,
-               "tension_weight": 1.0, "merge_rtol": 0.03}
+               "tension_weight": 1.0, "merge_rtol": 0.03, "warm_start": "previous"}
 FACET_FAMILIES = (6, 8, 14, 26)  # cube, octahedron, cube+octahedron, +edges; other counts: spherical lattice
 WARM_STARTS = ("predict", "shift", "previous", "none")
 OSQP_BINDINGS = ("auto", "c", "python")

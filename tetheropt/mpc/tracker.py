@@ -56,6 +56,29 @@ checks out (:mod:`.qp`). A status other than "solved" falls back
 to ``u_ref − K δy`` (limited to the thrust ball), counted in :attr:`Tracker.fallbacks`; the
 tracker never returns NaN.
 
+Reel-in plans
+-------------
+A reel-in plan (:func:`tetheropt.plan.reel_in`) is tracked by the same QP on its own reduced model
+(:mod:`.reel_model`: point robots on straight, taut, inextensible arms from anchors fixed on the
+target). The state is the same (robots relative to the target); the inputs are the thrusts and
+the arms' tensions, ``δu = [δF (3R), δT (R)]`` (the model's controls: its arm length is
+eliminated, ``l = |x − a|``, and the reel rate is the robot's speed towards its anchor, a function
+of the state). Its Jacobians are those of the relative state, ``∂(y_r − y_c)⁺``: an arm pulls the
+target too. The tension bounds ``T_min <= T_ref + δT <= T_max`` are one two-sided row per robot
+after its thrust rows (exact: the tension is an input); the reel rate ``|w| <= reels.max_rate_m_s``
+(two rows) and the arm length ``l >= reels.min_length_m`` are soft rows in the keep-out rows'
+place (:class:`.reel_model.ReelRows`: linearised at the window's plan node about the
+reference's exact values, slack with the exact L1 penalty ``mpc.reel_penalty``, none past the
+plan's end). The reference coasts past the plan's end as for an approach. The settings are the
+file's with its ``[reel_in]`` keys (:meth:`.settings.MPCSettings.for_plan`). The command is a
+:class:`~tetheropt.sim.Command`: the thrust ``F_ref + δF_0``; the reel rate of the predicted
+state (a reel motor is a rate source and the taut cord carries the tension that keeps the robot
+moving with it), ``w(δy_0) → w(δy_1)`` interpolated over the step, linearised as the rows are;
+the grippers armed within ``mpc.grip_arm_distance_m`` of the docking point and slower over the
+surface than ``robots.grip_max_speed_m_s``; a robot that grips holds (no thrust, reel held).
+The predicted warm start is not used there (its thrust check knows thrust rows only): "predict"
+shifts.
+
 Where each part lives: the plan check in :mod:`.plan_check`, the reference, linearisation and
 LQR in :mod:`.linearise`, the QP's layout, matrices, bounds and keep-out rows in
 :mod:`.qp_assembly`, the predicted warm start in :mod:`.predictor`, the compiled per-step work
@@ -81,9 +104,10 @@ __all__ = ["KEEP_OUT_OFF_M", "PlanMismatch", "Tracker", "check_plan", "plan_mode
 
 
 class Tracker:
-    """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
+    """LTV-MPC tracker of an approach or reel-in :class:`~tetheropt.plan.Plan` (module docstring).
 
-    ``tracker(t, observation) -> thrust (robots, 3)`` N, LVLH; ``t`` counts from the plan's start
+    ``tracker(t, observation) -> thrust (robots, 3)`` N, LVLH (a reel-in: a
+    :class:`~tetheropt.sim.Command`, :meth:`_reel_call`); ``t`` counts from the plan's start
     plus ``t0``. Before the start and after the plan's end it commands zero (the passive capture).
     Between its own sample instants (``sim.control_rate_hz`` a multiple of ``mpc.rate_hz``) it
     holds the last command.
