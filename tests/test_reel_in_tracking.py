@@ -202,3 +202,38 @@ def test_reel_in_settings_are_the_reel_in_keys_over_the_file(case):
     assert tr.N == 10 and tr.settings.tension_weight == 2.0 and tr.settings.position_weight == 1e4
     assert s.for_plan("approach") is s
     np.testing.assert_allclose(np.diag(tr.R)[6:], 2.0)
+
+
+@pytest.mark.slow
+def test_track_cli_flies_a_reel_in_plan_from_the_trajectory_it_names(tmp_path, capsys):
+    """`tetheropt track PROBLEM --plan plan.h5` on a reel-in plan flies it under the tracker from
+    the trajectory and time the plan was made from (restarted there), prints each robot's docking
+    and the MPC's statistics and writes trajectory.h5 and track.json; --from without --at is
+    refused."""
+    import json
+
+    from tetheropt.cli import main
+    from tetheropt.plan import ReelInStart
+
+    sets = {"tether.topology": "line", "robots.count": 2, "tether.nodes": 11, "tether.arm_length_m": 2.0,
+            "reels.enabled": True, "sim.dt_s": 2e-5, "sim.output_rate_hz": 200.0, "sim.control_rate_hz": 50.0,
+            "orbit.dynamics": "free", "aero.density_kg_m3": 0.0, "contact.stiffness": 1e5}
+    prob = line_problem()
+    sim, dock = hanging(prob)
+    traj = sim.run(lambda t, o: np.zeros((2, 3)), duration_s=0.01)
+    path = traj.save(tmp_path / "start.h5")
+    start = ReelInStart.from_trajectory(prob, str(path), float(traj.t[-1]))
+    plan = reel_in(prob, start, docking_points=[[0.0, 0.0, 0.0], dock], objective="energy")
+    plan_file = plan.save(tmp_path / "plan.h5")
+    args = ["track", "paper_capture", "--plan", str(plan_file), "--quiet", "--no-plots",
+            *[f"--set={k}={json.dumps(v)}" for k, v in sets.items()]]
+    rc = main([*args, "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "mode: closed-loop" in out and "robot 1: docking miss" in out and "iterations median" in out
+    rep = json.loads((tmp_path / "o" / "track.json").read_text())
+    assert rep["docking_miss_m"][1] < 0.02 and rep["within_bounds"]
+    assert (tmp_path / "o" / "trajectory.h5").is_file()
+    rc = main([*args, "--from", str(path)])
+    err = capsys.readouterr()
+    assert rc != 0 and "track: --from TRAJECTORY and --at T go together" in err.err + err.out

@@ -67,9 +67,6 @@ class ReelStepModel:
     def params(self) -> np.ndarray:
         return self.anchors_b.ravel().copy()
 
-    def stiff_rate_rad_s(self) -> float:
-        return 0.0
-
 
 def plan_controls(plan) -> np.ndarray:
     """A plan's inputs per interval, ``(J, nu)``: the thrust (3R) and, for a reel-in, the arms'

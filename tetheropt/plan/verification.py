@@ -27,7 +27,7 @@ state the plan started from (``start=``: a Simulator, a ``(Trajectory or traject
 pair or a :class:`~tetheropt.plan.reel_in.ReelInStart` read from a simulator; else
 ``plan.meta["start"]``, the trajectory file and time it was planned from) and flies the plan open
 loop (:class:`~tetheropt.plan.result.OpenLoop`: thrust and reel rate, grippers armed, a robot's reel
-held once it grips) for the plan's duration plus ``hold_s``, the controller called at
+held once it grips) or under the given controller (the OSQP tracker: :func:`tetheropt.mpc.fly`) for the plan's duration plus ``hold_s``, the controller called at
 ``control_rate_hz`` (1 kHz: the plan's intervals, not a controller's period, set the timing). Per
 robot it reports:
 
