@@ -117,8 +117,9 @@ def test_tension_column_is_the_pull_on_robot_and_target(case):
 def test_command_at_the_reference_replays_the_plan(case):
     """With the observation on the reference (no deviation) the QP's optimum is no move: the
     thrust is the plan's, the reel rate at the step's start the plan's rate there (the robot's
-    speed towards its anchor), the grippers open away from the docking point; a robot that grips
-    holds (no thrust, reel held, gripper armed)."""
+    speed towards its anchor), the grippers open away from the docking point and armed within 5 cm
+    of it when slower than the grip speed; a robot that grips holds (no thrust, reel held, gripper
+    armed)."""
     from types import SimpleNamespace
 
     prob, sim, plan = case
@@ -134,6 +135,14 @@ def test_command_at_the_reference_replays_the_plan(case):
     assert cmd.reel_rate[1] == pytest.approx(tr.keep_out.w_ref[k, 1], abs=1e-3)
     assert cmd.reel_rate[1] > 0.2  # (reeling in at 0.3 m/s there)
     assert list(cmd.grip) == [1, 0] and cmd.reel_rate[0] == 0.0 and not cmd.thrust[0].any()
+    # armed within mpc.grip_arm_distance_m (5 cm) of the docking point when slower than the grip speed
+    from tetheropt.orbit import quat_matrix
+
+    near = xr[12:15] + quat_matrix(xr[18:22]) @ tr.dock_body[1] + np.array([0.0, 0.03, 0.0])
+    for pos, speed, armed in ((near, 0.5, 1), (near, 3.5, 0), (near + [0.0, 0.03, 0.0], 0.5, 0)):
+        obs.robot_pos = np.array([obs.robot_pos[0], pos])
+        obs.robot_vel = np.array([obs.robot_vel[0], xr[15:18] + [speed, 0.0, 0.0]])
+        assert list(tr.grip_armed(obs)) == [1, armed]
 
 
 @pytest.mark.slow
