@@ -54,7 +54,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("track", help="fly a plan closed loop (OSQP MPC) or --open-loop, with disturbances",
                               description=DESCRIPTION, epilog=EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("problem", help="problem file with [approach] (and [disturbances]); a path or a name in problems/")
+    p.add_argument("problem", help="the plan's problem file (an approach: with [approach], [disturbances]); a path or a"
+                   " name in problems/")
     p.add_argument("--plan", required=True, metavar="H5", help="plan file written by `tetheropt plan`")
     p.add_argument("--settings", default="solvers/osqp_mpc.toml", metavar="TOML",
                    help="MPC settings file (default: solvers/osqp_mpc.toml)")
