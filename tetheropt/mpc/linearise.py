@@ -27,7 +27,7 @@ def plan_model(problem, plan, dt: float):
     plan), with enough RK4 substeps for one MPC step ``dt``."""
     from ..symbolic import FormationModel
 
-    if plan.kind == "reel-in":
+    if getattr(plan, "kind", "approach") == "reel-in":
         from .reel_model import ReelStepModel
 
         model = ReelStepModel(problem, plan, dt)
@@ -78,7 +78,7 @@ def interval_params(model, plan) -> tuple[np.ndarray, np.ndarray]:
     J = plan.intervals
     p = model.params()
     p_int = np.tile(p, (J + 1, 1))
-    if plan.kind == "reel-in":  # (the anchors, fixed on the target's body)
+    if getattr(plan, "kind", "approach") == "reel-in":  # (the anchors, fixed on the target's body)
         return p, p_int
     tension, n_taut = float(plan.meta.get("arm_tension_n", 0.0)), int(plan.meta.get("taut_intervals", 0))
     if tension > 0.0 and n_taut > 0:

@@ -73,7 +73,7 @@ def plan_controls(plan) -> np.ndarray:
     tensions (R), N."""
     J = plan.intervals
     u = plan.thrust.reshape(J, -1)
-    if plan.kind == "reel-in":
+    if getattr(plan, "kind", "approach") == "reel-in":
         u = np.concatenate([u, np.asarray(plan.tension, float).reshape(J, -1)], axis=1)
     return u
 
