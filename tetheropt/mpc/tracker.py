@@ -77,7 +77,7 @@ moving with it), ``w(δy_0) → w(δy_1)`` interpolated over the step, linearise
 the grippers armed within ``mpc.grip_arm_distance_m`` of the docking point and slower over the
 surface than ``robots.grip_max_speed_m_s``; a robot that grips holds (no thrust, reel held).
 The predicted warm start is not used there (its thrust check knows thrust rows only): "predict"
-shifts.
+shifts; the ``[reel_in]`` default is "previous", OSQP's own warm start (fewer iterations there).
 
 Where each part lives: the plan check in :mod:`.plan_check`, the reference, linearisation and
 LQR in :mod:`.linearise`, the QP's layout, matrices, bounds and keep-out rows in
@@ -205,7 +205,6 @@ class Tracker:
             self.v_max = float(m["max_reel_rate_m_s"])
             self.grip_speed = float(problem.robots.grip_max_speed_m_s)
             self.grip_distance = float(s.grip_arm_distance_m)
-            self._n_orbit = float(problem.orbit.mean_motion_rad_s)
             self._iy1 = slice(self.nxr, 2 * self.nxr)  # δy_1 in the QP's variables
         if self._ws_mode == "predict" and q.uniform[0]:
             self.predictor.kkt(int(q.lin_grid[0]))  # the first window's, at build time
