@@ -58,7 +58,7 @@ def test_solver_file_values_keep_their_types():
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[osqp_options]\n", r"^osqp_options: unknown key \(allowed here: mpc, osqp\)$"),
+    ("[osqp_options]\n", r"^osqp_options: unknown key \(allowed here: mpc, osqp, reel_in\)$"),
     ("[mpc]\nhorizn = 30\n", r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate,"),
     ("[osqp]\neps_abss = 1e-3\n", r"^osqp\.eps_abss: unknown OSQP setting$"),
     ("[mpc]\nrate_hz = -50.0\n", r"^mpc\.rate_hz: must be > 0\.0 \(got -50\.0\)$"),
