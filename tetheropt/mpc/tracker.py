@@ -206,6 +206,7 @@ class Tracker:
             self.grip_speed = float(problem.robots.grip_max_speed_m_s)
             self.grip_distance = float(s.grip_arm_distance_m)
             self._iy1 = slice(self.nxr, 2 * self.nxr)  # δy_1 in the QP's variables
+            self._rate_coef = np.ascontiguousarray(ko.coef[:, R:2 * R])  # (J+1, R, 6R): w's slopes per node
         if self._ws_mode == "predict" and q.uniform[0]:
             self.predictor.kkt(int(q.lin_grid[0]))  # the first window's, at build time
         self._compile_step()
@@ -454,28 +455,30 @@ class Tracker:
         R, nt = self.robots, 3 * self.robots
         dy = self._dy
         code = self._prepare(k, obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel)
-        j = self.jk[k]
+        C = self._rate_coef[self.jk[k]]  # the window's reel-rate slopes (its rows')
+        w_ref = self.keep_out.w_ref
         if code == kernels.NOT_FINITE:
             self.fallbacks += 1
-            du = np.zeros(self.nu)
-            dy0 = dy1 = np.zeros(self.nxr)
+            F, w0, w1, f2 = self.u_ref[k, :nt].copy(), w_ref[k].copy(), w_ref[k + 1].copy(), np.inf
         else:
             self._update_bounds()
-            dy0 = dy.copy()
+            w0 = w_ref[k] + C @ dy
             if self._solve_loaded(k, dy, False):
-                du = self._cmd - self.u_ref[k]
-                dy1 = self._x_buf[self._iy1].copy()
+                F, f2 = self._cmd[:nt].copy(), self._cmd_f2
+                w1 = w_ref[k + 1] + C @ self._x_buf[self._iy1]
             else:
+                j = self.jk[k]
                 du = self._fallback(k, dy)
-                dy1 = self.A[j] @ dy + self.B[j] @ du + self.defect[k]
-        F = (self.u_ref[k, :nt] + du[:nt]).reshape(R, 3)
-        norm = np.sqrt(np.einsum("ra,ra->r", F, F))
-        over = norm > self.fmax
-        if over.any():  # only the fallback or OSQP's tolerance can get here; counted
-            self.clipped += int(over.sum())
-            F[over] *= (self.fmax / norm[over])[:, None]
-        rows = self.keep_out
-        self._reel = (k, F, rows.rates(j, k, dy0), rows.rates(j, k + 1, dy1))
+                F, f2 = self.u_ref[k, :nt] + du[:nt], np.inf
+                w1 = w_ref[k + 1] + C @ (self.A[j] @ dy + self.B[j] @ du + self.defect[k])
+        F = F.reshape(R, 3)
+        if f2 > self._fmax2:  # else no robot's norm can exceed max_thrust_n
+            norm = np.sqrt(np.einsum("ra,ra->r", F, F))
+            over = norm > self.fmax
+            if over.any():  # only the fallback or OSQP's tolerance can get here; counted
+                self.clipped += int(over.sum())
+                F[over] *= (self.fmax / norm[over])[:, None]
+        self._reel = (k, F, w0, w1)
 
     def grip_armed(self, obs) -> np.ndarray:
         """(R,) 1 where a robot's gripper is armed: it grips already, or its centre is within
