@@ -210,7 +210,7 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
     the plan fail with the key path and the reason, in the format of problem files."""
     f = tmp_path / "mpc.toml"
     f.write_text("[mpc]\nhorizn = 30\n")
-    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate, horizon,"):
+    with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key \(allowed here: accept_inaccurate, grip_arm_distance_m, horizon,"):
         load_settings(f)
     f.write_text("[mpc]\nhorizon = 0\n")
     with pytest.raises(SettingsError, match=r"^mpc\.horizon: must be >= 1 \(got 0\)$"):
@@ -219,7 +219,7 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
         load_settings({"osqp": {"eps_abss": 1e-3}})
     with pytest.raises(SettingsError, match=r"^osqp\.max_iter: rejected by OSQP"):
         load_settings({"osqp": {"max_iter": -1}})
-    with pytest.raises(SettingsError, match=r"^solver: unknown key \(allowed here: mpc, osqp\)$"):
+    with pytest.raises(SettingsError, match=r"^solver: unknown key \(allowed here: mpc, osqp, reel_in\)$"):
         load_settings({"solver": {}})
     with pytest.raises(SettingsError, match=r"^mpc\.source: unknown key"):
         load_settings({"mpc": {"source": "x"}})
@@ -235,6 +235,10 @@ def test_bad_settings_fail_naming_the_key(tmp_path, problem, plan):
         load_settings({"mpc": {"velocity_weight": float("nan")}})
     with pytest.raises(SettingsError, match=r"^mpc\.horizn: unknown key"):
         load_settings(None).with_values(horizn=3)
+    with pytest.raises(SettingsError, match=r"^reel_in\.horizn: unknown key"):
+        load_settings({"reel_in": {"horizn": 3}})
+    with pytest.raises(SettingsError, match=r"^reel_in\.tension_weight: must be > 0\.0 \(got -1\)$"):
+        load_settings({"reel_in": {"tension_weight": -1}})
     with pytest.raises(SettingsError, match=r"mpc\.horizon: 600 stages .* longer than the plan \(10 s\)"):
         Tracker(problem, plan, {"mpc": {"horizon": 600}})
     with pytest.raises(SettingsError, match=r"mpc\.rate_hz"):
@@ -342,19 +346,17 @@ def test_tracker_qp_holds_two_sided_thrust_rows(problem, plan, stiff):
 
 
 def test_merged_linearisations_differ_only_by_roundoff(problem, plan, stiff):
-    """Plan intervals whose linearisations agree to SAME_ATOL of the largest entry share one set
-    of matrices; the shared set is within that of every interval's own Jacobians."""
+    """Plan intervals whose linearisations agree to mpc.merge_rtol (default SAME_ATOL) of the
+    largest entry share one set of matrices; the shared set is within that of every interval's
+    own Jacobians."""
     from tetheropt.mpc import linearise
 
     tr = Tracker(problem, plan, stiff)
     merged = tr.A.copy(), tr.B.copy()
     assert len(set(tr.lin_index.tolist())) < tr.J + 1  # the straight approach: few distinct ones
     saved = linearise.SAME_ATOL
-    linearise.SAME_ATOL = -1.0  # nothing merged: every interval's own Jacobians
-    try:
-        own = Tracker(problem, plan, stiff)
-    finally:
-        linearise.SAME_ATOL = saved
+    assert stiff.merge_rtol == saved
+    own = Tracker(problem, plan, stiff.with_values(merge_rtol=0.0))  # only equal ones: every interval's own
     assert len(set(own.lin_index.tolist())) == tr.J + 1
     for M, O in zip(merged, (own.A, own.B)):
         assert np.abs(M - O).max() <= saved * np.abs(O).max()

@@ -56,6 +56,29 @@ checks out (:mod:`.qp`). A status other than "solved" falls back
 to ``u_ref − K δy`` (limited to the thrust ball), counted in :attr:`Tracker.fallbacks`; the
 tracker never returns NaN.
 
+Reel-in plans
+-------------
+A reel-in plan (:func:`tetheropt.plan.reel_in`) is tracked by the same QP on its own reduced model
+(:mod:`.reel_model`: point robots on straight, taut, inextensible arms from anchors fixed on the
+target). The state is the same (robots relative to the target); the inputs are the thrusts and
+the arms' tensions, ``δu = [δF (3R), δT (R)]`` (the model's controls: its arm length is
+eliminated, ``l = |x − a|``, and the reel rate is the robot's speed towards its anchor, a function
+of the state). Its Jacobians are those of the relative state, ``∂(y_r − y_c)⁺``: an arm pulls the
+target too. The tension bounds ``T_min <= T_ref + δT <= T_max`` are one two-sided row per robot
+after its thrust rows (exact: the tension is an input); the reel rate ``|w| <= reels.max_rate_m_s``
+(two rows) and the arm length ``l >= reels.min_length_m`` are soft rows in the keep-out rows'
+place (:class:`.reel_model.ReelRows`: linearised at the window's plan node about the
+reference's exact values, slack with the exact L1 penalty ``mpc.reel_penalty``, none past the
+plan's end). The reference coasts past the plan's end as for an approach. The settings are the
+file's with its ``[reel_in]`` keys (:meth:`.settings.MPCSettings.for_plan`). The command is a
+:class:`~tetheropt.sim.Command`: the thrust ``F_ref + δF_0``; the reel rate of the predicted
+state (a reel motor is a rate source and the taut cord carries the tension that keeps the robot
+moving with it), ``w(δy_0) → w(δy_1)`` interpolated over the step, linearised as the rows are;
+the grippers armed within ``mpc.grip_arm_distance_m`` of the docking point and slower over the
+surface than ``robots.grip_max_speed_m_s``; a robot that grips holds (no thrust, reel held).
+The predicted warm start is not used there (its thrust check knows thrust rows only): "predict"
+shifts; the ``[reel_in]`` default is "previous", OSQP's own warm start (fewer iterations there).
+
 Where each part lives: the plan check in :mod:`.plan_check`, the reference, linearisation and
 LQR in :mod:`.linearise`, the QP's layout, matrices, bounds and keep-out rows in
 :mod:`.qp_assembly`, the predicted warm start in :mod:`.predictor`, the compiled per-step work
@@ -74,15 +97,17 @@ from .linearise import interval_params, linearise, lqr, plan_model, reference, r
 from .plan_check import PlanMismatch, check_plan
 from .predictor import Predictor
 from .qp_assembly import KEEP_OUT_OFF_M, KeepOut, TrackingQP
+from .reel_model import ReelRows
 from .settings import DEFAULT_FILE, SettingsError, load_settings
 
 __all__ = ["KEEP_OUT_OFF_M", "PlanMismatch", "Tracker", "check_plan", "plan_model"]
 
 
 class Tracker:
-    """LTV-MPC tracker of an approach :class:`~tetheropt.plan.Plan` (module docstring).
+    """LTV-MPC tracker of an approach or reel-in :class:`~tetheropt.plan.Plan` (module docstring).
 
-    ``tracker(t, observation) -> thrust (robots, 3)`` N, LVLH; ``t`` counts from the plan's start
+    ``tracker(t, observation) -> thrust (robots, 3)`` N, LVLH (a reel-in: a
+    :class:`~tetheropt.sim.Command`, :meth:`_reel_call`); ``t`` counts from the plan's start
     plus ``t0``. Before the start and after the plan's end it commands zero (the passive capture).
     Between its own sample instants (``sim.control_rate_hz`` a multiple of ``mpc.rate_hz``) it
     holds the last command.
@@ -100,7 +125,7 @@ class Tracker:
     """
 
     def __init__(self, problem, plan, settings=DEFAULT_FILE, *, t0: float = 0.0):
-        s = load_settings(settings)
+        s = load_settings(settings).for_plan(plan.kind)
         self.settings, self.problem, self.plan, self.t0 = s, problem, plan, float(t0)
         check_plan(plan, problem)
         dt = self.dt = s.dt_s
@@ -109,15 +134,21 @@ class Tracker:
         if N * dt > T + 1e-9:
             raise SettingsError("mpc.horizon", f"{N} stages × {dt:g} s = {N * dt:g} s is longer than the plan"
                                 f" ({T:g} s); use at most {int(T / dt + 1e-9)} stages")
-        ratio = problem.sim.control_rate_hz / s.rate_hz
+        rate = problem.sim.control_rate_hz
+        if plan.kind == "reel-in":  # (flown at the reel-in's command rate: plan.verification)
+            from ..plan.verification import REEL_IN_CONTROL_RATE_HZ
+
+            rate = max(rate, REEL_IN_CONTROL_RATE_HZ)
+        ratio = rate / s.rate_hz
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-            raise SettingsError("mpc.rate_hz", f"sim.control_rate_hz = {problem.sim.control_rate_hz:g} must be an"
+            raise SettingsError("mpc.rate_hz", f"the control rate {rate:g} Hz (sim.control_rate_hz) must be an"
                                 f" integer multiple of mpc.rate_hz = {s.rate_hz:g}")
         t_build = time.perf_counter()
         model = self.model = plan_model(problem, plan, dt)
         R = self.robots = plan.robots
+        self.reel = plan.kind == "reel-in"
         self.fmax = float(problem.robots.max_thrust_n)
-        self.nxr, self.nu = 6 * R, 3 * R
+        self.nxr, self.nu = 6 * R, (4 if self.reel else 3) * R
         self._ridx, self._tidx = state_indices(model, R)
         self.J = plan.intervals
         self.p, self.p_int = interval_params(model, plan)
@@ -125,13 +156,21 @@ class Tracker:
         ref = reference(plan, model, self.p_int, dt, self.K, N, self.relative)
         self.jk, self.u_int, self.u_ref, self.t_grid = ref.jk, ref.u_int, ref.u_ref, ref.t_grid
         self.x_ref, self.y_ref, self.defect = ref.x_ref, ref.y_ref, ref.defect
-        self.A, self.B, self.lin_index = linearise(plan, model, dt, self.u_int, self.p_int, self._ridx)
-        self.Q, self.R = weights(s, R)
+        self.A, self.B, self.lin_index = linearise(plan, model, dt, self.u_int, self.p_int, self._ridx,
+                                                   self._tidx if self.reel else None, s.merge_rtol)
+        self.Q, self.R = weights(s, R, R if self.reel else 0)
         self.S, self.Kgain = lqr(self.A, self.B, self.Q, self.R)
-        ko = self.keep_out = KeepOut(plan, problem, self.relative, self.y_ref, self.t_grid, self.jk, N)
+        if self.reel:  # the reel rows (rate, length) in the keep-out rows' place; tension bounds on the inputs
+            ko = self.keep_out = ReelRows(plan, model, self.x_ref, self.jk, N, s.merge_rtol)
+            fixed = ~ko.live
+            tension = (float(plan.meta["min_tension_n"]), float(plan.meta["max_tension_n"]), fixed)
+            penalty = s.reel_penalty
+        else:
+            ko = self.keep_out = KeepOut(plan, problem, self.relative, self.y_ref, self.t_grid, self.jk, N)
+            tension = penalty = None
         self.centroid, self.nk, self.ko_normal = ko.centroid, ko.nk, ko.normal
         q = self.qp = TrackingQP(s, N, R, self.fmax, self.A, self.B, self.S, self.Q, self.R, self.u_int, self.jk,
-                                 self.lin_index, self.defect, ko)
+                                 self.lin_index, self.defect, ko, tension, penalty)
         self.G, self.h_unit, self.G_rows, self.two_sided = q.G, q.h_unit, q.G_rows, q.two_sided
         self.h_int, self.hl_int = q.h_int, q.hl_int
         self.nz, self.m, self.rows, self.cols = q.nz, q.m, q.rows, q.cols
@@ -154,11 +193,21 @@ class Tracker:
         self._dy = np.empty(self.nxr)  # the step's deviation (the compiled step writes it)
         self._ct = self._ct_iterating = self._qp.check_termination
         self._ct_predicted = int(s.predicted_check_termination)
-        self._ws_mode = s.warm_start
+        # a reel-in's window rides its plan's tension and rate bounds: the prediction with no row
+        # active is not built for it (its thrust check knows thrust rows only); it shifts instead
+        self._ws_mode = "shift" if self.reel and s.warm_start == "predict" else s.warm_start
         self._accept_status = (1, 2) if s.accept_inaccurate else (1,)  # OSQP's solved (, inaccurate)
         self._fmax2 = self.fmax * self.fmax * (1 - 1e-12)  # below: no robot's command can be clipped
         self._T_end = plan.duration_s - 1e-9
-        if s.warm_start == "predict" and q.uniform[0]:
+        if self.reel:
+            m = plan.meta
+            self.dock_body = np.asarray(m["docking_points_body_m"], float).reshape(R, 3)
+            self.v_max = float(m["max_reel_rate_m_s"])
+            self.grip_speed = float(problem.robots.grip_max_speed_m_s)
+            self.grip_distance = float(s.grip_arm_distance_m)
+            self._iy1 = slice(self.nxr, 2 * self.nxr)  # δy_1 in the QP's variables
+            self._rate_coef = np.ascontiguousarray(ko.coef[:, R:2 * R])  # (J+1, R, 6R): w's slopes per node
+        if self._ws_mode == "predict" and q.uniform[0]:
             self.predictor.kkt(int(q.lin_grid[0]))  # the first window's, at build time
         self._compile_step()
         self.build_s = time.perf_counter() - t_build
@@ -318,7 +367,7 @@ class Tracker:
         if ok:
             smax, self._cmd_f2 = kernels.take_solution(self._qp.x, self._qp.y, self._x_buf, self._y_buf,
                                                        self._s_cols.start, self._s_cols.stop, self._du0.start,
-                                                       self.u_ref[k], self._cmd)
+                                                       self.u_ref[k], self._cmd, 3 * self.robots)
             ok = smax == smax  # not NaN: every entry finite
         if ok:
             self._x_prev, self._y_prev = self._x_buf, self._y_buf
@@ -358,13 +407,15 @@ class Tracker:
         obs = (y[:3 * R].reshape(R, 3).copy(), y[3 * R:].reshape(R, 3).copy(), np.zeros(3), np.zeros(3))
         self._prepare(0, *obs)
         kernels.take_solution(np.zeros(self.nz), np.zeros(self.m), self._x_buf, self._y_buf, 0, 0, self._du0.start,
-                              self.u_ref[0], np.empty(self.nu))
+                              self.u_ref[0], np.empty(self.nu), 3 * R)
         if self._ws_mode == "predict":  # the path of windows that are not predicted
             kernels.deviation(*obs, y, self._dy)
             kernels.load_bounds(self._dy, self._l, self._u, self._defect_flat, 0, self.N, *self._ko_table(0),
                                 self._r_ko, self._n_ko)
 
     def __call__(self, t: float, obs) -> np.ndarray:
+        if self.reel:
+            return self._reel_call(t, obs)
         tau = float(t) - self.t0
         if tau < -1e-9 or tau >= self._T_end:
             return np.zeros((self.robots, 3))
@@ -395,6 +446,81 @@ class Tracker:
         self._last_k, self._last_cmd = k, cmd
         self._step_s.append(time.perf_counter() - t_start)
         return cmd.copy()
+
+    # ---- reel-in -----------------------------------------------------------------------------
+    def _reel_move(self, k: int, obs) -> None:
+        """The MPC move at grid index ``k`` of a reel-in: the thrust ``u_ref + δF_0`` (clipped to
+        the ball) and the reel rates at the step's start and end, ``w(δy_0)`` and ``w(δy_1)`` of the
+        QP's prediction (linearised as its rows), into ``self._reel``."""
+        R, nt = self.robots, 3 * self.robots
+        dy = self._dy
+        code = self._prepare(k, obs.robot_pos, obs.robot_vel, obs.target_pos, obs.target_vel)
+        C = self._rate_coef[self.jk[k]]  # the window's reel-rate slopes (its rows')
+        w_ref = self.keep_out.w_ref
+        if code == kernels.NOT_FINITE:
+            self.fallbacks += 1
+            F, w0, w1, f2 = self.u_ref[k, :nt].copy(), w_ref[k].copy(), w_ref[k + 1].copy(), np.inf
+        else:
+            self._update_bounds()
+            w0 = w_ref[k] + C @ dy
+            if self._solve_loaded(k, dy, False):
+                F, f2 = self._cmd[:nt].copy(), self._cmd_f2
+                w1 = w_ref[k + 1] + C @ self._x_buf[self._iy1]
+            else:
+                j = self.jk[k]
+                du = self._fallback(k, dy)
+                F, f2 = self.u_ref[k, :nt] + du[:nt], np.inf
+                w1 = w_ref[k + 1] + C @ (self.A[j] @ dy + self.B[j] @ du + self.defect[k])
+        F = F.reshape(R, 3)
+        if f2 > self._fmax2:  # else no robot's norm can exceed max_thrust_n
+            norm = np.sqrt(np.einsum("ra,ra->r", F, F))
+            over = norm > self.fmax
+            if over.any():  # only the fallback or OSQP's tolerance can get here; counted
+                self.clipped += int(over.sum())
+                F[over] *= (self.fmax / norm[over])[:, None]
+        self._reel = (k, F, w0, w1)
+
+    def grip_armed(self, obs) -> np.ndarray:
+        """(R,) 1 where a robot's gripper is armed: it grips already, or its centre is within
+        ``mpc.grip_arm_distance_m`` of its docking point (the plan's body point carried by the
+        observed target) and slower over the surface there than ``robots.grip_max_speed_m_s``."""
+        from ..orbit import quat_matrix
+
+        q = np.asarray(obs.target_quat, float)
+        Rm = quat_matrix(q / np.linalg.norm(q))
+        Om = Rm @ np.asarray(obs.target_omega, float)  # relative to LVLH, LVLH axes
+        rel = np.asarray(obs.robot_pos) - obs.target_pos
+        miss = rel - self.dock_body @ Rm.T
+        v_rel = np.asarray(obs.robot_vel) - (obs.target_vel + np.cross(Om, rel))
+        near = (np.linalg.norm(miss, axis=1) <= self.grip_distance) & \
+            (np.linalg.norm(v_rel, axis=1) < self.grip_speed)
+        return (near | (np.asarray(obs.grip) != 0)).astype(np.int64)
+
+    def _reel_call(self, t: float, obs):
+        """A reel-in's :class:`~tetheropt.sim.Command`: thrust, reel rate (interpolated between the
+        MPC move's start and end rates, within ``reels.max_rate_m_s``) and the grippers
+        (:meth:`grip_armed`); a robot that grips holds (no thrust, reel held); before the start and
+        after the plan's end no thrust and the reels held, grippers armed."""
+        from ..sim.simulator import Command
+
+        R = self.robots
+        tau = float(t) - self.t0
+        k = int(math.floor(tau / self.dt + 1e-6))
+        if tau < -1e-9 or tau >= self._T_end or k >= self.K:
+            return Command(thrust=np.zeros((R, 3)), reel_rate=np.zeros(R), grip=np.ones(R, np.int64))
+        if k != self._last_k:
+            t_start = time.perf_counter()
+            self._reel_move(k, obs)
+            self._last_k = k
+            self._step_s.append(time.perf_counter() - t_start)
+        _, F, w0, w1 = self._reel
+        a = min(max(tau / self.dt - k, 0.0), 1.0)
+        w = np.clip(w0 + a * (w1 - w0), -self.v_max, self.v_max)
+        F = F.copy()
+        grip = self.grip_armed(obs)
+        held = np.asarray(obs.grip) != 0
+        F[held], w[held] = 0.0, 0.0
+        return Command(thrust=F, reel_rate=w, grip=grip)
 
     # ---- reporting ---------------------------------------------------------------------------
     @property
