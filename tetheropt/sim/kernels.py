@@ -357,7 +357,7 @@ def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, f
 @njit(cache=True, inline='always')
 def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia, n_mean, pos, h):
     """Velocity of the body's material point at contact c after a step of h under the forces
-    gathered so far and the HCW terms (h = 0: now): a node's, a segment's point (1 − s, s), or a
+    gathered so far and the HCW terms (h = 0: now, as :func:`_body_point_velocity_now`): a node's, a segment's point (1 − s, s), or a
     robot's surface point at −ρ n̂, which turns with its spin. Self-contained: numba inlines one
     level of helpers, and a helper call that is not inlined costs a reference count per array."""
     i = int(cbuf[c, CB_I])
@@ -390,39 +390,31 @@ def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_
 
 
 @njit(cache=True, inline='always')
+def _body_point_velocity_now(cbuf, c, vel, node_omega):
+    """:func:`_body_point_velocity` with h = 0: the velocity of contact c's body point now."""
+    i = int(cbuf[c, CB_I])
+    j = int(cbuf[c, CB_J])
+    vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+    if j >= 0:
+        s = cbuf[c, CB_S]
+        vx = (1.0 - s) * vx + s * vel[j, 0]
+        vy = (1.0 - s) * vy + s * vel[j, 1]
+        vz = (1.0 - s) * vz + s * vel[j, 2]
+    rho = cbuf[c, CB_RHO]
+    if rho > 0.0:
+        wx, wy, wz = node_omega[i, 0], node_omega[i, 1], node_omega[i, 2]
+        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
+        vx += wy * rz - wz * ry
+        vy += wz * rx - wx * rz
+        vz += wx * ry - wy * rx
+    return vx, vy, vz
+
+
+@njit(cache=True, inline='always')
 def _surface_velocity(cbuf, c, tpos, vt, wt):
     """Velocity of the target's material point at contact c, for CoM velocity vt and ω_rel wt (LVLH)."""
     rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
     return (vt[0] + wt[1] * rz - wt[2] * ry, vt[1] + wt[2] * rx - wt[0] * rz, vt[2] + wt[0] * ry - wt[1] * rx)
-
-
-@njit(cache=True, inline='always')
-def _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos):
-    """Add friction force d at contact c: to its node(s) by (1 − s, s), the torque of its lever to a
-    robot, and −d to the target at the contact point (one line of action: momenta exact)."""
-    i = int(cbuf[c, CB_I])
-    j = int(cbuf[c, CB_J])
-    s = cbuf[c, CB_S]
-    frc[i, 0] += (1.0 - s) * dx
-    frc[i, 1] += (1.0 - s) * dy
-    frc[i, 2] += (1.0 - s) * dz
-    if j >= 0:
-        frc[j, 0] += s * dx
-        frc[j, 1] += s * dy
-        frc[j, 2] += s * dz
-    rho = cbuf[c, CB_RHO]
-    if rho > 0.0:
-        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
-        node_tq[i, 0] += ry * dz - rz * dy
-        node_tq[i, 1] += rz * dx - rx * dz
-        node_tq[i, 2] += rx * dy - ry * dx
-    rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
-    tload[0] -= dx  # −d at the contact point (written out: a nested helper would not be inlined)
-    tload[1] -= dy
-    tload[2] -= dz
-    tload[3] -= ry * dz - rz * dy
-    tload[4] -= rz * dx - rx * dz
-    tload[5] -= rx * dy - ry * dx
 
 
 @njit(cache=True, inline='always')
@@ -441,14 +433,17 @@ def _mark_shared(cbuf, n_rows, node):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
-                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt):
+                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, coupled):
     """Friction of eq. 9 with true stick, resolved at the velocity level within the step
     (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
     that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
     |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
     speed, along λ. Projected Gauss-Seidel sweeps couple contacts that share a node (a node and
     its segments); the target's trial motion is that under every other force. Writes each
-    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays."""
+    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays. ``coupled``: whether any
+    contact shares a node (``CB_SHARED``); without one a single sweep is exact and the sweeps'
+    convergence measure is not needed. The target's load is summed in locals (it is not read
+    within the sweeps), in the same order."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
     ot1 = -2.0 * n_mean * tvel[0]
@@ -462,6 +457,8 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     vt[0] += h * ot0
     vt[1] += h * ot1
     vt[2] += h * ot2
+    tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]  # −d, −r × d added
+    tx, ty, tz = tpos[0], tpos[1], tpos[2]
     for sweep in range(FRICTION_SWEEPS):
         change = 0.0
         for c in range(nc):
@@ -470,7 +467,11 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 continue  # a contact alone on its node is solved in the first sweep; a rolling shell slides free
             bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                               n_mean, pos, h)
-            sx, sy, sz = _surface_velocity(cbuf, c, tpos, vt, wt)
+            px, py, pz = cbuf[c, CB_PX], cbuf[c, CB_PY], cbuf[c, CB_PZ]
+            rx, ry, rz = px - tx, py - ty, pz - tz
+            sx = vt[0] + wt[1] * rz - wt[2] * ry
+            sy = vt[1] + wt[2] * rx - wt[0] * rz
+            sz = vt[2] + wt[0] * ry - wt[1] * rx
             nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
             ux, uy, uz = bx - sx, by - sy, bz - sz
             un = ux * nx + uy * ny + uz * nz
@@ -491,13 +492,38 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                     scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
                 lx, ly, lz = lx * scale, ly * scale, lz * scale
             dx, dy, dz = lx - fx0, ly - fy0, lz - fz0
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d > 0.0:
-                _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos)
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > 0.0:
+                # d on the node(s) by (1 − s, s), its lever's torque on a robot; −d on the target at
+                # the contact point (one line of action: momenta exact)
+                i = int(cbuf[c, CB_I])
+                j = int(cbuf[c, CB_J])
+                s = cbuf[c, CB_S]
+                frc[i, 0] += (1.0 - s) * dx
+                frc[i, 1] += (1.0 - s) * dy
+                frc[i, 2] += (1.0 - s) * dz
+                if j >= 0:
+                    frc[j, 0] += s * dx
+                    frc[j, 1] += s * dy
+                    frc[j, 2] += s * dz
+                rho = cbuf[c, CB_RHO]
+                if rho > 0.0:
+                    qx, qy, qz = -rho * nx, -rho * ny, -rho * nz
+                    node_tq[i, 0] += qy * dz - qz * dy
+                    node_tq[i, 1] += qz * dx - qx * dz
+                    node_tq[i, 2] += qx * dy - qy * dx
+                tl0 -= dx
+                tl1 -= dy
+                tl2 -= dz
+                tl3 -= ry * dz - rz * dy
+                tl4 -= rz * dx - rx * dz
+                tl5 -= rx * dy - ry * dx
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
-                change = max(change, d / (mu_s * fn))
-        if change < FRICTION_TOLERANCE:
+                if coupled:
+                    change = max(change, math.sqrt(d2) / (mu_s * fn))
+        if not coupled or change < FRICTION_TOLERANCE:
             break
+    tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
@@ -510,9 +536,7 @@ def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean,
     p_damp = 0.0
     p_fric = 0.0
     for c in range(nc):
-        # h = 0: the velocities now (the force arrays are not read)
-        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, vel, node_omega, inv_mass, node_inv_inertia,
-                                          n_mean, pos, 0.0)
+        bx, by, bz = _body_point_velocity_now(cbuf, c, vel, node_omega)
         sx, sy, sz = _surface_velocity(cbuf, c, tpos0, tvel, wrel1)
         ux, uy, uz = bx - sx, by - sy, bz - sz
         fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
@@ -1471,7 +1495,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         Iw[a, b] = acc
                 # (robots' node_tq is zero here: cleared after every step)
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
-                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w)
+                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, nc > nc_nodes)
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
