@@ -289,6 +289,13 @@ def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
 
 
 @njit(cache=True, inline='always')
+def _target_load(tpos, px, py, pz, fx, fy, fz):
+    """Force f at point p (LVLH) as the target's (force, torque about its CoM): six numbers."""
+    rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
+    return fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx
+
+
+@njit(cache=True, inline='always')
 def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
     """Add force f at point p (LVLH) to the target's force (0:3) and torque about its CoM (3:6)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -565,16 +572,6 @@ def _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel):
     svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
     return -(node_geo[i, 1] * (vel[i, 0] - svx) + node_geo[i, 2] * (vel[i, 1] - svy)
              + node_geo[i, 3] * (vel[i, 2] - svz))
-
-
-@njit(cache=True, inline='always')
-def _press_node(node_geo, i, f, frc, tload, tpos, pos):
-    """Force f along node i's contact normal on the node, −f on the target at the node."""
-    fx, fy, fz = f * node_geo[i, 1], f * node_geo[i, 2], f * node_geo[i, 3]
-    frc[i, 0] += fx
-    frc[i, 1] += fy
-    frc[i, 2] += fz
-    _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
 
 
 @njit(cache=True, inline='always')
@@ -1033,6 +1030,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             fdrag[i, 2] = 0.0
     for e in range(edges.shape[0]):  # k = EA / l0 (eq. 2); rest lengths are fixed within a call
         stiff[e] = EA[e] / rest[e]
+    # a payload's bars are the last elements (model.compile_model): elements [E_cord, E) are bars
+    E_cord = E
+    while E_cord > 0 and bar[E_cord - 1] != 0:
+        E_cord -= 1
+    breakable = False  # any element that can break (tether.breakage; inf: never)
+    for e in range(E):
+        if break_load[e] < np.inf:
+            breakable = True
+            break
+    breakable = breakable and apply
     # squared distance of the nearest node to the target's centre: far away, contact is skipped
     min_d2 = np.inf
     for i in range(N):
@@ -1079,16 +1086,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 lmax = L
             T = 0.0
             l0 = rest[e]
-            if L > l0 or bar[e] != 0:  # (a payload's bar, bar[e] = 1, pushes too)
+            is_bar = e >= E_cord
+            if L > l0 or is_bar:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
                 rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
-                if bar[e] != 0:  # --- payload bar: Kelvin-Voigt in tension and compression, its own d
+                if is_bar:  # --- payload bar: Kelvin-Voigt in tension and compression, its own d
                     T = k * (L - l0) + damping[e] * rate
                 else:
                     T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
-                if T > break_load[e] and apply and T - break_load[e] > brk_over:
+                if breakable and T > break_load[e] and T - break_load[e] > brk_over:
                     brk_e, brk_T, brk_over, brk_i, brk_j = e, T, T - break_load[e], i, j
                     brk_x, brk_y, brk_z, brk_k, brk_s, brk_r = ex, ey, ez, k, L - l0, rate
                 d_tether += (T - k * (L - l0)) * rate
@@ -1098,7 +1106,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[j, 0] -= T * ex
                 frc[j, 1] -= T * ey
                 frc[j, 2] -= T * ez
-                if T > peak_t and bar[e] == 0:
+                if T > peak_t and not is_bar:
                     peak_t = T
             if not apply:  # tensions are output, refreshed by the evaluation at each sample
                 tension[e] = T
@@ -1159,6 +1167,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 for a in range(3):
                     face_nw[f, a] = R[a, 0] * face_n[f, 0] + R[a, 1] * face_n[f, 1] + R[a, 2] * face_n[f, 2]
                 face_hw[f] = face_h[f] + face_nw[f, 0] * tpos[0] + face_nw[f, 1] * tpos[1] + face_nw[f, 2] * tpos[2]
+            # the target's load from the normal forces, in locals (array += in the loops below would be
+            # a store and a load per term); written back before the grippers, the sums in the same order
+            tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]
             # nodes (tether nodes and robot spheres): normal force now, friction after every force is in
             for i in range(N):
                 dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
@@ -1234,7 +1245,13 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         grip_anchor[r_id, a] = R[0, a] * dx + R[1, a] * dy + R[2, a] * dz
                         grip_normal[r_id, a] = R[0, a] * nx + R[1, a] * ny + R[2, a] * nz
                     _record_event(events, ecount, t, EV_GRIP, r_id, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
-                _apply_to_target(tload, tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
+                a0, a1, a2, a3, a4, a5 = _target_load(tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
+                tl0 += a0
+                tl1 += a1
+                tl2 += a2
+                tl3 += a3
+                tl4 += a4
+                tl5 += a5
                 if rho > 0.0:  # a sphere's surface point: 1/m + ρ²/I tangentially, and its spin ω × (−ρ n̂)
                     im_n += rho * rho * node_inv_inertia[i]
                     rvx += rho * (node_omega[i, 2] * ny - node_omega[i, 1] * nz)
@@ -1260,7 +1277,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
                 for e in range(E):
                     i, j = edges[e, 0], edges[e, 1]
-                    if bar[e] != 0:  # a payload's bar is not a cord: no segment contact
+                    if e >= E_cord:  # a payload's bar is not a cord: no segment contact
                         seg_mem[e] = 0.0
                         seg_depth[e] = 0.0
                         continue
@@ -1425,16 +1442,35 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     frc[j, 0] += s * fx
                     frc[j, 1] += s * fy
                     frc[j, 2] += s * fz
-                    _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
-                    if di > 0.0:
-                        _press_node(node_geo, i, -(1.0 - s) * fn, frc, tload, tpos, pos)
-                    if dj > 0.0:
-                        _press_node(node_geo, j, -s * fn, frc, tload, tpos, pos)
+                    a0, a1, a2, a3, a4, a5 = _target_load(tpos, qx, qy, qz, -fx, -fy, -fz)
+                    tl0 += a0
+                    tl1 += a1
+                    tl2 += a2
+                    tl3 += a3
+                    tl4 += a4
+                    tl5 += a5
+                    for side in range(2):  # −n_k f_k on a touching end node k, f_k on the target there
+                        kn = i if side == 0 else j
+                        fk = -(1.0 - s) * fn if side == 0 else -s * fn
+                        if (di if side == 0 else dj) > 0.0:
+                            fx, fy, fz = fk * node_geo[kn, 1], fk * node_geo[kn, 2], fk * node_geo[kn, 3]
+                            frc[kn, 0] += fx
+                            frc[kn, 1] += fy
+                            frc[kn, 2] += fz
+                            a0, a1, a2, a3, a4, a5 = _target_load(tpos, pos[kn, 0], pos[kn, 1], pos[kn, 2], -fx, -fy,
+                                                                  -fz)
+                            tl0 += a0
+                            tl1 += a1
+                            tl2 += a2
+                            tl3 += a3
+                            tl4 += a4
+                            tl5 += a5
                     _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0, fd, rate, grad,
                                     1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0, pvx, pvy, pvz)
                     nc += 1
                     peak_pen = max(peak_pen, extra)
                     peak_fc = max(peak_fc, fn)
+            tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
             # grippers: the mount (robot centre to its body-fixed anchor) pulls the robot back along the
             # anchor's normal (tension only: pushing is the contact's job) and holds it tangentially
             if apply and prm[P_GRIP_ON] > 0.0:
