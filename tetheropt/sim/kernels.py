@@ -310,10 +310,12 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
- CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_SIZE) = range(26)
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_LX, CB_LY, CB_LZ, CB_LM,
+ CB_SIZE) = range(30)
 # CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
 # CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted,
-# CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep)
+# CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep),
+# CB_LX..CB_LM the sticking force λ and |λ| of a contact alone on its nodes (friction_solve's first pass)
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
 FRICTION_TOLERANCE = 1e-6  # sweeps stop when no contact's friction changes by more than this × μs f_N
@@ -466,27 +468,51 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     vt[2] += h * ot2
     tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]  # −d, −r × d added
     tx, ty, tz = tpos[0], tpos[1], tpos[2]
+    # first pass: the sticking force λ of every contact alone on its nodes. No other contact
+    # changes the forces on its nodes, so λ is the one the first sweep would find; computed in a
+    # loop of its own, the square roots and divisions of many contacts overlap (in the sweep each
+    # waits for the stick/slide decision before it)
+    for c in range(nc):
+        if cbuf[c, CB_SHARED] != 0.0:
+            continue
+        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                          n_mean, pos, h)
+        rx, ry, rz = cbuf[c, CB_PX] - tx, cbuf[c, CB_PY] - ty, cbuf[c, CB_PZ] - tz
+        sx = vt[0] + wt[1] * rz - wt[2] * ry
+        sy = vt[1] + wt[2] * rx - wt[0] * rz
+        sz = vt[2] + wt[0] * ry - wt[1] * rx
+        nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
+        ux, uy, uz = bx - sx, by - sy, bz - sz
+        un = ux * nx + uy * ny + uz * nz
+        ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
+        h_im = h * cbuf[c, CB_IM]
+        lx, ly, lz = cbuf[c, CB_FX] - ux / h_im, cbuf[c, CB_FY] - uy / h_im, cbuf[c, CB_FZ] - uz / h_im
+        cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ] = lx, ly, lz
+        cbuf[c, CB_LM] = math.sqrt(lx * lx + ly * ly + lz * lz)
     for sweep in range(FRICTION_SWEEPS):
         change = 0.0
         for c in range(nc):
             fn = cbuf[c, CB_FN]
-            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and cbuf[c, CB_SHARED] == 0.0):
+            alone = cbuf[c, CB_SHARED] == 0.0
+            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and alone):
                 continue  # a contact alone on its node is solved in the first sweep; a rolling shell slides free
-            bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
-                                              n_mean, pos, h)
-            px, py, pz = cbuf[c, CB_PX], cbuf[c, CB_PY], cbuf[c, CB_PZ]
-            rx, ry, rz = px - tx, py - ty, pz - tz
-            sx = vt[0] + wt[1] * rz - wt[2] * ry
-            sy = vt[1] + wt[2] * rx - wt[0] * rz
-            sz = vt[2] + wt[0] * ry - wt[1] * rx
+            rx, ry, rz = cbuf[c, CB_PX] - tx, cbuf[c, CB_PY] - ty, cbuf[c, CB_PZ] - tz
             nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
-            ux, uy, uz = bx - sx, by - sy, bz - sz
-            un = ux * nx + uy * ny + uz * nz
-            ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
             h_im = h * cbuf[c, CB_IM]
             fx0, fy0, fz0 = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
-            lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
-            lm = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if alone:
+                lx, ly, lz, lm = cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ], cbuf[c, CB_LM]
+            else:
+                bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                                  n_mean, pos, h)
+                sx = vt[0] + wt[1] * rz - wt[2] * ry
+                sy = vt[1] + wt[2] * rx - wt[0] * rz
+                sz = vt[2] + wt[0] * ry - wt[1] * rx
+                ux, uy, uz = bx - sx, by - sy, bz - sz
+                un = ux * nx + uy * ny + uz * nz
+                ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
+                lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
+                lm = math.sqrt(lx * lx + ly * ly + lz * lz)
             if lm > mu_s * fn:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
                 s_lo = h_im * (lm - mu_s * fn)
                 if k_t * s_lo >= 19.0 and _power(s_lo * inv_vs, p) > 40.0:
