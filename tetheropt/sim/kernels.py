@@ -1235,8 +1235,18 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     node_mem[i] = 0.0
                     continue
                 node_depth[i] = delta
-                if not apply:
-                    continue
+                if apply:  # a contact: its row, filled by the force pass below
+                    cbuf[nc, CB_I] = i
+                    nc += 1
+            # forces of the touching nodes, in node order: a loop of its own, without the geometry's
+            # branches, overlaps the square roots and divisions of consecutive contacts
+            n_touch = nc
+            nc = 0
+            for c in range(n_touch):
+                i = int(cbuf[c, CB_I])
+                dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+                nx, ny, nz = node_geo[i, 1], node_geo[i, 2], node_geo[i, 3]
+                delta = node_depth[i]
                 # a tether node is a point mass: its contact acts at the node; a robot touches at its
                 # surface, ρ = its radius below its centre, where its spin moves the point too
                 r_id = node_robot[i]
