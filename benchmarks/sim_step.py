@@ -5,7 +5,7 @@ drag, HCW, target or audit) -- the floor any lumped-mass tether code pays. Phase
 flight (the net 3 m in front of the cube) and wrapping (the net pressed on the cube). Free flight
 (``sim.free_flight = "fast"``): the same net 100 m from the cube, the wall time per simulated
 second of the free-flight step (TR-BDF2 at sim.free_flight_step_s, in output intervals of 5 ms) against the explicit
-step's, alternating in the same run, beside the ratio the cost switch counts (free_flight.COST_*). Also the whole 3 s paper capture and its real-time factor.
+step's, alternating in the same run, beside the ratio the cost switch counts (free_flight.COST_*). Also the whole paper capture (its sim.duration_s) and its real-time factor.
 Medians of repeated runs; one core.
 
     python benchmarks/sim_step.py [--repeats 5] [--json benchmarks/results/sim_step.json]

@@ -220,3 +220,28 @@ def test_a_payload_is_placed_on_its_marked_spot_by_reel_rates():
     placed = traj.t >= traj.t[-1] - 1.0
     assert traj.reel_tension[placed].min() >= t_min and traj.reel_tension[placed].max() <= t_max
     assert traj.grip[-1].tolist() == [1, 1, 1, 1]
+
+
+def test_bars_push_and_cords_do_not():
+    """Eq. 1 with a payload: a cord is slack in compression (a rope cannot push), the truss's bars
+    follow Kelvin-Voigt both ways. With the network shrunk by 1 % about its centre at rest, every
+    compressed bar pushes with k (L − l0) and every compressed cord carries nothing. The bars are
+    the model's last elements (the explicit step finds them by index)."""
+    sim = Simulator(_problem(**{"payload.position_m": [0.0, -4.0, 0.0]}))
+    m, s = sim.model, sim.state
+    E = m.edges.shape[0]
+    bars = np.flatnonzero(m.bar)
+    assert bars.size > 0 and np.array_equal(bars, np.arange(E - bars.size, E))
+    c = s.pos.mean(axis=0)
+    s.pos[:] = c + 0.99 * (s.pos - c)
+    s.vel[:] = 0.0
+    sim.energy_terms()  # evaluates the forces at the state: the tensions are refreshed
+    i, j = m.edges[:, 0], m.edges[:, 1]
+    L = np.linalg.norm(s.pos[j] - s.pos[i], axis=1)
+    short = L < s.rest
+    k = m.EA / s.rest
+    bar = m.bar != 0
+    assert np.any(short & bar) and np.any(short & ~bar)
+    assert np.all(s.tension[short & ~bar] == 0.0)
+    np.testing.assert_allclose(s.tension[short & bar], (k * (L - s.rest))[short & bar], rtol=1e-9)
+    assert np.all(s.tension[short & bar] < 0.0)
