@@ -366,9 +366,10 @@ def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, f
 @njit(cache=True, inline='always')
 def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia, n_mean, pos, h):
     """Velocity of the body's material point at contact c after a step of h under the forces
-    gathered so far and the HCW terms (h = 0: now, as :func:`_body_point_velocity_now`): a node's, a segment's point (1 − s, s), or a
-    robot's surface point at −ρ n̂, which turns with its spin. Self-contained: numba inlines one
-    level of helpers, and a helper call that is not inlined costs a reference count per array."""
+    gathered so far and the HCW terms (h = 0: now, as :func:`_body_point_velocity_now`): a node's,
+    a segment's point (1 − s, s), or a robot's surface point at −ρ n̂, which turns with its spin.
+    Self-contained: numba inlines one level of helpers, and a helper call that is not inlined costs
+    a reference count per array."""
     i = int(cbuf[c, CB_I])
     j = int(cbuf[c, CB_J])
     im = inv_mass[i]
