@@ -289,6 +289,13 @@ def _target_point_velocity(tpos, tvel, wrel, px, py, pz):
 
 
 @njit(cache=True, inline='always')
+def _target_load(tpos, px, py, pz, fx, fy, fz):
+    """Force f at point p (LVLH) as the target's (force, torque about its CoM): six numbers."""
+    rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
+    return fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx
+
+
+@njit(cache=True, inline='always')
 def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
     """Add force f at point p (LVLH) to the target's force (0:3) and torque about its CoM (3:6)."""
     rx, ry, rz = px - tpos[0], py - tpos[1], pz - tpos[2]
@@ -303,10 +310,12 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # contact buffer columns: one row per contact of the step (nodes, then segments), in the scratch
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
- CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_SIZE) = range(26)
+ CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_LX, CB_LY, CB_LZ, CB_LM,
+ CB_SIZE) = range(30)
 # CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
 # CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted,
-# CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep)
+# CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep),
+# CB_LX..CB_LM the sticking force λ and |λ| of a contact alone on its nodes (friction_solve's first pass)
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
 FRICTION_TOLERANCE = 1e-6  # sweeps stop when no contact's friction changes by more than this × μs f_N
@@ -357,9 +366,10 @@ def _record_contact(cbuf, c, i, j, s, nx, ny, nz, px, py, pz, fn, im_eff, rho, f
 @njit(cache=True, inline='always')
 def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia, n_mean, pos, h):
     """Velocity of the body's material point at contact c after a step of h under the forces
-    gathered so far and the HCW terms (h = 0: now): a node's, a segment's point (1 − s, s), or a
-    robot's surface point at −ρ n̂, which turns with its spin. Self-contained: numba inlines one
-    level of helpers, and a helper call that is not inlined costs a reference count per array."""
+    gathered so far and the HCW terms (h = 0: now, as :func:`_body_point_velocity_now`): a node's,
+    a segment's point (1 − s, s), or a robot's surface point at −ρ n̂, which turns with its spin.
+    Self-contained: numba inlines one level of helpers, and a helper call that is not inlined costs
+    a reference count per array."""
     i = int(cbuf[c, CB_I])
     j = int(cbuf[c, CB_J])
     im = inv_mass[i]
@@ -390,39 +400,31 @@ def _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_
 
 
 @njit(cache=True, inline='always')
+def _body_point_velocity_now(cbuf, c, vel, node_omega):
+    """:func:`_body_point_velocity` with h = 0: the velocity of contact c's body point now."""
+    i = int(cbuf[c, CB_I])
+    j = int(cbuf[c, CB_J])
+    vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+    if j >= 0:
+        s = cbuf[c, CB_S]
+        vx = (1.0 - s) * vx + s * vel[j, 0]
+        vy = (1.0 - s) * vy + s * vel[j, 1]
+        vz = (1.0 - s) * vz + s * vel[j, 2]
+    rho = cbuf[c, CB_RHO]
+    if rho > 0.0:
+        wx, wy, wz = node_omega[i, 0], node_omega[i, 1], node_omega[i, 2]
+        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
+        vx += wy * rz - wz * ry
+        vy += wz * rx - wx * rz
+        vz += wx * ry - wy * rx
+    return vx, vy, vz
+
+
+@njit(cache=True, inline='always')
 def _surface_velocity(cbuf, c, tpos, vt, wt):
     """Velocity of the target's material point at contact c, for CoM velocity vt and ω_rel wt (LVLH)."""
     rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
     return (vt[0] + wt[1] * rz - wt[2] * ry, vt[1] + wt[2] * rx - wt[0] * rz, vt[2] + wt[0] * ry - wt[1] * rx)
-
-
-@njit(cache=True, inline='always')
-def _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos):
-    """Add friction force d at contact c: to its node(s) by (1 − s, s), the torque of its lever to a
-    robot, and −d to the target at the contact point (one line of action: momenta exact)."""
-    i = int(cbuf[c, CB_I])
-    j = int(cbuf[c, CB_J])
-    s = cbuf[c, CB_S]
-    frc[i, 0] += (1.0 - s) * dx
-    frc[i, 1] += (1.0 - s) * dy
-    frc[i, 2] += (1.0 - s) * dz
-    if j >= 0:
-        frc[j, 0] += s * dx
-        frc[j, 1] += s * dy
-        frc[j, 2] += s * dz
-    rho = cbuf[c, CB_RHO]
-    if rho > 0.0:
-        rx, ry, rz = -rho * cbuf[c, CB_NX], -rho * cbuf[c, CB_NY], -rho * cbuf[c, CB_NZ]
-        node_tq[i, 0] += ry * dz - rz * dy
-        node_tq[i, 1] += rz * dx - rx * dz
-        node_tq[i, 2] += rx * dy - ry * dx
-    rx, ry, rz = cbuf[c, CB_PX] - tpos[0], cbuf[c, CB_PY] - tpos[1], cbuf[c, CB_PZ] - tpos[2]
-    tload[0] -= dx  # −d at the contact point (written out: a nested helper would not be inlined)
-    tload[1] -= dy
-    tload[2] -= dz
-    tload[3] -= ry * dz - rz * dy
-    tload[4] -= rz * dx - rx * dz
-    tload[5] -= rx * dy - ry * dx
 
 
 @njit(cache=True, inline='always')
@@ -441,14 +443,17 @@ def _mark_shared(cbuf, n_rows, node):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
-                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt):
+                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, coupled):
     """Friction of eq. 9 with true stick, resolved at the velocity level within the step
     (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
     that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
     |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
     speed, along λ. Projected Gauss-Seidel sweeps couple contacts that share a node (a node and
     its segments); the target's trial motion is that under every other force. Writes each
-    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays."""
+    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays. ``coupled``: whether any
+    contact shares a node (``CB_SHARED``); without one a single sweep is exact and the sweeps'
+    convergence measure is not needed. The target's load is summed in locals (it is not read
+    within the sweeps), in the same order."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
     ot1 = -2.0 * n_mean * tvel[0]
@@ -462,23 +467,53 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     vt[0] += h * ot0
     vt[1] += h * ot1
     vt[2] += h * ot2
+    tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]  # −d, −r × d added
+    tx, ty, tz = tpos[0], tpos[1], tpos[2]
+    # first pass: the sticking force λ of every contact alone on its nodes. No other contact
+    # changes the forces on its nodes, so λ is the one the first sweep would find; computed in a
+    # loop of its own, the square roots and divisions of many contacts overlap (in the sweep each
+    # waits for the stick/slide decision before it)
+    for c in range(nc):
+        if cbuf[c, CB_SHARED] != 0.0:
+            continue
+        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                          n_mean, pos, h)
+        rx, ry, rz = cbuf[c, CB_PX] - tx, cbuf[c, CB_PY] - ty, cbuf[c, CB_PZ] - tz
+        sx = vt[0] + wt[1] * rz - wt[2] * ry
+        sy = vt[1] + wt[2] * rx - wt[0] * rz
+        sz = vt[2] + wt[0] * ry - wt[1] * rx
+        nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
+        ux, uy, uz = bx - sx, by - sy, bz - sz
+        un = ux * nx + uy * ny + uz * nz
+        ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
+        h_im = h * cbuf[c, CB_IM]
+        lx, ly, lz = cbuf[c, CB_FX] - ux / h_im, cbuf[c, CB_FY] - uy / h_im, cbuf[c, CB_FZ] - uz / h_im
+        cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ] = lx, ly, lz
+        cbuf[c, CB_LM] = math.sqrt(lx * lx + ly * ly + lz * lz)
     for sweep in range(FRICTION_SWEEPS):
         change = 0.0
         for c in range(nc):
             fn = cbuf[c, CB_FN]
-            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and cbuf[c, CB_SHARED] == 0.0):
+            alone = cbuf[c, CB_SHARED] == 0.0
+            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and alone):
                 continue  # a contact alone on its node is solved in the first sweep; a rolling shell slides free
-            bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
-                                              n_mean, pos, h)
-            sx, sy, sz = _surface_velocity(cbuf, c, tpos, vt, wt)
+            rx, ry, rz = cbuf[c, CB_PX] - tx, cbuf[c, CB_PY] - ty, cbuf[c, CB_PZ] - tz
             nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
-            ux, uy, uz = bx - sx, by - sy, bz - sz
-            un = ux * nx + uy * ny + uz * nz
-            ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
             h_im = h * cbuf[c, CB_IM]
             fx0, fy0, fz0 = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
-            lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
-            lm = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if alone:
+                lx, ly, lz, lm = cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ], cbuf[c, CB_LM]
+            else:
+                bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
+                                                  n_mean, pos, h)
+                sx = vt[0] + wt[1] * rz - wt[2] * ry
+                sy = vt[1] + wt[2] * rx - wt[0] * rz
+                sz = vt[2] + wt[0] * ry - wt[1] * rx
+                ux, uy, uz = bx - sx, by - sy, bz - sz
+                un = ux * nx + uy * ny + uz * nz
+                ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
+                lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
+                lm = math.sqrt(lx * lx + ly * ly + lz * lz)
             if lm > mu_s * fn:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
                 s_lo = h_im * (lm - mu_s * fn)
                 if k_t * s_lo >= 19.0 and _power(s_lo * inv_vs, p) > 40.0:
@@ -491,13 +526,38 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                     scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
                 lx, ly, lz = lx * scale, ly * scale, lz * scale
             dx, dy, dz = lx - fx0, ly - fy0, lz - fz0
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d > 0.0:
-                _apply_friction(cbuf, c, dx, dy, dz, frc, node_tq, tload, tpos)
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > 0.0:
+                # d on the node(s) by (1 − s, s), its lever's torque on a robot; −d on the target at
+                # the contact point (one line of action: momenta exact)
+                i = int(cbuf[c, CB_I])
+                j = int(cbuf[c, CB_J])
+                s = cbuf[c, CB_S]
+                frc[i, 0] += (1.0 - s) * dx
+                frc[i, 1] += (1.0 - s) * dy
+                frc[i, 2] += (1.0 - s) * dz
+                if j >= 0:
+                    frc[j, 0] += s * dx
+                    frc[j, 1] += s * dy
+                    frc[j, 2] += s * dz
+                rho = cbuf[c, CB_RHO]
+                if rho > 0.0:
+                    qx, qy, qz = -rho * nx, -rho * ny, -rho * nz
+                    node_tq[i, 0] += qy * dz - qz * dy
+                    node_tq[i, 1] += qz * dx - qx * dz
+                    node_tq[i, 2] += qx * dy - qy * dx
+                tl0 -= dx
+                tl1 -= dy
+                tl2 -= dz
+                tl3 -= ry * dz - rz * dy
+                tl4 -= rz * dx - rx * dz
+                tl5 -= rx * dy - ry * dx
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
-                change = max(change, d / (mu_s * fn))
-        if change < FRICTION_TOLERANCE:
+                if coupled:
+                    change = max(change, math.sqrt(d2) / (mu_s * fn))
+        if not coupled or change < FRICTION_TOLERANCE:
             break
+    tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
@@ -510,9 +570,7 @@ def contact_power(cbuf, nc, vel, node_omega, inv_mass, node_inv_inertia, n_mean,
     p_damp = 0.0
     p_fric = 0.0
     for c in range(nc):
-        # h = 0: the velocities now (the force arrays are not read)
-        bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, vel, node_omega, inv_mass, node_inv_inertia,
-                                          n_mean, pos, 0.0)
+        bx, by, bz = _body_point_velocity_now(cbuf, c, vel, node_omega)
         sx, sy, sz = _surface_velocity(cbuf, c, tpos0, tvel, wrel1)
         ux, uy, uz = bx - sx, by - sy, bz - sz
         fx, fy, fz = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
@@ -541,16 +599,6 @@ def _normal_speed(node_geo, i, pos, vel, tpos, tvel, wrel):
     svx, svy, svz = _target_point_velocity(tpos, tvel, wrel, pos[i, 0], pos[i, 1], pos[i, 2])
     return -(node_geo[i, 1] * (vel[i, 0] - svx) + node_geo[i, 2] * (vel[i, 1] - svy)
              + node_geo[i, 3] * (vel[i, 2] - svz))
-
-
-@njit(cache=True, inline='always')
-def _press_node(node_geo, i, f, frc, tload, tpos, pos):
-    """Force f along node i's contact normal on the node, −f on the target at the node."""
-    fx, fy, fz = f * node_geo[i, 1], f * node_geo[i, 2], f * node_geo[i, 3]
-    frc[i, 0] += fx
-    frc[i, 1] += fy
-    frc[i, 2] += fz
-    _apply_to_target(tload, tpos, pos[i, 0], pos[i, 1], pos[i, 2], -fx, -fy, -fz)
 
 
 @njit(cache=True, inline='always')
@@ -1009,6 +1057,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             fdrag[i, 2] = 0.0
     for e in range(edges.shape[0]):  # k = EA / l0 (eq. 2); rest lengths are fixed within a call
         stiff[e] = EA[e] / rest[e]
+    # a payload's bars are the last elements (model.compile_model): elements [E_cord, E) are bars
+    E_cord = E
+    while E_cord > 0 and bar[E_cord - 1] != 0:
+        E_cord -= 1
+    breakable = False  # any element that can break (tether.breakage; inf: never)
+    for e in range(E):
+        if break_load[e] < np.inf:
+            breakable = True
+            break
+    breakable = breakable and apply
     # squared distance of the nearest node to the target's centre: far away, contact is skipped
     min_d2 = np.inf
     for i in range(N):
@@ -1055,16 +1113,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 lmax = L
             T = 0.0
             l0 = rest[e]
-            if L > l0 or bar[e] != 0:  # (a payload's bar, bar[e] = 1, pushes too)
+            is_bar = e >= E_cord
+            if L > l0 or is_bar:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
                 ex, ey, ez = rx * inv_l, ry * inv_l, rz * inv_l
                 rate = (vel[j, 0] - vel[i, 0]) * ex + (vel[j, 1] - vel[i, 1]) * ey + (vel[j, 2] - vel[i, 2]) * ez
                 k = stiff[e]
-                if bar[e] != 0:  # --- payload bar: Kelvin-Voigt in tension and compression, its own d
+                if is_bar:  # --- payload bar: Kelvin-Voigt in tension and compression, its own d
                     T = k * (L - l0) + damping[e] * rate
                 else:
                     T = kelvin_voigt_tension(k, element_damping(damping[e], tau, k), L, l0, rate)
-                if T > break_load[e] and apply and T - break_load[e] > brk_over:
+                if breakable and T > break_load[e] and T - break_load[e] > brk_over:
                     brk_e, brk_T, brk_over, brk_i, brk_j = e, T, T - break_load[e], i, j
                     brk_x, brk_y, brk_z, brk_k, brk_s, brk_r = ex, ey, ez, k, L - l0, rate
                 d_tether += (T - k * (L - l0)) * rate
@@ -1074,7 +1133,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 frc[j, 0] -= T * ex
                 frc[j, 1] -= T * ey
                 frc[j, 2] -= T * ez
-                if T > peak_t and bar[e] == 0:
+                if T > peak_t and not is_bar:
                     peak_t = T
             if not apply:  # tensions are output, refreshed by the evaluation at each sample
                 tension[e] = T
@@ -1135,6 +1194,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 for a in range(3):
                     face_nw[f, a] = R[a, 0] * face_n[f, 0] + R[a, 1] * face_n[f, 1] + R[a, 2] * face_n[f, 2]
                 face_hw[f] = face_h[f] + face_nw[f, 0] * tpos[0] + face_nw[f, 1] * tpos[1] + face_nw[f, 2] * tpos[2]
+            # the target's load from the normal forces, in locals (array += in the loops below would be
+            # a store and a load per term); written back before the grippers, the sums in the same order
+            tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]
             # nodes (tether nodes and robot spheres): normal force now, friction after every force is in
             for i in range(N):
                 dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
@@ -1174,8 +1236,18 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     node_mem[i] = 0.0
                     continue
                 node_depth[i] = delta
-                if not apply:
-                    continue
+                if apply:  # a contact: its row, filled by the force pass below
+                    cbuf[nc, CB_I] = i
+                    nc += 1
+            # forces of the touching nodes, in node order: a loop of its own, without the geometry's
+            # branches, overlaps the square roots and divisions of consecutive contacts
+            n_touch = nc
+            nc = 0
+            for c in range(n_touch):
+                i = int(cbuf[c, CB_I])
+                dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
+                nx, ny, nz = node_geo[i, 1], node_geo[i, 2], node_geo[i, 3]
+                delta = node_depth[i]
                 # a tether node is a point mass: its contact acts at the node; a robot touches at its
                 # surface, ρ = its radius below its centre, where its spin moves the point too
                 r_id = node_robot[i]
@@ -1210,7 +1282,13 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         grip_anchor[r_id, a] = R[0, a] * dx + R[1, a] * dy + R[2, a] * dz
                         grip_normal[r_id, a] = R[0, a] * nx + R[1, a] * ny + R[2, a] * nz
                     _record_event(events, ecount, t, EV_GRIP, r_id, math.sqrt(rvx * rvx + rvy * rvy + rvz * rvz))
-                _apply_to_target(tload, tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
+                a0, a1, a2, a3, a4, a5 = _target_load(tpos, px, py, pz, -fn * nx, -fn * ny, -fn * nz)
+                tl0 += a0
+                tl1 += a1
+                tl2 += a2
+                tl3 += a3
+                tl4 += a4
+                tl5 += a5
                 if rho > 0.0:  # a sphere's surface point: 1/m + ρ²/I tangentially, and its spin ω × (−ρ n̂)
                     im_n += rho * rho * node_inv_inertia[i]
                     rvx += rho * (node_omega[i, 2] * ny - node_omega[i, 1] * nz)
@@ -1236,7 +1314,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 w_r = 1.05 * math.sqrt(wrel[0] ** 2 + wrel[1] ** 2 + wrel[2] ** 2) * bound
                 for e in range(E):
                     i, j = edges[e, 0], edges[e, 1]
-                    if bar[e] != 0:  # a payload's bar is not a cord: no segment contact
+                    if e >= E_cord:  # a payload's bar is not a cord: no segment contact
                         seg_mem[e] = 0.0
                         seg_depth[e] = 0.0
                         continue
@@ -1401,16 +1479,35 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     frc[j, 0] += s * fx
                     frc[j, 1] += s * fy
                     frc[j, 2] += s * fz
-                    _apply_to_target(tload, tpos, qx, qy, qz, -fx, -fy, -fz)
-                    if di > 0.0:
-                        _press_node(node_geo, i, -(1.0 - s) * fn, frc, tload, tpos, pos)
-                    if dj > 0.0:
-                        _press_node(node_geo, j, -s * fn, frc, tload, tpos, pos)
+                    a0, a1, a2, a3, a4, a5 = _target_load(tpos, qx, qy, qz, -fx, -fy, -fz)
+                    tl0 += a0
+                    tl1 += a1
+                    tl2 += a2
+                    tl3 += a3
+                    tl4 += a4
+                    tl5 += a5
+                    for side in range(2):  # −n_k f_k on a touching end node k, f_k on the target there
+                        kn = i if side == 0 else j
+                        fk = -(1.0 - s) * fn if side == 0 else -s * fn
+                        if (di if side == 0 else dj) > 0.0:
+                            fx, fy, fz = fk * node_geo[kn, 1], fk * node_geo[kn, 2], fk * node_geo[kn, 3]
+                            frc[kn, 0] += fx
+                            frc[kn, 1] += fy
+                            frc[kn, 2] += fz
+                            a0, a1, a2, a3, a4, a5 = _target_load(tpos, pos[kn, 0], pos[kn, 1], pos[kn, 2], -fx, -fy,
+                                                                  -fz)
+                            tl0 += a0
+                            tl1 += a1
+                            tl2 += a2
+                            tl3 += a3
+                            tl4 += a4
+                            tl5 += a5
                     _record_contact(cbuf, nc, i, j, s, nx, ny, nz, qx, qy, qz, fn, inv_m_eff, 0.0, fd, rate, grad,
                                     1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0, pvx, pvy, pvz)
                     nc += 1
                     peak_pen = max(peak_pen, extra)
                     peak_fc = max(peak_fc, fn)
+            tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
             # grippers: the mount (robot centre to its body-fixed anchor) pulls the robot back along the
             # anchor's normal (tension only: pushing is the contact's job) and holds it tangentially
             if apply and prm[P_GRIP_ON] > 0.0:
@@ -1471,7 +1568,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         Iw[a, b] = acc
                 # (robots' node_tq is zero here: cleared after every step)
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
-                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w)
+                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, nc > nc_nodes)
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
