@@ -116,3 +116,95 @@ def test_paper_capture_active_is_captured_docked_and_below_the_breaking_load():
     assert m["max_tension_n"] < m["breaking_load_n"] / 1.5
     assert traj.energy["dissipated_clutch"][-1] > 0.3 * traj.total_energy()[0]
     assert m["energy_balance_error"] < 2e-3
+
+
+# --- docking by thrust (capture.dock = "thrust") ----------------------------------------------------
+
+def _dock_obs(t, pos, vel, omega_b=(0.0, 0.0, 0.0), tension=0.0, grip=0, arm=3.0):
+    pos = np.tile(np.asarray(pos, float), (R, 1))
+    vel = np.tile(np.asarray(vel, float), (R, 1))
+    z = np.zeros((R, 3))
+    return Observation(t=t, robot_pos=pos, robot_vel=vel, node_pos=z, node_vel=z, target_pos=np.zeros(3),
+                       target_vel=np.zeros(3), target_quat=np.array([1.0, 0, 0, 0]),
+                       target_omega=np.asarray(omega_b, float), grip=np.full(R, grip),
+                       arm_length=np.full(R, arm), reel_tension=np.full(R, tension),
+                       stored_length=np.full(R, 1.5), contact=np.zeros(R, np.int64))
+
+
+@pytest.fixture
+def thrust_dock():
+    return load_problem("problems/paper_capture_physical.toml", {"capture.mode": "active", "capture.dock": "thrust"})
+
+
+def _stopped(ctl, p):
+    """Drive a controller through impact, pass and brake to the docking phase; returns the time."""
+    c = p.capture
+    ctl(0.0, _dock_obs(0.0, [1.5, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    ctl(0.02, _dock_obs(0.02, [1.5, 0.0, 0.0], [0.0, 0.0, 0.0], tension=c.contact_tension_n + 1.0))
+    t = 0.02 + c.pass_time_s + c.settle_s + 0.02
+    ctl(t, _dock_obs(t, [1.5, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    return t + 0.02
+
+
+def test_nearest_surface_point_of_the_box_is_the_clipped_point(thrust_dock):
+    """The nearest point of a box to an outside point is the point clipped to the box (a point
+    inside is its own nearest point)."""
+    from tetheropt.capture.dock import nearest_surface_point
+
+    h = thrust_dock.target.size_m / 2
+    rng = np.random.default_rng(3)
+    for x in rng.uniform(-3.0, 3.0, (30, 3)):
+        assert np.allclose(nearest_surface_point(thrust_dock, x), np.clip(x, -h, h), atol=1e-9)
+
+
+def test_a_stopped_robot_thrusts_onto_the_nearest_face_and_grips_only_slowly(thrust_dock):
+    """A robot at rest 0.93 m off the +x face is pushed straight at that face with the full thrust
+    (ω² e = 0.96 m/s² asks for more than 1 N / 3 kg); its clutch sits between twice the thrust and
+    the hold setting, its reel takes up the slack arm, and its gripper opens while it moves faster
+    than dock_speed_m_s over the surface."""
+    p = thrust_dock
+    c, rb = p.capture, p.robots
+    ctl = CaptureController(p)
+    t = _stopped(ctl, p)
+    assert np.all(ctl.phase == ctl.CINCH)
+    cmd = ctl(t, _dock_obs(t, [1.5, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    assert np.allclose(cmd.thrust, [-rb.max_thrust_n, 0.0, 0.0])
+    assert np.all(cmd.clutch == 2.0 * rb.max_thrust_n) and np.all(cmd.reel_rate == c.cinch_rate_m_s)
+    assert cmd.grip.all()
+    cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [1.5, 0.0, 0.0], [0.0, c.dock_speed_m_s + 0.1, 0.0], tension=50.0))
+    assert not cmd.grip.any() and not cmd.reel_rate.any()  # fast: open; taut: the reel does not pull
+    # the clutch stops the swing within dock_arrest_m: T = m v² / (2 d)
+    v = c.dock_speed_m_s + 0.1
+    assert np.allclose(cmd.clutch, np.clip(rb.mass_kg * v**2 / (2 * c.dock_arrest_m), 2.0, c.hold_clutch_n))
+
+
+def test_the_landing_is_braked_and_matched_to_the_turning_surface(thrust_dock):
+    """Critically damped: a robot 0.1 m off the face closing at 0.5 m/s is braked (the thrust
+    points away from the face). On a target turning at 0.2 rad/s about z, a robot moving with the
+    goal point under it feels only the press into the face, m ω² press_m, along the inward
+    normal: the law asks for the surface's motion, not for co-rotation at the robot's distance."""
+    p = thrust_dock
+    c = p.capture
+    h = p.target.size_m / 2
+    ctl = CaptureController(p)
+    t = _stopped(ctl, p)
+    cmd = ctl(t, _dock_obs(t, [h + 0.1, 0.0, 0.0], [-0.5, 0.0, 0.0]))
+    assert np.all(cmd.thrust[:, 0] > 0.0)
+    wz = 0.2
+    x = np.array([h + 0.2, 0.3, 0.0])
+    v_surface = np.cross([0.0, 0.0, wz], [h - c.dock_press_m, 0.3, 0.0])  # the goal point under the robot
+    cmd = ctl(t + 0.02, _dock_obs(t + 0.02, x, v_surface, omega_b=(0.0, 0.0, wz)))
+    expected = p.robots.mass_kg * c.dock_omega_rad_s**2 * np.array([-(0.2 + c.dock_press_m), 0.0, 0.0])
+    assert np.allclose(cmd.thrust, expected, atol=1e-9)
+
+
+def test_a_torn_grip_docks_again(thrust_dock):
+    """A gripping robot holds (no thrust); when its grip is gone it flies back onto the surface."""
+    p = thrust_dock
+    ctl = CaptureController(p)
+    t = _stopped(ctl, p)
+    h = p.target.size_m / 2
+    cmd = ctl(t, _dock_obs(t, [h + 0.1, 0.0, 0.0], [0.0, 0.0, 0.0], grip=1, tension=30.0))
+    assert np.all(ctl.phase == ctl.HOLD) and not cmd.thrust.any()
+    cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [h + 0.5, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    assert np.all(ctl.phase == ctl.CINCH) and np.all(cmd.thrust[:, 0] < 0.0)

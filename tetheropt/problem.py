@@ -608,6 +608,14 @@ class Capture(_Section):
     dock_speed_m_s: Pos = 2.0  # grippers armed only below this speed over the surface
     hold_clutch_n: Pos = 100.0  # clutch setting of a gripping robot: its grip never carries more
     hold_tension_n: NonNeg = 20.0  # a gripping robot reels in while its arm carries less than this
+    # how a stopped robot reaches the surface: "reel" (its reel pulls it in at cinch_rate_m_s) or
+    # "thrust" (it flies onto the nearest point of the surface, tetheropt.capture.dock, and again
+    # when its grip tears)
+    dock: Literal["reel", "thrust"] = "reel"
+    dock_omega_rad_s: Pos = 1.0  # "thrust": the PD law's natural frequency (critically damped)
+    dock_press_m: NonNeg = 0.03  # its goal lies this far inside the surface (so that the robot touches)
+    dock_arrest_m: Pos = 0.3  # its clutch stops a swing that pulls the arm taut within this much tether
+    dock_slack_tension_n: NonNeg = 5.0  # its reel takes up slack while the arm carries less than this
 
     @model_validator(mode="after")
     def _order(self):

@@ -29,6 +29,14 @@ Phases (``[capture]`` keys):
    cannot tear the grip off as it closes.
 5. **Hold.** A gripping robot keeps that clutch setting and reels in while its arm carries less
    than ``hold_tension_n``, keeping the net taut.
+
+``dock = "thrust"`` replaces the cinch of 4: a stopped robot flies onto the point of the surface
+nearest it with the slip-recovery law (:class:`~tetheropt.capture.SlipRecovery`: its thrust on a
+saturated PD law in the target's rotating frame, waypoints around edges, the clutch arresting it,
+its reel taking up slack), its gripper armed only slower than ``dock_speed_m_s`` over the surface;
+a robot whose grip tears off flies back to the anchor it held in the same way. Under a stiff
+contact a reeled-in robot swinging about its wrap point rebounds off the surface too fast to grip;
+the thrust takes that swing out.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ import numpy as np
 
 from ..problem import Problem
 from ..sim.simulator import Command, Observation
+from .dock import dock_thrust
 
 __all__ = ["CaptureController", "controller_for"]
 
@@ -68,6 +77,7 @@ class CaptureController:
         self._last_length = obs.arm_length.copy()
         clutch = np.full(R, self.problem.reels.clutch_tension_n)
         rate = np.zeros(R)
+        thrust = np.zeros((R, 3))
         if self.impact_t is not None:
             since = t - self.impact_t
             ph = self.phase
@@ -96,9 +106,13 @@ class CaptureController:
             # catch would load the mount beyond its strength
             slow = speed < c.dock_speed_m_s
             grip = np.where((ph == self.HOLD) | ((ph == self.CINCH) & slow), 1, 0)
+            if c.dock == "thrust":
+                docking = ph == self.CINCH
+                thrust, d_rate, d_clutch = dock_thrust(self.problem, obs, docking, speed)
+                rate[docking], clutch[docking] = d_rate[docking], d_clutch[docking]
         else:
             grip = np.ones(R, np.int64)
-        return Command(thrust=np.zeros((R, 3)), reel_rate=rate, grip=grip, clutch=clutch)
+        return Command(thrust=thrust, reel_rate=rate, grip=grip, clutch=clutch)
 
 
 def surface_speed(obs: Observation) -> np.ndarray:
@@ -110,6 +124,29 @@ def surface_speed(obs: Observation) -> np.ndarray:
     w = Rm @ obs.target_omega  # relative to LVLH, LVLH axes
     r = obs.robot_pos - obs.target_pos
     return np.linalg.norm(obs.robot_vel - obs.target_vel - np.cross(w, r), axis=1)
+
+
+def nearest_surface_point(problem: Problem, obs: Observation, r: int, iterations: int = 40) -> np.ndarray:
+    """Body-frame point of the target's convex hull nearest robot r's centre (Dykstra's
+    alternating projections onto the face half-spaces n·x ≤ h)."""
+    from ..sim.kernels import quat_to_matrix
+
+    poly = problem.target.polyhedron
+    Rm = np.zeros((3, 3))
+    quat_to_matrix(np.asarray(obs.target_quat, float), Rm)
+    x = Rm.T @ (obs.robot_pos[r] - obs.target_pos)
+    if poly is None:
+        return np.zeros(3)
+    N, H = poly.face_normals, poly.face_offsets
+    inc = np.zeros((N.shape[0], 3))
+    for _ in range(iterations):
+        for f in range(N.shape[0]):
+            y = x + inc[f]
+            over = float(N[f] @ y - H[f])
+            x_new = y - max(over, 0.0) * N[f]
+            inc[f] = y - x_new
+            x = x_new
+    return x
 
 
 def controller_for(problem: Problem):
