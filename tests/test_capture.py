@@ -208,3 +208,42 @@ def test_a_torn_grip_docks_again(thrust_dock):
     assert np.all(ctl.phase == ctl.HOLD) and not cmd.thrust.any()
     cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [h + 0.5, 0.0, 0.0], [0.0, 0.0, 0.0]))
     assert np.all(ctl.phase == ctl.CINCH) and np.all(cmd.thrust[:, 0] < 0.0)
+
+
+@pytest.mark.slow
+def test_physical_tumbling_capture_docks_by_thrust_and_holds():
+    """Under the physical contact (Hertz K from the materials, restitution 0.5; 61 nodes, the
+    tether's material damping, dt 2 µs) the 15 m/s capture of the cube tumbling at [1, 0.5, 0.2]
+    deg/s, self-contact on: the clutches brake the robots, each flies onto the surface on its 1 N
+    thrust and grips; held by every grip to the end of 15 s, co-moving, the peak tension below
+    the breaking load / 1.5, and the audit closing with the clutch heat booked."""
+    from tetheropt import assess, simulate
+
+    p = load_problem("problems/paper_capture_physical.toml", {
+        "capture.mode": "active", "target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "contact.self_contact": True,
+        "tether.nodes": 61, "tether.damping_model": "material", "sim.dt_s": 2e-6, "sim.duration_s": 15.0})
+    assert p.capture.dock == "thrust" and p.robots.max_thrust_n == 1.0
+    traj = simulate(p)
+    m = assess(traj)
+    assert m["captured"] and m["held_by"] == "grips" and m["robots_docked"] == R
+    assert m["max_tension_n"] < m["breaking_load_n"] / 1.5
+    assert traj.energy["dissipated_clutch"][-1] > 0.3 * traj.total_energy()[0]
+    assert m["energy_balance_error"] < 2e-3
+
+
+def test_gripping_robots_draw_the_net_taut_only_once_all_grip(thrust_dock):
+    """Docking by thrust, a gripping robot keeps its arm while another still docks (it would draw
+    the hub and that robot's arm to itself); once all grip, each reels in while its arm carries
+    less than hold_tension_n."""
+    p = thrust_dock
+    c = p.capture
+    ctl = CaptureController(p)
+    t = _stopped(ctl, p)
+    h = p.target.size_m / 2
+    obs = _dock_obs(t, [h + 0.1, 0.0, 0.0], [0.0, 0.0, 0.0], grip=1, tension=c.hold_tension_n / 2)
+    obs.grip[3] = 0
+    cmd = ctl(t, obs)
+    assert not cmd.reel_rate[:3].any() and np.all(cmd.clutch[:3] == c.hold_clutch_n)
+    cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [h + 0.1, 0.0, 0.0], [0.0, 0.0, 0.0], grip=1,
+                                  tension=c.hold_tension_n / 2))
+    assert np.all(cmd.reel_rate == c.cinch_rate_m_s)

@@ -30,13 +30,13 @@ Phases (``[capture]`` keys):
 5. **Hold.** A gripping robot keeps that clutch setting and reels in while its arm carries less
    than ``hold_tension_n``, keeping the net taut.
 
-``dock = "thrust"`` replaces the cinch of 4: a stopped robot flies onto the point of the surface
-nearest it with the slip-recovery law (:class:`~tetheropt.capture.SlipRecovery`: its thrust on a
-saturated PD law in the target's rotating frame, waypoints around edges, the clutch arresting it,
-its reel taking up slack), its gripper armed only slower than ``dock_speed_m_s`` over the surface;
-a robot whose grip tears off flies back to the anchor it held in the same way. Under a stiff
-contact a reeled-in robot swinging about its wrap point rebounds off the surface too fast to grip;
-the thrust takes that swing out.
+``dock = "thrust"`` replaces the cinch of 4 (``tetheropt.capture.dock``): a stopped robot that
+does not grip flies onto the point of the surface nearest it on its thrust (a saturated PD law on
+the offset to that point and the velocity of the surface there), its clutch arresting swings that
+pull its arm taut, its reel taking up slack; a robot whose grip tears off docks again. The
+gripping robots reel in (5) only once every robot grips, so that the docking ones have the tether
+they need. Under a stiff contact a reeled-in robot swinging about its wrap point rebounds off the
+surface too fast to grip; the thrust takes that swing out.
 """
 
 from __future__ import annotations
@@ -101,6 +101,8 @@ class CaptureController:
             clutch[(ph == self.CINCH) | (ph == self.HOLD)] = c.hold_clutch_n
             rate[ph == self.CINCH] = c.cinch_rate_m_s
             slack = (ph == self.HOLD) & (obs.reel_tension < c.hold_tension_n)
+            if c.dock == "thrust" and not gripping.all():
+                slack[:] = False  # docking robots need the tether: the net is drawn taut once all grip
             rate[slack] = c.cinch_rate_m_s
             # grippers armed while cinching only once the robot is slow over the surface: a faster
             # catch would load the mount beyond its strength
