@@ -160,7 +160,7 @@ def test_nearest_surface_point_of_the_box_is_the_clipped_point(thrust_dock):
 def test_a_stopped_robot_thrusts_onto_the_nearest_face_and_grips_only_slowly(thrust_dock):
     """A robot at rest 0.93 m off the +x face is pushed straight at that face with the full thrust
     (ω² e = 0.96 m/s² asks for more than 1 N / 3 kg); its clutch sits between twice the thrust and
-    the hold setting, its reel takes up the slack arm, and its gripper opens while it moves faster
+    the hold setting, its reel takes up the slack arm (down to dock_min_arm_m), and its gripper opens while it moves faster
     than dock_speed_m_s over the surface."""
     p = thrust_dock
     c, rb = p.capture, p.robots
@@ -171,6 +171,9 @@ def test_a_stopped_robot_thrusts_onto_the_nearest_face_and_grips_only_slowly(thr
     assert np.allclose(cmd.thrust, [-rb.max_thrust_n, 0.0, 0.0])
     assert np.all(cmd.clutch == 2.0 * rb.max_thrust_n) and np.all(cmd.reel_rate == c.cinch_rate_m_s)
     assert cmd.grip.all()
+    short = c.dock_min_arm_m - 0.01  # no take-up below the shortest docking arm
+    cmd = ctl(t + 0.01, _dock_obs(t + 0.01, [1.5, 0.0, 0.0], [0.0, 0.0, 0.0], arm=short))
+    assert not cmd.reel_rate.any()
     cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [1.5, 0.0, 0.0], [0.0, c.dock_speed_m_s + 0.1, 0.0], tension=50.0))
     assert not cmd.grip.any() and not cmd.reel_rate.any()  # fast: open; taut: the reel does not pull
     # the clutch stops the swing within dock_arrest_m: T = m v² / (2 d)
@@ -181,8 +184,9 @@ def test_a_stopped_robot_thrusts_onto_the_nearest_face_and_grips_only_slowly(thr
 def test_the_landing_is_braked_and_matched_to_the_turning_surface(thrust_dock):
     """Critically damped: a robot 0.1 m off the face closing at 0.5 m/s is braked (the thrust
     points away from the face). On a target turning at 0.2 rad/s about z, a robot moving with the
-    goal point under it feels only the press into the face, m ω² press_m, along the inward
-    normal: the law asks for the surface's motion, not for co-rotation at the robot's distance."""
+    goal point under it feels only the pull onto the face, m ω² (gap + press_m), and that point's
+    centripetal acceleration m ω_t² r fed forward: the law asks for the surface's motion, not for
+    co-rotation at the robot's distance."""
     p = thrust_dock
     c = p.capture
     h = p.target.size_m / 2
@@ -194,7 +198,9 @@ def test_the_landing_is_braked_and_matched_to_the_turning_surface(thrust_dock):
     x = np.array([h + 0.2, 0.3, 0.0])
     v_surface = np.cross([0.0, 0.0, wz], [h - c.dock_press_m, 0.3, 0.0])  # the goal point under the robot
     cmd = ctl(t + 0.02, _dock_obs(t + 0.02, x, v_surface, omega_b=(0.0, 0.0, wz)))
-    expected = p.robots.mass_kg * c.dock_omega_rad_s**2 * np.array([-(0.2 + c.dock_press_m), 0.0, 0.0])
+    r_goal = np.array([h - c.dock_press_m, 0.3, 0.0])
+    centripetal = -wz**2 * r_goal  # the goal point's acceleration, fed forward
+    expected = p.robots.mass_kg * (c.dock_omega_rad_s**2 * np.array([-(0.2 + c.dock_press_m), 0.0, 0.0]) + centripetal)
     assert np.allclose(cmd.thrust, expected, atol=1e-9)
 
 

@@ -616,6 +616,7 @@ class Capture(_Section):
     dock_press_m: NonNeg = 0.03  # its goal lies this far inside the surface (so that the robot touches)
     dock_arrest_m: Pos = 0.3  # its clutch stops a swing that pulls the arm taut within this much tether
     dock_slack_tension_n: NonNeg = 5.0  # its reel takes up slack while the arm carries less than this
+    dock_min_arm_m: NonNeg = 1.5  # ... down to this arm length
 
     @model_validator(mode="after")
     def _order(self):

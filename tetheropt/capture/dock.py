@@ -3,17 +3,21 @@
 The capture controller's ``dock = "thrust"`` (``tetheropt.capture.CaptureController``). Per robot
 that does not grip, from what it senses (its own motion, the target's pose and motion, its reel):
 
-- **Thrust:** a saturated PD law F = m (ω² e + 2 ω ė), |F| ≤ ``robots.max_thrust_n``, toward
-  the point of the target's surface nearest the robot (pressed ``press_m`` into it): e the offset
-  to that point, ė the velocity of that point (v_t + ω_t × r, a point fixed in the target) less
-  the robot's. The goal is the nearest point at every call, so the law asks for no co-rotation
+- **Thrust:** a saturated PD law F = m (a_g + ω² e + 2 ω ė), |F| ≤ ``robots.max_thrust_n``,
+  toward the point of the target's surface nearest the robot (pressed ``dock_press_m`` into it):
+  e the offset to that point, ė the velocity of that point (v_t + ω_t × r, a point fixed in the
+  target) less the robot's, a_g its centripetal acceleration ω_t × (ω_t × r) fed forward
+  (without it the law settles where m ω² e balances it: at 30 deg/s and 1 rad/s, 0.25 m off a
+  face, hovering). The goal is the nearest point at every call, so the law asks for no co-rotation
   with a turning target far from it: it only closes the gap and matches the surface's motion
   where the robot lands (critically damped: it touches at a fraction of the approach speed).
 - **Clutch:** set to stop the robot within ``arrest_m`` of tether, T = m v² / (2 d) (v its speed
   over the surface), between twice the thrust (the thrust cannot draw tether out) and
   ``hold_clutch_n``: a swing that pulls the arm taut becomes clutch heat.
 - **Reel:** takes up slack at ``cinch_rate_m_s`` while the arm carries less than
-  ``slack_tension_n`` (it never pulls the robot: a reeled-in swing speeds up).
+  ``dock_slack_tension_n`` (it never pulls the robot: a reeled-in swing speeds up), down to
+  ``dock_min_arm_m`` (reeled shorter, the arms draw the robots into a cluster about the hub that
+  holds them off the surface).
 """
 
 from __future__ import annotations
@@ -68,9 +72,11 @@ def dock_thrust(problem: Problem, obs: Observation, which: np.ndarray, speed: np
         goal_b = near_b - c.dock_press_m * (out / n if n > 1e-9 else np.zeros(3))
         x_g = obs.target_pos + Rm @ goal_b
         v_g = obs.target_vel + np.cross(w, x_g - obs.target_pos)
-        f = m * (om * om * (x_g - obs.robot_pos[r]) + 2.0 * om * (v_g - obs.robot_vel[r]))
+        a_g = np.cross(w, np.cross(w, x_g - obs.target_pos))  # the goal's centripetal acceleration
+        f = m * (a_g + om * om * (x_g - obs.robot_pos[r]) + 2.0 * om * (v_g - obs.robot_vel[r]))
         fn = float(np.linalg.norm(f))
         thrust[r] = f * (rb.max_thrust_n / fn) if fn > rb.max_thrust_n else f
         clutch[r] = float(np.clip(m * speed[r] ** 2 / (2.0 * c.dock_arrest_m), floor, c.hold_clutch_n))
-        rate[r] = c.cinch_rate_m_s if obs.reel_tension[r] < c.dock_slack_tension_n else 0.0
+        slack = obs.reel_tension[r] < c.dock_slack_tension_n and obs.arm_length[r] > c.dock_min_arm_m
+        rate[r] = c.cinch_rate_m_s if slack else 0.0
     return thrust, rate, clutch
