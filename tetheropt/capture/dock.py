@@ -16,8 +16,8 @@ that does not grip, from what it senses (its own motion, the target's pose and m
   ``hold_clutch_n``: a swing that pulls the arm taut becomes clutch heat.
 - **Reel:** takes up slack at ``cinch_rate_m_s`` while the arm carries less than
   ``dock_slack_tension_n`` (it never pulls the robot: a reeled-in swing speeds up), down to
-  ``dock_min_arm_m`` (reeled shorter, the arms draw the robots into a cluster about the hub that
-  holds them off the surface).
+  ``dock_min_arm_m``, so that the net stays open about the target (reeled to the reels' minimum
+  it collapses onto the robots).
 """
 
 from __future__ import annotations
