@@ -128,29 +128,6 @@ def surface_speed(obs: Observation) -> np.ndarray:
     return np.linalg.norm(obs.robot_vel - obs.target_vel - np.cross(w, r), axis=1)
 
 
-def nearest_surface_point(problem: Problem, obs: Observation, r: int, iterations: int = 40) -> np.ndarray:
-    """Body-frame point of the target's convex hull nearest robot r's centre (Dykstra's
-    alternating projections onto the face half-spaces n·x ≤ h)."""
-    from ..sim.kernels import quat_to_matrix
-
-    poly = problem.target.polyhedron
-    Rm = np.zeros((3, 3))
-    quat_to_matrix(np.asarray(obs.target_quat, float), Rm)
-    x = Rm.T @ (obs.robot_pos[r] - obs.target_pos)
-    if poly is None:
-        return np.zeros(3)
-    N, H = poly.face_normals, poly.face_offsets
-    inc = np.zeros((N.shape[0], 3))
-    for _ in range(iterations):
-        for f in range(N.shape[0]):
-            y = x + inc[f]
-            over = float(N[f] @ y - H[f])
-            x_new = y - max(over, 0.0) * N[f]
-            inc[f] = y - x_new
-            x = x_new
-    return x
-
-
 def controller_for(problem: Problem):
     """The controller a problem flies by itself: the capture controller when
     ``capture.mode = "active"``, else None (no commands)."""

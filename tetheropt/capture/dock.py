@@ -11,7 +11,7 @@ that does not grip, from what it senses (its own motion, the target's pose and m
   face, hovering). The goal is the nearest point at every call, so the law asks for no co-rotation
   with a turning target far from it: it only closes the gap and matches the surface's motion
   where the robot lands (critically damped: it touches at a fraction of the approach speed).
-- **Clutch:** set to stop the robot within ``arrest_m`` of tether, T = m v² / (2 d) (v its speed
+- **Clutch:** set to stop the robot within ``dock_arrest_m`` of tether, T = m v² / (2 d) (v its speed
   over the surface), between twice the thrust (the thrust cannot draw tether out) and
   ``hold_clutch_n``: a swing that pulls the arm taut becomes clutch heat.
 - **Reel:** takes up slack at ``cinch_rate_m_s`` while the arm carries less than
