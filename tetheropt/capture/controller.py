@@ -29,6 +29,14 @@ Phases (``[capture]`` keys):
    cannot tear the grip off as it closes.
 5. **Hold.** A gripping robot keeps that clutch setting and reels in while its arm carries less
    than ``hold_tension_n``, keeping the net taut.
+
+``dock = "thrust"`` replaces the cinch of 4 (``tetheropt.capture.dock``): a stopped robot that
+does not grip flies onto the point of the surface nearest it on its thrust (a saturated PD law on
+the offset to that point and the velocity of the surface there), its clutch arresting swings that
+pull its arm taut, its reel taking up slack; a robot whose grip tears off docks again. The
+gripping robots reel in (5) only once every robot grips, so that the docking ones have the tether
+they need. Under a stiff contact a reeled-in robot swinging about its wrap point rebounds off the
+surface too fast to grip; the thrust takes that swing out.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ import numpy as np
 
 from ..problem import Problem
 from ..sim.simulator import Command, Observation
+from .dock import dock_thrust
 
 __all__ = ["CaptureController", "controller_for"]
 
@@ -68,6 +77,7 @@ class CaptureController:
         self._last_length = obs.arm_length.copy()
         clutch = np.full(R, self.problem.reels.clutch_tension_n)
         rate = np.zeros(R)
+        thrust = np.zeros((R, 3))
         if self.impact_t is not None:
             since = t - self.impact_t
             ph = self.phase
@@ -91,14 +101,20 @@ class CaptureController:
             clutch[(ph == self.CINCH) | (ph == self.HOLD)] = c.hold_clutch_n
             rate[ph == self.CINCH] = c.cinch_rate_m_s
             slack = (ph == self.HOLD) & (obs.reel_tension < c.hold_tension_n)
+            if c.dock == "thrust" and not gripping.all():
+                slack[:] = False  # docking robots need the tether: the net is drawn taut once all grip
             rate[slack] = c.cinch_rate_m_s
             # grippers armed while cinching only once the robot is slow over the surface: a faster
             # catch would load the mount beyond its strength
             slow = speed < c.dock_speed_m_s
             grip = np.where((ph == self.HOLD) | ((ph == self.CINCH) & slow), 1, 0)
+            if c.dock == "thrust":
+                docking = ph == self.CINCH
+                thrust, d_rate, d_clutch = dock_thrust(self.problem, obs, docking, speed)
+                rate[docking], clutch[docking] = d_rate[docking], d_clutch[docking]
         else:
             grip = np.ones(R, np.int64)
-        return Command(thrust=np.zeros((R, 3)), reel_rate=rate, grip=grip, clutch=clutch)
+        return Command(thrust=thrust, reel_rate=rate, grip=grip, clutch=clutch)
 
 
 def surface_speed(obs: Observation) -> np.ndarray:
