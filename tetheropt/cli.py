@@ -21,10 +21,13 @@ DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
     ("paper static, active", "paper_capture.toml", {"capture.mode": "active"}),
-    ("paper tumbling, active", "paper_capture_tumbling.toml", {"capture.mode": "active"}),
+    ("paper tumbling, active", "paper_capture_tumbling.toml",
+     {"capture.mode": "active", "capture.dock": "thrust", "sim.duration_s": 15.0}),
     ("physical tumbling", "paper_capture_physical.toml", {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2]}),
+    # docking by thrust takes 6-24 s under the stiff contact; the arms catch on each other behind the cube
     ("physical tumbling, active", "paper_capture_physical.toml",
-     {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "capture.mode": "active"}),
+     {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "capture.mode": "active", "sim.duration_s": 25.0,
+      "contact.self_contact": True}),
 )
 SUMMARY_KEYS = ("captured", "capture_time_s", "held_by", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
                 "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin", "tether_breaks",
@@ -171,7 +174,7 @@ def cmd_show(args) -> int:
 DEMO_READING = ("How to read it: captured = held (centre enclosed and net closed, or every robot docked, and the\n"
                 "network moving with the target) over the final 0.5 s; held_by = which; closure = share of escape\n"
                 "directions the net blocks. 'active': the capture controller (clutches absorb the impact, reels\n"
-                "cinch, grippers dock; tetheropt.capture). Rebound speed, peak\n"
+                "cinch or thrust docks, grippers grip; tetheropt.capture). Rebound speed, peak\n"
                 "tension and spin of the paper capture agree between steps as ensemble means over release\n"
                 "offsets (single runs scatter by a few per cent): studies/dt_convergence.toml and docs/replication.md.")
 

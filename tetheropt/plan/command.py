@@ -42,7 +42,8 @@ tetheropt plan reel-in PROBLEM --from trajectory.h5 --at T
   Writes plan.h5 and reel_in.png (arm lengths, reel rates, tensions vs time); --verify flies the
   plan in the simulator from that state (thrust and reel rate open loop, grippers armed) and prints
   per robot the docking miss, the docking speed relative to the surface, the peak arm tension
-  against its bound and whether its gripper closed (verify.json).
+  against its bound and whether its gripper closed (verify.json). `tetheropt track PROBLEM --plan
+  plan.h5` flies it under the OSQP tracker instead (feedback on the measured robots).
 """
 
 EPILOG = """\
@@ -55,6 +56,7 @@ examples:
   tetheropt simulate paper_capture --set capture.mode='"active"' --out out/capture
   tetheropt plan reel-in paper_capture --set capture.mode='"active"' --from out/capture/trajectory.h5 \\
       --at 1.2 --verify --out out/reel_in
+  tetheropt track paper_capture --set capture.mode='"active"' --plan out/reel_in/plan.h5
 """
 
 
