@@ -32,7 +32,7 @@ def _obs(t, tension=0.0, contact=0, grip=0, arm=2.0, speed=0.0):
 @pytest.fixture
 def active():
     return load_problem("problems/paper_capture.toml", {"capture.mode": "active", "capture.brake": "energy",
-                                                       "capture.brake_clutch_n": 300.0})
+                                                       "capture.brake_clutch_n": 300.0, "capture.dock": "reel"})
 
 
 def test_flight_locks_the_reels_and_arms_the_grippers(active):
@@ -62,7 +62,7 @@ def test_phases_follow_what_the_robots_sense(active):
     assert np.allclose(cmd.clutch, expected) and not cmd.reel_rate.any()
     cmd = ctl(t + 0.01, _obs(t + 0.01, tension=150.0, arm=2.6, speed=30.0))  # more than the store allows
     assert np.all(cmd.clutch == c.brake_clutch_n)
-    fixed = CaptureController(load_problem("problems/paper_capture.toml", {"capture.mode": "active"}))
+    fixed = CaptureController(load_problem("problems/paper_capture.toml", {"capture.mode": "active", "capture.dock": "reel"}))
     fixed(0.0, _obs(0.0))
     fixed(0.02, _obs(0.02, tension=c.contact_tension_n + 1.0, arm=2.1))
     cmd = fixed(t, _obs(t, tension=150.0, arm=2.5, speed=12.0))

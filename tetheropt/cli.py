@@ -21,8 +21,7 @@ DEMO_SCENARIOS = (
     ("paper static", "paper_capture.toml", {}),
     ("paper tumbling", "paper_capture_tumbling.toml", {}),
     ("paper static, active", "paper_capture.toml", {"capture.mode": "active"}),
-    ("paper tumbling, active", "paper_capture_tumbling.toml",
-     {"capture.mode": "active", "capture.dock": "thrust", "sim.duration_s": 15.0}),
+    ("paper tumbling, active", "paper_capture_tumbling.toml", {"capture.mode": "active"}),
     ("physical tumbling", "paper_capture_physical.toml", {"target.angular_velocity_deg_s": [1.0, 0.5, 0.2]}),
     # docking by thrust takes 6-24 s under the stiff contact; the arms catch on each other behind the cube
     ("physical tumbling, active", "paper_capture_physical.toml",
