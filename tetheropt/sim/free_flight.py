@@ -145,7 +145,8 @@ def tether_forces(pos, vel, edges, stiff, damping, rest, inv_mass, thrust, robot
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp):
     """S = M + c Lap(D_e) + c² Lap(K_e) by block elimination along ``order`` (every node after its
-    children): ``dinv`` the inverted pivots, ``off[e]`` the off-diagonal block of element e."""
+    children): ``dinv`` the inverted pivots, ``off[e]`` = dinv_i C_e (C_e the off-diagonal block of
+    element e, i its child node: :func:`_solve` then takes three 3 × 3 products a node)."""
     c1, c2 = c, c * c
     N = node_mass.shape[0]
     for i in range(N):
@@ -167,7 +168,7 @@ def _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp
         if p < 0:
             continue
         e = pedge[i]
-        # diag[p] -= C dinv[i] C (C = off[e], symmetric)
+        # diag[p] -= C dinv[i] C (C = off[e], symmetric); off[e] then keeps W = dinv[i] C for the solve
         for a in range(3):
             for b in range(3):
                 acc = 0.0
@@ -180,34 +181,37 @@ def _factor(c, node_mass, edges, blk, order, parent, pedge, diag, dinv, off, tmp
                 for c in range(3):
                     acc += off[e, a, c] * tmp[c, b]
                 diag[p, a, b] -= acc
+        for a in range(3):
+            for b in range(3):
+                off[e, a, b] = tmp[a, b]
 
 
 @njit(cache=True, fastmath=K.FASTMATH, error_model="numpy", _nrt=False)
 def _solve(b, order, parent, pedge, dinv, off, x):
-    """x = S⁻¹ b with the factors of :func:`_factor` (``b`` is overwritten)."""
+    """x = S⁻¹ b with the factors of :func:`_factor` (``b`` is overwritten; W_e = ``off[e]`` = dinv_i C_e)."""
     N = b.shape[0]
-    for q in range(N):  # forward: b_p −= C dinv_i b_i
+    for q in range(N):  # forward: b_p −= C dinv_i b_i = W_eᵀ b_i (C, dinv_i symmetric)
         i = order[q]
         p = parent[i]
         if p < 0:
             continue
         e = pedge[i]
-        y0 = dinv[i, 0, 0] * b[i, 0] + dinv[i, 0, 1] * b[i, 1] + dinv[i, 0, 2] * b[i, 2]
-        y1 = dinv[i, 1, 0] * b[i, 0] + dinv[i, 1, 1] * b[i, 1] + dinv[i, 1, 2] * b[i, 2]
-        y2 = dinv[i, 2, 0] * b[i, 0] + dinv[i, 2, 1] * b[i, 1] + dinv[i, 2, 2] * b[i, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
         for a in range(3):
-            b[p, a] -= off[e, a, 0] * y0 + off[e, a, 1] * y1 + off[e, a, 2] * y2
-    for q in range(N - 1, -1, -1):  # backward: x_i = dinv_i (b_i − C x_p)
+            b[p, a] -= off[e, 0, a] * b0 + off[e, 1, a] * b1 + off[e, 2, a] * b2
+    for q in range(N - 1, -1, -1):  # backward: x_i = dinv_i (b_i − C x_p) = dinv_i b_i − W_e x_p
         i = order[q]
         p = parent[i]
-        r0, r1, r2 = b[i, 0], b[i, 1], b[i, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
         if p >= 0:
             e = pedge[i]
-            r0 -= off[e, 0, 0] * x[p, 0] + off[e, 0, 1] * x[p, 1] + off[e, 0, 2] * x[p, 2]
-            r1 -= off[e, 1, 0] * x[p, 0] + off[e, 1, 1] * x[p, 1] + off[e, 1, 2] * x[p, 2]
-            r2 -= off[e, 2, 0] * x[p, 0] + off[e, 2, 1] * x[p, 1] + off[e, 2, 2] * x[p, 2]
-        for a in range(3):
-            x[i, a] = dinv[i, a, 0] * r0 + dinv[i, a, 1] * r1 + dinv[i, a, 2] * r2
+            x0, x1, x2 = x[p, 0], x[p, 1], x[p, 2]
+            for a in range(3):
+                x[i, a] = (dinv[i, a, 0] * b0 + dinv[i, a, 1] * b1 + dinv[i, a, 2] * b2
+                           - (off[e, a, 0] * x0 + off[e, a, 1] * x1 + off[e, a, 2] * x2))
+        else:
+            for a in range(3):
+                x[i, a] = dinv[i, a, 0] * b0 + dinv[i, a, 1] * b1 + dinv[i, a, 2] * b2
 
 
 @njit(cache=True, _nrt=False)
