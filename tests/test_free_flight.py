@@ -112,7 +112,9 @@ def test_cost_switch_bounds_the_cost_of_declines():
     plus the explicit step's substeps (``counted_cost``, ``explicit_cost``) stays within 1.2× the explicit step's alone,
     declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
     follows the explicit step's: robots within 1 mm and, the arms snapping taut at up to 1 N of
-    thrust, 1 mm/s (docs/free_flight.md: 42 µm and 0.86 mm/s measured); the audit closes."""
+    thrust, 1 mm/s (23 µm and 0.65 mm/s measured); the audit closes. The snaps make this flight
+    chaotic: the explicit step itself, started 1e-12 m/s off, differs by 0.56-3.34 mm/s
+    (docs/free_flight.md), so the velocity bound is met by this start, not with a margin."""
     full, _ = _slack_taut_flight("full")
     fast, sim = _slack_taut_flight("fast")
     ff, m = sim.free_flight, sim.model
