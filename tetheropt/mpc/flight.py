@@ -73,19 +73,7 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
         return fly_reel_in(plan, problem, controller, start=start, settings=settings, tracker=tracker,
                            progress=progress, **({} if hold_s is None else {"hold_s": hold_s}))
     check_plan(plan, problem)
-    if controller == "mpc":
-        mode = "closed-loop"
-        if tracker is None:
-            tracker = Tracker(problem, plan, settings) if settings is not None else Tracker(problem, plan)
-        else:
-            tracker.reset()
-        ctl = tracker
-    elif controller == "open-loop":
-        mode, ctl = "open-loop", open_loop(plan)
-    elif callable(controller):
-        mode, ctl = "custom", controller
-    else:
-        raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
+    mode, ctl, tracker = _controller(controller, plan, problem, settings, tracker)
     flown = approach_problem(plan, problem, capture_window_s) if plan.kind != "reel-in" else problem
     case = DisturbedCase(flown) if disturbed else DisturbedCase(
         flown.with_overrides({"disturbances": {}, "navigation.source": "truth"}))
@@ -114,10 +102,33 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
     nav_metrics = getattr(case.sensor, "metrics", None)
     if nav_metrics is not None:  # the filter's relative error and σ at the planned capture time
         metrics.update(nav_metrics(at_s=plan.duration_s))
+    te_t, te = _tracking(metrics, traj, mode, tracker, plan, problem, settings)
+    return Flight(mode, metrics, traj, times, cmds, dlv, tracker if mode == "closed-loop" else None, te_t, te)
+
+
+def _controller(controller, plan, problem, settings, tracker, t0: float = 0.0):
+    """``(mode, controller, tracker)`` for ``fly``'s ``controller`` argument."""
+    if controller == "mpc":
+        if tracker is None:
+            tracker = (Tracker(problem, plan, settings, t0=t0) if settings is not None
+                       else Tracker(problem, plan, t0=t0))
+        else:
+            tracker.reset()
+        return "closed-loop", tracker, tracker
+    if controller == "open-loop":
+        return "open-loop", open_loop(plan, t0=t0), tracker
+    if callable(controller):
+        return "custom", controller, tracker
+    raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
+
+
+def _tracking(metrics: dict, traj, mode: str, tracker, plan, problem, settings, t0: float = 0.0):
+    """The tracking error against the tracker's reference (a fresh one for an open-loop flight) and,
+    under the tracker, its statistics, added to ``metrics``; returns ``(times, error)``."""
     ref = tracker
-    if ref is None:  # a reference for the tracking error of open-loop flights
+    if ref is None:
         try:
-            ref = Tracker(problem, plan, settings) if settings is not None else Tracker(problem, plan)
+            ref = Tracker(problem, plan, settings, t0=t0) if settings is not None else Tracker(problem, plan, t0=t0)
         except TetheroptError:
             ref = None
     te_t, te = (tracking_error(ref, traj) if ref is not None else (np.zeros(0), np.zeros((0, plan.robots))))
@@ -127,7 +138,7 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
     if mode == "closed-loop":
         for k, v in tracker.stats().items():
             metrics[f"mpc_{k}"] = v
-    return Flight(mode, metrics, traj, times, cmds, dlv, tracker if mode == "closed-loop" else None, te_t, te)
+    return te_t, te
 
 
 class _Recorded:
@@ -157,19 +168,7 @@ def fly_reel_in(plan, problem, controller="mpc", *, start=None, settings=None, t
 
     check_plan(plan, problem)
     t0 = float(plan.meta.get("start_time_s", 0.0))
-    if controller == "mpc":
-        mode = "closed-loop"
-        if tracker is None:
-            tracker = Tracker(problem, plan, settings, t0=t0) if settings is not None else Tracker(problem, plan, t0=t0)
-        else:
-            tracker.reset()
-        ctl = tracker
-    elif controller == "open-loop":
-        mode, ctl = "open-loop", open_loop(plan, t0=t0)
-    elif callable(controller):
-        mode, ctl = "custom", controller
-    else:
-        raise TetheroptError(f"fly: controller must be 'mpc', 'open-loop' or a callable (got {controller!r})")
+    mode, ctl, tracker = _controller(controller, plan, problem, settings, tracker, t0=t0)
     rec = _Recorded(ctl)
     tensions: list = []
 
@@ -186,17 +185,5 @@ def fly_reel_in(plan, problem, controller="mpc", *, start=None, settings=None, t
     metrics = dict(metrics)
     metrics.update({"mode": mode, "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
                     "sim_reel_tension_max_n": (np.max(tensions, axis=0).tolist() if tensions else [0.0] * R)})
-    ref = tracker
-    if ref is None:
-        try:
-            ref = Tracker(problem, plan, settings, t0=t0) if settings is not None else Tracker(problem, plan, t0=t0)
-        except TetheroptError:
-            ref = None
-    te_t, te = (tracking_error(ref, traj) if ref is not None else (np.zeros(0), np.zeros((0, R))))
-    if te.size:
-        metrics["tracking_error_max_m"] = float(te.max())
-        metrics["tracking_error_rms_m"] = float(np.sqrt(np.mean(te ** 2)))
-    if mode == "closed-loop":
-        for k, v in tracker.stats().items():
-            metrics[f"mpc_{k}"] = v
+    te_t, te = _tracking(metrics, traj, mode, tracker, plan, problem, settings, t0=t0)
     return Flight(mode, metrics, traj, times, cmds, cmds, tracker if mode == "closed-loop" else None, te_t, te, rates)
