@@ -82,3 +82,18 @@ def test_simulate_then_show(tmp_path, capsys):
     capsys.readouterr()
     assert main(["show", str(out / "trajectory.h5")]) == 0
     assert "max_tension_n" in capsys.readouterr().out
+
+
+def test_a_closed_pipe_stops_the_listing_quietly():
+    """`tetheropt study X --check | head -1`: the reader closes the pipe; the command stops with
+    SIGPIPE's shell status (141) and no traceback."""
+    import subprocess
+    import sys
+
+    code = "import sys; from tetheropt.cli import main; sys.exit(main(['study', 'capture_envelope', '--check']))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.readline()
+    proc.stdout.close()  # the reader goes away after one line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

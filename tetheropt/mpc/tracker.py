@@ -438,11 +438,7 @@ class Tracker:
             else:
                 cmd, f2 = (self.u_ref[k] + self._fallback(k, dy)).reshape(self.robots, 3), np.inf
         if f2 > self._fmax2:  # else no robot's norm can exceed max_thrust_n
-            norm = np.sqrt(np.einsum("ra,ra->r", cmd, cmd))
-            over = norm > self.fmax
-            if over.any():  # only the fallback or OSQP's tolerance can get here; counted
-                self.clipped += int(over.sum())
-                cmd[over] *= (self.fmax / norm[over])[:, None]
+            self._clip_to_ball(cmd)
         self._last_k, self._last_cmd = k, cmd
         self._step_s.append(time.perf_counter() - t_start)
         return cmd.copy()
@@ -473,12 +469,17 @@ class Tracker:
                 w1 = w_ref[k + 1] + C @ (self.A[j] @ dy + self.B[j] @ du + self.defect[k])
         F = F.reshape(R, 3)
         if f2 > self._fmax2:  # else no robot's norm can exceed max_thrust_n
-            norm = np.sqrt(np.einsum("ra,ra->r", F, F))
-            over = norm > self.fmax
-            if over.any():  # only the fallback or OSQP's tolerance can get here; counted
-                self.clipped += int(over.sum())
-                F[over] *= (self.fmax / norm[over])[:, None]
+            self._clip_to_ball(F)
         self._reel = (k, F, w0, w1)
+
+    def _clip_to_ball(self, thrust: np.ndarray) -> None:
+        """Scale, in place, each robot's row of ``thrust`` (R, 3) N longer than ``max_thrust_n``
+        back onto the ball; only the fallback or OSQP's tolerance gets there, so each is counted."""
+        norm = np.sqrt(np.einsum("ra,ra->r", thrust, thrust))
+        over = norm > self.fmax
+        if over.any():
+            self.clipped += int(over.sum())
+            thrust[over] *= (self.fmax / norm[over])[:, None]
 
     def grip_armed(self, obs) -> np.ndarray:
         """(R,) 1 where a robot's gripper is armed: it grips already, or its centre is within
