@@ -89,12 +89,13 @@ def test_switching_back_and_forth_follows_the_explicit_step():
     assert fast.energy["dissipated_free_flight"].min() > -1e-6 * scale
 
 
-def _slack_taut_flight(mode):
+def _slack_taut_flight(mode, dv_m_s=0.0):
     """A contact-free flight whose arms go slack and taut every few macro-steps: the outward thrust
-    reverses at 20 rad/s, with seeded noise on top (the tracker's commands under disturbances)."""
+    reverses at 20 rad/s, with seeded noise on top (the tracker's commands under disturbances);
+    ``dv_m_s`` changes the start's along-track speed."""
     p = tetheropt.load_problem("approach_leo", {
         "tether.nodes": 21, "sim.dt_s": 2e-5, "sim.duration_s": 2.0, "initial.position_m": [0, -50, 0],
-        "initial.velocity_m_s": [0, 1.0, 0], "tether.damping_model": "material", "sim.free_flight": mode})
+        "initial.velocity_m_s": [0, 1.0 + dv_m_s, 0], "tether.damping_model": "material", "sim.free_flight": mode})
     sim = Simulator(p)
     rn = sim.model.robot_nodes
     d = sim.state.pos[rn] - sim.state.pos[0]
@@ -111,12 +112,17 @@ def test_cost_switch_bounds_the_cost_of_declines():
     so that the free flight's cost counted from its steps, Newton iterations and factorizations
     plus the explicit step's substeps (``counted_cost``, ``explicit_cost``) stays within 1.2× the explicit step's alone,
     declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
-    follows the explicit step's: robots within 1 mm and, the arms snapping taut at up to 1 N of
-    thrust, 1 mm/s (23 µm and 0.65 mm/s measured); the audit closes. The snaps make this flight
-    chaotic: the explicit step itself, started 1e-12 m/s off, differs by 0.56-3.34 mm/s
-    (docs/free_flight.md), so the velocity bound is met by this start, not with a margin."""
+    follows the explicit step's: robots within 1 mm (23 µm measured), and in velocity within the
+    explicit step's own spread. The arms snapping taut at up to 1 N of thrust make this flight
+    chaotic: the explicit step itself, started 1-4e-12 m/s off, differs from its own flight by
+    0.56-2.16 mm/s (0.56-3.34 mm/s over 20 starts, docs/free_flight.md); the fast flight (0.65 mm/s
+    off) must be no farther than the farthest of eight such starts. The audit closes."""
     full, _ = _slack_taut_flight("full")
     fast, sim = _slack_taut_flight("fast")
+    rn = full.robot_nodes
+    off = lambda traj: np.abs(traj.node_vel[:, rn] - full.node_vel[:, rn]).max()  # noqa: E731
+    spread = [off(_slack_taut_flight("full", dv)[0]) for dv in (1e-12, -1e-12, 2e-12, -2e-12, 3e-12, -3e-12,
+                                                                   4e-12, -4e-12)]
     ff, m = sim.free_flight, sim.model
     steps, newton, declined = ff.stats
     per_macro = int(round(1.0 / (sim.problem.sim.output_rate_hz * sim.problem.sim.dt_s)))
@@ -127,9 +133,8 @@ def test_cost_switch_bounds_the_cost_of_declines():
     assert declined > 0 and ff.holds and ff.macro_steps > 20
     assert cost < 1.2 * FF.explicit_cost(N, total), (cost / FF.explicit_cost(N, total), ff.stats, len(ff.holds))
     assert declined <= FF.DECLINES_IN_A_ROW * (len(ff.holds) + 1)
-    rn = full.robot_nodes
     assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3
-    assert np.abs(fast.node_vel[:, rn] - full.node_vel[:, rn]).max() < 1e-3
+    assert 0.0 < off(fast) <= max(spread), (off(fast), spread)
     scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
     assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
 
