@@ -253,3 +253,30 @@ def test_gripping_robots_draw_the_net_taut_only_once_all_grip(thrust_dock):
     cmd = ctl(t + 0.02, _dock_obs(t + 0.02, [h + 0.1, 0.0, 0.0], [0.0, 0.0, 0.0], grip=1,
                                   tension=c.hold_tension_n / 2))
     assert np.all(cmd.reel_rate == c.cinch_rate_m_s)
+
+
+def test_gripping_robots_thrust_against_the_turn_with_a_braking_torque(thrust_dock):
+    """Despin (capture.despin_speed_m_s): a gripping robot on a target turning at ω thrusts along
+    −(ω × r) at full thrust while its grip point moves faster than despin_speed_m_s, in proportion
+    below; the torque r × F about the target's centre is then −F ρ along ω (ρ the robot's distance
+    from the spin axis): it brakes the turn. A robot that does not grip is not commanded by it, and
+    off (0) it commands nothing."""
+    from tetheropt.capture.dock import despin_thrust
+
+    p = load_problem("problems/paper_capture_physical.toml", {"capture.mode": "active",
+                                                              "capture.despin_speed_m_s": 0.05})
+    f = p.robots.max_thrust_n
+    h = p.target.size_m / 2
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    r = np.array([h + 0.1, 0.2, -0.3])
+    rho = np.linalg.norm(np.cross(axis, r))
+    which = np.array([True, True, True, False])
+    for w_rad_s, share in [(0.3, 1.0), (0.5 * 0.05 / rho, 0.5)]:  # fast: saturated; slow: proportional
+        obs = _dock_obs(0.0, r, np.zeros(3), omega_b=w_rad_s * axis, grip=1)
+        F = despin_thrust(p, obs, which)
+        torque = np.cross(r, F[0])
+        assert np.allclose(np.linalg.norm(F[:3], axis=1), share * f, rtol=1e-12)
+        assert np.isclose(torque @ axis, -share * f * rho, rtol=1e-12)
+        assert not F[3].any()
+    off = load_problem("problems/paper_capture_physical.toml", {"capture.mode": "active", "capture.despin_speed_m_s": 0.0})
+    assert not despin_thrust(off, obs, which).any()

@@ -199,12 +199,40 @@ def test_a_roll_goal_off_the_surface_is_refused():
     ({"servicing.min_anchored": 4}, "servicing.min_anchored", "at most robots.count − 1 = 3"),
     ({"reels.enabled": "auto"}, "reels.enabled", "servicing needs the reels"),
     ({"servicing.bogus": 1}, "servicing.bogus", "unknown key"),
+    ({"servicing.start": "capture"}, "servicing.start", "needs the active capture"),
+    ({"servicing.start": "landed"}, "servicing.start", "'docked' or 'capture'"),
 ])
 def test_bad_servicing_input_is_refused_with_its_key(overrides, path, reason):
     with pytest.raises(ProblemError) as info:
         load_problem("servicing", overrides)
     err = info.value
     assert err.path == path and reason in err.reason and "\n" not in str(err), str(err)
+
+
+def test_a_docked_start_needs_its_dock_points(tmp_path):
+    """servicing.start = "docked" (the default) without dock_points_m is refused with the key."""
+    from tetheropt.resources import shipped
+
+    text = shipped("problems", "servicing.toml").read_text()
+    f = tmp_path / "no_dock_points.toml"
+    f.write_text("\n".join(line for line in text.splitlines() if not line.startswith("dock_points_m")))
+    with pytest.raises(ProblemError) as info:
+        load_problem(f)
+    assert info.value.path == "servicing.dock_points_m" and "needed to start docked" in info.value.reason
+
+
+def test_a_capture_that_has_not_docked_every_robot_is_reported_with_its_trajectory():
+    """servicing.start = "capture": the crawl starts from every robot gripping; a capture cut
+    short (0.05 s, before the net reaches the cube) is a one-line error naming capture_s, and the
+    capture's trajectory is kept on the error."""
+    from tetheropt.capture import run_servicing
+
+    p = load_problem("capture_servicing", {"servicing.capture_s": 0.05})
+    with pytest.raises(TetheroptError) as info:
+        run_servicing(p, progress=False)
+    msg = str(info.value)
+    assert msg.startswith("servicing.capture_s:") and "0 of 4 robots grip" in msg and "\n" not in msg
+    assert info.value.trajectory.t[-1] == pytest.approx(0.05)
 
 
 def test_the_shipped_servicing_problem_docks_at_rest():

@@ -185,22 +185,34 @@ SERVICING_KEYS = ("crawl_time_s", "crawl_arrived", "crawl_min_anchored", "crawl_
                   "tangle_wraps", "energy_balance_error", "duration_s", "wall_time_s")
 
 
-def _demo_servicing(out: Path, quiet: bool) -> int:
-    """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery;
+def _demo_servicing(out: Path, quiet: bool, from_capture: bool = False) -> int:
+    """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery
+    (``from_capture``: problems/capture_servicing.toml, the capture that docks the robots first);
     then problems/payload_placement.toml: a 10 kg box set on a marked spot by reeling. Each with its
     trajectory, metrics, snapshots, reels and the 3-D viewer."""
     from . import load_problem
     from .capture.servicing import run_servicing
     from .viz import plot_energy, plot_reels, plot_snapshots, write_html
 
-    problem = load_problem(shipped("problems", "servicing.toml"))
+    problem = load_problem(shipped("problems", "capture_servicing.toml" if from_capture else "servicing.toml"))
     print(f"== servicing: {problem.description}", flush=True)
     res = run_servicing(problem, progress=not quiet)
     traj, m = res.trajectory, res.metrics
     out.mkdir(parents=True, exist_ok=True)
+    if res.capture is not None:
+        cap, cm = res.capture, res.capture_metrics
+        (out / "capture").mkdir(exist_ok=True)
+        cap.save(out / "capture" / "trajectory.h5")
+        (out / "capture" / "metrics.json").write_text(json.dumps(cm, indent=2, default=float))
+        plot_snapshots(cap, out / "capture" / "snapshots.png", title="capture before servicing")
+        write_html(cap, out / "capture" / "view.html", frames=300, title="capture before servicing")
+        print("\n" + metrics_table({"capture": cm}))
+        print(f"wrote {out}/capture/trajectory.h5, metrics.json, snapshots.png, view.html; the servicing goes on"
+              f" from t = {cap.t[-1]:.1f} s\n")
     traj.save(out / "trajectory.h5")
     (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
-    times = sorted({0.0, *(x for x in (m["crawl_time_s"], m["slip_torn_at_s"] + 0.3,
+    t0 = float(traj.t[0])  # 0, or the end of the capture it starts from
+    times = sorted({t0, *(x for x in (t0 + m["crawl_time_s"], m["slip_torn_at_s"] + 0.3,
                                       m["slip_torn_at_s"] + (m["slip_recovery_s"] if m["slip_recovered"] else 2.0))
                            if math.isfinite(x) and x < traj.t[-1]), float(traj.t[-1])})
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title="servicing")
@@ -243,8 +255,10 @@ def cmd_demo(args) -> int:
     from . import load_problem
 
     out = Path(args.out)
+    if args.from_capture and not args.servicing:
+        raise TetheroptError("--from-capture: goes with --servicing (the servicing scenario's start)")
     if args.servicing:
-        return _demo_servicing(out / "servicing", quiet=args.quiet)
+        return _demo_servicing(out / "servicing", quiet=args.quiet, from_capture=args.from_capture)
     columns, notes = {}, []
     for title, fname, overrides in DEMO_SCENARIOS:
         problem = load_problem(shipped("problems", fname), overrides)
@@ -352,6 +366,11 @@ def build_parser() -> argparse.ArgumentParser:
                         " a time, then one is torn off and recovers (problems/servicing.toml); then four gripping"
                         " robots set a 10 kg box on a marked spot by reeling (problems/payload_placement.toml);"
                         " writes <out>/servicing/ and <out>/servicing/placement/, each with a 3-D viewer (view.html)")
+    p.add_argument("--from-capture", action="store_true",
+                   help="with --servicing: start from a capture instead of docked: the network hits the cube at"
+                        " 15 m/s, the active capture docks it under the physical contact, and the crawl and the slip"
+                        " go on from wherever the robots grip (problems/capture_servicing.toml; about 10 minutes);"
+                        " writes <out>/servicing/capture/ too")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("simulate", help="simulate one problem file",

@@ -617,6 +617,10 @@ class Capture(_Section):
     dock_arrest_m: Pos = 0.3  # its clutch stops a swing that pulls the arm taut within this much tether
     dock_slack_tension_n: NonNeg = 5.0  # its reel takes up slack while the arm carries less than this
     dock_min_arm_m: NonNeg = 1.5  # ... down to this arm length
+    # "thrust": a gripping robot thrusts against the target's turn (so that the others can dock,
+    # and the held target comes to rest), at full thrust down to this surface speed at its grip,
+    # proportionally below it (0: off)
+    despin_speed_m_s: NonNeg = 0.0
 
     @model_validator(mode="after")
     def _order(self):
@@ -706,9 +710,13 @@ def check_surface_points(problem, key: str, points) -> None:
 
 class Servicing(_Section):
     """The servicing scenario (paper §5, ``tetheropt.capture.servicing``): the network docked on
-    the target at ``dock_points_m`` crawls, one robot at a time, to ``crawl_goals_m``; then one robot
-    is torn off by a pull and recovers. Points are on the target's surface, body frame, one per robot."""
-    dock_points_m: list[Vec3]
+    the target at ``dock_points_m`` (``start = "docked"``), or wherever the active capture of
+    ``[initial]`` docked it after ``capture_s`` (``start = "capture"``), crawls, one robot at a
+    time, to ``crawl_goals_m``; then one robot is torn off by a pull and recovers. Points are on
+    the target's surface, body frame, one per robot."""
+    start: Literal["docked", "capture"] = "docked"
+    capture_s: Pos = 25.0  # "capture": how long the capture flies before the crawl is planned
+    dock_points_m: list[Vec3] | None = None  # "docked": where each robot grips
     hub_point_m: Vec3 | None = None  # the junction's surface point when docked (unset: over the grips' mean)
     crawl_goals_m: list[Vec3]
     min_anchored: Annotated[int, Field(ge=0)] | None = None  # robots gripped and still while one moves (unset: all others)
@@ -854,8 +862,13 @@ class Problem(_Section):
             raise ValueError("reels.enabled: servicing needs the reels (set it to true)")
         if not self.robots.grip:
             raise ValueError("robots.grip: servicing needs the grippers")
-        for key in ("dock_points_m", "crawl_goals_m"):
-            check_surface_points(self, f"servicing.{key}", getattr(sv, key))
+        if sv.start == "docked":
+            if sv.dock_points_m is None:
+                raise ValueError("servicing.dock_points_m: needed to start docked (servicing.start = 'docked')")
+            check_surface_points(self, "servicing.dock_points_m", sv.dock_points_m)
+        elif self.capture.mode != "active":
+            raise ValueError("servicing.start: 'capture' needs the active capture (set capture.mode = 'active')")
+        check_surface_points(self, "servicing.crawl_goals_m", sv.crawl_goals_m)
         if sv.slip_robot >= R:
             raise ValueError(f"servicing.slip_robot: must be below robots.count = {R} (got {sv.slip_robot})")
         if sv.min_anchored is not None and sv.min_anchored > R - 1:

@@ -36,7 +36,11 @@ the offset to that point and the velocity of the surface there), its clutch arre
 pull its arm taut, its reel taking up slack; a robot whose grip tears off docks again. The
 gripping robots reel in (5) only once every robot grips, so that the docking ones have the tether
 they need. Under a stiff contact a reeled-in robot swinging about its wrap point rebounds off the
-surface too fast to grip; the thrust takes that swing out.
+surface too fast to grip; the thrust takes that swing out. With ``despin_speed_m_s`` > 0 the
+gripping robots thrust against the target's turn (``tetheropt.capture.dock.despin_thrust``): an
+off-centre impact leaves the target and net turning at tens of deg/s (the net's momentum times
+the aim offset), faster than a docking robot's thrust can follow a face, and a held target is
+brought to rest.
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ import numpy as np
 
 from ..problem import Problem
 from ..sim.simulator import Command, Observation
-from .dock import dock_thrust
+from .dock import despin_thrust, dock_thrust
 
 __all__ = ["CaptureController", "controller_for"]
 
@@ -112,6 +116,7 @@ class CaptureController:
                 docking = ph == self.CINCH
                 thrust, d_rate, d_clutch = dock_thrust(self.problem, obs, docking, speed)
                 rate[docking], clutch[docking] = d_rate[docking], d_clutch[docking]
+                thrust += despin_thrust(self.problem, obs, gripping)  # the gripping ones slow the turn
         else:
             grip = np.ones(R, np.int64)
         return Command(thrust=thrust, reel_rate=rate, grip=grip, clutch=clutch)

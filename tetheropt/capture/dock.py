@@ -28,7 +28,7 @@ from ..problem import Problem
 from ..sim.kernels import quat_to_matrix
 from ..sim.simulator import Observation
 
-__all__ = ["dock_thrust", "nearest_surface_point"]
+__all__ = ["despin_thrust", "dock_thrust", "nearest_surface_point"]
 
 
 def nearest_surface_point(problem: Problem, x_b: np.ndarray, iterations: int = 30) -> np.ndarray:
@@ -80,3 +80,25 @@ def dock_thrust(problem: Problem, obs: Observation, which: np.ndarray, speed: np
         slack = obs.reel_tension[r] < c.dock_slack_tension_n and obs.arm_length[r] > c.dock_min_arm_m
         rate[r] = c.cinch_rate_m_s if slack else 0.0
     return thrust, rate, clutch
+
+
+def despin_thrust(problem: Problem, obs: Observation, which: np.ndarray) -> np.ndarray:
+    """(R, 3) N: each gripping robot of ``which`` thrusts against the motion of its grip point,
+    F = −F_max (ω × r) / max(|ω × r|, ``despin_speed_m_s``) (r from the target's centre of mass).
+    The torque r × F about the centre has the component −F_max Σ ρ_i along ω (ρ_i the robot's
+    distance from the spin axis): a braking torque on the target and everything that grips it.
+    The robots still docking need it slower (a face turning at ω pulls a robot off it unless its
+    thrust gives m ω² ρ), and a held target is brought to rest."""
+    R = which.size
+    thrust = np.zeros((R, 3))
+    v0 = problem.capture.despin_speed_m_s
+    if v0 <= 0.0 or not which.any():
+        return thrust
+    Rm = np.zeros((3, 3))
+    quat_to_matrix(np.asarray(obs.target_quat, float), Rm)
+    w = Rm @ np.asarray(obs.target_omega, float)  # relative to LVLH, LVLH axes
+    v = np.cross(w, obs.robot_pos - obs.target_pos)  # (R, 3): the grip points' velocity from the turn
+    speed = np.linalg.norm(v, axis=1)
+    scale = problem.robots.max_thrust_n / np.maximum(speed, v0)
+    thrust[which] = -(v * scale[:, None])[which]
+    return thrust

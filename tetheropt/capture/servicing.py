@@ -1,7 +1,10 @@
 """The servicing scenario of a problem's ``[servicing]`` section (paper §5, problems/servicing.toml).
 
 1. **Docked.** The network grips the target at ``dock_points_m`` (:func:`~tetheropt.capture.docked`),
-   the state a capture ends in, at rest with the target.
+   the state a capture ends in, at rest with the target. Or, with ``start = "capture"``, the
+   network flies at the target from ``[initial]`` and the active capture
+   (:class:`~tetheropt.capture.CaptureController`) docks it for ``capture_s``; the scenario goes
+   on from wherever the robots grip then (every one must).
 2. **Crawl.** :func:`tetheropt.plan.crawl` plans the moves to ``crawl_goals_m`` (one robot at a
    time, at least ``min_anchored`` gripping and still); :class:`~tetheropt.capture.CrawlController`
    flies them.
@@ -12,8 +15,9 @@
    controller from the start, notices the torn grip, arrests the robot on its tether, flies it
    back to its anchor and grips again; the others hold.
 
-One simulation of ``sim.duration_s`` records the whole scenario; :func:`servicing_metrics` says
-what each phase achieved. :func:`run_placement` flies a problem's ``[payload]`` placement
+One simulation of ``sim.duration_s`` records the scenario from the docked state (after the
+capture's own, ``ServicingResult.capture``); :func:`servicing_metrics` says what each phase
+achieved. :func:`run_placement` flies a problem's ``[payload]`` placement
 (problems/payload_placement.toml): its tethers end on the payload, another network.
 """
 
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import TetheroptError
 from ..problem import Problem
 from ..sim.kernels import quat_to_matrix
 from ..sim.metrics import assess
@@ -39,13 +44,16 @@ GOAL_TOLERANCE_M = 0.02  # a robot's grip anchor within this of its goal's has a
 
 @dataclass
 class ServicingResult:
-    """The scenario's trajectory, crawl plan, metrics (:func:`servicing_metrics`) and the
-    recovery controller (its ``recoveries``)."""
+    """The scenario's trajectory from the docked state, crawl plan, metrics
+    (:func:`servicing_metrics`), the recovery controller (its ``recoveries``), and with
+    ``start = "capture"`` the capture's trajectory and :func:`~tetheropt.assess` metrics."""
 
     trajectory: Trajectory
     plan: object
     metrics: dict
     recovery: SlipRecovery
+    capture: Trajectory | None = None
+    capture_metrics: dict | None = None
 
 
 def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingResult:
@@ -55,8 +63,12 @@ def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingRe
     sv = problem.servicing
     if sv is None:
         raise ValueError("run_servicing: the problem has no [servicing] section")
-    sim = docked(problem, np.asarray(sv.dock_points_m, float),
-                 None if sv.hub_point_m is None else np.asarray(sv.hub_point_m, float))
+    captured = None
+    if sv.start == "capture":
+        sim, captured = _capture(problem, progress)
+    else:
+        sim = docked(problem, np.asarray(sv.dock_points_m, float),
+                     None if sv.hub_point_m is None else np.asarray(sv.hub_point_m, float))
     goals = np.asarray(sv.crawl_goals_m, float)
     plan = crawl(problem, sim.state, goals, min_anchored=sv.min_anchored)
     crawler = CrawlController(problem, plan)
@@ -78,7 +90,31 @@ def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingRe
 
     traj = sim.run(controller, progress=progress)
     metrics = servicing_metrics(traj, problem, goals, pulled["crawl_done"], pulled["t"], recovery)
-    return ServicingResult(trajectory=traj, plan=plan, metrics=metrics, recovery=recovery)
+    if captured is not None:
+        metrics = {"capture_time_s": captured[1]["capture_time_s"], **metrics}
+    return ServicingResult(trajectory=traj, plan=plan, metrics=metrics, recovery=recovery,
+                           capture=None if captured is None else captured[0],
+                           capture_metrics=None if captured is None else captured[1])
+
+
+def _capture(problem: Problem, progress):
+    """The simulator after the active capture of ``problem`` has flown ``servicing.capture_s``,
+    and (its trajectory, its metrics); a ``TetheroptError`` (its ``trajectory`` the capture's)
+    unless every robot then grips."""
+    from ..sim.simulator import Simulator
+    from .controller import CaptureController
+
+    sim = Simulator(problem)
+    traj = sim.run(CaptureController(problem), duration_s=problem.servicing.capture_s, progress=progress)
+    m = assess(traj)
+    gripping = int(np.count_nonzero(sim.state.grip_on))
+    if gripping < problem.robots.count:
+        err = TetheroptError(f"servicing.capture_s: after the capture's {problem.servicing.capture_s:g} s"
+                             f" {gripping} of {problem.robots.count} robots grip; the crawl starts from every"
+                             f" robot docked (capture_s longer?)")
+        err.trajectory = traj
+        raise err
+    return sim, (traj, m)
 
 
 def servicing_metrics(traj: Trajectory, problem: Problem, goals: np.ndarray, crawl_done_s, pulled_s,
@@ -102,7 +138,7 @@ def servicing_metrics(traj: Trajectory, problem: Problem, goals: np.ndarray, cra
     back = [rc for rc in recovery.recoveries if rc["robot"] == slip_r and torn and rc["lost_t"] >= torn[0]["t"] - 1e-9]
     a = assess(traj)
     return {
-        "crawl_time_s": float(crawl_done_s) if crawl_done_s is not None else float("nan"),
+        "crawl_time_s": float(crawl_done_s - t[0]) if crawl_done_s is not None else float("nan"),
         "crawl_arrived": int(arrived.sum()),
         "crawl_min_anchored": int(anchored[during].min()),
         "crawl_grips_lost": sum(1 for e in releases if e["t"] <= crawl_end),
@@ -121,7 +157,7 @@ def servicing_metrics(traj: Trajectory, problem: Problem, goals: np.ndarray, cra
         "breaking_load_n": a["breaking_load_n"],
         "tangle_wraps": a["tangle_wraps"],
         "energy_balance_error": a["energy_balance_error"],
-        "duration_s": float(t[-1]),
+        "duration_s": float(t[-1] - t[0]),
         "wall_time_s": float(traj.wall_time_s),
     }
 
