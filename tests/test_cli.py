@@ -97,3 +97,15 @@ def test_a_closed_pipe_stops_the_listing_quietly():
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141
     assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def test_long_runs_show_the_docking_and_the_hold_in_their_snapshots():
+    """Snapshots of a short run are the impact's first seconds and the end; of a 25 s active
+    capture, the impact, the docking, the start of the hold and the end (at most six panels)."""
+    from tetheropt.cli import snapshot_times
+
+    assert snapshot_times(1.0) == [0.0, 0.2, 0.35, 0.6, 1.0]
+    assert snapshot_times(6.0) == [0.0, 0.2, 0.35, 0.6, 1.5, 3.0, 6.0]
+    held = snapshot_times(25.0, 17.9)
+    assert held == [0.0, 0.35, 1.5, 0.5 * (1.5 + 17.9), 17.9, 25.0]
+    assert snapshot_times(25.0)[4] == 14.0 and len(snapshot_times(25.0, float("nan"))) == 6

@@ -78,14 +78,25 @@ def metrics_table(columns: dict[str, dict], keys=SUMMARY_KEYS) -> str:
     return "\n".join(lines)
 
 
+def snapshot_times(end_s: float, capture_time_s: float = float("nan")) -> list[float]:
+    """The instants a run's snapshots show: the impact's first seconds (the net reaches the cube at
+    ~0.2 s, wraps by ~0.6 s) and the end; a run longer than 6 s (an active capture docking for
+    seconds) shows the impact, the docking, the start of the hold (``capture_time_s``, else
+    halfway after 3 s) and the end."""
+    if end_s <= 6.0:
+        return [t for t in (0.0, 0.2, 0.35, 0.6, 1.5, 3.0) if t < end_s] + [end_s]
+    ok = isinstance(capture_time_s, float) and math.isfinite(capture_time_s) and 1.5 < capture_time_s < end_s
+    t_c = capture_time_s if ok else 0.5 * (3.0 + end_s)
+    return [0.0, 0.35, 1.5, 0.5 * (1.5 + t_c), t_c, end_s]
+
+
 def _write_outputs(traj, metrics: dict, out: Path, title: str) -> None:
     from .viz import plot_energy, plot_snapshots
 
     out.mkdir(parents=True, exist_ok=True)
     traj.save(out / "trajectory.h5")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
-    end = traj.t[-1]
-    times = [t for t in (0.0, 0.2, 0.35, 0.6, 1.5, 3.0) if t < end] + [end]
+    times = snapshot_times(float(traj.t[-1]), metrics.get("capture_time_s", float("nan")))
     plot_snapshots(traj, out / "snapshots.png", times_s=times, title=title)
     plot_energy(traj, out / "energy.png")
     if traj.arm_length.size and traj.problem.get("capture", {}).get("mode") == "active":
