@@ -181,10 +181,30 @@ def test_a_disturbed_start_is_docked_by_the_tracker_and_missed_open_loop(case, d
     assert closed["docking_miss_m"][1] < opened["docking_miss_m"][1] / 10
 
 
+@pytest.mark.slow
+def test_thruster_and_navigation_errors_are_flown_through_and_docked(case):
+    """Under the approach's thruster errors (1 % noise, 2 % scale, 0.5° misalignment) and Gaussian
+    navigation errors (2 mm, 1 mm/s on what the tracker sees), from the plan's start: the
+    delivered thrust differs from the commanded (by up to 4 cN), and the tracker still docks robot 1
+    below the grip speed within the tension bound, within 5 mm of its docking point (1.1-1.5 mm
+    measured over seeds 3-5; 1.4 mm undisturbed)."""
+    prob, sim, plan = case
+    noisy = prob.with_overrides({"disturbances": {"thrust_noise_sigma": 0.01, "thrust_bias": 0.02,
+                                                  "thrust_misalignment_deg": 0.5, "nav_position_sigma_m": 0.002,
+                                                  "nav_velocity_sigma_m_s": 0.001, "seed": 3},
+                                 "navigation.source": "noise"})
+    flight = fly(plan, noisy, "mpc", start=sim)
+    rep = flight.metrics
+    assert rep["disturbed"] and np.abs(flight.delivered - flight.commands).max() > 1e-4
+    assert _docked(rep), rep
+    assert rep["within_bounds"] and rep["docking_miss_m"][1] < 0.005, rep["docking_miss_m"]
+
+
 def test_plans_the_tracker_cannot_fly_are_refused_naming_why(case, tmp_path):
     """A plan of a kind the tracker does not track, a reel-in plan without its tension dataset and
     one solved for other reels are refused before any QP is built, naming what is wrong; a reel-in
-    flight asked to apply [disturbances] is refused naming the missing wrapper."""
+    flight with an approach's initial dispersion, or on the ground navigation filter, is refused
+    naming the key."""
     import dataclasses
 
     prob, sim, plan = case
@@ -197,9 +217,13 @@ def test_plans_the_tracker_cannot_fly_are_refused_naming_why(case, tmp_path):
     other = line_problem(**{"reels.max_rate_m_s": 0.4})
     with pytest.raises(PlanMismatch, match=r"reels\.max_rate_m_s: plan 0\.5 vs problem 0\.4"):
         Tracker(other, plan)
-    noisy = line_problem(disturbances={"nav_position_sigma_m": 0.01})
-    with pytest.raises(TetheroptError, match=r"reel-in flight is flown without \[disturbances\]"):
-        fly(plan, noisy, "mpc", start=sim)
+    released = line_problem(disturbances={"initial_position_sigma_m": 0.5})
+    with pytest.raises(TetheroptError, match=r"^disturbances\.initial_position_sigma_m: a reel-in starts from a wrapped"):
+        fly(plan, released, "mpc", start=sim)
+    station = {"name": "radar", "kind": "radar", "latitude_deg": 32.2, "longitude_deg": -110.9}
+    ground = line_problem(**{"navigation.source": "ground", "stations": [station]})
+    with pytest.raises(TetheroptError, match=r"^navigation\.source: a reel-in is flown on 'truth' or 'noise'"):
+        fly(plan, ground, "mpc", start=sim)
 
 
 def test_reel_in_settings_are_the_reel_in_keys_over_the_file(case):

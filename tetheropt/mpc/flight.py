@@ -67,11 +67,8 @@ def fly(plan, problem, controller="mpc", *, settings=None, disturbed: bool = Tru
     ``plan_delta_v_m_s``, ``actuator_saturations``, ``max_command_n``, tracking-error summary and,
     under the tracker, its solve-time statistics (``mpc_*``)."""
     if plan.kind == "reel-in":
-        if disturbed and DisturbedCase(problem).any:
-            raise TetheroptError("fly: a reel-in flight is flown without [disturbances] (the navigation and thruster"
-                                 " errors wrap thrust arrays, not a reel-in's Command): pass disturbed=False")
         return fly_reel_in(plan, problem, controller, start=start, settings=settings, tracker=tracker,
-                           progress=progress, **({} if hold_s is None else {"hold_s": hold_s}))
+                           progress=progress, disturbed=disturbed, **({} if hold_s is None else {"hold_s": hold_s}))
     check_plan(plan, problem)
     mode, ctl, tracker = _controller(controller, plan, problem, settings, tracker)
     flown = approach_problem(plan, problem, capture_window_s) if plan.kind != "reel-in" else problem
@@ -154,22 +151,38 @@ class _Recorded:
 
 
 def fly_reel_in(plan, problem, controller="mpc", *, start=None, settings=None, tracker=None, progress: bool = False,
-                hold_s: float | None = None) -> Flight:
+                hold_s: float | None = None, disturbed: bool = True) -> Flight:
     """Fly a reel-in ``plan`` from ``start`` (a Simulator, a ``(trajectory, t_s)`` pair or a
     :class:`~tetheropt.plan.ReelInStart` read from a simulator; default: the plan's own start)
     under the tracker (``"mpc"``, with ``settings`` or the given ``tracker``), open loop
     (``"open-loop"``) or any ``controller(t, obs) -> Command``, through
     :func:`tetheropt.plan.verification.fly_plan`: ``flight.metrics`` has every key of
-    :func:`tetheropt.plan.verification.verify_reel_in` plus ``mode``, ``sim_reel_tension_max_n``
-    (per robot, at its reel, the largest over the control instants), the tracking error against
-    the tracker's reference and, under the tracker, its statistics (``mpc_*``);
-    ``flight.commands`` the thrust commanded, ``flight.reel_rates`` (n, R) m/s."""
+    :func:`tetheropt.plan.verification.verify_reel_in` plus ``mode``, ``disturbed``,
+    ``sim_reel_tension_max_n`` (per robot, at its reel, the largest over the control instants),
+    the tracking error against the tracker's reference and, under the tracker, its statistics
+    (``mpc_*``); ``flight.commands`` the thrust commanded, ``flight.delivered`` the thrust the
+    thrusters gave, ``flight.reel_rates`` (n, R) m/s.
+
+    ``disturbed``: the thruster errors and the Gaussian navigation errors of
+    ``problem.disturbances`` act as on an approach (the controller sees the robots through the
+    errors, its thrust goes through the thrusters'); the initial dispersion and the ground
+    navigation do not apply to a flight that starts wrapped about the target (an error)."""
     from ..plan.verification import REEL_IN_HOLD_S
 
     check_plan(plan, problem)
     t0 = float(plan.meta.get("start_time_s", 0.0))
     mode, ctl, tracker = _controller(controller, plan, problem, settings, tracker, t0=t0)
-    rec = _Recorded(ctl)
+    case = DisturbedCase(problem) if disturbed else None
+    if case is not None:
+        d = case.disturbances
+        if d.initial_position_sigma_m > 0 or d.initial_velocity_sigma_m_s > 0:
+            raise TetheroptError("disturbances.initial_position_sigma_m: a reel-in starts from a wrapped state;"
+                                 " the initial dispersion of an approach does not apply (set it to 0)")
+        if case.source in ("ground", "ground+relative"):
+            raise TetheroptError(f"navigation.source: a reel-in is flown on 'truth' or 'noise' navigation"
+                                 f" (got {case.source!r}: the ground filter follows an approach from its start)")
+    sensed = case.wrap(ctl) if case is not None and case.any else None
+    rec = _Recorded(sensed if sensed is not None else ctl)
     tensions: list = []
 
     def observed(t, obs):
@@ -182,8 +195,15 @@ def fly_reel_in(plan, problem, controller="mpc", *, start=None, settings=None, t
     times = np.array([c[0] for c in rec.calls])
     cmds = np.array([np.asarray(c[1].thrust, float) for c in rec.calls]).reshape(len(times), R, 3)
     rates = np.array([np.asarray(c[1].reel_rate, float) for c in rec.calls]).reshape(len(times), R)
+    delivered = cmds
+    if sensed is not None:  # what the controller asked for, before the thrusters' errors
+        cmds = np.array([c[1] for c in sensed.commands]).reshape(len(times), R, 3)
     metrics = dict(metrics)
-    metrics.update({"mode": mode, "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
+    metrics.update({"mode": mode, "disturbed": sensed is not None,
+                    "max_command_n": float(np.linalg.norm(cmds, axis=2).max()) if len(cmds) else 0.0,
                     "sim_reel_tension_max_n": (np.max(tensions, axis=0).tolist() if tensions else [0.0] * R)})
+    if sensed is not None:
+        metrics["actuator_saturations"] = int(case.thrusters.saturations)
     te_t, te = _tracking(metrics, traj, mode, tracker, plan, problem, settings, t0=t0)
-    return Flight(mode, metrics, traj, times, cmds, cmds, tracker if mode == "closed-loop" else None, te_t, te, rates)
+    return Flight(mode, metrics, traj, times, cmds, delivered, tracker if mode == "closed-loop" else None, te_t, te,
+                  rates)

@@ -103,8 +103,10 @@ class ThrusterErrors:
 class Sensed:
     """``controller(t, sensor(obs))``, then ``actuator(thrust)``: the controller as the plant sees it.
 
-    Exposes the controller's own commands in :attr:`commands` (list of (t, (R, 3))) and the
-    delivered thrust in :attr:`delivered`, so that tests and reports can check both.
+    A controller may return a thrust array or a :class:`~tetheropt.sim.Command` (whose thrust the
+    actuator acts on; its reel, clutch and gripper commands pass unchanged). Exposes the
+    commanded thrust in :attr:`commands` (list of (t, (R, 3))) and the delivered thrust in
+    :attr:`delivered`, so that tests and reports can check both.
     """
 
     def __init__(self, controller, sensor=None, actuator=None, record: bool = True):
@@ -116,12 +118,14 @@ class Sensed:
         self.delivered: list = []
 
     def __call__(self, t, obs):
-        cmd = np.asarray(self.controller(t, self.sensor(obs)), float)
+        got = self.controller(t, self.sensor(obs))
+        command = got if hasattr(got, "reel_rate") else None  # a Command
+        cmd = np.asarray(got.thrust if command is not None else got, float)
         out = self.actuator(cmd) if self.actuator is not None else cmd
         if self.record:
             self.commands.append((float(t), cmd.copy()))
             self.delivered.append((float(t), out.copy()))
-        return out
+        return dataclasses.replace(command, thrust=out) if command is not None else out
 
 
 def initial_dispersion(robots: int, position_sigma_m: float, velocity_sigma_m_s: float,
