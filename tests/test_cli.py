@@ -85,15 +85,14 @@ def test_simulate_then_show(tmp_path, capsys):
 
 
 def test_a_closed_pipe_stops_the_listing_quietly():
-    """`tetheropt study X --check | head -1`: the reader closes the pipe; the command stops with
-    SIGPIPE's shell status (141) and no traceback."""
+    """`tetheropt study X --check | head -1`: the reader closes the pipe before the command has
+    written; the command stops with SIGPIPE's shell status (141) and no traceback."""
     import subprocess
     import sys
 
     code = "import sys; from tetheropt.cli import main; sys.exit(main(['study', 'capture_envelope', '--check']))"
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    proc.stdout.readline()
-    proc.stdout.close()  # the reader goes away after one line
+    proc.stdout.close()  # the reader goes away before the listing is written
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141
     assert "Traceback" not in err and "BrokenPipe" not in err, err

@@ -440,7 +440,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, so that a reader gone away (a closed pipe) is caught below
+        return code
     except TetheroptError as exc:
         if args.debug:
             raise
