@@ -410,16 +410,23 @@ def run_reel_in(settings=None, flights: int = 4) -> dict:
            "iterations_p99": float(np.percentile(iters, 99)), "failures": tr.fallbacks,
            "warm_start": tr._ws_mode, "check_termination": tr.settings.osqp.get("check_termination"),
            "docking_miss_m": misses}
-    row["overhead_median_ms"] = pct(step_a - solve_a, 50)
-    row["overhead_p99_ms"] = pct(step_a - solve_a, 99)
+    return _against_bare_and_plain(row, step_a, solve_a, plain_a, plain.iters, plain.move_diff)
+
+
+def _against_bare_and_plain(row, step_s, solve_s, plain_s, plain_iters, plain_move_diff):
+    """``row`` with the tracker's own work per step (the whole call minus its solve), its ratios
+    to the bare solve, and OSQP used plainly on the same QPs (times, iterations, largest move
+    difference) and the tracker's ratio to it."""
+    row["overhead_median_ms"] = pct(step_s - solve_s, 50)
+    row["overhead_p99_ms"] = pct(step_s - solve_s, 99)
     row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
     row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
-    row["plain_median_ms"] = pct(plain_a, 50)
-    row["plain_p99_ms"] = pct(plain_a, 99)
-    row["plain_iterations_median"] = float(np.median(plain.iters))
+    row["plain_median_ms"] = pct(plain_s, 50)
+    row["plain_p99_ms"] = pct(plain_s, 99)
+    row["plain_iterations_median"] = float(np.median(plain_iters))
     row["tracker_over_plain_median"] = row["tracker_median_ms"] / row["plain_median_ms"]
     row["tracker_over_plain_p99"] = row["tracker_p99_ms"] / row["plain_p99_ms"]
-    row["plain_move_diff_max_n"] = float(max(plain.move_diff, default=float("nan")))
+    row["plain_move_diff_max_n"] = float(max(plain_move_diff, default=float("nan")))
     return row
 
 
@@ -489,18 +496,8 @@ def run(steps: int, horizons=(10, 30, 60), cvx: bool = True, settings=None):
                "iterations_p99": float(np.percentile(tr.iterations, 99)), "failures": st["failures"],
                "matrix_updates": st["matrix_updates"], "predicted_warm_starts": st["predicted_warm_starts"],
                "warm_start": tr.settings.warm_start, "check_termination": tr.settings.osqp.get("check_termination")}
-        # the tracker's own work per step (the whole call minus its solve), step by step
-        row["overhead_median_ms"] = pct(step_s - solve_s, 50)
-        row["overhead_p99_ms"] = pct(step_s - solve_s, 99)
-        row["ratio_median"] = row["tracker_median_ms"] / row["bare_median_ms"]
-        row["ratio_p99"] = row["tracker_p99_ms"] / row["bare_p99_ms"]
         # OSQP used plainly on the same QPs (its own warm start); the first 20 solves warm it up
-        row["plain_median_ms"] = pct(plain_s, 50)
-        row["plain_p99_ms"] = pct(plain_s, 99)
-        row["plain_iterations_median"] = float(np.median(plain.iters[20:]))
-        row["tracker_over_plain_median"] = row["tracker_median_ms"] / row["plain_median_ms"]
-        row["tracker_over_plain_p99"] = row["tracker_p99_ms"] / row["plain_p99_ms"]
-        row["plain_move_diff_max_n"] = float(max(plain.move_diff[20:], default=float("nan")))
+        _against_bare_and_plain(row, step_s, solve_s, plain_s, plain.iters[20:], plain.move_diff[20:])
         if have_cvxpy:
             n_cvx = min(len(seen), max(50, steps // 4))
             cm = CvxpyMPC(tr, k_start, k_start + n_cvx)

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from ..errors import TetheroptError
+from ..sim.simulator import Command
 
 
 class Truth:
@@ -119,7 +120,7 @@ class Sensed:
 
     def __call__(self, t, obs):
         got = self.controller(t, self.sensor(obs))
-        command = got if hasattr(got, "reel_rate") else None  # a Command
+        command = got if isinstance(got, Command) else None
         cmd = np.asarray(got.thrust if command is not None else got, float)
         out = self.actuator(cmd) if self.actuator is not None else cmd
         if self.record:
