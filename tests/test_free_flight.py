@@ -112,11 +112,12 @@ def test_cost_switch_bounds_the_cost_of_declines():
     so that the free flight's cost counted from its steps, Newton iterations and factorizations
     plus the explicit step's substeps (``counted_cost``, ``explicit_cost``) stays within 1.2× the explicit step's alone,
     declines stay bounded by the holds (at most ``DECLINES_IN_A_ROW`` before each), and the flight
-    follows the explicit step's: robots within 1 mm (23 µm measured), and in velocity within the
-    explicit step's own spread. The arms snapping taut at up to 1 N of thrust make this flight
+    follows the explicit step's: robots within 1 mm (23 µm measured), and in velocity within 1 mm/s
+    and within the explicit step's own spread. The arms snapping taut at up to 1 N of thrust make this flight
     chaotic: the explicit step itself, started 1-4e-12 m/s off, differs from its own flight by
     0.56-2.16 mm/s (0.56-3.34 mm/s over 20 starts, docs/free_flight.md); the fast flight (0.65 mm/s
-    off) must be no farther than the farthest of eight such starts. The audit closes."""
+    off) must be no farther than the farthest of eight such starts (the 1 mm/s holds at this start,
+    not at every one). The audit closes."""
     full, _ = _slack_taut_flight("full")
     fast, sim = _slack_taut_flight("fast")
     rn = full.robot_nodes
@@ -134,7 +135,7 @@ def test_cost_switch_bounds_the_cost_of_declines():
     assert cost < 1.2 * FF.explicit_cost(N, total), (cost / FF.explicit_cost(N, total), ff.stats, len(ff.holds))
     assert declined <= FF.DECLINES_IN_A_ROW * (len(ff.holds) + 1)
     assert np.abs(fast.node_pos[:, rn] - full.node_pos[:, rn]).max() < 1e-3
-    assert 0.0 < off(fast) <= max(spread), (off(fast), spread)
+    assert 0.0 < off(fast) < 1e-3 and off(fast) <= max(spread), (off(fast), spread)
     scale = max(abs(fast.total_energy()[0]), np.abs(fast.energy["work_thrust"]).max())
     assert np.abs(fast.energy_residual()).max() < 1e-6 * scale
 
