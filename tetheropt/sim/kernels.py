@@ -46,8 +46,8 @@ A_SIZE += 1
 # A_WORK_ROLL: the work of the roll drives, the change of a rolling robot's mount energy as its
 # anchor moves over the surface
 # A_WORK_SWITCH: the potential that contact episodes bring in (+) or take out (−) by starting or
-# ending at a depth, where the penalty model is not continuous (a node first found penetrating, a
-# segment whose ends sink into the core). Reported beside the balance, not part of it, so that
+# ending at a depth, where the penalty model is not continuous (a node or segment first found
+# penetrating: the onset within a step). Reported beside the balance, not part of it, so that
 # the size of these discontinuities stays visible.
 # running maxima since the last output
 (K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
@@ -1336,14 +1336,19 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         seg_mem[e] = 0.0
                         seg_clear[e] = 0.0
                         continue
-                    # both ends inside the core: the segment lies inside the convex target and its node
-                    # contacts act; one end inside whose (unique) nearest face the segment leaves: the
+                    # both ends inside the core, under the same nearest face: δ(s) = rad + min_f (h_f −
+                    # n_f·x(s)) is that face's linear function all along (every other face's lies above
+                    # it at both ends), so e ≡ 0 and the node contacts act alone. Under different
+                    # faces the segment cuts through an edge region and e > 0 between its ends: the
+                    # full query below (skipping it would start that episode at a depth once an end
+                    # comes out). One end inside whose (unique) nearest face the segment leaves: the
                     # depth along the segment peaks at that end, again a node contact
                     sa, sb = node_sep[i], node_sep[j]
                     if sa <= 0.0 and sb <= 0.0:
-                        seg_mem[e] = 0.0
-                        continue
-                    if ((sa <= 0.0 and _leaves_face(face_nw, node_face[i], pos, i, j))
+                        if node_face[i] >= 0 and node_face[i] == node_face[j]:
+                            seg_mem[e] = 0.0
+                            continue
+                    elif ((sa <= 0.0 and _leaves_face(face_nw, node_face[i], pos, i, j))
                             or (sb <= 0.0 and _leaves_face(face_nw, node_face[j], pos, j, i))):
                         seg_mem[e] = 0.0
                         continue
@@ -1409,14 +1414,16 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     # counted once: the segment carries only the depth its end nodes do not,
                     # e(s) = δ(s) − (1 − s) δ_i − s δ_j, the nodes' depths taken at the segment's radius
                     # and clamped at 0. Unclamped, e ≥ 0 (δ is concave along a segment on a convex
-                    # body) and e = 0 lying on a face; its maximum is δ's unless an end is clamped or
-                    # δ bends (an edge), where it is searched for
+                    # body) and e = 0 lying on a face. Its maximum is δ's only where neither end
+                    # touches; otherwise the ends' depths tilt it, so that δ peaking at an end (a
+                    # node sunk under one face, the segment crossing an edge region to another)
+                    # still leaves e > 0 between: e is searched for unless it falls from a touching end
                     gi, gj = rad - node_geo[i, 0], rad - node_geo[j, 0]
                     di, dj = max(gi, 0.0), max(gj, 0.0)
                     interior = 1e-9 < s < 1.0 - 1e-9
                     extra = delta - (1.0 - s) * di - s * dj
                     refined = False
-                    if (di > 0.0 or dj > 0.0) and ((interior and extra > 0.0) or gi < 0.0 or gj < 0.0):
+                    if (di > 0.0 or dj > 0.0) and (not interior or extra > 0.0 or gi < 0.0 or gj < 0.0):
                         # e is concave with e = 0 at a touching end: if it does not rise from there
                         # (e' = −n·(x_j − x_i) − (δ_j − δ_i), n that node's normal) it is ≤ 0 everywhere,
                         # the usual case of a segment on a face lifting off at one end: no search

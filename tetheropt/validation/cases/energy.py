@@ -53,10 +53,11 @@ def check_energy_conservative_nodes() -> Check:
 
 
 def _audit_case(name: str, segments: bool, physical: bool = False) -> Check:
-    """The paper-like capture's audit. Its residual is printed with and without the energy of
-    contact episodes that start or end at a depth (``work_switching``, the penalty model's onset
-    error). The replication variant (K = 500, nodes cm deep) is held to 0.1 % with that energy
-    counted; the physical variant (stiff Hertz contact, µm deep) to 0.1 % without it."""
+    """The paper-like capture's audit, held to 0.1 % of E0 without the energy of contact episodes
+    that start or end at a depth (``work_switching``, the penalty model's onset error); the
+    residual with that energy counted is printed beside it. The replication variant (K = 500)
+    sinks nodes cm deep and sends segments through the cube's edge regions; the physical variant
+    (stiff Hertz contact) is µm deep."""
     over = {"tether.nodes": 21, "sim.duration_s": 0.6, "contact.segments": segments}
     if not physical:
         over["sim.dt_s"] = 2e-5
@@ -69,12 +70,11 @@ def _audit_case(name: str, segments: bool, physical: bool = False) -> Check:
     diss = sum(e[k][-1] for k in ("dissipated_tether", "dissipated_contact", "dissipated_friction",
                                   "dissipated_grip"))
     seg = "" if segments else ", contact.segments = false"
-    what = "without" if physical else "with"
     return make_check(name,
                       f"energy audit of the {'physical' if physical else 'paper-like'} capture ('x', 21 nodes, 15 m/s,"
-                      f" HCW, drag, damping, friction, grips{seg}) closes {what} the contact-switching energy:"
+                      f" HCW, drag, damping, friction, grips{seg}) closes without the contact-switching energy:"
                       " max|ΔE − (W_in − D)| / E0 ≤ 0.1 %",
-                      res_plain if physical else res_credit, 0.0, 1e-3, "rel",
+                      res_plain, 0.0, 1e-3, "rel",
                       f"E0 = {E0:.4g} J, dissipated {diss:.4g} J ({diss / E0:.1%}), work of orbit terms"
                       f" {e['work_orbit'][-1]:.3g} J, drag {e['work_drag'][-1]:.3g} J; contact switching"
                       f" {e['work_switching'][-1]:.3g} J; residual {res_plain:.3g} without it,"
@@ -87,7 +87,7 @@ def check_energy_audit() -> Check:
 
 
 def check_energy_audit_physical() -> Check:
-    """The physical variant's audit (dt 1 µs) closes without any switching credit."""
+    """The physical variant's audit (dt 1 µs), the same test under the stiff contact."""
     return _audit_case("energy_audit_physical", True, physical=True)
 
 
