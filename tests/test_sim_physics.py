@@ -290,7 +290,7 @@ def test_segment_contact_force_is_gradient_of_its_depth():
     P = box(1.0)
     fn = np.ascontiguousarray(P.face_normals)
     fh = np.ascontiguousarray(P.face_offsets - P.face_normals @ P.centroid)
-    ux, uy, uz, g = K.segment_depth_gradient(*a, *b, s, fn, fh, *n)
+    ux, uy, uz, g = K.segment_depth_gradient(*a, *b, s, fn, fh, *n, 0.0)
     # at this segment grad = −(1−s)(n_x + n_y)/2 = (−0.25, −0.25, 0)
     np.testing.assert_allclose(grad, -(1 - s) * g * np.array([ux, uy, uz]), atol=1e-6)
 

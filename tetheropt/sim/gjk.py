@@ -456,8 +456,9 @@ def _point_planes(px, py, pz, face_n, face_h):
 
 
 @numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
-def _envelope_at(s, a, d, face_n, face_h, tol):
-    """One pass over the face lines g_f(s) = alpha_f - s beta_f at s.
+def _envelope_at(s, a, d, face_n, face_h, tol, c):
+    """One pass over the face lines g_f(s) = alpha_f - s beta_f at s, beta_f = n_f . d + c (``c``
+    tilts every line alike: a linear term subtracted from the depth).
 
     Returns ``(g, alpha_max, beta_max, alpha_min, beta_min, face, g_face)``: the min g, the
     active lines (within tol of the min) with the largest and the smallest beta, and the
@@ -475,9 +476,9 @@ def _envelope_at(s, a, d, face_n, face_h, tol):
     qy = a[1] + s * d[1]
     qz = a[2] + s * d[2]
     for f in range(face_h.shape[0]):
-        g = face_h[f] - (face_n[f, 0] * qx + face_n[f, 1] * qy + face_n[f, 2] * qz)
+        g = face_h[f] - (face_n[f, 0] * qx + face_n[f, 1] * qy + face_n[f, 2] * qz) - s * c
         if g <= gm + tol:  # only lines at (or near) the running min need their slope
-            be = face_n[f, 0] * d[0] + face_n[f, 1] * d[1] + face_n[f, 2] * d[2]
+            be = face_n[f, 0] * d[0] + face_n[f, 1] * d[1] + face_n[f, 2] * d[2] + c
             al = g + s * be
             if g < gm - tol:  # a clearly lower line: the active set restarts with it
                 gm = g
@@ -505,11 +506,12 @@ def _envelope_at(s, a, d, face_n, face_h, tol):
 
 
 @numba.njit(cache=True, _nrt=False)  # no allocation: no reference counting (see kernels.advance)
-def _segment_planes(a, b, face_n, face_h):
+def _segment_planes(a, b, face_n, face_h, c):
     """Deepest point of segment a-b inside the face planes (exact 1-D LP).
 
     Maximises the concave piecewise-linear ``g(s) = min_f (alpha_f - s beta_f)`` on [0, 1],
-    ``alpha_f = h_f - n_f . a``, ``beta_f = n_f . (b - a)``, by Kelley cutting planes: the
+    ``alpha_f = h_f - n_f . a``, ``beta_f = n_f . (b - a) + c`` (``c = 0``: the depth itself; else
+    the depth less ``s c``), by Kelley cutting planes: the
     face lines active at s = 0 (increasing) and s = 1 (decreasing) bound g from above; their
     crossing is evaluated and is optimal when g reaches the bound there or active lines of
     both slope signs meet; otherwise the active line replaces one of the two. Every step
@@ -520,12 +522,12 @@ def _segment_planes(a, b, face_n, face_h):
     """
     d = _sub(b, a)
     tol = 1e-12 * (1.0 + np.sqrt(_dot(d, d)) + abs(a[0]) + abs(a[1]) + abs(a[2]))
-    e0 = _envelope_at(0.0, a, d, face_n, face_h, tol)
+    e0 = _envelope_at(0.0, a, d, face_n, face_h, tol, c)
     s = 0.0
     fb = e0[5]
     gb = e0[6]
     if e0[2] < 0.0:  # every line active at 0 increases: the optimum is to the right
-        e1 = _envelope_at(1.0, a, d, face_n, face_h, tol)
+        e1 = _envelope_at(1.0, a, d, face_n, face_h, tol, c)
         s = 1.0
         fb = e1[5]
         gb = e1[6]
@@ -540,7 +542,7 @@ def _segment_planes(a, b, face_n, face_h):
                     s = 0.0
                 elif s > 1.0:
                     s = 1.0
-                gm, amax, bmax, amin, bmin, fb, gb = _envelope_at(s, a, d, face_n, face_h, tol)
+                gm, amax, bmax, amin, bmin, fb, gb = _envelope_at(s, a, d, face_n, face_h, tol, c)
                 if gm >= al0 - s * be0 - tol or bmin <= 0.0 <= bmax:
                     break
                 if bmax < 0.0:
@@ -595,7 +597,7 @@ def segment_query(ax, ay, az, bx, by, bz, verts, face_n, face_h, warm):
     b = (bx, by, bz)
     inside, dist, nrm, s, c, it = _gjk(a, b, 1, verts, warm)
     if inside:
-        return _segment_planes(a, b, face_n, face_h)
+        return _segment_planes(a, b, face_n, face_h, 0.0)
     if ax == bx and ay == by and az == bz:
         s = 0.0
     return dist, nrm[0], nrm[1], nrm[2], s, c[0], c[1], c[2]

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from .model import P_KV_TAU
-from .gjk import point_query, segment_query
+from .gjk import _segment_planes, point_query, segment_query
 from .model import (P_REEL_ACCEL, P_REEL_CLUTCH, P_REEL_MINLEN, P_REEL_STALL, P_REEL_VMAX, P_REELS_ON, REEL_MERGE_RATIO,
                     REEL_SPLIT_RATIO, P_CD, P_CHI, P_DIAM, P_DT, P_EXP, P_GRIP_C, P_GRIP_K, P_GRIP_ON, P_GRIP_RETRY,
                     P_GRIP_STRENGTH, P_GRIP_VMAX, P_KT, P_MU_D, P_MU_S, P_N, P_PEXP, P_RHO,
@@ -203,11 +203,12 @@ def contact_law(prm):
 
 
 @njit(cache=True, _nrt=False)
-def segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz):
-    """Outward gradient direction of a penetrating segment's depth δ = max_s min_f (h_f − n_f·p(s)).
+def segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, nbz, c):
+    """Outward gradient direction of a penetrating segment's depth δ = max_s min_f (h_f − n_f·p(s))
+    (less ``s c``: a segment's own depth, ``c`` = δ_j − δ_i).
 
     Where two faces tie at the deepest point (an edge of the target), the LP dual weights them:
-    ∇δ ∝ λ n_A + (1 − λ) n_B with λ β_A + (1 − λ) β_B = 0, β_f = n_f·(b − a); its length is < 1.
+    ∇δ ∝ λ n_A + (1 − λ) n_B with λ β_A + (1 − λ) β_B = 0, β_f = n_f·(b − a) + c; its length is < 1.
     Returns the unit direction and the length |∇δ|/(weight) (1 on a single face)."""
     px, py, pz = a0 + s * (b0 - a0), a1 + s * (b1 - a1), a2 + s * (b2 - a2)
     dx, dy, dz = b0 - a0, b1 - a1, b2 - a2
@@ -223,7 +224,7 @@ def segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h, nbx, nby, 
         g = face_h[f] - (face_n[f, 0] * px + face_n[f, 1] * py + face_n[f, 2] * pz)
         if g - gmin > tol:
             continue
-        beta = face_n[f, 0] * dx + face_n[f, 1] * dy + face_n[f, 2] * dz
+        beta = face_n[f, 0] * dx + face_n[f, 1] * dy + face_n[f, 2] * dz + c
         if beta <= 0.0 and (fa < 0 or beta < ba):
             fa, ba = f, beta
         if beta >= 0.0 and (fb < 0 or beta > bb):
@@ -1437,9 +1438,20 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         if flat:
                             extra = 0.0
                         else:
-                            s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di, dj,
-                                                                              verts, face_n, face_h, seg_warm[e])
-                            refined = True
+                            # e(s) = rad − δ_i + min_f (α_f − s (β_f + δ_j − δ_i)) − (depth below the planes
+                            # outside the core): the face planes bound it from above, so their exact LP
+                            # maximiser is e's wherever it lies inside the core (a segment sunk through
+                            # an edge region); outside, the golden-section search on the GJK distance
+                            cs = dj - di
+                            g, pnx, pny, pnz, sp, _, _, _ = _segment_planes((a0, a1, a2), (b0, b1, b2), face_n,
+                                                                            face_h, cs)
+                            if -g + sp * cs >= 0.0:  # inside the core there
+                                s, extra, dist, nbx, nby, nbz = sp, rad - di - g, g - sp * cs, pnx, pny, pnz
+                            else:
+                                s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di,
+                                                                                  dj, verts, face_n, face_h,
+                                                                                  seg_warm[e])
+                                refined = True
                     # an end point is a node contact; the segment acts only between its nodes
                     if extra <= 0.0 or s <= 1e-9 or s >= 1.0 - 1e-9:
                         seg_mem[e] = 0.0
@@ -1450,7 +1462,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     grad = 1.0
                     if dist < 0.0 and not refined:  # deepest point on an edge: the depth's true gradient
                         nbx, nby, nbz, grad = segment_depth_gradient(a0, a1, a2, b0, b1, b2, s, face_n, face_h,
-                                                                      nbx, nby, nbz)
+                                                                      nbx, nby, nbz, dj - di)
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                     ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
                     nz = R[2, 0] * nbx + R[2, 1] * nby + R[2, 2] * nbz
