@@ -340,6 +340,38 @@ def test_report_is_self_contained_with_table_heatmaps_curves_and_kept_snapshots(
     assert main(["report", str(out)]) == 0  # the report command rewrites it from the folder alone
 
 
+def test_success_contrast_sets_the_successes_beside_the_failures():
+    """Each varied parameter and numeric metric: its median (10 % to 90 %) over the successful
+    cases and over the failed ones; text metrics left out; nothing when every case succeeded."""
+    from tetheropt.study.report import success_contrast
+
+    rows = [{"case": i, "status": "ok", "v": float(i), "captured": i >= 5, "robots_docked": 4 if i >= 5 else i % 2,
+             "held_by": "grips" if i >= 5 else ""} for i in range(10)]
+    desc = {"parameters": ["v"], "metrics": {"success": "captured", "table": ["captured", "held_by", "robots_docked"]}}
+    rows.append({"case": 10, "status": "failed", "v": 99.0, "captured": None, "robots_docked": None, "held_by": None})
+    got = {k: (a, b) for k, a, b in success_contrast(desc, StudyTable(rows, ["v"]))}
+    assert set(got) == {"v", "robots_docked"}
+    assert got["v"] == ("7 (5.4 to 8.6)", "2 (0.4 to 3.6)")  # the failed run (v = 99) is in neither
+    assert got["robots_docked"] == ("4 (4 to 4)", "0 (0 to 1)")  # 0, 1, 0, 1, 0
+    assert success_contrast(desc, StudyTable([r for r in rows if r["captured"]], ["v"])) == []
+
+
+def test_report_shows_what_failures_have_in_common(reported_study, tmp_path):
+    """A study whose cases both succeed and fail: report.html and report.md contrast the two groups."""
+    from tetheropt.study.report import write_report
+
+    out = tmp_path / "copy"
+    shutil.copytree(reported_study, out)
+    for f in sorted((out / "cases").glob("*.json"))[:3]:  # three of the eight held
+        rec = json.loads(f.read_text())
+        rec["metrics"]["captured"] = True
+        f.write_text(json.dumps(rec))
+    page, md = (p.read_text() for p in write_report(out))
+    for text in (page, md):
+        assert "Successes against failures" in text and "The 3 cases with captured against the 5 without" in text
+        assert "initial.velocity_m_s[1]" in text.split("Successes against failures")[1].split("Kept cases")[0]
+
+
 def test_report_renders_in_headless_chromium_without_console_errors(reported_study, tmp_path):
     """Headless Chromium loads report.html from file:// and logs no console message; the rendered
     DOM has the table and images."""

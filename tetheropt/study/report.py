@@ -255,6 +255,29 @@ def _draw_scatter(ax, p, ok_rows, vals) -> None:
         ax.fill_between(centres, lo, hi, color="#b3541e", alpha=0.15, lw=0)
 
 
+def success_contrast(desc: dict, table: StudyTable) -> list[tuple[str, str, str]]:
+    """What the successes and the failures (``metrics.success``) differ in: for each varied
+    parameter and numeric table metric, its median and 10-90 % range over the successful cases
+    and over the failed ones, as ``(name, successes, failures)``. Empty unless the finished cases
+    hold both."""
+    success = desc["metrics"]["success"]
+    ok = [r for r in table.rows if r["status"] == "ok"]
+    groups = ([r for r in ok if r.get(success)], [r for r in ok if not r.get(success)])
+    if not all(groups):
+        return []
+    rows = []
+    for key in dict.fromkeys(list(desc["parameters"]) + [m for m in desc["metrics"]["table"] if m != success]):
+        cells = []
+        for group in groups:
+            v = np.array([_num(r.get(key)) for r in group], float)
+            v = v[np.isfinite(v)]
+            lo, mid, hi = np.percentile(v, [10, 50, 90]) if v.size else (math.nan,) * 3
+            cells.append(f"{_fmt(float(mid))} ({_fmt(float(lo))} to {_fmt(float(hi))})" if v.size else "–")
+        if cells != ["–", "–"]:
+            rows.append((key, cells[0], cells[1]))
+    return rows
+
+
 def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name)
 
@@ -318,6 +341,9 @@ def write_report(study_dir) -> tuple[Path, Path]:
         if png.exists():
             kept_items.append((idx, reasons, png))
     failed = [r for r in table.rows if r["status"] == "failed"]
+    contrast = success_contrast(desc, table)
+    n_fail = n_ok - n_succ
+    contrast_head = (f"The {n_succ} cases with {success} against the {n_fail} without: median (10 % to 90 %)")
 
     # ---- HTML
     h = html.escape
@@ -350,6 +376,12 @@ def write_report(study_dir) -> tuple[Path, Path]:
                 b64 = base64.b64encode(png).decode()
                 parts.append(f"<figure><img alt='{h(name)}' src='data:image/png;base64,{b64}'>"
                              f"<figcaption>{h(cap)}</figcaption></figure>")
+    if contrast:
+        parts.append(f"<h2>Successes against failures</h2><p class='muted'>{h(contrast_head)}</p><table>"
+                     f"<tr><th class='l'></th><th>{h(success)}</th><th>not {h(success)}</th></tr>")
+        for k, a, b in contrast:
+            parts.append(f"<tr><td class='l'><code>{h(k)}</code></td><td>{h(a)}</td><td>{h(b)}</td></tr>")
+        parts.append("</table>")
     if kept_items:
         parts.append("<h2>Kept cases</h2>")
         for idx, reasons, png in kept_items:
@@ -396,6 +428,10 @@ def write_report(study_dir) -> tuple[Path, Path]:
             md += ["", f"## {head}", ""]
             for name, _, cap in group:
                 md += [f"![{name}](figures/{name}.png)", "", f"*{_md(cap)}*", ""]
+    if contrast:
+        md += ["", "## Successes against failures", "", f"*{_md(contrast_head)}*", "",
+               f"| | {_md(success)} | not {_md(success)} |", "| --- | --- | --- |"]
+        md += [f"| `{k}` | {_md(a)} | {_md(b)} |" for k, a, b in contrast]
     if kept_items:
         md += ["", "## Kept cases", ""]
         for idx, reasons, png in kept_items:
