@@ -41,7 +41,9 @@ A_SIZE += 1
 # --- end self-contact ---
 # A_WORK_REEL: work of the reel motors on the tether (reeling in under tension: +; braking a
 # pay-out: −); A_DISS_CLUTCH: heat of the slip clutches, ∫ T dl; A_DISS_REEL: kinetic and elastic
-# energy lost when a reel takes a node in (an inelastic catch of the node's relative motion)
+# energy lost when a reel takes a node in (an inelastic catch of the node's relative motion),
+# less the contact potential of a node it lets out inside the target (a robot pressed into a
+# soft one): the re-meshing's, not a contact's onset
 # A_DISS_BREAK: the strain energy an element held when it broke (or its robot detached it);
 # A_WORK_ROLL: the work of the roll drives, the change of a rolling robot's mount energy as its
 # anchor moves over the surface
@@ -1000,6 +1002,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
             body_mass[a] = m_a
             inv_mass[a] = 1.0 / m_a
             node_host[a] = -1
+            node_mem[a] = -1.0  # let out: a contact it starts in is the re-meshing's (the contact pass)
             rest[e] = l_nom
             stiff[e] = EA[e] / l_nom
             rest_rate[e] = 0.0
@@ -1258,6 +1261,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 rvx, rvy, rvz = vel[i, 0] - svx, vel[i, 1] - svy, vel[i, 2] - svz
                 if node_mem[i] == 0.0:  # a new episode: its potential appears at once
                     w_switch += hertz_potential(node_K[i], prm[P_EXP], delta)
+                elif node_mem[i] < 0.0:  # let out by its reel this step into the target: the re-meshing
+                    audit[A_DISS_REEL] -= hertz_potential(node_K[i], prm[P_EXP], delta)  # put it there
+                    node_mem[i] = 0.0
                 im_n = inv_mass[i] + inv_mt
                 rate = -(rvx * nx + rvy * ny + rvz * nz)
                 fn, fd, node_mem[i] = _normal_force(law, node_K[i], delta, rate, node_mem[i], im_n, h)

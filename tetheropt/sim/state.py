@@ -25,7 +25,7 @@ class SimState:
     target_vel: np.ndarray  # (3,) m/s
     target_quat: np.ndarray  # (4,) body -> LVLH, scalar first
     target_omega: np.ndarray  # (3,) rad/s, inertial angular velocity in body axes
-    node_mem: np.ndarray  # (N,) s/m, 1/δ̇⁻ of each node's contact episode, δ̇⁻ its impact speed (0: none)
+    node_mem: np.ndarray  # (N,) s/m, 1/δ̇⁻ of each node's contact episode, δ̇⁻ its impact speed (0: none; −1: let out by a reel this step)
     node_depth: np.ndarray  # (N,) m, current penetration of each node
     node_warm: np.ndarray  # (N, 5) int, GJK warm-start simplex of each node
     node_omega: np.ndarray  # (N, 3) rad/s, LVLH, spin of robot spheres (0 for tether nodes)

@@ -32,7 +32,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
                            work_thrust (of the thrust and of Simulator.push), work_drag,
                            work_orbit, work_reel (the reel motors'),
                            dissipated_clutch (the slip clutches' ∫T dl), dissipated_reel (nodes
-                           caught by a reel), dissipated_self_contact (the tether's
+                           caught by a reel, less the contact potential of a node let
+                           out inside the target), dissipated_self_contact (the tether's
                            impulses on itself, contact.self_contact), work_switching (energy that contact episodes bring
                            in by starting or ending at a depth: reported, not part of the balance),
                            dissipated_break (strain energy of elements that broke or were
