@@ -1449,10 +1449,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                             # maximiser is e's wherever it lies inside the core (a segment sunk through
                             # an edge region); outside, the golden-section search on the GJK distance
                             cs = dj - di
-                            g, pnx, pny, pnz, sp, _, _, _ = _segment_planes((a0, a1, a2), (b0, b1, b2), face_n,
-                                                                            face_h, cs)
-                            if -g + sp * cs >= 0.0:  # inside the core there
-                                s, extra, dist, nbx, nby, nbz = sp, rad - di - g, g - sp * cs, pnx, pny, pnz
+                            # the LP's −max_s min_f (α_f − s (β_f + cs)), its maximiser and face
+                            neg_max, pnx, pny, pnz, sp, _, _, _ = _segment_planes((a0, a1, a2), (b0, b1, b2),
+                                                                                  face_n, face_h, cs)
+                            if sp * cs - neg_max >= 0.0:  # the plane depth there ≥ 0: inside the core
+                                s, extra, dist, nbx, nby, nbz = (sp, rad - di - neg_max, neg_max - sp * cs,
+                                                                 pnx, pny, pnz)
                             else:
                                 s, extra, dist, nbx, nby, nbz = _extra_depth_peak(a0, a1, a2, b0, b1, b2, rad, di,
                                                                                   dj, verts, face_n, face_h,

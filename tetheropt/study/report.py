@@ -343,7 +343,7 @@ def write_report(study_dir) -> tuple[Path, Path]:
     failed = [r for r in table.rows if r["status"] == "failed"]
     contrast = success_contrast(desc, table)
     n_fail = n_ok - n_succ
-    contrast_head = (f"The {n_succ} cases with {success} against the {n_fail} without: median (10 % to 90 %)")
+    contrast_head = f"The {n_succ} cases with {success} against the {n_fail} without: median (10 % to 90 %)"
 
     # ---- HTML
     h = html.escape
