@@ -476,8 +476,17 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     # changes the forces on its nodes, so λ is the one the first sweep would find; computed in a
     # loop of its own, the square roots and divisions of many contacts overlap (in the sweep each
     # waits for the stick/slide decision before it)
+    # the shared rows are chained through their CB_LM (unused for them): later sweeps visit only those
+    first_shared = -1
+    last_shared = -1
     for c in range(nc):
         if cbuf[c, CB_SHARED] != 0.0:
+            if cbuf[c, CB_FN] > 0.0 and cbuf[c, CB_ROLL] == 0.0:
+                if last_shared < 0:
+                    first_shared = c
+                else:
+                    cbuf[last_shared, CB_LM] = c
+                last_shared = c
             continue
         bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                           n_mean, pos, h)
@@ -493,13 +502,21 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
         lx, ly, lz = cbuf[c, CB_FX] - ux / h_im, cbuf[c, CB_FY] - uy / h_im, cbuf[c, CB_FZ] - uz / h_im
         cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ] = lx, ly, lz
         cbuf[c, CB_LM] = math.sqrt(lx * lx + ly * ly + lz * lz)
+    if last_shared >= 0:
+        cbuf[last_shared, CB_LM] = -1.0
     for sweep in range(FRICTION_SWEEPS):
         change = 0.0
-        for c in range(nc):
+        c = 0 if sweep == 0 else first_shared
+        while 0 <= c < nc:
             fn = cbuf[c, CB_FN]
             alone = cbuf[c, CB_SHARED] == 0.0
-            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0 or (sweep > 0 and alone):
-                continue  # a contact alone on its node is solved in the first sweep; a rolling shell slides free
+            if sweep == 0:
+                c_next = c + 1
+            else:  # a contact alone on its node is solved in the first sweep
+                c_next = int(cbuf[c, CB_LM])
+            if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0:
+                c = c_next
+                continue  # a rolling shell slides free
             rx, ry, rz = cbuf[c, CB_PX] - tx, cbuf[c, CB_PY] - ty, cbuf[c, CB_PZ] - tz
             nx, ny, nz = cbuf[c, CB_NX], cbuf[c, CB_NY], cbuf[c, CB_NZ]
             h_im = h * cbuf[c, CB_IM]
@@ -558,6 +575,7 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
                 if coupled:
                     change = max(change, math.sqrt(d2) / (mu_s * fn))
+            c = c_next
         if not coupled or change < FRICTION_TOLERANCE:
             break
     tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
