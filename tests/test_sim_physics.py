@@ -230,6 +230,64 @@ def test_anderson_friction_limits():
     assert np.all(f >= 0.0)
 
 
+def _edge_cluster():
+    """A tether segment across a cube's vertical edge and its two end nodes, one on each face: the
+    rows, forces and velocities of a wrap state of the paper's capture (73 mg nodes, dt 5 µs, the
+    cube spinning at 0.27 rad/s), target at the origin."""
+    rows = [  # i, j, s, normal, point, f_N, 1/m_eff
+        (0, -1, 0.0, (0.073188, -0.997318, 0.0), (0.297496, -0.308164, 0.156922), 61.153865, 13740.0),
+        (1, -1, 0.0, (0.997318, 0.073188, 0.0), (0.343165, -0.259133, 0.166854), 63.327737, 13740.0),
+        (0, 1, 0.580474, (0.643507, -0.76544, 0.0), (0.324006, -0.279703, 0.162687), 1.751335, 7047.965693),
+    ]
+    cbuf = np.zeros((3, K.CB_SIZE))
+    for c, (i, j, s, n, p, fn, im) in enumerate(rows):
+        n = np.asarray(n) / np.linalg.norm(n)
+        K._record_contact(cbuf, c, i, j, s, *n, *p, fn, im, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    cbuf[:2, K.CB_SHARED] = 1.0  # the end nodes' own contacts share their node with the segment's
+    return dict(cbuf=cbuf, frc=np.array([[16.9102, 1.5473, -26.352], [-0.6545, 16.7542, -32.5856]]),
+                pos=np.array([[0.297496, -0.308164, 0.156922], [0.343165, -0.259133, 0.166854]]),
+                vel=np.array([[0.032190, 1.215009, 0.0], [0.024610, 1.223561, 0.0]]),
+                inv_mass=np.full(2, 13740.0), tvel=np.array([-0.047072, 1.134651, 0.0]),
+                wrel=np.array([0.0, 0.0, 0.265550]))
+
+
+def _solve(case, fn=K.friction_solve):
+    law = (0.0, 0.0, 0.0, 0.7, 0.5, 1.0 / 0.001, 2.0, 1e4)
+    c = {k: v.copy() for k, v in case.items()}
+    fn(c["cbuf"], 3, law, c["frc"], np.zeros((2, 3)), np.zeros(6), c["pos"], c["vel"], np.zeros((2, 3)),
+       c["inv_mass"], np.zeros(2), np.zeros(3), c["tvel"], c["wrel"], np.zeros((3, 3)), 0.0, 0.0, 5e-6,
+       np.zeros(3), np.zeros(3), True, np.zeros(2, np.int64))
+    return c, law
+
+
+def test_friction_sweeps_converge_on_a_segment_across_an_edge():
+    """Coulomb's law with eq. 9 holds at every row of a node-segment-node cluster across an edge
+    after the sweeps: a row that sticks has no slip at the end of the step (the force that would
+    stop its residual slip is below 1e-4 μs f_N), and a slipping row's force opposes its slip with
+    eq. 9's magnitude or the static limit μs f_N. (Sliding at eq. 9's μd value where the row stuck
+    in the sweep before would make the segment stick and slide in turn without end.)"""
+    c, law = _solve(_edge_cluster())
+    mu_s, h = law[3], 5e-6
+    cbuf, frc, vel, im = c["cbuf"], c["frc"], c["vel"], c["inv_mass"]
+    v1 = vel + h * frc * im[:, None]  # the nodes' velocities at the end of the step (n = 0, no spin)
+    for r in range(3):
+        i, j, s = int(cbuf[r, K.CB_I]), int(cbuf[r, K.CB_J]), cbuf[r, K.CB_S]
+        n = cbuf[r, K.CB_NX:K.CB_NZ + 1]
+        p = cbuf[r, K.CB_PX:K.CB_PZ + 1]
+        body = v1[i] if j < 0 else (1 - s) * v1[i] + s * v1[j]
+        u = body - (c["tvel"] + np.cross(c["wrel"], p))
+        u -= (u @ n) * n
+        F = cbuf[r, K.CB_FX:K.CB_FZ + 1]
+        fn_, cone = cbuf[r, K.CB_FN], mu_s * cbuf[r, K.CB_FN]
+        assert np.linalg.norm(F) <= cone * (1 + 1e-12), r
+        if np.linalg.norm(u) / (h * cbuf[r, K.CB_IM]) <= 1e-4 * cone:
+            continue  # sticks
+        f_eq9 = K.anderson_friction(fn_, np.linalg.norm(u), mu_s, law[4], 1.0 / law[5], law[6], law[7])
+        assert np.linalg.norm(F / np.linalg.norm(F) + u / np.linalg.norm(u)) < 1e-3, r
+        f = np.linalg.norm(F)
+        assert min(abs(f - f_eq9), abs(f - cone)) < 1e-4 * cone, (r, f, f_eq9, cone)
+
+
 def test_hertz_normal_force_never_pulls():
     """Eqs. 4-8: the normal force is K δ^n without damping, grows with penetration rate, never < 0."""
     K_, n, chi = 500.0, 1.5, 0.6825

@@ -314,14 +314,18 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # array ``cbuf``; a node contact has CB_J < 0, a segment's point is (1 − s) x_i + s x_j
 (CB_I, CB_J, CB_S, CB_NX, CB_NY, CB_NZ, CB_PX, CB_PY, CB_PZ, CB_FN, CB_IM, CB_FX, CB_FY, CB_FZ,
  CB_UX, CB_UY, CB_UZ, CB_RHO, CB_FD, CB_RATE, CB_G, CB_WI, CB_WJ, CB_SHARED, CB_ROLL, CB_LX, CB_LY, CB_LZ, CB_LM,
- CB_SIZE) = range(30)
+ CB_SLIP, CB_CLUSTER, CB_SIZE) = range(32)
 # CB_FD: the normal force's damping part f_N − Kδ^n, CB_RATE its depth rate at the step's start,
 # CB_G the depth gradient's length, CB_WI/CB_WJ 1 where a segment's end node's depth is subtracted,
 # CB_SHARED 1 where the contact shares a node with another (only those need more than one sweep),
-# CB_LX..CB_LM the sticking force λ and |λ| of a contact alone on its nodes (friction_solve's first pass)
+# CB_LX..CB_LM the sticking force λ and |λ|² of a contact alone on its nodes (friction_solve's first pass),
+# CB_SLIP a shared contact's state in the sweeps: SLIP_STICK, SLIP_SLIDE (sliding since the first
+# sweep: eq. 9) or SLIP_LIMIT (it stuck in an earlier sweep: held at the static limit μs f_N);
+# CB_CLUSTER the root node of a shared contact's cluster (the contacts linked through shared nodes)
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
 FRICTION_TOLERANCE = 1e-6  # sweeps stop when no contact's friction changes by more than this × μs f_N
+SLIP_STICK, SLIP_SLIDE, SLIP_LIMIT = 0.0, 1.0, 2.0  # CB_SLIP
 
 
 @njit(cache=True, inline='always')
@@ -444,19 +448,31 @@ def _mark_shared(cbuf, n_rows, node):
         cbuf[lo, CB_SHARED] = 1.0
 
 
+@njit(cache=True, inline='always')
+def _cluster_root(parent, k):
+    """Root of node k in the union-find forest ``parent`` (path halving)."""
+    while parent[k] != k:
+        parent[k] = parent[parent[k]]
+        k = parent[k]
+    return k
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
-                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, coupled):
+                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, coupled, node_cluster):
     """Friction of eq. 9 with true stick, resolved at the velocity level within the step
     (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
     that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
     |λ| ≤ μs f_N (stick), else the contact slides with eq. 9's magnitude at its end-of-step slip
     speed, along λ. Projected Gauss-Seidel sweeps couple contacts that share a node (a node and
-    its segments); the target's trial motion is that under every other force. Writes each
-    contact's force into the buffer. ``vt``, ``wt``: (3,) work arrays. ``coupled``: whether any
-    contact shares a node (``CB_SHARED``); without one a single sweep is exact and the sweeps'
-    convergence measure is not needed. The target's load is summed in locals (it is not read
-    within the sweeps), in the same order."""
+    its segments); a shared contact that stuck in an earlier sweep and then exceeds μs f_N is
+    held at that limit (``CB_SLIP``), so the sweeps converge where a slide at eq. 9's lower
+    value would stick again. Contacts linked through shared nodes form a cluster; clusters do not
+    interact within the sweeps (the target's trial motion is that under every other force), so
+    each is swept until its own contacts settle. Writes each contact's force into the buffer.
+    ``vt``, ``wt``: (3,) work arrays. ``coupled``: whether any contact shares a node
+    (``CB_SHARED``); without one a single sweep is exact. ``node_cluster``: (N,) int work array.
+    The target's load is summed in locals (it is not read within the sweeps), in the same order."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
     ot1 = -2.0 * n_mean * tvel[0]
@@ -498,15 +514,43 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
         ux, uy, uz = bx - sx, by - sy, bz - sz
         un = ux * nx + uy * ny + uz * nz
         ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
-        h_im = h * cbuf[c, CB_IM]
-        lx, ly, lz = cbuf[c, CB_FX] - ux / h_im, cbuf[c, CB_FY] - uy / h_im, cbuf[c, CB_FZ] - uz / h_im
+        k_stop = 1.0 / (h * cbuf[c, CB_IM])  # the force that stops a unit slip within the step
+        lx, ly, lz = cbuf[c, CB_FX] - ux * k_stop, cbuf[c, CB_FY] - uy * k_stop, cbuf[c, CB_FZ] - uz * k_stop
         cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ] = lx, ly, lz
-        cbuf[c, CB_LM] = math.sqrt(lx * lx + ly * ly + lz * lz)
+        cbuf[c, CB_LM] = lx * lx + ly * ly + lz * lz
     if last_shared >= 0:
         cbuf[last_shared, CB_LM] = -1.0
+        # clusters by union-find over the shared contacts' nodes; then node_cluster[root] holds the
+        # last sweep in which the cluster's friction changed by FRICTION_TOLERANCE or more
+        c = first_shared
+        while c >= 0:
+            for side in range(2):
+                k = int(cbuf[c, CB_I]) if side == 0 else int(cbuf[c, CB_J])
+                if k >= 0:
+                    node_cluster[k] = k
+            c = int(cbuf[c, CB_LM])
+        c = first_shared
+        while c >= 0:
+            if cbuf[c, CB_J] >= 0.0:
+                a = _cluster_root(node_cluster, int(cbuf[c, CB_I]))
+                b = _cluster_root(node_cluster, int(cbuf[c, CB_J]))
+                if a != b:
+                    node_cluster[max(a, b)] = min(a, b)
+            c = int(cbuf[c, CB_LM])
+        c = first_shared
+        while c >= 0:
+            cbuf[c, CB_CLUSTER] = _cluster_root(node_cluster, int(cbuf[c, CB_I]))
+            c = int(cbuf[c, CB_LM])
+        c = first_shared
+        while c >= 0:
+            node_cluster[int(cbuf[c, CB_CLUSTER])] = -1
+            c = int(cbuf[c, CB_LM])
+    # the sweeps' test compares squares (no root or division in the chain of dependent updates)
+    tol2 = FRICTION_TOLERANCE * FRICTION_TOLERANCE
     for sweep in range(FRICTION_SWEEPS):
-        change = 0.0
+        settled = True
         c = 0 if sweep == 0 else first_shared
+        prev = -1
         while 0 <= c < nc:
             fn = cbuf[c, CB_FN]
             alone = cbuf[c, CB_SHARED] == 0.0
@@ -514,6 +558,15 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 c_next = c + 1
             else:  # a contact alone on its node is solved in the first sweep
                 c_next = int(cbuf[c, CB_LM])
+                if node_cluster[int(cbuf[c, CB_CLUSTER])] < sweep - 1:
+                    # its cluster settled in the sweep before: out of the chain
+                    if prev < 0:
+                        first_shared = c_next
+                    else:
+                        cbuf[prev, CB_LM] = c_next
+                    c = c_next
+                    continue
+                prev = c
             if fn <= 0.0 or cbuf[c, CB_ROLL] != 0.0:
                 c = c_next
                 continue  # a rolling shell slides free
@@ -522,7 +575,7 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
             h_im = h * cbuf[c, CB_IM]
             fx0, fy0, fz0 = cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ]
             if alone:
-                lx, ly, lz, lm = cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ], cbuf[c, CB_LM]
+                lx, ly, lz, lm2 = cbuf[c, CB_LX], cbuf[c, CB_LY], cbuf[c, CB_LZ], cbuf[c, CB_LM]
             else:
                 bx, by, bz = _body_point_velocity(cbuf, c, vel, node_omega, frc, node_tq, inv_mass, node_inv_inertia,
                                                   n_mean, pos, h)
@@ -532,10 +585,21 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 ux, uy, uz = bx - sx, by - sy, bz - sz
                 un = ux * nx + uy * ny + uz * nz
                 ux, uy, uz = ux - un * nx, uy - un * ny, uz - un * nz
-                lx, ly, lz = fx0 - ux / h_im, fy0 - uy / h_im, fz0 - uz / h_im
-                lm = math.sqrt(lx * lx + ly * ly + lz * lz)
-            if lm > mu_s * fn:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
-                s_lo = h_im * (lm - mu_s * fn)
+                k_stop = 1.0 / h_im
+                lx, ly, lz = fx0 - ux * k_stop, fy0 - uy * k_stop, fz0 - uz * k_stop
+                lm2 = lx * lx + ly * ly + lz * lz
+            cone = mu_s * fn
+            if lm2 > cone * cone and not alone and sweep > 0 and cbuf[c, CB_SLIP] != SLIP_SLIDE:
+                # it stuck in an earlier sweep: the slip its cluster allows within the step is below
+                # what eq. 9's Stribeck decay needs, and sliding at μd there would let it stick again
+                # in the next sweep (a stick-slip cycle of the sweeps): held at the static limit
+                scale = cone / math.sqrt(lm2)
+                lx, ly, lz = lx * scale, ly * scale, lz * scale
+                cbuf[c, CB_SLIP] = SLIP_LIMIT
+            elif lm2 > cone * cone:  # slides: eq. 9 at the end-of-step slip speed s = h m⁻¹ (|λ| − f(s))
+                cbuf[c, CB_SLIP] = SLIP_SLIDE
+                lm = math.sqrt(lm2)
+                s_lo = h_im * (lm - cone)
                 if k_t * s_lo >= 19.0 and _power(s_lo * inv_vs, p) > 40.0:
                     scale = mu_d * fn / lm  # past Stribeck's region and tanh's: eq. 9 is μd f_N to 1e-16
                 else:
@@ -545,6 +609,8 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                         sl = min(max(h_im * (lm - _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t)), s_lo), s_hi)
                     scale = _anderson(fn, sl, mu_s, mu_d, inv_vs, p, k_t) / lm
                 lx, ly, lz = lx * scale, ly * scale, lz * scale
+            else:
+                cbuf[c, CB_SLIP] = SLIP_STICK
             dx, dy, dz = lx - fx0, ly - fy0, lz - fz0
             d2 = dx * dx + dy * dy + dz * dz
             if d2 > 0.0:
@@ -573,10 +639,11 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                 tl4 -= rz * dx - rx * dz
                 tl5 -= rx * dy - ry * dx
                 cbuf[c, CB_FX], cbuf[c, CB_FY], cbuf[c, CB_FZ] = lx, ly, lz
-                if coupled:
-                    change = max(change, math.sqrt(d2) / (mu_s * fn))
+                if not alone and d2 >= tol2 * cone * cone:
+                    settled = False
+                    node_cluster[int(cbuf[c, CB_CLUSTER])] = sweep
             c = c_next
-        if not coupled or change < FRICTION_TOLERANCE:
+        if not coupled or settled:
             break
     tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
 
@@ -1040,7 +1107,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            frc, tload, R, node_dist, fdrag, node_sep, node_face, node_cluster, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch,
             grip_slow, service, roll_warm, edge_robot, break_load, bar, sc_pairs, sc_rows, sc_node, sc_elem,
@@ -1613,7 +1680,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         Iw[a, b] = acc
                 # (robots' node_tq is zero here: cleared after every step)
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
-                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, nc > nc_nodes)
+                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, nc > nc_nodes,
+                               node_cluster)
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
@@ -1760,7 +1828,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                       tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
                       node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
                       grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
-                      frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw,
+                      frc, tload, R, node_dist, fdrag, node_sep, node_face, node_cluster, contact_flag, stiff, face_nw,
                       face_hw, x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate,
                       arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd,
                       reel_nominal, node_mass0, reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm,
@@ -1775,7 +1843,7 @@ def mechanical_energy(t, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tpos, tvel, tquat, tomega, inertia, inv_inertia, verts, face_n, face_h,
             node_mem, node_depth, node_warm, seg_mem, seg_depth, seg_warm, seg_clear,
             grip_on, grip_anchor, grip_normal, grip_free_at, audit, peaks, events, ecount,
-            frc, tload, R, node_dist, fdrag, node_sep, node_face, contact_flag, stiff, face_nw, face_hw,
+            frc, tload, R, node_dist, fdrag, node_sep, node_face, node_cluster, contact_flag, stiff, face_nw, face_hw,
             x_win, v_win, node_geo, cbuf, node_tq, Iw, vt_w, wt_w, wrel, wb, node_host, rest_rate, arm_nodes,
             arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, grip_cmd, reel_nominal, node_mass0,
             reel_book, reel_speed, reel_clutch, grip_slow, service, roll_warm, edge_robot, break_load, bar, sc_pairs,

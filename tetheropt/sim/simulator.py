@@ -112,7 +112,7 @@ class Simulator:
                 m.inv_inertia, m.verts, m.face_n, m.face_h, s.node_mem, s.node_depth, s.node_warm, s.seg_mem,
                 s.seg_depth, s.seg_warm, s.seg_clear, s.grip_on, s.grip_anchor, s.grip_normal, s.grip_free_at,
                 s.audit, s.peaks, s.events, s.ecount, w["frc"], w["tload"], w["R"], w["node_dist"], w["fdrag"],
-                w["node_sep"], w["node_face"], w["contact_flag"], w["stiff"], w["face_nw"], w["face_hw"],
+                w["node_sep"], w["node_face"], w["node_cluster"], w["contact_flag"], w["stiff"], w["face_nw"], w["face_hw"],
                 w["x_win"], w["v_win"], w["node_geo"], w["cbuf"], w["node_tq"], w["Iw"], w["vt"], w["wt"],
                 w["wrel"], w["wb"], s.node_host, s.rest_rate, m.arm_nodes, m.arm_edges, m.arm_count, s.reel_k,
                 s.reel_stored, s.arm_length, s.reel_cmd, s.grip_cmd, m.reel_nominal, m.node_mass, w["reel_book"],

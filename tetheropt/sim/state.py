@@ -114,7 +114,7 @@ def initial_state(model: SimModel) -> SimState:
     st.service[:, SV_GOAL_X:SV_GOAL_Z + 1] = np.nan
     st.scratch = {"roll_warm": np.zeros((R_, 5), np.int64), "frc": np.zeros((N, 3)), "tload": np.zeros(6), "R": np.zeros((3, 3)),
                   "energy": np.zeros(5), "node_dist": np.zeros(N),
-                  "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64),
+                  "fdrag": np.zeros((N, 3)), "node_sep": np.zeros(N), "node_face": np.zeros(N, np.int64), "node_cluster": np.zeros(N, np.int64),
                   "contact_flag": np.ones(1, np.int64), "stiff": np.zeros(E),
                   "face_nw": np.zeros_like(model.face_n, dtype=float), "face_hw": np.zeros_like(model.face_h, dtype=float),
                   "x_win": np.zeros((N, 3)), "v_win": np.zeros((N, 3)), "node_geo": np.zeros((N, 4)),
