@@ -324,7 +324,7 @@ def _apply_to_target(tload, tpos, px, py, pz, fx, fy, fz):
 # CB_CLUSTER the root node of a shared contact's cluster (the contacts linked through shared nodes)
 EXTRA_DEPTH_ITERATIONS = 24  # golden-section steps: the bracket shrinks to 0.618^24 ≈ 1e-5 of the segment
 FRICTION_SWEEPS = 12  # Gauss-Seidel sweeps at most (one suffices for a node with a single contact)
-FRICTION_TOLERANCE = 1e-6  # sweeps stop when no contact's friction changes by more than this × μs f_N
+FRICTION_TOLERANCE = 1e-6  # a cluster's sweeps stop when none of its contacts' friction changes by this × μs f_N
 SLIP_STICK, SLIP_SLIDE, SLIP_LIMIT = 0.0, 1.0, 2.0  # CB_SLIP
 
 
