@@ -251,12 +251,12 @@ def _edge_cluster():
                 wrel=np.array([0.0, 0.0, 0.265550]))
 
 
-def _solve(case, fn=K.friction_solve):
+def _solve(case):
     law = (0.0, 0.0, 0.0, 0.7, 0.5, 1.0 / 0.001, 2.0, 1e4)
     c = {k: v.copy() for k, v in case.items()}
-    fn(c["cbuf"], 3, law, c["frc"], np.zeros((2, 3)), np.zeros(6), c["pos"], c["vel"], np.zeros((2, 3)),
+    K.friction_solve(c["cbuf"], 3, law, c["frc"], np.zeros((2, 3)), np.zeros(6), c["pos"], c["vel"], np.zeros((2, 3)),
        c["inv_mass"], np.zeros(2), np.zeros(3), c["tvel"], c["wrel"], np.zeros((3, 3)), 0.0, 0.0, 5e-6,
-       np.zeros(3), np.zeros(3), True, np.zeros(2, np.int64))
+       np.zeros(3), np.zeros(3), np.zeros(2, np.int64))
     return c, law
 
 

@@ -459,7 +459,7 @@ def _cluster_root(parent, k):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass, node_inv_inertia,
-                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, coupled, node_cluster):
+                   tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt, wt, node_cluster):
     """Friction of eq. 9 with true stick, resolved at the velocity level within the step
     (Moreau-Jean): every other force of the step is in ``frc``/``tload``; per contact the force
     that would stop the slip at the end of the step, λ = f − u_t / (h m_eff⁻¹), is taken when
@@ -470,8 +470,8 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
     value would stick again. Contacts linked through shared nodes form a cluster; clusters do not
     interact within the sweeps (the target's trial motion is that under every other force), so
     each is swept until its own contacts settle. Writes each contact's force into the buffer.
-    ``vt``, ``wt``: (3,) work arrays. ``coupled``: whether any contact shares a node
-    (``CB_SHARED``); without one a single sweep is exact. ``node_cluster``: (N,) int work array.
+    ``vt``, ``wt``: (3,) work arrays; ``node_cluster``: (N,) int work array. Without a shared
+    contact (``CB_SHARED``) the first sweep is exact and the only one.
     The target's load is summed in locals (it is not read within the sweeps), in the same order."""
     mu_s, mu_d, inv_vs, p, k_t = law[3], law[4], law[5], law[6], law[7]
     ot0 = 3.0 * n_mean * n_mean * tpos[0] + 2.0 * n_mean * tvel[1]
@@ -643,7 +643,7 @@ def friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv
                     settled = False
                     node_cluster[int(cbuf[c, CB_CLUSTER])] = sweep
             c = c_next
-        if not coupled or settled:
+        if settled:
             break
     tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
 
@@ -1680,8 +1680,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         Iw[a, b] = acc
                 # (robots' node_tq is zero here: cleared after every step)
                 friction_solve(cbuf, nc, law, frc, node_tq, tload, pos, vel, node_omega, inv_mass,
-                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, nc > nc_nodes,
-                               node_cluster)
+                               node_inv_inertia, tpos, tvel, wrel, Iw, inv_mt, n_mean, h, vt_w, wt_w, node_cluster)
             if apply:
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
