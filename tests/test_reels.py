@@ -1,5 +1,6 @@
 """Reels: bad inputs are refused in one line naming what is wrong; reel series survive a file and
-a restart. The physics of the reels (momentum, mass, audit, clutch, stall, split/merge, restart) is
+a restart; a reel holds while taking a node in would cut the target. The physics of the reels
+(momentum, mass, audit, clutch, stall, split/merge, restart) is
 verified by the ``reel_*`` cases of :mod:`tetheropt.validation` (tests/test_sim_physics.py)."""
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 from tetheropt.validation.problems import base_problem
 from tetheropt.errors import ProblemError, TetheroptError
 from tetheropt.sim import Command, Simulator, Trajectory, restart
+from tetheropt.sim.model import P_TETHER_R
 
 LINE = {"tether.topology": "line", "tether.nodes": 9, "tether.arm_length_m": 2.0, "robots.count": 2,
         "reels.enabled": True, "reels.stored_length_m": 0.5, "sim.duration_s": 0.01}
@@ -110,3 +112,73 @@ def test_reel_series_survive_a_file_and_restart_from_it(tmp_path):
     again = restart(p, back, 0.02)
     np.testing.assert_array_equal(again.state.reel_speed, back.reel_speed[k])
     np.testing.assert_array_equal(again.observe().reel_tension, back.reel_tension[k])
+
+
+# ------------------------------------------------------------------- the reel at the target's edge
+
+def _edge_reel(c_body, duration_s=0.05):
+    """Robot 0 of a 9-node line 0.105 m above the +y face of a fixed 1 m box, 4.6 cm in from its
+    edge with the −z face; its first free node 5.5 cm above that face near the edge, the next node
+    ``c_body``, the rest of the line straight down −z from there, every element unstretched. The
+    reel element is just above its merge length and robot 0 reels in at 0.5 m/s."""
+    p = base_problem({**LINE, "robots.radius_m": 0.1, "target.shape": "box", "target.size_m": 1.0,
+                      "target.mass_kg": 1000.0, "contact.stiffness": 1e5, "contact.damping_model": "calibrated",
+                      "sim.dt_s": 5e-6, "sim.duration_s": duration_s, "sim.output_rate_hz": 2000.0})
+    sim = Simulator(p)
+    s, m = sim.state, sim.model
+    r0, r1 = m.robot_nodes
+    k = int(s.reel_k[0])
+    arm = m.arm_nodes[0, :m.arm_count[0] + 1]
+    free = arm[k + 1:]
+    s.pos[r0] = [0.0, 0.605, -0.446]
+    s.pos[free[0]] = [0.0, 0.555, -0.489]
+    s.pos[free[1]] = c_body
+    chain = [*free[2:], *(i for i in range(m.node_count) if s.node_host[i] < 0 and i not in arm and i != r1), r1]
+    for q, i in enumerate(chain):  # the line hangs straight on along −z to robot 1
+        s.pos[i] = np.asarray(c_body) + [0.0, 0.0, -0.2 * (q + 1)]
+    for i in np.flatnonzero(s.node_host >= 0):  # stowed nodes ride at their robots
+        s.pos[i] = s.pos[s.node_host[i]]
+    ends = np.where(s.node_host[m.edges] >= 0, s.node_host[m.edges], m.edges)
+    on_reel = (s.node_host[m.edges] >= 0).all(axis=1)
+    s.rest[~on_reel] = np.linalg.norm(s.pos[ends[~on_reel, 1]] - s.pos[ends[~on_reel, 0]], axis=1)
+    e_reel = int(m.arm_edges[0, k])
+    s.rest[e_reel] = 0.5 * m.reel_nominal[0] + 2e-4  # 0.4 ms of reel-in before the next node is due
+    traj = sim.run(lambda t, obs: Command(np.zeros((2, 3)), reel_rate=np.array([0.5, 0.0])))
+    return sim, traj, k, e_reel
+
+
+def _true_gaps(sim):
+    """Each element's gap to the box (its capsule's surface to the box's, m; brute force along the
+    element), from the robot's centre where the element ends at a reel; NaN on a reel."""
+    s, m = sim.state, sim.model
+    ends = np.where(s.node_host[m.edges] >= 0, s.node_host[m.edges], m.edges)
+    u = np.linspace(0.0, 1.0, 20001)[:, None]
+    gaps = np.full(m.edges.shape[0], np.nan)
+    for e, (a, b) in enumerate(ends):
+        if a == b:
+            continue
+        x = (1.0 - u) * s.pos[a] + u * s.pos[b] - s.target_pos  # the box stays put, unrotated
+        gaps[e] = np.linalg.norm(np.maximum(np.abs(x) - 0.5, 0.0), axis=1).min() - m.prm[P_TETHER_R]
+    return gaps
+
+
+def test_a_reel_does_not_take_in_a_node_while_its_chord_would_cut_the_target():
+    """A tether cannot pass through the target. Taking in a node replaces the reel's two elements by
+    the chord from the robot's centre to the node after it; where the line bends round an edge next
+    to the robot that chord cuts the edge (here 7 mm inside the box) and its segment contact would
+    start that deep at once (in the physical capture: a 74 kN spike, 72 J out of nothing). The reel
+    holds at the merge length instead (no node taken in, its element at 0.5 nominal). With the next
+    node clear of the edge the same reel takes the node in. In both, the clearance the contact pass
+    trusts for each element is a lower bound of its true gap (after a merge the element's line
+    starts at the robot: the clearance found before is void)."""
+    bent, traj, k, e_reel = _edge_reel([0.0, 0.44, -0.52])
+    l_nom = float(bent.model.reel_nominal[0])
+    assert np.all(traj.reel_k[:, 0] == k), "the reel took in a node whose chord cuts the box"
+    assert traj.rest_length[:, e_reel].min() >= 0.5 * l_nom * (1.0 - 1e-12)
+    assert traj.peak_contact_force.max() == 0.0 and np.nanmin(_true_gaps(bent)) > 0.0
+    clear, traj, k, _ = _edge_reel([0.0, 0.52, -0.6])
+    assert traj.reel_k[-1, 0] == k + 1, "the reel did not take in a node clear of the box"
+    for sim in (bent, clear):
+        gaps = _true_gaps(sim)
+        known = np.isfinite(gaps) & (sim.state.seg_clear > 0.0)
+        assert np.all(sim.state.seg_clear[known] <= gaps[known] + 1e-9), "a segment clearance above the true gap"

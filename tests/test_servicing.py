@@ -107,6 +107,34 @@ def test_a_robot_that_lets_go_of_its_tether_keeps_momentum():
         sim.detach(0)
 
 
+def test_the_line_a_robot_let_go_of_touches_nothing():
+    """An element that is gone (let go, or broken: rest length inf) joins nothing: no segment contact
+    runs along the line between its former ends. A robot that has let go of its tether above a 1 m
+    box, its former neighbour node below it, the line between them through the box: neither feels
+    a contact force and both keep their velocities (no force acts on either)."""
+    p = base_problem({**LINE, "tether.diameter_m": 1e-3, "sim.duration_s": 0.01, "robots.mass_kg": 3.0,
+                      "robots.radius_m": 0.1, "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 100.0,
+                      "contact.stiffness": 1e5, "contact.damping_model": "calibrated"})
+    sim = Simulator(p)
+    s, m = sim.state, sim.model
+    a, b = m.robot_nodes
+    line = [int(n) for n in m.arm_nodes[0, :m.arm_count[0] + 1]]
+    line += [int(n) for n in m.arm_nodes[1, :m.arm_count[1] + 1][::-1] if n not in line]
+    assert line[0] == a and line[-1] == b and len(line) == m.node_count
+    s.pos[a] = [0.0, 0.8, 0.0]  # above the +y face
+    for q, n in enumerate(line[1:]):  # the rest of the line below the box, along x
+        s.pos[n] = [0.15 * q, -0.8, 0.0]
+    s.rest[:] = np.linalg.norm(s.pos[m.edges[:, 1]] - s.pos[m.edges[:, 0]], axis=1)
+    s.vel[a] = [0.3, 0.0, 0.0]
+    sim.detach(0)
+    e = int(m.arm_edges[0, 0])
+    assert sorted(m.edges[e]) == sorted(line[:2]) and s.rest[e] == np.inf
+    traj = sim.run()
+    assert traj.peak_contact_force.max() == 0.0
+    for n in line[:2]:
+        np.testing.assert_array_equal(traj.node_vel[:, n], traj.node_vel[:1, n].repeat(len(traj.t), 0))
+
+
 def test_detach_without_a_tether_is_refused():
     p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1})
     sim = Simulator(p)

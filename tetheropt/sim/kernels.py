@@ -960,10 +960,32 @@ def _book_reel_start(reel_book, r, EA, l1, audit):
     _book_reel_work(reel_book, r, audit, _strain_energy(EA[e], l1, L0) - _strain_energy(EA[e], l0, L0))
 
 
+@njit(cache=True, _nrt=False)
+def _chord_cuts_target(pos, a, b, R, tpos, rad, verts, face_n, face_h, warm_ab, warm_b):
+    """Whether segment a-b (nodes; a a robot, whose centre is off the surface) would carry a segment
+    contact of its own: its depth δ(s) = rad − dist exceeds, at its nearest point s, the share s δ_b
+    of its touching end b's depth that the node contact already carries (the segment pass's
+    e(s) = δ(s) − s δ_b, δ_b ≥ 0). ``warm_ab``, ``warm_b``: GJK warm starts of the segment and of b."""
+    ax, ay, az = pos[a, 0] - tpos[0], pos[a, 1] - tpos[1], pos[a, 2] - tpos[2]
+    bx, by, bz = pos[b, 0] - tpos[0], pos[b, 1] - tpos[1], pos[b, 2] - tpos[2]
+    a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
+    a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
+    a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
+    b0 = R[0, 0] * bx + R[1, 0] * by + R[2, 0] * bz
+    b1 = R[0, 1] * bx + R[1, 1] * by + R[2, 1] * bz
+    b2 = R[0, 2] * bx + R[1, 2] * by + R[2, 2] * bz
+    dist, _, _, _, s, _, _, _ = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n, face_h, warm_ab)
+    if dist >= rad or s >= 1.0 - 1e-9:
+        return False
+    dist_b = point_query(b0, b1, b2, verts, face_n, face_h, warm_b)[0]
+    return rad - dist - s * max(rad - dist_b, 0.0) > 0.0
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_mem, EA, damping, rest, stiff,
               rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, reel_nominal,
-              audit, reel_book, reel_speed, reel_clutch, service):
+              audit, reel_book, reel_speed, reel_clutch, service, R, tpos, verts, face_n, face_h, node_warm, seg_warm,
+              seg_clear):
     """One step of every reel: the element at robot r (``arm_edges[r, reel_k[r]]``, from its
     innermost stowed node, which rides at the robot, to the first free one) changes its rest
     length l at the rate the motor, its stall and the clutch allow; the audit books the work.
@@ -974,9 +996,15 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
     ``reel_clutch[r]`` (at most ``clutch_tension_n``), so that T = that setting exactly. Pay-out stops when the reel is empty, reel-in at ``min_length_m``.
     Then the element is kept within [REEL_MERGE_RATIO, REEL_SPLIT_RATIO] × its nominal length: the
     next node is taken in (momentum conserved, the loss booked) or a stowed one let out on the
-    element's line at the robot's velocity (momentum and energy unchanged)."""
+    element's line at the robot's velocity (momentum and energy unchanged). A node is not taken in
+    while the chord from the robot to the node after it would cut into the target (the line bent
+    round an edge next to the robot: the chord's segment contact would start deep, at once): the
+    reel holds at the merge length until the line clears. ``R``, ``tpos``: the target's attitude
+    and position now; a changed or released element's segment clearance is reset."""
     vmax, stall, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_MINLEN]
     accel = prm[P_REEL_ACCEL]
+    chords = prm[P_TARGET_ON] > 0.0 and prm[P_SEGMENTS] > 0.0  # without segment contact a chord is not sensed
+    rad = prm[P_TETHER_R] + prm[P_EDGE_R]
     tau = prm[P_KV_TAU]
     for r in range(arm_nodes.shape[0]):
         M = arm_count[r]
@@ -1019,6 +1047,13 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
             dl = min(dl, reel_stored[r])
         elif dl < 0.0:
             dl = max(dl, min(0.0, min_len - arm_length[r]))
+        l_nom = reel_nominal[r]
+        held = False  # the next node's merge would cut the target: hold at the merge length
+        if l + dl < REEL_MERGE_RATIO * l_nom and k + 1 < M and chords:
+            held = _chord_cuts_target(pos, rb, arm_nodes[r, k + 2], R, tpos, rad, verts, face_n, face_h,
+                                      seg_warm[arm_edges[r, k + 1]], node_warm[arm_nodes[r, k + 2]])
+            if held:
+                dl = max(dl, min(0.0, REEL_MERGE_RATIO * l_nom - l))
         l1 = l + dl
         k1 = EA[e] / l1
         d1 = element_damping(damping[e], tau, k1)  # the tether loop's d after the step
@@ -1041,8 +1076,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
         rest_rate[e] = dl / h
         reel_stored[r] -= dl
         arm_length[r] += dl
-        l_nom = reel_nominal[r]
-        if l1 < REEL_MERGE_RATIO * l_nom and k + 1 < M:
+        if l1 < REEL_MERGE_RATIO * l_nom and k + 1 < M and not held:
             # the reel takes in node n = P[k+1]: it joins the robot (momentum kept), the next element
             # becomes the reel's with the two rest lengths
             n, e2, c = arm_nodes[r, k + 1], arm_edges[r, k + 1], arm_nodes[r, k + 2]
@@ -1065,6 +1099,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
                     vel[s_, ax] = vel[rb, ax]
             rest[e2] += l1
             stiff[e2] = EA[e2] / rest[e2]
+            seg_clear[e2] = 0.0  # its line now starts at the robot: the clearance found before is void
             rest[e] = np.inf
             stiff[e] = 0.0
             rest_rate[e] = 0.0
@@ -1093,6 +1128,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
             rest_rate[e] = 0.0
             rest[e0_] = l1 - l_nom
             stiff[e0_] = EA[e0_] / rest[e0_]
+            seg_clear[e0_] = 0.0  # off the reel: no clearance known
             reel_k[r] = k - 1
             after = (_composite_ke(vel, body_mass, rb) + _composite_ke(vel, body_mass, a)
                      + _element_energy(EA[e], l_nom, pos, a, b) + _element_energy(EA[e0_], rest[e0_], pos, rb, a))
@@ -1172,11 +1208,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 audit[A_WORK_THRUST] += w_t
             if drag_on:  # multi-rate: drag is smooth and tiny, held between updates
                 drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
+        relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         if apply and reels_on:  # the reels move the rest length at the robots first
             reel_step(h, prm, pos, vel, node_mass0, node_mass, inv_mass, node_host, node_mem, EA, damping, rest,
                       stiff, rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd,
-                      reel_nominal, audit, reel_book, reel_speed, reel_clutch, service)
-        relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
+                      reel_nominal, audit, reel_book, reel_speed, reel_clutch, service, R, tpos, verts, face_n, face_h,
+                      node_warm, seg_warm, seg_clear)
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
             frc[i, 0] = fdrag[i, 0]
@@ -1198,10 +1235,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             i, j = edges[e, 0], edges[e, 1]
             rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
             L = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if L > lmax:
-                lmax = L
             T = 0.0
             l0 = rest[e]
+            if L > lmax and l0 < np.inf:  # the longest element that joins its ends (segment reach)
+                lmax = L
             is_bar = e >= E_cord
             if L > l0 or is_bar:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
@@ -1423,6 +1460,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         # book the episode as ended; re-booked below (+) if it goes on
                         w_switch -= hertz_potential(seg_K[e], prm[P_EXP], prev_depth)
                     seg_depth[e] = 0.0
+                    if rest[e] == np.inf:  # broken or let go: no segment joins its ends (an episode ended above)
+                        seg_mem[e] = 0.0
+                        seg_clear[e] = 0.0
+                        continue
                     # broad phase: every point of the segment is within L/2 of an end node
                     if min(node_dist[i], node_dist[j]) > seg_reach2:
                         seg_mem[e] = 0.0
