@@ -159,7 +159,7 @@ def test_nearest_surface_point_of_the_box_is_the_clipped_point(thrust_dock):
 
 def test_a_stopped_robot_thrusts_onto_the_nearest_face_and_grips_only_slowly(thrust_dock):
     """A robot at rest 0.93 m off the +x face is pushed straight at that face with the full thrust
-    (ω² e = 0.96 m/s² asks for more than 1 N / 3 kg); its clutch sits between twice the thrust and
+    (ω² e = 0.96 m/s² asks for more than 2 N / 3 kg); its clutch sits between twice the thrust and
     the hold setting, its reel takes up the slack arm (down to dock_min_arm_m), and its gripper opens while it moves faster
     than dock_speed_m_s over the surface."""
     p = thrust_dock
@@ -217,20 +217,23 @@ def test_a_torn_grip_docks_again(thrust_dock):
 
 
 @pytest.mark.slow
-def test_physical_tumbling_capture_docks_by_thrust_and_holds():
+@pytest.mark.parametrize("speed_m_s", [15.0, 15.0 + 1e-9])
+def test_physical_tumbling_capture_docks_by_thrust_and_holds(speed_m_s):
     """Under the physical contact (Hertz K from the materials, restitution 0.5; 61 nodes, the
     tether's material damping, dt 2 µs) the 15 m/s capture of the cube tumbling at [1, 0.5, 0.2]
-    deg/s, self-contact on: the clutches brake the robots, each flies onto the surface on 2 N
-    thrusters and grips; held by every grip to the end of 20 s, co-moving, the peak tension below
-    the breaking load / 1.5, and the audit closing with the clutch heat booked. (On the file's
-    1 N thrusters the outcome of one draw is a toss: a start 1e-9 m/s off decides whether the net
-    stays on the cube; `capture_robustness_physical` holds 12 of 20 draws at 1 N, 19 of 20 at 2 N.)"""
+    deg/s, self-contact on: the clutches brake the robots, each flies onto the surface on the
+    file's 2 N thrusters and grips; held by every grip to the end of 20 s, co-moving, the peak
+    tension below the breaking load / 1.5, and the audit closing with the clutch heat booked. A
+    start 1e-9 m/s faster (another draw of the wrap's chaos) ends the same way: on 1 N thrusters
+    such a difference decides whether the net stays on the cube (`capture_robustness_physical`
+    holds 12 of 20 draws at 1 N, 20 of 20 at 2 N)."""
     from tetheropt import assess, simulate
 
     p = load_problem("problems/paper_capture_physical.toml", {
         "capture.mode": "active", "target.angular_velocity_deg_s": [1.0, 0.5, 0.2], "contact.self_contact": True,
         "tether.nodes": 61, "tether.damping_model": "material", "sim.dt_s": 2e-6, "sim.duration_s": 20.0,
-        "robots.max_thrust_n": 2.0})
+        "initial.velocity_m_s": [0.0, speed_m_s, 0.0]})
+    assert p.robots.max_thrust_n == 2.0
     assert p.capture.dock == "thrust"
     traj = simulate(p)
     m = assess(traj)
