@@ -260,6 +260,13 @@ def _nearest_face(px, py, pz, face_n, face_h):
 
 
 @njit(cache=True, inline='always')
+def _to_body(R, x, y, z):
+    """Rᵀ (x, y, z): an LVLH vector in the target's body axes."""
+    return (R[0, 0] * x + R[1, 0] * y + R[2, 0] * z, R[0, 1] * x + R[1, 1] * y + R[2, 1] * z,
+            R[0, 2] * x + R[1, 2] * y + R[2, 2] * z)
+
+
+@njit(cache=True, inline='always')
 def _leaves_face(face_nw, f, pos, i, j):
     """Does the direction node i -> node j leave node i's nearest face f (n_f · (x_j − x_i) ≥ 0)?
     ``face_nw``: face normals in LVLH. ``f < 0`` (a tie: node i on a ridge) answers no, so the
@@ -966,14 +973,8 @@ def _chord_cuts_target(pos, a, b, R, tpos, rad, verts, face_n, face_h, warm_ab, 
     contact of its own: its depth δ(s) = rad − dist exceeds, at its nearest point s, the share s δ_b
     of its touching end b's depth that the node contact already carries (the segment pass's
     e(s) = δ(s) − s δ_b, δ_b ≥ 0). ``warm_ab``, ``warm_b``: GJK warm starts of the segment and of b."""
-    ax, ay, az = pos[a, 0] - tpos[0], pos[a, 1] - tpos[1], pos[a, 2] - tpos[2]
-    bx, by, bz = pos[b, 0] - tpos[0], pos[b, 1] - tpos[1], pos[b, 2] - tpos[2]
-    a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
-    a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
-    a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
-    b0 = R[0, 0] * bx + R[1, 0] * by + R[2, 0] * bz
-    b1 = R[0, 1] * bx + R[1, 1] * by + R[2, 1] * bz
-    b2 = R[0, 2] * bx + R[1, 2] * by + R[2, 2] * bz
+    a0, a1, a2 = _to_body(R, pos[a, 0] - tpos[0], pos[a, 1] - tpos[1], pos[a, 2] - tpos[2])
+    b0, b1, b2 = _to_body(R, pos[b, 0] - tpos[0], pos[b, 1] - tpos[1], pos[b, 2] - tpos[2])
     dist, _, _, _, s, _, _, _ = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n, face_h, warm_ab)
     if dist >= rad or s >= 1.0 - 1e-9:
         return False
@@ -1235,10 +1236,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             i, j = edges[e, 0], edges[e, 1]
             rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
             L = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if L > lmax:  # (a broken element's too: it widens the contact's reach, which stays conservative)
+                lmax = L
             T = 0.0
             l0 = rest[e]
-            if L > lmax and l0 < np.inf:  # the longest element that joins its ends (segment reach)
-                lmax = L
             is_bar = e >= E_cord
             if L > l0 or is_bar:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
@@ -1346,9 +1347,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 if sep <= 0.0:  # inside: depth and normal from the nearest face plane
                     dist, nx, ny, nz = sep, face_nw[fnear, 0], face_nw[fnear, 1], face_nw[fnear, 2]
                 else:  # outside every face plane but near: GJK in the body frame
-                    bx = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz  # p_b = Rᵀ (x − x_t)
-                    by = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
-                    bz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+                    bx, by, bz = _to_body(R, dx, dy, dz)  # p_b = Rᵀ (x − x_t)
                     dist, nbx, nby, nbz, cbx, cby, cbz = point_query(bx, by, bz, verts, face_n, face_h, node_warm[i])
                     nx = R[0, 0] * nbx + R[0, 1] * nby + R[0, 2] * nbz
                     ny = R[1, 0] * nbx + R[1, 1] * nby + R[1, 2] * nbz
@@ -1517,12 +1516,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
                         seg_mem[e] = 0.0
                         continue
-                    a0 = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
-                    a1 = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
-                    a2 = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
-                    b0 = R[0, 0] * bx_ + R[1, 0] * by_ + R[2, 0] * bz_
-                    b1 = R[0, 1] * bx_ + R[1, 1] * by_ + R[2, 1] * bz_
-                    b2 = R[0, 2] * bx_ + R[1, 2] * by_ + R[2, 2] * bz_
+                    a0, a1, a2 = _to_body(R, ax, ay, az)
+                    b0, b1, b2 = _to_body(R, bx_, by_, bz_)
                     # mid phase: both ends beyond one face plane -> separated
                     separated = False
                     gap = 0.0
