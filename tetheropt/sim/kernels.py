@@ -985,8 +985,8 @@ def _chord_cuts_target(pos, a, b, R, tpos, rad, verts, face_n, face_h, warm_ab, 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_mem, EA, damping, rest, stiff,
               rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd, reel_nominal,
-              audit, reel_book, reel_speed, reel_clutch, service, R, tpos, verts, face_n, face_h, node_warm, seg_warm,
-              seg_clear):
+              audit, reel_book, reel_speed, reel_clutch, service, tquat, R, tpos, verts, face_n, face_h, node_warm,
+              seg_warm, seg_clear):
     """One step of every reel: the element at robot r (``arm_edges[r, reel_k[r]]``, from its
     innermost stowed node, which rides at the robot, to the first free one) changes its rest
     length l at the rate the motor, its stall and the clutch allow; the audit books the work.
@@ -1000,8 +1000,9 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
     element's line at the robot's velocity (momentum and energy unchanged). A node is not taken in
     while the chord from the robot to the node after it would cut into the target (the line bent
     round an edge next to the robot: the chord's segment contact would start deep, at once): the
-    reel holds at the merge length until the line clears. ``R``, ``tpos``: the target's attitude
-    and position now; a changed or released element's segment clearance is reset."""
+    reel holds at the merge length until the line clears. ``tquat``, ``tpos``: the target's
+    attitude and position now (``R``: (3, 3) work array); a changed or released element's segment
+    clearance is reset."""
     vmax, stall, min_len = prm[P_REEL_VMAX], prm[P_REEL_STALL], prm[P_REEL_MINLEN]
     accel = prm[P_REEL_ACCEL]
     chords = prm[P_TARGET_ON] > 0.0 and prm[P_SEGMENTS] > 0.0  # without segment contact a chord is not sensed
@@ -1051,6 +1052,7 @@ def reel_step(h, prm, pos, vel, node_mass, body_mass, inv_mass, node_host, node_
         l_nom = reel_nominal[r]
         held = False  # the next node's merge would cut the target: hold at the merge length
         if l + dl < REEL_MERGE_RATIO * l_nom and k + 1 < M and chords:
+            quat_to_matrix(tquat, R)
             held = _chord_cuts_target(pos, rb, arm_nodes[r, k + 2], R, tpos, rad, verts, face_n, face_h,
                                       seg_warm[arm_edges[r, k + 1]], node_warm[arm_nodes[r, k + 2]])
             if held:
@@ -1209,12 +1211,12 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 audit[A_WORK_THRUST] += w_t
             if drag_on:  # multi-rate: drag is smooth and tiny, held between updates
                 drag_forces(prm, pos, vel, edges, robot_nodes, drag_area, fdrag)
-        relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         if apply and reels_on:  # the reels move the rest length at the robots first
             reel_step(h, prm, pos, vel, node_mass0, node_mass, inv_mass, node_host, node_mem, EA, damping, rest,
                       stiff, rest_rate, arm_nodes, arm_edges, arm_count, reel_k, reel_stored, arm_length, reel_cmd,
-                      reel_nominal, audit, reel_book, reel_speed, reel_clutch, service, R, tpos, verts, face_n, face_h,
-                      node_warm, seg_warm, seg_clear)
+                      reel_nominal, audit, reel_book, reel_speed, reel_clutch, service, tquat, R, tpos, verts, face_n,
+                      face_h, node_warm, seg_warm, seg_clear)
+        relative_rate_lvlh(tquat, tomega, n_mean, R, wb, wrel)  # R, and ω_rel in body and LVLH axes
         # === forces on every node (frc) and on the target (tload) at (x, v); the held drag first ===
         for i in range(N):
             frc[i, 0] = fdrag[i, 0]
@@ -1459,10 +1461,6 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         # book the episode as ended; re-booked below (+) if it goes on
                         w_switch -= hertz_potential(seg_K[e], prm[P_EXP], prev_depth)
                     seg_depth[e] = 0.0
-                    if rest[e] == np.inf:  # broken or let go: no segment joins its ends (an episode ended above)
-                        seg_mem[e] = 0.0
-                        seg_clear[e] = 0.0
-                        continue
                     # broad phase: every point of the segment is within L/2 of an end node
                     if min(node_dist[i], node_dist[j]) > seg_reach2:
                         seg_mem[e] = 0.0
@@ -1507,6 +1505,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         if seg_clear[e] > 0.0:
                             seg_mem[e] = 0.0
                             continue
+                    if rest[e] == np.inf:  # broken or let go: no segment joins its ends (an episode ended above)
+                        seg_mem[e] = 0.0
+                        continue
                     ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                     bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
                     # broad phase: the segment's bounding sphere against the target's
