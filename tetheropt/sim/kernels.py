@@ -1510,36 +1510,41 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                         continue
                     ax, ay, az = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                     bx_, by_, bz_ = pos[j, 0] - tpos[0], pos[j, 1] - tpos[1], pos[j, 2] - tpos[2]
-                    # broad phase: the segment's bounding sphere against the target's
-                    mx, my, mz = 0.5 * (ax + bx_), 0.5 * (ay + by_), 0.5 * (az + bz_)
-                    hx, hy, hz = 0.5 * (bx_ - ax), 0.5 * (by_ - ay), 0.5 * (bz_ - az)
-                    half = math.sqrt(hx * hx + hy * hy + hz * hz)
-                    if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
-                        seg_mem[e] = 0.0
-                        continue
                     a0, a1, a2 = _to_body(R, ax, ay, az)
                     b0, b1, b2 = _to_body(R, bx_, by_, bz_)
-                    # mid phase: both ends beyond one face plane -> separated
-                    separated = False
-                    gap = 0.0
-                    for f in range(face_h.shape[0]):
-                        g = min(face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f],
-                                face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f])
-                        if g > rad:
-                            separated = True
-                            gap = max(gap, g - rad)  # a separating face plane bounds the distance below
-                    if separated:
-                        seg_mem[e] = 0.0
-                        seg_clear[e] = gap
-                        continue
-                    dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
-                                                                          face_h, seg_warm[e])
-                    delta = rad - dist
-                    if delta < 0.0:
-                        seg_clear[e] = -delta
-                    if delta <= 0.0:
-                        seg_mem[e] = 0.0
-                        continue
+                    if sa <= 0.0 and sb <= 0.0:
+                        # both ends inside the core (under different faces): so is the segment, and
+                        # its own depth is the exact LP below; no distance query (s = 0 sends it there)
+                        s, delta, dist, nbx, nby, nbz = 0.0, rad - sa, sa, 0.0, 0.0, 0.0
+                    else:
+                        # broad phase: the segment's bounding sphere against the target's
+                        mx, my, mz = 0.5 * (ax + bx_), 0.5 * (ay + by_), 0.5 * (az + bz_)
+                        hx, hy, hz = 0.5 * (bx_ - ax), 0.5 * (by_ - ay), 0.5 * (bz_ - az)
+                        half = math.sqrt(hx * hx + hy * hy + hz * hz)
+                        if mx * mx + my * my + mz * mz > (bound + rad + half) ** 2:
+                            seg_mem[e] = 0.0
+                            continue
+                        # mid phase: both ends beyond one face plane -> separated
+                        separated = False
+                        gap = 0.0
+                        for f in range(face_h.shape[0]):
+                            g = min(face_n[f, 0] * a0 + face_n[f, 1] * a1 + face_n[f, 2] * a2 - face_h[f],
+                                    face_n[f, 0] * b0 + face_n[f, 1] * b1 + face_n[f, 2] * b2 - face_h[f])
+                            if g > rad:
+                                separated = True
+                                gap = max(gap, g - rad)  # a separating face plane bounds the distance below
+                        if separated:
+                            seg_mem[e] = 0.0
+                            seg_clear[e] = gap
+                            continue
+                        dist, nbx, nby, nbz, s, cbx, cby, cbz = segment_query(a0, a1, a2, b0, b1, b2, verts, face_n,
+                                                                              face_h, seg_warm[e])
+                        delta = rad - dist
+                        if delta < 0.0:
+                            seg_clear[e] = -delta
+                        if delta <= 0.0:
+                            seg_mem[e] = 0.0
+                            continue
                     # counted once: the segment carries only the depth its end nodes do not,
                     # e(s) = δ(s) − (1 − s) δ_i − s δ_j, the nodes' depths taken at the segment's radius
                     # and clamped at 0. Unclamped, e ≥ 0 (δ is concave along a segment on a convex
