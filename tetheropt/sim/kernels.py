@@ -1235,13 +1235,17 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         brk_i = brk_j = 0
         brk_x = brk_y = brk_z = brk_k = brk_s = brk_r = 0.0
         for e in range(E):
+            l0 = rest[e]
+            if l0 == np.inf:  # gone (broken, let go, or between two nodes stowed on a reel): no force, no reach
+                if not apply:
+                    tension[e] = 0.0
+                continue
             i, j = edges[e, 0], edges[e, 1]
             rx, ry, rz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
             L = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if L > lmax:  # (a broken element's too: it widens the contact's reach, which stays conservative)
+            if L > lmax:
                 lmax = L
             T = 0.0
-            l0 = rest[e]
             is_bar = e >= E_cord
             if L > l0 or is_bar:  # (a payload's bar, bar[e] = 1, pushes too)
                 inv_l = 1.0 / L
@@ -1789,6 +1793,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
         nn = n_mean * n_mean
         min_d2 = np.inf
         for i in range(N):
+            if node_host[i] >= 0:  # stowed: put back at its robot below
+                continue
             ox = 3.0 * nn * pos[i, 0] + 2.0 * n_mean * vel[i, 1]
             oy = -2.0 * n_mean * vel[i, 0]
             oz = -nn * pos[i, 2]
@@ -1806,7 +1812,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 min_d2 = d2
         w_orbit *= 0.5 * h
         audit[A_WORK_ORBIT] += w_orbit
-        if reels_on:  # stowed nodes (no mass, no force: they drifted above) are put back at their robot
+        if reels_on:  # stowed nodes (not integrated above) are put back at their robot
             for r in range(robot_nodes.shape[0]):
                 rb = arm_nodes[r, 0]
                 for q in range(1, reel_k[r] + 1):
