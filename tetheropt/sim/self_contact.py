@@ -248,21 +248,28 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edge
     if not rebuild:
         ref = int(sc_info[SC_REF])
         cx, cy, cz = pos[ref, 0] - sc_node[ref, 0], pos[ref, 1] - sc_node[ref, 1], pos[ref, 2] - sc_node[ref, 2]
-        # branch-free over every node, counts without a loop-carried maximum (the check runs every
-        # step): a stowed node rides at its robot, whose own displacement is counted; a reel's
-        # change of the stowed set is the count's
+        # counts without a loop-carried maximum (the check runs every step): a stowed node rides at
+        # its robot, whose own displacement is counted, and is skipped; a reel's change of the
+        # stowed set is the count's. Without reels (no node stowed) branch-free over every node
         lim2 = (REBUILD_FRACTION * margin) ** 2
         moved = 0
-        for i in range(N):
-            dx = pos[i, 0] - sc_node[i, 0] - cx
-            dy = pos[i, 1] - sc_node[i, 1] - cy
-            dz = pos[i, 2] - sc_node[i, 2] - cz
-            moved += dx * dx + dy * dy + dz * dz > lim2
         stowed = 0
-        if prm[P_REELS_ON] > 0.0:  # (without reels no node is stowed or let out)
+        if prm[P_REELS_ON] > 0.0:
             for i in range(N):
-                stowed += node_host[i] >= 0
+                if node_host[i] >= 0:
+                    stowed += 1
+                    continue
+                dx = pos[i, 0] - sc_node[i, 0] - cx
+                dy = pos[i, 1] - sc_node[i, 1] - cy
+                dz = pos[i, 2] - sc_node[i, 2] - cz
+                moved += dx * dx + dy * dy + dz * dz > lim2
             stowed -= int(sc_info[SC_STOWED])
+        else:
+            for i in range(N):
+                dx = pos[i, 0] - sc_node[i, 0] - cx
+                dy = pos[i, 1] - sc_node[i, 1] - cy
+                dz = pos[i, 2] - sc_node[i, 2] - cz
+                moved += dx * dx + dy * dy + dz * dz > lim2
         rebuild = moved > 0 or stowed != 0
     if rebuild:
         if build_pairs(pos, edges, rest, bar, node_host, r + 0.5 * margin, sc_pairs, sc_node, sc_elem, sc_order, sc_info):
