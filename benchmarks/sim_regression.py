@@ -1,5 +1,5 @@
 """Simulator speed against a baseline revision: the same workloads timed for two code versions in
-one run, reels off in both.
+one run, reels off in both (and, with ``--docking``, the physical capture's docking with its reels).
 
 The baseline (``--baseline``, default c4f3350, a simulator without reels) is checked out as a
 detached git worktree in a temporary folder and removed at the end; the current code is the
@@ -19,7 +19,12 @@ Workloads (``sim.run`` of a ``Simulator``, recording at the problem's output rat
             of consecutive ``--flight-window`` s windows;
   wrapping  the paper capture run to 0.35 s untimed (the net on the cube), then ``--wrap-window`` s
             timed, repeated on copies of that state: per-step time;
-  capture   the whole paper capture, ``simulate`` with ``sim.duration_s`` = 3: wall time.
+  capture   the whole paper capture, ``simulate`` with ``sim.duration_s`` = 3: wall time;
+  docking   (``--docking T``) the demo's physical active capture (``paper_capture_physical.toml``,
+            tumbling, self-contact on, its reels and capture controller) flown to T s untimed, then
+            ``--wrap-window`` s timed with the commands held, repeated on copies of that state: per-step
+            time. Both versions must have reels; T = 14 s has all four robots gripping, 240 of the
+            305 nodes stowed.
 Each worker first runs 0.01 s (compiling, or loading numba's cache: reported apart). numba's cache
 goes to a fresh folder for this run (``NUMBA_CACHE_DIR``; per source path inside), so the first
 worker of each version compiles and the later ones load.
@@ -31,7 +36,7 @@ a loaded machine, the code's own cost); the ratio current/baseline of the median
 paired ratios. Also the warm-up times, the machine (CPU model, cores, python, numba) and the load
 average, printed as a table and written as JSON.
 
-    python benchmarks/sim_regression.py [--baseline c4f3350] [--repeats 5]
+    python benchmarks/sim_regression.py [--baseline c4f3350] [--repeats 5] [--docking 14]
         [--json benchmarks/results/sim_regression.json]
 """
 
@@ -52,8 +57,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-WORKLOADS = ("flight", "wrapping", "capture")
-UNITS = {"flight": "µs/step", "wrapping": "µs/step", "capture": "s"}
+WORKLOADS = ("flight", "wrapping", "capture", "docking")
+UNITS = {"flight": "µs/step", "wrapping": "µs/step", "capture": "s", "docking": "µs/step"}
+DOCKING_SCENARIO = "physical tumbling, active"  # the demo's column (tetheropt.cli.DEMO_SCENARIOS)
 SOURCES = ("tetheropt/problem.py", "tetheropt/topology.py", "tetheropt/sim")
 
 
@@ -87,7 +93,7 @@ def _timed(fn):
 
 
 def worker(out_path: Path, flight_windows: int, flight_window_s: float, wrap_blocks: int,
-           wrap_window_s: float) -> None:
+           wrap_window_s: float, docking_at_s: float | None = None) -> None:
     t_import0 = time.perf_counter()
     import numpy as np
 
@@ -148,6 +154,28 @@ def worker(out_path: Path, flight_windows: int, flight_window_s: float, wrap_blo
                       "end": {"t": float(traj.t[-1]), "pos_sum": float(traj.node_pos[-1].sum()),
                               "peak_tension": float(traj.peak_tension.max()),
                               "contacts_end": int(traj.contact_count[-1])}}
+
+    # docking: the physical active capture to docking_at_s untimed, then windows on copies of that state
+    if docking_at_s is not None:
+        from tetheropt.capture import controller_for
+        from tetheropt.cli import DEMO_SCENARIOS
+
+        _, file, overrides = next(d for d in DEMO_SCENARIOS if d[0] == DOCKING_SCENARIO)
+        phys = tetheropt.load_problem(tree / "problems" / file, overrides)
+        sim = Simulator(phys)
+        sim.run(controller_for(phys), duration_s=docking_at_s, progress=False)
+        start = _fingerprint(sim)
+        steps = int(round(wrap_window_s / phys.sim.dt_s))
+        wall, cpu = [], []
+        for _ in range(wrap_blocks):
+            s2 = Simulator(phys, model=sim.model)
+            s2.state = copy.deepcopy(sim.state)
+            _, w, c = _timed(lambda: s2.run(duration_s=wrap_window_s, progress=False))
+            wall.append(w / steps)
+            cpu.append(c / steps)
+            end = _fingerprint(s2)
+        res["docking"] = {"wall": wall, "cpu": cpu, "steps": steps, "start": start, "end": end,
+                          "nodes": int(sim.model.node_count), "stowed": int((sim.state.node_host >= 0).sum())}
     out_path.write_text(json.dumps(res))
 
 
@@ -180,6 +208,8 @@ def _run_worker(tree: Path, cache_dir: Path, args, tag: str) -> dict:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out),
                "--flight-windows", str(args.flight_windows), "--flight-window", str(args.flight_window),
                "--wrap-blocks", str(args.wrap_blocks), "--wrap-window", str(args.wrap_window)]
+        if args.docking is not None:
+            cmd += ["--docking", str(args.docking)]
         t0 = time.perf_counter()
         p = subprocess.run(cmd, env=env, cwd=str(tree), capture_output=True, text=True)
         if p.returncode != 0:
@@ -223,7 +253,10 @@ def _physics_check(old: dict, new: dict) -> tuple[list[str], list[str]]:
 def _state_diff(old: dict, new: dict) -> dict:
     """Largest differences between the versions' states after each workload."""
     out = {}
-    for w, key in (("flight", "end"), ("wrapping", "start"), ("wrapping", "end"), ("capture", "end")):
+    for w, key in (("flight", "end"), ("wrapping", "start"), ("wrapping", "end"), ("capture", "end"),
+                   ("docking", "start"), ("docking", "end")):
+        if w not in old or w not in new:
+            continue
         a, b = old[w][key], new[w][key]
         d = {}
         for k in a:
@@ -244,13 +277,16 @@ def main() -> None:
     ap.add_argument("--flight-window", type=float, default=0.05, help="s simulated per flight window")
     ap.add_argument("--wrap-blocks", type=int, default=5)
     ap.add_argument("--wrap-window", type=float, default=0.05, help="s simulated per wrapping window")
+    ap.add_argument("--docking", type=float, metavar="T",
+                    help="also time the physical capture's docking from T s (both versions need reels)")
     ap.add_argument("--limit", type=float, default=1.05, help="largest accepted ratio current/baseline")
     ap.add_argument("--cache-dir", help="numba cache folder to use (and keep); default: a fresh one, removed")
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "sim_regression.json"))
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        worker(Path(args.worker), args.flight_windows, args.flight_window, args.wrap_blocks, args.wrap_window)
+        worker(Path(args.worker), args.flight_windows, args.flight_window, args.wrap_blocks, args.wrap_window,
+               args.docking)
         return
 
     base_rev = _git("rev-parse", args.baseline).strip()
@@ -273,10 +309,12 @@ def main() -> None:
                 for tag in ("baseline", "current"):
                     r = _run_worker(trees[tag], cache, args, tag)
                     runs[tag].append(r)
+                    dock = (f" docking {statistics.median(r['docking']['wall']) * 1e6:6.3f} µs/step,"
+                            if "docking" in r else "")
                     print(f"repeat {rep + 1}/{args.repeats} {tag:8s}: warm-up {r['warmup_s']:6.2f} s,"
                           f" flight {statistics.median(r['flight']['wall']) * 1e6:6.3f} µs/step,"
                           f" wrapping {statistics.median(r['wrapping']['wall']) * 1e6:6.3f} µs/step,"
-                          f" capture {r['capture']['wall'][0]:6.2f} s; load {r['load']:.2f}", flush=True)
+                          f" capture {r['capture']['wall'][0]:6.2f} s,{dock} load {r['load']:.2f}", flush=True)
         finally:
             for wt in added:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)], check=False,
@@ -288,7 +326,7 @@ def main() -> None:
     physics, only = _physics_check(old0, new0)
     digests = sorted({r["digest"] for r in runs["current"]})
     rows = []
-    for w in WORKLOADS:
+    for w in [w for w in WORKLOADS if w in old0]:
         scale = 1e6 if UNITS[w] == "µs/step" else 1.0
         row = {"workload": w, "unit": UNITS[w]}
         for clock in ("wall", "cpu"):
@@ -357,7 +395,8 @@ def main() -> None:
                           "source_digests": digests},
               "load_average": {"start": load0, "end": load1}, "repeats": args.repeats,
               "settings": {"flight_windows": args.flight_windows, "flight_window_s": args.flight_window,
-                           "wrap_blocks": args.wrap_blocks, "wrap_window_s": args.wrap_window, "limit": args.limit},
+                           "wrap_blocks": args.wrap_blocks, "wrap_window_s": args.wrap_window, "limit": args.limit,
+                           "docking_at_s": args.docking},
               "model": {k: new0["model"][k] for k in ("nodes", "edges", "dt_s")},
               "physics_differences": physics, "keys_in_one_version": only, "states": states, "workloads": rows,
               "compile": compile_s,

@@ -1,5 +1,6 @@
 """Reels: bad inputs are refused in one line naming what is wrong; reel series survive a file and
-a restart; a reel holds while taking a node in would cut the target. The physics of the reels
+a restart; stowed nodes ride at their robot; a reel holds while taking a node in would cut the
+target. The physics of the reels
 (momentum, mass, audit, clutch, stall, split/merge, restart) is
 verified by the ``reel_*`` cases of :mod:`tetheropt.validation` (tests/test_sim_physics.py)."""
 
@@ -112,6 +113,30 @@ def test_reel_series_survive_a_file_and_restart_from_it(tmp_path):
     again = restart(p, back, 0.02)
     np.testing.assert_array_equal(again.state.reel_speed, back.reel_speed[k])
     np.testing.assert_array_equal(again.observe().reel_tension, back.reel_tension[k])
+
+
+def test_stowed_nodes_ride_at_their_robot_and_an_element_on_a_reel_carries_nothing():
+    """A node taken in by a reel moves with its robot (it is not integrated; the step puts it back):
+    at every sample each stowed node has its robot's position and velocity exactly, every element
+    between two stowed nodes reads zero tension, and the taken-in mass moves with the robot."""
+    p = _problem(**{"sim.duration_s": 0.3, "sim.output_rate_hz": 1000.0})
+    sim = Simulator(p)
+    m = sim.model
+    traj = sim.run(lambda t, obs: Command(np.zeros((2, 3)), reel_rate=np.array([0.5, 0.5])))
+    assert traj.reel_k[-1].min() >= 2, traj.reel_k[-1]  # both reels took nodes in
+    checked = 0
+    for k in range(len(traj.t)):
+        for r, robot in enumerate(m.robot_nodes):
+            stowed = traj.arm_nodes[r, 1:traj.reel_k[k, r] + 1]
+            for series in (traj.node_pos, traj.node_vel):
+                np.testing.assert_array_equal(series[k, stowed], np.broadcast_to(series[k, robot], (len(stowed), 3)))
+            checked += len(stowed)
+            on_reel = np.isin(m.edges, stowed).all(axis=1)
+            assert np.all(traj.tension[k, on_reel] == 0.0), traj.tension[k, on_reel]
+    assert checked > 0
+    # the robots' composite mass grew by what their reels hold (momentum is checked by reel_* cases)
+    held = [m.node_mass[m.arm_nodes[r, 1:sim.state.reel_k[r] + 1]].sum() for r in range(2)]
+    np.testing.assert_allclose(sim.state.body_mass[m.robot_nodes], m.node_mass[m.robot_nodes] + held, rtol=1e-12)
 
 
 # ------------------------------------------------------------------- the reel at the target's edge
