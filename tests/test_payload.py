@@ -239,9 +239,9 @@ def test_bars_push_and_cords_do_not():
     i, j = m.edges[:, 0], m.edges[:, 1]
     L = np.linalg.norm(s.pos[j] - s.pos[i], axis=1)
     short = L < s.rest
-    k = m.EA / s.rest
     bar = m.bar != 0
     assert np.any(short & bar) and np.any(short & ~bar)
     assert np.all(s.tension[short & ~bar] == 0.0)
-    np.testing.assert_allclose(s.tension[short & bar], (k * (L - s.rest))[short & bar], rtol=1e-9)
+    sb = short & bar  # (elements on a reel have rest = inf and carry nothing)
+    np.testing.assert_allclose(s.tension[sb], (m.EA[sb] / s.rest[sb]) * (L[sb] - s.rest[sb]), rtol=1e-9)
     assert np.all(s.tension[short & bar] < 0.0)

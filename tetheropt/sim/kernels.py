@@ -1332,6 +1332,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
             tl0, tl1, tl2, tl3, tl4, tl5 = tload[0], tload[1], tload[2], tload[3], tload[4], tload[5]
             # nodes (tether nodes and robot spheres): normal force now, friction after every force is in
             for i in range(N):
+                if apply and node_host[i] >= 0:  # stowed: its robot's sphere touches; a step reads no other entry
+                    node_depth[i] = 0.0
+                    continue
                 dx, dy, dz = pos[i, 0] - tpos[0], pos[i, 1] - tpos[1], pos[i, 2] - tpos[2]
                 rad = node_radius[i] + prm[P_EDGE_R]  # the core inflated by the edge radius is the body
                 node_depth[i] = 0.0
