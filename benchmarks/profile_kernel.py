@@ -13,6 +13,7 @@ its own), so the shares are indicative: compare them with ``benchmarks/sim_step.
 with each other across builds. Needs Linux `perf` and binutils' `addr2line` and `nm`.
 
     python benchmarks/profile_kernel.py [--at 0.55] [--steps 40000] [--lines 30]
+    python benchmarks/profile_kernel.py --scenario "physical tumbling, active" --at 14
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ def source_lines(obj: bytes, symbol: str, offsets: collections.Counter, workdir:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--problem", default=str(ROOT / "problems" / "paper_capture.toml"))
+    ap.add_argument("--scenario", help="a column of the demo (tetheropt.cli.DEMO_SCENARIOS, e.g. 'physical tumbling,"
+                    " active'): its problem and overrides, flown to --at under its capture controller")
     ap.add_argument("--at", type=float, default=0.55, help="simulated s run untimed before sampling")
     ap.add_argument("--steps", type=int, default=40000, help="steps sampled")
     ap.add_argument("--frequency", type=int, default=4000, help="perf samples per second")
@@ -88,10 +91,24 @@ def main() -> None:
     import tetheropt
     from tetheropt.sim import Simulator
 
-    problem = tetheropt.load_problem(args.problem)
+    if args.scenario:
+        from tetheropt.capture import controller_for
+        from tetheropt.cli import DEMO_SCENARIOS
+
+        found = [d for d in DEMO_SCENARIOS if d[0] == args.scenario]
+        if not found:
+            sys.exit(f"profile_kernel: --scenario: no demo column {args.scenario!r}; the columns are "
+                     + ", ".join(repr(d[0]) for d in DEMO_SCENARIOS))
+        _, file, overrides = found[0]
+        problem = tetheropt.load_problem(ROOT / "problems" / file, overrides)
+    else:
+        problem = tetheropt.load_problem(args.problem)
     sim = Simulator(problem)
     t0 = time.perf_counter()
-    sim.advance(max(1, int(round(args.at / problem.sim.dt_s))))
+    if args.scenario:  # the commands of its controller, then held while sampled
+        sim.run(controller_for(problem), duration_s=args.at, progress=False)
+    else:
+        sim.advance(max(1, int(round(args.at / problem.sim.dt_s))))
     print(f"compiled and ran to {sim.state.t:.3f} s in {time.perf_counter() - t0:.1f} s; contacts"
           f" {np.count_nonzero(sim.state.node_depth)} nodes + {np.count_nonzero(sim.state.seg_depth)} segments")
     data = workdir / "perf.data"
