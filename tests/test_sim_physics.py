@@ -300,6 +300,46 @@ def test_hertz_normal_force_never_pulls():
     assert K.hertz_normal_force(K_, n, chi, 0.01, 1.0, 1.0) > K.hertz_normal_force(K_, n, chi, 0.01, 0.0, 1.0)
 
 
+def test_peak_contact_force_of_an_elastic_impact_is_the_robots():
+    """Eq. 4 with no damping (e = 1): a sphere hitting a fixed face at v stores its kinetic energy
+    at the deepest point, ½ m v² = K δ^(n+1)/(n+1), where the force peaks at K δ^n. The run's peak
+    is that within 0.5 %, it is the robots' peak, and the tether (there is none) has 0 N."""
+    v = 2.0
+    p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.radius_m": 0.1,
+                      "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
+                      "friction.static": 0.0, "friction.dynamic": 0.0, "robots.grip": False,
+                      "contact.stiffness": 1e6, "contact.restitution": 1.0, "initial.velocity_m_s": [0.0, v, 0.0],
+                      "sim.dt_s": 1e-5, "sim.duration_s": 0.05, "sim.output_rate_hz": 1000.0})
+    sim = Simulator(p)
+    sim.state.pos[0] = [0.0, -0.5 - 0.1 - 0.005, 0.0]
+    sim.state.vel[0] = [0.0, v, 0.0]
+    m, K_, n = sim.model.node_mass[0], sim.model.node_K[0], p.contact.exponent
+    traj = sim.run()
+    delta = ((n + 1.0) * 0.5 * m * v * v / K_) ** (1.0 / (n + 1.0))
+    assert traj.node_vel[-1, 0, 1] < 0.0  # it bounced
+    assert traj.peak_robot_contact_force.max() == pytest.approx(K_ * delta**n, rel=5e-3)
+    np.testing.assert_array_equal(traj.peak_contact_force, traj.peak_robot_contact_force)
+    assert traj.peak_tether_contact_force.max() == 0.0
+
+
+def test_peak_contact_force_by_body_on_a_chain_at_rest():
+    """Eq. 4 at rest (δ̇ = 0: no damping part): a chain lying on a face with a tiny robot at each
+    end. The robots' peak is the largest K δ^n of the two robots, the tether's that of its nodes
+    (segments lying on a face add nothing), the overall peak the larger of the two."""
+    from tetheropt.validation.cases.contact import chain_on_face
+
+    sim = chain_on_face(True, 0.0)
+    m, s = sim.model, sim.state
+    f = m.node_K * np.where(s.node_depth > 0.0, s.node_depth, 0.0) ** m.prm[K.P_EXP]
+    robots = np.zeros(m.node_count, bool)
+    robots[m.robot_nodes] = True
+    assert np.all(s.node_depth > 0.0) and not np.any(s.seg_depth > 0.0)
+    assert s.peaks[K.K_ROBOT_CONTACT_FORCE] == pytest.approx(f[robots].max(), rel=1e-12)
+    assert s.peaks[K.K_TETHER_CONTACT_FORCE] == pytest.approx(f[~robots].max(), rel=1e-12)
+    assert s.peaks[K.K_CONTACT_FORCE] == max(s.peaks[K.K_ROBOT_CONTACT_FORCE], s.peaks[K.K_TETHER_CONTACT_FORCE])
+    assert s.peaks[K.K_ROBOT_CONTACT_FORCE] != s.peaks[K.K_TETHER_CONTACT_FORCE]  # the two bodies apart
+
+
 def test_cross_flow_drag_is_normal_to_element():
     """Eq. 10: drag has no component along the element and opposes the normal velocity."""
     rng = np.random.default_rng(4)

@@ -31,8 +31,8 @@ DEMO_SCENARIOS = (
 )
 SUMMARY_KEYS = ("captured", "capture_time_s", "held_by", "closure", "max_closure", "enclosure", "max_enclosure", "robots_docked",
                 "grip_events", "grip_releases", "relative_speed_m_s", "max_tension_n", "tension_margin", "tether_breaks",
-                "max_penetration_m", "peak_contact_force_n", "target_final_speed_m_s", "target_final_spin_deg_s",
-                "energy_balance_error", "energy_balance_error_switching_credited", "realtime_factor")
+                "max_penetration_m", "peak_contact_force_n", "peak_robot_contact_force_n", "peak_tether_contact_force_n",
+                "target_final_speed_m_s", "target_final_spin_deg_s", "energy_balance_error", "energy_balance_error_switching_credited", "realtime_factor")
 
 
 def parse_overrides(items: list[str] | None) -> dict:

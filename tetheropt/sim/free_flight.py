@@ -535,6 +535,8 @@ def _record(k, t, prm, pos, vel, node_mass, node_inv_inertia, node_omega, robot_
     out_peaks[k, 1] = peaks[K.K_PENETRATION]
     out_peaks[k, 2] = peaks[K.K_CONTACT_FORCE]
     out_peaks[k, 3] = peaks[K.K_CONTACTS]
+    out_peaks[k, 4] = peaks[K.K_ROBOT_CONTACT_FORCE]
+    out_peaks[k, 5] = peaks[K.K_TETHER_CONTACT_FORCE]
     for q in range(peaks.shape[0]):
         peaks[q] = 0.0
     for q in range(term_audit.shape[0]):

@@ -51,8 +51,10 @@ A_SIZE += 1
 # ending at a depth, where the penalty model is not continuous (a node or segment first found
 # penetrating: the onset within a step). Reported beside the balance, not part of it, so that
 # the size of these discontinuities stays visible.
-# running maxima since the last output
-(K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_SIZE) = range(5)
+# running maxima since the last output; the peak normal contact force over every body, and apart
+# on the robots' spheres and on the tether (its nodes and segments, a payload's corners)
+(K_TENSION, K_PENETRATION, K_CONTACT_FORCE, K_CONTACTS, K_ROBOT_CONTACT_FORCE, K_TETHER_CONTACT_FORCE,
+ K_SIZE) = range(7)
 # event kinds
 EV_GRIP, EV_RELEASE, EV_OPEN = 1.0, 2.0, 3.0  # closed; torn off (value: load); opened on command
 # an element broke (robot: the element's index, value: its tension); a robot let go of its tether
@@ -1318,7 +1320,8 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 contact_flag[0] = 1 if near else 0
             w_switch = 0.0
             peak_pen = 0.0
-            peak_fc = 0.0
+            peak_fr = 0.0  # robots' spheres
+            peak_ft = 0.0  # tether nodes and segments
             bound = prm[P_T_RADIUS]
             inv_mt = 1.0 / prm[P_T_MASS]
             law = contact_law(prm)
@@ -1437,7 +1440,10 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                     cbuf[nc, CB_ROLL] = 1.0
                 nc += 1
                 peak_pen = max(peak_pen, delta)
-                peak_fc = max(peak_fc, fn)
+                if r_id >= 0:
+                    peak_fr = max(peak_fr, fn)
+                else:
+                    peak_ft = max(peak_ft, fn)
             nc_nodes = nc  # node contacts are rows [0, nc_nodes), in node order
             # tether segments (capsules) touching the target between their end nodes
             if prm[P_SEGMENTS] > 0.0:
@@ -1667,7 +1673,7 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                                     1.0 if di > 0.0 else 0.0, 1.0 if dj > 0.0 else 0.0, pvx, pvy, pvz)
                     nc += 1
                     peak_pen = max(peak_pen, extra)
-                    peak_fc = max(peak_fc, fn)
+                    peak_ft = max(peak_ft, fn)
             tload[0], tload[1], tload[2], tload[3], tload[4], tload[5] = tl0, tl1, tl2, tl3, tl4, tl5
             # grippers: the mount (robot centre to its body-fixed anchor) pulls the robot back along the
             # anchor's normal (tension only: pushing is the contact's job) and holds it tangentially
@@ -1734,7 +1740,9 @@ def advance(n_steps, t0, prm, pos, vel, inv_mass, node_mass, node_K, node_radius
                 audit[A_WORK_SWITCH] += w_switch
                 peaks[K_CONTACTS] = max(peaks[K_CONTACTS], nc)
                 peaks[K_PENETRATION] = max(peaks[K_PENETRATION], peak_pen)
-                peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fc)
+                peaks[K_CONTACT_FORCE] = max(peaks[K_CONTACT_FORCE], peak_fr, peak_ft)
+                peaks[K_ROBOT_CONTACT_FORCE] = max(peaks[K_ROBOT_CONTACT_FORCE], peak_fr)
+                peaks[K_TETHER_CONTACT_FORCE] = max(peaks[K_TETHER_CONTACT_FORCE], peak_ft)
         # --- tether self-contact (self_contact.py): impulses as forces of this step, last of all ---
         if apply and prm[P_SELF_CONTACT] > 0.0:
             audit[A_DISS_SELF] += self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edges, rest, bar,

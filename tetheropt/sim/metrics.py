@@ -386,6 +386,8 @@ def assess(traj: Trajectory) -> dict:
         "robots_detached": int((traj.attached[-1] == 0).sum()) if traj.attached.size else 0,
         "max_penetration_m": float(traj.peak_penetration.max(initial=0.0)),
         "peak_contact_force_n": float(traj.peak_contact_force.max(initial=0.0)),
+        "peak_robot_contact_force_n": _nanmax(traj.peak_robot_contact_force),
+        "peak_tether_contact_force_n": _nanmax(traj.peak_tether_contact_force),
         "target_final_speed_m_s": float(np.linalg.norm(traj.target_vel[-1])),
         "target_final_spin_deg_s": float(spin),
         "energy_balance_error": float(np.abs(traj.energy_residual()).max() / e_scale),

@@ -406,13 +406,15 @@ class _Recorder:
             "attached": z((n, R), np.int8),
             "target_pos": z((n, 3)), "target_vel": z((n, 3)), "target_quat": z((n, 4)), "target_omega": z((n, 3)),
             "contact_force": z((n, 3)), "contact_torque": z((n, 3)), "contact_count": z(n, np.int32),
-            "peak_contact_force": z(n), "peak_penetration": z(n), "energy_work": z(n),
+            "peak_contact_force": z(n), "peak_robot_contact_force": z(n), "peak_tether_contact_force": z(n),
+            "peak_penetration": z(n), "energy_work": z(n),
         }
         P = 1 if model.payload_nodes.size else 0  # the payload's pose (empty without one)
         self.series["payload_pos"], self.series["payload_quat"] = z((n * P, 3)), z((n * P, 4))
         self.energy_rows = z((n, len(ENERGY_TERMS)))  # one row a sample; ``energy`` its columns
         self.energy = {k: self.energy_rows[:, i] for i, k in enumerate(ENERGY_TERMS)}
-        self.peaks = z((n, 4))  # (peak tension, penetration, contact force, contacts) of free-flight samples
+        # (peak tension, penetration, contact force, contacts, on the robots, on the tether) of free-flight samples
+        self.peaks = z((n, 6))
         self.events: list[dict] = []
         self.base_ff = 0.0  # the free-flight audit at the run's start
 
@@ -438,6 +440,8 @@ class _Recorder:
         S["peak_tension"][k] = max(peaks[K.K_TENSION], s.tension.max(initial=0.0))
         S["peak_penetration"][k] = peaks[K.K_PENETRATION]
         S["peak_contact_force"][k] = peaks[K.K_CONTACT_FORCE]
+        S["peak_robot_contact_force"][k] = peaks[K.K_ROBOT_CONTACT_FORCE]
+        S["peak_tether_contact_force"][k] = peaks[K.K_TETHER_CONTACT_FORCE]
         S["contact_count"][k] = peaks[K.K_CONTACTS]
         if S["payload_pos"].shape[0]:
             from .payload import pose_lvlh
@@ -478,6 +482,7 @@ class _Recorder:
         P = self.peaks
         S["peak_tension"][sl], S["peak_penetration"][sl] = P[sl, 0], P[sl, 1]
         S["peak_contact_force"][sl], S["contact_count"][sl] = P[sl, 2], P[sl, 3]
+        S["peak_robot_contact_force"][sl], S["peak_tether_contact_force"][sl] = P[sl, 4], P[sl, 5]
 
     def check_growth(self, k0: int, k1: int, e_ref: float, limit: float) -> tuple[str | None, int]:
         """(the runaway-energy message of the first of samples k0…k1−1 whose energy (the first five

@@ -24,6 +24,8 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /contact/force, /torque (T, 3)     N, N m       on the target (torque about its CoM), LVLH
     /contact/count         (T,)        contacts active (max over the interval)
     /contact/peak_force    (T,)        N            max normal force over the interval
+    /contact/peak_force_robots, /peak_force_tether (T,) N   the same on the robots' spheres alone, and
+                           on the tether's nodes and segments (and a payload's corners) alone
     /contact/peak_penetration (T,)     m            max depth over the interval
     /peak_tension          (T,)        N            max element tension over the interval
     /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
@@ -84,13 +86,16 @@ _CONTACT = {"contact_force": ("contact/force", "N"), "contact_torque": ("contact
             "contact_count": ("contact/count", "1"), "peak_contact_force": ("contact/peak_force", "N"),
             "peak_penetration": ("contact/peak_penetration", "m")}
 
-_REELS = {"arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tension", "N"),
-          "stored_length": ("reels/stored_length", "m"), "reel_k": ("reels/stowed", "1"),
-          "reel_speed": ("reels/speed", "m/s"), "reel_command": ("reels/command", "m/s"),
-          "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
-          "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1"),
-          "rolling": ("robot_rolling", "1"), "attached": ("robot_attached", "1"),
-          "payload_pos": ("payload/pos", "m"), "payload_quat": ("payload/quat", "1")}
+_OPTIONAL = {  # read when the file has them (reels, grips, payload, contact by body)
+    "arm_length": ("reels/arm_length", "m"), "reel_tension": ("reels/tension", "N"),
+    "stored_length": ("reels/stored_length", "m"), "reel_k": ("reels/stowed", "1"),
+    "reel_speed": ("reels/speed", "m/s"), "reel_command": ("reels/command", "m/s"),
+    "arm_nodes": ("reels/arm_nodes", "1"), "grip_anchor": ("grip_anchor", "m"),
+    "grip_normal": ("grip_normal", "1"), "contact": ("robot_contact", "1"),
+    "rolling": ("robot_rolling", "1"), "attached": ("robot_attached", "1"),
+    "payload_pos": ("payload/pos", "m"), "payload_quat": ("payload/quat", "1"),
+    "peak_robot_contact_force": ("contact/peak_force_robots", "N"),
+    "peak_tether_contact_force": ("contact/peak_force_tether", "N")}
 
 
 @dataclass
@@ -136,6 +141,8 @@ class Trajectory:
     arm_nodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     payload_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     payload_quat: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    peak_robot_contact_force: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    peak_tether_contact_force: np.ndarray = field(default_factory=lambda: np.zeros(0))
     status: str = "completed"
     message: str = ""
     problem: dict = field(default_factory=dict)
@@ -204,7 +211,7 @@ class Trajectory:
             for name, units in (("node_mass", "kg"), ("edges", "1"), ("robot_nodes", "1")):
                 f.create_dataset(name, data=getattr(self, name)).attrs["units"] = units
             f.create_dataset("robot_omega", data=self.robot_omega, compression="gzip").attrs["units"] = "rad/s"
-            for name, (key, units) in _REELS.items():
+            for name, (key, units) in _OPTIONAL.items():
                 f.create_dataset(key, data=getattr(self, name), compression="gzip").attrs["units"] = units
             f.create_dataset("target/vertices", data=self.target_vertices).attrs["units"] = "m"
             fv = np.concatenate(self.target_faces) if self.target_faces else np.zeros(0, np.int64)
@@ -238,7 +245,7 @@ class Trajectory:
             kw["energy"] = {k: f[f"energy/{k}"][()] for k in f["energy"]}
             if "robot_omega" in f:
                 kw["robot_omega"] = f["robot_omega"][()]
-            kw.update({name: f[key][()] for name, (key, _) in _REELS.items() if key in f})
+            kw.update({name: f[key][()] for name, (key, _) in _OPTIONAL.items() if key in f})
             kw["events"] = [event(*row) for row in f["events"][()]]
             kw.update(status=str(f.attrs["status"]), message=str(f.attrs["message"]),
                       problem=json.loads(f.attrs["problem"]), dt_s=float(f.attrs["dt_s"]),

@@ -18,6 +18,7 @@ import numpy as np
 from .table import StudyTable
 
 LOWER_IS_BETTER = {"capture_time_s", "max_penetration_m", "max_tension_n", "peak_contact_force_n",
+                   "peak_robot_contact_force_n", "peak_tether_contact_force_n",
                    "relative_speed_m_s", "target_final_speed_m_s", "target_final_spin_deg_s", "energy_balance_error",
                    "miss_position_m", "miss_velocity_m_s", "miss_shape_m", "arrival_time_error_s", "plan_delta_v_m_s",
                    "wall_s", "wall_time_s"}

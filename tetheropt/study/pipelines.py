@@ -24,6 +24,7 @@ SIMULATE_METRICS = (
     "tangle_links_max",
     "relative_speed_m_s", "relative_kinetic_energy_j", "robot_relative_speed_m_s", "robot_reach_m",
     "max_tension_n", "breaking_load_n", "tension_margin", "max_penetration_m", "peak_contact_force_n",
+    "peak_robot_contact_force_n", "peak_tether_contact_force_n",
     "target_final_speed_m_s", "target_final_spin_deg_s", "energy_balance_error",
     "energy_balance_error_switching_credited", "energy_switching_j", "energy_dissipated_j", "duration_s",
     "wall_time_s", "realtime_factor",

@@ -123,7 +123,11 @@ def plot_energy(traj: Trajectory, path: str | Path) -> Path:
     a1.legend(fontsize=7)
     a1.set_title("energy audit")
     a2.plot(traj.t, traj.peak_tension, label="peak tether tension")
-    a2.plot(traj.t, traj.peak_contact_force, label="peak contact force")
+    if traj.peak_robot_contact_force.size:  # the contact force by body: a robot's landing, the tether's
+        a2.plot(traj.t, traj.peak_robot_contact_force, label="peak contact force, robots")
+        a2.plot(traj.t, traj.peak_tether_contact_force, label="peak contact force, tether")
+    else:
+        a2.plot(traj.t, traj.peak_contact_force, label="peak contact force")
     a2.axhline(traj.breaking_load_n, color="r", ls=":", label="breaking load")
     a2.set_yscale("symlog", linthresh=1.0)
     a2.set_ylabel("N")

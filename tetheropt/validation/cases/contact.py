@@ -62,9 +62,9 @@ def check_restitution_lankarani_nikravesh() -> Check:
     return _restitution_case("lankarani-nikravesh")
 
 
-def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
+def chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
     """A 7-node chain (tiny robots at its ends) on the cube's −y face at ``depth_m``, turned by
-    ``tilt`` about z, shifted along x: one step; returns (normal force on the target, contacts)."""
+    ``tilt`` about z, shifted along x, at rest, after one step: its simulator."""
     p = shipped_problem("paper_capture_physical", {
         "tether.topology": "line", "robots.count": 2, "tether.nodes": 7, "tether.arm_length_m": 0.3,
         "robots.radius_m": 0.0005, "robots.mass_kg": 1e-3, "robots.grip": False,
@@ -82,8 +82,14 @@ def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: f
     sim.state.vel[:] = 0.0
     sim.state.rest[:] = 1.0001 * (xs[1] - xs[0])
     sim.advance(1)  # one raw substep: the contact forces of this configuration
+    return sim
+
+
+def _chain_on_face(segments: bool, tilt: float, shift_m: float = 0.0, depth_m: float = 3e-4):
+    """:func:`chain_on_face`'s (normal force on the target, contacts)."""
     from ...sim.kernels import K_CONTACTS
 
+    sim = chain_on_face(segments, tilt, shift_m, depth_m)
     return float(np.linalg.norm(sim.state.scratch["tload"][:3])), int(sim.state.peaks[K_CONTACTS])
 
 
