@@ -304,16 +304,11 @@ def test_peak_contact_force_of_an_elastic_impact_is_the_robots():
     """Eq. 4 with no damping (e = 1): a sphere hitting a fixed face at v stores its kinetic energy
     at the deepest point, ½ m v² = K δ^(n+1)/(n+1), where the force peaks at K δ^n. The run's peak
     is that within 0.5 %, it is the robots' peak, and the tether (there is none) has 0 N."""
+    from tetheropt.validation.cases.contact import bounce_simulator
+
     v = 2.0
-    p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.radius_m": 0.1,
-                      "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
-                      "friction.static": 0.0, "friction.dynamic": 0.0, "robots.grip": False,
-                      "contact.stiffness": 1e6, "contact.restitution": 1.0, "initial.velocity_m_s": [0.0, v, 0.0],
-                      "sim.dt_s": 1e-5, "sim.duration_s": 0.05, "sim.output_rate_hz": 1000.0})
-    sim = Simulator(p)
-    sim.state.pos[0] = [0.0, -0.5 - 0.1 - 0.005, 0.0]
-    sim.state.vel[0] = [0.0, v, 0.0]
-    m, K_, n = sim.model.node_mass[0], sim.model.node_K[0], p.contact.exponent
+    sim = bounce_simulator("calibrated", 1.0, v)
+    m, K_, n = sim.model.node_mass[0], sim.model.node_K[0], sim.problem.contact.exponent
     traj = sim.run()
     delta = ((n + 1.0) * 0.5 * m * v * v / K_) ** (1.0 / (n + 1.0))
     assert traj.node_vel[-1, 0, 1] < 0.0  # it bounced

@@ -219,6 +219,16 @@ def _predict(i, h, nn, n_mean, pos, vel, frc, inv_mass, sc_node, stamp):
 
 
 @njit(cache=True, inline='always')
+def _moved(pos, sc_node, i, cx, cy, cz, lim2):
+    """Has node i moved more than √lim2 since the list was built, relative to the reference node's
+    displacement (cx, cy, cz)?"""
+    dx = pos[i, 0] - sc_node[i, 0] - cx
+    dy = pos[i, 1] - sc_node[i, 1] - cy
+    dz = pos[i, 2] - sc_node[i, 2] - cz
+    return dx * dx + dy * dy + dz * dz > lim2
+
+
+@njit(cache=True, inline='always')
 def _normal_speed(sc_rows, c, sc_node):
     """n·(v_a(s) − v_b(u)) of row c at the current trial velocities."""
     i, j, k, l = int(sc_rows[c, R_I]), int(sc_rows[c, R_J]), int(sc_rows[c, R_K]), int(sc_rows[c, R_L])
@@ -259,17 +269,11 @@ def self_contact_step(prm, pos, vel, frc, inv_mass, node_radius, node_host, edge
                 if node_host[i] >= 0:
                     stowed += 1
                     continue
-                dx = pos[i, 0] - sc_node[i, 0] - cx
-                dy = pos[i, 1] - sc_node[i, 1] - cy
-                dz = pos[i, 2] - sc_node[i, 2] - cz
-                moved += dx * dx + dy * dy + dz * dz > lim2
+                moved += _moved(pos, sc_node, i, cx, cy, cz, lim2)
             stowed -= int(sc_info[SC_STOWED])
         else:
             for i in range(N):
-                dx = pos[i, 0] - sc_node[i, 0] - cx
-                dy = pos[i, 1] - sc_node[i, 1] - cy
-                dz = pos[i, 2] - sc_node[i, 2] - cz
-                moved += dx * dx + dy * dy + dz * dz > lim2
+                moved += _moved(pos, sc_node, i, cx, cy, cz, lim2)
         rebuild = moved > 0 or stowed != 0
     if rebuild:
         if build_pairs(pos, edges, rest, bar, node_host, r + 0.5 * margin, sc_pairs, sc_node, sc_elem, sc_order, sc_info):

@@ -11,7 +11,9 @@ from ..check import Check, make_check
 from ..problems import base_problem, shipped_problem, simulator
 
 
-def _bounce(law: str, e: float, v: float = 2.0):
+def bounce_simulator(law: str, e: float, v: float = 2.0):
+    """A 0.1 m frictionless sphere 5 mm off a fixed 1 m cube's −y face, flying at it at ``v``
+    (K = 1e6, restitution ``e`` under damping law ``law``), for 0.06 s: its simulator."""
     p = base_problem({"tether.topology": "none", "tether.nodes": 1, "robots.count": 1, "robots.radius_m": 0.1,
                       "target.shape": "box", "target.size_m": 1.0, "target.mass_kg": 1e9,
                       "friction.static": 0.0, "friction.dynamic": 0.0,
@@ -21,12 +23,17 @@ def _bounce(law: str, e: float, v: float = 2.0):
     sim = simulator(p)
     sim.state.pos[0] = [0.0, -0.5 - 0.1 - 0.005, 0.0]
     sim.state.vel[0] = [0.0, v, 0.0]
+    return sim
+
+
+def _bounce(law: str, e: float, v: float = 2.0):
+    sim = bounce_simulator(law, e, v)
     traj = sim.run()
     rel_before = v
     rel_after = -(traj.node_vel[-1, 0, 1] - traj.target_vel[-1, 1])
     if traj.contact_count[-1] != 0:
         raise TetheroptError(f"restitution case ({law}, e = {e}): still in contact at the end of the bounce")
-    return rel_after / rel_before, p
+    return rel_after / rel_before, sim.problem
 
 
 def _restitution_case(law: str, e: float = 0.3, others: tuple = (0.5, 0.8)) -> Check:
