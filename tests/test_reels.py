@@ -139,6 +139,35 @@ def test_stowed_nodes_ride_at_their_robot_and_an_element_on_a_reel_carries_nothi
     np.testing.assert_allclose(sim.state.body_mass[m.robot_nodes], m.node_mass[m.robot_nodes] + held, rtol=1e-12)
 
 
+def test_the_drag_on_a_stowed_node_moves_its_robot():
+    """Momentum balance with air drag (deep space, no other external force): over each window of
+    the held drag the network's momentum changes by h n Σ F_drag, every node's share counted. The
+    innermost stowed node carries half of its element's drag (eq. 10); it rides at its robot, so
+    that share acts on the robot (were it applied to the stowed node, which the step does not move,
+    the momentum would miss it)."""
+    from tetheropt.sim import kernels as K
+    from tetheropt.sim.model import P_DRAG_EVERY
+
+    # the air streams past at the orbital speed: 1e-6 kg/m³ gives the robots ~2 N of drag
+    p = _problem(**{"sim.duration_s": 0.3, "aero.density_kg_m3": 1e-6, "initial.velocity_m_s": [2.0, 1.0, 3.0]})
+    sim = Simulator(p)
+    m, s = sim.model, sim.state
+    sim.run(lambda t, obs: Command(np.zeros((2, 3)), reel_rate=np.array([0.5, 0.5])), duration_s=0.2)
+    sim.run(lambda t, obs: Command(np.zeros((2, 3)), reel_rate=np.zeros(2)), duration_s=0.15)  # the motors stop
+    assert s.reel_speed.tolist() == [0.0, 0.0] and s.reel_k.min() >= 1, (s.reel_speed, s.reel_k)
+    n, h = int(m.prm[P_DRAG_EVERY]), float(m.prm[K.P_DT])
+    fdrag = np.zeros_like(s.pos)
+    stowed = np.concatenate([m.arm_nodes[r, 1:s.reel_k[r] + 1] for r in range(2)])
+    for _ in range(5):
+        K.drag_forces(m.prm, s.pos, s.vel, m.edges, m.robot_nodes, m.drag_area, fdrag)
+        share = n * h * np.linalg.norm(fdrag[stowed].sum(axis=0))  # the stowed nodes' impulse
+        assert share > 0.0
+        p0 = (s.body_mass[:, None] * s.vel).sum(axis=0)
+        sim.advance(n)  # one window: the drag is evaluated at its first step and held
+        dp = (s.body_mass[:, None] * s.vel).sum(axis=0) - p0
+        assert np.linalg.norm(dp - n * h * fdrag.sum(axis=0)) < 1e-3 * share, (dp, share)
+
+
 # ------------------------------------------------------------------- the reel at the target's edge
 
 def _edge_reel(c_body, duration_s=0.05):
