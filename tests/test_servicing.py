@@ -229,6 +229,14 @@ def test_a_roll_goal_off_the_surface_is_refused():
     ({"servicing.bogus": 1}, "servicing.bogus", "unknown key"),
     ({"servicing.start": "capture"}, "servicing.start", "needs the active capture"),
     ({"servicing.start": "landed"}, "servicing.start", "'docked' or 'capture'"),
+    # the placement after the servicing: a problem with a payload, flown with these robots on this target
+    ({"servicing.placement": "paper_capture"}, "servicing.placement", "no [payload] with payload.grip_points_m"),
+    ({"servicing.placement": "no_such_problem"}, "servicing.placement", "problem file not found"),
+    # a larger cube (its points moved out with it): the payload's goal spot is off its surface
+    ({"target.size_m": 1.5, "servicing.dock_points_m": [[0.4, -0.75, 0.4], [-0.4, -0.75, 0.4], [-0.4, -0.75, -0.4],
+                                                         [0.4, -0.75, -0.4]],
+      "servicing.crawl_goals_m": [[0.75, -0.2, 0.35], [-0.35, -0.2, 0.75], [-0.75, -0.2, -0.35], [0.35, -0.2, -0.75]]},
+     "servicing.placement", "payload.goal_point_m: [0.0, -0.575, 0.0] m is -0.175 m off the target's surface"),
 ])
 def test_bad_servicing_input_is_refused_with_its_key(overrides, path, reason):
     with pytest.raises(ProblemError) as info:
@@ -263,6 +271,41 @@ def test_a_capture_that_has_not_docked_every_robot_is_reported_with_its_trajecto
     assert info.value.trajectory.t[-1] == pytest.approx(0.05)
 
 
+@pytest.mark.slow
+def test_a_crawl_planned_from_the_captured_state_flies_to_its_goal():
+    """The chain capture -> crawl (servicing.start = "capture", problems/capture_servicing.toml):
+    after the active capture's capture_s (15 m/s, physical contact) every robot grips wherever it
+    docked; the crawl planned from that state (not from a constructed docked one) flies the first
+    robot of its order from where it docked to its goal on a side face, the other three gripping and still
+    throughout, no grip lost, every arm below the grip strength; its anchor ends on the goal's
+    (within the servicing's goal tolerance)."""
+    from tetheropt.capture import CaptureController, CrawlController
+    from tetheropt.capture.servicing import GOAL_TOLERANCE_M
+    from tetheropt.plan import crawl
+
+    p = load_problem("capture_servicing")
+    sim = Simulator(p)
+    sim.run(CaptureController(p), duration_s=p.servicing.capture_s)
+    assert sim.state.grip_on.all(), sim.state.grip_on
+    goals = np.asarray(p.servicing.crawl_goals_m, float)
+    r = crawl(p, sim, goals, min_anchored=3).order[0]
+    one = np.full_like(goals, np.nan)  # the others stay
+    one[r] = goals[r]
+    plan = crawl(p, sim, one, min_anchored=3)
+    assert [mv.robot for mv in plan.moves] == [r]
+    crawler = CrawlController(p, plan)
+    t0 = sim.state.t
+    traj = sim.run(crawler, duration_s=plan.duration_s + 6.0)
+    assert crawler.done, crawler.log
+    others = np.arange(4) != r
+    assert ((traj.grip[:, others] == 1) & (traj.rolling[:, others] == 0)).all()  # three anchored throughout
+    assert not [e for e in traj.events if e["kind"] == "release"], traj.events
+    assert traj.reel_tension.max() < p.robots.grip_strength_n
+    goal_anchor = goals[r] + p.robots.radius_m * traj.grip_normal[-1, r]
+    assert np.linalg.norm(traj.grip_anchor[-1, r] - goal_anchor) < GOAL_TOLERANCE_M, traj.grip_anchor[-1, r]
+    assert traj.t[0] == pytest.approx(t0)
+
+
 def test_the_shipped_servicing_problem_docks_at_rest():
     """problems/servicing.toml (physical Hertz contact) docks its network at rest: 0.2 s later no
     node moves faster than 1 mm/s relative to the target, every grip holds, the audit closes."""
@@ -293,8 +336,10 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     """`tetheropt demo --servicing` (problems/servicing.toml, physical contact): all four robots
     cross from the front face to the side faces one at a time, never fewer than three anchored and
     no grip lost; the pulled robot's grip tears at its strength and it is back and gripping within
-    15 s near its anchor, no other grip lost, no element broken. Then (payload_placement.toml) the
-    10 kg box is placed within 1 cm and 2° of its spot by reeling. The outputs are written."""
+    15 s near its anchor, no other grip lost, no element broken. Then the robots crawl back to the
+    grip points of payload_placement.toml, take its 10 kg box there and place it within 1 cm and 2°
+    of its spot by reeling, the placement going on from the servicing's time. The outputs are
+    written."""
     import json
 
     from tetheropt.cli import main
@@ -309,8 +354,12 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     assert m["slip_recovered"] and m["slip_recovery_s"] < 15.0 and m["slip_regrip_off_anchor_m"] < 0.3, m
     assert m["other_grips_lost"] == 0 and m["robots_gripping_at_end"] == 4 and m["tether_breaks"] == 0, m
     assert m["max_tension_n"] < m["grip_strength_n"] and m["energy_balance_error"] < 1e-2, m
-    # then the payload: placed within 1 cm and 2° of its spot, every arm below its bound all the way
+    # then the gather and the payload: placed within 1 cm and 2° of its spot, every arm below its
+    # bound all the way
+    for name in ("trajectory.h5", "snapshots.png"):
+        assert (out / "gather" / name).is_file(), name
     pm = json.loads((out / "placement" / "metrics.json").read_text())
+    assert pm["duration_s"] == pytest.approx(4.0), pm  # payload_placement's sim.duration_s, after the gather
     assert pm["position_error_m"] < 0.01 and pm["attitude_error_deg"] < 2.0, pm
     assert pm["max_peak_tension_n"] < pm["tension_bound_n"] and pm["grips_lost"] == 0, pm
     assert pm["min_arm_tension_placed_n"] > 0.0, pm  # every arm taut once placed

@@ -197,17 +197,34 @@ SERVICING_KEYS = ("crawl_time_s", "crawl_arrived", "crawl_min_anchored", "crawl_
 
 
 def _demo_servicing(out: Path, quiet: bool, from_capture: bool = False) -> int:
-    """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery
-    (``from_capture``: problems/capture_servicing.toml, the capture that docks the robots first);
-    then problems/payload_placement.toml: a 10 kg box set on a marked spot by reeling. Each with its
-    trajectory, metrics, snapshots, reels and the 3-D viewer."""
+    """problems/servicing.toml: docked, the crawl onto the side faces, one slip and its recovery,
+    then the gather at the grip points of problems/payload_placement.toml and the placement of its
+    10 kg box on a marked spot by reeling (``from_capture``: problems/capture_servicing.toml, the
+    capture that docks the robots first). Each phase with its trajectory, metrics, snapshots,
+    reels and the 3-D viewer."""
     from . import load_problem
     from .capture.servicing import run_servicing
-    from .viz import plot_energy, plot_reels, plot_snapshots, write_html
 
     problem = load_problem(shipped("problems", "capture_servicing.toml" if from_capture else "servicing.toml"))
     print(f"== servicing: {problem.description}", flush=True)
-    res = run_servicing(problem, progress=not quiet)
+    try:
+        res = run_servicing(problem, progress=not quiet)
+    except TetheroptError as exc:  # a failed gather: what was flown before it is written, then the error
+        if getattr(exc, "servicing", None) is None:
+            raise
+        _write_servicing(exc.servicing, out)
+        raise
+    _write_servicing(res, out)
+    if res.placement is not None:
+        _write_placement(res, out)
+    return 0
+
+
+def _write_servicing(res, out: Path) -> None:
+    """The capture (if any) and the servicing of a servicing result: trajectories, metrics,
+    snapshots, energy, reels, the viewer and the tables."""
+    from .viz import plot_energy, plot_reels, plot_snapshots, write_html
+
     traj, m = res.trajectory, res.metrics
     out.mkdir(parents=True, exist_ok=True)
     if res.capture is not None:
@@ -237,24 +254,31 @@ def _demo_servicing(out: Path, quiet: bool, from_capture: bool = False) -> int:
           f" {solve:.2g} s;"
           f" wrote {out}/trajectory.h5, metrics.json, snapshots.png, energy.png, reels.png, view.html")
 
-    from .capture.servicing import run_placement
 
-    problem = load_problem(shipped("problems", "payload_placement.toml"))
-    print(f"\n== placement: {problem.description}", flush=True)
-    placed = run_placement(problem, progress=not quiet)
+def _write_placement(res, out: Path) -> None:
+    """The gather (the robots crawl to the payload's grip points) and the placement of a servicing
+    result: trajectories, metrics, snapshots, reels and the viewer, and the placement's table."""
+    from .viz import plot_reels, plot_snapshots, write_html
+
+    gather, placed = res.gather, res.placement
+    (out / "gather").mkdir(exist_ok=True)
+    gather.save(out / "gather" / "trajectory.h5")
+    plot_snapshots(gather, out / "gather" / "snapshots.png", title="gather at the payload's grip points")
+    print(f"\n== placement: the robots gathered at the payload's grip points in {gather.t[-1] - gather.t[0]:.1f} s"
+          f" ({len(res.gather_plan.moves)} moves), then take the payload", flush=True)
     sub = out / "placement"
-    sub.mkdir(parents=True, exist_ok=True)
-    placed.trajectory.save(sub / "trajectory.h5")
-    (sub / "metrics.json").write_text(json.dumps(placed.metrics, indent=2, default=float))
-    end = float(placed.trajectory.t[-1])
-    plot_snapshots(placed.trajectory, sub / "snapshots.png", times_s=[0.0, 0.5 * placed.metrics["plan_duration_s"],
-                                                                       placed.metrics["plan_duration_s"], end],
+    sub.mkdir(exist_ok=True)
+    traj, m = placed.trajectory, placed.metrics
+    traj.save(sub / "trajectory.h5")
+    (sub / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
+    t0, end = float(traj.t[0]), float(traj.t[-1])
+    plot_snapshots(traj, sub / "snapshots.png", times_s=[t0, t0 + 0.5 * m["plan_duration_s"], t0 + m["plan_duration_s"], end],
                    title="payload placement")
-    plot_reels(placed.trajectory, sub / "reels.png")
-    write_html(placed.trajectory, sub / "view.html", frames=200, title="payload placement")
-    print("\n" + metrics_table({"placement": placed.metrics}, keys=PLACEMENT_KEYS))
-    print(f"\nwrote {sub}/trajectory.h5, metrics.json, snapshots.png, reels.png, view.html")
-    return 0
+    plot_reels(traj, sub / "reels.png")
+    write_html(traj, sub / "view.html", frames=200, title="payload placement")
+    print("\n" + metrics_table({"placement": m}, keys=PLACEMENT_KEYS))
+    print(f"\nwrote {out}/gather/trajectory.h5, snapshots.png; {sub}/trajectory.h5, metrics.json, snapshots.png,"
+          f" reels.png, view.html")
 
 
 PLACEMENT_KEYS = ("position_error_m", "attitude_error_deg", "max_arm_tension_n", "max_peak_tension_n", "tension_bound_n",
@@ -374,9 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
                         " (about 1.5 minutes)")
     p.add_argument("--servicing", action="store_true",
                    help="instead, the servicing after capture: the docked robots crawl onto the side faces one at"
-                        " a time, then one is torn off and recovers (problems/servicing.toml); then four gripping"
-                        " robots set a 10 kg box on a marked spot by reeling (problems/payload_placement.toml);"
-                        " writes <out>/servicing/ and <out>/servicing/placement/, each with a 3-D viewer (view.html)")
+                        " a time, then one is torn off and recovers (problems/servicing.toml); then they crawl back"
+                        " to the grip points of a 10 kg box and set it on a marked spot by reeling"
+                        " (problems/payload_placement.toml); writes <out>/servicing/, <out>/servicing/gather/ and"
+                        " <out>/servicing/placement/, with 3-D viewers (view.html)")
     p.add_argument("--from-capture", action="store_true",
                    help="with --servicing: start from a capture instead of docked: the network hits the cube at"
                         " 15 m/s, the active capture docks it under the physical contact, and the crawl and the slip"

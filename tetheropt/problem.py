@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import materials as _materials
-from .errors import ProblemError
+from .errors import ProblemError, TetheroptError
 from .orbit import MU_EARTH_M3_S2, R_EARTH_M, atmosphere_density_kg_m3, mean_motion_rad_s, orbital_speed_m_s
 from .resources import resolve
 
@@ -712,8 +712,9 @@ class Servicing(_Section):
     """The servicing scenario (paper §5, ``tetheropt.capture.servicing``): the network docked on
     the target at ``dock_points_m`` (``start = "docked"``), or wherever the active capture of
     ``[initial]`` docked it after ``capture_s`` (``start = "capture"``), crawls, one robot at a
-    time, to ``crawl_goals_m``; then one robot is torn off by a pull and recovers. Points are on
-    the target's surface, body frame, one per robot."""
+    time, to ``crawl_goals_m``; then one robot is torn off by a pull and recovers; with
+    ``placement``, the robots then crawl to that problem's ``payload.grip_points_m`` and place its
+    payload. Points are on the target's surface, body frame, one per robot."""
     start: Literal["docked", "capture"] = "docked"
     capture_s: Pos = 25.0  # "capture": how long the capture flies before the crawl is planned
     dock_points_m: list[Vec3] | None = None  # "docked": where each robot grips
@@ -724,6 +725,14 @@ class Servicing(_Section):
     slip_pull_n: Pos | None = None  # the pull that tears it off (unset: twice robots.grip_strength_n)
     slip_pull_s: Pos = 0.05  # for this long, away from the surface
     settle_s: NonNeg = 0.5  # between the phases
+    # then a placement: a problem (shipped name or path) with a [payload] and payload.grip_points_m,
+    # flown with this problem's robots, target, contact, friction, orbit and aero; the robots crawl
+    # to those grip points, take the payload there and place it (unset: no placement)
+    placement: str | None = None
+
+
+# the sections a servicing's placement problem takes from the servicing problem (Problem.placement_problem)
+PLACEMENT_SHARED = ("robots", "target", "contact", "friction", "orbit", "aero")
 
 
 class Payload(_Section):
@@ -874,6 +883,24 @@ class Problem(_Section):
         if sv.min_anchored is not None and sv.min_anchored > R - 1:
             raise ValueError(f"servicing.min_anchored: at most robots.count − 1 = {R - 1} while one robot moves"
                              f" (got {sv.min_anchored})")
+        self.placement_problem()
+
+    def placement_problem(self) -> Problem | None:
+        """The problem of ``servicing.placement`` (None if unset) with this problem's
+        ``PLACEMENT_SHARED`` sections: the robots that serviced the target place the payload on
+        it, in the same orbit. Its file gives the tether, reels, payload and step; refused unless
+        it has a payload with grip points."""
+        name = None if self.servicing is None else self.servicing.placement
+        if name is None:
+            return None
+        key = "servicing.placement"
+        try:
+            placing = load_problem(name, {s: getattr(self, s).model_dump() for s in PLACEMENT_SHARED})
+        except TetheroptError as exc:
+            raise ProblemError(key, f"{name!r} with this problem's {', '.join(PLACEMENT_SHARED)}: {exc}") from None
+        if not placing.payload.enabled or placing.payload.grip_points_m is None:
+            raise ProblemError(key, f"{name!r} has no [payload] with payload.grip_points_m (where the robots take it)")
+        return placing
 
     @property
     def reels_on(self) -> bool:

@@ -25,18 +25,23 @@ from .docked import arm_split, gripping_simulator, stow, surface_point
 __all__ = ["PlacementController", "arm_geometry", "payload_docked"]
 
 
-def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tension_n=0.0) -> Simulator:
+def payload_docked(problem: Problem, grip_points, centre_b=None, R_b=None, tension_n=0.0, target=None) -> Simulator:
     """A simulator with every robot gripping at ``grip_points`` (R, 3) m (target body frame, on the
     surface: refused farther than 1 cm), the payload at (``centre_b``, ``R_b``) (target body frame;
     default ``payload.position_m`` / ``attitude_quat``), at rest with the target, and each arm
     straight from its robot's centre to its attachment, pretensioned to ``tension_n`` (scalar or
     (R,)) N: each robot stands off its grip anchor by the mount's give T u / k_grip toward the
     payload (the mount then balances the arm), its arm's deployed rest length is the chord D over
-    (1 + T/EA), the reel holding the rest."""
+    (1 + T/EA), the reel holding the rest. ``target``: a state (``SimState``) whose target motion
+    (position, velocity, attitude, rate) and time the simulator takes (default the problem's)."""
     if not problem.payload.enabled:
         raise ProblemError("payload.enabled", "no payload in this problem")
     sim, grips = gripping_simulator(problem, grip_points, "placement")
     m, s = sim.model, sim.state
+    if target is not None:
+        for name in ("target_pos", "target_vel", "target_quat", "target_omega"):
+            getattr(s, name)[:] = getattr(target, name)
+        s.t = float(target.t)
     R = m.robot_nodes.size
     c0, R0 = initial_pose(problem)
     centre_b = c0 if centre_b is None else np.asarray(centre_b, float)

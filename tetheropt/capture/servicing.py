@@ -15,10 +15,18 @@
    controller from the start, notices the torn grip, arrests the robot on its tether, flies it
    back to its anchor and grips again; the others hold.
 
-One simulation of ``sim.duration_s`` records the scenario from the docked state (after the
-capture's own, ``ServicingResult.capture``); :func:`servicing_metrics` says what each phase
-achieved. :func:`run_placement` flies a problem's ``[payload]`` placement
-(problems/payload_placement.toml): its tethers end on the payload, another network.
+5. **Placement** (with ``placement``, a problem with a ``[payload]``). The robots crawl to its
+   ``payload.grip_points_m`` (the gather, planned and flown as the crawl); there they take the
+   payload: the placement's simulator starts from where each robot grips, the target moving as it
+   is, at the same time, the payload at its start pose on its arms (the tethers end on the
+   payload, another network: re-rigging them from the junction is not simulated). Then
+   :func:`tetheropt.plan.place` and :class:`~tetheropt.capture.PlacementController` set it on its
+   spot (:func:`run_placement`'s flight).
+
+One simulation of ``sim.duration_s`` records phases 1-4 from the docked state (after the
+capture's own, ``ServicingResult.capture``); :func:`servicing_metrics` says what each achieved.
+:func:`run_placement` flies a problem's ``[payload]`` placement on its own
+(problems/payload_placement.toml).
 """
 
 from __future__ import annotations
@@ -40,13 +48,15 @@ __all__ = ["PlacementResult", "ServicingResult", "placement_metrics", "run_place
            "servicing_metrics"]
 
 GOAL_TOLERANCE_M = 0.02  # a robot's grip anchor within this of its goal's has arrived
+GATHER_MARGIN_S = 1.5  # the gather flies its plan, the crawl controller's tension phase and this a move
 
 
 @dataclass
 class ServicingResult:
     """The scenario's trajectory from the docked state, crawl plan, metrics
-    (:func:`servicing_metrics`), the recovery controller (its ``recoveries``), and with
-    ``start = "capture"`` the capture's trajectory and :func:`~tetheropt.assess` metrics."""
+    (:func:`servicing_metrics`), the recovery controller (its ``recoveries``); with
+    ``start = "capture"`` the capture's trajectory and :func:`~tetheropt.assess` metrics; with
+    ``placement`` the gather's trajectory and plan and the placement (:class:`PlacementResult`)."""
 
     trajectory: Trajectory
     plan: object
@@ -54,6 +64,9 @@ class ServicingResult:
     recovery: SlipRecovery
     capture: Trajectory | None = None
     capture_metrics: dict | None = None
+    gather: Trajectory | None = None
+    gather_plan: object = None
+    placement: PlacementResult | None = None
 
 
 def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingResult:
@@ -63,6 +76,7 @@ def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingRe
     sv = problem.servicing
     if sv is None:
         raise ValueError("run_servicing: the problem has no [servicing] section")
+    placing = problem.placement_problem()
     captured = None
     if sv.start == "capture":
         sim, captured = _capture(problem, progress)
@@ -92,9 +106,39 @@ def run_servicing(problem: Problem, progress: bool | None = None) -> ServicingRe
     metrics = servicing_metrics(traj, problem, goals, pulled["crawl_done"], pulled["t"], recovery)
     if captured is not None:
         metrics = {"capture_time_s": captured[1]["capture_time_s"], **metrics}
-    return ServicingResult(trajectory=traj, plan=plan, metrics=metrics, recovery=recovery,
-                           capture=None if captured is None else captured[0],
-                           capture_metrics=None if captured is None else captured[1])
+    result = ServicingResult(trajectory=traj, plan=plan, metrics=metrics, recovery=recovery,
+                             capture=None if captured is None else captured[0],
+                             capture_metrics=None if captured is None else captured[1])
+    if placing is not None:
+        _gather_and_place(problem, placing, sim, result, progress)
+    return result
+
+
+def _gather_and_place(problem: Problem, placing: Problem, sim, result: ServicingResult, progress) -> None:
+    """Phase 5 (module docstring) from the servicing's end in ``sim``: the gather crawl to
+    ``placing.payload.grip_points_m`` and the placement from where the robots grip then, into
+    ``result``. A gather that does not end with every robot there is a ``TetheroptError`` (its
+    ``trajectory`` the gather's, ``servicing`` the result so far)."""
+    from ..plan.crawl import crawl
+    from .placement import payload_docked
+
+    goals = np.asarray(placing.payload.grip_points_m, float)
+    plan = crawl(problem, sim.state, goals, min_anchored=problem.servicing.min_anchored)
+    crawler = CrawlController(problem, plan)
+    duration = plan.duration_s + crawler.tension_timeout_s + GATHER_MARGIN_S * max(1, len(plan.moves))
+    gather = sim.run(crawler, duration_s=duration, progress=progress)
+    result.gather, result.gather_plan = gather, plan
+    s = sim.state
+    grips = s.grip_anchor - problem.robots.radius_m * s.grip_normal  # the surface points they grip
+    off = np.linalg.norm(grips - goals, axis=1)
+    if not crawler.done or not s.grip_on.all() or off.max() > GOAL_TOLERANCE_M:
+        err = TetheroptError(f"servicing.placement: after the gather's {duration:.3g} s the robots grip"
+                             f" {np.round(off, 3).tolist()} m from payload.grip_points_m (at most"
+                             f" {GOAL_TOLERANCE_M} m; gripping {s.grip_on.tolist()})")
+        err.trajectory, err.servicing = gather, result
+        raise err
+    start = payload_docked(placing, grips, tension_n=placing.payload.start_tension_n, target=s)
+    result.placement = _place(placing, start, progress)
 
 
 def _capture(problem: Problem, progress):
@@ -177,13 +221,20 @@ def run_placement(problem: Problem, progress: bool | None = None) -> PlacementRe
     (:func:`~tetheropt.capture.payload_docked`); :func:`tetheropt.plan.place` plans the move to the
     goal, :class:`~tetheropt.capture.PlacementController` flies it by reel rates for
     ``sim.duration_s``."""
-    from ..plan.place import place
-    from .placement import PlacementController, payload_docked
+    from .placement import payload_docked
 
     pl = problem.payload
     if not pl.enabled or pl.grip_points_m is None:
         raise ValueError("run_placement: needs payload.enabled and payload.grip_points_m")
-    sim = payload_docked(problem, np.asarray(pl.grip_points_m, float), tension_n=pl.start_tension_n)
+    return _place(problem, payload_docked(problem, np.asarray(pl.grip_points_m, float), tension_n=pl.start_tension_n),
+                  progress)
+
+
+def _place(problem: Problem, sim, progress) -> PlacementResult:
+    """Plan the placement from ``sim``'s state and fly it for ``sim.duration_s``."""
+    from ..plan.place import place
+    from .placement import PlacementController
+
     plan = place(problem, sim)
     traj = sim.run(PlacementController(problem, plan), progress=progress)
     return PlacementResult(trajectory=traj, plan=plan, metrics=placement_metrics(traj, problem, plan))
@@ -217,6 +268,6 @@ def placement_metrics(traj: Trajectory, problem: Problem, plan=None) -> dict:
         "plan_solve_s": float(plan.build_s + plan.solve_s) if plan is not None else float("nan"),
         "plan_duration_s": float(plan.t[-1]) if plan is not None else float("nan"),
         "energy_balance_error": float(assess(traj)["energy_balance_error"]),
-        "duration_s": float(traj.t[-1]),
+        "duration_s": float(traj.t[-1] - traj.t[0]),
         "wall_time_s": float(traj.wall_time_s),
     }
