@@ -404,8 +404,9 @@ def build_parser() -> argparse.ArgumentParser:
                         " <out>/servicing/placement/, with 3-D viewers (view.html)")
     p.add_argument("--from-capture", action="store_true",
                    help="with --servicing: start from a capture instead of docked: the network hits the cube at"
-                        " 15 m/s, the active capture docks it under the physical contact, and the crawl and the slip"
-                        " go on from wherever the robots grip (problems/capture_servicing.toml; about 10 minutes);"
+                        " 15 m/s, the active capture docks it under the physical contact, and the crawl, the slip and"
+                        " the placement go on from wherever the robots grip (problems/capture_servicing.toml; about"
+                        " 10 minutes);"
                         " writes <out>/servicing/capture/ too")
     p.set_defaults(func=cmd_demo)
 
