@@ -367,6 +367,31 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
         assert (out / "placement" / name).is_file(), name
 
 
+def test_a_failed_gather_is_one_line_and_keeps_the_servicing_flown(tmp_path, monkeypatch, capsys):
+    """`demo --servicing` whose gather fails (here: refused at once; the servicing cut to 0.05 s):
+    exit code 2 with a one-line error naming servicing.placement, and the servicing flown before
+    it written (trajectory, metrics, plots), nothing of a placement."""
+    import tetheropt.capture.servicing as S
+    from tetheropt.cli import main
+
+    def refuse(problem, placing, sim, result, progress):
+        err = TetheroptError("servicing.placement: the gather did not end at payload.grip_points_m")
+        err.servicing = result
+        raise err
+
+    real = S.run_servicing
+    monkeypatch.setattr(S, "run_servicing", lambda p, progress=None: real(p.with_overrides({"sim.duration_s": 0.05}),
+                                                                       progress))
+    monkeypatch.setattr(S, "_gather_and_place", refuse)
+    assert main(["demo", "--servicing", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: servicing.placement: the gather did not end at payload.grip_points_m"], err
+    out = tmp_path / "servicing"
+    for name in ("trajectory.h5", "metrics.json", "snapshots.png", "energy.png", "reels.png", "view.html"):
+        assert (out / name).is_file(), name
+    assert not (out / "placement").exists()
+
+
 def test_rolling_and_attached_series_survive_a_file(tmp_path):
     """The servicing series (rolling, attached, grip anchors) and a break's event are saved and
     loaded unchanged."""
