@@ -354,8 +354,9 @@ def test_the_servicing_demo_crawls_slips_and_recovers(tmp_path):
     assert m["slip_recovered"] and m["slip_recovery_s"] < 15.0 and m["slip_regrip_off_anchor_m"] < 0.3, m
     assert m["other_grips_lost"] == 0 and m["robots_gripping_at_end"] == 4 and m["tether_breaks"] == 0, m
     assert m["max_tension_n"] < m["grip_strength_n"] and m["energy_balance_error"] < 1e-2, m
-    # then the gather and the payload: placed within 1 cm and 2° of its spot, every arm below its
-    # bound all the way
+    # then the gather (one robot moving at a time, no grip lost) and the payload: placed within 1 cm
+    # and 2° of its spot, every arm below its bound all the way
+    assert m["gather_min_anchored"] >= 3 and m["gather_grips_lost"] == 0 and m["gather_time_s"] > 0.0, m
     for name in ("trajectory.h5", "snapshots.png"):
         assert (out / "gather" / name).is_file(), name
     pm = json.loads((out / "placement" / "metrics.json").read_text())

@@ -264,8 +264,10 @@ def _write_placement(res, out: Path) -> None:
     (out / "gather").mkdir(exist_ok=True)
     gather.save(out / "gather" / "trajectory.h5")
     plot_snapshots(gather, out / "gather" / "snapshots.png", title="gather at the payload's grip points")
-    print(f"\n== placement: the robots gathered at the payload's grip points in {gather.t[-1] - gather.t[0]:.1f} s"
-          f" ({len(res.gather_plan.moves)} moves), then take the payload", flush=True)
+    g = res.metrics
+    print(f"\n== placement: the robots gathered at the payload's grip points in {g['gather_time_s']:.1f} s"
+          f" ({len(res.gather_plan.moves)} moves, never fewer than {g['gather_min_anchored']} anchored,"
+          f" {g['gather_grips_lost']} grips lost), then take the payload", flush=True)
     sub = out / "placement"
     sub.mkdir(exist_ok=True)
     traj, m = placed.trajectory, placed.metrics

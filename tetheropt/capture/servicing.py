@@ -128,6 +128,11 @@ def _gather_and_place(problem: Problem, placing: Problem, sim, result: Servicing
     duration = plan.duration_s + crawler.tension_timeout_s + GATHER_MARGIN_S * max(1, len(plan.moves))
     gather = sim.run(crawler, duration_s=duration, progress=progress)
     result.gather, result.gather_plan = gather, plan
+    anchored = ((gather.grip == 1) & (gather.rolling == 0)).sum(axis=1)
+    result.metrics.update(gather_time_s=float(crawler.log[-1]["arrive_s"] - gather.t[0]) if crawler.done and crawler.log
+                          else float("nan"),
+                          gather_min_anchored=int(anchored.min()),
+                          gather_grips_lost=sum(1 for e in gather.events if e["kind"] == "release"))
     s = sim.state
     grips = s.grip_anchor - problem.robots.radius_m * s.grip_normal  # the surface points they grip
     off = np.linalg.norm(grips - goals, axis=1)
