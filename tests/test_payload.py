@@ -183,6 +183,23 @@ def test_the_payloads_pose_is_saved_in_the_trajectory_file(tmp_path):
     assert traj.payload_pos.shape == (len(traj.t), 3)
 
 
+def test_the_peak_tension_is_the_tethers_not_the_payloads_bars():
+    """peak_tension (and with it the metrics' max_tension_n) is the tether's: a payload whose truss
+    is stretched by 0.1 mm carries its bars' Kelvin-Voigt force (eq. 1, kN in the stiff bars),
+    which is its structure's load, not a tension of any arm: at the start the peak is the largest
+    cord tension (the bars' 20 kN not in it), and at every sample at least that."""
+    sim = Simulator(_problem())
+    m, s = sim.model, sim.state
+    pn = m.payload_nodes
+    c = s.pos[pn].mean(axis=0)
+    s.pos[pn] = c + (s.pos[pn] - c) * (1.0 + 1e-4 / np.linalg.norm(s.pos[pn] - c, axis=1).max())
+    traj = sim.run(duration_s=0.001)
+    bars, cords = m.bar != 0, m.bar == 0
+    assert traj.tension[0, bars].max() > 1e3 * max(traj.tension[0, cords].max(), 1e-3)
+    assert traj.peak_tension[0] == traj.tension[0, cords].max()
+    assert np.all(traj.peak_tension >= traj.tension[:, cords].max(axis=1))
+
+
 def test_a_payload_is_placed_on_its_marked_spot_by_reel_rates():
     """The placement: from 3 cm above the face, 3.6 cm aside and turned 6° from its goal, the plan
     (tetheropt.plan.place: the payload a cable-driven parallel robot, tensions within their bounds,

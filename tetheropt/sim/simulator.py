@@ -395,6 +395,7 @@ class _Recorder:
 
     def __init__(self, model: SimModel, n: int):
         N, E, R = model.node_count, model.edge_count, model.robot_nodes.size
+        self.cords = model.bar == 0  # the tether's elements (a payload's bars are its structure, not tether)
         z = np.zeros
         self.series = {
             "t": z(n), "node_pos": z((n, N, 3)), "node_vel": z((n, N, 3)), "rest_length": z((n, E)),
@@ -437,7 +438,7 @@ class _Recorder:
         S["target_pos"][k], S["target_vel"][k], S["target_quat"][k] = s.target_pos, s.target_vel, s.target_quat
         S["target_omega"][k] = relative_omega_body(s, sim.model.prm[K.P_N])
         S["contact_force"][k], S["contact_torque"][k] = tload[:3], tload[3:]
-        S["peak_tension"][k] = max(peaks[K.K_TENSION], s.tension.max(initial=0.0))
+        S["peak_tension"][k] = max(peaks[K.K_TENSION], s.tension[self.cords].max(initial=0.0))
         S["peak_penetration"][k] = peaks[K.K_PENETRATION]
         S["peak_contact_force"][k] = peaks[K.K_CONTACT_FORCE]
         S["peak_robot_contact_force"][k] = peaks[K.K_ROBOT_CONTACT_FORCE]

@@ -27,7 +27,7 @@ HDF5 layout (open it with h5py, no tetheropt needed; every dataset carries a ``u
     /contact/peak_force_robots, /peak_force_tether (T,) N   the same on the robots' spheres alone, and
                            on the tether's nodes and segments (and a payload's corners) alone
     /contact/peak_penetration (T,)     m            max depth over the interval
-    /peak_tension          (T,)        N            max element tension over the interval
+    /peak_tension          (T,)        N            max tether element tension over the interval (not a payload's bars)
     /energy/<term>         (T,)        J            kinetic_nodes, kinetic_target, elastic,
                            contact_potential, grip_potential, dissipated_tether,
                            dissipated_contact, dissipated_friction, dissipated_grip,
