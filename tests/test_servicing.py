@@ -232,6 +232,7 @@ def test_a_roll_goal_off_the_surface_is_refused():
     # the placement after the servicing: a problem with a payload, flown with these robots on this target
     ({"servicing.placement": "paper_capture"}, "servicing.placement", "no [payload] with payload.grip_points_m"),
     ({"servicing.placement": "no_such_problem"}, "servicing.placement", "problem file not found"),
+    ({"servicing.placement": "servicing"}, "servicing.placement", "'servicing' has a [servicing] section"),
     # a larger cube (its points moved out with it): the payload's goal spot is off its surface
     ({"target.size_m": 1.5, "servicing.dock_points_m": [[0.4, -0.75, 0.4], [-0.4, -0.75, 0.4], [-0.4, -0.75, -0.4],
                                                          [0.4, -0.75, -0.4]],

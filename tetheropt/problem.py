@@ -895,7 +895,13 @@ class Problem(_Section):
             return None
         key = "servicing.placement"
         try:
-            placing = load_problem(name, {s: getattr(self, s).model_dump() for s in PLACEMENT_SHARED})
+            data = read_toml(resolve("problems", name), "problem file")
+        except TetheroptError as exc:
+            raise ProblemError(key, f"{name!r}: {exc}") from None
+        if "servicing" in data:  # (it would be flown after a servicing of its own)
+            raise ProblemError(key, f"{name!r} has a [servicing] section: a placement problem has none")
+        try:
+            placing = load_problem(data, {s: getattr(self, s).model_dump() for s in PLACEMENT_SHARED})
         except TetheroptError as exc:
             raise ProblemError(key, f"{name!r} with this problem's {', '.join(PLACEMENT_SHARED)}: {exc}") from None
         if not placing.payload.enabled or placing.payload.grip_points_m is None:
